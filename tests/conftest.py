@@ -1,0 +1,66 @@
+"""Shared test helpers: a throwaway third-party plugin distribution, and running the CLI."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_MOVINGAI = ROOT.parent / "shared" / "data" / "movingai"
+
+
+def write_plugin(folder: Path, dist: str, entry_points: dict[str, str], source: str) -> Path:
+    """Install a fake distribution ``dist`` into ``folder`` (a sys.path entry): a module named
+    ``dist`` with ``source`` and a dist-info that declares ``entry_points``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{dist}.py").write_text(textwrap.dedent(source))
+    info = folder / f"{dist}-0.1.dist-info"
+    info.mkdir(exist_ok=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1\n")
+    lines = "\n".join(f"{name} = {target}" for name, target in entry_points.items())
+    (info / "entry_points.txt").write_text(f"[gridbench.planners]\n{lines}\n")
+    return folder
+
+
+def cli_env(*paths: Path) -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([*(str(p) for p in paths), env.get("PYTHONPATH", "")])
+    env.pop("GRIDBENCH_DB", None)
+    return env
+
+
+def run_cli(*args: str, env: dict[str, str] | None = None, cwd: Path | None = None,
+            timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "gridbench.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env or cli_env(),
+        cwd=cwd or ROOT,
+        timeout=timeout,
+    )
+
+
+def write_suite(path: Path, text: str) -> Path:
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture
+def small_suite(tmp_path: Path) -> Path:
+    return write_suite(
+        tmp_path / "small.yaml",
+        """
+        name: small
+        seed: 3
+        count: 40
+        map: {generator: random, size: 8, density: [0.1, 0.3]}
+        scenario: {max_distance: 25}
+        budget: {time_s: 1.0, max_steps: 25}
+        """,
+    )

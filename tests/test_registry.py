@@ -1,0 +1,112 @@
+"""The planner registry: entry points, lazy loading, friendly errors, third-party plugins."""
+
+from __future__ import annotations
+
+import sqlite3
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import cli_env, run_cli, write_plugin
+from gridbench import registry
+from gridbench.api import Budget, Planner, Problem
+from gridbench.errors import GridbenchError
+
+PLUGIN = """
+'''A third-party test plugin.'''
+from gridbench.api import PlanResult
+from gridbench.oracle import bfs_distances
+
+
+class Greedy:
+    '''Descends the BFS distance field (a correct but oracle-based planner, for tests).'''
+
+    def plan(self, problem, budget, rng):
+        d = bfs_distances(problem.grid, problem.goal)
+        cell = problem.start
+        path = [cell]
+        while cell != problem.goal:
+            r, c = cell
+            for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+                if 0 <= nr < d.shape[0] and 0 <= nc < d.shape[1] and d[nr, nc] == d[r, c] - 1:
+                    cell = (nr, nc)
+                    break
+            path.append(cell)
+        return PlanResult(path=path)
+
+
+def make(**config):
+    '''Greedy descent of the BFS field (test plugin).'''
+    return Greedy()
+"""
+
+
+def test_builtin_names_and_descriptions():
+    names = registry.names()
+    assert "astar" in names and "bfs" in names
+    assert "A*" in registry.describe("astar")
+
+
+def test_make_returns_a_planner_that_plans():
+    planner = registry.make("astar")
+    assert isinstance(planner, Planner)
+    grid = np.zeros((4, 4), dtype=bool)
+    res = planner.plan(Problem(grid, (0, 0), (3, 3)), Budget(), np.random.default_rng(0))
+    assert len(res.path) == 7
+
+
+def test_unknown_name_suggests_close_matches():
+    with pytest.raises(GridbenchError, match="did you mean astar"):
+        registry.make("astr")
+    with pytest.raises(GridbenchError, match="did you mean astar"):
+        registry.resolve("bfs,astr")
+
+
+def test_resolve_all_and_lists():
+    assert set(registry.resolve("all")) >= {"astar", "bfs"}
+    assert registry.resolve("bfs, astar,bfs") == ["bfs", "astar"]
+    with pytest.raises(GridbenchError):
+        registry.resolve(" ")
+
+
+def test_listing_imports_no_plugin_code():
+    code = (
+        "import sys; from gridbench import registry; "
+        "names = registry.names(); d = registry.describe('astar'); "
+        "assert 'astar' in names and d; "
+        "assert 'planners.astar' not in sys.modules, 'listing imported the plugin'; "
+        "assert 'torch' not in sys.modules and 'ompl' not in sys.modules; print('ok')"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "ok"
+
+
+def test_third_party_plugin_and_broken_plugin(tmp_path, small_suite):
+    site = tmp_path / "site"
+    write_plugin(site, "greedyplug", {"greedy": "greedyplug:make"}, PLUGIN)
+    write_plugin(
+        site, "brokenplug", {"broken": "brokenplug:make"}, "import no_such_module_xyz\n"
+    )
+    env = cli_env(site)
+
+    listing = run_cli("planners", env=env)
+    assert listing.returncode == 0, listing.stderr
+    lines = {line.split()[0]: line for line in listing.stdout.splitlines()}
+    assert "available" in lines["greedy"] and "test plugin" in lines["greedy"]
+    assert "unavailable" in lines["broken"] and "no_such_module_xyz" in lines["broken"]
+
+    db = tmp_path / "r.sqlite"
+    proc = run_cli("run", str(small_suite), "--planners", "all", "--db", str(db), env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "skipping planner 'broken' is unavailable" in proc.stderr
+    with sqlite3.connect(db) as conn:
+        ran = {r[0] for r in conn.execute("SELECT planner FROM runs")}
+        ok = conn.execute(
+            "SELECT COUNT(*), SUM(success) FROM results JOIN runs ON runs.id = run_id "
+            "WHERE planner = 'greedy'"
+        ).fetchone()
+    assert {"astar", "bfs", "greedy"} <= ran and "broken" not in ran
+    assert ok == (40, 40)

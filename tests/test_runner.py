@@ -1,0 +1,187 @@
+"""The runner and store: grading, resume, and a SIGKILL halfway that loses nothing."""
+
+from __future__ import annotations
+
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from conftest import ROOT, cli_env, run_cli, write_plugin
+from gridbench.api import Budget
+from gridbench.runner import RawResult, grade, run_suite
+from gridbench.scenarios import Scenario
+from gridbench.store import Store
+from gridbench.suite import load_suite
+
+SLOW = """
+'''Slow and misbehaving planners for runner tests.'''
+import time
+from gridbench.api import PlanResult
+from planners.astar import make as make_astar
+
+
+class Slow:
+    def __init__(self):
+        self.inner = make_astar()
+
+    def plan(self, problem, budget, rng):
+        time.sleep(0.01)
+        return self.inner.plan(problem, budget, rng)
+
+
+class Liar:
+    '''Returns a path that jumps straight to the goal.'''
+
+    def plan(self, problem, budget, rng):
+        return PlanResult(path=[problem.start, problem.goal])
+
+
+class Raiser:
+    def plan(self, problem, budget, rng):
+        raise RuntimeError("boom")
+
+
+def make_slow(**config):
+    '''A* after a 10 ms sleep.'''
+    return Slow()
+
+
+def make_liar(**config):
+    return Liar()
+
+
+def make_raiser(**config):
+    return Raiser()
+"""
+
+
+def _scenario() -> Scenario:
+    grid = np.zeros((3, 3), dtype=bool)
+    grid[1, 1] = True
+    return Scenario(id="x", index=0, grid=grid, start=(0, 0), goal=(2, 2), optimal=4)
+
+
+def test_grade_success_and_accuracy():
+    s = _scenario()
+    path = [(0, 0), (0, 1), (0, 2), (1, 2), (2, 2)]
+    row = grade(RawResult(0, "x", path=path, time_s=0.001), s, Budget(), False)
+    assert row["success"] and row["accuracy"] == 1.0 and row["path_length"] == 4
+
+
+def test_grade_rejects_what_the_planner_cannot_claim():
+    s = _scenario()
+    jump = grade(RawResult(0, "x", path=[(0, 0), (2, 2)], time_s=0.0), s, Budget(), False)
+    assert jump["status"] == "invalid-path" and not jump["success"]
+    wall = [(0, 0), (1, 0), (1, 1), (1, 2), (2, 2)]
+    through = grade(RawResult(0, "x", path=wall, time_s=0.0), s, Budget(), False)
+    assert through["status"] == "invalid-path" and "blocked" in through["reason"]
+    slow = grade(
+        RawResult(0, "x", path=[(0, 0), (0, 1), (0, 2), (1, 2), (2, 2)], time_s=2.0),
+        s,
+        Budget(time_s=1.0),
+        False,
+    )
+    assert slow["status"] == "timeout" and not slow["success"]
+    long = [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]
+    limited = grade(RawResult(0, "x", path=long, time_s=0.0), s, Budget(max_steps=3), True)
+    assert limited["status"] == "invalid-path" and "step limit" in limited["reason"]
+    err = grade(RawResult(0, "x", error="ValueError: no"), s, Budget(), False)
+    assert err["status"] == "error" and err["reason"] == "ValueError: no"
+
+
+def test_run_suite_stores_each_result_once_and_resumes(tmp_path, small_suite):
+    suite = load_suite(small_suite)
+    db = tmp_path / "r.sqlite"
+    with Store(db) as store:
+        first = run_suite(suite, ["astar"], store, progress=False)
+        assert first[0].new == 40 and first[0].skipped == 0
+        again = run_suite(suite, ["astar"], store, progress=False)
+        assert again[0].new == 0 and again[0].skipped == 40
+        rows = store.results(first[0].run_id)
+    assert len(rows) == 40
+    assert all(r["success"] and r["accuracy"] == 1.0 for r in rows)
+    # The stored path is the audit trail: it replays to the goal.
+    assert all(tuple(r["path"][-1]) == s.goal for r, s in zip(rows, suite.scenarios(), strict=True))
+
+
+def test_process_pool_matches_serial(tmp_path, small_suite):
+    suite = load_suite(small_suite)
+    with Store(tmp_path / "a.sqlite") as a, Store(tmp_path / "b.sqlite") as b:
+        (oa,) = run_suite(suite, ["astar"], a, workers=1, progress=False)
+        (ob,) = run_suite(suite, ["astar"], b, workers=2, progress=False)
+        ra, rb = a.results(oa.run_id), b.results(ob.run_id)
+    key = [(r["scenario_id"], r["success"], r["path"]) for r in ra]
+    assert key == [(r["scenario_id"], r["success"], r["path"]) for r in rb]
+
+
+def test_misbehaving_planners_are_recorded_and_the_run_goes_on(tmp_path, small_suite):
+    site = write_plugin(
+        tmp_path / "site",
+        "slowplug",
+        {"liar": "slowplug:make_liar", "raiser": "slowplug:make_raiser"},
+        SLOW,
+    )
+    db = tmp_path / "r.sqlite"
+    proc = run_cli(
+        "run", str(small_suite), "--planners", "liar,raiser,astar", "--db", str(db),
+        env=cli_env(site),
+    )
+    assert proc.returncode == 0, proc.stderr
+    with sqlite3.connect(db) as conn:
+        rows = dict(
+            conn.execute(
+                "SELECT planner, group_concat(DISTINCT status) FROM results "
+                "JOIN runs ON runs.id = run_id GROUP BY planner"
+            ).fetchall()
+        )
+        reasons = {r[0] for r in conn.execute("SELECT DISTINCT reason FROM results")}
+        # The liar's two-cell path is only valid where start and goal are neighbours.
+        liar = conn.execute(
+            "SELECT SUM(status = 'invalid-path'), SUM(optimal > 1) FROM results "
+            "JOIN runs ON runs.id = run_id WHERE planner = 'liar'"
+        ).fetchone()
+    assert rows["raiser"] == "error" and rows["astar"] == "ok"
+    assert liar[0] == liar[1] > 0
+    assert "RuntimeError: boom" in reasons
+    assert "error: 40" in proc.stdout and f"invalid-path: {liar[0]}" in proc.stdout
+
+
+def test_sigkill_halfway_then_rerun_stores_each_result_exactly_once(tmp_path):
+    suite_path = tmp_path / "kill.yaml"
+    suite_path.write_text(
+        "seed: 5\ncount: 300\nmap: {generator: random, size: 8, density: 0.2}\n"
+    )
+    site = write_plugin(tmp_path / "site", "slowplug", {"slow": "slowplug:make_slow"}, SLOW)
+    db = tmp_path / "r.sqlite"
+    args = [sys.executable, "-m", "gridbench.cli", "run", str(suite_path), "--planners", "slow",
+            "--db", str(db), "--no-progress"]
+    proc = subprocess.Popen(args, env=cli_env(site), cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    stored = 0
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and stored < 60:
+        time.sleep(0.1)
+        if db.exists():
+            try:
+                with sqlite3.connect(db, timeout=5) as conn:
+                    stored = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
+            except sqlite3.OperationalError:
+                stored = 0
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert 0 < stored < 300, "the run was not caught halfway"
+
+    rerun = run_cli("run", str(suite_path), "--planners", "slow", "--db", str(db),
+                    env=cli_env(site))
+    assert rerun.returncode == 0, rerun.stderr
+    assert "already in the database" in rerun.stdout
+    with sqlite3.connect(db) as conn:
+        total, distinct = conn.execute(
+            "SELECT COUNT(*), COUNT(DISTINCT scenario_id) FROM results"
+        ).fetchone()
+        runs = conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+    assert (total, distinct, runs) == (300, 300, 1)
