@@ -30,7 +30,9 @@ class Problem:
     def __post_init__(self) -> None:
         grid = np.asarray(self.grid)
         if grid.ndim != 2 or grid.dtype != np.bool_:
-            raise ValueError(f"Problem.grid must be a 2-D bool array, got {grid.dtype} {grid.shape}")
+            raise ValueError(
+                f"Problem.grid must be a 2-D bool array, got {grid.dtype} {grid.shape}"
+            )
         if self.connectivity != 4:
             raise ValueError(f"Problem.connectivity must be 4, got {self.connectivity}")
         object.__setattr__(self, "start", (int(self.start[0]), int(self.start[1])))

@@ -30,8 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--planners", default="all", help="'all' or comma-separated names (default: all)"
     )
     run.add_argument("--workers", type=int, default=1, help="worker processes (1 = in-process)")
-    run.add_argument("--db", default=None, help="results database (default: results.sqlite, "
-                     "or $GRIDBENCH_DB)")
+    run.add_argument(
+        "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
+    )
     run.add_argument("--seed", type=int, default=None, help="override the suite's seed")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -121,8 +122,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             for o in outcomes
             if o.run_id is not None
         ]
-    print(f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
-          f"{suite.count} scenarios) -> {db}")
+    print(
+        f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
+        f"{suite.count} scenarios) -> {db}"
+    )
     for o in outcomes:
         if o.run_id is not None and o.skipped:
             print(f"  {o.planner}: {o.skipped} results already in the database, {o.new} new")
@@ -132,20 +135,29 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def format_summary(summaries: Sequence) -> str:
     """The summary table: success, accuracy, time median and p95, each with a 95% CI."""
-    header = ["planner", "queries", "success [95% CI]", "accuracy [95% CI]",
-              "time median ms [95% CI]", "time p95 ms [95% CI]", "failures"]
+    header = [
+        "planner",
+        "queries",
+        "success [95% CI]",
+        "accuracy [95% CI]",
+        "time median ms [95% CI]",
+        "time p95 ms [95% CI]",
+        "failures",
+    ]
     rows = []
     for s in summaries:
         ms = "{:.3f}"
-        rows.append([
-            s.planner,
-            str(s.queries),
-            s.success.format(),
-            s.accuracy.format(),
-            _scaled(s.time_median, 1e3).format(ms),
-            _scaled(s.time_p95, 1e3).format(ms),
-            ", ".join(f"{k}: {v}" for k, v in sorted(s.failures.items())) or "-",
-        ])
+        rows.append(
+            [
+                s.planner,
+                str(s.queries),
+                s.success.format(),
+                s.accuracy.format(),
+                _scaled(s.time_median, 1e3).format(ms),
+                _scaled(s.time_p95, 1e3).format(ms),
+                ", ".join(f"{k}: {v}" for k, v in sorted(s.failures.items())) or "-",
+            ]
+        )
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
     lines = [" | ".join(c.ljust(w) for c, w in zip(header, widths, strict=True))]
     lines.append("-+-".join("-" * w for w in widths))
@@ -187,8 +199,10 @@ def cmd_suites(args: argparse.Namespace) -> int:
             print(f"{path}  invalid: {exc}")
             continue
         size = f"{s.height}x{s.width}"
-        print(f"{str(path):32s} {s.name:16s} {s.generator:8s} {size:>9s} "
-              f"{s.count:6d} scenarios  {s.description}")
+        print(
+            f"{str(path):32s} {s.name:16s} {s.generator:8s} {size:>9s} "
+            f"{s.count:6d} scenarios  {s.description}"
+        )
     return 0
 
 
@@ -203,12 +217,16 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"description: {suite.description}")
     print(f"hash:        {suite.hash}   seed: {suite.seed}")
     print(f"maps:        {suite.generator} {suite.height}x{suite.width} {suite.params}")
-    print(f"scenarios:   {len(scenarios)}; BFS optimum min {min(optima)}, "
-          f"mean {sum(optima) / len(optima):.2f}, max {max(optima)}")
+    print(
+        f"scenarios:   {len(scenarios)}; BFS optimum min {min(optima)}, "
+        f"mean {sum(optima) / len(optima):.2f}, max {max(optima)}"
+    )
     print(f"obstacles:   mean fraction {sum(blocked) / len(blocked):.3f}")
     b = suite.budget
-    print(f"budget:      time {b.time_s} s, max_steps {b.max_steps}, "
-          f"train_episodes {b.train_episodes}")
+    print(
+        f"budget:      time {b.time_s} s, max_steps {b.max_steps}, "
+        f"train_episodes {b.train_episodes}"
+    )
     if args.png:
         _write_png(suite, scenarios[: max(1, args.count)], args.png, args.planner)
         print(f"wrote {args.png}")
@@ -226,8 +244,11 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
 
         planner = registry.make(planner_name, **suite.config_for(planner_name))
         for i, s in enumerate(scenarios):
-            res = planner.plan(Problem(s.grid, s.start, s.goal), suite.budget,
-                               query_rng(suite.seed, planner_name, s.index))
+            res = planner.plan(
+                Problem(s.grid, s.start, s.goal),
+                suite.budget,
+                query_rng(suite.seed, planner_name, s.index),
+            )
             paths[i] = res.path
     images = [draw_map(s.grid, s.start, s.goal, p) for s, p in zip(scenarios, paths, strict=True)]
     parent = Path(out).parent

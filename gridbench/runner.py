@@ -112,7 +112,9 @@ def plan_batch(
             elapsed = time.perf_counter() - t0
             first = str(exc).splitlines()[0] if str(exc) else ""
             out.append(
-                RawResult(q.index, q.scenario_id, time_s=elapsed, error=f"{type(exc).__name__}: {first}")
+                RawResult(
+                    q.index, q.scenario_id, time_s=elapsed, error=f"{type(exc).__name__}: {first}"
+                )
             )
             continue
         elapsed = time.perf_counter() - t0

@@ -182,7 +182,9 @@ class Store:
                 (
                     run_id,
                     *(
-                        json.dumps(res[f]) if f in ("path", "info") and res[f] is not None else res[f]
+                        json.dumps(res[f])
+                        if f in ("path", "info") and res[f] is not None
+                        else res[f]
                         for f in RESULT_FIELDS
                     ),
                     now,

@@ -146,9 +146,8 @@ class _Reader:
 
                 close = difflib.get_close_matches(unknown[0], sorted(known), n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise self.fail(
-                    f"unknown key {unknown[0]!r} in {where}{hint}; known: {', '.join(sorted(known))}"
-                )
+                listed = ", ".join(sorted(known))
+                raise self.fail(f"unknown key {unknown[0]!r} in {where}{hint}; known: {listed}")
         return value
 
     def integer(self, value: Any, where: str, low: int, high: int) -> int:
@@ -225,9 +224,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
                 f"scenario.min_distance ({min_distance})"
             )
     if min_distance > height * width:
-        raise r.fail(
-            f"scenario.min_distance {min_distance} cannot fit on a {height}x{width} map"
-        )
+        raise r.fail(f"scenario.min_distance {min_distance} cannot fit on a {height}x{width} map")
 
     bud = r.mapping(top.get("budget"), "budget", BUDGET_KEYS)
     time_s = r.number(bud.get("time_s", 1.0), "budget.time_s", 0.0, 3600.0)
@@ -290,7 +287,9 @@ def _check_generator(
     unknown = sorted(set(params) - known)
     if unknown:
         listed = ", ".join(sorted(MAP_KEYS | known))
-        raise r.fail(f"unknown key {unknown[0]!r} in map for generator {generator!r}; known: {listed}")
+        raise r.fail(
+            f"unknown key {unknown[0]!r} in map for generator {generator!r}; known: {listed}"
+        )
     try:
         GENERATORS[generator](np.random.default_rng(0), height, width, **params)
     except GridbenchError as exc:

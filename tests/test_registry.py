@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import cli_env, run_cli, write_plugin
+
 from gridbench import registry
 from gridbench.api import Budget, Planner, Problem
 from gridbench.errors import GridbenchError
@@ -87,9 +87,7 @@ def test_listing_imports_no_plugin_code():
 def test_third_party_plugin_and_broken_plugin(tmp_path, small_suite):
     site = tmp_path / "site"
     write_plugin(site, "greedyplug", {"greedy": "greedyplug:make"}, PLUGIN)
-    write_plugin(
-        site, "brokenplug", {"broken": "brokenplug:make"}, "import no_such_module_xyz\n"
-    )
+    write_plugin(site, "brokenplug", {"broken": "brokenplug:make"}, "import no_such_module_xyz\n")
     env = cli_env(site)
 
     listing = run_cli("planners", env=env)

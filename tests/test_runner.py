@@ -9,8 +9,8 @@ import sys
 import time
 
 import numpy as np
-
 from conftest import ROOT, cli_env, run_cli, write_plugin
+
 from gridbench.api import Budget
 from gridbench.runner import RawResult, grade, run_suite
 from gridbench.scenarios import Scenario
@@ -127,7 +127,12 @@ def test_misbehaving_planners_are_recorded_and_the_run_goes_on(tmp_path, small_s
     )
     db = tmp_path / "r.sqlite"
     proc = run_cli(
-        "run", str(small_suite), "--planners", "liar,raiser,astar", "--db", str(db),
+        "run",
+        str(small_suite),
+        "--planners",
+        "liar,raiser,astar",
+        "--db",
+        str(db),
         env=cli_env(site),
     )
     assert proc.returncode == 0, proc.stderr
@@ -152,15 +157,24 @@ def test_misbehaving_planners_are_recorded_and_the_run_goes_on(tmp_path, small_s
 
 def test_sigkill_halfway_then_rerun_stores_each_result_exactly_once(tmp_path):
     suite_path = tmp_path / "kill.yaml"
-    suite_path.write_text(
-        "seed: 5\ncount: 300\nmap: {generator: random, size: 8, density: 0.2}\n"
-    )
+    suite_path.write_text("seed: 5\ncount: 300\nmap: {generator: random, size: 8, density: 0.2}\n")
     site = write_plugin(tmp_path / "site", "slowplug", {"slow": "slowplug:make_slow"}, SLOW)
     db = tmp_path / "r.sqlite"
-    args = [sys.executable, "-m", "gridbench.cli", "run", str(suite_path), "--planners", "slow",
-            "--db", str(db), "--no-progress"]
-    proc = subprocess.Popen(args, env=cli_env(site), cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    args = [
+        sys.executable,
+        "-m",
+        "gridbench.cli",
+        "run",
+        str(suite_path),
+        "--planners",
+        "slow",
+        "--db",
+        str(db),
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        args, env=cli_env(site), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     stored = 0
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and stored < 60:
@@ -175,8 +189,9 @@ def test_sigkill_halfway_then_rerun_stores_each_result_exactly_once(tmp_path):
     proc.wait()
     assert 0 < stored < 300, "the run was not caught halfway"
 
-    rerun = run_cli("run", str(suite_path), "--planners", "slow", "--db", str(db),
-                    env=cli_env(site))
+    rerun = run_cli(
+        "run", str(suite_path), "--planners", "slow", "--db", str(db), env=cli_env(site)
+    )
     assert rerun.returncode == 0, rerun.stderr
     assert "already in the database" in rerun.stdout
     with sqlite3.connect(db) as conn:

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT, run_cli, write_suite
+
 from gridbench.suite import SuiteError, find_suites, load_suite
 
 GOOD = """

@@ -1,0 +1,225 @@
+"""Scenarios: start/goal sampling, ids, reproducibility within and across processes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gridbench.api import Problem
+from gridbench.errors import GridbenchError
+from gridbench.maps.generators import GENERATORS
+from gridbench.oracle import bfs_distances, shortest_path_length
+from gridbench.scenarios import (
+    MAX_START_TRIES,
+    Scenario,
+    generate_scenarios,
+    sample_start_goal,
+    scenario_id,
+    scenarios_digest,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def small_grid() -> np.ndarray:
+    grid = np.zeros((3, 4), dtype=np.bool_)
+    grid[1, 2] = True
+    return grid
+
+
+def test_scenario_id_is_pinned() -> None:
+    # A pure function of shape, bits and cells: it must never change between machines or releases.
+    assert scenario_id(small_grid(), (0, 0), (2, 3)) == "bff0e75c2a930f92"
+
+
+def test_scenario_id_ignores_dtype_layout_and_int_types() -> None:
+    grid = small_grid()
+    expected = scenario_id(grid, (0, 0), (2, 3))
+    assert scenario_id(np.asfortranarray(grid.astype(np.uint8)), (0, 0), (2, 3)) == expected
+    assert scenario_id(grid, (np.int64(0), np.int32(0)), (2, 3)) == expected
+
+
+def test_scenario_id_depends_on_every_part() -> None:
+    grid = small_grid()
+    base = scenario_id(grid, (0, 0), (2, 3))
+    assert scenario_id(grid, (0, 0), (2, 1)) != base
+    assert scenario_id(grid, (2, 3), (0, 0)) != base
+    other = grid.copy()
+    other[0, 3] = True
+    assert scenario_id(other, (0, 0), (2, 3)) != base
+    # The same 12 bits in another shape.
+    assert scenario_id(grid.reshape(2, 6), (0, 0), (1, 1)) != scenario_id(grid, (0, 0), (1, 1))
+
+
+def test_digest_depends_on_order() -> None:
+    scenarios = generate_scenarios("random", {}, 8, 8, 3, seed=0)
+    assert len(scenarios_digest(scenarios)) == 64
+    assert scenarios_digest(scenarios) != scenarios_digest(scenarios[::-1])
+    assert scenarios_digest([]) != scenarios_digest(scenarios[:1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    size=st.integers(2, 12),
+    density=st.floats(0.0, 0.6),
+    min_distance=st.integers(1, 6),
+    span=st.none() | st.integers(0, 6),
+)
+def test_sample_start_goal_respects_distances(
+    seed: int, size: int, density: float, min_distance: int, span: int | None
+) -> None:
+    rng = np.random.default_rng(seed)
+    grid = GENERATORS["random"](rng, size, size, density=density)
+    max_distance = None if span is None else min_distance + span
+    pair = sample_start_goal(grid, rng, min_distance, max_distance)
+    if pair is None:
+        return
+    start, goal, optimal = pair
+    assert start != goal
+    assert not grid[start]
+    assert not grid[goal]
+    assert optimal == shortest_path_length(grid, start, goal)
+    assert optimal >= min_distance
+    assert max_distance is None or optimal <= max_distance
+
+
+def test_sample_start_goal_none_when_impossible() -> None:
+    rng = np.random.default_rng(0)
+    assert sample_start_goal(np.ones((4, 4), bool), rng) is None
+    single = np.ones((4, 4), bool)
+    single[1, 1] = False
+    assert sample_start_goal(single, rng) is None
+    assert sample_start_goal(np.zeros((3, 3), bool), rng, min_distance=5) is None
+
+
+def test_sample_start_goal_finds_the_only_pair() -> None:
+    # Free cells: an isolated cell at (0, 0) and a 2-cell corridor; only the corridor works.
+    grid = np.ones((3, 3), bool)
+    grid[0, 0] = grid[2, 1] = grid[2, 2] = False
+    pairs = {sample_start_goal(grid, np.random.default_rng(s))[:2] for s in range(20)}
+    assert pairs == {((2, 1), (2, 2)), ((2, 2), (2, 1))}
+
+
+def test_sample_start_goal_is_uniform_over_goals() -> None:
+    grid = np.zeros((1, 5), bool)
+    counts = np.zeros(5, int)
+    rng = np.random.default_rng(1)
+    for _ in range(4000):
+        _, goal, _ = sample_start_goal(grid, rng)
+        counts[goal[1]] += 1
+    # Each goal has probability 1/5 overall (start uniform, goal uniform among the 4 others).
+    assert np.all(np.abs(counts / 4000 - 0.2) < 0.03)
+
+
+def test_sample_start_goal_validates_distances() -> None:
+    rng = np.random.default_rng(0)
+    grid = np.zeros((3, 3), bool)
+    with pytest.raises(GridbenchError, match="min_distance"):
+        sample_start_goal(grid, rng, min_distance=0)
+    with pytest.raises(GridbenchError, match="max_distance"):
+        sample_start_goal(grid, rng, min_distance=3, max_distance=2)
+    assert MAX_START_TRIES >= 1
+
+
+@pytest.mark.parametrize(
+    ("generator", "params", "size"),
+    [
+        ("random", {"density": [0.1, 0.3]}, 8),
+        ("empty", {}, 5),
+        ("maze", {"loops": 0.1}, 15),
+        ("rooms", {"room_size": 4, "doors": 1}, 14),
+    ],
+)
+def test_generated_scenarios_are_valid(generator: str, params: dict, size: int) -> None:
+    scenarios = generate_scenarios(generator, params, size, size, 25, seed=11, min_distance=2)
+    assert [s.index for s in scenarios] == list(range(25))
+    for s in scenarios:
+        assert s.grid.shape == (size, size)
+        assert s.grid.dtype == np.bool_
+        assert s.optimal >= 2
+        assert bfs_distances(s.grid, s.goal)[s.start] == s.optimal
+        assert s.id == scenario_id(s.grid, s.start, s.goal)
+        assert generator in s.source
+        problem = s.problem()
+        assert isinstance(problem, Problem)
+        assert (problem.start, problem.goal) == (s.start, s.goal)
+
+
+def test_generation_is_deterministic_and_independent_of_count() -> None:
+    a = generate_scenarios("random", {}, 8, 8, 40, seed=5)
+    b = generate_scenarios("random", {}, 8, 8, 40, seed=5)
+    assert [s.id for s in a] == [s.id for s in b]
+    assert a == b
+    assert [s.id for s in generate_scenarios("random", {}, 8, 8, 10, seed=5)] == [
+        s.id for s in a[:10]
+    ]
+    other = generate_scenarios("random", {}, 8, 8, 40, seed=6)
+    assert scenarios_digest(other) != scenarios_digest(a)
+
+
+def test_scenario_equality_and_hash_use_the_id() -> None:
+    s = generate_scenarios("maze", {}, 9, 9, 1, seed=0)[0]
+    twin = Scenario(s.id, s.index, s.grid.copy(), s.start, s.goal, s.optimal, s.source)
+    assert s == twin
+    assert hash(s) == hash(twin)
+    assert len({s, twin}) == 1
+    assert isinstance(s.start[0], int)
+
+
+def test_distance_bounds_are_honoured() -> None:
+    scenarios = generate_scenarios(
+        "random", {"density": 0.2}, 16, 16, 30, seed=3, min_distance=8, max_distance=10
+    )
+    assert all(8 <= s.optimal <= 10 for s in scenarios)
+
+
+def test_impossible_setting_raises() -> None:
+    with pytest.raises(GridbenchError, match=r"empty\(\) on 3x3 cannot produce.*5 <= distance"):
+        generate_scenarios("empty", {}, 3, 3, 1, seed=0, min_distance=5, max_map_tries=3)
+
+
+def test_unknown_generator_and_bad_arguments() -> None:
+    with pytest.raises(GridbenchError, match=r"did you mean 'random'.*empty, maze, random, rooms"):
+        generate_scenarios("randon", {}, 8, 8, 1, seed=0)
+    with pytest.raises(GridbenchError, match="loops"):
+        generate_scenarios("maze", {"loops": 2}, 8, 8, 1, seed=0)
+    with pytest.raises(GridbenchError, match="seed"):
+        generate_scenarios("random", {}, 8, 8, 1, seed=-1)
+    with pytest.raises(GridbenchError, match="count"):
+        generate_scenarios("random", {}, 8, 8, -1, seed=0)
+    assert generate_scenarios("random", {}, 8, 8, 0, seed=0) == []
+
+
+_SUITE = """
+from gridbench.scenarios import generate_scenarios, scenarios_digest
+parts = [
+    generate_scenarios("random", {"density": [0.1, 0.3]}, 8, 8, 200, seed=2024),
+    generate_scenarios("maze", {"loops": 0.1}, 21, 20, 20, seed=7),
+    generate_scenarios("rooms", {"room_size": 5, "doors": 2}, 30, 30, 20, seed=7),
+]
+digest = scenarios_digest([s for part in parts for s in part])
+"""
+
+
+def test_same_seed_gives_byte_identical_scenarios_in_two_processes() -> None:
+    outputs = [
+        subprocess.run(
+            [sys.executable, "-c", _SUITE + "print(digest)"],
+            cwd=ROOT,
+            capture_output=True,
+            check=True,
+            timeout=120,
+        ).stdout
+        for _ in range(2)
+    ]
+    assert outputs[0] == outputs[1]
+    here: dict = {}
+    exec(_SUITE, here)
+    assert outputs[0].decode().strip() == here["digest"]
