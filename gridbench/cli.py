@@ -35,6 +35,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--seed", type=int, default=None, help="override the suite's seed")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--grace",
+        type=float,
+        default=1.0,
+        help="seconds past the suite's time limit before a query is killed (default: 1)",
+    )
+    run.add_argument(
+        "--memory-limit-mb",
+        type=float,
+        default=4096,
+        help="resident memory per worker before it is killed; 0 = no limit (default: 4096)",
+    )
+    run.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run planners in this process (debugging: no time, memory or crash isolation)",
+    )
 
     sub.add_parser("planners", help="list planners and whether they are available")
 
@@ -85,9 +102,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     from gridbench.runner import run_suite
     from gridbench.store import Store, default_db
     from gridbench.suite import load_suite
+    from gridbench.workers import Limits
 
     if args.workers < 1:
         raise GridbenchError(f"--workers must be at least 1, got {args.workers}")
+    if not args.grace >= 0:
+        raise GridbenchError(f"--grace must be >= 0, got {args.grace}")
+    if not args.memory_limit_mb >= 0:
+        raise GridbenchError(f"--memory-limit-mb must be >= 0, got {args.memory_limit_mb}")
     suite = load_suite(args.suite)
     if args.seed is not None:
         if args.seed < 0:
@@ -105,7 +127,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise GridbenchError(f"no available planner among: {', '.join(names)}")
 
     db = args.db or default_db()
-    problems: list[str] = []
+    limits = Limits(grace_s=args.grace, memory_mb=args.memory_limit_mb or None)
     with Store(db) as store:
         outcomes = run_suite(
             suite,
@@ -113,24 +135,21 @@ def cmd_run(args: argparse.Namespace) -> int:
             store,
             workers=args.workers,
             progress=False if args.no_progress else None,
-            on_planner_error=lambda name, msg: problems.append(msg),
+            isolate=not args.in_process,
+            limits=limits,
         )
-        for msg in problems:
-            print(f"gridbench: skipped: {msg}", file=sys.stderr)
         summaries = [
-            summarize(o.planner, store.results(o.run_id), seed=suite.seed)
-            for o in outcomes
-            if o.run_id is not None
+            summarize(o.planner, store.results(o.run_id), seed=suite.seed) for o in outcomes
         ]
     print(
         f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
         f"{suite.count} scenarios) -> {db}"
     )
     for o in outcomes:
-        if o.run_id is not None and o.skipped:
+        if o.skipped:
             print(f"  {o.planner}: {o.skipped} results already in the database, {o.new} new")
     print(format_summary(summaries))
-    return 1 if problems else 0
+    return 0
 
 
 def format_summary(summaries: Sequence) -> str:

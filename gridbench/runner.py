@@ -1,7 +1,8 @@
 """The runner: plans every (planner, scenario) query, times it, validates it, stores it.
 
-Queries are sent in batches to an executor: ``serial`` (in this process) or a process pool of
-``workers`` processes. Inside the worker only ``plan()`` is timed (``time.perf_counter``); the
+Queries are sent in batches to ``workers`` isolated worker processes (``gridbench.workers``:
+hard time and memory limits, crashes recorded), or run in this process for debugging. Inside the
+worker only ``plan()`` is timed (``time.perf_counter``); the
 returned path is validated here in the driver, never by the planner. Results are written to the
 store as each batch arrives, and scenarios already in the store for the same run are skipped, so
 rerunning a killed command resumes it.
@@ -17,20 +18,18 @@ import subprocess
 import sys
 import time
 import zlib
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
-from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
 
 from gridbench import registry
 from gridbench.api import Budget, PlanResult, Problem
-from gridbench.errors import GridbenchError
 from gridbench.metrics import validate_path
 from gridbench.store import RunKey, Store
+from gridbench.workers import Limits, WorkerPool
 
 
 @dataclass(frozen=True)
@@ -46,7 +45,11 @@ class Query:
 
 @dataclass
 class RawResult:
-    """What came back from a worker for one query, before validation."""
+    """What came back from a worker for one query, before the runner's own validation.
+
+    ``status`` is empty when ``plan()`` returned; otherwise it says why there is no result:
+    ``error`` (an exception, ``reason`` has its message), ``memory``, ``timeout`` or ``crash``.
+    """
 
     index: int
     scenario_id: str
@@ -56,7 +59,9 @@ class RawResult:
     samples: int = 0
     steps: int = 0
     info: dict[str, Any] = field(default_factory=dict)
-    error: str = ""
+    status: str = ""
+    reason: str = ""
+    step_limited: bool = False
 
 
 def query_rng(seed: int, planner: str, index: int) -> np.random.Generator:
@@ -67,8 +72,11 @@ def query_rng(seed: int, planner: str, index: int) -> np.random.Generator:
 
 _PLANNERS: dict[tuple[str, str], Any] = {}
 
+#: Most characters of a planner's ``info`` kept with a result.
+MAX_INFO_CHARS = 10_000
 
-def _planner(name: str, config: dict[str, Any]) -> Any:
+
+def build_planner(name: str, config: dict[str, Any]) -> Any:
     """One planner instance per (name, config) per process, made on first use."""
     key = (name, json.dumps(config, sort_keys=True, default=str))
     if key not in _PLANNERS:
@@ -79,77 +87,103 @@ def _planner(name: str, config: dict[str, Any]) -> Any:
 def _safe_int(value: Any) -> int:
     try:
         return int(value)
-    except (TypeError, ValueError, OverflowError):
+    except Exception:  # anything a planner put there
         return 0
 
 
 def _json_safe(info: Any) -> dict[str, Any]:
-    if not isinstance(info, dict):
-        return {"info": repr(info)[:200]}
     try:
-        return json.loads(json.dumps(info, default=repr))
-    except (TypeError, ValueError):
-        return {"info": repr(info)[:200]}
+        if not isinstance(info, dict):
+            raise TypeError
+        text = json.dumps(info, default=repr)
+        if len(text) > MAX_INFO_CHARS:
+            return {"info": f"(dropped: {len(text)} characters of info)"}
+        return json.loads(text)
+    except Exception:  # anything a planner put there
+        return {"info": "(dropped: info was not a JSON-able dict)"}
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc)
+    first = text.splitlines()[0] if text else ""
+    return f"{type(exc).__name__}: {first}"[:500]
+
+
+def plan_one(planner: Any, name: str, q: Query, budget: Budget, seed: int) -> RawResult:
+    """Run and time one ``plan()`` call; whatever the planner does, return a RawResult."""
+    problem = Problem(q.grid, q.start, q.goal)
+    rng = query_rng(seed, name, q.index)
+    t0 = time.perf_counter()
+    try:
+        res = planner.plan(problem, budget, rng)
+    except MemoryError as exc:
+        elapsed = time.perf_counter() - t0
+        return RawResult(
+            q.index, q.scenario_id, time_s=elapsed, status="memory", reason=_first_line(exc)
+        )
+    except Exception as exc:  # a planner's exception is a recorded failure
+        elapsed = time.perf_counter() - t0
+        return RawResult(
+            q.index, q.scenario_id, time_s=elapsed, status="error", reason=_first_line(exc)
+        )
+    elapsed = time.perf_counter() - t0
+    if not isinstance(res, PlanResult):
+        return RawResult(
+            q.index,
+            q.scenario_id,
+            time_s=elapsed,
+            status="invalid-path",
+            reason=f"plan() returned {type(res).__name__}, not PlanResult",
+        )
+    try:
+        path = res.path
+        if path is not None:
+            try:
+                path = [(int(r), int(c)) for r, c in path]
+            except Exception:  # described by the driver's validator
+                path = repr(path)[:200]
+        return RawResult(
+            q.index,
+            q.scenario_id,
+            path=path,
+            time_s=elapsed,
+            expansions=_safe_int(res.expansions),
+            samples=_safe_int(res.samples),
+            steps=_safe_int(res.steps),
+            info=_json_safe(res.info),
+            step_limited=bool(getattr(planner, "step_limited", False)),
+        )
+    except Exception as exc:  # a PlanResult whose attributes misbehave
+        return RawResult(
+            q.index,
+            q.scenario_id,
+            time_s=elapsed,
+            status="invalid-path",
+            reason=f"unreadable PlanResult: {_first_line(exc)}",
+        )
 
 
 def plan_batch(
     name: str, config: dict[str, Any], queries: Sequence[Query], budget: Budget, seed: int
 ) -> list[RawResult]:
-    """Run one planner on a batch of queries (in a worker or in-process)."""
-    out = []
+    """Run one planner on a batch of queries in this process (no isolation)."""
     try:
-        planner = _planner(name, config)
+        planner = build_planner(name, config)
     except Exception as exc:  # a planner that cannot be built fails its queries, not the run
-        msg = f"cannot build planner: {type(exc).__name__}: {exc}"
-        return [RawResult(q.index, q.scenario_id, error=msg) for q in queries]
-    for q in queries:
-        problem = Problem(q.grid, q.start, q.goal)
-        rng = query_rng(seed, name, q.index)
-        t0 = time.perf_counter()
-        try:
-            res = planner.plan(problem, budget, rng)
-        except Exception as exc:  # a planner's exception is a recorded failure
-            elapsed = time.perf_counter() - t0
-            first = str(exc).splitlines()[0] if str(exc) else ""
-            out.append(
-                RawResult(
-                    q.index, q.scenario_id, time_s=elapsed, error=f"{type(exc).__name__}: {first}"
-                )
-            )
-            continue
-        elapsed = time.perf_counter() - t0
-        if not isinstance(res, PlanResult):
-            out.append(
-                RawResult(
-                    q.index,
-                    q.scenario_id,
-                    time_s=elapsed,
-                    error=f"plan() returned {type(res).__name__}, not PlanResult",
-                )
-            )
-            continue
-        path = res.path
-        if path is not None:
-            try:
-                path = [(int(r), int(c)) for r, c in path]
-            except Exception:  # left for the driver's validator to describe
-                path = repr(path)[:200]
-        out.append(
-            RawResult(
-                q.index,
-                q.scenario_id,
-                path=path,
-                time_s=elapsed,
-                expansions=_safe_int(res.expansions),
-                samples=_safe_int(res.samples),
-                steps=_safe_int(res.steps),
-                info=_json_safe(res.info),
-            )
-        )
-    return out
+        reason = f"cannot build planner: {_first_line(exc)}"
+        return [RawResult(q.index, q.scenario_id, status="error", reason=reason) for q in queries]
+    return [plan_one(planner, name, q, budget, seed) for q in queries]
 
 
-def grade(raw: RawResult, scenario: Any, budget: Budget, step_limited: bool) -> dict[str, Any]:
+def _json_path(path: Any) -> Any:
+    try:
+        text = json.dumps(path)
+    except (TypeError, ValueError, RecursionError):
+        return None
+    return json.loads(text) if len(text) <= MAX_INFO_CHARS else None
+
+
+def grade(raw: RawResult, scenario: Any, budget: Budget) -> dict[str, Any]:
     """Turn a worker's raw result into a stored result: the runner's own verdict."""
     row: dict[str, Any] = {
         "scenario_id": raw.scenario_id,
@@ -167,8 +201,8 @@ def grade(raw: RawResult, scenario: Any, budget: Budget, step_limited: bool) -> 
         "path": None,
         "info": raw.info,
     }
-    if raw.error:
-        row.update(status="error", reason=raw.error[:500])
+    if raw.status:
+        row.update(status=raw.status, reason=raw.reason[:500])
         return row
     if raw.path is None:
         row.update(status="no-path", reason="the planner returned no path")
@@ -176,12 +210,14 @@ def grade(raw: RawResult, scenario: Any, budget: Budget, step_limited: bool) -> 
     if isinstance(raw.path, str):
         row.update(status="invalid-path", reason=f"path is not a list of cells: {raw.path}")
         return row
-    max_steps = budget.max_steps if step_limited else None
+    # Rollout planners (learners) declare ``step_limited``; their paths must fit the step limit.
+    max_steps = budget.max_steps if raw.step_limited else None
     cells, reason = validate_path(scenario.grid, scenario.start, scenario.goal, raw.path, max_steps)
-    row["path"] = [list(c) for c in raw.path] if isinstance(raw.path, list) else None
     if cells is None:
-        row.update(status="invalid-path", reason=reason)
+        # Keep what the planner claimed, for auditing, where it is JSON-able.
+        row.update(status="invalid-path", reason=reason, path=_json_path(raw.path))
         return row
+    row["path"] = [list(c) for c in cells]
     length = len(cells) - 1
     row["path_length"] = length
     if raw.time_s is not None and raw.time_s > budget.time_s:
@@ -230,10 +266,9 @@ class PlannerOutcome:
     """What ``run_suite`` did for one planner."""
 
     planner: str
-    run_id: int | None
+    run_id: int
     new: int = 0
     skipped: int = 0
-    error: str = ""
 
 
 def run_suite(
@@ -242,103 +277,68 @@ def run_suite(
     store: Store,
     workers: int = 1,
     progress: bool | None = None,
-    on_planner_error: Callable[[str, str], None] | None = None,
+    isolate: bool = True,
+    limits: Limits | None = None,
 ) -> list[PlannerOutcome]:
-    """Run ``planners`` on every scenario of ``suite``, storing results as they arrive."""
+    """Run ``planners`` on every scenario of ``suite``, storing results as they arrive.
+
+    With ``isolate`` (the default) planners run in ``workers`` worker processes under the hard
+    limits of ``limits``; without it they run in this process, one batch at a time (for
+    debugging: a planner that crashes or hangs then takes the run with it).
+    """
     from tqdm import tqdm
 
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
     prov = provenance()
     outcomes = []
-    for name in planners:
-        config = suite.config_for(name)
-        try:
-            planner = _planner(name, config)
-        except GridbenchError as exc:
-            outcomes.append(PlannerOutcome(name, None, error=str(exc)))
-            if on_planner_error:
-                on_planner_error(name, str(exc))
-            continue
-        except Exception as exc:  # a planner whose factory crashes is skipped with its reason
-            msg = f"planner {name!r} cannot be built: {type(exc).__name__}: {exc}"
-            outcomes.append(PlannerOutcome(name, None, error=msg.splitlines()[0]))
-            if on_planner_error:
-                on_planner_error(name, msg.splitlines()[0])
-            continue
-        step_limited = bool(getattr(planner, "step_limited", False))
-        key = RunKey(
-            suite=suite.name,
-            suite_path=str(suite.path),
-            suite_hash=suite.hash,
-            planner=name,
-            planner_config=config,
-            seed=suite.seed,
-            scenarios=suite.count,
-        )
-        run_id = store.open_run(key, prov)
-        done = store.done_ids(run_id)
-        todo = [
-            Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios if s.id not in done
-        ]
-        outcome = PlannerOutcome(name, run_id, skipped=len(scenarios) - len(todo))
-        bar = tqdm(
-            total=len(scenarios),
-            initial=outcome.skipped,
-            desc=name,
-            unit="q",
-            disable=(not progress) if progress is not None else None,
-            file=sys.stderr,
-            leave=True,
-        )
-        try:
-            for raws in _execute(name, config, todo, suite.budget, suite.seed, workers):
-                rows = [grade(r, by_index[r.index], suite.budget, step_limited) for r in raws]
-                outcome.new += store.add_results(run_id, rows)
-                bar.update(len(rows))
-        finally:
-            bar.close()
-        store.finish_run(run_id)
-        outcomes.append(outcome)
+    pool = WorkerPool(workers, limits) if isolate else None
+    try:
+        for name in planners:
+            config = suite.config_for(name)
+            key = RunKey(
+                suite=suite.name,
+                suite_path=str(suite.path),
+                suite_hash=suite.hash,
+                planner=name,
+                planner_config=config,
+                seed=suite.seed,
+                scenarios=suite.count,
+            )
+            run_id = store.open_run(key, prov)
+            done = store.done_ids(run_id)
+            todo = [
+                Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios if s.id not in done
+            ]
+            outcome = PlannerOutcome(name, run_id, skipped=len(scenarios) - len(todo))
+            bar = tqdm(
+                total=len(scenarios),
+                initial=outcome.skipped,
+                desc=name,
+                unit="q",
+                disable=(not progress) if progress is not None else None,
+                file=sys.stderr,
+                leave=True,
+            )
+            if pool is not None:
+                size = max(1, min(64, math.ceil(len(todo) / (pool.size * 8))))
+                stream = pool.run(name, config, todo, suite.budget, suite.seed, size)
+            else:
+                stream = (
+                    plan_batch(name, config, batch, suite.budget, suite.seed)
+                    for batch in _batches(todo, 50)
+                )
+            try:
+                for raws in stream:
+                    rows = [grade(r, by_index[r.index], suite.budget) for r in raws]
+                    outcome.new += store.add_results(run_id, rows)
+                    bar.update(len(rows))
+            finally:
+                bar.close()
+            if outcome.new + outcome.skipped >= len(scenarios):
+                store.finish_run(run_id)
+            outcomes.append(outcome)
+    finally:
+        if pool is not None:
+            pool.close()
     return outcomes
-
-
-def _execute(
-    name: str,
-    config: dict[str, Any],
-    queries: Sequence[Query],
-    budget: Budget,
-    seed: int,
-    workers: int,
-) -> Iterator[list[RawResult]]:
-    """Yield raw results batch by batch, in completion order."""
-    if not queries:
-        return
-    if workers <= 1:
-        # Small batches in-process: each batch is committed before the next starts.
-        for batch in _batches(queries, 50):
-            yield plan_batch(name, config, batch, budget, seed)
-        return
-    size = max(1, min(64, math.ceil(len(queries) / (workers * 8))))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        batches: dict[Future, list[Query]] = {
-            pool.submit(plan_batch, name, config, batch, budget, seed): batch
-            for batch in _batches(queries, size)
-        }
-        pending = set(batches)
-        try:
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    try:
-                        yield fut.result()
-                    except Exception as exc:  # the worker died: its queries are failures
-                        reason = f"crash: worker failed: {type(exc).__name__}: {exc}"
-                        yield [
-                            RawResult(q.index, q.scenario_id, error=reason.splitlines()[0])
-                            for q in batches[fut]
-                        ]
-        except BaseException:
-            for fut in pending:
-                fut.cancel()
-            raise

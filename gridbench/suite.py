@@ -187,6 +187,8 @@ def load_suite(path: str | Path) -> Suite:
         where = f" line {mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise SuiteError(f"{path}:{where} YAML syntax error: {problem}") from None
+    except RecursionError:
+        raise SuiteError(f"{path}: YAML nested too deeply to be a suite") from None
     return parse_suite(data, path)
 
 

@@ -264,11 +264,18 @@ class BFS:
         return _result(path, expansions)
 
 
+def _warmed_up(planner: AStar | BFS) -> AStar | BFS:
+    """Load the compiled kernels now, so that the first timed ``plan()`` does not pay for it."""
+    tiny = Problem(np.zeros((2, 2), dtype=bool), (0, 0), (1, 1))
+    planner.plan(tiny, Budget(), np.random.default_rng(0))
+    return planner
+
+
 def make(**config: object) -> AStar:
     """A* (Manhattan heuristic, optimal, compiled); config: max_expansions."""
-    return AStar(_parse_config(config, "astar"))
+    return _warmed_up(AStar(_parse_config(config, "astar")))
 
 
 def make_bfs(**config: object) -> BFS:
     """Breadth-first search (optimal, compiled); config: max_expansions."""
-    return BFS(_parse_config(config, "bfs"))
+    return _warmed_up(BFS(_parse_config(config, "bfs")))

@@ -68,28 +68,31 @@ def _scenario() -> Scenario:
 def test_grade_success_and_accuracy():
     s = _scenario()
     path = [(0, 0), (0, 1), (0, 2), (1, 2), (2, 2)]
-    row = grade(RawResult(0, "x", path=path, time_s=0.001), s, Budget(), False)
+    row = grade(RawResult(0, "x", path=path, time_s=0.001), s, Budget())
     assert row["success"] and row["accuracy"] == 1.0 and row["path_length"] == 4
 
 
 def test_grade_rejects_what_the_planner_cannot_claim():
     s = _scenario()
-    jump = grade(RawResult(0, "x", path=[(0, 0), (2, 2)], time_s=0.0), s, Budget(), False)
+    jump = grade(RawResult(0, "x", path=[(0, 0), (2, 2)], time_s=0.0), s, Budget())
     assert jump["status"] == "invalid-path" and not jump["success"]
     wall = [(0, 0), (1, 0), (1, 1), (1, 2), (2, 2)]
-    through = grade(RawResult(0, "x", path=wall, time_s=0.0), s, Budget(), False)
+    through = grade(RawResult(0, "x", path=wall, time_s=0.0), s, Budget())
     assert through["status"] == "invalid-path" and "blocked" in through["reason"]
     slow = grade(
         RawResult(0, "x", path=[(0, 0), (0, 1), (0, 2), (1, 2), (2, 2)], time_s=2.0),
         s,
         Budget(time_s=1.0),
-        False,
     )
     assert slow["status"] == "timeout" and not slow["success"]
     long = [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]
-    limited = grade(RawResult(0, "x", path=long, time_s=0.0), s, Budget(max_steps=3), True)
+    limited = grade(
+        RawResult(0, "x", path=long, time_s=0.0, step_limited=True), s, Budget(max_steps=3)
+    )
+    free = grade(RawResult(0, "x", path=long, time_s=0.0), s, Budget(max_steps=3))
+    assert free["success"], "a planner that is not a rollout is not held to the step limit"
     assert limited["status"] == "invalid-path" and "step limit" in limited["reason"]
-    err = grade(RawResult(0, "x", error="ValueError: no"), s, Budget(), False)
+    err = grade(RawResult(0, "x", status="error", reason="ValueError: no"), s, Budget())
     assert err["status"] == "error" and err["reason"] == "ValueError: no"
 
 
@@ -108,10 +111,10 @@ def test_run_suite_stores_each_result_once_and_resumes(tmp_path, small_suite):
     assert all(tuple(r["path"][-1]) == s.goal for r, s in zip(rows, suite.scenarios(), strict=True))
 
 
-def test_process_pool_matches_serial(tmp_path, small_suite):
+def test_worker_processes_match_in_process(tmp_path, small_suite):
     suite = load_suite(small_suite)
     with Store(tmp_path / "a.sqlite") as a, Store(tmp_path / "b.sqlite") as b:
-        (oa,) = run_suite(suite, ["astar"], a, workers=1, progress=False)
+        (oa,) = run_suite(suite, ["astar"], a, isolate=False, progress=False)
         (ob,) = run_suite(suite, ["astar"], b, workers=2, progress=False)
         ra, rb = a.results(oa.run_id), b.results(ob.run_id)
     key = [(r["scenario_id"], r["success"], r["path"]) for r in ra]

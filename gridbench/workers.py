@@ -1,0 +1,257 @@
+"""Isolated worker processes: planners run here, never in the driver.
+
+Each worker is a separate process that builds planners by name from the registry and plans the
+queries it is sent, streaming one result back per query. The driver (``WorkerPool``) enforces
+what a planner cannot be trusted to respect:
+
+- a hard per-query time limit (the suite's budget plus a grace): a worker that has not answered
+  by then is killed and replaced, and the query is recorded as ``timeout``;
+- a memory limit per worker (resident set size, polled): over it, the worker is killed and the
+  query recorded as ``memory``; a ``MemoryError`` inside ``plan()`` is recorded the same way;
+- a worker that dies (segfault, ``os.abort``, killed by the OS) is replaced and the query it was
+  running recorded as ``crash`` with the signal or exit code.
+
+The rest of a batch a dead worker held goes back to the queue, so nothing is lost or run twice.
+Workers come from a ``forkserver`` whose server has imported gridbench once, so replacing one
+is cheap and no worker inherits the driver's threads.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import time
+from collections import deque
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+from gridbench.api import Budget
+
+#: Seconds a worker may take to import and build a planner before its first query.
+BUILD_TIMEOUT_S = 300.0
+#: How often the driver checks deadlines and memory while waiting for results.
+POLL_S = 0.02
+
+_READY = "ready"
+
+
+@dataclass
+class Limits:
+    """What the pool enforces per query and per worker."""
+
+    grace_s: float = 1.0
+    memory_mb: float | None = 4096.0
+    build_timeout_s: float = BUILD_TIMEOUT_S
+
+    def deadline_s(self, budget: Budget) -> float:
+        return budget.time_s + self.grace_s
+
+
+def _context() -> mp.context.BaseContext:
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["gridbench.runner"])
+    return ctx
+
+
+def _worker_main(conn: Connection) -> None:
+    """A worker's loop: receive (planner, config, queries, budget, seed), stream results."""
+    from gridbench.runner import RawResult, build_planner, plan_one
+
+    # The driver decides how a run stops; Ctrl-C in the terminal must not kill a worker
+    # halfway through sending a result.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        if msg is None:
+            return
+        name, config, queries, budget, seed = msg
+        try:
+            planner = build_planner(name, config)
+        except BaseException as exc:  # noqa: BLE001 - a planner that cannot be built fails its queries
+            reason = f"cannot build planner: {type(exc).__name__}: {exc}".splitlines()[0]
+            conn.send(_READY)
+            for q in queries:
+                conn.send(RawResult(q.index, q.scenario_id, status="error", reason=reason))
+            continue
+        conn.send(_READY)
+        for q in queries:
+            conn.send(plan_one(planner, name, q, budget, seed))
+
+
+@dataclass
+class _Worker:
+    process: Any
+    conn: Connection
+    batch: deque = field(default_factory=deque)
+    job: tuple | None = None
+    ready: bool = False
+    since: float = 0.0
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.batch)
+
+
+def _rss_mb(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/statm", encoding="ascii") as fh:
+            pages = int(fh.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0.0
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def _death(process: Any) -> str:
+    process.join(timeout=1.0)
+    code = process.exitcode
+    if code is None:
+        return "the worker stopped answering"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        hint = " (possibly out of memory)" if -code == signal.SIGKILL else ""
+        return f"the worker died from {name}{hint}"
+    return f"the worker exited with code {code}"
+
+
+class WorkerPool:
+    """``workers`` isolated processes that plan batches of queries under hard limits."""
+
+    def __init__(self, workers: int, limits: Limits | None = None) -> None:
+        self.size = max(1, int(workers))
+        self.limits = limits or Limits()
+        self._ctx = _context()
+        self._workers: list[_Worker] = []
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _spawn(self) -> _Worker:
+        parent, child = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        process.start()
+        child.close()
+        worker = _Worker(process, parent)
+        self._workers.append(worker)
+        return worker
+
+    def _retire(self, worker: _Worker, kill: bool) -> None:
+        if kill and worker.process.is_alive():
+            worker.process.kill()
+        worker.process.join(timeout=5.0)
+        worker.conn.close()
+        self._workers.remove(worker)
+
+    def close(self) -> None:
+        for worker in list(self._workers):
+            try:
+                worker.conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+        deadline = time.monotonic() + 2.0
+        for worker in list(self._workers):
+            worker.process.join(timeout=max(0.0, deadline - time.monotonic()))
+            self._retire(worker, kill=True)
+
+    def run(
+        self,
+        name: str,
+        config: dict[str, Any],
+        queries: Sequence[Any],
+        budget: Budget,
+        seed: int,
+        batch_size: int,
+    ) -> Iterator[list[Any]]:
+        """Plan every query; yields lists of RawResult as they arrive (completion order)."""
+        todo: deque = deque(
+            list(queries[i : i + batch_size]) for i in range(0, len(queries), batch_size)
+        )
+        while len(self._workers) < self.size:
+            self._spawn()
+        deadline_s = self.limits.deadline_s(budget)
+        outstanding = len(queries)
+        while outstanding:
+            for worker in list(self._workers):
+                if not worker.busy and todo:
+                    batch = todo.popleft()
+                    worker.batch = deque(batch)
+                    worker.ready = False
+                    worker.since = time.monotonic()
+                    try:
+                        worker.conn.send((name, config, batch, budget, seed))
+                    except (OSError, BrokenPipeError):
+                        todo.appendleft(batch)
+                        worker.batch.clear()
+                        self._retire(worker, kill=True)
+                        self._spawn()
+            busy = [w for w in self._workers if w.busy]
+            ready_conns = wait([w.conn for w in busy], timeout=POLL_S) if busy else []
+            arrived: list[Any] = []
+            for worker in busy:
+                if worker.conn in ready_conns:
+                    try:
+                        while worker.conn.poll():
+                            msg = worker.conn.recv()
+                            worker.since = time.monotonic()
+                            if msg == _READY:
+                                worker.ready = True
+                                continue
+                            worker.batch.popleft()
+                            arrived.append(msg)
+                    except (EOFError, OSError):
+                        arrived.extend(self._fail(worker, todo, "crash", _death(worker.process)))
+                        continue
+                if not worker.busy:
+                    continue
+                elapsed = time.monotonic() - worker.since
+                limit = deadline_s if worker.ready else self.limits.build_timeout_s
+                if not worker.process.is_alive() and not worker.conn.poll():
+                    arrived.extend(self._fail(worker, todo, "crash", _death(worker.process)))
+                elif self.limits.memory_mb and _rss_mb(worker.process.pid) > self.limits.memory_mb:
+                    reason = f"the worker exceeded {self.limits.memory_mb:.0f} MB and was killed"
+                    arrived.extend(self._fail(worker, todo, "memory", reason, elapsed, kill=True))
+                elif elapsed > limit:
+                    what = "plan()" if worker.ready else "building the planner"
+                    reason = f"{what} did not return within {limit:.1f} s; the worker was killed"
+                    arrived.extend(self._fail(worker, todo, "timeout", reason, elapsed, kill=True))
+            if arrived:
+                outstanding -= len(arrived)
+                yield arrived
+
+    def _fail(
+        self,
+        worker: _Worker,
+        todo: deque,
+        status: str,
+        reason: str,
+        elapsed: float | None = None,
+        kill: bool = False,
+    ) -> list[Any]:
+        """Record the query ``worker`` was running as failed, requeue the rest, replace it."""
+        from gridbench.runner import RawResult
+
+        query = worker.batch.popleft()
+        failed = [query]
+        if worker.batch and not worker.ready:
+            # It died while building the planner: the rest of the batch would fail the same way.
+            failed += list(worker.batch)
+        elif worker.batch:
+            todo.appendleft(list(worker.batch))
+        worker.batch.clear()
+        self._retire(worker, kill=kill or worker.process.is_alive())
+        self._spawn()
+        return [
+            RawResult(q.index, q.scenario_id, time_s=elapsed, status=status, reason=reason)
+            for q in failed
+        ]
