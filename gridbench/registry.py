@@ -16,6 +16,7 @@ from __future__ import annotations
 import ast
 import difflib
 import importlib.util
+import inspect
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -103,10 +104,24 @@ def _unknown(name: str) -> GridbenchError:
     return GridbenchError(f"unknown planner {name!r}{hint} (known: {', '.join(known)})")
 
 
-def make(name: str, **config: Any) -> Planner:
-    """Build the planner registered as ``name`` with ``config``."""
+def _accepts_suite(factory: Any) -> bool:
+    try:
+        return "suite" in inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def make(name: str, suite: dict[str, Any] | None = None, **config: Any) -> Planner:
+    """Build the planner registered as ``name`` with ``config``.
+
+    ``suite`` describes the suite being run (``Suite.distribution()``); it is passed on only to
+    factories that take a ``suite`` parameter (learners use it to find the checkpoint trained on
+    that distribution), so ``suite`` is a reserved configuration key.
+    """
     if name in _entry_points() and not name.endswith(FAMILY_SUFFIX):
         factory = _load(name)
+        if suite is not None and _accepts_suite(factory):
+            config = {**config, "suite": suite}
         return factory(**config)
     prefix, sep, member = name.partition(":")
     if sep and prefix in _families():

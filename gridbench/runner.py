@@ -76,11 +76,11 @@ _PLANNERS: dict[tuple[str, str], Any] = {}
 MAX_INFO_CHARS = 10_000
 
 
-def build_planner(name: str, config: dict[str, Any]) -> Any:
-    """One planner instance per (name, config) per process, made on first use."""
-    key = (name, json.dumps(config, sort_keys=True, default=str))
+def build_planner(name: str, config: dict[str, Any], suite: dict[str, Any] | None = None) -> Any:
+    """One planner instance per (name, config, suite) per process, made on first use."""
+    key = (name, json.dumps([config, suite], sort_keys=True, default=str))
     if key not in _PLANNERS:
-        _PLANNERS[key] = registry.make(name, **config)
+        _PLANNERS[key] = registry.make(name, suite=suite, **config)
     return _PLANNERS[key]
 
 
@@ -164,11 +164,16 @@ def plan_one(planner: Any, name: str, q: Query, budget: Budget, seed: int) -> Ra
 
 
 def plan_batch(
-    name: str, config: dict[str, Any], queries: Sequence[Query], budget: Budget, seed: int
+    name: str,
+    config: dict[str, Any],
+    queries: Sequence[Query],
+    budget: Budget,
+    seed: int,
+    suite: dict[str, Any] | None = None,
 ) -> list[RawResult]:
     """Run one planner on a batch of queries in this process (no isolation)."""
     try:
-        planner = build_planner(name, config)
+        planner = build_planner(name, config, suite)
     except Exception as exc:  # a planner that cannot be built fails its queries, not the run
         reason = f"cannot build planner: {_first_line(exc)}"
         return [RawResult(q.index, q.scenario_id, status="error", reason=reason) for q in queries]
@@ -291,6 +296,7 @@ def run_suite(
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
     prov = provenance()
+    context = suite.distribution()
     outcomes = []
     pool = WorkerPool(workers, limits) if isolate else None
     try:
@@ -322,10 +328,10 @@ def run_suite(
             )
             if pool is not None:
                 size = max(1, min(64, math.ceil(len(todo) / (pool.size * 8))))
-                stream = pool.run(name, config, todo, suite.budget, suite.seed, size)
+                stream = pool.run(name, config, todo, suite.budget, suite.seed, size, context)
             else:
                 stream = (
-                    plan_batch(name, config, batch, suite.budget, suite.seed)
+                    plan_batch(name, config, batch, suite.budget, suite.seed, context)
                     for batch in _batches(todo, 50)
                 )
             try:

@@ -109,6 +109,20 @@ class Suite:
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from exc
 
+    def distribution(self) -> dict[str, Any]:
+        """What a learner trained for this suite must match: the map distribution and the step
+        limit, not the evaluation seed, count or time limit (so a checkpoint serves a re-drawn or
+        larger evaluation set)."""
+        return {
+            "generator": self.generator,
+            "height": self.height,
+            "width": self.width,
+            "params": self.params,
+            "min_distance": self.min_distance,
+            "max_distance": self.max_distance,
+            "max_steps": self.budget.max_steps,
+        }
+
     def with_seed(self, seed: int) -> Suite:
         from dataclasses import replace
 

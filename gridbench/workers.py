@@ -57,7 +57,7 @@ def _context() -> mp.context.BaseContext:
 
 
 def _worker_main(conn: Connection) -> None:
-    """A worker's loop: receive (planner, config, queries, budget, seed), stream results."""
+    """A worker's loop: receive (planner, config, queries, budget, seed, suite), stream results."""
     from gridbench.runner import RawResult, build_planner, plan_one
 
     # The driver decides how a run stops; Ctrl-C in the terminal must not kill a worker
@@ -70,9 +70,9 @@ def _worker_main(conn: Connection) -> None:
             return
         if msg is None:
             return
-        name, config, queries, budget, seed = msg
+        name, config, queries, budget, seed, suite = msg
         try:
-            planner = build_planner(name, config)
+            planner = build_planner(name, config, suite)
         except BaseException as exc:  # noqa: BLE001 - a planner that cannot be built fails its queries
             reason = f"cannot build planner: {type(exc).__name__}: {exc}".splitlines()[0]
             conn.send(_READY)
@@ -172,6 +172,7 @@ class WorkerPool:
         budget: Budget,
         seed: int,
         batch_size: int,
+        suite: dict[str, Any] | None = None,
     ) -> Iterator[list[Any]]:
         """Plan every query; yields lists of RawResult as they arrive (completion order)."""
         todo: deque = deque(
@@ -189,7 +190,7 @@ class WorkerPool:
                     worker.ready = False
                     worker.since = time.monotonic()
                     try:
-                        worker.conn.send((name, config, batch, budget, seed))
+                        worker.conn.send((name, config, batch, budget, seed, suite))
                     except (OSError, BrokenPipeError):
                         todo.appendleft(batch)
                         worker.batch.clear()

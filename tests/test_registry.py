@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import subprocess
 import sys
@@ -108,3 +109,46 @@ def test_third_party_plugin_and_broken_plugin(tmp_path, small_suite):
         ).fetchone()
     assert {"astar", "bfs", "greedy"} <= ran and "broken" not in ran
     assert ok == (40, 40)
+
+
+SUITE_AWARE = """
+from gridbench.api import PlanResult
+from planners.astar import make as make_astar
+
+
+class Aware:
+    def __init__(self, suite):
+        self.suite = suite
+        self.inner = make_astar()
+
+    def plan(self, problem, budget, rng):
+        res = self.inner.plan(problem, budget, rng)
+        return PlanResult(path=res.path, info={"trained_for": self.suite})
+
+
+def make(suite=None, **config):
+    '''Sees the suite's distribution (as learners do to find their checkpoint).'''
+    return Aware(suite)
+"""
+
+
+def test_factories_that_take_suite_get_the_suite_distribution(tmp_path, small_suite):
+    site = write_plugin(tmp_path / "site", "awareplug", {"aware": "awareplug:make"}, SUITE_AWARE)
+    db = tmp_path / "r.sqlite"
+    proc = run_cli(
+        "run", str(small_suite), "--planners", "aware", "--db", str(db), env=cli_env(site)
+    )
+    assert proc.returncode == 0, proc.stderr
+    with sqlite3.connect(db) as conn:
+        infos = {r[0] for r in conn.execute("SELECT info FROM results")}
+    assert len(infos) == 1
+    seen = json.loads(infos.pop())["trained_for"]
+    assert seen == {
+        "generator": "random",
+        "height": 8,
+        "width": 8,
+        "params": {"density": [0.1, 0.3]},
+        "min_distance": 1,
+        "max_distance": 25,
+        "max_steps": 25,
+    }
