@@ -7,6 +7,7 @@ Every user error ends with one line on stderr (``gridbench: error: ...``) and ex
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -66,9 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stop_on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # SIGTERM stops a run the way Ctrl-C does: what is stored stays, the rerun resumes.
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         return _dispatch(args)
     except GridbenchError as exc:
