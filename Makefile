@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench lint install clean
+.PHONY: run test bench lint install clean leaderboard
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,21 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pytest tests/benchmarks --benchmark-only
+
+# The reference leaderboard in leaderboard/: every available planner on every shipped suite, run
+# from scratch into a fresh database (build/leaderboard.sqlite, kept for auditing), then rendered.
+# Serial by default so that planning times are not disturbed; `make leaderboard WORKERS=4` for more.
+WORKERS ?= 1
+LEADERBOARD_DB := build/leaderboard.sqlite
+
+leaderboard: $(STAMP)
+	mkdir -p build
+	rm -f $(LEADERBOARD_DB) $(LEADERBOARD_DB)-wal $(LEADERBOARD_DB)-shm
+	for suite in suites/*.yaml; do \
+		$(BIN)/gridbench run $$suite --planners all --workers $(WORKERS) --no-progress \
+			--db $(LEADERBOARD_DB) || exit 1; \
+	done
+	$(BIN)/gridbench leaderboard --db $(LEADERBOARD_DB) --out leaderboard
 
 lint: $(STAMP)
 	$(BIN)/ruff check gridbench planners tests

@@ -1,4 +1,4 @@
-"""The ``gridbench`` command line: run | planners | suites | show.
+"""The ``gridbench`` command line: run | planners | suites | show | leaderboard | train.
 
 Every user error ends with one line on stderr (``gridbench: error: ...``) and exit code 2;
 ``--debug`` shows the traceback instead.
@@ -35,6 +35,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
     )
     run.add_argument("--seed", type=int, default=None, help="override the suite's seed")
+    _add_maps_dir(run)
+    run.add_argument(
+        "--checkpoint",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="use this checkpoint for learned planner NAME (repeatable)",
+    )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(
         "--grace",
@@ -64,7 +72,56 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--png", default=None, help="write a PNG of the first maps here")
     show.add_argument("--count", type=int, default=6, help="maps in the PNG (default: 6)")
     show.add_argument("--planner", default=None, help="draw this planner's paths too")
+    show.add_argument(
+        "--scenario",
+        default=None,
+        help="draw only this scenario: its index in the suite, or its id",
+    )
+    _add_maps_dir(show)
+
+    board = sub.add_parser(
+        "leaderboard", help="write the leaderboard (Markdown, HTML, plots, CSV) from a database"
+    )
+    board.add_argument(
+        "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
+    )
+    board.add_argument("--out", default="leaderboard", help="output folder (default: leaderboard)")
+    board.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default: 0)")
+
+    train = sub.add_parser("train", help="train a learned planner (dqn, p-dqn, n-dqn, pn-dqn)")
+    train.add_argument("model", help="dqn, p-dqn, n-dqn or pn-dqn")
+    train.add_argument("--suite", required=True, help="suite YAML file: its map distribution")
+    train.add_argument("--steps", type=int, default=None, help="environment steps in all")
+    train.add_argument("--obs", choices=["grid", "image"], default="grid", help="observation")
+    train.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
+    train.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    train.add_argument(
+        "--paper",
+        action="store_true",
+        help="paper-exact loop: 1 environment, 1 gradient step of 32 per step (slow)",
+    )
+    train.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="change a setting of the model's config, e.g. --set depth=false (repeatable)",
+    )
+    train.add_argument("--out", default=None, help="checkpoint file (default: where run looks)")
+    train.add_argument("--restart", action="store_true", help="ignore a saved training state")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def _add_maps_dir(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--maps-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder for the suite's map files (repeatable; after the suite's own folder, "
+        "before $GRIDBENCH_MAPS)",
+    )
 
 
 def _stop_on_sigterm(signum: int, frame: object) -> None:
@@ -100,6 +157,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cmd_suites(args)
     if args.command == "show":
         return cmd_show(args)
+    if args.command == "leaderboard":
+        return cmd_leaderboard(args)
+    if args.command == "train":
+        return cmd_train(args)
     raise GridbenchError(f"unknown command {args.command!r}")
 
 
@@ -117,11 +178,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise GridbenchError(f"--grace must be >= 0, got {args.grace}")
     if not args.memory_limit_mb >= 0:
         raise GridbenchError(f"--memory-limit-mb must be >= 0, got {args.memory_limit_mb}")
-    suite = load_suite(args.suite)
+    suite = load_suite(args.suite, maps_dirs=args.maps_dir)
     if args.seed is not None:
         if args.seed < 0:
             raise GridbenchError(f"--seed must be >= 0, got {args.seed}")
         suite = suite.with_seed(args.seed)
+    suite = _with_checkpoints(suite, args.checkpoint)
     names = registry.resolve(args.planners)
     runnable = []
     for name in names:
@@ -152,6 +214,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
         f"{suite.count} scenarios) -> {db}"
     )
+    if suite.source_report() is not None:
+        print(f"  maps: {suite.source_report().describe()}")
     for o in outcomes:
         if o.skipped:
             print(f"  {o.planner}: {o.skipped} results already in the database, {o.new} new")
@@ -197,6 +261,25 @@ def _scaled(est, factor: float):
     return Estimate(est.value * factor, est.low * factor, est.high * factor, est.n)
 
 
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    from gridbench.store import default_db
+
+    try:  # pandas and matplotlib come with the `leaderboard` extra
+        import matplotlib  # noqa: F401
+
+        from gridbench.leaderboard import generate
+    except ImportError as exc:
+        raise GridbenchError(
+            f"gridbench leaderboard needs pandas and matplotlib ({exc}); "
+            "install them with: pip install 'gridbench[leaderboard]'"
+        ) from None
+    db = args.db or default_db()
+    board = generate(db, args.out, seed=args.seed)
+    runs = sum(len(s.entries) for s in board.sections)
+    print(f"wrote {args.out}/ from {db}: {len(board.sections)} suites, {runs} planner runs")
+    return 0
+
+
 def cmd_planners() -> int:
     from gridbench import registry
 
@@ -224,6 +307,16 @@ def cmd_suites(args: argparse.Namespace) -> int:
         except GridbenchError as exc:
             print(f"{path}  invalid: {exc}")
             continue
+        if s.maps is not None:
+            # Reads no map file: the maps may not be here (see --maps-dir).
+            count = ".scen" if s.requested_count is None else str(s.requested_count)
+            n = len(s.maps.files)  # entries: a folder or glob may stand for several maps
+            size = f"{n} map{'' if n == 1 else 's'}"
+            print(
+                f"{str(path):32s} {s.name:16s} {s.source:8s} {size:>9s} "
+                f"{count:>6s} scenarios  {s.description}"
+            )
+            continue
         size = f"{s.height}x{s.width}"
         print(
             f"{str(path):32s} {s.name:16s} {s.generator:8s} {size:>9s} "
@@ -235,14 +328,19 @@ def cmd_suites(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     from gridbench.suite import load_suite
 
-    suite = load_suite(args.suite)
+    suite = load_suite(args.suite, maps_dirs=args.maps_dir)
     scenarios = suite.scenarios()
     optima = [s.optimal for s in scenarios]
     blocked = [float(s.grid.mean()) for s in scenarios]
     print(f"suite:       {suite.name} ({suite.path})")
     print(f"description: {suite.description}")
     print(f"hash:        {suite.hash}   seed: {suite.seed}")
-    print(f"maps:        {suite.generator} {suite.height}x{suite.width} {suite.params}")
+    print(f"maps:        {suite.describe_maps()}")
+    if suite.source_report() is not None:
+        print(f"             {suite.source_report().describe()}")
+        shapes = sorted({m.grid.shape for m in suite.map_files()})
+        sizes = ", ".join(f"{h}x{w}" for h, w in shapes[:6]) + (", ..." if len(shapes) > 6 else "")
+        print(f"             sizes {sizes}")
     print(
         f"scenarios:   {len(scenarios)}; BFS optimum min {min(optima)}, "
         f"mean {sum(optima) / len(optima):.2f}, max {max(optima)}"
@@ -253,14 +351,38 @@ def cmd_show(args: argparse.Namespace) -> int:
         f"budget:      time {b.time_s} s, max_steps {b.max_steps}, "
         f"train_episodes {b.train_episodes}"
     )
+    if args.scenario is not None:
+        chosen = [_pick_scenario(scenarios, args.scenario)]
+        s = chosen[0]
+        octile = "" if s.octile_optimal is None else f", .scen octile length {s.octile_optimal}"
+        print(
+            f"scenario:    #{s.index} id {s.id} ({s.source}): start {s.start}, goal {s.goal}, "
+            f"BFS optimum {s.optimal}{octile}"
+        )
+    else:
+        chosen = scenarios[: max(1, args.count)]
     if args.png:
-        _write_png(suite, scenarios[: max(1, args.count)], args.png, args.planner)
+        _write_png(suite, chosen, args.png, args.planner)
         print(f"wrote {args.png}")
     return 0
 
 
+def _pick_scenario(scenarios: Sequence, wanted: str):
+    """The scenario with index ``wanted`` (digits) or id ``wanted``."""
+    if wanted.isdigit():
+        index = int(wanted)
+        for s in scenarios:
+            if s.index == index:
+                return s
+        raise GridbenchError(f"--scenario: no scenario #{index} (the suite has {len(scenarios)})")
+    for s in scenarios:
+        if s.id == wanted:
+            return s
+    raise GridbenchError(f"--scenario: no scenario with id {wanted!r} in this suite")
+
+
 def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
-    from gridbench.render import draw_map, tile, write_png
+    from gridbench.render import tile, write_png
 
     paths: list = [None] * len(scenarios)
     if planner_name:
@@ -276,11 +398,93 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
                 query_rng(suite.seed, planner_name, s.index),
             )
             paths[i] = res.path
-    images = [draw_map(s.grid, s.start, s.goal, p) for s, p in zip(scenarios, paths, strict=True)]
+    images = [_draw_scenario(s, p) for s, p in zip(scenarios, paths, strict=True)]
     parent = Path(out).parent
     if not parent.exists():
         raise GridbenchError(f"{out}: folder {parent} does not exist")
     write_png(out, tile(images, columns=min(3, len(images))))
+
+
+def _draw_scenario(scenario, path):
+    """``draw_map`` of one scenario; on big maps (cells under 4 px) start and goal get rings
+    large enough to be seen."""
+    import cv2
+
+    from gridbench import render
+
+    grid = scenario.grid
+    px = max(1, round(render.TARGET_PX / max(grid.shape)))
+    image = render.draw_map(grid, scenario.start, scenario.goal, path, cell_px=px)
+    if px < 4:
+        radius = max(5, 3 * px)
+        for (r, c), colour in ((scenario.start, render.START), (scenario.goal, render.GOAL)):
+            centre = (c * px + px // 2, r * px + px // 2)
+            cv2.circle(image, centre, radius, colour, 2, cv2.LINE_AA)
+    return image
+
+
+def _pairs(values: Sequence[str], option: str) -> dict[str, str]:
+    out = {}
+    for value in values:
+        key, sep, rest = value.partition("=")
+        if not sep or not key.strip() or not rest.strip():
+            raise GridbenchError(f"{option} wants NAME=VALUE, got {value!r}")
+        out[key.strip()] = rest.strip()
+    return out
+
+
+def _with_checkpoints(suite, values: Sequence[str]):
+    """``--checkpoint NAME=PATH``: merged into planner NAME's config from the suite."""
+    from dataclasses import replace
+
+    pairs = _pairs(values, "--checkpoint")
+    if not pairs:
+        return suite
+    config = {name: dict(cfg) for name, cfg in suite.planner_config.items()}
+    for name, path in pairs.items():
+        if not Path(path).is_file():
+            raise GridbenchError(f"--checkpoint {name}={path}: file not found")
+        config.setdefault(name, {})["checkpoint"] = str(Path(path).resolve())
+    return replace(suite, planner_config=config)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from gridbench.suite import load_suite
+
+    try:
+        from planners.dqn.config import FAST, config_from
+        from planners.dqn.train import train
+    except ImportError as exc:
+        raise GridbenchError(f"training needs the learn extra (torch): {exc}") from None
+    if args.steps is not None and args.steps < 1:
+        raise GridbenchError(f"--steps must be at least 1, got {args.steps}")
+    if args.seed < 0:
+        raise GridbenchError(f"--seed must be >= 0, got {args.seed}")
+    suite = load_suite(args.suite)
+    overrides: dict = {} if args.paper else dict(FAST)
+    overrides.update(_pairs(args.set, "--set"))
+    if args.steps is not None:
+        overrides["total_steps"] = args.steps
+    config = config_from(args.model, overrides)
+    result = train(
+        config,
+        suite,
+        observation=args.obs,
+        seed=args.seed,
+        device=args.device,
+        out=args.out,
+        restart=args.restart,
+        progress=False if args.no_progress else None,
+    )
+    if result.resumed_from:
+        print(f"resumed at step {result.resumed_from}")
+    m = result.metrics
+    print(
+        f"{config.model} ({args.obs}) trained {result.steps} steps on {suite.name}: "
+        f"held-out success {m['eval_success']:.3f}, accuracy {m['eval_accuracy']:.3f} -> "
+        f"{result.path} (curves {result.curves})"
+    )
+    return 0
 
 
 if __name__ == "__main__":

@@ -33,6 +33,8 @@ class Scenario:
     ``grid`` is bool (True = blocked); ``optimal`` is the BFS shortest-path length in moves.
     ``index`` is its position in its suite, ``source`` says where the map came from. Two
     scenarios are equal when id, index, optimal and source are (``id`` hashes the content).
+    ``octile_optimal`` is the ``optimal_length`` of a MovingAI ``.scen`` line (8-connected,
+    diagonals sqrt 2, no corner cutting), kept for reference; None for other scenarios.
     """
 
     id: str
@@ -42,6 +44,7 @@ class Scenario:
     goal: Cell
     optimal: int
     source: str = ""
+    octile_optimal: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", (int(self.start[0]), int(self.start[1])))

@@ -20,6 +20,31 @@ A suite file looks like this (every key but ``map.generator`` and ``map.size`` h
     planners:                     # optional per-planner configuration
       astar: {}
 
+Maps can also come from files (``gridbench.maps.sources``), with ``map.source``::
+
+    map:                          # MovingAI maps with their .scen files
+      source: movingai
+      files: [Berlin_1_256.map, maps/den312d.map]   # files, folders or glob patterns
+      scen: "{stem}-even-1.scen"  # or a list; {stem} = map name without .map, {name} = with it
+      per_map: 100                # optional: at most this many scenarios per map
+      water: blocked              # blocked (default) | free
+      swamp: free                 # free (default) | blocked
+
+    count: 200                    # MovingAI maps without scen, images or ROS maps: scenario i
+    map:                          # lies on map i mod len(files), start/goal sampled as above
+      source: images              # images | ros | movingai
+      files: [floorplans/]        # a folder: every image in it
+      threshold: 0.5              # images: or occupied_thresh / free_thresh; negate: false
+      downsample: 4               # images and ros: 4x4 pixels per cell, any blocked pixel blocks
+      unknown: blocked            # images and ros: cells between the thresholds
+
+Relative paths resolve against the suite file's folder, then ``--maps-dir`` (``maps_dirs``), then
+``$GRIDBENCH_MAPS``; nothing is read until ``scenarios()`` or ``hash`` is asked for. With .scen
+files every line is a scenario (``count`` is how many there are) except those skipped and
+counted in ``source_report()``; ``scenario.min_distance``/``max_distance`` filter them only when
+given. ``suite.source`` tells the kinds apart; ``generator``, ``height``, ``width`` and
+``params`` are None/empty for file sources, whose hash covers the bytes of the files read.
+
 Validation errors name the file and the field, in one line.
 """
 
@@ -27,6 +52,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -37,9 +63,11 @@ import yaml
 
 from gridbench.api import Budget
 from gridbench.errors import GridbenchError
+from gridbench.maps.sources import SOURCE_KINDS, SOURCE_OPTIONS, FileSource
 
 TOP_KEYS = {"name", "description", "seed", "count", "map", "scenario", "budget", "planners"}
 MAP_KEYS = {"generator", "size"}
+FILE_MAP_KEYS = {"source", "files", "scen", "per_map"}
 SCENARIO_KEYS = {"min_distance", "max_distance"}
 BUDGET_KEYS = {"time_s", "max_steps", "train_episodes"}
 MAX_SIDE = 4096
@@ -58,18 +86,49 @@ class Suite:
     name: str
     description: str
     seed: int
-    count: int
-    generator: str
-    height: int
-    width: int
+    #: The suite's ``count``; None for .scen suites, whose ``count`` is the scenarios they hold.
+    requested_count: int | None
+    generator: str | None
+    height: int | None
+    width: int | None
     params: dict[str, Any]
     min_distance: int
     max_distance: int | None
     budget: Budget
     planner_config: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: Where the maps come from: "generator", "movingai", "images" or "ros".
+    source: str = "generator"
+    #: The file source (None for generator suites).
+    maps: FileSource | None = None
+    #: Extra folders relative map paths are looked up in (--maps-dir, then $GRIDBENCH_MAPS).
+    maps_dirs: tuple[Path, ...] = ()
+
+    @property
+    def count(self) -> int:
+        """Number of scenarios (for .scen suites this reads the files)."""
+        if self.requested_count is not None:
+            return self.requested_count
+        return len(self._from_files[0])
 
     def canonical(self) -> dict[str, Any]:
-        """Everything that determines the scenarios and budgets (not the file's location)."""
+        """Everything that determines the scenarios and budgets (not the file's location).
+
+        For file sources this includes a digest of the files' bytes, so it reads them.
+        """
+        if self.maps is not None:
+            return {
+                "seed": self.seed,
+                "count": self.requested_count,
+                "source": self.maps.canonical(),
+                "content": self._content_digest,
+                "min_distance": self.min_distance,
+                "max_distance": self.max_distance,
+                "budget": {
+                    "time_s": self.budget.time_s,
+                    "max_steps": self.budget.max_steps,
+                    "train_episodes": self.budget.train_episodes,
+                },
+            }
         return {
             "seed": self.seed,
             "count": self.count,
@@ -95,6 +154,8 @@ class Suite:
         """The suite's scenarios, in order; the same on every machine for the same seed."""
         from gridbench.scenarios import generate_scenarios
 
+        if self.maps is not None:
+            return list(self._from_files[0])
         try:
             return generate_scenarios(
                 self.generator,
@@ -127,6 +188,75 @@ class Suite:
         from dataclasses import replace
 
         return replace(self, seed=int(seed))
+
+    def with_maps_dirs(self, maps_dirs: Sequence[str | Path]) -> Suite:
+        """The same suite with other extra map folders (``$GRIDBENCH_MAPS`` is kept last)."""
+        from dataclasses import replace
+
+        from gridbench.maps.sources import env_maps_dirs
+
+        dirs = tuple(Path(d).expanduser() for d in maps_dirs) + env_maps_dirs()
+        return replace(self, maps_dirs=dirs)
+
+    def roots(self) -> list[Path]:
+        """The folders relative map paths are looked up in, in order."""
+        return [self.path.parent, *self.maps_dirs]
+
+    def map_files(self) -> list:
+        """The resolved maps of a file source (``MapFile``: name, path, grid, .scen files)."""
+        return list(self._maps)
+
+    def source_report(self):
+        """What building the scenarios did (a ``SourceReport``); None for generator suites."""
+        return self._from_files[1] if self.maps is not None else None
+
+    def describe_maps(self) -> str:
+        """One line saying where the maps come from (reads no file)."""
+        if self.maps is None:
+            return f"{self.generator} {self.height}x{self.width} {self.params}"
+        return self.maps.describe()
+
+    @cached_property
+    def _maps(self) -> list:
+        from gridbench.maps.sources import load_maps
+
+        if self.maps is None:
+            raise SuiteError(f"{self.path}: a generator suite has no map files")
+        try:
+            return load_maps(self.maps, self.roots())
+        except GridbenchError as exc:
+            raise SuiteError(f"{self.path}: {exc}") from None
+
+    @cached_property
+    def _content_digest(self) -> str:
+        from gridbench.maps.sources import content_digest
+
+        try:
+            return content_digest(self._maps)
+        except GridbenchError as exc:
+            raise SuiteError(f"{self.path}: {exc}") from None
+
+    @cached_property
+    def _from_files(self) -> tuple[tuple, Any]:
+        from gridbench.maps.sources import sampled_scenarios, scen_scenarios
+
+        assert self.maps is not None
+        maps = self._maps
+        try:
+            if self.maps.sampled:
+                assert self.requested_count is not None
+                scenarios, report = sampled_scenarios(
+                    maps, self.requested_count, self.seed, self.min_distance, self.max_distance
+                )
+            else:
+                scenarios, report = scen_scenarios(
+                    maps, self.maps.per_map, self.min_distance, self.max_distance
+                )
+        except GridbenchError as exc:
+            raise SuiteError(f"{self.path}: {exc}") from None
+        if not scenarios:
+            raise SuiteError(f"{self.path}: no usable scenarios: {report.describe()}")
+        return tuple(scenarios), report
 
     def config_for(self, planner: str) -> dict[str, Any]:
         return dict(self.planner_config.get(planner, {}))
@@ -185,9 +315,15 @@ class _Reader:
         return value
 
 
-def load_suite(path: str | Path) -> Suite:
-    """Read and validate a suite YAML file."""
+def load_suite(path: str | Path, maps_dirs: Sequence[str | Path] | str | Path = ()) -> Suite:
+    """Read and validate a suite YAML file.
+
+    ``maps_dirs``: extra folders for relative map paths (after the suite's own folder, before
+    ``$GRIDBENCH_MAPS``).
+    """
     path = Path(path)
+    if isinstance(maps_dirs, str | Path):
+        maps_dirs = [maps_dirs]
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -203,7 +339,7 @@ def load_suite(path: str | Path) -> Suite:
         raise SuiteError(f"{path}:{where} YAML syntax error: {problem}") from None
     except RecursionError:
         raise SuiteError(f"{path}: YAML nested too deeply to be a suite") from None
-    return parse_suite(data, path)
+    return parse_suite(data, path).with_maps_dirs(maps_dirs)
 
 
 def parse_suite(data: Any, path: Path) -> Suite:
@@ -215,22 +351,54 @@ def parse_suite(data: Any, path: Path) -> Suite:
     name = r.string(top.get("name", path.stem), "name")
     description = r.string(top.get("description", ""), "description")
     seed = r.integer(top.get("seed", 0), "seed", 0, 2**63 - 1)
-    count = r.integer(top.get("count", 100), "count", 1, MAX_COUNT)
+    count: int | None = r.integer(top.get("count", 100), "count", 1, MAX_COUNT)
 
     if "map" not in top:
         raise r.fail("missing key 'map'")
     map_section = r.mapping(top["map"], "map", None)
-    if "generator" not in map_section:
-        raise r.fail("missing key 'map.generator'")
-    generator = r.string(map_section["generator"], "map.generator")
-    if "size" not in map_section:
-        raise r.fail("missing key 'map.size'")
-    height, width = _size(r, map_section["size"])
-    params = {k: v for k, v in map_section.items() if k not in MAP_KEYS}
-    _check_generator(r, generator, params, height, width)
+    source = map_section.get("source", "generator" if "generator" in map_section else None)
+    if source is None:
+        raise r.fail("missing key 'map.generator' (or 'map.source' for maps from files)")
+    source = r.string(source, "map.source")
+    if source not in SOURCE_KINDS:
+        import difflib
+
+        close = difflib.get_close_matches(source, SOURCE_KINDS, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise r.fail(
+            f"map.source: unknown source {source!r}{hint}; known: {', '.join(SOURCE_KINDS)}"
+        )
+    file_source = None
+    generator: str | None = None
+    height: int | None = None
+    width: int | None = None
+    params: dict[str, Any] = {}
+    if source == "generator":
+        map_section = {k: v for k, v in map_section.items() if k != "source"}
+        if "generator" not in map_section:
+            raise r.fail("missing key 'map.generator'")
+        generator = r.string(map_section["generator"], "map.generator")
+        if "size" not in map_section:
+            raise r.fail("missing key 'map.size'")
+        height, width = _size(r, map_section["size"])
+        params = {k: v for k, v in map_section.items() if k not in MAP_KEYS}
+        _check_generator(r, generator, params, height, width)
+    else:
+        file_source = _file_source(r, source, map_section)
+        if not file_source.sampled:
+            if "count" in top:
+                raise r.fail(
+                    "count: a suite with .scen files has one scenario per usable line; "
+                    "cap them per map with map.per_map instead"
+                )
+            count = None
 
     scen = r.mapping(top.get("scenario"), "scenario", SCENARIO_KEYS)
-    min_distance = r.integer(scen.get("min_distance", 1), "scenario.min_distance", 1, 2**31)
+    # .scen lines are filtered by distance only when asked (0 keeps start == goal lines).
+    lowest = 0 if file_source is not None and not file_source.sampled else 1
+    min_distance = r.integer(
+        scen.get("min_distance", lowest), "scenario.min_distance", lowest, 2**31
+    )
     max_distance = scen.get("max_distance")
     if max_distance is not None:
         max_distance = r.integer(max_distance, "scenario.max_distance", 1, 2**31)
@@ -239,7 +407,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
                 f"scenario.max_distance ({max_distance}) is below "
                 f"scenario.min_distance ({min_distance})"
             )
-    if min_distance > height * width:
+    if height is not None and width is not None and min_distance > height * width:
         raise r.fail(f"scenario.min_distance {min_distance} cannot fit on a {height}x{width} map")
 
     bud = r.mapping(top.get("budget"), "budget", BUDGET_KEYS)
@@ -260,7 +428,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
         name=name,
         description=description,
         seed=seed,
-        count=count,
+        requested_count=count,
         generator=generator,
         height=height,
         width=width,
@@ -269,7 +437,88 @@ def parse_suite(data: Any, path: Path) -> Suite:
         max_distance=max_distance,
         budget=Budget(time_s=time_s, max_steps=max_steps, train_episodes=train_episodes),
         planner_config=planner_config,
+        source=source,
+        maps=file_source,
     )
+
+
+def _strings(r: _Reader, value: Any, where: str) -> tuple[str, ...]:
+    """A string or a non-empty list of strings."""
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise r.fail(f"{where} must not be empty")
+    out = []
+    for i, item in enumerate(items):
+        label = f"{where}[{i}]" if isinstance(value, list) else where
+        text = r.string(item, label)
+        if not text.strip():
+            raise r.fail(f"{label} must not be empty")
+        out.append(text)
+    return tuple(out)
+
+
+def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> FileSource:
+    """The ``map:`` section of a MovingAI, image or ROS suite (no file is read here)."""
+    from gridbench.maps.image import UNKNOWN_POLICIES, check_options
+    from gridbench.maps.movingai import POLICIES
+
+    defaults = SOURCE_OPTIONS[kind]
+    known = FILE_MAP_KEYS | set(defaults)
+    if kind != "movingai":
+        known -= {"scen", "per_map"}
+    unknown = sorted(set(section) - known)
+    if unknown:
+        import difflib
+
+        close = difflib.get_close_matches(unknown[0], sorted(known), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise r.fail(
+            f"unknown key {unknown[0]!r} in map for source {kind!r}{hint}; "
+            f"known: {', '.join(sorted(known))}"
+        )
+    if "files" not in section:
+        raise r.fail(f"missing key 'map.files' (the {kind} maps)")
+    files = _strings(r, section["files"], "map.files")
+    scen = _strings(r, section["scen"], "map.scen") if section.get("scen") is not None else ()
+    per_map = section.get("per_map")
+    if per_map is not None:
+        if not scen:
+            raise r.fail("map.per_map only applies with map.scen; sampled suites use count")
+        per_map = r.integer(per_map, "map.per_map", 1, MAX_COUNT)
+    options = {k: section.get(k, v) for k, v in defaults.items()}
+    if kind == "movingai":
+        for key in ("water", "swamp"):
+            if options[key] not in POLICIES:
+                raise r.fail(
+                    f"map.{key} must be one of {', '.join(POLICIES)}, got {options[key]!r}"
+                )
+    else:
+        if options["unknown"] not in UNKNOWN_POLICIES:
+            raise r.fail(
+                f"map.unknown must be one of {', '.join(UNKNOWN_POLICIES)}, "
+                f"got {options['unknown']!r}"
+            )
+        downsample = options["downsample"]
+        if isinstance(downsample, bool) or not isinstance(downsample, int) or downsample < 1:
+            raise r.fail(f"map.downsample must be an integer >= 1, got {downsample!r}")
+    if kind == "images":
+        threshold = options["threshold"]
+        split = options["occupied_thresh"] is not None or options["free_thresh"] is not None
+        if threshold is not None and split:
+            raise r.fail("map.threshold: give threshold, or occupied_thresh/free_thresh, not both")
+        if threshold is not None:
+            occupied = free = threshold
+        else:
+            occupied = 0.5 if options["occupied_thresh"] is None else options["occupied_thresh"]
+            free = occupied if options["free_thresh"] is None else options["free_thresh"]
+        try:
+            check_options(occupied, free, options["negate"], options["unknown"], 1)
+        except GridbenchError as exc:
+            field_name = str(exc).split(" ", 1)[0]
+            if field_name in ("occupied_thresh", "free_thresh") and threshold is not None:
+                field_name = "threshold"
+            raise r.fail(f"map.{field_name}: {exc}") from None
+    return FileSource(kind=kind, files=files, scen=scen, per_map=per_map, options=options)
 
 
 def _size(r: _Reader, value: Any) -> tuple[int, int]:

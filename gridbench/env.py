@@ -1,0 +1,498 @@
+"""The paper's grid navigation MDP (PAPER.md, "The task" and "Observation") as a gymnasium env.
+
+``GridNavEnv`` is one episode at a time, registered as ``gridbench/GridNav-v0`` when gridbench
+is imported; ``gridbench.vector_env.GridNavVectorEnv`` steps many at once with numpy (it is the
+id's vector entry point, so ``gymnasium.make_vec`` builds it). Both follow the rules defined
+here:
+
+- a move into a free cell goes there; a move into an obstacle or off the grid is a *crash*: the
+  agent stays where it was and the episode terminates with ``Rewards.crash``;
+- entering the goal terminates with ``Rewards.reach``; any other move earns ``Rewards.step``;
+- after ``max_steps`` moves without either, the episode is truncated.
+
+Observations are four binary planes [background, obstacle, agent, goal]: ``grid`` at cell
+resolution (4 x H x W), ``image`` the paper's 80 x 80 version. Each cell belongs to exactly one
+plane (the agent is drawn over the goal, as in a picture), so the planes are exactly what the
+paper gets from an RGB picture turned gray and split by pixel value. ``grid_to_image_planes``
+makes the image from the grid planes (numpy or torch, any batch shape); ``paper_rgb_image`` and
+``image_to_planes`` are the paper's own pipeline, kept as the reference the tests compare with.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import cv2
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from gridbench.api import MOVES, Cell
+from gridbench.errors import GridbenchError
+from gridbench.render import draw_map
+from gridbench.scenario_source import ScenarioQueue, as_source, check_fixed_scenario
+
+ENV_ID = "gridbench/GridNav-v0"
+
+#: Action ``a`` moves by ``gridbench.api.MOVES[a]``.
+ACTIONS: tuple[str, ...] = ("up", "down", "left", "right")
+
+#: The observation planes, in order.
+PLANES: tuple[str, ...] = ("background", "obstacle", "agent", "goal")
+
+#: Observation kinds.
+OBSERVATIONS: tuple[str, ...] = ("grid", "image")
+
+#: Side of the paper's image observation, in pixels.
+IMAGE_SIZE = 80
+
+#: Colours of the paper's RGB picture (choice: the paper does not give them). Turned gray with
+#: OpenCV's weights they are four distinct values: 255, 0, 76 and 150.
+PAPER_COLOURS: dict[str, tuple[int, int, int]] = {
+    "background": (255, 255, 255),
+    "obstacle": (0, 0, 0),
+    "agent": (255, 0, 0),
+    "goal": (0, 255, 0),
+}
+
+#: Marker of the agent in ``render()`` pictures (the map, start and goal come from
+#: ``gridbench.render.draw_map``).
+AGENT_COLOUR = (255, 150, 0)
+
+
+@dataclass(frozen=True)
+class Rewards:
+    """Reward values (the paper's eq. 9 with our choice r_reach = +1, r_crash = -1)."""
+
+    reach: float = 1.0
+    """Entering the goal (terminates)."""
+    crash: float = -1.0
+    """Moving into an obstacle or off the grid (terminates; the agent does not move)."""
+    step: float = 0.0
+    """Every other move, including one that ends the episode by the step limit."""
+
+    @classmethod
+    def of(cls, value: Rewards | Mapping[str, float] | None) -> Rewards:
+        """``value`` as Rewards: None gives the defaults, a mapping overrides some of them."""
+        if value is None:
+            return cls()
+        if isinstance(value, Rewards):
+            return value
+        if not isinstance(value, Mapping):
+            raise GridbenchError(f"rewards must be a Rewards or a mapping, got {value!r}")
+        known = [f.name for f in fields(cls)]
+        for key, number in value.items():
+            if key not in known:
+                raise GridbenchError(f"unknown reward {key!r}; known: {', '.join(known)}")
+            if isinstance(number, bool) or not isinstance(number, int | float | np.number):
+                raise GridbenchError(f"reward {key!r} must be a number, got {number!r}")
+        return cls(**{key: float(number) for key, number in value.items()})
+
+
+def neighbour_table(height: int, width: int) -> np.ndarray:
+    """(H*W, 4) int64: the flat cell that action ``a`` leads to from each cell, -1 off the grid."""
+    rows, cols = np.divmod(np.arange(height * width), width)
+    table = np.empty((height * width, len(MOVES)), dtype=np.int64)
+    for action, (dr, dc) in enumerate(MOVES):
+        r, c = rows + dr, cols + dc
+        inside = (r >= 0) & (r < height) & (c >= 0) & (c < width)
+        table[:, action] = np.where(inside, r * width + c, -1)
+    return table
+
+
+def transition_table(grid: np.ndarray) -> np.ndarray:
+    """(H*W, 4) int64: where action ``a`` takes the agent from each cell; -1 means a crash.
+
+    The deterministic dynamics of the MDP on one map, for learners that step it many times.
+    """
+    grid = np.asarray(grid, dtype=np.bool_)
+    table = neighbour_table(*grid.shape)
+    blocked = np.append(grid.ravel(), True)  # index -1 (off the grid) reads the True at the end
+    return np.where(blocked[table], -1, table)
+
+
+def grid_planes(grid: np.ndarray, agent: Cell, goal: Cell) -> np.ndarray:
+    """The ``grid`` observation of one state: (4, H, W) float32 planes, see ``PLANES``."""
+    grid = np.asarray(grid, dtype=np.bool_)
+    width = grid.shape[1]
+    return grid_planes_batch(
+        grid[None],
+        np.array([agent[0] * width + agent[1]]),
+        np.array([goal[0] * width + goal[1]]),
+    )[0]
+
+
+def grid_planes_batch(
+    grids: np.ndarray, agents: np.ndarray, goals: np.ndarray, dtype: Any = np.float32
+) -> np.ndarray:
+    """(B, 4, H, W) planes of B states; ``agents`` and ``goals`` are flat cells (B,)."""
+    count, height, width = grids.shape
+    n = height * width
+    planes = np.zeros((count, 4, n), dtype=dtype)
+    flat = grids.reshape(count, n)
+    planes[:, 0] = ~flat
+    planes[:, 1] = flat
+    rows = np.arange(count)
+    planes[rows, 0, goals] = 0
+    planes[rows, 3, goals] = 1
+    # The agent is drawn last: on the goal (after reaching it) it hides the goal.
+    planes[rows, 0, agents] = 0
+    planes[rows, 3, agents] = 0
+    planes[rows, 2, agents] = 1
+    return planes.reshape(count, 4, height, width)
+
+
+def pixel_counts(cells: int, size: int = IMAGE_SIZE) -> np.ndarray:
+    """How many of ``size`` pixels each of ``cells`` cells gets along one axis.
+
+    Pixel p shows cell ``p * cells // size`` (nearest-neighbour upscaling): for 5 or 8 cells on
+    80 px every cell gets 16 or 10 px; otherwise some cells get one pixel more than others.
+    """
+    check_image_fits(cells, cells, size)
+    edges = -((-np.arange(cells + 1) * size) // cells)  # ceil(c * size / cells)
+    return np.diff(edges)
+
+
+def check_image_fits(height: int, width: int, size: int = IMAGE_SIZE) -> None:
+    """Raise ``GridbenchError`` when a height x width map cannot be drawn on size x size px."""
+    if isinstance(size, bool) or not isinstance(size, int | np.integer) or size < 1:
+        raise GridbenchError(f"image_size must be an integer >= 1, got {size!r}")
+    if height > size or width > size:
+        raise GridbenchError(
+            f"a {height}x{width} map cannot be drawn as a {size}x{size} image observation "
+            f"(at most {size} cells a side, one pixel each); use observation='grid' or a "
+            f"larger image_size"
+        )
+
+
+def grid_to_image_planes(planes: Any, size: int = IMAGE_SIZE) -> Any:
+    """Upscale grid planes (..., 4, H, W) to image planes (..., 4, size, size).
+
+    Nearest-neighbour (see ``pixel_counts``), equal pixel for pixel to the paper's RGB -> gray ->
+    planes pipeline. Takes a numpy array or a torch tensor (on any device) with any leading batch
+    dimensions and any dtype, and returns the same kind; this is how learners that store
+    cell-resolution states make the 80 x 80 input only when they sample a batch.
+    """
+    height, width = int(planes.shape[-2]), int(planes.shape[-1])
+    check_image_fits(height, width, size)
+    rows, cols = pixel_counts(height, size), pixel_counts(width, size)
+    if type(planes).__module__.startswith("torch"):
+        import torch
+
+        def repeats(counts: np.ndarray) -> Any:
+            if (counts == counts[0]).all():
+                return int(counts[0])
+            return torch.as_tensor(counts, device=planes.device)
+
+        # output_size spares a device synchronisation when the repeats are a tensor.
+        wide = planes.repeat_interleave(repeats(cols), dim=-1, output_size=size)
+        return wide.repeat_interleave(repeats(rows), dim=-2, output_size=size)
+    planes = np.asarray(planes)
+    row_counts = int(rows[0]) if (rows == rows[0]).all() else rows
+    col_counts = int(cols[0]) if (cols == cols[0]).all() else cols
+    # Columns first, on the small array: repeating rows afterwards copies whole pixel rows,
+    # which is three times faster than the other order (measured, 256 x 8x8 -> 80x80).
+    return np.repeat(np.repeat(planes, col_counts, axis=-1), row_counts, axis=-2)
+
+
+def paper_rgb_image(
+    grid: np.ndarray, agent: Cell, goal: Cell, size: int = IMAGE_SIZE
+) -> np.ndarray:
+    """The paper's picture of a state: size x size x 3 uint8 RGB, one filled rectangle per cell
+    in ``PAPER_COLOURS`` (drawn with OpenCV; the reference for ``grid_to_image_planes``)."""
+    grid = np.asarray(grid, dtype=np.bool_)
+    height, width = grid.shape
+    check_image_fits(height, width, size)
+    row_edges = np.concatenate(([0], np.cumsum(pixel_counts(height, size))))
+    col_edges = np.concatenate(([0], np.cumsum(pixel_counts(width, size))))
+    image = np.empty((size, size, 3), dtype=np.uint8)
+    image[:] = PAPER_COLOURS["background"]
+
+    def fill(r: int, c: int, colour: tuple[int, int, int]) -> None:
+        # OpenCV points are (x, y); the far corner is inclusive.
+        top_left = (int(col_edges[c]), int(row_edges[r]))
+        bottom_right = (int(col_edges[c + 1]) - 1, int(row_edges[r + 1]) - 1)
+        cv2.rectangle(image, top_left, bottom_right, colour, thickness=cv2.FILLED)
+
+    for r, c in zip(*np.nonzero(grid), strict=True):
+        fill(int(r), int(c), PAPER_COLOURS["obstacle"])
+    fill(int(goal[0]), int(goal[1]), PAPER_COLOURS["goal"])
+    fill(int(agent[0]), int(agent[1]), PAPER_COLOURS["agent"])
+    return image
+
+
+def image_to_planes(rgb: np.ndarray) -> np.ndarray:
+    """The paper's split of a picture: RGB -> gray -> one binary plane per gray value of
+    ``PAPER_COLOURS``, as (4, size, size) float32 in ``PLANES`` order."""
+    gray = cv2.cvtColor(np.ascontiguousarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2GRAY)
+    values = [_gray(PAPER_COLOURS[name]) for name in PLANES]
+    planes = np.stack([gray == value for value in values]).astype(np.float32)
+    if not (planes.sum(axis=0) == 1).all():
+        raise GridbenchError("the picture has pixels of none of the paper's four colours")
+    return planes
+
+
+def _gray(rgb: tuple[int, int, int]) -> int:
+    pixel = np.array([[rgb]], dtype=np.uint8)
+    return int(cv2.cvtColor(pixel, cv2.COLOR_RGB2GRAY)[0, 0])
+
+
+def check_observation(observation: str) -> str:
+    if observation not in OBSERVATIONS:
+        raise GridbenchError(
+            f"observation must be one of {', '.join(OBSERVATIONS)}, got {observation!r}"
+        )
+    return observation
+
+
+def observation_space(
+    observation: str, height: int, width: int, image_size: int = IMAGE_SIZE
+) -> spaces.Box:
+    """The Box of one observation: (4, H, W) for ``grid``, (4, size, size) for ``image``."""
+    if check_observation(observation) == "image":
+        check_image_fits(height, width, image_size)
+        shape = (len(PLANES), image_size, image_size)
+    else:
+        shape = (len(PLANES), height, width)
+    return spaces.Box(0.0, 1.0, shape=shape, dtype=np.float32)
+
+
+def check_action(action: Any) -> int:
+    """``action`` as an int in 0..3; ValueError otherwise."""
+    if isinstance(action, np.ndarray) and action.shape == ():
+        action = action.item()
+    if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
+        raise ValueError(
+            f"action must be an integer in 0..3 ({', '.join(ACTIONS)}), "
+            f"got {type(action).__name__} {action!r}"
+        )
+    if not 0 <= action < len(ACTIONS):
+        raise ValueError(f"action must be in 0..3 ({', '.join(ACTIONS)}), got {action}")
+    return int(action)
+
+
+class GridNavEnv(gymnasium.Env):
+    """Navigate a grid map from a start cell to a goal cell without touching an obstacle.
+
+    ## Description
+    The MDP of Lv et al., "Path Planning via an Improved DQN-Based Learning Policy" (IEEE Access
+    2019), as PAPER.md pins it down. Every episode is a fresh scenario E(M, s, g): a 4-connected
+    grid map with obstacles and a start and a goal that are connected. By default it is the
+    paper's 8x8 setting (every cell blocked with probability p ~ U[0.1, 0.3] drawn per map, step
+    limit 25); any suite, generator or fixed list of scenarios can stand in.
+
+    ## Action Space
+    `Discrete(4)`: one cell per step.
+
+    - 0: up (row - 1)
+    - 1: down (row + 1)
+    - 2: left (column - 1)
+    - 3: right (column + 1)
+
+    ## Observation Space
+    Four binary planes [background, obstacle, agent, goal] as `float32` in a `Box(0, 1)`; each
+    cell is in exactly one plane (the agent hides the goal once it stands on it).
+
+    - `observation="grid"` (default): shape `(4, H, W)`, one value per cell.
+    - `observation="image"`: shape `(4, 80, 80)`, the paper's input: the same planes upscaled
+      nearest-neighbour (16 px cells on 5x5, 10 px on 8x8), equal pixel for pixel to the
+      paper's picture turned gray and split by pixel value. Maps of at most 80 cells a side.
+
+    ## Starting State
+    The agent at the scenario's start. Scenarios are drawn from the source in batches (of
+    `batch_size`) with the environment's generator, so `reset(seed=s)` repeats the same
+    episodes; `reset(options={"scenario": s})` plays a given one (a `Scenario`, a `Problem`, or a
+    mapping with grid, start and goal) instead.
+
+    ## Rewards
+    `rewards.reach` (+1) for entering the goal, `rewards.crash` (-1) for moving into an obstacle
+    or off the grid, `rewards.step` (0) for any other move (the paper's eq. 9).
+
+    ## Episode End
+    - Termination: the agent enters the goal, or crashes (it then stays where it was).
+    - Truncation: `max_steps` moves without either (the paper's max_step: 15 on 5x5, 25 on
+      8x8, a suite's `budget.max_steps`).
+
+    ## Information
+    `reset()` and `step()` return `{"optimal": BFS shortest-path length of the scenario,
+    "steps": moves made so far, "reached": whether this move entered the goal}`.
+
+    ## Arguments
+    ```python
+    import gridbench, gymnasium
+    env = gymnasium.make("gridbench/GridNav-v0")                        # paper's 8x8 setting
+    env = gymnasium.make("gridbench/GridNav-v0", source="suites/random_5x5.yaml",
+                         observation="image", render_mode="rgb_array")
+    env = gymnasium.make("gridbench/GridNav-v0", generator="maze", size=15,
+                         params={"loops": 0.1}, max_steps=100)
+    ```
+    - `source`: where episodes come from: a `Suite` or suite file (its *distribution*, never
+      its evaluation scenarios), a `gridbench.scenario_source.ScenarioSource`, or one or a list
+      of fixed scenarios. None: the distribution given by `generator` ("random"), `params`
+      (the generator's defaults), `size` (8), `min_distance` (1) and `max_distance` (the step
+      limit, so every episode can be solved).
+    - `observation`: "grid" or "image"; `image_size`: side of the image (80).
+    - `max_steps`: step limit (default: the source's; the paper's for 5x5 and 8x8).
+    - `rewards`: a `Rewards` or a mapping overriding some of reach, crash, step.
+    - `render_mode`: None or "rgb_array": `render()` draws the map, start, goal, the trail so
+      far and the agent with OpenCV.
+    - `batch_size`: scenarios drawn at a time (64).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        source: Any = None,
+        *,
+        observation: str = "grid",
+        max_steps: int | None = None,
+        rewards: Rewards | Mapping[str, float] | None = None,
+        image_size: int = IMAGE_SIZE,
+        render_mode: str | None = None,
+        batch_size: int = 64,
+        **distribution: Any,
+    ) -> None:
+        self.source = make_source(source, max_steps, distribution)
+        self.height, self.width = int(self.source.height), int(self.source.width)
+        self.max_steps = int(self.source.max_steps)
+        self.observation = check_observation(observation)
+        self.image_size = image_size
+        self.rewards = Rewards.of(rewards)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise GridbenchError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.batch_size = batch_size
+        self.observation_space = observation_space(observation, self.height, self.width, image_size)
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        self._neighbours = neighbour_table(self.height, self.width)
+        self._queue: ScenarioQueue | None = None
+        self._blocked = np.zeros(self.height * self.width + 1, dtype=np.bool_)
+        self._grid = np.zeros((self.height, self.width), dtype=np.bool_)
+        self._start = self._agent = self._goal = 0
+        self._optimal = self._steps = 0
+        self._done = True
+        self._reset_called = False
+        self._trail: list[Cell] = []
+
+    # -- gymnasium API --------------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"scenario"})
+        if unknown:
+            raise GridbenchError(f"unknown reset option {unknown[0]!r}; known: scenario")
+        if seed is not None or self._queue is None:
+            self._queue = ScenarioQueue(self.source, self.np_random, self.batch_size)
+        if "scenario" in options:
+            grid, start, goal, optimal = check_fixed_scenario(options["scenario"], "scenario")
+            if grid.shape != (self.height, self.width):
+                raise GridbenchError(
+                    f"scenario: the map is {grid.shape[0]}x{grid.shape[1]}, this environment's "
+                    f"observations are for {self.height}x{self.width} maps"
+                )
+        else:
+            grid, start, goal, optimal = self._queue.take(1).cells(0)
+        self._grid = np.array(grid, dtype=np.bool_)
+        self._blocked[:-1] = self._grid.ravel()
+        self._blocked[-1] = True  # index -1: off the grid
+        self._start = self._agent = start[0] * self.width + start[1]
+        self._goal = goal[0] * self.width + goal[1]
+        self._optimal = int(optimal)
+        self._steps = 0
+        self._done = False
+        self._reset_called = True
+        self._trail = [start]
+        return self._observe(), self._info(False)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = check_action(action)
+        if self._done:
+            raise gymnasium.error.ResetNeeded(
+                "the episode has ended (or never started): call reset() before step()"
+            )
+        target = int(self._neighbours[self._agent, action])
+        self._steps += 1
+        if self._blocked[target]:
+            terminated, reached, reward = True, False, self.rewards.crash
+        else:
+            self._agent = target
+            self._trail.append(divmod(target, self.width))
+            reached = target == self._goal
+            terminated = reached
+            reward = self.rewards.reach if reached else self.rewards.step
+        truncated = not terminated and self._steps >= self.max_steps
+        self._done = terminated or truncated
+        return self._observe(), float(reward), terminated, truncated, self._info(reached)
+
+    def render(self) -> np.ndarray | None:
+        """RGB picture (uint8) of the map, start, goal, the trail so far and the agent."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "render() without a render mode; make the env with render_mode='rgb_array'"
+            )
+            return None
+        if not self._reset_called:
+            raise gymnasium.error.ResetNeeded("call reset() before render()")
+        start = divmod(self._start, self.width)
+        goal = divmod(self._goal, self.width)
+        image = draw_map(self._grid, start, goal, path=self._trail)
+        px = image.shape[0] // self.height
+        r, c = divmod(self._agent, self.width)
+        inset = max(1, px // 4)
+        cv2.rectangle(
+            image,
+            (c * px + inset, r * px + inset),
+            ((c + 1) * px - 1 - inset, (r + 1) * px - 1 - inset),
+            AGENT_COLOUR,
+            thickness=cv2.FILLED,
+        )
+        return image
+
+    # -- helpers --------------------------------------------------------------------------------
+
+    @property
+    def agent(self) -> Cell:
+        """The agent's cell."""
+        return divmod(self._agent, self.width)
+
+    @property
+    def goal(self) -> Cell:
+        return divmod(self._goal, self.width)
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The current map (a copy; True = blocked)."""
+        return self._grid.copy()
+
+    def _observe(self) -> np.ndarray:
+        planes = grid_planes_batch(
+            self._grid[None], np.array([self._agent]), np.array([self._goal])
+        )[0]
+        if self.observation == "image":
+            return grid_to_image_planes(planes, self.image_size)
+        return planes
+
+    def _info(self, reached: bool) -> dict[str, Any]:
+        return {"optimal": self._optimal, "steps": self._steps, "reached": bool(reached)}
+
+
+def make_source(source: Any, max_steps: int | None, distribution: Mapping[str, Any]) -> Any:
+    """The scenario source of an environment (see ``GridNavEnv``'s ``source`` argument)."""
+    known = {"generator", "params", "size", "min_distance", "max_distance"}
+    unknown = sorted(set(distribution) - known)
+    if unknown:
+        raise GridbenchError(
+            f"unknown environment argument {unknown[0]!r}; the scenario distribution takes "
+            f"{', '.join(sorted(known))}"
+        )
+    distribution = dict(distribution)
+    if source is None and "max_distance" not in distribution:
+        # Every episode of the default distribution can be solved within the step limit.
+        distribution["max_distance"] = as_source(None, max_steps, **distribution).max_steps
+    return as_source(source, max_steps=max_steps, **distribution)

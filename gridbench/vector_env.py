@@ -1,0 +1,288 @@
+"""Many grid navigation episodes at once: the training environment of every learner.
+
+``GridNavVectorEnv`` is a ``gymnasium.vector.VectorEnv`` with the rules of ``gridbench.env``
+(the same MDP as ``GridNavEnv``, checked against it in the tests), stepped with a handful of
+numpy array operations for all environments together:
+
+- a move is one gather from the neighbour table, a crash one gather from the maps, padded with
+  an always-blocked cell that index -1 (off the grid) reads;
+- the cell-resolution planes are kept up to date in place (only the two cells an agent moves
+  between change); an ``image`` observation is upscaled from them with ``np.repeat``;
+- finished environments get new scenarios from a ``ScenarioQueue`` that draws them in batches.
+
+Autoreset follows gymnasium 1.x: ``NEXT_STEP`` (default) resets an environment on the step after
+it terminated or truncated (that step ignores its action and returns reward 0, not terminated,
+not truncated); ``SAME_STEP`` resets it at once and puts the last observation and info in
+``info["final_obs"]`` / ``info["final_info"]`` (dense arrays, rows valid where
+``info["_final_obs"]``). Terminated and truncated are always reported separately.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from gridbench.env import (
+    ACTIONS,
+    IMAGE_SIZE,
+    PLANES,
+    Rewards,
+    check_observation,
+    grid_planes_batch,
+    grid_to_image_planes,
+    make_source,
+    neighbour_table,
+    observation_space,
+)
+from gridbench.errors import GridbenchError
+from gridbench.scenario_source import ScenarioBatch, ScenarioQueue
+
+
+class GridNavVectorEnv(VectorEnv):
+    """``num_envs`` ``GridNavEnv`` episodes stepped together with numpy.
+
+    Takes the arguments of ``GridNavEnv`` (``source``, ``observation``, ``max_steps``,
+    ``rewards``, ``image_size``, the distribution keywords) and:
+
+    - ``num_envs``: number of environments (256 is the training default of gridbench's
+      learners);
+    - ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP``;
+    - ``batch_size``: scenarios drawn at a time (default ``max(1024, 4 * num_envs)``).
+
+    ``reset(seed=s)`` seeds the one generator all environments draw their scenarios from;
+    ``reset(options={"reset_mask": mask})`` resets only the environments where ``mask`` is
+    True. Infos hold ``optimal``, ``steps`` and ``reached`` arrays (with gymnasium's ``_key``
+    masks). Observations are fresh arrays on every call.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 256,
+        source: Any = None,
+        *,
+        observation: str = "grid",
+        max_steps: int | None = None,
+        rewards: Rewards | Mapping[str, float] | None = None,
+        image_size: int = IMAGE_SIZE,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        batch_size: int | None = None,
+        render_mode: str | None = None,
+        **distribution: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise GridbenchError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode is not None:
+            raise GridbenchError("GridNavVectorEnv does not render; watch a GridNavEnv instead")
+        self.num_envs = int(num_envs)
+        self.source = make_source(source, max_steps, distribution)
+        self.height, self.width = int(self.source.height), int(self.source.width)
+        self.max_steps = int(self.source.max_steps)
+        self.observation = check_observation(observation)
+        self.image_size = image_size
+        self.rewards = Rewards.of(rewards)
+        self.autoreset_mode = AutoresetMode(autoreset_mode)
+        if self.autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise GridbenchError(
+                f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {self.autoreset_mode}"
+            )
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        self.batch_size = max(1024, 4 * self.num_envs) if batch_size is None else batch_size
+
+        self.single_observation_space = observation_space(
+            observation, self.height, self.width, image_size
+        )
+        self.single_action_space = spaces.Discrete(len(ACTIONS))
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+        n, cells = self.num_envs, self.height * self.width
+        self._cells = cells
+        self._rows = np.arange(n)
+        self._neighbours = neighbour_table(self.height, self.width).ravel()
+        # Maps as (n, cells + 1): the last column is always blocked, and index -1 reads it.
+        self._blocked = np.ones((n, cells + 1), dtype=np.bool_)
+        self._agent = np.zeros(n, dtype=np.int64)
+        self._goal = np.zeros(n, dtype=np.int64)
+        self._optimal = np.zeros(n, dtype=np.int64)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._planes = np.zeros((n, len(PLANES), cells), dtype=np.float32)
+        self._autoreset = np.zeros(n, dtype=np.bool_)
+        self._queue: ScenarioQueue | None = None
+        self._rewards = np.array(
+            [self.rewards.step, self.rewards.crash, self.rewards.reach], dtype=np.float64
+        )
+
+    # -- gymnasium API --------------------------------------------------------------------------
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None and not isinstance(seed, int | np.integer):
+            raise GridbenchError(
+                f"seed must be one integer (all environments share one generator), got {seed!r}"
+            )
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"reset_mask"})
+        if unknown:
+            raise GridbenchError(f"unknown reset option {unknown[0]!r}; known: reset_mask")
+        if seed is not None or self._queue is None:
+            self._queue = ScenarioQueue(
+                self.source, self.np_random, self.batch_size, prepare=self._prepare
+            )
+        if "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise GridbenchError(
+                    f"reset_mask must be a bool array of shape ({self.num_envs},), "
+                    f"got {mask.dtype} {mask.shape}"
+                )
+            which = mask.nonzero()[0]
+        else:
+            which = self._rows
+        self._reset_envs(which)
+        self._autoreset[which] = False
+        return self._observe(), self._info(np.zeros(self.num_envs, dtype=np.bool_))
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if self._queue is None:
+            raise GridbenchError("call reset() before step()")
+        actions = self._check_actions(actions)
+        agent = self._agent
+        target = self._neighbours[agent * len(ACTIONS) + actions]
+        crashed = self._blocked[self._rows, target]
+        reached = target == self._goal
+        moved = (~crashed).nonzero()[0]
+        self._move(moved, agent[moved], target[moved])
+        if reached.any():
+            # The agent hides the goal it stands on.
+            done = reached.nonzero()[0]
+            self._planes[done, 3, self._goal[done]] = 0.0
+        self._steps += 1
+        terminated = crashed | reached
+        truncated = ~terminated & (self._steps >= self.max_steps)
+        rewards = self._rewards[crashed + 2 * reached]
+
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            restart = self._autoreset.nonzero()[0]
+            if restart.size:
+                # These environments ended on the last step: this step only resets them.
+                terminated[restart] = False
+                truncated[restart] = False
+                reached[restart] = False
+                rewards[restart] = 0.0
+                self._reset_envs(restart)
+            self._autoreset = terminated | truncated
+            return self._observe(), rewards, terminated, truncated, self._info(reached)
+
+        ended = terminated | truncated
+        if not ended.any():
+            return self._observe(), rewards, terminated, truncated, self._info(reached)
+        which = ended.nonzero()[0]
+        final_obs = np.zeros((self.num_envs, *self.single_observation_space.shape), np.float32)
+        final_obs[which] = self._observe(which)
+        final_info = self._info(reached)
+        self._reset_envs(which)
+        info = self._info(reached & ~ended)
+        info.update(
+            final_obs=final_obs, _final_obs=ended, final_info=final_info, _final_info=ended.copy()
+        )
+        return self._observe(), rewards, terminated, truncated, info
+
+    # -- cell-resolution state, for learners ------------------------------------------------------
+
+    def grid_observation(self) -> np.ndarray:
+        """The current states as ``grid`` planes (num_envs, 4, H, W) float32, a fresh copy,
+        whatever ``observation`` is: what a replay buffer of cell-resolution states stores."""
+        return self._planes.reshape(self.num_envs, len(PLANES), self.height, self.width).copy()
+
+    @property
+    def agents(self) -> np.ndarray:
+        """Agent cells as flat indices ``row * width + col`` (a copy)."""
+        return self._agent.copy()
+
+    @property
+    def goals(self) -> np.ndarray:
+        return self._goal.copy()
+
+    @property
+    def optimal(self) -> np.ndarray:
+        """BFS shortest-path length of every environment's scenario (a copy)."""
+        return self._optimal.copy()
+
+    # -- helpers --------------------------------------------------------------------------------
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        actions = np.asarray(actions)
+        if actions.shape != (self.num_envs,) or actions.dtype.kind not in "iu":
+            raise ValueError(
+                f"actions must be an integer array of shape ({self.num_envs},), "
+                f"got {actions.dtype} {actions.shape}"
+            )
+        actions = actions.astype(np.int64, copy=False)
+        # One comparison: negative actions are huge as unsigned.
+        bad = actions.view(np.uint64) >= len(ACTIONS)
+        if bad.any():
+            i = int(bad.nonzero()[0][0])
+            raise ValueError(
+                f"actions must be in 0..3 ({', '.join(ACTIONS)}); environment {i} got "
+                f"{int(actions[i])}"
+            )
+        return actions
+
+    def _move(self, which: np.ndarray, old: np.ndarray, new: np.ndarray) -> None:
+        """Move the agents of environments ``which`` from cells ``old`` to ``new`` (in place)."""
+        planes = self._planes.reshape(-1)
+        cells = self._cells
+        base = which * (len(PLANES) * cells)
+        planes[base + old] = 1.0  # the cell left behind is background again
+        planes[base + 2 * cells + old] = 0.0
+        planes[base + new] = 0.0
+        planes[base + 2 * cells + new] = 1.0
+        self._agent[which] = new
+
+    def _prepare(self, batch: ScenarioBatch) -> ScenarioBatch:
+        """Render the first planes of a whole batch of scenarios at once, as it is drawn."""
+        planes = grid_planes_batch(batch.grids, batch.starts, batch.goals)
+        return replace(batch, planes=planes.reshape(len(batch), len(PLANES), self._cells))
+
+    def _reset_envs(self, which: np.ndarray) -> None:
+        """Give the environments ``which`` new scenarios from the queue."""
+        if which.size == 0:
+            return
+        assert self._queue is not None
+        batch = self._queue.take(which.size)
+        self._blocked[which, :-1] = batch.grids.reshape(which.size, self._cells)
+        self._agent[which] = batch.starts
+        self._goal[which] = batch.goals
+        self._optimal[which] = batch.optimal
+        self._steps[which] = 0
+        self._planes[which] = batch.planes
+
+    def _observe(self, which: np.ndarray | None = None) -> np.ndarray:
+        planes = self._planes if which is None else self._planes[which]
+        planes = planes.reshape(len(planes), len(PLANES), self.height, self.width)
+        if self.observation == "image":
+            return grid_to_image_planes(planes, self.image_size)
+        return planes.copy() if which is None else planes
+
+    def _info(self, reached: np.ndarray) -> dict[str, Any]:
+        every = np.ones(self.num_envs, dtype=np.bool_)  # one mask: every key is set everywhere
+        return {
+            "optimal": self._optimal.copy(),
+            "steps": self._steps.copy(),
+            "reached": reached.copy(),
+            "_optimal": every,
+            "_steps": every,
+            "_reached": every,
+        }

@@ -1,0 +1,121 @@
+"""Checkpoints: where they live, what they are called, and how they are saved and loaded.
+
+A checkpoint is found from what it was trained on, never from the evaluation seed or count:
+``checkpoints/<model>-<observation>-<distribution hash>.pt`` in the current folder, or under
+``$GRIDBENCH_CHECKPOINTS``. The hash covers ``Suite.distribution()`` (generator, parameters,
+map size, distance limits, step limit), so one checkpoint serves every suite that draws from
+that distribution, however many scenarios it evaluates and with whatever seed.
+
+The file is a ``torch.save`` of tensors and strings only, loaded with
+``torch.load(weights_only=True)``: loading never unpickles code. It holds the Q network's and
+E's weights and ``meta`` (JSON): model, config, observation kind, the training distribution and
+its hash, the training suite's name and hash, steps, seed, wall time, package versions and the
+final metrics. The resumable training state (replay, optimiser, target network, environments,
+generators) is a second file next to it, ``<name>.state``, and the training curves are
+``<name>.csv``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from gridbench.errors import GridbenchError
+
+FORMAT = "gridbench-dqn-v1"
+ENV_VAR = "GRIDBENCH_CHECKPOINTS"
+
+
+def checkpoint_dir() -> Path:
+    """``$GRIDBENCH_CHECKPOINTS``, or ``checkpoints`` in the current folder."""
+    return Path(os.environ.get(ENV_VAR) or "checkpoints")
+
+
+def distribution_hash(distribution: dict[str, Any]) -> str:
+    """12 hex digits of sha256 over the canonical JSON of a suite's ``distribution()``."""
+    blob = json.dumps(distribution, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def checkpoint_name(model: str, observation: str, distribution: dict[str, Any]) -> str:
+    return f"{model}-{observation}-{distribution_hash(distribution)}.pt"
+
+
+def default_path(model: str, observation: str, distribution: dict[str, Any]) -> Path:
+    return checkpoint_dir() / checkpoint_name(model, observation, distribution)
+
+
+def state_path(path: str | Path) -> Path:
+    """The resumable training state that goes with checkpoint ``path``."""
+    path = Path(path)
+    return path.with_name(path.stem + ".state")
+
+
+def curves_path(path: str | Path) -> Path:
+    path = Path(path)
+    return path.with_suffix(".csv")
+
+
+def suite_for(distribution: dict[str, Any], folder: str | Path = "suites") -> Path | None:
+    """A suite file under ``folder`` whose distribution is ``distribution`` (for messages)."""
+    from gridbench.suite import find_suites, load_suite
+
+    wanted = distribution_hash(distribution)
+    for path in find_suites(folder):
+        try:
+            if distribution_hash(load_suite(path).distribution()) == wanted:
+                return path
+        except GridbenchError:
+            continue
+    return None
+
+
+def missing_message(model: str, observation: str, distribution: dict[str, Any]) -> str:
+    """One line: no checkpoint, and the ``gridbench train`` command that makes one."""
+    path = default_path(model, observation, distribution)
+    suite = suite_for(distribution)
+    obs = "" if observation == "grid" else f" --obs {observation}"
+    if suite is not None:
+        command = f"gridbench train {model} --suite {suite}{obs}"
+    else:
+        size = f"{distribution.get('height')}x{distribution.get('width')}"
+        command = (
+            f"gridbench train {model} --suite SUITE{obs} (a suite drawing "
+            f"{distribution.get('generator')} {size} maps with {distribution.get('params')}, "
+            f"max_steps {distribution.get('max_steps')})"
+        )
+    return f"no {model} checkpoint for this suite's maps at {path}; make one with: {command}"
+
+
+def save(path: str | Path, tensors: dict[str, dict], meta: dict[str, Any]) -> None:
+    """Write a checkpoint atomically: ``tensors`` maps a network's name to its state dict."""
+    import torch
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {"format": FORMAT, "meta": json.dumps(meta, sort_keys=True, default=str), **tensors}
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
+def load(path: str | Path) -> tuple[dict[str, dict], dict[str, Any]]:
+    """(state dicts by network name, meta) of a checkpoint, loaded without unpickling code."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise GridbenchError(f"{path}: checkpoint not found")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a damaged file, or one that needs unpickling: refuse it
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise GridbenchError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {first})")
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise GridbenchError(f"{path}: not a gridbench DQN checkpoint (format {FORMAT})")
+    meta = json.loads(blob.pop("meta"))
+    blob.pop("format")
+    return blob, meta

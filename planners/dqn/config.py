@@ -1,0 +1,219 @@
+"""Settings of the four models, one dataclass each (PAPER.md, Table 2 and "Models compared").
+
+``DQNConfig`` holds every setting with the paper's values as defaults; the other three change
+only the Q network and the three policy switches, so P-DQN = DQN + all three switches and every
+ablation is one field away (``gridbench train dqn --set depth=true``). The suite and the CLI
+fill these same dataclasses (``config_from``).
+
+Speed settings (``num_envs``, ``batch_size``, ``gradient_steps``) default to the paper-exact
+loop: one environment, one gradient step of 32 samples per environment step.
+``FAST`` is the faster setting documented in the README: 16 environments stepped together and
+one gradient step of 512 samples per vector step, the same replay ratio (32 samples per
+environment step).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Any
+
+from gridbench.errors import GridbenchError
+
+#: The paper's step budgets: (pre_train_step, exploration steps) per map size (§IV).
+PAPER_BUDGETS: dict[tuple[int, int], tuple[int, int]] = {
+    (5, 5): (50_000, 1_450_000),
+    (8, 8): (150_000, 1_850_000),
+}
+
+#: What a step-limit transition becomes: ``terminal`` (Algorithm 1: y = r), ``bootstrap``
+#: (gymnasium's truncation: stored with terminated = False, y = r + gamma max q) or ``drop``
+#: (policy change 3: not stored at all).
+TRUNCATION = ("terminal", "bootstrap", "drop")
+
+#: The faster, documented default of ``gridbench train`` (see the module docstring).
+FAST: dict[str, Any] = {"num_envs": 16, "batch_size": 512, "gradient_steps": 1, "lr": 4e-4}
+
+
+@dataclass
+class DQNConfig:
+    """DQN (Algorithm 1): plain Q network, epsilon-greedy on argmax q, no policy changes."""
+
+    model: str = "dqn"
+    """Name of the model (checkpoint file names and the planner registry use it)."""
+    network: str = "plain"
+    """Q network: ``plain`` (Nature-DQN-like convolutions) or ``dense`` (Table 1)."""
+    depth: bool = False
+    """Policy change 1: train E in pre-training, exploit with argmax q(s, a) e(s, a) (eq. 13)."""
+    breadth: bool = False
+    """Policy change 2: wandering detection and the parallel greedy-random structure (Fig. 4)."""
+    truncation: str = "terminal"
+    """Policy change 3 is ``drop``; see ``TRUNCATION``."""
+
+    gamma: float = 0.9
+    """Discount factor (Table 2)."""
+    buffer_size: int = 150_000
+    """Replay capacity N (Table 2)."""
+    batch_size: int = 32
+    """Mini-batch (Table 2)."""
+    target_every: int = 5
+    """Copy the Q network to the target network every C gradient steps (Table 2)."""
+    pre_train_steps: int | None = None
+    """Random steps that fill replay (and train E) before Q learns; None: 50 000 on 5x5,
+    150 000 on 8x8 and other sizes (Table 2, §IV)."""
+    decline_steps: int = 30_000
+    """Steps after pre-training over which epsilon falls from 1 to 0.01 (Table 2)."""
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.01
+    total_steps: int | None = None
+    """Environment steps in all, pre-training included; None: the paper's 1.5 M (5x5) or 2.0 M
+    (8x8 and other sizes)."""
+    lr: float = 1e-4
+    """Adam learning rate (choice)."""
+    e_lr: float = 1e-3
+    """Adam learning rate of E (choice)."""
+    greedy_random_p: float = 0.3
+    """Greedy-random policy of the parallel structure: the probability of a random action
+    (choice; otherwise the move towards the goal, ignoring obstacles)."""
+
+    num_envs: int = 1
+    """Environments stepped together (speed; 1 is paper-exact)."""
+    gradient_steps: int = 1
+    """Gradient steps per vector step (after pre-training)."""
+
+    eval_every: int = 50_000
+    """Evaluate greedily on held-out scenarios every this many environment steps."""
+    eval_count: int = 500
+    """Held-out scenarios per evaluation (the first ones of the suite)."""
+    log_every: int = 2_000
+    """Write a row of training curves every this many environment steps."""
+    save_every: int = 100_000
+    """Save the resumable training state every this many environment steps."""
+    threads: int = 2
+    """torch threads while training (both cores)."""
+
+    def __post_init__(self) -> None:
+        if self.network not in ("plain", "dense"):
+            raise GridbenchError(f"network must be 'plain' or 'dense', got {self.network!r}")
+        if self.truncation not in TRUNCATION:
+            raise GridbenchError(
+                f"truncation must be one of {', '.join(TRUNCATION)}, got {self.truncation!r}"
+            )
+        for name in ("buffer_size", "batch_size", "target_every", "num_envs", "gradient_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise GridbenchError(f"{name} must be an integer >= 1, got {value!r}")
+
+    def budgets(self, height: int, width: int) -> tuple[int, int]:
+        """(pre_train_steps, total_steps) for maps of this size."""
+        pre, explore = PAPER_BUDGETS.get((height, width), PAPER_BUDGETS[(8, 8)])
+        pre = pre if self.pre_train_steps is None else self.pre_train_steps
+        total = pre + explore if self.total_steps is None else self.total_steps
+        return pre, total
+
+
+@dataclass
+class PDQNConfig(DQNConfig):
+    """P-DQN: DQN's plain network with all three policy changes."""
+
+    model: str = "p-dqn"
+    depth: bool = True
+    breadth: bool = True
+    truncation: str = "drop"
+
+
+@dataclass
+class NDQNConfig(DQNConfig):
+    """N-DQN: the dense Q network of Table 1, no policy changes."""
+
+    model: str = "n-dqn"
+    network: str = "dense"
+
+
+@dataclass
+class PNDQNConfig(DQNConfig):
+    """PN-DQN: the dense Q network and all three policy changes (the paper's model)."""
+
+    model: str = "pn-dqn"
+    network: str = "dense"
+    depth: bool = True
+    breadth: bool = True
+    truncation: str = "drop"
+
+
+MODELS: dict[str, type[DQNConfig]] = {
+    "dqn": DQNConfig,
+    "p-dqn": PDQNConfig,
+    "n-dqn": NDQNConfig,
+    "pn-dqn": PNDQNConfig,
+}
+
+
+def _parse(value: str, kind: Any) -> Any:
+    text = value.strip()
+    if text.lower() in ("none", "null"):
+        return None
+    kind = str(kind)
+    if kind == "bool":
+        if text.lower() in ("1", "true", "yes", "on"):
+            return True
+        if text.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ValueError(f"not a boolean: {value!r}")
+    if "int" in kind:
+        return int(text.replace("_", ""))
+    if "float" in kind:
+        return float(text)
+    return text
+
+
+def config_from(model: str, overrides: dict[str, Any] | None = None) -> DQNConfig:
+    """The config of ``model`` with ``overrides`` (values or strings from the command line)."""
+    if model not in MODELS:
+        import difflib
+
+        close = difflib.get_close_matches(model, MODELS, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise GridbenchError(f"unknown model {model!r}{hint}; known: {', '.join(MODELS)}")
+    cls = MODELS[model]
+    known = {f.name: f for f in fields(cls)}
+    values: dict[str, Any] = {}
+    for key, value in (overrides or {}).items():
+        if key not in known or key == "model":
+            raise GridbenchError(
+                f"unknown {model} setting {key!r}; known: {', '.join(k for k in known if k != 'model')}"
+            )
+        if isinstance(value, str):
+            try:
+                value = _parse(value, known[key].type)
+            except ValueError as exc:
+                raise GridbenchError(f"{model} setting {key}: {exc}") from None
+        values[key] = value
+    return cls(**values)
+
+
+def as_dict(config: DQNConfig) -> dict[str, Any]:
+    return dataclasses.asdict(config)
+
+
+def from_dict(data: dict[str, Any]) -> DQNConfig:
+    """Rebuild a config saved with ``as_dict`` (checkpoints)."""
+    data = dict(data)
+    cls = MODELS[data.pop("model")]
+    known = {f.name for f in fields(cls)}
+    return cls(**{k: v for k, v in data.items() if k in known})
+
+
+__all__ = [
+    "DQNConfig",
+    "PDQNConfig",
+    "NDQNConfig",
+    "PNDQNConfig",
+    "MODELS",
+    "FAST",
+    "PAPER_BUDGETS",
+    "TRUNCATION",
+    "config_from",
+    "as_dict",
+    "from_dict",
+]

@@ -1,0 +1,135 @@
+"""Training-environment speed: the vector env, scenario draws, image planes, and Q-learning.
+
+The issue's bars (measured with a random policy, so an episode ends every few steps and resets
+are part of what is timed): ``GridNavVectorEnv`` with 256 environments on the paper's 8x8
+distribution at >= 2 M env-steps/s with grid observations and >= 100 k with image observations.
+``extra_info`` carries ``env_steps_per_s`` (or ``scenarios_per_s``, ``states_per_s``); every
+benchmark checks what it timed. Run with ``pytest tests/benchmarks/test_bench_env.py
+--benchmark-only``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gridbench.api import Budget
+from gridbench.env import GridNavEnv, grid_planes_batch, grid_to_image_planes
+from gridbench.scenario_source import DistributionSource
+from gridbench.suite import load_suite
+from gridbench.vector_env import GridNavVectorEnv
+from planners.qlearning import make as make_qlearning
+
+SUITE_8 = Path(__file__).resolve().parents[2] / "suites" / "random_8x8.yaml"
+NUM_ENVS = 256
+GROUP = "env-8x8"
+
+
+def _throughput(benchmark: Any, key: str, count: int) -> None:
+    if benchmark.stats:
+        benchmark.extra_info[key] = count / benchmark.stats.stats.mean
+
+
+@pytest.mark.parametrize(("observation", "steps"), [("grid", 200), ("image", 20)])
+def test_vector_env_step(benchmark: Any, observation: str, steps: int) -> None:
+    envs = GridNavVectorEnv(NUM_ENVS, observation=observation)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # past the start, where every environment is fresh
+        envs.step(rng.integers(0, 4, size=NUM_ENVS))
+
+    def setup() -> tuple[tuple[np.ndarray], dict[str, Any]]:
+        return (rng.integers(0, 4, size=(steps, NUM_ENVS)),), {}
+
+    def run(actions: np.ndarray) -> tuple[np.ndarray, int, int, float]:
+        ended = reached = 0
+        total = 0.0
+        for row in actions:
+            obs, rewards, terminated, truncated, info = envs.step(row)
+            ended += int((terminated | truncated).sum())
+            reached += int(info["reached"].sum())
+            total += float(rewards.sum())
+        return obs, ended, reached, total
+
+    benchmark.group = f"{GROUP}-vector-{observation}"
+    obs, ended, reached, total = benchmark.pedantic(
+        run, setup=setup, rounds=15 if observation == "grid" else 10, warmup_rounds=2
+    )
+    assert obs.shape == (NUM_ENVS, *envs.single_observation_space.shape)
+    np.testing.assert_array_equal(obs.sum(axis=1), 1.0)
+    # A random policy crashes often and reaches the goal now and then.
+    assert ended > steps * NUM_ENVS // 20 and reached > 0
+    benchmark.extra_info.update(num_envs=NUM_ENVS, observation=observation, ended=ended)
+    _throughput(benchmark, "env_steps_per_s", steps * NUM_ENVS)
+
+
+def test_single_env_step(benchmark: Any) -> None:
+    env = GridNavEnv()
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    steps = 2000
+
+    def setup() -> tuple[tuple[np.ndarray], dict[str, Any]]:
+        return (rng.integers(0, 4, size=steps),), {}
+
+    def run(actions: np.ndarray) -> int:
+        episodes = 0
+        for action in actions:
+            _, _, terminated, truncated, _ = env.step(int(action))
+            if terminated or truncated:
+                env.reset()
+                episodes += 1
+        return episodes
+
+    benchmark.group = f"{GROUP}-single"
+    episodes = benchmark.pedantic(run, setup=setup, rounds=10, warmup_rounds=1)
+    assert episodes > steps // 20
+    _throughput(benchmark, "env_steps_per_s", steps)
+
+
+def test_scenario_draws(benchmark: Any) -> None:
+    source = DistributionSource(size=8, max_distance=25)
+    rng = np.random.default_rng(0)
+    count = 4096
+    benchmark.group = f"{GROUP}-scenarios"
+    batch = benchmark.pedantic(source.draw, args=(count, rng), rounds=20, warmup_rounds=2)
+    assert len(batch) == count and batch.optimal.min() >= 1 and batch.optimal.max() <= 25
+    _throughput(benchmark, "scenarios_per_s", count)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_image_planes_of_a_replay_batch(benchmark: Any, backend: str) -> None:
+    """What a DQN on the 80x80 input does per gradient step: upscale 32 stored cell states."""
+    batch = DistributionSource(size=8).draw(32, np.random.default_rng(0))
+    states = grid_planes_batch(batch.grids, batch.starts, batch.goals, dtype=np.uint8)
+    if backend == "torch":
+        torch = pytest.importorskip("torch")
+        states = torch.from_numpy(states)
+    benchmark.group = f"{GROUP}-image-planes"
+    images = benchmark.pedantic(grid_to_image_planes, args=(states,), rounds=200, warmup_rounds=5)
+    assert tuple(images.shape) == (32, 4, 80, 80)
+    assert int(images.sum()) == 32 * 80 * 80
+    _throughput(benchmark, "states_per_s", 32)
+
+
+def test_qlearning_plan(benchmark: Any) -> None:
+    suite = load_suite(SUITE_8)
+    scenarios = suite.scenarios()[:50]
+    planner = make_qlearning()
+    budget: Budget = suite.budget
+    rng = np.random.default_rng(0)
+
+    def run() -> int:
+        solved = 0
+        for scenario in scenarios:
+            result = planner.plan(scenario.problem(), budget, rng)
+            solved += result.path is not None and len(result.path) - 1 == scenario.optimal
+        return solved
+
+    benchmark.group = f"{GROUP}-qlearning"
+    solved = benchmark.pedantic(run, rounds=5, warmup_rounds=1)
+    assert solved >= 49
+    _throughput(benchmark, "queries_per_s", len(scenarios))

@@ -1,0 +1,612 @@
+"""The gymnasium environments: API conformance, the MDP's rules, observations, vector stepping."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from conftest import ROOT, cli_env
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+
+import gridbench
+from gridbench.api import MOVES, Problem
+from gridbench.env import (
+    AGENT_COLOUR,
+    ENV_ID,
+    PAPER_COLOURS,
+    GridNavEnv,
+    Rewards,
+    grid_planes,
+    grid_planes_batch,
+    grid_to_image_planes,
+    image_to_planes,
+    paper_rgb_image,
+    pixel_counts,
+    transition_table,
+)
+from gridbench.errors import GridbenchError
+from gridbench.oracle import bfs_distances
+from gridbench.scenario_source import (
+    DistributionSource,
+    FixedSource,
+    ScenarioQueue,
+    _sample_pairs,
+    _sample_pairs_bits,
+    sample_start_goal_batch,
+)
+from gridbench.scenarios import generate_scenarios
+from gridbench.suite import load_suite
+from gridbench.vector_env import GridNavVectorEnv
+
+SUITE_8 = ROOT / "suites" / "random_8x8.yaml"
+SUITE_5 = ROOT / "suites" / "random_5x5.yaml"
+
+# A 3x4 map: '#' blocked. Start (0, 0), goal (2, 3); the shortest path has 5 moves.
+CORRIDOR = np.array(
+    [
+        [0, 0, 0, 0],
+        [0, 1, 1, 0],
+        [0, 0, 0, 0],
+    ],
+    dtype=bool,
+)
+UP, DOWN, LEFT, RIGHT = range(4)
+
+
+def corridor_env(**kwargs) -> GridNavEnv:
+    return GridNavEnv(Problem(CORRIDOR, (0, 0), (2, 3)), **kwargs)
+
+
+# -- gymnasium conformance --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("observation", ["grid", "image"])
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_check_env_passes(observation: str, render_mode: str | None) -> None:
+    env = gymnasium.make(ENV_ID, observation=observation, render_mode=render_mode)
+    check_env(env.unwrapped)
+
+
+@pytest.mark.filterwarnings(
+    # gymnasium.make wraps every env (OrderEnforcing, PassiveEnvChecker) and check_env then
+    # warns that the env is wrapped; that warning is about gymnasium's own wrappers.
+    "ignore:.*is different from the unwrapped version:UserWarning"
+)
+@pytest.mark.parametrize("observation", ["grid", "image"])
+def test_check_env_passes_on_the_made_env(observation: str) -> None:
+    check_env(gymnasium.make(ENV_ID, observation=observation))
+
+
+def test_importing_gridbench_registers_the_env_without_importing_gymnasium() -> None:
+    code = (
+        "import sys, gridbench\n"
+        "assert 'gymnasium' not in sys.modules\n"
+        "import gymnasium\n"
+        "print(gymnasium.spec('gridbench/GridNav-v0').entry_point)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "gridbench.env:GridNavEnv"
+    # And the other order: gymnasium first.
+    code = "import gymnasium, gridbench\nprint(gymnasium.spec('gridbench/GridNav-v0').id)\n"
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == ENV_ID == gridbench.ENV_ID
+
+
+def test_reset_with_a_seed_repeats() -> None:
+    env = gymnasium.make(ENV_ID)
+    first = [env.reset(seed=7)[0]] + [env.reset()[0] for _ in range(5)]
+    again = [env.reset(seed=7)[0]] + [env.reset()[0] for _ in range(5)]
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+    other = env.reset(seed=8)[0]
+    assert not all(np.array_equal(other, a) for a in first)
+
+
+def test_made_env_runs_episodes_cleanly() -> None:
+    env = gymnasium.make(ENV_ID, observation="image")
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    ends = 0
+    for _ in range(200):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert obs in env.observation_space
+        if terminated or truncated:
+            ends += 1
+            env.reset()
+    assert ends > 10
+
+
+def test_make_vec_builds_the_numpy_vector_env() -> None:
+    envs = gymnasium.make_vec(ENV_ID, num_envs=5)
+    assert isinstance(envs.unwrapped, GridNavVectorEnv)
+    obs, info = envs.reset(seed=3)
+    assert obs.shape == (5, 4, 8, 8) and obs in envs.observation_space
+    again, _ = envs.reset(seed=3)
+    np.testing.assert_array_equal(obs, again)
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+
+
+# -- the MDP's rules ----------------------------------------------------------------------------
+
+
+def test_moves_crashes_reach_and_info() -> None:
+    env = corridor_env()
+    obs, info = env.reset(seed=0)
+    assert info == {"optimal": 5, "steps": 0, "reached": False}
+    assert env.agent == (0, 0) and env.goal == (2, 3)
+    for action, cell in ((RIGHT, (0, 1)), (RIGHT, (0, 2)), (RIGHT, (0, 3)), (DOWN, (1, 3))):
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert (reward, terminated, truncated) == (0.0, False, False)
+        assert env.agent == cell
+    obs, reward, terminated, truncated, info = env.step(DOWN)
+    assert (reward, terminated, truncated) == (1.0, True, False)
+    assert info == {"optimal": 5, "steps": 5, "reached": True}
+    # Standing on the goal, the agent hides it.
+    assert obs[2, 2, 3] == 1 and obs[3].sum() == 0
+
+
+@pytest.mark.parametrize(
+    "actions", [[UP], [LEFT], [DOWN, RIGHT]], ids=["off-top", "off-left", "obstacle"]
+)
+def test_a_crash_terminates_and_the_agent_stays(actions: list[int]) -> None:
+    env = corridor_env()
+    env.reset(seed=0)
+    for action in actions[:-1]:
+        env.step(action)
+    before = env.agent
+    obs, reward, terminated, truncated, info = env.step(actions[-1])
+    assert (reward, terminated, truncated) == (-1.0, True, False)
+    assert env.agent == before and obs[2][before] == 1
+    assert info["reached"] is False and info["steps"] == len(actions)
+
+
+def test_the_step_limit_truncates() -> None:
+    env = corridor_env(max_steps=3)
+    env.reset(seed=0)
+    results = [env.step(action)[1:4] for action in (RIGHT, LEFT, RIGHT)]
+    assert results == [(0.0, False, False), (0.0, False, False), (0.0, False, True)]
+    with pytest.raises(gymnasium.error.ResetNeeded):
+        env.step(RIGHT)
+
+
+def test_rewards_are_configurable() -> None:
+    env = corridor_env(rewards={"reach": 10, "crash": -5, "step": -0.1})
+    assert env.rewards == Rewards(10.0, -5.0, -0.1)
+    env.reset(seed=0)
+    assert env.step(RIGHT)[1] == pytest.approx(-0.1)
+    assert env.step(UP)[1] == -5.0
+    with pytest.raises(GridbenchError, match="unknown reward 'goal'"):
+        corridor_env(rewards={"goal": 1})
+
+
+def test_transition_table_agrees_with_the_env() -> None:
+    batch = DistributionSource(size=8, max_distance=25).draw(10, np.random.default_rng(0))
+    for i in range(len(batch)):
+        grid, _, goal, _ = batch.cells(i)
+        table = transition_table(grid)
+        reachable = np.flatnonzero(bfs_distances(grid, goal).ravel() > 0)
+        env = GridNavEnv(Problem(grid, divmod(int(reachable[0]), 8), goal))
+        for cell in reachable:
+            start = divmod(int(cell), 8)
+            for action in range(4):
+                env.reset(options={"scenario": Problem(grid, start, goal)})
+                _, reward, terminated, _, _ = env.step(action)
+                target = table[cell, action]
+                if target < 0:
+                    assert (reward, terminated, env.agent) == (-1.0, True, start)
+                else:
+                    assert env.agent == divmod(int(target), 8)
+                    assert terminated == (env.agent == goal)
+
+
+# -- observations --------------------------------------------------------------------------------
+
+
+def test_grid_planes_are_one_hot() -> None:
+    batch = DistributionSource(size=8).draw(50, np.random.default_rng(1))
+    planes = grid_planes_batch(batch.grids, batch.starts, batch.goals)
+    assert planes.shape == (50, 4, 8, 8) and planes.dtype == np.float32
+    np.testing.assert_array_equal(planes.sum(axis=1), 1.0)
+    np.testing.assert_array_equal(planes[:, 1].astype(bool), batch.grids)
+    rows = np.arange(50)
+    assert (planes[rows, 2].reshape(50, -1)[rows, batch.starts] == 1).all()
+    assert (planes[rows, 3].reshape(50, -1)[rows, batch.goals] == 1).all()
+    one = grid_planes(*batch.cells(0)[:3])
+    np.testing.assert_array_equal(one, planes[0])
+
+
+def test_pixel_counts() -> None:
+    assert (pixel_counts(5) == 16).all() and (pixel_counts(8) == 10).all()
+    counts = pixel_counts(7)
+    assert counts.sum() == 80 and set(counts) == {11, 12}
+    assert pixel_counts(80).tolist() == [1] * 80
+
+
+def _states(size: int, count: int, seed: int) -> list[tuple[np.ndarray, tuple, tuple]]:
+    """Scenarios of the paper's distribution, each with the agent at the start, somewhere
+    along the way, and on the goal."""
+    batch = DistributionSource(size=size, max_distance=3 * size).draw(
+        count, np.random.default_rng(seed)
+    )
+    rng = np.random.default_rng(seed + 1)
+    states = []
+    for i in range(count):
+        grid, start, goal, _ = batch.cells(i)
+        free = np.argwhere(~grid)
+        elsewhere = tuple(int(v) for v in free[rng.integers(len(free))])
+        states += [(grid, start, goal), (grid, elsewhere, goal), (grid, goal, goal)]
+    return states
+
+
+@pytest.mark.parametrize(("size", "cell_px"), [(5, 16), (8, 10)])
+def test_image_planes_equal_the_papers_pipeline_pixel_for_pixel(size: int, cell_px: int) -> None:
+    for grid, agent, goal in _states(size, 60, seed=size):
+        rgb = paper_rgb_image(grid, agent, goal)
+        assert rgb.shape == (80, 80, 3) and rgb.dtype == np.uint8
+        # One colour per cell_px x cell_px block: the picture really has the paper's cell size.
+        r, c = agent
+        block = rgb[r * cell_px : (r + 1) * cell_px, c * cell_px : (c + 1) * cell_px]
+        assert (block == PAPER_COLOURS["agent"]).all()
+        expected = image_to_planes(rgb)
+        fast = grid_to_image_planes(grid_planes(grid, agent, goal))
+        assert fast.dtype == np.float32 and fast.shape == (4, 80, 80)
+        np.testing.assert_array_equal(fast, expected)
+
+
+def test_image_planes_of_odd_sizes_match_too() -> None:
+    for grid, agent, goal in _states(7, 10, seed=3):
+        expected = image_to_planes(paper_rgb_image(grid, agent, goal))
+        np.testing.assert_array_equal(
+            grid_to_image_planes(grid_planes(grid, agent, goal)), expected
+        )
+
+
+def test_env_image_observation_is_the_papers_picture() -> None:
+    env = GridNavEnv(SUITE_5, observation="image")
+    obs, _ = env.reset(seed=4)
+    assert obs.shape == (4, 80, 80)
+    for _ in range(20):
+        expected = image_to_planes(paper_rgb_image(env.grid, env.agent, env.goal))
+        np.testing.assert_array_equal(obs, expected)
+        obs, _, terminated, truncated, _ = env.step(int(env.np_random.integers(4)))
+        if terminated or truncated:
+            obs, _ = env.reset()
+
+
+def test_grid_to_image_planes_batches_dtypes_and_torch() -> None:
+    torch = pytest.importorskip("torch")
+    batch = DistributionSource(size=8).draw(6, np.random.default_rng(2))
+    planes = grid_planes_batch(batch.grids, batch.starts, batch.goals, dtype=np.uint8)
+    images = grid_to_image_planes(planes)
+    assert images.shape == (6, 4, 80, 80) and images.dtype == np.uint8
+    for i in range(6):
+        grid, start, goal, _ = batch.cells(i)
+        np.testing.assert_array_equal(
+            images[i], image_to_planes(paper_rgb_image(grid, start, goal))
+        )
+    stacked = grid_to_image_planes(planes.reshape(2, 3, 4, 8, 8))
+    np.testing.assert_array_equal(stacked.reshape(6, 4, 80, 80), images)
+    as_torch = grid_to_image_planes(torch.from_numpy(planes.astype(np.float32)))
+    assert isinstance(as_torch, torch.Tensor) and as_torch.dtype == torch.float32
+    np.testing.assert_array_equal(as_torch.numpy(), images.astype(np.float32))
+    odd = grid_planes_batch(np.zeros((2, 7, 9), bool), np.array([0, 5]), np.array([3, 62]))
+    np.testing.assert_array_equal(
+        grid_to_image_planes(torch.from_numpy(odd)).numpy(), grid_to_image_planes(odd)
+    )
+
+
+def test_render_draws_map_trail_and_agent() -> None:
+    env = corridor_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    for action in (RIGHT, RIGHT):
+        env.step(action)
+    image = env.render()
+    assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+    px = image.shape[0] // CORRIDOR.shape[0]
+    r, c = env.agent
+    centre = image[r * px + px // 2, c * px + px // 2]
+    assert tuple(centre) == AGENT_COLOUR
+    # The trail is drawn: the cell between start and agent is not plain white.
+    passed = image[0 * px + px // 2, 1 * px + px // 2]
+    assert tuple(passed) != (255, 255, 255)
+
+
+# -- bad input -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("action", [4, -1, 1.0, "up", True, np.array([1, 2])])
+def test_an_action_outside_0_to_3_is_a_clear_error(action: object) -> None:
+    env = corridor_env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be"):
+        env.step(action)
+    # np integers and 0-d arrays are fine.
+    env.step(np.int64(RIGHT))
+    env.step(np.array(LEFT))
+
+
+def test_a_fixed_scenario_whose_start_is_blocked_is_a_clear_error() -> None:
+    blocked_start = Problem(CORRIDOR, (1, 1), (2, 3))
+    with pytest.raises(GridbenchError, match=r"start \(1, 1\) is a blocked cell"):
+        GridNavEnv(blocked_start)
+    env = corridor_env()
+    with pytest.raises(GridbenchError, match=r"start \(1, 1\) is a blocked cell"):
+        env.reset(options={"scenario": blocked_start})
+
+
+@pytest.mark.parametrize(
+    ("scenario", "message"),
+    [
+        (Problem(CORRIDOR, (0, 0), (1, 2)), r"goal \(1, 2\) is a blocked cell"),
+        (Problem(CORRIDOR, (0, 0), (3, 0)), r"goal \(3, 0\) is outside the 3x4 grid"),
+        (Problem(CORRIDOR, (0, 0), (0, 0)), "start and goal are the same cell"),
+        (Problem(np.array([[0, 1, 0]], bool), (0, 0), (0, 2)), "cannot be reached"),
+        (Problem(np.zeros((4, 4), bool), (0, 0), (3, 3)), "the map is 4x4"),
+        ("not a scenario", "must be a Scenario, a Problem or a mapping"),
+    ],
+)
+def test_bad_fixed_scenarios_are_clear_errors(scenario: object, message: str) -> None:
+    env = corridor_env()
+    with pytest.raises(GridbenchError, match=message):
+        env.reset(options={"scenario": scenario})
+
+
+def test_a_map_too_large_for_the_image_is_a_clear_error() -> None:
+    with pytest.raises(GridbenchError, match="a 81x81 map cannot be drawn as a 80x80 image"):
+        GridNavEnv(generator="empty", size=81, observation="image")
+    with pytest.raises(GridbenchError, match="at most 80 cells a side"):
+        GridNavVectorEnv(2, generator="random", size=(10, 100), observation="image")
+    with pytest.raises(GridbenchError, match="cannot be drawn"):
+        grid_to_image_planes(np.zeros((4, 90, 90), np.float32))
+    # Grid observations of large maps are fine, and 80 cells fit the image one pixel each.
+    assert GridNavEnv(generator="empty", size=81).observation_space.shape == (4, 81, 81)
+    assert GridNavEnv(generator="empty", size=80, observation="image").reset(seed=0)[0].shape == (
+        4,
+        80,
+        80,
+    )
+
+
+def test_other_bad_arguments_are_clear_errors() -> None:
+    with pytest.raises(GridbenchError, match="observation must be one of grid, image"):
+        GridNavEnv(observation="pixels")
+    with pytest.raises(GridbenchError, match="unknown environment argument 'sizes'"):
+        GridNavEnv(sizes=8)
+    with pytest.raises(GridbenchError, match="cannot be given together with a source"):
+        GridNavEnv(SUITE_8, size=5)
+    with pytest.raises(GridbenchError, match="unknown reset option 'seed'"):
+        GridNavEnv().reset(options={"seed": 1})
+    with pytest.raises(GridbenchError, match="unknown map generator 'radnom'"):
+        GridNavEnv(generator="radnom")
+    with pytest.raises(gymnasium.error.ResetNeeded):
+        GridNavEnv().step(0)
+
+
+# -- scenario sources ------------------------------------------------------------------------------
+
+
+def test_a_suite_source_draws_its_distribution_not_its_scenarios() -> None:
+    suite = load_suite(SUITE_8)
+    env = GridNavEnv(suite)
+    assert (env.height, env.width, env.max_steps) == (8, 8, 25)
+    held_out = {s.id for s in suite.scenarios()[:500]}
+    from gridbench.scenarios import scenario_id
+
+    drawn = DistributionSource.from_suite(suite).draw(500, np.random.default_rng(suite.seed))
+    ids = {scenario_id(*drawn.cells(i)[:3]) for i in range(len(drawn))}
+    # Independent draws can coincide on an 8x8 map, but not wholesale.
+    assert len(ids & held_out) < 5
+    assert drawn.optimal.max() <= suite.max_distance
+    # A suite file path works as well.
+    assert GridNavEnv(str(SUITE_5)).max_steps == 15
+
+
+def test_batched_draws_are_valid_scenarios() -> None:
+    for size, max_distance in ((5, 15), (8, 25), (9, 6), ((4, 16), None)):
+        source = DistributionSource(size=size, min_distance=2, max_distance=max_distance)
+        batch = source.draw(300, np.random.default_rng(0))
+        assert len(batch) == 300
+        for i in range(len(batch)):
+            grid, start, goal, optimal = batch.cells(i)
+            assert not grid[start] and not grid[goal]
+            assert bfs_distances(grid, goal)[start] == optimal
+            assert 2 <= optimal <= (max_distance or 10**9)
+
+
+def test_batched_draws_follow_generate_scenarios_distribution() -> None:
+    """Same distribution as the suites' own sampler: compare means with a 5-sigma margin."""
+    source = DistributionSource(size=8, max_distance=25)
+    drawn = source.draw(20_000, np.random.default_rng(0))
+    reference = generate_scenarios("random", {}, 8, 8, 4000, seed=1, max_distance=25)
+    ref_optimal = np.array([s.optimal for s in reference], dtype=float)
+    ref_density = np.array([s.grid.mean() for s in reference])
+    for ours, theirs in (
+        (drawn.optimal.astype(float), ref_optimal),
+        (drawn.grids.reshape(len(drawn), -1).mean(axis=1), ref_density),
+    ):
+        margin = 5 * np.sqrt(ours.var() / ours.size + theirs.var() / theirs.size)
+        assert abs(ours.mean() - theirs.mean()) < margin
+
+
+def test_the_bit_parallel_sampler_agrees_with_the_queue_sampler() -> None:
+    rng = np.random.default_rng(5)
+    grids = (rng.random((500, 8, 8)) < rng.uniform(0.1, 0.5, (500, 1, 1))).reshape(500, 64)
+    uniforms = rng.random((500, 8))
+    results = []
+    for kernel in (_sample_pairs, _sample_pairs_bits):
+        out = [np.full(500, -1, np.int64), np.full(500, -1, np.int64), np.zeros(500, np.int64)]
+        kernel(grids, 8, uniforms, 3, 9, *out)
+        results.append(out)
+    (s1, _, o1), (s2, g2, o2) = results
+    # The same start choices; the goal may differ (another order), its distance range not.
+    np.testing.assert_array_equal(s1, s2)
+    ok = s2 >= 0
+    assert ok.mean() > 0.8
+    for i in np.flatnonzero(ok):
+        start = divmod(int(s2[i]), 8)
+        assert bfs_distances(grids[i].reshape(8, 8), start).ravel()[g2[i]] == o2[i]
+    assert ((3 <= o2[ok]) & (o2[ok] <= 9)).all()
+
+
+def test_impossible_distributions_are_clear_errors() -> None:
+    source = DistributionSource(generator="empty", size=3, min_distance=5)
+    with pytest.raises(GridbenchError, match="cannot produce a connected start/goal"):
+        source.draw(4, np.random.default_rng(0))
+    assert len(sample_start_goal_batch(np.ones((3, 4, 4), bool), np.random.default_rng(0))) == 0
+
+
+def test_fixed_source_and_queue() -> None:
+    scenarios = load_suite(SUITE_5).scenarios()[:3]
+    source = FixedSource(scenarios)
+    queue = ScenarioQueue(source, np.random.default_rng(0), batch_size=4)
+    batch = queue.take(10)  # crosses batch boundaries
+    assert len(batch) == 10
+    ids = {s.id for s in scenarios}
+    from gridbench.scenarios import scenario_id
+
+    assert {scenario_id(*batch.cells(i)[:3]) for i in range(10)} <= ids
+    env = GridNavEnv(scenarios)
+    assert env.max_steps == 15
+    with pytest.raises(GridbenchError, match="share a map shape"):
+        FixedSource([scenarios[0], Problem(CORRIDOR, (0, 0), (2, 3))])
+
+
+def test_file_suites_have_no_distribution() -> None:
+    class FileSuite:
+        path = "maps.yaml"
+        source = "movingai"
+        generator = None
+
+    with pytest.raises(GridbenchError, match="no map distribution to train on"):
+        DistributionSource.from_suite(FileSuite())
+
+
+# -- the vector environment ------------------------------------------------------------------------
+
+
+def _scenario_of(planes: np.ndarray) -> Problem:
+    """The map, agent and goal shown by grid planes (4, H, W)."""
+    agent = tuple(int(v) for v in np.argwhere(planes[2])[0])
+    goal = np.argwhere(planes[3])
+    return Problem(planes[1].astype(bool), agent, tuple(int(v) for v in goal[0]))
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_vector_env_steps_like_single_envs(mode: AutoresetMode) -> None:
+    n = 16
+    envs = GridNavVectorEnv(n, SUITE_8, max_steps=6, autoreset_mode=mode)
+    singles = [GridNavEnv(SUITE_8, max_steps=6) for _ in range(n)]
+    obs, info = envs.reset(seed=11)
+    for i, env in enumerate(singles):
+        single_obs, single_info = env.reset(options={"scenario": _scenario_of(obs[i])})
+        np.testing.assert_array_equal(single_obs, obs[i])
+        assert single_info["optimal"] == info["optimal"][i]
+    rng = np.random.default_rng(0)
+    restarting = np.zeros(n, dtype=bool)
+    seen = {"terminated": 0, "truncated": 0, "reached": 0}
+    for _ in range(200):
+        actions = rng.integers(0, 4, size=n)
+        obs, rewards, terminated, truncated, info = envs.step(actions)
+        assert not (terminated & truncated).any()
+        for i, env in enumerate(singles):
+            if restarting[i]:  # NEXT_STEP: this step only reset environment i
+                assert (rewards[i], terminated[i], truncated[i]) == (0.0, False, False)
+                assert info["steps"][i] == 0
+                env.reset(options={"scenario": _scenario_of(obs[i])})
+                continue
+            s_obs, s_reward, s_term, s_trunc, s_info = env.step(int(actions[i]))
+            assert (rewards[i], terminated[i], truncated[i]) == (s_reward, s_term, s_trunc)
+            ended = s_term or s_trunc
+            if mode == AutoresetMode.SAME_STEP and ended:
+                assert info["_final_obs"][i]
+                np.testing.assert_array_equal(info["final_obs"][i], s_obs)
+                assert info["final_info"]["reached"][i] == s_info["reached"]
+                assert info["final_info"]["steps"][i] == s_info["steps"]
+                env.reset(options={"scenario": _scenario_of(obs[i])})
+                assert info["steps"][i] == 0
+            else:
+                np.testing.assert_array_equal(s_obs, obs[i])
+                assert info["steps"][i] == s_info["steps"]
+                assert info["reached"][i] == s_info["reached"]
+            assert info["optimal"][i] == s_info["optimal"] or ended
+        restarting = (terminated | truncated) if mode == AutoresetMode.NEXT_STEP else restarting
+        seen["terminated"] += int(terminated.sum())
+        seen["truncated"] += int(truncated.sum())
+        seen["reached"] += int(info.get("final_info", info)["reached"].sum())
+    assert min(seen.values()) > 0, seen
+
+
+def test_vector_env_image_observations_and_grid_state() -> None:
+    envs = GridNavVectorEnv(8, SUITE_5, observation="image")
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (8, 4, 80, 80) and obs in envs.observation_space
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        grid_state = envs.grid_observation()
+        np.testing.assert_array_equal(grid_to_image_planes(grid_state), obs)
+        for i in range(8):
+            p = _scenario_of(grid_state[i]) if grid_state[i][3].any() else None
+            if p is not None:
+                expected = image_to_planes(paper_rgb_image(p.grid, p.start, p.goal))
+                np.testing.assert_array_equal(obs[i], expected)
+        obs, *_ = envs.step(rng.integers(0, 4, size=8))
+
+
+def test_vector_env_returns_fresh_arrays_and_repeats_with_a_seed() -> None:
+    envs = GridNavVectorEnv(4)
+    first, _ = envs.reset(seed=5)
+    second, *_ = envs.step(np.zeros(4, dtype=np.int64))
+    assert not np.shares_memory(first, second)
+    trajectory = [first, second] + [envs.step(np.full(4, RIGHT))[0] for _ in range(10)]
+    envs.reset(seed=5)
+    envs.step(np.zeros(4, dtype=np.int64))
+    again = [envs.step(np.full(4, RIGHT))[0] for _ in range(10)]
+    for a, b in zip(trajectory[2:], again, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_vector_env_reset_mask() -> None:
+    envs = GridNavVectorEnv(6)
+    obs, _ = envs.reset(seed=0)
+    mask = np.array([True, False] * 3)
+    new, info = envs.reset(options={"reset_mask": mask})
+    np.testing.assert_array_equal(new[~mask], obs[~mask])
+    assert not all(np.array_equal(new[i], obs[i]) for i in np.flatnonzero(mask))
+    with pytest.raises(GridbenchError, match="reset_mask must be a bool array"):
+        envs.reset(options={"reset_mask": [1, 0]})
+
+
+def test_vector_env_bad_actions_are_clear_errors() -> None:
+    envs = GridNavVectorEnv(3)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="environment 1 got 4"):
+        envs.step(np.array([0, 4, 1]))
+    with pytest.raises(ValueError, match="environment 2 got -1"):
+        envs.step([0, 1, -1])
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        envs.step(np.array([0, 1]))
+    with pytest.raises(ValueError, match="integer array"):
+        envs.step(np.array([0.0, 1.0, 2.0]))
+    with pytest.raises(GridbenchError, match="num_envs must be an integer >= 1"):
+        GridNavVectorEnv(0)
+    with pytest.raises(GridbenchError, match="one integer"):
+        envs.reset(seed=[1, 2, 3])
+
+
+def test_moves_match_the_api_action_order() -> None:
+    assert MOVES == ((-1, 0), (1, 0), (0, -1), (0, 1))
+    env = GridNavEnv(Problem(np.zeros((3, 3), bool), (1, 1), (0, 0)))
+    for action, (dr, dc) in enumerate(MOVES):
+        env.reset(seed=0)
+        env.step(action)
+        assert env.agent == (1 + dr, 1 + dc)

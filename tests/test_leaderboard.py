@@ -1,0 +1,335 @@
+"""The leaderboard on synthetic results databases: statistics, ranking, files, escaping."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import run_cli
+
+from gridbench import leaderboard
+from gridbench.errors import GridbenchError
+from gridbench.metrics import Estimate
+from gridbench.store import RunKey, Store
+
+XSS = "<script>alert(1)</script>"
+
+
+@dataclass(frozen=True)
+class Spec:
+    """How a synthetic planner behaves on every scenario, independently."""
+
+    success: float = 0.9  # probability of solving a query
+    detour: float = 0.5  # mean extra moves over the optimum (Poisson)
+    time_ms: float = 1.0  # median planning time (log-normal, sigma 0.5)
+    expansions: int = 100
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def write_synthetic_db(
+    path: Path,
+    planners: dict[str, Spec],
+    scenarios: int = 200,
+    seed: int = 0,
+    suite: str = "synthetic",
+    suite_hash: str = "5e7d1a2b3c4d5e6f",
+    suite_seed: int = 0,
+    config: dict[str, Any] | None = None,
+    stored: int | None = None,
+    finished: bool = True,
+) -> Path:
+    """Store one run per planner on ``scenarios`` shared scenarios (the first ``stored`` of them;
+    ``finished``: the run ended, rather than being killed)."""
+    rng = np.random.default_rng(seed)
+    optimal = rng.integers(2, 30, size=scenarios)
+    provenance = {
+        "versions": {"python": "3.11.7", "gridbench": "0.1.0"},
+        "git_commit": "0123456789abcdef",
+        "machine": {"node": "test-host", "system": "Linux", "cpus": 2},
+    }
+    with Store(path) as store:
+        for name, spec in planners.items():
+            key = RunKey(
+                suite, f"suites/{suite}.yaml", suite_hash, name, config or {}, suite_seed, scenarios
+            )
+            run_id = store.open_run(key, provenance)
+            solved = rng.random(scenarios) < spec.success
+            extra = rng.poisson(spec.detour, size=scenarios)
+            times = spec.time_ms / 1e3 * rng.lognormal(0.0, 0.5, size=scenarios)
+            rows = []
+            for i in range(stored if stored is not None else scenarios):
+                length = int(optimal[i] + extra[i])
+                rows.append(
+                    {
+                        "scenario_id": f"sc{i:05d}",
+                        "scenario_index": i,
+                        "success": bool(solved[i]),
+                        "status": "ok" if solved[i] else "no-path",
+                        "reason": "" if solved[i] else "the planner returned no path",
+                        "optimal": int(optimal[i]),
+                        "path_length": length if solved[i] else None,
+                        "accuracy": optimal[i] / length if solved[i] else None,
+                        "time_s": float(times[i]),
+                        "expansions": spec.expansions,
+                        "samples": 0,
+                        "steps": 0,
+                        "path": None,
+                        "info": dict(spec.info),
+                    }
+                )
+            store.add_results(run_id, rows)
+            if finished:
+                store.finish_run(run_id)
+    return path
+
+
+def _board(db: Path, **kwargs: Any) -> leaderboard.Leaderboard:
+    runs, results, training = leaderboard.load(db)
+    return leaderboard.build(runs, results, training, n_boot=500, **kwargs)
+
+
+def _comparison(section: leaderboard.Section, a: str, b: str, metric: str):
+    for c in section.comparisons:
+        if {c.a, c.b} == {a, b} and c.metric == metric:
+            return c
+    raise AssertionError(f"no comparison {a} vs {b} on {metric}")
+
+
+def test_a_real_difference_is_significant_and_none_is_not(tmp_path: Path):
+    db = write_synthetic_db(
+        tmp_path / "r.sqlite",
+        {
+            "good": Spec(success=0.95, detour=0.1, time_ms=1.0),
+            "bad": Spec(success=0.70, detour=2.0, time_ms=3.0),
+            "twin": Spec(success=0.95, detour=0.1, time_ms=1.0),
+        },
+        scenarios=400,
+    )
+    (section,) = _board(db).sections
+    assert [e.label for e in section.entries][-1] == "bad"
+    for metric in ("success", "accuracy", "time"):
+        c = _comparison(section, "good", "bad", metric)
+        assert c.verdict == f"good beats bad on {metric}: significant", c.verdict
+        assert c.significant
+        c = _comparison(section, "good", "twin", metric)
+        assert c.verdict.endswith(f"on {metric}: not significant"), c.verdict
+        assert not c.significant
+    success = _comparison(section, "good", "bad", "success")
+    assert success.effect.value == pytest.approx(
+        section.entries[0].success.value - section.entries[-1].success.value, abs=1e-9
+    )
+    assert "McNemar" in success.test and success.p_value < 1e-6
+    time = _comparison(section, "good", "bad", "time")
+    assert 2.5 < time.effect.value < 3.6  # bad takes 3x as long
+    # good and twin are indistinguishable: one rank.
+    ranks = {e.label: e.rank for e in section.entries}
+    assert ranks["good"] == ranks["twin"] == 1 and ranks["bad"] == 3
+
+
+def _entry(label: str, success: float, accuracy: float, time_ms: float, width: float) -> Any:
+    def est(v: float) -> Estimate:
+        return Estimate(v, v - width, v + width, 100)
+
+    return leaderboard.Entry(
+        run_id=hash(label) % 1000,
+        planner=label,
+        config="{}",
+        label=label,
+        queries=100,
+        expected=100,
+        finished=True,
+        success=est(success),
+        accuracy=est(accuracy),
+        time_median=est(time_ms),
+        time_p95=est(time_ms),
+        counters={},
+        failures={},
+        provenance={},
+    )
+
+
+def test_ranking_breaks_overlapping_success_by_accuracy_then_time():
+    entries = [
+        _entry("fast", 0.90, 0.95, 1.0, 0.02),
+        _entry("accurate", 0.91, 0.99, 5.0, 0.01),  # success overlaps: accuracy decides
+        _entry("slow", 0.905, 0.95, 3.0, 0.02),  # overlaps fast on all but time
+        _entry("twin", 0.895, 0.95, 1.01, 0.02),  # overlaps fast on everything: a tie
+        _entry("failing", 0.50, 1.00, 0.1, 0.02),  # success separates it, whatever else
+        _entry("none", math.nan, math.nan, math.nan, 0.0),
+    ]
+    ranked = leaderboard.rank(entries)
+    assert [(e.label, e.rank) for e in ranked] == [
+        ("accurate", 1),
+        ("fast", 2),  # ties are listed by point estimates
+        ("twin", 2),
+        ("slow", 4),
+        ("failing", 5),
+        ("none", 6),
+    ]
+
+
+def test_files_escaping_and_provenance(tmp_path: Path):
+    planners = {
+        "astar": Spec(success=1.0, detour=0.0),
+        XSS: Spec(success=0.6),
+        "pipe|and*stars_[x](y)": Spec(success=0.8),
+        "cost $5 $\\frac$": Spec(success=0.7),
+    }
+    db = write_synthetic_db(tmp_path / "r.sqlite", planners)
+    out = tmp_path / "board"
+    board = leaderboard.generate(db, out, n_boot=300)
+    names = {p.name for p in out.iterdir()}
+    assert {"README.md", "index.html", "runs.jsonl", "results.csv", "summary.csv"} <= names
+    assert {"comparisons.csv", "plots"} <= names
+    plots = sorted(p.name for p in (out / "plots").iterdir())
+    assert plots == ["synthetic-intervals.svg", "synthetic-time-ecdf.svg"]
+
+    page = (out / "index.html").read_text()
+    readme = (out / "README.md").read_text()
+    for text in (page, readme):
+        assert XSS not in text
+        assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text
+    assert page.count("<script>") == 1  # ours
+    assert "http://" not in page and "https://" not in page  # nothing to fetch
+    assert "pipe\\|and\\*stars\\_\\[x\\](y)" in readme
+    # One Markdown table row per planner in the ranking.
+    ranking = readme.split("### Ranking")[1].split("###")[0]
+    rows = [ln for ln in ranking.splitlines() if ln.startswith("| ")]
+    assert len(rows) == 2 + len(planners)  # header, separator, one per planner
+
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert {r["planner"] for r in runs} == set(planners)
+    for r in runs:
+        assert r["git_commit"] == "0123456789abcdef"
+        assert r["suite_hash"] == "5e7d1a2b3c4d5e6f" and r["seed"] == 0
+        assert r["versions"]["gridbench"] == "0.1.0" and r["machine"]["node"] == "test-host"
+    results = pd.read_csv(out / "results.csv", keep_default_na=False)
+    assert len(results) == 200 * len(planners)
+    assert set(results["planner"]) == set(planners)
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["rank"]) == [e.rank for e in board.sections[0].entries]
+    assert (summary["success_low"] <= summary["success_high"]).all()
+
+
+def test_output_is_reproducible(tmp_path: Path):
+    db = write_synthetic_db(tmp_path / "r.sqlite", {"a": Spec(), "b": Spec(success=0.8)})
+    first, second = tmp_path / "one", tmp_path / "two"
+    leaderboard.generate(db, first, n_boot=300)
+    leaderboard.generate(db, second, n_boot=300)
+    for path in sorted(first.rglob("*")):
+        if path.is_file():
+            assert path.read_bytes() == (second / path.relative_to(first)).read_bytes(), path
+
+
+def test_configs_seeds_and_incomplete_runs(tmp_path: Path):
+    db = tmp_path / "r.sqlite"
+    write_synthetic_db(db, {"astar": Spec(), "bfs": Spec()}, scenarios=100)
+    write_synthetic_db(db, {"astar": Spec()}, scenarios=100, config={"max_expansions": 10})
+    # Another seed of the same suite: another scenario set, hence another section.
+    write_synthetic_db(
+        db, {"astar": Spec(), "bfs": Spec()}, scenarios=50, suite_hash="ffff0000", suite_seed=7
+    )
+    # A run stopped after 30 of its 100 queries.
+    write_synthetic_db(db, {"stopped": Spec()}, scenarios=100, stored=30, finished=False)
+    board = _board(db)
+    titles = [s.title for s in board.sections]
+    assert titles == [
+        "synthetic (seed 0, hash 5e7d1a2b3c4d5e6f)",
+        "synthetic (seed 7, hash ffff0000)",
+    ]
+    first = board.sections[0]
+    labels = {e.label for e in first.entries}
+    assert labels == {"astar {}", 'astar {"max_expansions": 10}', "bfs", "stopped"}
+    stopped = next(e for e in first.entries if e.label == "stopped")
+    assert not stopped.complete and stopped.queries == 30 and stopped.success.n == 30
+    c = _comparison(first, "stopped", "bfs", "success")
+    assert c.paired == 30
+    table = leaderboard.ranking_table(first)
+    queries = {row[1].text + row[2].text: row[3].text for row in table.rows}
+    assert queries["stopped{}"] == "30 of 100 (incomplete)"
+    assert len(board.sections[1].entries) == 2
+
+
+def test_training_columns_only_when_present(tmp_path: Path):
+    db = write_synthetic_db(tmp_path / "plain.sqlite", {"astar": Spec(), "bfs": Spec()})
+    (section,) = _board(db).sections
+    headers = leaderboard.ranking_table(section).headers
+    assert not any("training" in h for h in headers)
+    assert "expansions [95% CI]" in headers and "samples [95% CI]" not in headers
+
+    db = write_synthetic_db(
+        tmp_path / "learn.sqlite",
+        {
+            "astar": Spec(),
+            "qlearning": Spec(info={"train_steps": 5000, "train_time_s": 0.25}),
+        },
+    )
+    with sqlite3.connect(db) as conn:
+        conn.execute("CREATE TABLE training (run_id INTEGER, step INTEGER, wall_s REAL, ret REAL)")
+        conn.executemany(
+            "INSERT INTO training VALUES (2, ?, ?, ?)",
+            [(s, s / 1000.0, math.log1p(s)) for s in range(0, 10_001, 500)],
+        )
+    out = tmp_path / "board"
+    board = leaderboard.generate(db, out, n_boot=300)
+    (section,) = board.sections
+    table = leaderboard.ranking_table(section)
+    assert "training steps / query [95% CI]" in table.headers
+    assert "training steps" in table.headers and "training wall time s" in table.headers
+    q = next(e for e in section.entries if e.planner == "qlearning")
+    assert q.counters["train_steps"].value == 5000
+    assert q.training == {"steps": 10_000.0, "wall_s": 10.0}
+    assert (out / "plots" / "synthetic-training.svg").is_file()
+    assert "training" in section.plots
+
+
+def test_empty_database_and_errors(tmp_path: Path):
+    db = tmp_path / "empty.sqlite"
+    Store(db).close()
+    board = leaderboard.generate(db, tmp_path / "board", n_boot=100)
+    assert board.sections == []
+    assert "no results yet" in (tmp_path / "board" / "README.md").read_text()
+    with pytest.raises(GridbenchError, match="no such results database"):
+        leaderboard.load(tmp_path / "missing.sqlite")
+    (tmp_path / "junk.sqlite").write_text("not a database")
+    with pytest.raises(GridbenchError, match="junk.sqlite"):
+        leaderboard.load(tmp_path / "junk.sqlite")
+
+
+def test_cli(tmp_path: Path):
+    db = write_synthetic_db(tmp_path / "r.sqlite", {"astar": Spec(), "bfs": Spec(success=0.5)})
+    out = tmp_path / "lb"
+    proc = run_cli("leaderboard", "--db", str(db), "--out", str(out), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert (out / "index.html").is_file() and (out / "README.md").is_file()
+    proc = run_cli("leaderboard", "--db", str(tmp_path / "nope.sqlite"), "--out", str(out))
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "no such results database" in proc.stderr
+
+
+def test_identical_scenarios_sharing_an_id_are_not_missing_results(tmp_path: Path):
+    """A suite can draw the same (map, start, goal) twice; the store keeps one result per id."""
+    db = write_synthetic_db(tmp_path / "r.sqlite", {"a": Spec(), "b": Spec()}, stored=198)
+    (section,) = _board(db).sections
+    assert section.distinct == 198 and section.scenarios == 200
+    assert all(e.complete and e.queries_text() == "198" for e in section.entries)
+    assert "200 scenarios (198 distinct" in leaderboard.render_markdown(_board(db))
+
+
+def test_run_and_stats_do_not_import_pandas_or_matplotlib():
+    code = (
+        "import sys, gridbench.cli, gridbench.runner, gridbench.stats; "
+        "print(sorted(m for m in ('pandas', 'matplotlib') if m in sys.modules))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]"

@@ -1,0 +1,226 @@
+"""index.html in a real browser: headless Chromium (Debian's ``chromium``) opens it from disk and
+is driven over the DevTools protocol (``websocket-client``, a dev dependency).
+
+Skipped when Chromium is not installed, unless ``GRIDBENCH_REQUIRE_BROWSER=1`` (set by .ci/run),
+in which case a missing browser fails the test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from test_leaderboard import XSS, Spec, write_synthetic_db
+
+from gridbench import leaderboard
+
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+REQUIRED = os.environ.get("GRIDBENCH_REQUIRE_BROWSER") == "1"
+
+
+def _unavailable(reason: str) -> None:
+    if REQUIRED:
+        pytest.fail(f"{reason}, and GRIDBENCH_REQUIRE_BROWSER=1")
+    pytest.skip(reason)
+
+
+def _chromium() -> str:
+    path = shutil.which("chromium") or (
+        "/usr/bin/chromium" if os.access("/usr/bin/chromium", os.X_OK) else None
+    )
+    if path is None:
+        _unavailable("no chromium installed (apt-get install chromium)")
+    return str(path)
+
+
+class DevTools:
+    """Just enough of the Chrome DevTools protocol: commands, and the events seen meanwhile."""
+
+    def __init__(self, url: str) -> None:
+        import websocket
+
+        # Chromium refuses websocket clients that send an Origin it was not told to allow.
+        self.ws = websocket.create_connection(url, timeout=30, suppress_origin=True)
+        self.last_id = 0
+        self.events: list[dict[str, Any]] = []
+
+    def call(self, method: str, **params: Any) -> dict[str, Any]:
+        self.last_id += 1
+        self.ws.send(json.dumps({"id": self.last_id, "method": method, "params": params}))
+        while True:
+            message = json.loads(self.ws.recv())
+            if message.get("id") == self.last_id:
+                if "error" in message:
+                    raise AssertionError(f"{method}: {message['error']}")
+                return message.get("result", {})
+            self.events.append(message)
+
+    def wait_for(self, event: str, timeout_s: float = 30.0) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for message in self.events:
+                if message.get("method") == event:
+                    return message
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no {event} within {timeout_s} s")
+            self.events.append(json.loads(self.ws.recv()))
+
+    def evaluate(self, expression: str) -> Any:
+        result = self.call("Runtime.evaluate", expression=expression, returnByValue=True)
+        if "exceptionDetails" in result:
+            raise AssertionError(f"{expression}: {result['exceptionDetails']}")
+        return result["result"].get("value")
+
+    def click(self, selector: str) -> None:
+        """A real mouse click (press and release) at the middle of the element."""
+        box = self.evaluate(
+            f"(() => {{ const e = document.querySelector({json.dumps(selector)});"
+            " e.scrollIntoView({block: 'center'}); const r = e.getBoundingClientRect();"
+            " return [r.left + r.width / 2, r.top + r.height / 2]; })()"
+        )
+        for kind in ("mousePressed", "mouseReleased"):
+            self.call(
+                "Input.dispatchMouseEvent",
+                type=kind,
+                x=box[0],
+                y=box[1],
+                button="left",
+                clickCount=1,
+            )
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+@pytest.fixture
+def browser(tmp_path: Path) -> Iterator[DevTools]:
+    chromium = _chromium()
+    try:
+        import websocket  # noqa: F401
+    except ImportError:
+        _unavailable("websocket-client is not installed (pip install -e '.[dev]')")
+    profile = tmp_path / "chromium-profile"
+    proc = subprocess.Popen(
+        [
+            chromium,
+            *FLAGS,
+            f"--user-data-dir={profile}",
+            "--remote-debugging-port=0",
+            "about:blank",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    client = None
+    try:
+        port_file = profile / "DevToolsActivePort"
+        deadline = time.monotonic() + 60
+        while not (port_file.is_file() and port_file.read_text().strip()):
+            assert proc.poll() is None, f"chromium exited with {proc.returncode}"
+            assert time.monotonic() < deadline, "chromium did not open its DevTools port"
+            time.sleep(0.1)
+        port = int(port_file.read_text().split()[0])
+        no_proxy = urllib.request.build_opener(urllib.request.ProxyHandler({}))
+        with no_proxy.open(f"http://127.0.0.1:{port}/json/list", timeout=30) as response:
+            targets = json.load(response)
+        page = next(t for t in targets if t["type"] == "page")
+        client = DevTools(page["webSocketDebuggerUrl"])
+        yield client
+    finally:
+        if client is not None:
+            client.close()
+        _stop(proc)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """End the browser and its helper processes (the process group it was started in)."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+            proc.wait(timeout=10)
+            return
+        except ProcessLookupError:
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+PLANNERS = {
+    # Success rates far apart: the ranking follows them. Times in another order.
+    "astar": Spec(success=1.00, time_ms=5.0),
+    "bfs": Spec(success=0.90, time_ms=0.5),
+    XSS: Spec(success=0.70, time_ms=2.0),
+    "rrt": Spec(success=0.45, time_ms=20.0),
+    "random-walk": Spec(success=0.15, time_ms=1.0),
+}
+ROWS = "#ranking-0 tbody tr"
+
+
+def _column(devtools: DevTools, index: int) -> list[str]:
+    return devtools.evaluate(
+        f"Array.from(document.querySelectorAll({json.dumps(ROWS)}))"
+        f".map(r => r.cells[{index}].textContent)"
+    )
+
+
+def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
+    db = write_synthetic_db(tmp_path / "r.sqlite", PLANNERS, scenarios=300)
+    board = leaderboard.generate(db, tmp_path / "board", n_boot=500)
+    entries = board.sections[0].entries
+    assert [e.planner for e in entries] == list(PLANNERS)
+
+    browser.call("Page.enable")
+    browser.call("Runtime.enable")
+    browser.call("Page.navigate", url=(tmp_path / "board" / "index.html").as_uri())
+    browser.wait_for("Page.loadEventFired")
+
+    # One row per planner, in rank order.
+    assert browser.evaluate(f"document.querySelectorAll({json.dumps(ROWS)}).length") == 5
+    headers = browser.evaluate(
+        "Array.from(document.querySelectorAll('#ranking-0 thead th')).map(h => h.textContent)"
+    )
+    planner_col = headers.index("planner")
+    assert _column(browser, planner_col) == list(PLANNERS)
+
+    # A click on a header sorts by it (ascending), a second click reverses.
+    time_col = headers.index("time median ms [95% CI]")
+    header = f"#ranking-0 thead th:nth-child({time_col + 1})"
+    by_time = [e.planner for e in sorted(entries, key=lambda e: e.time_median.value)]
+    assert by_time != list(PLANNERS)
+    browser.click(header)
+    assert _column(browser, planner_col) == by_time
+    assert browser.evaluate(f"document.querySelector({json.dumps(header)}).ariaSort") == (
+        "ascending"
+    )
+    browser.click(header)
+    assert _column(browser, planner_col) == by_time[::-1]
+    browser.click(f"#ranking-0 thead th:nth-child({planner_col + 1})")
+    assert _column(browser, planner_col) == sorted(PLANNERS, key=str.lower)
+
+    # The planner named <script>alert(1)</script> is text in its cell, not a script.
+    assert XSS in _column(browser, planner_col)
+    assert browser.evaluate("document.scripts.length") == 1
+    assert browser.evaluate("document.querySelectorAll('img').length") >= 2
+    dialogs = [e for e in browser.events if e.get("method") == "Page.javascriptDialogOpening"]
+    assert dialogs == []
+    errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"]
+    assert errors == []

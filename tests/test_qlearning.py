@@ -1,0 +1,162 @@
+"""Tabular Q-learning: it learns each query map within its budget and reports what it used."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ROOT, run_cli
+
+from gridbench import registry
+from gridbench.api import Budget, Problem
+from gridbench.env import GridNavEnv, transition_table
+from gridbench.errors import GridbenchError
+from gridbench.metrics import validate_path
+from gridbench.oracle import shortest_path_length
+from gridbench.store import Store
+from gridbench.suite import load_suite
+from planners.qlearning import QLearning, QLearningConfig, greedy_path, make
+
+SUITE_8 = ROOT / "suites" / "random_8x8.yaml"
+
+# A detour: the straight line from (0, 0) to (0, 4) is blocked, the way round has 8 moves.
+DETOUR = np.array(
+    [
+        [0, 0, 1, 0, 0],
+        [0, 0, 1, 0, 0],
+        [0, 0, 0, 0, 0],
+    ],
+    dtype=bool,
+)
+PROBLEM = Problem(DETOUR, (0, 0), (0, 4))
+BUDGET = Budget(time_s=10.0, max_steps=25, train_episodes=500)
+
+
+def test_it_learns_a_shortest_path_and_reports_its_counters() -> None:
+    planner = make()
+    assert planner.step_limited is True
+    result = planner.plan(PROBLEM, BUDGET, np.random.default_rng(0))
+    cells, reason = validate_path(DETOUR, PROBLEM.start, PROBLEM.goal, result.path, 25)
+    assert cells is not None, reason
+    assert len(cells) - 1 == shortest_path_length(DETOUR, PROBLEM.start, PROBLEM.goal) == 8
+    assert result.steps == 8
+    assert result.info["episodes"] == 500
+    assert result.info["updates"] == result.expansions > 500
+    assert result.info["stopped"] == "episodes" and result.info["reached"] is True
+
+
+def test_it_is_repeatable_and_reentrant() -> None:
+    planner = make()
+    a = planner.plan(PROBLEM, BUDGET, np.random.default_rng(3))
+    other = Problem(DETOUR, (2, 0), (0, 3))
+    planner.plan(other, BUDGET, np.random.default_rng(4))
+    b = planner.plan(PROBLEM, BUDGET, np.random.default_rng(3))
+    assert (a.path, a.expansions, a.info) == (b.path, b.expansions, b.info)
+
+
+def test_the_episode_budget_comes_from_the_suite_unless_configured() -> None:
+    rng = np.random.default_rng(0)
+    assert make().plan(PROBLEM, Budget(10.0, 25, 37), rng).info["episodes"] == 37
+    assert make().plan(PROBLEM, Budget(10.0, 25, None), rng).info["episodes"] == 2000
+    assert make(episodes=12).plan(PROBLEM, BUDGET, rng).info["episodes"] == 12
+
+
+def test_the_time_budget_stops_learning() -> None:
+    # 128x128 empty map, no step limit: two million episodes cannot finish in 50 ms.
+    grid = np.zeros((128, 128), dtype=bool)
+    problem = Problem(grid, (0, 0), (127, 127))
+    result = make().plan(problem, Budget(0.1, None, 2_000_000), np.random.default_rng(0))
+    assert result.info["stopped"] == "time"
+    assert 0 < result.info["episodes"] < 2_000_000
+
+
+def test_no_path_when_the_greedy_policy_does_not_reach_the_goal() -> None:
+    # One episode of one step cannot find a goal 8 moves away.
+    result = make(episodes=1).plan(PROBLEM, Budget(10.0, 1, None), np.random.default_rng(0))
+    assert result.path is None and result.info["reached"] is False
+    assert result.steps <= 1
+
+
+def test_greedy_path_stops_at_crashes_and_loops() -> None:
+    table = transition_table(DETOUR)
+    q = np.zeros((15, 4))
+    q[:, 3] = 1.0  # always right: from (0, 0) to (0, 1), then into the obstacle at (0, 2)
+    assert greedy_path(table, q, 0, 4, 25) == [0, 1]
+    q = np.zeros((15, 4))
+    q[0, 1], q[5, 0] = 1.0, 1.0  # down, then up again: a loop
+    assert greedy_path(table, q, 0, 4, 25) == [0, 5]
+
+
+def test_its_mdp_is_the_environments() -> None:
+    """Q-learning steps ``transition_table``; the env must agree with it move for move."""
+    env = GridNavEnv(PROBLEM)
+    table = transition_table(DETOUR)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    state = 0
+    for _ in range(300):
+        action = int(rng.integers(4))
+        _, reward, terminated, truncated, _ = env.step(action)
+        target = table[state, action]
+        assert (reward == -1.0) == (target < 0)
+        assert (reward == 1.0) == (target == 4)
+        state = env.agent[0] * 5 + env.agent[1]
+        if target >= 0:
+            assert state == target
+        if terminated or truncated:
+            env.reset()
+            state = 0
+
+
+def test_config_errors_are_clear() -> None:
+    with pytest.raises(GridbenchError, match="unknown config key 'alhpa'.*did you mean 'alpha'"):
+        make(alhpa=0.1)
+    with pytest.raises(GridbenchError, match=r"'alpha' .* must be a number in \(0.0, 1.0\]"):
+        make(alpha=0)
+    with pytest.raises(GridbenchError, match="'gamma'"):
+        make(gamma=1.5)
+    with pytest.raises(GridbenchError, match="'episodes'"):
+        make(episodes=0)
+    with pytest.raises(GridbenchError, match="unknown reward 'win'"):
+        make(rewards={"win": 1})
+    assert make(alpha=1, q_init=0).config == QLearningConfig(alpha=1.0, q_init=0.0)
+
+
+def test_it_is_registered() -> None:
+    assert "qlearning" in registry.names()
+    assert isinstance(registry.make("qlearning", gamma=0.95), QLearning)
+    assert "Q-learning" in registry.describe("qlearning")
+
+
+def test_random_8x8_success_with_the_suites_budget() -> None:
+    """The issue's bar: >= 0.99 success on the paper's 8x8 suite, here on 300 of its scenarios
+    (the whole suite runs in the CLI test below)."""
+    suite = load_suite(SUITE_8)
+    planner = make(**suite.config_for("qlearning"))
+    successes, accuracies = 0, []
+    for scenario in suite.scenarios()[:300]:
+        rng = np.random.default_rng(scenario.index)
+        result = planner.plan(scenario.problem(), suite.budget, rng)
+        cells, _ = validate_path(
+            scenario.grid, scenario.start, scenario.goal, result.path, suite.budget.max_steps
+        )
+        if cells is not None:
+            successes += 1
+            accuracies.append(scenario.optimal / (len(cells) - 1))
+    assert successes / 300 >= 0.99
+    assert np.mean(accuracies) >= 0.99
+
+
+@pytest.mark.slow
+def test_gridbench_run_on_random_8x8(tmp_path) -> None:
+    db = tmp_path / "q.sqlite"
+    done = run_cli("run", str(SUITE_8), "--planners", "qlearning", "--db", str(db), "--no-progress")
+    assert done.returncode == 0, done.stderr
+    assert "qlearning" in done.stdout
+    with Store(db) as store:
+        (run,) = store.runs()
+        rows = store.results(run["id"])
+    assert len(rows) == 2000
+    success = np.mean([row["success"] for row in rows])
+    accuracy = np.mean([row["accuracy"] for row in rows if row["success"]])
+    assert success >= 0.99 and accuracy >= 0.99
+    assert all(row["info"]["episodes"] == 2000 for row in rows)
