@@ -45,9 +45,11 @@ CHUNK_STEPS = 8192
 class QLearningConfig:
     """Settings of the Q-learning planner (the suite's ``planners: qlearning: {...}``).
 
-    The defaults reach 100% success and accuracy 1.000 on the first 500 scenarios of
-    ``suites/random_8x8.yaml`` with its budget (2000 episodes, 25 steps); with the same
-    schedule but zero initial values success is 95%.
+    The defaults solve all 2000 scenarios of ``suites/random_8x8.yaml`` with its budget (2000
+    episodes, 25 steps) at accuracy 1.000, and all of ``suites/random_5x5.yaml`` (1000
+    episodes, 15 steps). With zero initial values instead, 97% of the 8x8 queries succeed: the
+    rest never met the goal while exploring. alpha = 1 and gamma = 0.99 do as well as the
+    defaults.
     """
 
     alpha: float = 0.5
