@@ -261,6 +261,21 @@ def test_sigkill_at_random_moments_then_resume_matches_an_uninterrupted_run(tmp_
     assert rows == _final_rows(reference)
 
 
+def _wait_for_results(db: Path, at_least: int, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if not db.exists():
+            continue
+        try:
+            with sqlite3.connect(db, timeout=5) as conn:
+                if conn.execute("SELECT COUNT(*) FROM results").fetchone()[0] >= at_least:
+                    return
+        except sqlite3.OperationalError:
+            continue
+    raise AssertionError(f"no {at_least} results in {db} after {timeout_s} s")
+
+
 def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
     suite = _suite(tmp_path, 400, seed=4)
     db = tmp_path / "r.sqlite"
@@ -279,7 +294,7 @@ def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
     child = subprocess.Popen(
         args, env=hostile_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-    time.sleep(1.5)
+    _wait_for_results(db, at_least=20)
     child.send_signal(signal.SIGINT)
     out, err = child.communicate(timeout=30)
     assert child.returncode == 130, err
