@@ -54,6 +54,7 @@ import base64
 import hashlib
 import html
 import io
+import itertools
 import json
 import math
 import re
@@ -555,7 +556,10 @@ def _p_text(p: float) -> str:
 
 def _verdict(a: str, b: str, metric: str, effect: float, significant: bool) -> str:
     """``"A beats B on success: significant"``; ``effect`` > 0 means A is better."""
-    if math.isnan(effect) or effect == 0:
+    if math.isnan(effect):
+        what = "no scenario both solved" if metric == "accuracy" else "no paired results"
+        return f"{a} vs {b} on {metric}: {what}"
+    if effect == 0:
         return f"{a} and {b} are level on {metric}: not significant"
     better, worse = (a, b) if effect > 0 else (b, a)
     return (
@@ -653,8 +657,8 @@ def _effect(c: Comparison) -> Cell:
     return Cell(f"{e.value:#.3g}× [{e.low:#.3g}, {e.high:#.3g}]", e.value, False)
 
 
-def comparison_table(section: Section) -> Table:
-    """The paired comparisons of one section: one row per (pair, metric)."""
+def comparison_table(comparisons: Sequence[Comparison]) -> Table:
+    """Paired comparisons: one row per (pair, metric)."""
     headers = ["A", "B", "metric", "verdict", "effect [95% CI]", "test", "paired scenarios"]
     rows = [
         [
@@ -666,9 +670,26 @@ def comparison_table(section: Section) -> Table:
             Cell(c.test, escape=False),  # gridbench's own words and numbers
             Cell(str(c.paired), c.paired),
         ]
-        for c in section.comparisons
+        for c in comparisons
     ]
     return Table(headers, [False, False, False, False, True, False, True], rows, "comparisons")
+
+
+#: Above this many pairs, README.md lists each planner against the next one in the ranking only.
+MARKDOWN_PAIRS = 10
+
+
+def _markdown_comparisons(section: Section) -> tuple[list[Comparison], str]:
+    pairs = len(section.comparisons) // 3
+    if pairs <= MARKDOWN_PAIRS:
+        return section.comparisons, ""
+    following = {a.label: b.label for a, b in itertools.pairwise(section.entries)}
+    shown = [c for c in section.comparisons if following.get(c.a) == c.b]
+    note = (
+        f"Each planner against the next one in the ranking; all {pairs} pairs are in "
+        "index.html and comparisons.csv."
+    )
+    return shown, note
 
 
 def provenance_table(section: Section) -> Table:
@@ -892,7 +913,7 @@ def render_markdown(board: Leaderboard) -> str:
     lines = [
         "# gridbench leaderboard",
         "",
-        f"Written by `gridbench leaderboard` from `{md_escape(board.db_name)}`. "
+        f"Written by `gridbench leaderboard` from {md_escape(board.db_name)}. "
         "`make leaderboard` regenerates the reference one.",
         "",
         _INTRO.format(n_boot=board.n_boot, seed=board.seed),
@@ -904,8 +925,8 @@ def render_markdown(board: Leaderboard) -> str:
         lines += [
             f"## {md_escape(s.title)}",
             "",
-            f"`{md_escape(s.suite_path)}` · hash {md_escape(s.suite_hash)} · seed {s.seed} · "
-            f"{_scenarios_text(s)} · {len(s.entries)} planners",
+            f"suite file {md_escape(s.suite_path)} · hash {md_escape(s.suite_hash)} · "
+            f"seed {s.seed} · {_scenarios_text(s)} · {len(s.entries)} planners",
             "",
             "### Ranking",
             "",
@@ -913,7 +934,9 @@ def render_markdown(board: Leaderboard) -> str:
             "",
         ]
         if s.comparisons:
-            lines += ["### Paired comparisons", "", markdown_table(comparison_table(s)), ""]
+            shown, note = _markdown_comparisons(s)
+            lines += ["### Paired comparisons", ""] + ([note, ""] if note else [])
+            lines += [markdown_table(comparison_table(shown)), ""]
         lines += ["### Plots", ""]
         for name in s.plots:
             lines.append(f"![{name}]({_plot_file(s, name)})")
@@ -1014,7 +1037,7 @@ def render_html(board: Leaderboard) -> str:
                 # Open unless long: 10 planners make 45 pairs.
                 f"<details{' open' if pairs <= 10 else ''}><summary>{pairs} pairs × success, "
                 "accuracy, time</summary>",
-                html_table(comparison_table(s), f"pairs-{k}"),
+                html_table(comparison_table(s.comparisons), f"pairs-{k}"),
                 "</details>",
             ]
         parts.append("<h3>Plots</h3>")

@@ -1,7 +1,13 @@
 """OMPL geometric planners (ompl:<Name>) on the grid's continuous relaxation, edges checked exactly.
 
 One adapter, ``OMPLPlanner``, runs any geometric planner that the installed OMPL binds, chosen by
-name; ``family`` registers them all as ``ompl:<Name>`` (entry point ``ompl:*``).
+name; ``family`` registers them as ``ompl:<Name>`` (entry point ``ompl:*``). The names are read,
+at run time, from the stub the OMPL wheel ships with its compiled module
+(``ompl/_ompl/geometric.pyi``: every subclass of ``base.Planner``), so listing them imports
+neither ompl nor numba; ompl is imported when a planner is made. Without ompl this module fails
+to import, and the registry shows ``ompl:*`` as unavailable while the other planners still run.
+Bound planners that cannot work here are in ``UNSUPPORTED`` (AORRTC) and ``NO_ANYTIME``
+(SORRTstar, in anytime mode), each with the reason.
 
 The continuous relaxation
     An H x W grid becomes the square [0, W] x [0, H] (x = column, y = row): cell (r, c) is the
@@ -10,52 +16,55 @@ The continuous relaxation
     touches both cells and a segment through a cell corner touches all four cells around it. A
     state is valid iff every cell it touches is free; a motion (a straight segment) is valid iff
     every cell it touches is free. The motion validator walks exactly those cells, row band by
-    row band (``segment_is_free``, compiled with numba); nothing is sampled at a resolution, so
-    no path clips an obstacle corner or squeezes diagonally between two blocked cells. Every
-    boundary test is widened by ``EPS`` (1e-9 cells) so that rounding can only make the check
-    stricter, never looser.
+    row band (``_segment_is_free``, compiled with numba and called from the Python
+    ``checkMotion`` that OMPL calls); nothing is sampled at a resolution, so no path clips an
+    obstacle corner or squeezes diagonally between two blocked cells. Every boundary test is
+    widened by ``EPS`` (1e-9 cells), so rounding can only make a check stricter, never looser.
 
 Result conversion
-    The solution polyline becomes the 4-connected cell path it traverses (``polyline_cells``): a
-    grid walk along each segment that, where the segment passes through a cell corner, inserts
+    The solution polyline becomes the 4-connected cell path it traverses (``_polyline_cells``):
+    a grid walk along each segment that, where the segment passes through a cell corner, inserts
     the orthogonal step through a free side cell (both side cells are free by the validator's
-    rule). The path is valid by construction, and the runner validates it anyway. ``info`` keeps
-    the continuous length, the simplified length, the time to the first exact solution and OMPL's
-    status; ``samples`` is the number of states in the planner's graph (OMPL's "graph states").
+    rule). The path is valid by construction, and the runner validates it anyway. ``info`` holds
+    OMPL's status, ``length`` (of the solution polyline), ``simplified_length``,
+    ``first_solution_s`` (from the start of ``plan()`` to the first exact solution), ``setup_s``,
+    ``solve_s`` and ``simplify_s``, and the validator's ``state_checks`` and ``motion_checks``.
+    ``samples`` is the number of states in the planner's graph (OMPL's "graph states"; for a
+    roadmap its milestone count; for BIT*, whose planner data must not be read, its validity
+    checks, one per sample).
 
 Modes
     ``first`` (default) stops at the first exact solution: non-optimising planners stop there
     anyway, and optimising ones are told that any cost is good enough (an infinite cost
     threshold). ``anytime`` lets optimising planners (OMPL's "Can optimize solutions: Yes") go on
-    improving until the time limit: the first phase stops at the first solution, which times it,
-    and a second ``solve`` call on the same planner continues the search. An approximate solution
-    is never a success.
+    improving until the time limit: a first phase stops at the first solution, which times it,
+    and a second ``solve`` call continues the same search. Either way the search stops early
+    enough (``time_margin``) for plan() to return within the query's limit. An approximate
+    solution is never a success.
 
 Seeding
-    OMPL's random generators are seeded from one process-global seed generator. In this OMPL
-    (2.0.1), ``ompl.util.RNG.setSeed`` may be called again after sampling has started: it reseeds
-    the seed generator (and logs an error, which is silenced here), so every generator created
-    after it is determined by the new seed. ``plan()`` therefore seeds OMPL from ``rng`` and only
-    then builds the state space, the planner and the simplifier, so the same (seed, planner,
-    scenario) gives the same path in any process and after any number of earlier queries. Since
-    the seed is process-global, concurrent ``plan()`` calls from threads are serialized by a lock
-    (the runner uses processes). A planner configuration whose result depends on timing (the
-    ``anytime`` mode, or a solve that hits the time limit) is not repeatable, seed or not.
+    OMPL's random generators are seeded from one process-global seed generator. In OMPL 2.0.1,
+    ``ompl.util.RNG.setSeed`` may be called again after sampling has started: it logs an error
+    (silenced here) but reseeds the seed generator, so every generator created after it is
+    determined by the new seed (a test checks this). ``plan()`` seeds OMPL from ``rng`` and only
+    then creates the planner and the simplifier, so the same (seed, planner, scenario) gives the
+    same path in any process, after any earlier queries. The state space and space information
+    are reused across queries on grids of one shape (they draw no random numbers). Since the
+    seed is process-global, concurrent ``plan()`` calls from threads are serialized by a lock
+    (the runner uses processes). A result that depends on timing (anytime mode, a search cut by
+    the time limit, PRM's solution-checking thread) does not repeat, seed or not.
 
 Quiet
-    OMPL's log is silenced unless ``log_level`` says otherwise. The callbacks OMPL calls hold only
-    numpy arrays and counters, never an OMPL object, and every OMPL object lives inside one
-    ``plan()`` call, so no reference cycle runs through C++ and nanobind reports no leaks at exit.
-
-Listing the family reads the planner names from the stubs that the OMPL wheel ships
-(``ompl/_ompl/geometric.pyi``, generated from the compiled module) without importing ompl; ompl
-is imported when a planner is made. Without ompl installed this module fails to import, so the
-registry shows ``ompl:*`` as unavailable and the other planners still run.
+    OMPL's log is silenced unless ``log_level`` says otherwise. The callbacks hold a grid and
+    counters, never an OMPL object, so no reference cycle runs through C++; BIT*'s planner data,
+    which OMPL keeps until exit, is never read; the cached OMPL objects are dropped at exit.
+    nanobind then finds nothing leaked and prints nothing.
 """
 
 from __future__ import annotations
 
 import ast
+import atexit
 import difflib
 import importlib.util
 import math
@@ -63,6 +72,7 @@ import re
 import threading
 import time
 import types
+import weakref
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -95,7 +105,12 @@ EPS = 1e-9
 
 #: Geometric planners that the wheel binds but that cannot work on these problems, and why.
 #: They are left out of ``names()``; ``make`` refuses them with the reason.
-UNSUPPORTED: dict[str, str] = {}
+UNSUPPORTED: dict[str, str] = {
+    "AORRTC": "in OMPL 2.0.1 its first, straight-line pass rebuilds the path from the wrong "
+    "tree when start and goal see each other: the path begins at the goal (often as a single "
+    "state) and solve() ends with 'Zero-length path found' (INVALID_GOAL); 45% of the "
+    "random_8x8 queries fail that way",
+}
 
 MODES = ("first", "anytime")
 LOG_LEVELS = ("none", "error", "warn", "info", "debug")
@@ -105,6 +120,13 @@ LOG_LEVELS = ("none", "error", "warn", "info", "debug")
 NO_PLANNER_DATA: dict[str, str] = {
     "BITstar": "its getPlannerData keeps every vertex, and with it the space information, alive "
     "until the process exits (a function-static set in BIT*'s ImplicitGraph)",
+}
+
+#: Planners that cannot run in anytime mode, and why (first-solution mode works).
+NO_ANYTIME: dict[str, str] = {
+    "SORRTstar": "once its solution is the straight line from start to goal (often, on small "
+    "maps) the informed set has zero measure and its ordered sampler loops forever, ignoring "
+    "the time limit",
 }
 
 #: set/get pairs on planner classes that are not planning parameters.
@@ -269,8 +291,14 @@ def _kernels() -> _Kernels:
 
     namespace = dict(globals())
     compiled = {}
-    for func in (_cell_index, _row_span, _segment_is_free, _point_is_free, _polyline_is_free,
-                 _polyline_cells):
+    for func in (
+        _cell_index,
+        _row_span,
+        _segment_is_free,
+        _point_is_free,
+        _polyline_is_free,
+        _polyline_cells,
+    ):
         copy = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__)
         copy.__qualname__ = func.__qualname__
         copy.__module__ = func.__module__
@@ -311,9 +339,7 @@ def bound_planners() -> tuple[str, ...]:
     while grew:  # a planner is a class whose base is base.Planner or a planner (PRMstar < PRM)
         grew = False
         for name, parents in bases.items():
-            if name not in found and any(
-                p.endswith("base.Planner") or p in found for p in parents
-            ):
+            if name not in found and any(p.endswith("base.Planner") or p in found for p in parents):
                 found.add(name)
                 grew = True
     return tuple(sorted(n for n in found if not n.startswith("_")))
@@ -352,16 +378,23 @@ class OMPLConfig:
     simplify: bool = True
     """Shorten the solution with OMPL's PathSimplifier (as OMPL's own benchmarks do)."""
     time_margin: float = 0.1
-    """Fraction of the query's time limit kept back: the search stops at (1 - time_margin) x
-    time_s, simplification at (1 - time_margin / 4) x time_s, so plan() returns in time."""
+    """Fraction of the query's time limit kept back (at least MIN_RESERVE_S) so that plan()
+    returns within it: the search stops when the reserve is left, simplification when a quarter
+    of it is."""
     log_level: str = "none"
     """OMPL's log level while planning: none, error, warn, info or debug."""
+    record_polyline: bool = False
+    """Also return the continuous path, as ``info["polyline"]`` = [[x, y], ...] (for audits)."""
     params: dict[str, Any] = field(default_factory=dict)
     """Planner parameters: every other key, the planner's setter in snake_case (``range`` calls
     setRange, ``goal_bias`` setGoalBias, ``rewire_factor`` setRewireFactor, ...)."""
 
 
-_ADAPTER_KEYS = ("mode", "simplify", "time_margin", "log_level")
+_ADAPTER_KEYS = ("mode", "simplify", "time_margin", "log_level", "record_polyline")
+
+#: The least time kept back from the time limit, in seconds: planners overrun a stop request by
+#: up to ~20 ms (BIT* finishing a batch, PRM joining its threads).
+MIN_RESERVE_S = 0.02
 
 
 def _snake(camel: str) -> str:
@@ -390,12 +423,14 @@ def _parse_config(name: str, config: dict[str, Any]) -> OMPLConfig:
             f"config key 'mode' for planner {planner!r} must be one of {', '.join(MODES)}, "
             f"got {mode!r}"
         )
-    simplify = config.get("simplify", True)
-    if not isinstance(simplify, bool):
-        raise GridbenchError(
-            f"config key 'simplify' for planner {planner!r} must be true or false, "
-            f"got {simplify!r}"
-        )
+    flags = {}
+    for key, default in (("simplify", True), ("record_polyline", False)):
+        flags[key] = config.get(key, default)
+        if not isinstance(flags[key], bool):
+            raise GridbenchError(
+                f"config key {key!r} for planner {planner!r} must be true or false, "
+                f"got {flags[key]!r}"
+            )
     margin = config.get("time_margin", 0.1)
     if isinstance(margin, bool) or not isinstance(margin, int | float) or not 0 <= margin < 1:
         raise GridbenchError(
@@ -411,9 +446,10 @@ def _parse_config(name: str, config: dict[str, Any]) -> OMPLConfig:
     params = {k: v for k, v in config.items() if k not in _ADAPTER_KEYS}
     return OMPLConfig(
         mode=mode,
-        simplify=simplify,
+        simplify=flags["simplify"],
         time_margin=float(margin),
         log_level=log_level,
+        record_polyline=flags["record_polyline"],
         params=params,
     )
 
@@ -421,6 +457,14 @@ def _parse_config(name: str, config: dict[str, Any]) -> OMPLConfig:
 # --------------------------------------------------------------------------------------------
 # The adapter.
 # --------------------------------------------------------------------------------------------
+
+
+@cache
+def _ompl_modules() -> tuple[Any, Any, Any]:
+    """ompl.base, ompl.geometric and ompl.util (imported on first use)."""
+    from ompl import base, geometric, util
+
+    return base, geometric, util
 
 
 def _log_levels() -> dict[str, Any]:
@@ -437,53 +481,99 @@ def _log_levels() -> dict[str, Any]:
 
 
 @cache
-def _motion_validator_class() -> type:
-    """The exact grid motion validator (a class made on first use: its base comes from ompl)."""
+def _validator_class() -> type:
+    """The exact grid validator (a class made on first use: its base class comes from ompl)."""
     from ompl import base as ob
 
-    class GridMotionValidator(ob.MotionValidator):
-        """A motion is valid iff every cell its closed segment touches is free."""
-
-        def __init__(self, si: Any, grid: np.ndarray, counts: list[int]) -> None:
-            super().__init__(si)
-            self.grid = grid
-            self.counts = counts
-            self.segment_is_free = _kernels().segment_is_free
-
-        def checkMotion(self, s1: Any, s2: Any) -> bool:  # noqa: N802 (OMPL's name)
-            self.counts[1] += 1
-            return self.segment_is_free(self.grid, s1[0], s1[1], s2[0], s2[1])
-
-    return GridMotionValidator
-
-
-def _state_checker(grid: np.ndarray, counts: list[int]) -> Any:
-    """A state is valid iff every cell it touches is free: one byte lookup for a point inside a
-    cell, the compiled check for a point on a cell boundary or out of bounds."""
+    segment_is_free = _kernels().segment_is_free
     point_is_free = _kernels().point_is_free
-    height, width = grid.shape
-    blocked = grid.tobytes()  # row-major, one byte per cell: b"\x01" = blocked
     lo, hi = EPS, 1.0 - EPS
 
-    def is_valid(state: Any) -> bool:
-        counts[0] += 1
-        x = state[0]
-        y = state[1]
-        c = int(x)
-        r = int(y)
-        if lo < x - c < hi and lo < y - r < hi and c < width and r < height:
-            return not blocked[r * width + c]
-        return point_is_free(grid, x, y)
+    class GridValidator(ob.MotionValidator):
+        """OMPL's motion validator and (``is_valid``) state validity checker for one grid.
 
-    return is_valid
+        A motion is valid iff every cell its closed segment touches is free; a state is valid
+        iff every cell it touches is free: one byte lookup for a point inside a cell, the
+        compiled check for a point on a cell boundary or out of bounds. ``load`` swaps the grid,
+        so one validator serves every query on grids of its shape.
+        """
+
+        def __init__(self, si: Any, height: int, width: int) -> None:
+            super().__init__(si)
+            self.height = height
+            self.width = width
+            self.load(np.zeros((height, width), dtype=np.bool_))
+
+        def load(self, grid: np.ndarray) -> None:
+            """Check against ``grid`` (C-contiguous bool, this validator's shape) from now on."""
+            self.grid = grid
+            self.blocked = grid.tobytes()  # row-major, one byte per cell, 1 = blocked
+            self.state_checks = 0
+            self.motion_checks = 0
+
+        def checkMotion(self, s1: Any, s2: Any) -> bool:  # noqa: N802 (OMPL's name)
+            self.motion_checks += 1
+            return segment_is_free(self.grid, s1[0], s1[1], s2[0], s2[1])
+
+        def is_valid(self, state: Any) -> bool:
+            self.state_checks += 1
+            x = state[0]
+            y = state[1]
+            c = int(x)
+            r = int(y)
+            if lo < x - c < hi and lo < y - r < hi and c < self.width and r < self.height:
+                return not self.blocked[r * self.width + c]
+            return point_is_free(self.grid, x, y)
+
+    return GridValidator
+
+
+@dataclass
+class _Scaffold:
+    """The state space and space information for grids of one shape, reused across queries:
+    nothing in them draws random numbers, so reuse does not change what a seed gives."""
+
+    space: Any
+    si: Any
+    validator: Any
+    start: Any
+    goal: Any
+
+
+def _scaffold(height: int, width: int) -> _Scaffold:
+    from ompl import base as ob
+
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, 0.0)
+    bounds.setHigh(0, float(width))
+    bounds.setLow(1, 0.0)
+    bounds.setHigh(1, float(height))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    validator = _validator_class()(si, height, width)
+    # The bound method and the validator hold no OMPL object: no reference cycle through C++.
+    si.setStateValidityChecker(validator.is_valid)
+    si.setMotionValidator(validator)
+    si.setup()
+    # The problem definition copies start and goal, so two states serve every query.
+    return _Scaffold(space, si, validator, si.allocState(), si.allocState())
+
+
+#: Planners whose scaffolds are dropped at exit, before nanobind looks for leaked objects.
+_LIVE_PLANNERS: weakref.WeakSet[OMPLPlanner] = weakref.WeakSet()
+
+
+@atexit.register
+def _drop_scaffolds() -> None:
+    for planner in list(_LIVE_PLANNERS):
+        planner.release()
 
 
 def _coordinates(path: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The (x, y) vertices of an OMPL PathGeometric, as two float arrays."""
-    states = path.getStates()
-    xs = np.array([s[0] for s in states], dtype=np.float64)
-    ys = np.array([s[1] for s in states], dtype=np.float64)
-    return xs, ys
+    """The (x, y) vertices of an OMPL PathGeometric, as two float arrays (column views)."""
+    xy = np.array([(s[0], s[1]) for s in path.getStates()], dtype=np.float64)
+    return xy[:, 0], xy[:, 1]
 
 
 def _unknown_param(planner: str, key: str, known: dict[str, str]) -> GridbenchError:
@@ -499,6 +589,9 @@ def _unknown_param(planner: str, key: str, known: dict[str, str]) -> GridbenchEr
 class OMPLPlanner:
     """One OMPL geometric planner, chosen by name, on the grid's continuous relaxation."""
 
+    #: How many grid shapes keep a scaffold (state space and space information) at a time.
+    MAX_SCAFFOLDS = 4
+
     def __init__(self, name: str, config: OMPLConfig | None = None) -> None:
         if name in UNSUPPORTED:
             raise GridbenchError(f"planner 'ompl:{name}' is not supported: {UNSUPPORTED[name]}")
@@ -510,6 +603,10 @@ class OMPLPlanner:
 
         self.name = name
         self.config = config or OMPLConfig()
+        if self.config.mode == "anytime" and name in NO_ANYTIME:
+            raise GridbenchError(
+                f"planner 'ompl:{name}' cannot run in anytime mode: {NO_ANYTIME[name]}"
+            )
         self._class = getattr(og, name)
         self._log_level = _log_levels()[self.config.log_level]
         setters = planner_parameters(self._class)
@@ -517,6 +614,8 @@ class OMPLPlanner:
             if key not in setters:
                 raise _unknown_param(f"ompl:{name}", key, setters)
         self._setters = [(key, setters[key], value) for key, value in self.config.params.items()]
+        self._scaffolds: dict[tuple[int, int], _Scaffold] = {}
+        _LIVE_PLANNERS.add(self)
         # Check the parameter values and read the planner's specs on a throwaway instance.
         with _LOCK:
             probe = self._probe()
@@ -524,26 +623,32 @@ class OMPLPlanner:
         self.optimizing = bool(re.search(r"Can optimize solutions:\s*Yes", probe))
         # Compile (or load) the kernels and run OMPL once now, so that the first timed query
         # pays for neither.
+        # (In first-solution mode: the warm-up is not a benchmark, and its straight-line optimum
+        # is the case SORRTstar's anytime search cannot leave.)
         warm = np.zeros((2, 2), dtype=np.bool_)
-        self.plan(Problem(warm, (0, 0), (1, 1)), Budget(time_s=1.0), np.random.default_rng(0))
+        with _LOCK:
+            self._solve(
+                warm, (0, 0), (1, 1), Budget(time_s=1.0), 1, time.perf_counter(), {}, "first"
+            )
+
+    def release(self) -> None:
+        """Drop the cached OMPL objects (they are rebuilt when needed; a query that is running
+        keeps its own)."""
+        self._scaffolds.clear()
 
     def _probe(self) -> str:
         from ompl import base as ob
         from ompl import util as ou
 
         ou.setLogLevel(self._log_level)
-        space = ob.RealVectorStateSpace(2)
-        space.setBounds(0.0, 1.0)
-        si = ob.SpaceInformation(space)
-        si.setStateValidityChecker(lambda state: True)
-        si.setup()
-        start = si.allocState()
+        scaffold = _scaffold(1, 1)
+        start = scaffold.si.allocState()
         start[0] = start[1] = 0.25
-        goal = si.allocState()
+        goal = scaffold.si.allocState()
         goal[0] = goal[1] = 0.75
-        pdef = ob.ProblemDefinition(si)
+        pdef = ob.ProblemDefinition(scaffold.si)
         pdef.setStartAndGoalStates(start, goal)
-        return self._build(si, pdef).printProperties()
+        return self._build(scaffold.si, pdef).printProperties()
 
     def _build(self, si: Any, pdef: Any) -> Any:
         """The planner on ``si`` for ``pdef``, with the configured parameters, set up."""
@@ -568,6 +673,16 @@ class OMPLPlanner:
                     f"accepted by {setter}: {first}"
                 ) from None
 
+    def _scaffold_for(self, height: int, width: int) -> _Scaffold:
+        key = (height, width)
+        scaffold = self._scaffolds.pop(key, None)
+        if scaffold is None:
+            scaffold = _scaffold(height, width)
+            while len(self._scaffolds) >= self.MAX_SCAFFOLDS:
+                self._scaffolds.pop(next(iter(self._scaffolds)))
+        self._scaffolds[key] = scaffold  # most recently used last
+        return scaffold
+
     def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
         """A path from start to goal on the cells the OMPL solution traverses, or None."""
         t0 = time.perf_counter()
@@ -582,7 +697,9 @@ class OMPLPlanner:
             info.update(status="start is the goal", first_solution_s=0.0, length=0.0)
             return PlanResult(path=[problem.start], info=info)
         with _LOCK:
-            return self._solve(grid, problem.start, problem.goal, budget, seed, t0, info)
+            return self._solve(
+                grid, problem.start, problem.goal, budget, seed, t0, info, self.config.mode
+            )
 
     def _solve(
         self,
@@ -593,50 +710,43 @@ class OMPLPlanner:
         seed: int,
         t0: float,
         info: dict[str, Any],
+        mode: str,
     ) -> PlanResult:
-        from ompl import base as ob
-        from ompl import geometric as og
-        from ompl import util as ou
-
-        kernels = _kernels()
-        height, width = grid.shape
+        ob, og, ou = _ompl_modules()
         # Seed first: every OMPL generator made from here on is determined by the seed. The
         # reseeding logs an error ("generation already started"), which is expected here.
         ou.setLogLevel(ou.LogLevel.LOG_NONE)
         ou.RNG.setSeed(seed)
         ou.setLogLevel(self._log_level)
 
-        space = ob.RealVectorStateSpace(2)
-        bounds = ob.RealVectorBounds(2)
-        bounds.setLow(0, 0.0)
-        bounds.setHigh(0, float(width))
-        bounds.setLow(1, 0.0)
-        bounds.setHigh(1, float(height))
-        space.setBounds(bounds)
-        si = ob.SpaceInformation(space)
-        counts = [0, 0]  # state checks, motion checks
-        si.setStateValidityChecker(_state_checker(grid, counts))
-        si.setMotionValidator(_motion_validator_class()(si, grid, counts))
-        si.setup()
-        start = si.allocState()
-        start[0] = start_cell[1] + 0.5
-        start[1] = start_cell[0] + 0.5
-        goal = si.allocState()
-        goal[0] = goal_cell[1] + 0.5
-        goal[1] = goal_cell[0] + 0.5
+        info['_ma'] = time.perf_counter()
+        scaffold = self._scaffold_for(*grid.shape)
+        si = scaffold.si
+        validator = scaffold.validator
+        validator.load(grid)
+        start = scaffold.start
+        goal = scaffold.goal
+        start_xy = (start_cell[1] + 0.5, start_cell[0] + 0.5)
+        goal_xy = (goal_cell[1] + 0.5, goal_cell[0] + 0.5)
+        start[0], start[1] = start_xy
+        goal[0], goal[1] = goal_xy
         pdef = ob.ProblemDefinition(si)
         pdef.setStartAndGoalStates(start, goal)
-        objective = ob.PathLengthOptimizationObjective(si)
-        # Any cost is good enough: optimising planners stop at their first exact solution.
-        objective.setCostThreshold(ob.Cost(math.inf))
-        pdef.setOptimizationObjective(objective)
+        objective = None
+        if self.optimizing:
+            objective = ob.PathLengthOptimizationObjective(si)
+            # Any cost is good enough: an optimising planner stops at its first exact solution.
+            objective.setCostThreshold(ob.Cost(math.inf))
+            pdef.setOptimizationObjective(objective)
+        info['_mb'] = time.perf_counter()
         planner = self._build(si, pdef)
 
-        margin = self.config.time_margin
-        solve_end = t0 + budget.time_s * (1.0 - margin)
-        simplify_end = t0 + budget.time_s * (1.0 - margin / 4.0)
+        info['_m0'] = time.perf_counter()
+        reserve = min(max(self.config.time_margin * budget.time_s, MIN_RESERVE_S), budget.time_s)
+        solve_end = t0 + budget.time_s - reserve
+        simplify_end = t0 + budget.time_s - reserve / 4.0
         t_solve = time.perf_counter()
-        info['setup_s'] = t_solve - t0
+        info["setup_s"] = t_solve - t0
         status = planner.solve(
             ob.plannerOrTerminationCondition(
                 ob.timedPlannerTerminationCondition(max(solve_end - t_solve, 0.0)),
@@ -644,9 +754,10 @@ class OMPLPlanner:
             )
         )
         first_path = None
+        info["first_solution_s"] = None
         if pdef.hasExactSolution():
             info["first_solution_s"] = time.perf_counter() - t0
-            if self.config.mode == "anytime" and self.optimizing:
+            if objective is not None and mode == "anytime":
                 first_path = og.PathGeometric(pdef.getSolutionPath())
                 if pdef.hasOptimizedSolution():
                     # It met the infinite threshold and would outrank every later solution.
@@ -655,29 +766,41 @@ class OMPLPlanner:
                 remaining = solve_end - time.perf_counter()
                 if remaining > 0:
                     status = planner.solve(ob.timedPlannerTerminationCondition(remaining))
-        else:
-            info["first_solution_s"] = None
         info["solve_s"] = time.perf_counter() - t_solve
+        info['_m1'] = time.perf_counter()
         info["status"] = status.asString()
-        info["state_checks"], info["motion_checks"] = counts
-        t_data = time.perf_counter()
-        if self.name in NO_PLANNER_DATA:
-            samples = counts[0]
+        info["state_checks"] = validator.state_checks
+        info["motion_checks"] = validator.motion_checks
+        if hasattr(planner, "milestoneCount"):  # a roadmap: PlannerData would copy every edge
+            samples = int(planner.milestoneCount())
+        elif self.name in NO_PLANNER_DATA:
+            samples = validator.state_checks
         else:
             data = ob.PlannerData(si)
             planner.getPlannerData(data)
             samples = int(data.numVertices())
             del data
-        info['data_s'] = time.perf_counter() - t_data
 
+        info['_m2'] = time.perf_counter()
         path = pdef.getSolutionPath() if pdef.hasExactSolution() else None
         if first_path is not None and (path is None or first_path.length() < path.length()):
             path = first_path
         if path is None:
             info["length"] = None
             return PlanResult(path=None, samples=samples, info=info)
+        kernels = _kernels()
         xs, ys = _coordinates(path)
-        info["length"] = float(path.length())
+        info["length"] = path.length()
+        info['_m3'] = time.perf_counter()
+        if (
+            abs(xs[0] - start_xy[0]) > 1e-6
+            or abs(ys[0] - start_xy[1]) > 1e-6
+            or abs(xs[-1] - goal_xy[0]) > 1e-6
+            or abs(ys[-1] - goal_xy[1]) > 1e-6
+        ):  # an OMPL bug, not a solution (AORRTC in 2.0.1 returned such paths)
+            ends = (float(xs[0]), float(ys[0])), (float(xs[-1]), float(ys[-1]))
+            info["status"] = f"OMPL's path runs from {ends[0]} to {ends[1]}, not start to goal"
+            return PlanResult(path=None, samples=samples, info=info)
         info["simplified_length"] = None
         if self.config.simplify:
             t_simplify = time.perf_counter()
@@ -686,15 +809,18 @@ class OMPLPlanner:
                 shorter = og.PathGeometric(path)
                 og.PathSimplifier(si).simplify(shorter, remaining, False)
                 sx, sy = _coordinates(shorter)
-                # The validator is exact, so the simplifier cannot break the path; keep the
-                # check anyway, it costs a few microseconds.
+                # The validator is exact, so simplifying cannot break the path; the check costs
+                # microseconds and keeps the unsimplified path if it ever did.
                 if kernels.polyline_is_free(grid, sx, sy):
                     xs, ys = sx, sy
-                    info["simplified_length"] = float(shorter.length())
+                    info["simplified_length"] = shorter.length()
             info["simplify_s"] = time.perf_counter() - t_simplify
-        cells = kernels.polyline_cells(grid, xs, ys)
-        info['end'] = time.perf_counter()
-        path_cells = list(zip(cells[:, 0].tolist(), cells[:, 1].tolist()))
+        if self.config.record_polyline:
+            info["polyline"] = np.column_stack([xs, ys]).tolist()
+        info['_m4'] = time.perf_counter()
+        flat = iter(kernels.polyline_cells(grid, xs, ys).ravel().tolist())
+        path_cells = list(zip(flat, flat, strict=True))  # (row, col) pairs
+        info['_m5'] = time.perf_counter()
         return PlanResult(path=path_cells, samples=samples, info=info)
 
 
@@ -709,7 +835,8 @@ class _Family:
     def names(self) -> list[str]:
         return names()
 
-    def make(self, name: str, **config: Any) -> OMPLPlanner:
+    def make(self, name: str, suite: Any = None, **config: Any) -> OMPLPlanner:
+        # ``suite`` (the suite being run, which the registry may pass on) does not matter here.
         return make(name, **config)
 
 

@@ -50,8 +50,13 @@ def test_dense_blocks_have_three_layers_of_1x1_then_3x3_convs_with_batch_norm():
             assert isinstance(one[1], torch.nn.BatchNorm2d) and isinstance(one[2], torch.nn.ReLU)
 
 
-@pytest.mark.parametrize("size, after", [(8, [(80, 8, 8), (40, 4, 4), (68, 2, 2), (82, 2, 2)]),
-                                         (5, [(80, 5, 5), (40, 3, 3), (68, 2, 2), (82, 2, 2)])])
+@pytest.mark.parametrize(
+    "size, after",
+    [
+        (8, [(80, 8, 8), (40, 4, 4), (68, 2, 2), (82, 2, 2)]),
+        (5, [(80, 5, 5), (40, 3, 3), (68, 2, 2), (82, 2, 2)]),
+    ],
+)
 def test_dense_grid_network_keeps_the_structure_at_cell_resolution(size, after):
     net = DenseQNetwork("grid", size, size).eval()
     with torch.no_grad():
@@ -71,7 +76,9 @@ def test_plain_network_outputs_four_q_values(observation, shape):
 def test_plain_image_network_is_nature_dqn():
     convs = [m for m in PlainQNetwork("image", 8, 8).modules() if isinstance(m, torch.nn.Conv2d)]
     assert [(c.kernel_size[0], c.stride[0], c.out_channels) for c in convs] == [
-        (8, 4, 32), (4, 2, 64), (3, 1, 64)
+        (8, 4, 32),
+        (4, 2, 64),
+        (3, 1, 64),
     ]
 
 

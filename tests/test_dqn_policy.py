@@ -34,14 +34,20 @@ def test_e_loss_regresses_the_taken_action_onto_one_plus_abs_reward():
     torch.manual_seed(0)
     net = ENetwork().eval()
     rng = np.random.default_rng(0)
-    batch = Batch(rng.random((6, 5, 5)) < 0.2, np.arange(6), np.array([0, 1, 2, 3, 0, 1]),
-                  np.array([1, -1, 0, 0, -1, 0], np.float32), np.arange(6), np.full(6, 24),
-                  np.zeros(6, bool))
+    batch = Batch(
+        rng.random((6, 5, 5)) < 0.2,
+        np.arange(6),
+        np.array([0, 1, 2, 3, 0, 1]),
+        np.array([1, -1, 0, 0, -1, 0], np.float32),
+        np.arange(6),
+        np.full(6, 24),
+        np.zeros(6, bool),
+    )
     from planners.dqn.networks import e_input
 
     with torch.no_grad():
         out = net(e_input(batch.grids, batch.agents, batch.goals))
-        expected = ((out[np.arange(6), batch.actions] - torch.tensor([2, 2, 1, 1, 2, 1.0])) ** 2)
+        expected = (out[np.arange(6), batch.actions] - torch.tensor([2, 2, 1, 1, 2, 1.0])) ** 2
         assert float(e_loss(net, batch)) == pytest.approx(float(expected.mean()), rel=1e-5)
 
 
@@ -83,10 +89,20 @@ def test_parallel_structure_ends_on_terminal_w_or_episode_end():
 
 def test_parallel_structure_keeps_both_wandering_experiences():
     s = ParallelStructure(2)
-    prev = {"agents": np.array([A, 0]), "actions": np.array([3, 0]), "rewards": np.zeros(2),
-            "next_agents": np.array([B, 0]), "terminals": np.zeros(2, bool)}
-    cur = {"agents": np.array([B, 0]), "actions": np.array([2, 0]), "rewards": np.zeros(2),
-           "next_agents": np.array([A, 0]), "terminals": np.zeros(2, bool)}
+    prev = {
+        "agents": np.array([A, 0]),
+        "actions": np.array([3, 0]),
+        "rewards": np.zeros(2),
+        "next_agents": np.array([B, 0]),
+        "terminals": np.zeros(2, bool),
+    }
+    cur = {
+        "agents": np.array([B, 0]),
+        "actions": np.array([2, 0]),
+        "rewards": np.zeros(2),
+        "next_agents": np.array([A, 0]),
+        "terminals": np.zeros(2, bool),
+    }
     s.start(np.array([True, False]), prev, cur)
     assert s.active.tolist() == [True, False]
     assert s.agents[0].tolist() == [A, B] and s.actions[0].tolist() == [3, 2]
@@ -102,14 +118,24 @@ def test_greedy_random_policy_moves_towards_the_goal_ignoring_obstacles():
     actions = towards_goal(np.full(200, 12), np.full(200, 4), 5, 0.0, rng)
     assert set(actions.tolist()) == {0, 3}
     # With p_random = 1 every action comes up.
-    assert set(towards_goal(np.full(400, 12), np.full(400, 4), 5, 1.0, rng).tolist()) == {0, 1, 2, 3}
+    assert set(towards_goal(np.full(400, 12), np.full(400, 4), 5, 1.0, rng).tolist()) == {
+        0,
+        1,
+        2,
+        3,
+    }
 
 
 def test_step_limit_transitions_per_switch():
     terminated = np.array([True, False, False, True])
     truncated = np.array([False, True, False, False])
     keep, term = stored_transitions(terminated, truncated, "drop")
-    assert keep.tolist() == [True, False, True, True] and term.tolist() == [True, False, False, True]
+    assert keep.tolist() == [True, False, True, True] and term.tolist() == [
+        True,
+        False,
+        False,
+        True,
+    ]
     keep, term = stored_transitions(terminated, truncated, "terminal")
     assert keep.all() and term.tolist() == [True, True, False, True]
     keep, term = stored_transitions(terminated, truncated, "bootstrap")
@@ -127,7 +153,12 @@ def test_epsilon_schedule():
 def test_configs_are_dqn_plus_switches():
     dqn, pn = DQNConfig(), PNDQNConfig()
     assert (dqn.batch_size, dqn.gamma, dqn.buffer_size, dqn.target_every, dqn.decline_steps) == (
-        32, 0.9, 150_000, 5, 30_000)
+        32,
+        0.9,
+        150_000,
+        5,
+        30_000,
+    )
     assert dqn.budgets(5, 5) == (50_000, 1_500_000) and dqn.budgets(8, 8) == (150_000, 2_000_000)
     assert (dqn.num_envs, dqn.gradient_steps) == (1, 1)
     assert (pn.network, pn.depth, pn.breadth, pn.truncation) == ("dense", True, True, "drop")

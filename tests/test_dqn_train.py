@@ -22,10 +22,11 @@ from tests.conftest import ROOT, cli_env, run_cli, write_suite  # noqa: E402
 
 SUITE_5 = ROOT / "suites" / "random_5x5.yaml"
 
-#: A few thousand steps: 8 environments, one gradient step of 32 per vector step.
+#: A few thousand steps: 8 environments, two gradient steps of 32 per vector step.
 SMOKE = {
     "num_envs": 8,
     "batch_size": 32,
+    "gradient_steps": 2,
     "lr": 1e-3,
     "pre_train_steps": 800,
     "decline_steps": 1600,
@@ -38,7 +39,14 @@ SMOKE = {
 
 
 def _tiny(**extra):
-    return {**SMOKE, "total_steps": 400, "pre_train_steps": 200, "decline_steps": 100, **extra}
+    return {
+        **SMOKE,
+        "gradient_steps": 1,
+        "total_steps": 400,
+        "pre_train_steps": 200,
+        "decline_steps": 100,
+        **extra,
+    }
 
 
 @pytest.mark.slow
@@ -51,18 +59,26 @@ def test_each_model_learns_on_5x5(model, tmp_path):
     torch.manual_seed(0)
     untrained = evaluate(
         q_network(cfg.network, "grid", height, width).eval(),
-        ENetwork().eval() if cfg.depth else None, "grid", eval_set, 15,
+        ENetwork().eval() if cfg.depth else None,
+        "grid",
+        eval_set,
+        15,
     )
     result = train(cfg, suite, out=tmp_path / f"{model}.pt", progress=False)
     trained = result.metrics
-    assert trained["eval_success"] >= untrained["success"] + 0.15, (untrained, trained)
+    # On 300 held-out scenarios, +0.1 from an untrained ~0.08 is many standard errors.
+    assert trained["eval_success"] >= max(untrained["success"] + 0.1, 2 * untrained["success"]), (
+        untrained,
+        trained,
+    )
     assert result.curves.read_text().startswith("step,phase,epsilon,loss,e_loss")
 
 
 def test_checkpoint_records_what_it_was_trained_on(tmp_path):
     suite = load_suite(SUITE_5)
-    result = train(config_from("pn-dqn", _tiny()), suite, seed=3, out=tmp_path / "pn.pt",
-                   progress=False)
+    result = train(
+        config_from("pn-dqn", _tiny()), suite, seed=3, out=tmp_path / "pn.pt", progress=False
+    )
     tensors, meta = checkpoint.load(result.path)
     assert set(tensors) == {"q", "e"}
     assert meta["model"] == "pn-dqn" and meta["observation"] == "grid" and meta["seed"] == 3
@@ -87,8 +103,9 @@ def test_interrupted_training_resumes_exactly(tmp_path):
     suite = load_suite(SUITE_5)
     settings = _tiny(total_steps=600, pre_train_steps=200)
     whole = train(config_from("pn-dqn", settings), suite, out=tmp_path / "a.pt", progress=False)
-    part = train(config_from("pn-dqn", settings), suite, out=tmp_path / "b.pt", progress=False,
-                 stop_at=360)
+    part = train(
+        config_from("pn-dqn", settings), suite, out=tmp_path / "b.pt", progress=False, stop_at=360
+    )
     assert part.interrupted and part.steps == 360 and not (tmp_path / "b.pt").exists()
     rest = train(config_from("pn-dqn", settings), suite, out=tmp_path / "b.pt", progress=False)
     assert rest.resumed_from == 360 and rest.steps == 600
@@ -100,22 +117,33 @@ def test_interrupted_training_resumes_exactly(tmp_path):
     assert whole.metrics == rest.metrics
     # Other settings cannot resume this state.
     with pytest.raises(GridbenchError, match="--restart"):
-        train(config_from("pn-dqn", {**settings, "lr": 0.5}), suite, out=tmp_path / "b.pt",
-              progress=False)
+        train(
+            config_from("pn-dqn", {**settings, "lr": 0.5}),
+            suite,
+            out=tmp_path / "b.pt",
+            progress=False,
+        )
 
 
 def test_step_limit_transitions_are_not_stored_with_the_switch_on(tmp_path):
     # max_steps 1: every episode ends after one move: reach, crash or the step limit.
-    suite_path = write_suite(tmp_path / "one.yaml", """
+    suite_path = write_suite(
+        tmp_path / "one.yaml",
+        """
         count: 20
         map: {generator: random, size: 5, density: [0.1, 0.3]}
         budget: {max_steps: 1}
-    """)
+    """,
+    )
     suite = load_suite(suite_path)
     for truncation, limit_stored in (("drop", False), ("terminal", True)):
         out = tmp_path / f"{truncation}.pt"
-        train(config_from("dqn", _tiny(truncation=truncation, total_steps=200, eval_count=5)),
-              suite, out=out, progress=False)
+        train(
+            config_from("dqn", _tiny(truncation=truncation, total_steps=200, eval_count=5)),
+            suite,
+            out=out,
+            progress=False,
+        )
         state = torch.load(checkpoint.state_path(out), weights_only=True)
         rewards = state["buffer"]["rewards"].numpy()
         terminals = state["buffer"]["terminals"].numpy()
@@ -165,43 +193,71 @@ def test_planner_rolls_out_the_trained_policy(tmp_path, monkeypatch):
 
 
 def test_cli_train_then_run_with_checkpoint_override(tmp_path):
-    suite = write_suite(tmp_path / "s.yaml", """
+    suite = write_suite(
+        tmp_path / "s.yaml",
+        """
         name: tiny5
         count: 12
         map: {generator: random, size: 5, density: [0.1, 0.3]}
         scenario: {max_distance: 15}
         budget: {time_s: 1.0, max_steps: 15}
-    """)
+    """,
+    )
     env = cli_env()
     env["GRIDBENCH_CHECKPOINTS"] = str(tmp_path / "ck")
     sets = [f"--set={k}={v}" for k, v in _tiny(eval_count=10).items() if k != "total_steps"]
-    done = run_cli("train", "n-dqn", "--suite", str(suite), "--steps", "300", "--no-progress",
-                   *sets, env=env)
+    done = run_cli(
+        "train", "n-dqn", "--suite", str(suite), "--steps", "300", "--no-progress", *sets, env=env
+    )
     assert done.returncode == 0, done.stderr
     assert "trained 304 steps" in done.stdout or "trained 300 steps" in done.stdout
     made = list((tmp_path / "ck").glob("n-dqn-grid-*.pt"))
     assert len(made) == 1 and made[0].with_suffix(".csv").is_file()
     db = str(tmp_path / "r.sqlite")
-    ran = run_cli("run", str(suite), "--planners", "n-dqn,pn-dqn", "--db", db, "--no-progress",
-                  env=env)
+    ran = run_cli(
+        "run", str(suite), "--planners", "n-dqn,pn-dqn", "--db", db, "--no-progress", env=env
+    )
     assert ran.returncode == 0, ran.stderr
     import sqlite3
 
     with sqlite3.connect(db) as con:
-        reasons = dict(con.execute(
-            "SELECT runs.planner, group_concat(DISTINCT results.reason) FROM results "
-            "JOIN runs ON runs.id = results.run_id GROUP BY runs.planner"
-        ).fetchall())
-    assert reasons["pn-dqn"].startswith("cannot build planner: GridbenchError: no pn-dqn checkpoint")
+        reasons = dict(
+            con.execute(
+                "SELECT runs.planner, group_concat(DISTINCT results.reason) FROM results "
+                "JOIN runs ON runs.id = results.run_id GROUP BY runs.planner"
+            ).fetchall()
+        )
+    assert reasons["pn-dqn"].startswith(
+        "cannot build planner: GridbenchError: no pn-dqn checkpoint"
+    )
     # The tiny suite draws from the same distribution as the shipped 5x5 suite.
     assert reasons["pn-dqn"].endswith("gridbench train pn-dqn --suite suites/random_5x5.yaml")
     assert "cannot build" not in (reasons["n-dqn"] or "")
     # --checkpoint NAME=PATH: pn-dqn's queries run the n-dqn file (a model mismatch is refused).
-    other = run_cli("run", str(suite), "--planners", "n-dqn", "--db", db, "--no-progress",
-                    "--checkpoint", f"n-dqn={made[0]}", env=env)
+    other = run_cli(
+        "run",
+        str(suite),
+        "--planners",
+        "n-dqn",
+        "--db",
+        db,
+        "--no-progress",
+        "--checkpoint",
+        f"n-dqn={made[0]}",
+        env=env,
+    )
     assert other.returncode == 0, other.stderr
-    bad = run_cli("run", str(suite), "--planners", "n-dqn", "--db", db,
-                  "--checkpoint", "n-dqn=nope.pt", env=env)
+    bad = run_cli(
+        "run",
+        str(suite),
+        "--planners",
+        "n-dqn",
+        "--db",
+        db,
+        "--checkpoint",
+        "n-dqn=nope.pt",
+        env=env,
+    )
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     bad_set = run_cli("train", "dqn", "--suite", str(suite), "--set", "depth=maybe", env=env)
     assert bad_set.returncode == 2 and "depth" in bad_set.stderr

@@ -33,6 +33,7 @@ class Spec:
     time_ms: float = 1.0  # median planning time (log-normal, sigma 0.5)
     expansions: int = 100
     info: dict[str, Any] = field(default_factory=dict)
+    broken: bool = False  # every query fails before planning (no time), like an unbuildable one
 
 
 def write_synthetic_db(
@@ -62,7 +63,7 @@ def write_synthetic_db(
                 suite, f"suites/{suite}.yaml", suite_hash, name, config or {}, suite_seed, scenarios
             )
             run_id = store.open_run(key, provenance)
-            solved = rng.random(scenarios) < spec.success
+            solved = (rng.random(scenarios) < spec.success) & (not spec.broken)
             extra = rng.poisson(spec.detour, size=scenarios)
             times = spec.time_ms / 1e3 * rng.lognormal(0.0, 0.5, size=scenarios)
             rows = []
@@ -73,12 +74,12 @@ def write_synthetic_db(
                         "scenario_id": f"sc{i:05d}",
                         "scenario_index": i,
                         "success": bool(solved[i]),
-                        "status": "ok" if solved[i] else "no-path",
+                        "status": "ok" if solved[i] else "error" if spec.broken else "no-path",
                         "reason": "" if solved[i] else "the planner returned no path",
                         "optimal": int(optimal[i]),
                         "path_length": length if solved[i] else None,
                         "accuracy": optimal[i] / length if solved[i] else None,
-                        "time_s": float(times[i]),
+                        "time_s": None if spec.broken else float(times[i]),
                         "expansions": spec.expansions,
                         "samples": 0,
                         "steps": 0,
@@ -333,3 +334,25 @@ def test_run_and_stats_do_not_import_pandas_or_matplotlib():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert proc.stdout.strip() == "[]"
+
+
+def test_many_planners_and_a_broken_one(tmp_path: Path):
+    specs = {f"p{k:02d}": Spec(success=0.3 + 0.05 * k) for k in range(11)}
+    specs["broken"] = Spec(broken=True)
+    db = write_synthetic_db(tmp_path / "r.sqlite", specs, scenarios=60)
+    out = tmp_path / "board"
+    (section,) = leaderboard.generate(db, out, n_boot=200).sections
+    assert len(section.comparisons) == 3 * 66
+    assert section.entries[-1].label == "broken"
+    assert section.entries[-1].failures == {"error": 60}
+    c = _comparison(section, "p00", "broken", "time")
+    assert c.verdict == "p00 vs broken on time: no paired results" and not c.significant
+    c = _comparison(section, "p00", "broken", "accuracy")
+    assert c.verdict == "p00 vs broken on accuracy: no scenario both solved"
+    # README.md: each planner against the next in the ranking; index.html: every pair.
+    readme = (out / "README.md").read_text()
+    pairs = readme.split("### Paired comparisons")[1].split("###")[0]
+    assert "all 66 pairs are in index.html" in pairs
+    assert len([ln for ln in pairs.splitlines() if ln.startswith("| ")]) == 2 + 3 * 11
+    page = (out / "index.html").read_text()
+    assert page.split('id="pairs-0"')[1].split("</table>")[0].count("<tr>") == 1 + 3 * 66

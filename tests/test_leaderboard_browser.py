@@ -12,6 +12,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -224,3 +225,15 @@ def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     assert dialogs == []
     errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"]
     assert errors == []
+
+
+def test_a_missing_browser_fails_when_required(monkeypatch: pytest.MonkeyPatch):
+    module = sys.modules[__name__]
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.setattr(os, "access", lambda path, mode: False)
+    monkeypatch.setattr(module, "REQUIRED", True)
+    with pytest.raises(pytest.fail.Exception, match="GRIDBENCH_REQUIRE_BROWSER=1"):
+        module._chromium()
+    monkeypatch.setattr(module, "REQUIRED", False)
+    with pytest.raises(pytest.skip.Exception):
+        module._chromium()

@@ -1,0 +1,17 @@
+"""DQN, P-DQN, N-DQN and PN-DQN (Lv et al., IEEE Access 2019; PAPER.md), as one package.
+
+Read in this order:
+
+- ``config``: one dataclass per model, Table 2's values as defaults; P-DQN = DQN + the three
+  policy switches (``depth``, ``breadth``, ``truncation="drop"``), N-DQN = DQN + the dense
+  network, PN-DQN = both.
+- ``networks``: the dense Q network of Table 1 (80x80 image and cell-resolution grid input),
+  the plain Q networks, the value evaluation network E on the 3x3 neighbourhood.
+- ``replay``: replay memory of cell-resolution states.
+- ``batch_env``: K copies of the MDP of ``gridbench.env``, stepped with numpy.
+- ``policy``: epsilon schedule, argmax q*e, wandering detection, greedy-random policy, the
+  parallel structure, and the batched greedy rollout.
+- ``train``: the loop of Algorithms 1 and 2 (``gridbench train``).
+- ``checkpoint``: file names from the training distribution, safe save and load.
+- ``planner``: the registry's factories; a greedy rollout per query.
+"""

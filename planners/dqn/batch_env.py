@@ -100,7 +100,9 @@ class BatchEnv:
         k = np.arange(self.num_envs)
         before = self.agents.copy()
         target = self._neighbours[before, actions]
-        blocked = np.append(self.grids.reshape(self.num_envs, -1), np.ones((self.num_envs, 1), bool), 1)
+        blocked = np.append(
+            self.grids.reshape(self.num_envs, -1), np.ones((self.num_envs, 1), bool), 1
+        )
         crashed = blocked[k, target]  # index -1 (off the grid) reads the True appended above
         after = np.where(crashed, before, target)
         reached = ~crashed & (after == self.goals)
@@ -124,8 +126,12 @@ class BatchEnv:
             "next": self._next,
             "pool": None
             if pool is None
-            else {"grids": pool.grids, "starts": pool.starts, "goals": pool.goals,
-                  "optimal": pool.optimal},
+            else {
+                "grids": pool.grids,
+                "starts": pool.starts,
+                "goals": pool.goals,
+                "optimal": pool.optimal,
+            },
         }
 
     def restore(self, state: dict) -> None:
@@ -135,7 +141,13 @@ class BatchEnv:
             setattr(self, name, np.array(state[name]))
         self._next = int(state["next"])
         pool = state["pool"]
-        self._pool = None if pool is None else ScenarioBatch(
-            np.array(pool["grids"]), np.array(pool["starts"]), np.array(pool["goals"]),
-            np.array(pool["optimal"]),
+        self._pool = (
+            None
+            if pool is None
+            else ScenarioBatch(
+                np.array(pool["grids"]),
+                np.array(pool["starts"]),
+                np.array(pool["goals"]),
+                np.array(pool["optimal"]),
+            )
         )

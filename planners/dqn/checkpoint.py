@@ -113,7 +113,9 @@ def load(path: str | Path) -> tuple[dict[str, dict], dict[str, Any]]:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a damaged file, or one that needs unpickling: refuse it
         first = str(exc).splitlines()[0] if str(exc) else ""
-        raise GridbenchError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {first})")
+        raise GridbenchError(
+            f"{path}: not a loadable checkpoint ({type(exc).__name__}: {first})"
+        ) from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise GridbenchError(f"{path}: not a gridbench DQN checkpoint (format {FORMAT})")
     meta = json.loads(blob.pop("meta"))

@@ -7,9 +7,12 @@ fill these same dataclasses (``config_from``).
 
 Speed settings (``num_envs``, ``batch_size``, ``gradient_steps``) default to the paper-exact
 loop: one environment, one gradient step of 32 samples per environment step.
-``FAST`` is the faster setting documented in the README: 16 environments stepped together and
-one gradient step of 512 samples per vector step, the same replay ratio (32 samples per
-environment step).
+``FAST`` is the default of ``gridbench train`` (``--paper`` gives the paper-exact loop): 16
+environments stepped together and one gradient step of 128 samples per vector step, i.e. 8
+replayed samples per environment step instead of the paper's 32. Measured on these 2 CPU cores,
+the paper's replay ratio caps training at ~50 environment steps/s with any of the four Q
+networks (a gradient step costs ~1 ms per sample), so it has to come down to make full runs
+feasible; see the README for the measured effect.
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ PAPER_BUDGETS: dict[tuple[int, int], tuple[int, int]] = {
 TRUNCATION = ("terminal", "bootstrap", "drop")
 
 #: The faster, documented default of ``gridbench train`` (see the module docstring).
-FAST: dict[str, Any] = {"num_envs": 16, "batch_size": 512, "gradient_steps": 1, "lr": 4e-4}
+FAST: dict[str, Any] = {"num_envs": 16, "batch_size": 128, "gradient_steps": 1, "lr": 5e-4}
 
 
 @dataclass
@@ -181,7 +184,8 @@ def config_from(model: str, overrides: dict[str, Any] | None = None) -> DQNConfi
     for key, value in (overrides or {}).items():
         if key not in known or key == "model":
             raise GridbenchError(
-                f"unknown {model} setting {key!r}; known: {', '.join(k for k in known if k != 'model')}"
+                f"unknown {model} setting {key!r}; known: "
+                + ", ".join(k for k in known if k != "model")
             )
         if isinstance(value, str):
             try:

@@ -94,7 +94,9 @@ class DenseQNetwork(nn.Module):
         self.features = nn.Sequential(*stages)
         self.feature_shape = (channels, h, w)
         self.head = nn.Sequential(
-            nn.Flatten(), nn.Linear(channels * h * w, 256), nn.ReLU(inplace=True),
+            nn.Flatten(),
+            nn.Linear(channels * h * w, 256),
+            nn.ReLU(inplace=True),
             nn.Linear(256, actions),
         )
 

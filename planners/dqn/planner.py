@@ -124,7 +124,7 @@ def make_dqn(
     obs: str = "grid",
     threads: int = 1,
 ) -> DQNPlanner:
-    """DQN (Lv et al. 2019 baseline): plain Q network, greedy rollout; needs `gridbench train dqn`."""
+    """DQN (Lv et al. 2019): plain Q network, greedy rollout; needs `gridbench train dqn`."""
     return _make("dqn", suite, checkpoint, obs, threads)
 
 
@@ -134,7 +134,7 @@ def make_p_dqn(
     obs: str = "grid",
     threads: int = 1,
 ) -> DQNPlanner:
-    """P-DQN (Lv et al. 2019): plain Q network + the three policy changes; needs `gridbench train p-dqn`."""
+    """P-DQN (Lv et al. 2019): plain Q net + 3 policy changes; needs `gridbench train p-dqn`."""
     return _make("p-dqn", suite, checkpoint, obs, threads)
 
 
@@ -154,5 +154,5 @@ def make_pn_dqn(
     obs: str = "grid",
     threads: int = 1,
 ) -> DQNPlanner:
-    """PN-DQN (Lv et al. 2019): dense Q network + the three policy changes; needs `gridbench train pn-dqn`."""
+    """PN-DQN (Lv et al. 2019): dense Q net + 3 policy changes; needs `gridbench train pn-dqn`."""
     return _make("pn-dqn", suite, checkpoint, obs, threads)

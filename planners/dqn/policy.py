@@ -145,7 +145,6 @@ def greedy_rollout(
     ``trace`` (max_steps + 1, B) holds each episode's cell after every move (it stays put once
     the episode ends). Networks must be in eval mode."""
     from gridbench.env import neighbour_table
-
     from planners.dqn.networks import e_input, q_input
 
     count, height, width = grids.shape

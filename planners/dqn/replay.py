@@ -66,7 +66,12 @@ class ReplayBuffer:
             return
         if count > self.capacity:  # only the newest fit
             keep = slice(count - self.capacity, count)
-            grids, agents, actions, rewards = grids[keep], agents[keep], actions[keep], rewards[keep]
+            grids, agents, actions, rewards = (
+                grids[keep],
+                agents[keep],
+                actions[keep],
+                rewards[keep],
+            )
             next_agents, goals, terminals = next_agents[keep], goals[keep], terminals[keep]
             count = self.capacity
         index = (self.position + np.arange(count)) % self.capacity

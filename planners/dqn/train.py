@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import signal
 import sys
 import threading
@@ -63,11 +62,30 @@ from planners.dqn.replay import Batch, ReplayBuffer
 TRAIN_KEY = 0x7D9
 
 #: Settings that may change between an interrupted run and its resumption.
-RESUMABLE_CHANGES = {"total_steps", "eval_every", "eval_count", "log_every", "save_every", "threads"}
+RESUMABLE_CHANGES = {
+    "total_steps",
+    "eval_every",
+    "eval_count",
+    "log_every",
+    "save_every",
+    "threads",
+}
 
 CURVE_FIELDS = [
-    "step", "phase", "epsilon", "loss", "e_loss", "episodes", "success", "accuracy",
-    "structures", "eval_success", "eval_accuracy", "wall_s", "steps_per_s", "updates",
+    "step",
+    "phase",
+    "epsilon",
+    "loss",
+    "e_loss",
+    "episodes",
+    "success",
+    "accuracy",
+    "structures",
+    "eval_success",
+    "eval_accuracy",
+    "wall_s",
+    "steps_per_s",
+    "updates",
 ]
 
 
@@ -174,8 +192,14 @@ def _eval_scenarios(suite: Any, count: int):
     from gridbench.scenarios import generate_scenarios
 
     scen = generate_scenarios(
-        suite.generator, suite.params, suite.height, suite.width, min(count, suite.count),
-        suite.seed, min_distance=suite.min_distance, max_distance=suite.max_distance,
+        suite.generator,
+        suite.params,
+        suite.height,
+        suite.width,
+        min(count, suite.count),
+        suite.seed,
+        min_distance=suite.min_distance,
+        max_distance=suite.max_distance,
     )
     w = suite.width
     grids = np.stack([s.grid for s in scen])
@@ -273,15 +297,22 @@ def train(
     tracker = WanderTracker(cfg.num_envs)
     tracker.start(np.ones(cfg.num_envs, bool), env.agents)
     structure = ParallelStructure(cfg.num_envs)
-    empty = {"agents": np.zeros(cfg.num_envs, np.int64), "actions": np.zeros(cfg.num_envs, np.int64),
-             "rewards": np.zeros(cfg.num_envs, np.float32),
-             "next_agents": np.zeros(cfg.num_envs, np.int64),
-             "terminals": np.zeros(cfg.num_envs, bool)}
+    empty = {
+        "agents": np.zeros(cfg.num_envs, np.int64),
+        "actions": np.zeros(cfg.num_envs, np.int64),
+        "rewards": np.zeros(cfg.num_envs, np.float32),
+        "next_agents": np.zeros(cfg.num_envs, np.int64),
+        "terminals": np.zeros(cfg.num_envs, bool),
+    }
     previous = {k: v.copy() for k, v in empty.items()}
     step, grad_steps, wall_before, rows = 0, 0, 0.0, []
     comparable = {k: v for k, v in as_dict(cfg).items() if k not in RESUMABLE_CHANGES}
-    identity = {"config": comparable, "observation": observation, "seed": seed,
-                "distribution": checkpoint.distribution_hash(distribution)}
+    identity = {
+        "config": comparable,
+        "observation": observation,
+        "seed": seed,
+        "distribution": checkpoint.distribution_hash(distribution),
+    }
 
     resumed_from = 0
     if state_file.is_file() and not restart:
@@ -301,27 +332,42 @@ def train(
         buffer.restore(_to_numpy(saved["buffer"]))
         env.restore(_to_numpy(saved["env"]))
         tracker.history, tracker.length, tracker.greedy = (
-            saved["tracker"][k].numpy().copy() for k in ("history", "length", "greedy"))
+            saved["tracker"][k].numpy().copy() for k in ("history", "length", "greedy")
+        )
         structure.restore(_to_numpy(saved["structure"]))
         previous = {k: v.numpy().copy() for k, v in saved["previous"].items()}
         for name, gen in rngs.items():
             gen.bit_generator.state = meta["rngs"][name]
         step, grad_steps, wall_before, rows = (
-            meta["step"], meta["grad_steps"], meta["wall_s"], meta["rows"])
+            meta["step"],
+            meta["grad_steps"],
+            meta["wall_s"],
+            meta["rows"],
+        )
         resumed_from = step
 
     def save_state() -> None:
-        meta = {"identity": identity, "step": step, "grad_steps": grad_steps,
-                "wall_s": wall_before + time.perf_counter() - t_start, "rows": rows,
-                "rngs": {n: g.bit_generator.state for n, g in rngs.items()},
-                "counters": {k: v for k, v in vars(counters).items() if k != "since_s"}}
+        meta = {
+            "identity": identity,
+            "step": step,
+            "grad_steps": grad_steps,
+            "wall_s": wall_before + time.perf_counter() - t_start,
+            "rows": rows,
+            "rngs": {n: g.bit_generator.state for n, g in rngs.items()},
+            "counters": {k: v for k, v in vars(counters).items() if k != "since_s"},
+        }
         blob = {
-            "meta": json.dumps(meta, default=int), "q": q_net.state_dict(),
-            "target": target_net.state_dict(), "opt": opt.state_dict(),
-            "buffer": _to_torch(buffer.state()), "env": _to_torch(env.state()),
-            "tracker": _to_torch({"history": tracker.history, "length": tracker.length,
-                                  "greedy": tracker.greedy}),
-            "structure": _to_torch(structure.state()), "previous": _to_torch(previous),
+            "meta": json.dumps(meta, default=int),
+            "q": q_net.state_dict(),
+            "target": target_net.state_dict(),
+            "opt": opt.state_dict(),
+            "buffer": _to_torch(buffer.state()),
+            "env": _to_torch(env.state()),
+            "tracker": _to_torch(
+                {"history": tracker.history, "length": tracker.length, "greedy": tracker.greedy}
+            ),
+            "structure": _to_torch(structure.state()),
+            "previous": _to_torch(previous),
         }
         if e_net is not None:
             blob.update(e=e_net.state_dict(), e_opt=e_opt.state_dict())
@@ -347,17 +393,26 @@ def train(
     k = cfg.num_envs
     last_eval: dict[str, float] = {}
     t_start = time.perf_counter()
-    bar = tqdm(total=total, initial=min(step, total), unit="step", desc=cfg.model,
-               disable=(not progress) if progress is not None else None, file=sys.stderr,
-               dynamic_ncols=True, smoothing=0.05)
+    bar = tqdm(
+        total=total,
+        initial=min(step, total),
+        unit="step",
+        desc=cfg.model,
+        disable=(not progress) if progress is not None else None,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        smoothing=0.05,
+    )
 
     def log_row(eval_metrics: dict[str, float] | None) -> None:
         now = time.perf_counter()
         c = counters
         row = {
-            "step": step, "phase": "pre-train" if step <= pre else "train",
-            "epsilon": round(epsilon(step, pre, cfg.decline_steps, cfg.epsilon_start,
-                                     cfg.epsilon_end), 5),
+            "step": step,
+            "phase": "pre-train" if step <= pre else "train",
+            "epsilon": round(
+                epsilon(step, pre, cfg.decline_steps, cfg.epsilon_start, cfg.epsilon_end), 5
+            ),
             "loss": c.loss / c.loss_n if c.loss_n else "",
             "e_loss": c.e_loss / c.e_loss_n if c.e_loss_n else "",
             "episodes": c.episodes,
@@ -372,9 +427,11 @@ def train(
         }
         rows.append(row)
         short = {"succ": row["success"], "acc": row["accuracy"], "loss": row["loss"]}
-        bar.set_postfix({key: f"{v:.3g}" if isinstance(v, float) else "-" for key, v in short.items()}
-                        | ({"eval": f"{eval_metrics['success']:.3f}"} if eval_metrics else {}),
-                        refresh=False)
+        bar.set_postfix(
+            {key: f"{v:.3g}" if isinstance(v, float) else "-" for key, v in short.items()}
+            | ({"eval": f"{eval_metrics['success']:.3f}"} if eval_metrics else {}),
+            refresh=False,
+        )
         counters.__init__(since_step=step)
 
     interrupted = False
@@ -400,8 +457,9 @@ def train(
                 actions = np.where(explore, random_actions, greedy(q, e))
                 was_greedy = ~explore
                 if cfg.breadth and structure.active.any():
-                    gr = towards_goal(env.agents, env.goals, width, cfg.greedy_random_p,
-                                      explore_rng)
+                    gr = towards_goal(
+                        env.agents, env.goals, width, cfg.greedy_random_p, explore_rng
+                    )
                     actions = np.where(structure.active, gr, actions)
                     was_greedy &= ~structure.active
             grids_now = env.grids.copy()
@@ -409,20 +467,35 @@ def train(
 
             # 2. store ex_t; step-limit transitions per the truncation switch
             keep, terminals = stored_transitions(res.terminated, res.truncated, cfg.truncation)
-            buffer.add(grids_now[keep], res.agents[keep], actions[keep], res.rewards[keep],
-                       res.next_agents[keep], env.goals[keep], terminals[keep])
+            buffer.add(
+                grids_now[keep],
+                res.agents[keep],
+                actions[keep],
+                res.rewards[keep],
+                res.next_agents[keep],
+                env.goals[keep],
+                terminals[keep],
+            )
 
             # 3. breadth: wandering experiences again; greedy A B A B starts the structure
-            current = {"agents": res.agents, "actions": actions, "rewards": res.rewards,
-                       "next_agents": res.next_agents, "terminals": terminals}
+            current = {
+                "agents": res.agents,
+                "actions": actions,
+                "rewards": res.rewards,
+                "next_agents": res.next_agents,
+                "terminals": terminals,
+            }
             if cfg.breadth:
                 inside = np.flatnonzero(structure.active)
                 if inside.size:
                     buffer.add(
                         np.repeat(grids_now[inside], 2, axis=0),
-                        structure.agents[inside].ravel(), structure.actions[inside].ravel(),
-                        structure.rewards[inside].ravel(), structure.next_agents[inside].ravel(),
-                        np.repeat(env.goals[inside], 2), structure.terminals[inside].ravel(),
+                        structure.agents[inside].ravel(),
+                        structure.actions[inside].ravel(),
+                        structure.rewards[inside].ravel(),
+                        structure.next_agents[inside].ravel(),
+                        np.repeat(env.goals[inside], 2),
+                        structure.terminals[inside].ravel(),
                     )
                 wandering = tracker.push(res.next_agents, was_greedy)
                 structure.start(wandering & ~res.done & ~structure.active, previous, current)
@@ -432,8 +505,13 @@ def train(
             if learning:
                 q_net.train()
                 for _ in range(cfg.gradient_steps):
-                    loss = q_loss(q_net, target_net, buffer.sample(cfg.batch_size, rngs["replay"]),
-                                  cfg.gamma, observation)
+                    loss = q_loss(
+                        q_net,
+                        target_net,
+                        buffer.sample(cfg.batch_size, rngs["replay"]),
+                        cfg.gamma,
+                        observation,
+                    )
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
                     opt.step()
@@ -482,7 +560,9 @@ def train(
             step += k
             bar.update(min(step, total) - min(step_before, total))
 
-            crossed = lambda every: every > 0 and step // every > step_before // every  # noqa: E731
+            def crossed(every: int, now: int = step, before: int = step_before) -> bool:
+                return every > 0 and now // every > before // every
+
             if crossed(cfg.eval_every) and learning:
                 last_eval = evaluate(q_net, e_net, observation, eval_set, max_steps)
                 log_row(last_eval)
@@ -500,7 +580,9 @@ def train(
             log_row(None)
         last_eval = evaluate(q_net, e_net, observation, eval_set, max_steps)
         rows[-1]["eval_success"], rows[-1]["eval_accuracy"] = (
-            last_eval["success"], last_eval["accuracy"])
+            last_eval["success"],
+            last_eval["accuracy"],
+        )
         final = _final_metrics(rows, last_eval, total, k)
     bar.close()
     save_state()
@@ -511,12 +593,22 @@ def train(
             raise KeyboardInterrupt
         return TrainResult(path, step, {}, True, resumed_from, curves)
     meta = {
-        "model": cfg.model, "config": as_dict(cfg), "observation": observation,
-        "height": height, "width": width, "max_steps": max_steps,
-        "distribution": distribution, "distribution_hash": checkpoint.distribution_hash(distribution),
+        "model": cfg.model,
+        "config": as_dict(cfg),
+        "observation": observation,
+        "height": height,
+        "width": width,
+        "max_steps": max_steps,
+        "distribution": distribution,
+        "distribution_hash": checkpoint.distribution_hash(distribution),
         "suite": {"name": suite.name, "path": str(suite.path), "hash": suite.hash},
-        "steps": step, "gradient_steps": grad_steps, "pre_train_steps": pre, "seed": seed,
-        "wall_s": round(wall, 1), "versions": _versions(), "metrics": final,
+        "steps": step,
+        "gradient_steps": grad_steps,
+        "pre_train_steps": pre,
+        "seed": seed,
+        "wall_s": round(wall, 1),
+        "versions": _versions(),
+        "metrics": final,
     }
     tensors = {"q": q_net.state_dict()}
     if e_net is not None:

@@ -1,0 +1,78 @@
+"""Training throughput of the four DQN-family models on 8x8 maps (run with --benchmark-only).
+
+Each round trains a short run after a short pre-training and reports, in ``extra_info``,
+environment steps per second and gradient steps per second of the learning phase, for the
+paper-exact loop (1 environment, 1 gradient step of 32 per step) and the faster default of
+``gridbench train`` (``config.FAST``: 16 environments, 1 gradient step of 128 per vector step:
+8 samples per environment step).
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from gridbench.suite import load_suite  # noqa: E402
+from planners.dqn.config import FAST, config_from  # noqa: E402
+from planners.dqn.train import train  # noqa: E402
+from tests.conftest import ROOT  # noqa: E402
+
+SUITE_8 = ROOT / "suites" / "random_8x8.yaml"
+LEARN_STEPS = {"grid": 256, "image": 16}
+LOOPS = {"paper": {"num_envs": 1, "batch_size": 32, "gradient_steps": 1}, "fast": FAST}
+
+
+@pytest.mark.parametrize("loop", ["paper", "fast"])
+@pytest.mark.parametrize("observation", ["grid", "image"])
+@pytest.mark.parametrize("model", ["dqn", "p-dqn", "n-dqn", "pn-dqn"])
+def test_training_throughput(benchmark, tmp_path, model, observation, loop):
+    suite = load_suite(SUITE_8)
+    settings = dict(LOOPS[loop])
+    k = settings["num_envs"]
+    pre = 32 * k
+    learn = max(LEARN_STEPS[observation], 4 * k) if loop == "paper" else 16 * k
+    if observation == "image" and loop == "fast":
+        learn = 4 * k
+    cfg = config_from(
+        model,
+        {
+            **settings,
+            "pre_train_steps": pre,
+            "total_steps": pre + learn,
+            "eval_every": 0,
+            "eval_count": 16,
+            "log_every": pre,
+            "threads": 2,
+        },
+    )
+    benchmark.group = f"dqn-train-8x8-{observation}-{loop}"
+    timing = {}
+
+    def run():
+        t0 = time.perf_counter()
+        result = train(
+            cfg,
+            suite,
+            observation=observation,
+            out=tmp_path / "ck.pt",
+            restart=True,
+            progress=False,
+        )
+        timing["total_s"] = time.perf_counter() - t0
+        return result
+
+    result = benchmark.pedantic(run, rounds=1, iterations=1)
+    assert result.steps >= pre + learn
+    # The learning phase's own speed, from the training curves.
+    rows = result.curves.read_text().splitlines()
+    last = dict(zip(rows[0].split(","), rows[-1].split(","), strict=True))
+    steps_per_s = float(last["steps_per_s"])
+    benchmark.extra_info.update(
+        env_steps_per_s=round(steps_per_s, 1),
+        updates_per_s=round(steps_per_s * settings["gradient_steps"] / k, 1),
+        samples_per_env_step=settings["batch_size"] * settings["gradient_steps"] / k,
+        num_envs=k,
+    )
