@@ -259,7 +259,11 @@ class Suite:
         return tuple(scenarios), report
 
     def config_for(self, planner: str) -> dict[str, Any]:
-        return dict(self.planner_config.get(planner, {}))
+        """The suite's configuration of ``planner``; for a family member (``ompl:RRT``) the
+        family's section (``ompl:*``) overlaid by the member's own."""
+        prefix, sep, _ = planner.partition(":")
+        family = self.planner_config.get(f"{prefix}:*", {}) if sep else {}
+        return {**family, **self.planner_config.get(planner, {})}
 
 
 def _type_name(value: Any) -> str:

@@ -719,7 +719,6 @@ class OMPLPlanner:
         ou.RNG.setSeed(seed)
         ou.setLogLevel(self._log_level)
 
-        info['_ma'] = time.perf_counter()
         scaffold = self._scaffold_for(*grid.shape)
         si = scaffold.si
         validator = scaffold.validator
@@ -738,10 +737,8 @@ class OMPLPlanner:
             # Any cost is good enough: an optimising planner stops at its first exact solution.
             objective.setCostThreshold(ob.Cost(math.inf))
             pdef.setOptimizationObjective(objective)
-        info['_mb'] = time.perf_counter()
         planner = self._build(si, pdef)
 
-        info['_m0'] = time.perf_counter()
         reserve = min(max(self.config.time_margin * budget.time_s, MIN_RESERVE_S), budget.time_s)
         solve_end = t0 + budget.time_s - reserve
         simplify_end = t0 + budget.time_s - reserve / 4.0
@@ -767,7 +764,6 @@ class OMPLPlanner:
                 if remaining > 0:
                     status = planner.solve(ob.timedPlannerTerminationCondition(remaining))
         info["solve_s"] = time.perf_counter() - t_solve
-        info['_m1'] = time.perf_counter()
         info["status"] = status.asString()
         info["state_checks"] = validator.state_checks
         info["motion_checks"] = validator.motion_checks
@@ -781,7 +777,6 @@ class OMPLPlanner:
             samples = int(data.numVertices())
             del data
 
-        info['_m2'] = time.perf_counter()
         path = pdef.getSolutionPath() if pdef.hasExactSolution() else None
         if first_path is not None and (path is None or first_path.length() < path.length()):
             path = first_path
@@ -791,7 +786,6 @@ class OMPLPlanner:
         kernels = _kernels()
         xs, ys = _coordinates(path)
         info["length"] = path.length()
-        info['_m3'] = time.perf_counter()
         if (
             abs(xs[0] - start_xy[0]) > 1e-6
             or abs(ys[0] - start_xy[1]) > 1e-6
@@ -817,10 +811,8 @@ class OMPLPlanner:
             info["simplify_s"] = time.perf_counter() - t_simplify
         if self.config.record_polyline:
             info["polyline"] = np.column_stack([xs, ys]).tolist()
-        info['_m4'] = time.perf_counter()
         flat = iter(kernels.polyline_cells(grid, xs, ys).ravel().tolist())
         path_cells = list(zip(flat, flat, strict=True))  # (row, col) pairs
-        info['_m5'] = time.perf_counter()
         return PlanResult(path=path_cells, samples=samples, info=info)
 
 

@@ -191,6 +191,7 @@ def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
 
     browser.call("Page.enable")
     browser.call("Runtime.enable")
+    browser.call("Log.enable")  # CSP violations and failed loads are reported here
     browser.call("Page.navigate", url=(tmp_path / "board" / "index.html").as_uri())
     browser.wait_for("Page.loadEventFired")
 
@@ -225,6 +226,12 @@ def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     assert dialogs == []
     errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"]
     assert errors == []
+    logged = [
+        e["params"]["entry"]
+        for e in browser.events
+        if e.get("method") == "Log.entryAdded" and e["params"]["entry"]["level"] == "error"
+    ]
+    assert logged == []
 
 
 def test_a_missing_browser_fails_when_required(monkeypatch: pytest.MonkeyPatch):

@@ -584,5 +584,5 @@ def test_a_crash_inside_ompl_is_a_recorded_failure(tmp_path, small_suite):
             "SELECT COUNT(*) FROM results JOIN runs ON runs.id = run_id WHERE planner = 'omplcrash'"
         ).fetchone()[0]
     assert count == 40 and rows["omplcrash"] == 0
-    assert all("SIGSEGV" in reason for reason in reasons), reasons
+    assert all("SIGSEGV" in reason or "signal 11" in reason for reason in reasons), reasons
     assert rows["ompl:RRTConnect"] == 40

@@ -115,3 +115,15 @@ def test_unreachable_distance_constraint_is_reported(tmp_path):
     with pytest.raises(SuiteError) as info:
         suite.scenarios()
     assert str(info.value).startswith(str(tmp_path / "far.yaml"))
+
+
+def test_family_configuration_is_overlaid_by_the_members_own(tmp_path):
+    text = GOOD + (
+        "planners:\n"
+        "  'ompl:*': {mode: first, simplify: false}\n"
+        "  'ompl:RRT': {simplify: true, range: 2.0}\n"
+    )
+    suite = load_suite(write_suite(tmp_path / "fam.yaml", text))
+    assert suite.config_for("ompl:RRT") == {"mode": "first", "simplify": True, "range": 2.0}
+    assert suite.config_for("ompl:PRM") == {"mode": "first", "simplify": False}
+    assert suite.config_for("astar") == {}

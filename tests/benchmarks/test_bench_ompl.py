@@ -39,12 +39,16 @@ ROUNDS = {8: 80, 32: 80, 128: 20}  # each OMPL planner (A* gets 4x as many)
 
 @dataclass(frozen=True)
 class Query:
+    """One scenario of a suite, as the planner gets it."""
+
     index: int
     problem: Problem
 
 
 @dataclass(frozen=True)
 class Bench:
+    """The queries of one map size and the suite's budget."""
+
     size: int
     budget: Budget
     queries: list[Query]
