@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -207,9 +208,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             isolate=not args.in_process,
             limits=limits,
         )
-        summaries = [
-            summarize(o.planner, store.results(o.run_id), seed=suite.seed) for o in outcomes
-        ]
+        results = {o.planner: store.results(o.run_id) for o in outcomes}
+    summaries = [summarize(name, rows, seed=suite.seed) for name, rows in results.items()]
     print(
         f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
         f"{suite.count} scenarios) -> {db}"
@@ -220,6 +220,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         if o.skipped:
             print(f"  {o.planner}: {o.skipped} results already in the database, {o.new} new")
     print(format_summary(summaries))
+    for name, rows in results.items():
+        reasons = Counter(r["reason"] for r in rows if not r["success"])
+        if reasons:
+            reason, n = reasons.most_common(1)[0]
+            print(f"  {name}: most common failure ({n} of {len(rows)}): {reason}")
     return 0
 
 
