@@ -262,3 +262,31 @@ def test_cli_train_then_run_with_checkpoint_override(tmp_path):
     bad_set = run_cli("train", "dqn", "--suite", str(suite), "--set", "depth=maybe", env=env)
     assert bad_set.returncode == 2 and "depth" in bad_set.stderr
     json.dumps(str(Path(made[0])))
+
+
+def test_damaged_foreign_and_newer_checkpoints_are_one_line_errors(tmp_path):
+    suite = load_suite(SUITE_5)
+    good = train(config_from("dqn", _tiny()), suite, seed=1, out=tmp_path / "d.pt", progress=False)
+    data = good.path.read_bytes()
+
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(data[: len(data) // 2])
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"\x00not a checkpoint" * 50)
+    newer = tmp_path / "newer.pt"
+    torch.save({"format": "gridbench-dqn-v9", "meta": "{}"}, newer)
+    damaged = tmp_path / "damaged.pt"
+    torch.save({"format": checkpoint.FORMAT, "meta": "{not json"}, damaged)
+    cases = [
+        (truncated, "not a loadable checkpoint"),
+        (garbage, "not a loadable checkpoint"),
+        (newer, "another gridbench version"),
+        (damaged, "metadata is damaged"),
+    ]
+    for path, needle in cases:
+        with pytest.raises(GridbenchError) as info:
+            checkpoint.load(path)
+        assert needle in str(info.value) and str(path) in str(info.value)
+        assert "\n" not in str(info.value)
+    with pytest.raises(GridbenchError, match="a dqn checkpoint, not pn-dqn"):
+        registry.make("pn-dqn", checkpoint=str(good.path))

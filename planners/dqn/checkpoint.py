@@ -116,8 +116,20 @@ def load(path: str | Path) -> tuple[dict[str, dict], dict[str, Any]]:
         raise GridbenchError(
             f"{path}: not a loadable checkpoint ({type(exc).__name__}: {first})"
         ) from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+    found = blob.get("format") if isinstance(blob, dict) else None
+    prefix = FORMAT.rsplit("v", 1)[0]
+    if isinstance(found, str) and found.startswith(prefix) and found != FORMAT:
+        raise GridbenchError(
+            f"{path}: checkpoint format {found} was made by another gridbench version; "
+            f"this one reads {FORMAT}"
+        )
+    if found != FORMAT:
         raise GridbenchError(f"{path}: not a gridbench DQN checkpoint (format {FORMAT})")
-    meta = json.loads(blob.pop("meta"))
+    try:
+        meta = json.loads(blob.pop("meta"))
+        if not isinstance(meta, dict):
+            raise ValueError("meta is not a mapping")
+    except (TypeError, ValueError) as exc:
+        raise GridbenchError(f"{path}: checkpoint metadata is damaged ({exc})") from None
     blob.pop("format")
     return blob, meta
