@@ -8,8 +8,9 @@ one self-contained HTML page, all read from the results database.
     plots/*.svg      per suite: success and accuracy with intervals, ECDF of planning time, and
                      learners' training curves where the database holds them
     runs.jsonl       one line per run: its provenance (versions, commit, machine, suite hash, seed)
-    results.csv      one row per (run, scenario): the results behind every number (paths stay in
-                     the database)
+    results/*.csv    per section, one row per (run, scenario): the results behind every number
+                     (paths stay in the database; each file small enough to diff)
+    failures.csv     per run, each failure reason with its count
     summary.csv      one row per (suite, planner): every statistic with its interval
     comparisons.csv  one row per (suite, pair of planners, metric)
 
@@ -750,8 +751,8 @@ def html_table(table: Table, table_id: str) -> str:
             cells.append(f"<td{value}>{h(c.text)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return (
-        f'<table class="sortable {h(table.name)}" id="{h(table_id)}">'
-        f"<thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+        f'<div class="scroll"><table class="sortable {h(table.name)}" id="{h(table_id)}">'
+        f"<thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div>"
     )
 
 
@@ -950,7 +951,8 @@ table{border-collapse:collapse;margin:.5rem 0 1.5rem;font-size:.85rem}
 th,td{border:1px solid #ccc;padding:.25rem .5rem;text-align:left;vertical-align:top}
 th{background:#f3f3f3;cursor:pointer;user-select:none;white-space:nowrap}
 th[aria-sort=ascending]::after{content:" \\25B2"}th[aria-sort=descending]::after{content:" \\25BC"}
-td[data-value]{text-align:right;font-variant-numeric:tabular-nums}
+td[data-value]{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+div.scroll{overflow-x:auto}
 img{max-width:100%;display:block;margin:.5rem 0}p.note{max-width:60rem}
 """
 
@@ -1123,6 +1125,23 @@ def results_frame(board: Leaderboard) -> pd.DataFrame:
     return df.drop(columns=[k for k in _INFO_KEYS if df[k].isna().all()])
 
 
+def failures_frame(results: pd.DataFrame) -> pd.DataFrame:
+    """Failure reasons counted per run: a reason repeated on thousands of rows, said once."""
+    failed = results[results["success"] == 0]
+    keys = ["suite", "suite_hash", "planner", "planner_config", "status", "reason"]
+    counts = failed.groupby(keys, sort=True).size().reset_index(name="count")
+    return counts.sort_values(keys, kind="stable")
+
+
+def section_results(results: pd.DataFrame, section: Section) -> pd.DataFrame:
+    """One section's rows of ``results`` without the columns that name the section or the
+    reason (it is in failures.csv)."""
+    rows = results[
+        (results["suite"] == section.suite) & (results["suite_hash"] == section.suite_hash)
+    ]
+    return rows.drop(columns=["suite", "suite_hash", "seed", "reason"])
+
+
 def write(board: Leaderboard, out: str | Path) -> list[Path]:
     """Write the leaderboard's files into ``out``; returns their paths."""
     out = Path(out)
@@ -1153,11 +1172,20 @@ def write(board: Leaderboard, out: str | Path) -> list[Path]:
     for name, text in texts.items():
         (out / name).write_text(text, encoding="utf-8")
         written.append(out / name)
-    frames = {
-        "results.csv": results_frame(board),
-        "summary.csv": summary_frame(board),
-        "comparisons.csv": comparisons_frame(board),
-    }
+    results = results_frame(board)
+    results_dir = out / "results"
+    results_dir.mkdir(exist_ok=True)
+    frames = {f"results/{s.slug}.csv": section_results(results, s) for s in board.sections}
+    for old in results_dir.glob("*.csv"):
+        if f"results/{old.name}" not in frames:
+            old.unlink()
+    frames.update(
+        {
+            "failures.csv": failures_frame(results),
+            "summary.csv": summary_frame(board),
+            "comparisons.csv": comparisons_frame(board),
+        }
+    )
     for name, frame in frames.items():
         frame.to_csv(out / name, index=False, float_format="%.6g", lineterminator="\n")
         written.append(out / name)

@@ -341,7 +341,8 @@ def run_suite(
                     bar.update(len(rows))
             finally:
                 bar.close()
-            if outcome.new + outcome.skipped >= len(scenarios):
+            # Identical scenarios (same content hash) share one stored result.
+            if len(done) + outcome.new >= len({s.id for s in scenarios}):
                 store.finish_run(run_id)
             outcomes.append(outcome)
     finally:

@@ -189,7 +189,7 @@ def test_files_escaping_and_provenance(tmp_path: Path):
     out = tmp_path / "board"
     board = leaderboard.generate(db, out, n_boot=300)
     names = {p.name for p in out.iterdir()}
-    assert {"README.md", "index.html", "runs.jsonl", "results.csv", "summary.csv"} <= names
+    assert {"README.md", "index.html", "runs.jsonl", "failures.csv", "summary.csv"} <= names
     assert {"comparisons.csv", "plots"} <= names
     plots = sorted(p.name for p in (out / "plots").iterdir())
     assert plots == ["synthetic-intervals.svg", "synthetic-time-ecdf.svg"]
@@ -213,9 +213,13 @@ def test_files_escaping_and_provenance(tmp_path: Path):
         assert r["git_commit"] == "0123456789abcdef"
         assert r["suite_hash"] == "5e7d1a2b3c4d5e6f" and r["seed"] == 0
         assert r["versions"]["gridbench"] == "0.1.0" and r["machine"]["node"] == "test-host"
-    results = pd.read_csv(out / "results.csv", keep_default_na=False)
+    assert sorted(p.name for p in (out / "results").iterdir()) == ["synthetic.csv"]
+    results = pd.read_csv(out / "results" / "synthetic.csv", keep_default_na=False)
     assert len(results) == 200 * len(planners)
     assert set(results["planner"]) == set(planners)
+    failures = pd.read_csv(out / "failures.csv", keep_default_na=False)
+    failed = results[results["success"] == 0].groupby("planner").size()
+    assert failures.groupby("planner")["count"].sum().to_dict() == failed.to_dict()
     summary = pd.read_csv(out / "summary.csv")
     assert list(summary["rank"]) == [e.rank for e in board.sections[0].entries]
     assert (summary["success_low"] <= summary["success_high"]).all()

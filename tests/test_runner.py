@@ -203,3 +203,16 @@ def test_sigkill_halfway_then_rerun_stores_each_result_exactly_once(tmp_path):
         ).fetchone()
         runs = conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
     assert (total, distinct, runs) == (300, 300, 1)
+
+
+def test_a_suite_with_identical_scenarios_is_finished(tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text("seed: 1\ncount: 30\nmap: {generator: empty, size: 2}\n")
+    suite = load_suite(path)
+    distinct = {s.id for s in suite.scenarios()}
+    assert len(distinct) < suite.count  # a 2x2 map has few distinct queries
+    with Store(tmp_path / "r.sqlite") as store:
+        (outcome,) = run_suite(suite, ["astar"], store, isolate=False, progress=False)
+        assert len(store.results(outcome.run_id)) == len(distinct)
+        (run,) = store.runs()
+    assert run["finished"] is not None
