@@ -31,7 +31,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--planners", default="all", help="'all' or comma-separated names (default: all)"
     )
-    run.add_argument("--workers", type=int, default=1, help="worker processes (1 = in-process)")
+    run.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes, or Ray tasks at a time (default: 1; with Ray, every CPU)",
+    )
+    _add_executor(run)
     run.add_argument(
         "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
     )
@@ -60,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--in-process",
         action="store_true",
-        help="run planners in this process (debugging: no time, memory or crash isolation)",
+        help="run planners in this process, or with Ray in the Ray worker processes "
+        "(debugging, or throughput: no time, memory or crash isolation)",
     )
 
     sub.add_parser("planners", help="list planners and whether they are available")
@@ -112,6 +119,22 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--restart", action="store_true", help="ignore a saved training state")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def _add_executor(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--executor",
+        choices=["local", "ray"],
+        default="local",
+        help="local worker processes (default), or Ray tasks (pip install 'gridbench[ray]')",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="a running Ray cluster (host:port from `ray start --head`, or 'auto'); "
+        "default: a local Ray instance for this run",
+    )
 
 
 def _add_maps_dir(parser: argparse.ArgumentParser) -> None:
@@ -173,8 +196,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     from gridbench.suite import load_suite
     from gridbench.workers import Limits
 
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise GridbenchError(f"--workers must be at least 1, got {args.workers}")
+    if args.executor == "ray":
+        from gridbench.ray_executor import import_ray
+
+        import_ray()  # without Ray: one line that says how to install it
+    elif args.ray_address:
+        raise GridbenchError("--ray-address needs --executor ray")
     if not args.grace >= 0:
         raise GridbenchError(f"--grace must be >= 0, got {args.grace}")
     if not args.memory_limit_mb >= 0:
@@ -203,10 +232,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             suite,
             runnable,
             store,
-            workers=args.workers,
+            workers=args.workers if args.executor == "ray" else args.workers or 1,
             progress=False if args.no_progress else None,
             isolate=not args.in_process,
             limits=limits,
+            executor=args.executor,
+            ray_address=args.ray_address,
         )
         results = {o.planner: store.results(o.run_id) for o in outcomes}
     summaries = [summarize(name, rows, seed=suite.seed) for name, rows in results.items()]

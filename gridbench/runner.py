@@ -1,11 +1,11 @@
 """The runner: plans every (planner, scenario) query, times it, validates it, stores it.
 
 Queries are sent in batches to ``workers`` isolated worker processes (``gridbench.workers``:
-hard time and memory limits, crashes recorded), or run in this process for debugging. Inside the
-worker only ``plan()`` is timed (``time.perf_counter``); the
-returned path is validated here in the driver, never by the planner. Results are written to the
-store as each batch arrives, and scenarios already in the store for the same run are skipped, so
-rerunning a killed command resumes it.
+hard time and memory limits, crashes recorded), to Ray tasks (``gridbench.ray_executor``: the
+same limits, on a cluster), or run in this process for debugging. Inside the worker only
+``plan()`` is timed (``time.perf_counter``); the returned path is validated here in the driver,
+never by the planner. Results are written to the store as each batch arrives, and scenarios
+already in the store for the same run are skipped, so rerunning a killed command resumes it.
 """
 
 from __future__ import annotations
@@ -261,6 +261,11 @@ def provenance() -> dict[str, Any]:
     return {"versions": versions, "git_commit": commit, "machine": machine}
 
 
+def batch_size(queries: int, workers: int) -> int:
+    """Queries per job: about 8 jobs per worker (for balance), at most 64 (for streaming)."""
+    return max(1, min(64, math.ceil(queries / (workers * 8))))
+
+
 def _batches(items: Sequence[Query], size: int) -> Iterator[list[Query]]:
     for i in range(0, len(items), size):
         yield list(items[i : i + size])
@@ -280,16 +285,22 @@ def run_suite(
     suite: Any,
     planners: Sequence[str],
     store: Store,
-    workers: int = 1,
+    workers: int | None = 1,
     progress: bool | None = None,
     isolate: bool = True,
     limits: Limits | None = None,
+    executor: str = "local",
+    ray_address: str | None = None,
 ) -> list[PlannerOutcome]:
     """Run ``planners`` on every scenario of ``suite``, storing results as they arrive.
 
     With ``isolate`` (the default) planners run in ``workers`` worker processes under the hard
     limits of ``limits``; without it they run in this process, one batch at a time (for
-    debugging: a planner that crashes or hangs then takes the run with it).
+    debugging: a planner that crashes or hangs then takes the run with it). ``executor="ray"``
+    sends the batches to Ray tasks instead (``gridbench.ray_executor``: a cluster at
+    ``ray_address``, or a local instance for this run), ``workers`` of them at a time (default:
+    every CPU of the cluster), isolated as the process pool is unless ``isolate`` is false;
+    results still come back here and only here are they stored.
     """
     from tqdm import tqdm
 
@@ -298,7 +309,15 @@ def run_suite(
     prov = provenance()
     context = suite.distribution()
     outcomes = []
-    pool = WorkerPool(workers, limits) if isolate else None
+    if executor not in ("local", "ray"):
+        raise ValueError(f"executor must be 'local' or 'ray', not {executor!r}")
+    pool: Any = None
+    if executor == "ray":
+        from gridbench.ray_executor import RayPool
+
+        pool = RayPool(workers, limits, address=ray_address, isolate=isolate)
+    elif isolate:
+        pool = WorkerPool(workers or 1, limits)
     try:
         for name in planners:
             config = suite.config_for(name)
@@ -327,7 +346,7 @@ def run_suite(
                 leave=True,
             )
             if pool is not None:
-                size = max(1, min(64, math.ceil(len(todo) / (pool.size * 8))))
+                size = batch_size(len(todo), pool.size)
                 stream = pool.run(name, config, todo, suite.budget, suite.seed, size, context)
             else:
                 stream = (
