@@ -271,12 +271,16 @@ class QLearning:
                     rng.random(CHUNK_STEPS),
                     progress,
                 )
+        learned_s = time.perf_counter() - t0
         flat = greedy_path(table, q, start, goal, max_steps)
         cells: list[Cell] = [divmod(int(cell), width) for cell in flat]
         reached = flat[-1] == goal
         info = {
             "episodes": int(progress[0]),
             "updates": int(progress[3]),
+            # The leaderboard's training columns: learning is part of this planner's query.
+            "train_steps": int(progress[3]),
+            "train_time_s": learned_s,
             "stopped": stopped,
             "reached": bool(reached),
         }

@@ -50,6 +50,7 @@ def test_it_is_repeatable_and_reentrant() -> None:
     other = Problem(DETOUR, (2, 0), (0, 3))
     planner.plan(other, BUDGET, np.random.default_rng(4))
     b = planner.plan(PROBLEM, BUDGET, np.random.default_rng(3))
+    assert a.info.pop("train_time_s") > 0 and b.info.pop("train_time_s") > 0  # wall time varies
     assert (a.path, a.expansions, a.info) == (b.path, b.expansions, b.info)
 
 
