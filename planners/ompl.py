@@ -25,13 +25,22 @@ Result conversion
     The solution polyline becomes the 4-connected cell path it traverses (``_polyline_cells``):
     a grid walk along each segment that, where the segment passes through a cell corner, inserts
     the orthogonal step through a free side cell (both side cells are free by the validator's
-    rule). The path is valid by construction, and the runner validates it anyway. ``info`` holds
-    OMPL's status, ``length`` (of the solution polyline), ``simplified_length``,
+    rule). The path is valid by construction, and the runner validates it anyway. Its cells are
+    tuples shared by every path on grids of one shape (``_cell_table``): no new objects per cell.
+    ``info`` holds OMPL's status, ``length`` (of the solution polyline), ``simplified_length``,
     ``first_solution_s`` (from the start of ``plan()`` to the first exact solution), ``setup_s``,
-    ``solve_s`` and ``simplify_s``, and the validator's ``state_checks`` and ``motion_checks``.
-    ``samples`` is the number of states in the planner's graph (OMPL's "graph states"; for a
-    roadmap its milestone count; for BIT*, whose planner data must not be read, its validity
-    checks, one per sample).
+    ``solve_s`` and ``simplify_s`` (OMPL's solve() and simplify() calls alone), and the
+    validator's ``state_checks`` and ``motion_checks``. ``samples`` is the number of states in
+    the planner's graph (OMPL's "graph states"; for a roadmap its milestone count; for BIT*,
+    whose planner data must not be read, its validity checks, one per sample); for RRT and
+    RRTConnect after an exact solution it is counted from the validator's free motions
+    (``GRAPH_FROM_MOTIONS``), which is the same number without copying the graph.
+
+Overhead
+    Everything outside OMPL's solve() and simplify() is the adapter's: on random_32x32 it is
+    about 40 us a query for RRTConnect (building the planner and problem, reading and converting
+    the path), under 10% of the planning time; ``python tests/benchmarks/test_bench_ompl.py``
+    measures it.
 
 Modes
     ``first`` (default) stops at the first exact solution: non-optimising planners stop there
@@ -68,6 +77,7 @@ import atexit
 import difflib
 import importlib.util
 import math
+import operator
 import re
 import threading
 import time
@@ -121,6 +131,15 @@ NO_PLANNER_DATA: dict[str, str] = {
     "BITstar": "its getPlannerData keeps every vertex, and with it the space information, alive "
     "until the process exits (a function-static set in BIT*'s ImplicitGraph)",
 }
+
+#: Tree planners whose graph, once they have an exact solution, is its roots (the start, and the
+#: goal for a bidirectional tree) plus one state for each motion that passed the validator: each
+#: free motion they check during solve() adds its end state, and nothing else adds one. Their
+#: ``samples`` is counted so, not read from a PlannerData (a copy of the graph that costs about
+#: 15 us a query on 32x32, 6% of RRTConnect's solve); a test compares the two. Not with the
+#: ``intermediate_states`` parameter (a motion then adds several states), nor after a failed
+#: search (which may stop before the goal is in the tree).
+GRAPH_FROM_MOTIONS: dict[str, int] = {"RRTConnect": 2, "RRT": 1}
 
 #: Planners that cannot run in anytime mode, and why (first-solution mode works).
 NO_ANYTIME: dict[str, str] = {
@@ -270,6 +289,18 @@ def _polyline_cells(blocked: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.n
     return out
 
 
+def _path_cell_ids(blocked: np.ndarray, xy: np.ndarray, check: bool) -> np.ndarray:
+    """``_polyline_cells`` of the polyline ``xy`` (its x coordinates, then its y coordinates) as
+    cell ids, ``row * width + col``; none if ``check`` and the polyline is not free."""
+    n = len(xy) // 2
+    xs = xy[:n]
+    ys = xy[n:]
+    if check and not _polyline_is_free(blocked, xs, ys):
+        return np.empty(0, dtype=np.int64)
+    cells = _polyline_cells(blocked, xs, ys)
+    return cells[:, 0] * blocked.shape[1] + cells[:, 1]
+
+
 @dataclass(frozen=True)
 class _Kernels:
     """The geometry above, compiled."""
@@ -278,6 +309,7 @@ class _Kernels:
     point_is_free: Any
     polyline_is_free: Any
     polyline_cells: Any
+    path_cell_ids: Any
 
 
 @cache
@@ -298,6 +330,7 @@ def _kernels() -> _Kernels:
         _point_is_free,
         _polyline_is_free,
         _polyline_cells,
+        _path_cell_ids,
     ):
         copy = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__)
         copy.__qualname__ = func.__qualname__
@@ -310,6 +343,7 @@ def _kernels() -> _Kernels:
         point_is_free=compiled["_point_is_free"],
         polyline_is_free=compiled["_polyline_is_free"],
         polyline_cells=compiled["_polyline_cells"],
+        path_cell_ids=compiled["_path_cell_ids"],
     )
 
 
@@ -509,11 +543,15 @@ def _validator_class() -> type:
             self.grid = grid
             self.blocked = grid.tobytes()  # row-major, one byte per cell, 1 = blocked
             self.state_checks = 0
-            self.motion_checks = 0
+            self.free_motions = 0
+            self.blocked_motions = 0
 
         def checkMotion(self, s1: Any, s2: Any) -> bool:  # noqa: N802 (OMPL's name)
-            self.motion_checks += 1
-            return segment_is_free(self.grid, s1[0], s1[1], s2[0], s2[1])
+            if segment_is_free(self.grid, s1[0], s1[1], s2[0], s2[1]):
+                self.free_motions += 1
+                return True
+            self.blocked_motions += 1
+            return False
 
         def is_valid(self, state: Any) -> bool:
             self.state_checks += 1
@@ -528,16 +566,46 @@ def _validator_class() -> type:
     return GridValidator
 
 
+class _CellTable(dict):
+    """Cell id (``row * width + col``) -> the ``(row, col)`` tuple, made on first use and then
+    shared by every path on grids of this width (see ``_cell_table``)."""
+
+    def __init__(self, width: int) -> None:
+        super().__init__()
+        self.width = width
+
+    def __missing__(self, key: int) -> Cell:
+        cell = self[key] = divmod(key, self.width)
+        return cell
+
+
+#: Grids of up to this many cells get a full list of cell tuples, larger ones a ``_CellTable``.
+CELL_LIST_MAX = 128 * 128
+
+
+def _cell_table(height: int, width: int) -> list[Cell] | _CellTable:
+    """Cell id (``row * width + col``) -> the ``(row, col)`` tuple, shared by every path on
+    grids of this shape: a path's cells are then no new objects (fewer allocations, and less
+    for the garbage collector to walk while results are kept). A list on grids of up to
+    ``CELL_LIST_MAX`` cells (the fastest lookup); a dict filled on demand on larger ones."""
+    if height * width <= CELL_LIST_MAX:
+        return [divmod(i, width) for i in range(height * width)]
+    return _CellTable(width)
+
+
 @dataclass
 class _Scaffold:
     """The state space and space information for grids of one shape, reused across queries:
-    nothing in them draws random numbers, so reuse does not change what a seed gives."""
+    nothing in them draws random numbers, so reuse does not change what a seed gives. ``cells``
+    holds the shared cell tuples."""
 
+    shape: tuple[int, int]
     space: Any
     si: Any
     validator: Any
     start: Any
     goal: Any
+    cells: list[Cell] | _CellTable
 
 
 def _scaffold(height: int, width: int) -> _Scaffold:
@@ -557,7 +625,9 @@ def _scaffold(height: int, width: int) -> _Scaffold:
     si.setMotionValidator(validator)
     si.setup()
     # The problem definition copies start and goal, so two states serve every query.
-    return _Scaffold(space, si, validator, si.allocState(), si.allocState())
+    start, goal = si.allocState(), si.allocState()
+    cells = _cell_table(height, width)
+    return _Scaffold((height, width), space, si, validator, start, goal, cells)
 
 
 #: Planners whose scaffolds are dropped at exit, before nanobind looks for leaked objects.
@@ -570,10 +640,16 @@ def _drop_scaffolds() -> None:
         planner.release()
 
 
-def _coordinates(path: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The (x, y) vertices of an OMPL PathGeometric, as two float arrays (column views)."""
-    xy = np.array([(s[0], s[1]) for s in path.getStates()], dtype=np.float64)
-    return xy[:, 0], xy[:, 1]
+_X = operator.itemgetter(0)
+_Y = operator.itemgetter(1)
+
+
+def _vertices(path: Any) -> list[float]:
+    """The x coordinates of an OMPL PathGeometric's vertices, then their y coordinates."""
+    states = path.getStates()
+    xy = list(map(_X, states))
+    xy += map(_Y, states)
+    return xy
 
 
 def _unknown_param(planner: str, key: str, known: dict[str, str]) -> GridbenchError:
@@ -609,12 +685,18 @@ class OMPLPlanner:
             )
         self._class = getattr(og, name)
         self._log_level = _log_levels()[self.config.log_level]
+        self._quiet = self.config.log_level == "none"
         setters = planner_parameters(self._class)
         for key in self.config.params:
             if key not in setters:
                 raise _unknown_param(f"ompl:{name}", key, setters)
         self._setters = [(key, setters[key], value) for key, value in self.config.params.items()]
+        #: The graph's roots, where ``samples`` is counted from the free motions (else 0).
+        self._roots = 0
+        if not self.config.params.get("intermediate_states", False):
+            self._roots = GRAPH_FROM_MOTIONS.get(name, 0)
         self._scaffolds: dict[tuple[int, int], _Scaffold] = {}
+        self._last_scaffold: _Scaffold | None = None  # the last query's, without a lookup
         _LIVE_PLANNERS.add(self)
         # Check the parameter values and read the planner's specs on a throwaway instance.
         with _LOCK:
@@ -635,6 +717,7 @@ class OMPLPlanner:
         """Drop the cached OMPL objects (they are rebuilt when needed; a query that is running
         keeps its own)."""
         self._scaffolds.clear()
+        self._last_scaffold = None
 
     def _probe(self) -> str:
         from ompl import base as ob
@@ -675,12 +758,13 @@ class OMPLPlanner:
 
     def _scaffold_for(self, height: int, width: int) -> _Scaffold:
         key = (height, width)
-        scaffold = self._scaffolds.pop(key, None)
+        scaffolds = self._scaffolds
+        scaffold = scaffolds.pop(key, None)
         if scaffold is None:
             scaffold = _scaffold(height, width)
-            while len(self._scaffolds) >= self.MAX_SCAFFOLDS:
-                self._scaffolds.pop(next(iter(self._scaffolds)))
-        self._scaffolds[key] = scaffold  # most recently used last
+            while len(scaffolds) >= self.MAX_SCAFFOLDS:
+                scaffolds.pop(next(iter(scaffolds)))
+        scaffolds[key] = scaffold  # most recently used last
         return scaffold
 
     def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
@@ -688,18 +772,18 @@ class OMPLPlanner:
         t0 = time.perf_counter()
         grid = np.ascontiguousarray(problem.grid, dtype=np.bool_)
         height, width = grid.shape
-        for label, (r, c) in (("start", problem.start), ("goal", problem.goal)):
-            if not (0 <= r < height and 0 <= c < width):
-                raise ValueError(f"{label} {(r, c)} is outside the {height}x{width} grid")
+        start, goal = problem.start, problem.goal
+        if not (0 <= start[0] < height and 0 <= start[1] < width):
+            raise ValueError(f"start {start} is outside the {height}x{width} grid")
+        if not (0 <= goal[0] < height and 0 <= goal[1] < width):
+            raise ValueError(f"goal {goal} is outside the {height}x{width} grid")
         seed = int(rng.integers(1, 2**31 - 1))
         info: dict[str, Any] = {"planner": self.name, "mode": self.config.mode, "seed": seed}
-        if problem.start == problem.goal and not grid[problem.start]:
+        if start == goal and not grid[start]:
             info.update(status="start is the goal", first_solution_s=0.0, length=0.0)
-            return PlanResult(path=[problem.start], info=info)
+            return PlanResult(path=[start], info=info)
         with _LOCK:
-            return self._solve(
-                grid, problem.start, problem.goal, budget, seed, t0, info, self.config.mode
-            )
+            return self._solve(grid, start, goal, budget, seed, t0, info, self.config.mode)
 
     def _solve(
         self,
@@ -717,18 +801,21 @@ class OMPLPlanner:
         # reseeding logs an error ("generation already started"), which is expected here.
         ou.setLogLevel(ou.LogLevel.LOG_NONE)
         ou.RNG.setSeed(seed)
-        ou.setLogLevel(self._log_level)
+        if not self._quiet:
+            ou.setLogLevel(self._log_level)
 
-        scaffold = self._scaffold_for(*grid.shape)
+        scaffold = self._last_scaffold
+        if scaffold is None or scaffold.shape != grid.shape:
+            scaffold = self._last_scaffold = self._scaffold_for(*grid.shape)
         si = scaffold.si
         validator = scaffold.validator
         validator.load(grid)
         start = scaffold.start
         goal = scaffold.goal
-        start_xy = (start_cell[1] + 0.5, start_cell[0] + 0.5)
-        goal_xy = (goal_cell[1] + 0.5, goal_cell[0] + 0.5)
-        start[0], start[1] = start_xy
-        goal[0], goal[1] = goal_xy
+        start_x = start[0] = start_cell[1] + 0.5
+        start_y = start[1] = start_cell[0] + 0.5
+        goal_x = goal[0] = goal_cell[1] + 0.5
+        goal_y = goal[1] = goal_cell[0] + 0.5
         pdef = ob.ProblemDefinition(si)
         pdef.setStartAndGoalStates(start, goal)
         objective = None
@@ -742,18 +829,20 @@ class OMPLPlanner:
         reserve = min(max(self.config.time_margin * budget.time_s, MIN_RESERVE_S), budget.time_s)
         solve_end = t0 + budget.time_s - reserve
         simplify_end = t0 + budget.time_s - reserve / 4.0
-        t_solve = time.perf_counter()
-        info["setup_s"] = t_solve - t0
-        status = planner.solve(
-            ob.plannerOrTerminationCondition(
-                ob.timedPlannerTerminationCondition(max(solve_end - t_solve, 0.0)),
-                ob.exactSolnPlannerTerminationCondition(pdef),
-            )
+        stop = ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(max(solve_end - time.perf_counter(), 0.0)),
+            ob.exactSolnPlannerTerminationCondition(pdef),
         )
+        # solve_s (and simplify_s) time OMPL's call alone: what is around it is the adapter's.
+        t_solve = time.perf_counter()
+        status = planner.solve(stop)
+        t_solved = time.perf_counter()
+        info["setup_s"] = t_solve - t0
         first_path = None
         info["first_solution_s"] = None
-        if pdef.hasExactSolution():
-            info["first_solution_s"] = time.perf_counter() - t0
+        exact = pdef.hasExactSolution()
+        if exact:
+            info["first_solution_s"] = t_solved - t0
             if objective is not None and mode == "anytime":
                 first_path = og.PathGeometric(pdef.getSolutionPath())
                 if pdef.hasOptimizedSolution():
@@ -762,12 +851,18 @@ class OMPLPlanner:
                 objective.setCostThreshold(ob.Cost(0.0))
                 remaining = solve_end - time.perf_counter()
                 if remaining > 0:
-                    status = planner.solve(ob.timedPlannerTerminationCondition(remaining))
-        info["solve_s"] = time.perf_counter() - t_solve
+                    stop = ob.timedPlannerTerminationCondition(remaining)
+                    t_more = time.perf_counter()
+                    status = planner.solve(stop)
+                    t_solved += time.perf_counter() - t_more
+                exact = pdef.hasExactSolution()
+        info["solve_s"] = t_solved - t_solve
         info["status"] = status.asString()
         info["state_checks"] = validator.state_checks
-        info["motion_checks"] = validator.motion_checks
-        if hasattr(planner, "milestoneCount"):  # a roadmap: PlannerData would copy every edge
+        info["motion_checks"] = validator.free_motions + validator.blocked_motions
+        if self._roots and exact:  # each free motion added one state to the tree
+            samples = self._roots + validator.free_motions
+        elif hasattr(planner, "milestoneCount"):  # a roadmap: PlannerData would copy every edge
             samples = int(planner.milestoneCount())
         elif self.name in NO_PLANNER_DATA:
             samples = validator.state_checks
@@ -777,42 +872,59 @@ class OMPLPlanner:
             samples = int(data.numVertices())
             del data
 
-        path = pdef.getSolutionPath() if pdef.hasExactSolution() else None
+        path = pdef.getSolutionPath() if exact else None
         if first_path is not None and (path is None or first_path.length() < path.length()):
             path = first_path
         if path is None:
             info["length"] = None
             return PlanResult(path=None, samples=samples, info=info)
-        kernels = _kernels()
-        xs, ys = _coordinates(path)
         info["length"] = path.length()
+        simplify = self.config.simplify
+        if simplify:  # only the simplified path's vertices are read, unless it is refused
+            first = path.getState(0)
+            last = path.getState(path.getStateCount() - 1)
+            ends = first[0], first[1], last[0], last[1]
+        else:
+            xy = _vertices(path)
+            n = len(xy) // 2
+            ends = xy[0], xy[n], xy[n - 1], xy[-1]
         if (
-            abs(xs[0] - start_xy[0]) > 1e-6
-            or abs(ys[0] - start_xy[1]) > 1e-6
-            or abs(xs[-1] - goal_xy[0]) > 1e-6
-            or abs(ys[-1] - goal_xy[1]) > 1e-6
+            abs(ends[0] - start_x) > 1e-6
+            or abs(ends[1] - start_y) > 1e-6
+            or abs(ends[2] - goal_x) > 1e-6
+            or abs(ends[3] - goal_y) > 1e-6
         ):  # an OMPL bug, not a solution (AORRTC in 2.0.1 returned such paths)
-            ends = (float(xs[0]), float(ys[0])), (float(xs[-1]), float(ys[-1]))
-            info["status"] = f"OMPL's path runs from {ends[0]} to {ends[1]}, not start to goal"
+            info["status"] = f"OMPL's path runs from {ends[:2]} to {ends[2:]}, not start to goal"
             return PlanResult(path=None, samples=samples, info=info)
         info["simplified_length"] = None
-        if self.config.simplify:
+        path_cell_ids = _kernels().path_cell_ids
+        if simplify:
+            ids = None
             t_simplify = time.perf_counter()
             remaining = simplify_end - t_simplify
+            info["simplify_s"] = 0.0
             if remaining > 0:
                 shorter = og.PathGeometric(path)
                 og.PathSimplifier(si).simplify(shorter, remaining, False)
-                sx, sy = _coordinates(shorter)
-                # The validator is exact, so simplifying cannot break the path; the check costs
-                # microseconds and keeps the unsimplified path if it ever did.
-                if kernels.polyline_is_free(grid, sx, sy):
-                    xs, ys = sx, sy
+                info["simplify_s"] = time.perf_counter() - t_simplify
+                # The validator is exact, so simplifying cannot break the path; checking it
+                # costs microseconds and keeps the unsimplified path if it ever did.
+                xy = _vertices(shorter)
+                ids = path_cell_ids(grid, np.array(xy), True)
+                if len(ids):
                     info["simplified_length"] = shorter.length()
-            info["simplify_s"] = time.perf_counter() - t_simplify
+                else:
+                    ids = None
+            if ids is None:
+                xy = _vertices(path)
+                ids = path_cell_ids(grid, np.array(xy), False)
+        else:
+            ids = path_cell_ids(grid, np.array(xy), False)
         if self.config.record_polyline:
-            info["polyline"] = np.column_stack([xs, ys]).tolist()
-        flat = iter(kernels.polyline_cells(grid, xs, ys).ravel().tolist())
-        path_cells = list(zip(flat, flat, strict=True))  # (row, col) pairs
+            n = len(xy) // 2
+            info["polyline"] = [[x, y] for x, y in zip(xy[:n], xy[n:], strict=True)]
+        cells = scaffold.cells
+        path_cells = [cells[i] for i in ids.tolist()]  # shared (row, col) tuples
         return PlanResult(path=path_cells, samples=samples, info=info)
 
 

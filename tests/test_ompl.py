@@ -184,6 +184,38 @@ def test_polyline_cells_is_the_4_connected_walk_the_polyline_traverses():
             assert any(touches(tuple(a), tuple(b), (r, c)) for a, b in segments), (r, c)
 
 
+def test_path_cell_ids_are_the_walk_as_ids_and_refuse_a_blocked_polyline():
+    k = adapter._kernels()
+    rng = np.random.default_rng(5)
+    height, width = 9, 6
+    refused = 0
+    for _ in range(200):
+        grid = rng.random((height, width)) < 0.2
+        points = rng.uniform(0, (width, height), (int(rng.integers(1, 6)), 2))
+        if rng.integers(2):  # corners and centres
+            points = np.round(points * 2) / 2
+        xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+        xy = np.concatenate([xs, ys])
+        walk = k.polyline_cells(grid, xs, ys)
+        walk_ids = (walk[:, 0] * width + walk[:, 1]).tolist()
+        free = k.polyline_is_free(grid, xs, ys)
+        refused += not free
+        for check in (False, True):
+            ids = k.path_cell_ids(grid, xy, check).tolist()
+            assert ids == adapter._path_cell_ids(grid, xy, check).tolist()
+            assert ids == ([] if check and not free else walk_ids)
+    assert refused > 0
+
+
+def test_cell_tables_hold_one_shared_tuple_per_cell():
+    for height, width in ((3, 5), (129, 130)):  # a list, and a dict filled on demand
+        table = adapter._cell_table(height, width)
+        ids = [0, width - 1, width, 2 * width + 3, height * width - 1]
+        cells = [table[i] for i in ids]
+        assert cells == [divmod(i, width) for i in ids]
+        assert all(table[i] is cell for i, cell in zip(ids, cells, strict=True))
+
+
 @pytest.mark.parametrize("blocked_side", [(1, 0), (0, 1)])
 def test_corner_step_goes_through_the_free_side_cell(blocked_side):
     grid = np.zeros((2, 2), dtype=np.bool_)
@@ -288,6 +320,23 @@ def test_every_planner_returns_valid_paths_and_records_what_it_did(planners):
             assert info["simplified_length"] >= straight - 1e-9
             assert res.samples >= 1 and info["motion_checks"] >= 1
         json.dumps(res.info)  # the store keeps info as JSON
+
+
+@pytest.mark.parametrize("name", ["RRT", "RRTConnect"])
+def test_graph_size_counted_from_free_motions_is_the_planner_data_size(name):
+    assert set(adapter.GRAPH_FROM_MOTIONS) == {"RRT", "RRTConnect"}
+    assert adapter.make(name, intermediate_states=True)._roots == 0  # read from PlannerData
+    for suite_name, config in (("random_32x32", {}), ("rooms_32x32", {"range": 2.0})):
+        suite, scenarios = subset(ROOT / "suites" / f"{suite_name}.yaml", 40)
+        counted = adapter.make(name, **config)
+        assert counted._roots == adapter.GRAPH_FROM_MOTIONS[name]
+        read = adapter.make(name, **config)
+        read._roots = 0  # so that it reads the graph's size from a PlannerData
+        for s in scenarios:
+            a = counted.plan(s.problem(), suite.budget, query_rng(s.index))
+            b = read.plan(s.problem(), suite.budget, query_rng(s.index))
+            assert a.info["status"] == "Exact solution", (s.index, a.info)
+            assert (a.path, a.samples) == (b.path, b.samples), (suite_name, s.index)
 
 
 def test_an_approximate_solution_is_not_a_success():

@@ -6,7 +6,9 @@ queries, as a planner comparison's are. Every path is checked with the runner's 
 ``extra_info`` carries the success count, the mean graph states, and the share of the planning
 time spent outside OMPL's solve() and simplify() calls: the adapter's overhead (building the
 query, reading the result, converting it to cells). ``test_adapter_overhead_rrtconnect_32x32``
-measures that share on its own, over more queries.
+measures that share on its own (issue 6's target: under 10% for RRTConnect on 32x32), over the
+first 200 scenarios of random_32x32, in passes timed as the runner times plan(); the same
+measurement runs without pytest as ``python tests/benchmarks/test_bench_ompl.py [passes]``.
 """
 
 from __future__ import annotations
@@ -125,19 +127,84 @@ def test_ompl(benchmark: Any, bench: Bench, name: str) -> None:
     _run(benchmark, bench, ompl.make(name), f"ompl:{name}", ROUNDS[bench.size])
 
 
+#: The adapter-overhead measurement (issue 6: under 10% of the planning time for RRTConnect on
+#: 32x32): the first scenarios of random_32x32, planned in order, several passes after a warm-up.
+OVERHEAD_SCENARIOS = 200
+OVERHEAD_PASSES = 5
+
+
+def overhead_problems(count: int = OVERHEAD_SCENARIOS) -> tuple[Budget, list[Query]]:
+    suite = load_suite(SUITES / SIZES[32])
+    return suite.budget, [Query(s.index, s.problem()) for s in suite.scenarios()[:count]]
+
+
+def overhead_pass(planner: Any, budget: Budget, queries: list[Query]) -> tuple[float, float]:
+    """Plan every query once, timed as the runner times plan(), results dropped as the runner
+    drops them: (total planning time, total time in OMPL's solve and simplify calls)."""
+    wall = inside = 0.0
+    for query in queries:
+        rng = np.random.default_rng([3, query.index])
+        t0 = time.perf_counter()
+        result = planner.plan(query.problem, budget, rng)
+        wall += time.perf_counter() - t0
+        inside += result.info.get("solve_s", 0.0) + result.info.get("simplify_s", 0.0)
+    return wall, inside
+
+
+def overhead_summary(passes: list[tuple[float, float]], queries: int) -> dict[str, float]:
+    """The adapter's share of the planning time over the passes: the median pass, and the range."""
+    shares = sorted((wall - inside) / wall for wall, inside in passes)
+    outside = [(wall - inside) / queries * 1e6 for wall, inside in passes]
+    return {
+        "adapter_overhead_share": float(np.median(shares)),
+        "adapter_overhead_share_min": shares[0],
+        "adapter_overhead_share_max": shares[-1],
+        "mean_outside_us": float(np.median(outside)),
+        "mean_solve_simplify_us": float(np.median([i / queries * 1e6 for _, i in passes])),
+        "passes": len(passes),
+    }
+
+
+def measure_overhead(simplify: bool, passes: int = OVERHEAD_PASSES) -> dict[str, float]:
+    """RRTConnect's adapter overhead on random_32x32 (what ``python <this file>`` prints)."""
+    budget, queries = overhead_problems()
+    planner = ompl.make("RRTConnect", simplify=simplify)
+    overhead_pass(planner, budget, queries)  # warm-up
+    runs = [overhead_pass(planner, budget, queries) for _ in range(passes)]
+    return overhead_summary(runs, len(queries))
+
+
+def _report(simplify: bool, summary: dict[str, float]) -> str:
+    return (
+        f"RRTConnect 32x32 ({'simplified' if simplify else 'raw'}): adapter overhead "
+        f"{summary['adapter_overhead_share']:.1%} of the planning time "
+        f"(passes {summary['adapter_overhead_share_min']:.1%}..."
+        f"{summary['adapter_overhead_share_max']:.1%}); per query {summary['mean_outside_us']:.0f} "
+        f"us outside OMPL's solve and simplify, {summary['mean_solve_simplify_us']:.0f} us in them"
+    )
+
+
 @pytest.mark.parametrize("simplify", [True, False], ids=["simplified", "raw"])
 def test_adapter_overhead_rrtconnect_32x32(benchmark: Any, simplify: bool) -> None:
-    """RRTConnect on 200 scenarios of random_32x32: the adapter's share of the planning time."""
-    suite = load_suite(SUITES / SIZES[32])
-    scenarios = suite.scenarios()[:200]
-    bench = Bench(32, suite.budget, [Query(s.index, s.problem()) for s in scenarios])
+    """RRTConnect on 200 scenarios of random_32x32: the adapter's share of the planning time
+    (everything outside OMPL's solve and simplify calls). One round is one pass."""
+    budget, queries = overhead_problems()
     planner = ompl.make("RRTConnect", simplify=simplify)
-    _run(benchmark, bench, planner, "ompl:RRTConnect", 2 * len(scenarios), "ompl-overhead-32x32")
-    print(
-        f"\nRRTConnect 32x32 ({'simplified' if simplify else 'raw'}): adapter overhead "
-        f"{benchmark.extra_info['adapter_overhead_share']:.1%} of the planning time; "
-        f"median wall {benchmark.extra_info['median_wall_us']:.0f} us, solve "
-        f"{benchmark.extra_info['median_solve_us']:.0f} us, simplify "
-        f"{benchmark.extra_info['median_simplify_us']:.0f} us, setup "
-        f"{benchmark.extra_info['median_setup_us']:.0f} us"
-    )
+    runs: list[tuple[float, float]] = []
+
+    def one_pass() -> None:
+        runs.append(overhead_pass(planner, budget, queries))
+
+    benchmark.group = "ompl-overhead-32x32"
+    benchmark.pedantic(one_pass, rounds=OVERHEAD_PASSES, warmup_rounds=1, iterations=1)
+    summary = overhead_summary(runs[1:], len(queries))  # not the warm-up pass
+    benchmark.extra_info.update(planner="ompl:RRTConnect", simplify=simplify, **summary)
+    print("\n" + _report(simplify, summary))
+
+
+if __name__ == "__main__":  # python tests/benchmarks/test_bench_ompl.py [passes]
+    import sys
+
+    count = int(sys.argv[1]) if len(sys.argv) > 1 else OVERHEAD_PASSES
+    for simplify in (True, False):
+        print(_report(simplify, measure_overhead(simplify, count)))
