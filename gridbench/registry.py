@@ -136,17 +136,11 @@ def check(name: str) -> PlannerInfo:
     """Import the plugin behind ``name`` and say whether it is usable."""
     description = describe(name)
     dist = _distribution(name)
+    ep = _entry_point_for(name)
     try:
-        if name.endswith(FAMILY_SUFFIX):
-            _load(name)
-        elif name in _entry_points():
-            _load(name)
-        else:
-            prefix = name.partition(":")[0]
-            if prefix in _families():
-                _load(prefix + FAMILY_SUFFIX)
-            else:
-                raise _unknown(name)
+        if ep is None:
+            raise _unknown(name)
+        _load(ep.name)
     except GridbenchError as exc:
         return PlannerInfo(name, description, False, str(exc), dist)
     return PlannerInfo(name, description, True, "", dist)

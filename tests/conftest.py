@@ -34,11 +34,37 @@ def cli_env(*paths: Path) -> dict[str, str]:
     return env
 
 
+def cli_command(*args: str) -> list[str]:
+    """The argv that runs ``gridbench *args`` with this Python (for subprocess.Popen)."""
+    return [sys.executable, "-m", "gridbench.cli", *args]
+
+
+def wait_for_results(db: Path, at_least: int, timeout_s: float = 60.0) -> int:
+    """Wait until ``db`` holds at least ``at_least`` results (a run writing it concurrently);
+    returns how many it holds then."""
+    import sqlite3
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if not db.exists():
+            continue
+        try:
+            with sqlite3.connect(db, timeout=5) as conn:
+                stored = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
+        except sqlite3.OperationalError:
+            continue
+        if stored >= at_least:
+            return stored
+    raise AssertionError(f"fewer than {at_least} results in {db} after {timeout_s} s")
+
+
 def run_cli(
     *args: str, env: dict[str, str] | None = None, cwd: Path | None = None, timeout: float = 300
 ) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "gridbench.cli", *args],
+        cli_command(*args),
         capture_output=True,
         text=True,
         env=env or cli_env(),

@@ -6,12 +6,11 @@ import random
 import signal
 import sqlite3
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, cli_env, run_cli, write_plugin
+from conftest import ROOT, cli_command, cli_env, run_cli, wait_for_results, write_plugin
 
 HOSTILE = """
 '''Deliberately hostile planners.'''
@@ -227,18 +226,9 @@ def test_sigkill_at_random_moments_then_resume_matches_an_uninterrupted_run(tmp_
     assert proc.returncode == 0, proc.stderr
 
     db = tmp_path / "killed.sqlite"
-    args = [
-        sys.executable,
-        "-m",
-        "gridbench.cli",
-        "run",
-        str(suite),
-        "--planners",
-        "h-slow,astar",
-        "--db",
-        str(db),
-        "--no-progress",
-    ]
+    args = cli_command(
+        "run", str(suite), "--planners", "h-slow,astar", "--db", str(db), "--no-progress"
+    )
     rng = random.Random(7)
     kills = 0
     for _ in range(4):
@@ -261,40 +251,14 @@ def test_sigkill_at_random_moments_then_resume_matches_an_uninterrupted_run(tmp_
     assert rows == _final_rows(reference)
 
 
-def _wait_for_results(db: Path, at_least: int, timeout_s: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        time.sleep(0.05)
-        if not db.exists():
-            continue
-        try:
-            with sqlite3.connect(db, timeout=5) as conn:
-                if conn.execute("SELECT COUNT(*) FROM results").fetchone()[0] >= at_least:
-                    return
-        except sqlite3.OperationalError:
-            continue
-    raise AssertionError(f"no {at_least} results in {db} after {timeout_s} s")
-
-
 def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
     suite = _suite(tmp_path, 400, seed=4)
     db = tmp_path / "r.sqlite"
-    args = [
-        sys.executable,
-        "-m",
-        "gridbench.cli",
-        "run",
-        str(suite),
-        "--planners",
-        "h-slow",
-        "--db",
-        str(db),
-        "--no-progress",
-    ]
+    args = cli_command("run", str(suite), "--planners", "h-slow", "--db", str(db), "--no-progress")
     child = subprocess.Popen(
         args, env=hostile_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-    _wait_for_results(db, at_least=20)
+    wait_for_results(db, at_least=20)
     child.send_signal(signal.SIGINT)
     out, err = child.communicate(timeout=30)
     assert child.returncode == 130, err
@@ -315,18 +279,9 @@ def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
 def test_two_runs_on_one_database_do_not_corrupt_it(tmp_path, hostile_env):
     suite = _suite(tmp_path, 150, seed=9)
     db = tmp_path / "shared.sqlite"
-    args = [
-        sys.executable,
-        "-m",
-        "gridbench.cli",
-        "run",
-        str(suite),
-        "--planners",
-        "h-slow,astar",
-        "--db",
-        str(db),
-        "--no-progress",
-    ]
+    args = cli_command(
+        "run", str(suite), "--planners", "h-slow,astar", "--db", str(db), "--no-progress"
+    )
     children = [
         subprocess.Popen(
             args,

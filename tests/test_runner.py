@@ -5,11 +5,9 @@ from __future__ import annotations
 import signal
 import sqlite3
 import subprocess
-import sys
-import time
 
 import numpy as np
-from conftest import ROOT, cli_env, run_cli, write_plugin
+from conftest import ROOT, cli_command, cli_env, run_cli, wait_for_results, write_plugin
 
 from gridbench.api import Budget
 from gridbench.runner import RawResult, grade, run_suite
@@ -163,33 +161,17 @@ def test_sigkill_halfway_then_rerun_stores_each_result_exactly_once(tmp_path):
     suite_path.write_text("seed: 5\ncount: 300\nmap: {generator: random, size: 8, density: 0.2}\n")
     site = write_plugin(tmp_path / "site", "slowplug", {"slow": "slowplug:make_slow"}, SLOW)
     db = tmp_path / "r.sqlite"
-    args = [
-        sys.executable,
-        "-m",
-        "gridbench.cli",
-        "run",
-        str(suite_path),
-        "--planners",
-        "slow",
-        "--db",
-        str(db),
-        "--no-progress",
-    ]
+    args = cli_command(
+        "run", str(suite_path), "--planners", "slow", "--db", str(db), "--no-progress"
+    )
     proc = subprocess.Popen(
         args, env=cli_env(site), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
-    stored = 0
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and stored < 60:
-        time.sleep(0.1)
-        if db.exists():
-            try:
-                with sqlite3.connect(db, timeout=5) as conn:
-                    stored = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
-            except sqlite3.OperationalError:
-                stored = 0
+    wait_for_results(db, at_least=60)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    with sqlite3.connect(db) as conn:
+        stored = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
     assert 0 < stored < 300, "the run was not caught halfway"
 
     rerun = run_cli(
