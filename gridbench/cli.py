@@ -97,11 +97,26 @@ def build_parser() -> argparse.ArgumentParser:
     board.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default: 0)")
 
     train = sub.add_parser("train", help="train a learned planner (dqn, p-dqn, n-dqn, pn-dqn)")
-    train.add_argument("model", help="dqn, p-dqn, n-dqn or pn-dqn")
+    train.add_argument(
+        "model", help="dqn, p-dqn, n-dqn or pn-dqn; several, comma-separated, make a sweep"
+    )
     train.add_argument("--suite", required=True, help="suite YAML file: its map distribution")
     train.add_argument("--steps", type=int, default=None, help="environment steps in all")
     train.add_argument("--obs", choices=["grid", "image"], default="grid", help="observation")
     train.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
+    train.add_argument(
+        "--seeds",
+        default=None,
+        metavar="S,S,...",
+        help="train each model once per seed (a sweep; seed 0 is the checkpoint run uses)",
+    )
+    train.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        help="trainings at once in a sweep (default: one per core, one thread each)",
+    )
+    _add_executor(train)
     train.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     train.add_argument(
         "--paper",
@@ -501,12 +516,20 @@ def cmd_train(args: argparse.Namespace) -> int:
     overrides.update(_pairs(args.set, "--set"))
     if args.steps is not None:
         overrides["total_steps"] = args.steps
-    config = config_from(args.model, overrides)
+    models = [m.strip() for m in args.model.split(",") if m.strip()]
+    seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
+    for model in models:
+        config_from(model, overrides)  # every model and setting checked before anything runs
+    if args.ray_address and args.executor != "ray":
+        raise GridbenchError("--ray-address needs --executor ray")
+    if len(models) * len(seeds) > 1 or args.executor == "ray":
+        return _train_sweep(args, suite, models, seeds, overrides)
+    config = config_from(models[0], overrides)
     result = train(
         config,
         suite,
         observation=args.obs,
-        seed=args.seed,
+        seed=seeds[0],
         device=args.device,
         out=args.out,
         restart=args.restart,
@@ -521,6 +544,47 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"{result.path} (curves {result.curves})"
     )
     return 0
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise GridbenchError(f"--seeds must be integers separated by commas, got {text!r}") from None
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise GridbenchError(f"--seeds must be distinct integers >= 0, got {text!r}")
+    return seeds
+
+
+def _train_sweep(args, suite, models: list[str], seeds: list[int], overrides: dict) -> int:
+    from planners.dqn.sweep import TrainJob, run_sweep
+
+    if args.out:
+        raise GridbenchError("--out names one checkpoint; a sweep writes each to its default path")
+    if args.device != "cpu":
+        raise GridbenchError("training runs on the CPU in this version; use --device cpu")
+    if args.jobs is not None and args.jobs < 1:
+        raise GridbenchError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.executor == "ray":
+        from gridbench.ray_executor import import_ray
+
+        import_ray()
+    jobs = [
+        TrainJob(m, str(suite.path), args.obs, s, overrides, restart=args.restart, index=i)
+        for i, (m, s) in enumerate((m, s) for m in models for s in seeds)
+    ]
+    print(f"training {len(jobs)} jobs ({', '.join(models)} x seeds {seeds}) on {args.executor}")
+    outcomes = run_sweep(
+        jobs,
+        executor=args.executor,
+        workers=args.jobs,
+        threads=int(overrides["threads"]) if "threads" in overrides else None,
+        address=args.ray_address,
+        report=lambda outcome: print(outcome.line(), flush=True),
+    )
+    failed = [o for o in outcomes if not o.ok]
+    print(f"{len(outcomes) - len(failed)} of {len(outcomes)} trainings finished")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -40,12 +40,19 @@ def distribution_hash(distribution: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
-def checkpoint_name(model: str, observation: str, distribution: dict[str, Any]) -> str:
-    return f"{model}-{observation}-{distribution_hash(distribution)}.pt"
+def checkpoint_name(
+    model: str, observation: str, distribution: dict[str, Any], seed: int = 0
+) -> str:
+    """``<model>-<observation>-<hash>.pt`` for seed 0 (the one ``gridbench run`` uses), with
+    ``-seed<N>`` before ``.pt`` for other training seeds."""
+    tail = "" if seed == 0 else f"-seed{seed}"
+    return f"{model}-{observation}-{distribution_hash(distribution)}{tail}.pt"
 
 
-def default_path(model: str, observation: str, distribution: dict[str, Any]) -> Path:
-    return checkpoint_dir() / checkpoint_name(model, observation, distribution)
+def default_path(
+    model: str, observation: str, distribution: dict[str, Any], seed: int = 0
+) -> Path:
+    return checkpoint_dir() / checkpoint_name(model, observation, distribution, seed)
 
 
 def state_path(path: str | Path) -> Path:

@@ -35,7 +35,13 @@ PAPER_BUDGETS: dict[tuple[int, int], tuple[int, int]] = {
 TRUNCATION = ("terminal", "bootstrap", "drop")
 
 #: The faster, documented default of ``gridbench train`` (see the module docstring).
-FAST: dict[str, Any] = {"num_envs": 16, "batch_size": 128, "gradient_steps": 1, "lr": 5e-4}
+FAST: dict[str, Any] = {
+    "num_envs": 32,
+    "batch_size": 128,
+    "gradient_steps": 1,
+    "lr": 2.5e-4,
+    "max_grad_norm": 10.0,
+}
 
 
 @dataclass
@@ -75,6 +81,9 @@ class DQNConfig:
     """Adam learning rate (choice)."""
     e_lr: float = 1e-3
     """Adam learning rate of E (choice)."""
+    max_grad_norm: float | None = None
+    """Clip the Q network's gradient to this norm before each Adam step (None: no clipping, as
+    in the paper)."""
     greedy_random_p: float = 0.3
     """Greedy-random policy of the parallel structure: the probability of a random action
     (choice; otherwise the move towards the goal, ignoring obstacles)."""

@@ -161,7 +161,8 @@ class ENetwork(nn.Module):
 def q_network(network: str, observation: str, height: int, width: int) -> nn.Module:
     """The Q network of a model: ``network`` is ``plain`` or ``dense``."""
     cls = DenseQNetwork if network == "dense" else PlainQNetwork
-    return cls(observation, height, width)
+    # channels_last: oneDNN's convolutions are ~30% faster on these small maps in that layout.
+    return cls(observation, height, width).to(memory_format=torch.channels_last)
 
 
 # -- inputs, built from cell-resolution states (vectorised numpy) ------------------------------
@@ -174,7 +175,9 @@ def q_input(
     planes = grid_planes_batch(grids, agents, goals)
     if observation == "image":
         planes = grid_to_image_planes(planes)
-    return torch.from_numpy(np.ascontiguousarray(planes))
+    return torch.from_numpy(np.ascontiguousarray(planes)).contiguous(
+        memory_format=torch.channels_last
+    )
 
 
 #: Offsets (d_row, d_col) of the 3x3 neighbourhood, row-major.

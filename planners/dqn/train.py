@@ -277,7 +277,7 @@ def train(
     max_steps = source.max_steps
     distribution = suite.distribution()
     pre, total = cfg.budgets(height, width)
-    path = Path(out) if out else checkpoint.default_path(cfg.model, observation, distribution)
+    path = Path(out) if out else checkpoint.default_path(cfg.model, observation, distribution, seed)
     state_file = checkpoint.state_path(path)
     torch.set_num_threads(max(1, cfg.threads))
 
@@ -514,6 +514,8 @@ def train(
                     )
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
+                    if cfg.max_grad_norm is not None:
+                        torch.nn.utils.clip_grad_norm_(q_net.parameters(), cfg.max_grad_norm)
                     opt.step()
                     grad_steps += 1
                     counters.loss += float(loss.detach())
@@ -566,6 +568,7 @@ def train(
             if crossed(cfg.eval_every) and learning:
                 last_eval = evaluate(q_net, e_net, observation, eval_set, max_steps)
                 log_row(last_eval)
+                write_curves()  # so a long run can be watched
             elif crossed(cfg.log_every):
                 log_row(None)
             if crossed(cfg.save_every) and step < total:
