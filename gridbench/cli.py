@@ -550,7 +550,9 @@ def _seeds(text: str) -> list[int]:
     try:
         seeds = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise GridbenchError(f"--seeds must be integers separated by commas, got {text!r}") from None
+        raise GridbenchError(
+            f"--seeds must be integers separated by commas, got {text!r}"
+        ) from None
     if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
         raise GridbenchError(f"--seeds must be distinct integers >= 0, got {text!r}")
     return seeds

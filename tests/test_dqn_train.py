@@ -158,6 +158,7 @@ def _distribution(path=SUITE_5):
 
 def test_missing_checkpoint_names_the_train_command(tmp_path, monkeypatch):
     monkeypatch.setenv(checkpoint.ENV_VAR, str(tmp_path))
+    monkeypatch.setenv(checkpoint.SHIPPED_ENV_VAR, "")
     monkeypatch.chdir(ROOT)
     with pytest.raises(GridbenchError) as info:
         registry.make("pn-dqn", suite=_distribution())
@@ -205,6 +206,7 @@ def test_cli_train_then_run_with_checkpoint_override(tmp_path):
     )
     env = cli_env()
     env["GRIDBENCH_CHECKPOINTS"] = str(tmp_path / "ck")
+    env[checkpoint.SHIPPED_ENV_VAR] = ""
     sets = [f"--set={k}={v}" for k, v in _tiny(eval_count=10).items() if k != "total_steps"]
     done = run_cli(
         "train", "n-dqn", "--suite", str(suite), "--steps", "300", "--no-progress", *sets, env=env

@@ -2,9 +2,11 @@
 
 A checkpoint is found from what it was trained on, never from the evaluation seed or count:
 ``checkpoints/<model>-<observation>-<distribution hash>.pt`` in the current folder, or under
-``$GRIDBENCH_CHECKPOINTS``. The hash covers ``Suite.distribution()`` (generator, parameters,
-map size, distance limits, step limit), so one checkpoint serves every suite that draws from
-that distribution, however many scenarios it evaluates and with whatever seed.
+``$GRIDBENCH_CHECKPOINTS``; failing that, the same name under ``planners/dqn/shipped/`` (the
+checkpoints shipped with the package). Other training seeds than 0 add ``-seed<N>``. The hash
+covers ``Suite.distribution()`` (generator, parameters, map size, distance limits, step limit),
+so one checkpoint serves every suite that draws from that distribution, however many scenarios
+it evaluates and with whatever seed.
 
 The file is a ``torch.save`` of tensors and strings only, loaded with
 ``torch.load(weights_only=True)``: loading never unpickles code. It holds the Q network's and
@@ -49,10 +51,33 @@ def checkpoint_name(
     return f"{model}-{observation}-{distribution_hash(distribution)}{tail}.pt"
 
 
-def default_path(
-    model: str, observation: str, distribution: dict[str, Any], seed: int = 0
-) -> Path:
+def default_path(model: str, observation: str, distribution: dict[str, Any], seed: int = 0) -> Path:
     return checkpoint_dir() / checkpoint_name(model, observation, distribution, seed)
+
+
+#: Checkpoints shipped with the package (``python -m planners.dqn.report ship``).
+SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
+#: Set to another folder, or to nothing to ignore the shipped checkpoints.
+SHIPPED_ENV_VAR = "GRIDBENCH_SHIPPED_CHECKPOINTS"
+
+
+def shipped_dir() -> Path | None:
+    value = os.environ.get(SHIPPED_ENV_VAR)
+    if value is None:
+        return SHIPPED_DIR
+    return Path(value) if value else None
+
+
+def find(model: str, observation: str, distribution: dict[str, Any]) -> Path | None:
+    """The checkpoint ``gridbench run`` uses: the user's own (``default_path``) if there is one,
+    else the one shipped in the package (``$GRIDBENCH_SHIPPED_CHECKPOINTS`` set to nothing
+    turns those off), else None."""
+    folders = [checkpoint_dir(), shipped_dir()]
+    for folder in (f for f in folders if f is not None):
+        path = folder / checkpoint_name(model, observation, distribution)
+        if path.is_file():
+            return path
+    return None
 
 
 def state_path(path: str | Path) -> Path:

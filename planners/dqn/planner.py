@@ -2,8 +2,9 @@
 models with ``depth``) on the query map, up to the suite's step limit.
 
 ``make_dqn``, ``make_p_dqn``, ``make_n_dqn`` and ``make_pn_dqn`` are the registry's factories.
-Each finds the checkpoint trained on the suite's distribution (``checkpoint.default_path``:
-model, observation kind and the hash of ``Suite.distribution()``), or takes ``checkpoint=PATH``;
+Each finds the checkpoint trained on the suite's distribution (``checkpoint.find``: model,
+observation kind and the hash of ``Suite.distribution()``; the user's own first, then the ones
+shipped in the package), or takes ``checkpoint=PATH``;
 when there is none it raises ``GridbenchError`` naming the ``gridbench train`` command that
 makes one. Loading and warming up happen in the factory; ``plan()`` only runs the rollout. The
 runner holds the planner to the step limit itself (``step_limited``) and validates the path.
@@ -105,8 +106,8 @@ def _make(
                 f"{model} needs a checkpoint: run it on a suite (gridbench run), or pass "
                 f"checkpoint=PATH in the suite's planners section"
             )
-        path = checkpoint.default_path(model, observation, suite)
-        if not path.is_file():
+        path = checkpoint.find(model, observation, suite)
+        if path is None:
             raise GridbenchError(checkpoint.missing_message(model, observation, suite))
     else:
         path = Path(checkpoint_path)

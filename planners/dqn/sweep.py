@@ -141,9 +141,7 @@ def run_local(jobs: list[TrainJob], workers: int, threads: int) -> Iterator[JobO
                 yield JobOutcome(futures[future], False, reason=f"worker process died ({exc})")
 
 
-def run_ray(
-    jobs: list[TrainJob], threads: int, address: str | None = None
-) -> Iterator[JobOutcome]:
+def run_ray(jobs: list[TrainJob], threads: int, address: str | None = None) -> Iterator[JobOutcome]:
     """``jobs`` as Ray tasks of ``threads`` CPUs; yields outcomes as tasks finish."""
     import logging
 

@@ -1,0 +1,510 @@
+"""Shipping, evaluating and reporting the trained models (the paper's Table 3 beside ours).
+
+    python -m planners.dqn.report ship CHECKPOINT...   # copy into planners/dqn/shipped/
+    python -m planners.dqn.report seeds CHECKPOINT...  # evaluate a seed study
+    python -m planners.dqn.report table                # leaderboard/paper-table3.md + plots
+
+``ship`` copies a checkpoint made by ``gridbench train`` into the package (``SHIPPED``), where
+``gridbench run`` finds it when the user has trained none of their own. On the way it adds the
+provenance (the ``gridbench train`` command that remakes it, the commit, the machine) and the
+evaluation of the shipped weights themselves: greedy rollouts on the training suite's held-out
+scenarios (its own seed and count) and on a second set drawn with another seed
+(``SECOND_SEED_OFFSET``), each with a 95% bootstrap interval. Weights are stored as float16
+(the evaluation is of the stored weights, so the recorded figures are exactly what a user
+gets); the training curves are copied next to each file.
+
+``seeds`` evaluates several checkpoints the same way and writes ``leaderboard/dqn-seeds.json``;
+``table`` turns the shipped provenance and that file into ``leaderboard/paper-table3.md`` and
+the training-curve plots (the paper's Figures 8 and 10) under ``leaderboard/plots/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import platform
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gridbench.errors import GridbenchError
+
+SHIPPED = Path(__file__).resolve().parent / "shipped"
+#: The second evaluation set is drawn with the suite's seed plus this.
+SECOND_SEED_OFFSET = 1_000
+#: The paper's Table 3 (test, last 50 000 steps): (map side, model) -> (success, accuracy, loss).
+PAPER_TABLE3: dict[tuple[int, str], tuple[float, float, float]] = {
+    (5, "dqn"): (0.9929, 0.9937, 3.4507e-4),
+    (5, "p-dqn"): (0.9940, 0.9985, 1.1275e-4),
+    (5, "n-dqn"): (0.9949, 0.9966, 1.4953e-4),
+    (5, "pn-dqn"): (0.9958, 0.9995, 4.0800e-5),
+    (8, "dqn"): (0.9757, 0.9858, 7.2958e-4),
+    (8, "p-dqn"): (0.9775, 0.9912, 2.6321e-4),
+    (8, "n-dqn"): (0.9857, 0.9930, 2.5677e-4),
+    (8, "pn-dqn"): (0.9870, 0.9970, 1.0741e-4),
+}
+MODELS = ("dqn", "p-dqn", "n-dqn", "pn-dqn")
+#: Two-sided 95% Student t quantiles by degrees of freedom (mean across seeds).
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+#: Settings that do not change what is learned (left out of the remaking command).
+_NOT_LEARNING = {"threads", "eval_every", "eval_count", "log_every", "save_every", "total_steps"}
+
+
+# -- evaluation -------------------------------------------------------------------------------
+
+
+def scenario_arrays(suite: Any, seed: int, count: int) -> tuple[np.ndarray, ...]:
+    """(grids, starts, goals, optimal) of ``count`` scenarios of ``suite`` drawn with ``seed``."""
+    from gridbench.scenarios import generate_scenarios
+
+    scen = generate_scenarios(
+        suite.generator,
+        suite.params,
+        suite.height,
+        suite.width,
+        count,
+        seed,
+        min_distance=suite.min_distance,
+        max_distance=suite.max_distance,
+    )
+    w = suite.width
+    grids = np.stack([s.grid for s in scen])
+    starts = np.array([s.start[0] * w + s.start[1] for s in scen])
+    goals = np.array([s.goal[0] * w + s.goal[1] for s in scen])
+    optimal = np.array([s.optimal for s in scen], dtype=float)
+    return grids, starts, goals, optimal
+
+
+def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, Any]:
+    """Greedy rollouts of checkpoint ``path`` (loaded as ``gridbench run`` loads it) on
+    ``count`` scenarios of ``suite`` drawn with ``seed``: success and accuracy with 95%
+    bootstrap intervals (accuracy = optimum / steps over successes, as the runner grades)."""
+    import torch
+
+    from gridbench.metrics import bootstrap_ci
+    from planners.dqn.planner import DQNPlanner
+
+    planner = DQNPlanner(path)
+    grids, starts, goals, optimal = scenario_arrays(suite, seed, count)
+    with torch.inference_mode():
+        reached, crashed, steps, _ = planner._rollout(grids, starts, goals, planner.max_steps)
+    ratio = np.where(reached, optimal / np.maximum(steps, 1), np.nan)
+    success = bootstrap_ci(reached.astype(float))
+    accuracy = bootstrap_ci(ratio[reached]) if reached.any() else None
+
+    def est(e: Any) -> dict[str, float] | None:
+        return None if e is None else {"value": e.value, "low": e.low, "high": e.high}
+
+    return {
+        "suite": suite.name,
+        "seed": seed,
+        "scenarios": int(count),
+        "success": est(success),
+        "accuracy": est(accuracy),
+        "crash": float(crashed.mean()),
+        "step_limit": float((~reached & ~crashed).mean()),
+    }
+
+
+def evaluations(path: str | Path, suite: Any) -> dict[str, Any]:
+    """The held-out set (the suite's own seed and count) and the second set."""
+    return {
+        "held_out": evaluate(path, suite, suite.seed, suite.count),
+        "second_set": evaluate(path, suite, suite.seed + SECOND_SEED_OFFSET, suite.count),
+    }
+
+
+# -- provenance and shipping ------------------------------------------------------------------
+
+
+def remaking_command(meta: dict[str, Any]) -> str:
+    """The ``gridbench train`` command that remakes a checkpoint from its recorded config."""
+    from planners.dqn.config import FAST, as_dict, config_from
+
+    config = meta["config"]
+    default = as_dict(config_from(meta["model"], dict(FAST)))
+    sets = [
+        f"--set {k}={v}"
+        for k, v in config.items()
+        if k not in _NOT_LEARNING and k != "model" and default.get(k) != v
+    ]
+    parts = [
+        f"gridbench train {meta['model']} --suite {meta['suite']['path']}",
+        f"--steps {meta['steps']}",
+        *([f"--obs {meta['observation']}"] if meta["observation"] != "grid" else []),
+        *([f"--seed {meta['seed']}"] if meta["seed"] else []),
+        *sets,
+    ]
+    return " ".join(parts)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parent,
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def ship(path: str | Path, commit: str | None = None, folder: Path = SHIPPED) -> Path:
+    """Copy checkpoint ``path`` into ``folder`` with provenance and evaluation; returns the new
+    file. Its name is the one ``gridbench run`` looks for (seed suffix dropped)."""
+    import torch
+
+    from gridbench.suite import load_suite
+    from planners.dqn import checkpoint
+
+    tensors, meta = checkpoint.load(path)
+    suite = load_suite(meta["suite"]["path"])
+    if checkpoint.distribution_hash(suite.distribution()) != meta["distribution_hash"]:
+        raise GridbenchError(f"{path}: {suite.path} no longer draws the maps it was trained on")
+    meta["provenance"] = {
+        "command": remaking_command(meta),
+        "commit": commit or _commit(),
+        "steps": meta["steps"],
+        "seed": meta["seed"],
+        "wall_s": meta["wall_s"],
+        "machine": machine(),
+        "weights": "float16",
+    }
+    half = {
+        name: {k: v.to(torch.float16) if v.is_floating_point() else v for k, v in state.items()}
+        for name, state in tensors.items()
+    }
+    name = checkpoint.checkpoint_name(meta["model"], meta["observation"], meta["distribution"])
+    target = folder / name
+    checkpoint.save(target, half, meta)
+    meta["evaluation"] = evaluations(target, suite)
+    checkpoint.save(target, half, meta)
+    curves = checkpoint.curves_path(path)
+    if curves.is_file():
+        shutil.copyfile(curves, checkpoint.curves_path(target))
+    return target
+
+
+def shipped_meta(folder: Path = SHIPPED) -> list[dict[str, Any]]:
+    from planners.dqn import checkpoint
+
+    return [checkpoint.load(p)[1] | {"_file": p.name} for p in sorted(folder.glob("*.pt"))]
+
+
+def write_provenance(folder: Path = SHIPPED) -> Path:
+    """``provenance.json``: what every shipped file is, readable without torch."""
+    rows = []
+    for meta in shipped_meta(folder):
+        rows.append(
+            {
+                "file": meta["_file"],
+                "model": meta["model"],
+                "observation": meta["observation"],
+                "map": f"{meta['height']}x{meta['width']}",
+                "suite": meta["suite"],
+                "provenance": meta["provenance"],
+                "training": meta["metrics"],
+                "evaluation": meta["evaluation"],
+                "versions": meta["versions"],
+            }
+        )
+    out = folder / "provenance.json"
+    out.write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return out
+
+
+# -- the seed study ---------------------------------------------------------------------------
+
+
+def seed_study(paths: list[str], out: Path) -> Path:
+    """Evaluate each checkpoint (held-out and second set) into ``out`` (JSON), keyed by file."""
+    from gridbench.suite import load_suite
+    from planners.dqn import checkpoint
+
+    rows = json.loads(out.read_text()) if out.is_file() else {}
+    for path in paths:
+        _, meta = checkpoint.load(path)
+        suite = load_suite(meta["suite"]["path"])
+        rows[Path(path).name] = {
+            "model": meta["model"],
+            "map": f"{meta['height']}x{meta['width']}",
+            "seed": meta["seed"],
+            "steps": meta["steps"],
+            "wall_s": meta["wall_s"],
+            "command": remaking_command(meta),
+            "training": meta["metrics"],
+            "evaluation": evaluations(path, suite),
+        }
+        print(f"{path}: held-out success {rows[Path(path).name]['evaluation']['held_out']}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return out
+
+
+def mean_ci(values: list[float]) -> tuple[float, float, float]:
+    """Mean and 95% t interval across seeds (nan interval for one value)."""
+    x = np.asarray(values, dtype=float)
+    m = float(x.mean())
+    if x.size < 2:
+        return m, float("nan"), float("nan")
+    half = T95.get(x.size - 1, 1.96) * float(x.std(ddof=1)) / math.sqrt(x.size)
+    return m, m - half, m + half
+
+
+def welch_ci(a: list[float], b: list[float]) -> tuple[float, float, float]:
+    """Difference of means mean(a) - mean(b) with a 95% Welch t interval."""
+    a_, b_ = np.asarray(a, float), np.asarray(b, float)
+    d = float(a_.mean() - b_.mean())
+    va, vb = a_.var(ddof=1) / a_.size, b_.var(ddof=1) / b_.size
+    se = math.sqrt(va + vb)
+    if se == 0:
+        return d, d, d
+    df = (va + vb) ** 2 / (va**2 / (a_.size - 1) + vb**2 / (b_.size - 1))
+    t = T95.get(max(1, int(df)), 1.96)
+    return d, d - t * se, d + t * se
+
+
+# -- the table --------------------------------------------------------------------------------
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def _est(e: dict[str, float] | None) -> str:
+    if e is None:
+        return "–"
+    return f"{e['value']:.4f} [{e['low']:.4f}, {e['high']:.4f}]"
+
+
+def _loss(x: float | None) -> str:
+    return "–" if x is None else f"{x:.3e}"
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds / 60:.1f} min"
+
+
+def table(
+    out: Path = Path("leaderboard/paper-table3.md"),
+    seeds_file: Path = Path("leaderboard/dqn-seeds.json"),
+    image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
+) -> Path:
+    """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
+    shipped = {(m["height"], m["model"]): m for m in shipped_meta() if m["observation"] == "grid"}
+    lines = [
+        "# The paper's Table 3 beside ours",
+        "",
+        "Generated by `make paper-table3` (`python -m planners.dqn.report table`) from the "
+        "shipped checkpoints in `planners/dqn/shipped/` and the seed study in "
+        "`leaderboard/dqn-seeds.json`. Do not edit by hand.",
+        "",
+        "- **paper**: Lv et al. 2019, Table 3: the last 50 000 training steps, image "
+        "observations, one run per model, the paper's full budgets (1.5 M steps on 5×5, 2.0 M "
+        "on 8×8).",
+        "- **ours, held-out**: greedy rollouts of the shipped weights on the suite's 2 000 "
+        "held-out scenarios (its own seed), and on a second set of 2 000 drawn with seed + "
+        f"{SECOND_SEED_OFFSET}; 95% bootstrap intervals. `grid` observations.",
+        "- **ours, training**: the ε-greedy episodes of the last quarter of training (the "
+        "paper's window is the last 50 000 steps), and the mean TD loss there.",
+        "",
+        "| map | model | paper success | paper accuracy | paper loss | ours: held-out success "
+        "| held-out accuracy | second-set success | training success | training accuracy "
+        "| training loss | steps | wall time |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for side in (5, 8):
+        for model in MODELS:
+            paper = PAPER_TABLE3[(side, model)]
+            meta = shipped.get((side, model))
+            if meta is None:
+                lines.append(
+                    f"| {side}×{side} | {model} | {paper[0]:.4f} | {paper[1]:.4f} | "
+                    f"{paper[2]:.3e} | not trained | | | | | | | |"
+                )
+                continue
+            ev, tr = meta["evaluation"], meta["metrics"]
+            lines.append(
+                f"| {side}×{side} | {model} | {paper[0]:.4f} | {paper[1]:.4f} | {paper[2]:.3e} "
+                f"| {_est(ev['held_out']['success'])} | {_est(ev['held_out']['accuracy'])} "
+                f"| {_est(ev['second_set']['success'])} | {_fmt(tr.get('train_success'))} "
+                f"| {_fmt(tr.get('train_accuracy'))} | {_loss(tr.get('train_loss'))} "
+                f"| {meta['steps']:,} | {_minutes(meta['wall_s'])} |"
+            )
+    lines += ["", "Remaking commands (each ran on one core, two trainings at a time):", ""]
+    for side in (5, 8):
+        for model in MODELS:
+            meta = shipped.get((side, model))
+            if meta is not None:
+                prov = meta["provenance"]
+                lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
+    lines += _seed_section(seeds_file)
+    lines += _plots(shipped, out.parent / "plots")
+    if image_note is not None and image_note.is_file():
+        lines += ["", image_note.read_text(encoding="utf-8").strip()]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return out
+
+
+def _seed_section(seeds_file: Path) -> list[str]:
+    lines = ["", "## Several seeds on 8×8", ""]
+    if not seeds_file.is_file():
+        return lines + ["No seed study yet (`python -m planners.dqn.report seeds ...`)."]
+    rows = json.loads(seeds_file.read_text(encoding="utf-8"))
+    by_model: dict[str, list[dict]] = {}
+    for row in rows.values():
+        if row["map"] == "8x8":
+            by_model.setdefault(row["model"], []).append(row)
+    lines += [
+        "Mean across training seeds with a 95% t interval; each seed is scored on the 2 000 "
+        "held-out scenarios.",
+        "",
+        "| model | seeds | held-out success | held-out accuracy | second-set success "
+        "| per seed (success) | steps | wall time per run |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    values: dict[str, dict[str, list[float]]] = {}
+    for model in MODELS:
+        runs = sorted(by_model.get(model, []), key=lambda r: r["seed"])
+        if not runs:
+            lines.append(f"| {model} | 0 | not trained | | | | | |")
+            continue
+        succ = [r["evaluation"]["held_out"]["success"]["value"] for r in runs]
+        acc = [(r["evaluation"]["held_out"]["accuracy"] or {"value": 0.0})["value"] for r in runs]
+        second = [r["evaluation"]["second_set"]["success"]["value"] for r in runs]
+        values[model] = {"success": succ, "accuracy": acc}
+        s, a, s2 = mean_ci(succ), mean_ci(acc), mean_ci(second)
+        per = ", ".join(f"{r['seed']}: {v:.3f}" for r, v in zip(runs, succ, strict=True))
+        steps = sorted({r["steps"] for r in runs})
+        wall = np.mean([r["wall_s"] for r in runs])
+        lines.append(
+            f"| {model} | {len(runs)} | {s[0]:.4f} [{_fmt(s[1])}, {_fmt(s[2])}] "
+            f"| {a[0]:.4f} [{_fmt(a[1])}, {_fmt(a[2])}] | {s2[0]:.4f} [{_fmt(s2[1])}, "
+            f"{_fmt(s2[2])}] | {per} | {', '.join(f'{x:,}' for x in steps)} "
+            f"| {_minutes(wall)} |"
+        )
+    lines += ["", "Differences between models (mean over seeds, 95% Welch interval):", ""]
+    pairs = [("pn-dqn", "dqn"), ("pn-dqn", "n-dqn"), ("n-dqn", "p-dqn"), ("p-dqn", "dqn")]
+    for a_, b_ in pairs:
+        if a_ in values and b_ in values and min(len(values[a_]["success"]), 2) == 2:
+            if len(values[b_]["success"]) < 2:
+                continue
+            for metric in ("success", "accuracy"):
+                d, lo, hi = welch_ci(values[a_][metric], values[b_][metric])
+                verdict = (
+                    "larger than the seed-to-seed spread"
+                    if lo > 0 or hi < 0
+                    else "within the seed-to-seed spread"
+                )
+                lines.append(f"- {a_} − {b_}, {metric}: {d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {verdict}")
+    return lines
+
+
+def _read_curves(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _plots(shipped: dict, folder: Path) -> list[str]:
+    """Training curves of the shipped runs: success (Fig. 8) and loss (Fig. 10) per size."""
+    from planners.dqn import checkpoint
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return ["", "(plots need the leaderboard extra: matplotlib)"]
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = ["", "## Training curves", ""]
+    for side in (5, 8):
+        curves = {}
+        for model in MODELS:
+            meta = shipped.get((side, model))
+            if meta is None:
+                continue
+            csv_path = checkpoint.curves_path(SHIPPED / meta["_file"])
+            if csv_path.is_file():
+                curves[model] = _read_curves(csv_path)
+        if not curves:
+            continue
+        for key, label, fig, logy in (
+            ("success", "training success rate", "fig8", False),
+            ("loss", "TD loss", "fig10", True),
+        ):
+            plt.rcParams["svg.hashsalt"] = "gridbench"
+            f, ax = plt.subplots(figsize=(6.4, 3.6))
+            for model, rows in curves.items():
+                pts = [(int(r["step"]), float(r[key])) for r in rows if r[key] not in ("", None)]
+                if pts:
+                    ax.plot(*zip(*pts, strict=True), label=model, linewidth=1)
+            ax.set_xlabel("environment steps")
+            ax.set_ylabel(label)
+            if logy:
+                ax.set_yscale("log")
+            ax.set_title(f"{side}×{side}: {label} ({'Fig. 8' if fig == 'fig8' else 'Fig. 10'})")
+            ax.legend()
+            f.tight_layout()
+            name = f"paper-{fig}-{key}-{side}x{side}.svg"
+            f.savefig(folder / name, metadata={"Date": None})
+            plt.close(f)
+            lines.append(f"![{side}×{side} {label}](plots/{name})")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m planners.dqn.report", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_ship = sub.add_parser("ship", help="copy checkpoints into the package, with provenance")
+    p_ship.add_argument("checkpoints", nargs="+")
+    p_ship.add_argument(
+        "--commit", default=None, help="the commit the training ran (default: HEAD)"
+    )
+    p_seeds = sub.add_parser("seeds", help="evaluate checkpoints of a seed study")
+    p_seeds.add_argument("checkpoints", nargs="+")
+    p_seeds.add_argument("--out", default="leaderboard/dqn-seeds.json")
+    sub.add_parser("table", help="write leaderboard/paper-table3.md and its plots")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "ship":
+            for path in args.checkpoints:
+                target = ship(path, args.commit)
+                print(f"shipped {path} -> {target}")
+            print(f"wrote {write_provenance()}")
+        elif args.command == "seeds":
+            print(f"wrote {seed_study(args.checkpoints, Path(args.out))}")
+        else:
+            print(f"wrote {table()}")
+    except GridbenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
