@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench lint install clean leaderboard
+.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,23 @@ leaderboard: $(STAMP)
 			--db $(LEADERBOARD_DB) || exit 1; \
 	done
 	$(BIN)/gridbench leaderboard --db $(LEADERBOARD_DB) --out leaderboard
+
+# The paper's Table 3 beside ours (leaderboard/paper-table3.md and its plots), from the shipped
+# checkpoints and the seed study. `make train-paper` remakes both from scratch: about 3 hours on
+# two CPU cores (two trainings at a time, one thread each).
+paper-table3: $(STAMP)
+	$(BIN)/python -m planners.dqn.report table
+
+TRAIN_SET := --set threads=1 --set eval_every=100000 --no-progress
+train-paper: $(STAMP)
+	$(BIN)/gridbench train dqn,p-dqn,n-dqn,pn-dqn --suite suites/random_5x5.yaml \
+		--steps 300000 $(TRAIN_SET) --set eval_every=50000
+	$(BIN)/gridbench train dqn,p-dqn,n-dqn,pn-dqn --suite suites/random_8x8.yaml \
+		--seeds 0,1,2 --steps 400000 $(TRAIN_SET)
+	$(BIN)/python -m planners.dqn.report ship checkpoints/*-grid-cb769bfe2ee7.pt \
+		checkpoints/*-grid-f26119edf982.pt
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/*-grid-f26119edf982*.pt
+	$(BIN)/python -m planners.dqn.report table
 
 lint: $(STAMP)
 	$(BIN)/ruff check gridbench planners tests

@@ -7,12 +7,14 @@ fill these same dataclasses (``config_from``).
 
 Speed settings (``num_envs``, ``batch_size``, ``gradient_steps``) default to the paper-exact
 loop: one environment, one gradient step of 32 samples per environment step.
-``FAST`` is the default of ``gridbench train`` (``--paper`` gives the paper-exact loop): 16
-environments stepped together and one gradient step of 128 samples per vector step, i.e. 8
-replayed samples per environment step instead of the paper's 32. Measured on these 2 CPU cores,
-the paper's replay ratio caps training at ~50 environment steps/s with any of the four Q
-networks (a gradient step costs ~1 ms per sample), so it has to come down to make full runs
-feasible; see the README for the measured effect.
+``FAST`` is the default of ``gridbench train`` (``--paper`` gives the paper-exact loop): 32
+environments stepped together and one gradient step of 128 samples per vector step, i.e. 4
+replayed samples per environment step instead of the paper's 32, Adam at lr 2.5e-4 and the
+gradient clipped to norm 10. On these 2 CPU cores a gradient step costs ~0.3-0.4 ms per sample
+with any of the four Q networks, so the paper's replay ratio caps training at ~50 environment
+steps/s; FAST runs ~400 steps/s per core. Measured on PN-DQN 8x8 (one core each, two trainings at
+once): lr 1e-4 without clipping reached held-out success 0.30 at 400 000 steps, lr 2.5e-4 with
+clipping 0.81; lr 5e-4 without clipping diverged (TD loss ~90). See the README.
 """
 
 from __future__ import annotations

@@ -36,6 +36,8 @@ import numpy as np
 from gridbench.errors import GridbenchError
 
 SHIPPED = Path(__file__).resolve().parent / "shipped"
+#: Queries whose outcomes are recorded one by one (for the reproduction test).
+RECORDED = 300
 #: The second evaluation set is drawn with the suite's seed plus this.
 SECOND_SEED_OFFSET = 1_000
 #: The paper's Table 3 (test, last 50 000 steps): (map side, model) -> (success, accuracy, loss).
@@ -101,10 +103,15 @@ def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, A
     def est(e: Any) -> dict[str, float] | None:
         return None if e is None else {"value": e.value, "low": e.low, "high": e.high}
 
+    code = np.where(reached, "R", np.where(crashed, "C", "L"))
     return {
         "suite": suite.name,
         "seed": seed,
         "scenarios": int(count),
+        # Per-query outcome of the first RECORDED scenarios (Reach, Crash, step Limit) and
+        # steps, so a test can check that `gridbench run` reproduces them query by query.
+        "first_outcomes": "".join(code[:RECORDED]),
+        "first_steps": [int(x) for x in steps[:RECORDED]],
         "success": est(success),
         "accuracy": est(accuracy),
         "crash": float(crashed.mean()),

@@ -3,8 +3,8 @@
 Each round trains a short run after a short pre-training and reports, in ``extra_info``,
 environment steps per second and gradient steps per second of the learning phase, for the
 paper-exact loop (1 environment, 1 gradient step of 32 per step) and the faster default of
-``gridbench train`` (``config.FAST``: 16 environments, 1 gradient step of 128 per vector step:
-8 samples per environment step).
+``gridbench train`` (``config.FAST``: 32 environments, 1 gradient step of 128 per vector step:
+4 samples per environment step).
 """
 
 from __future__ import annotations
