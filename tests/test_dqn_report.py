@@ -29,8 +29,8 @@ def test_remaking_command_rebuilds_the_recorded_config():
     assert words[:5] == ["gridbench", "train", "pn-dqn", "--suite", "suites/random_8x8.yaml"]
     assert words[words.index("--steps") + 1] == "400000" and words[words.index("--seed") + 1] == "2"
     sets = dict(w.split("=", 1) for w in words[words.index("--seed") + 2 :] if "=" in w)
-    assert sets == {"lr": "0.001", "breadth": "False"}  # threads does not change what is learned
-    rebuilt = config_from("pn-dqn", {**FAST, **sets, "threads": 1})
+    assert sets == {"lr": "0.001", "breadth": "False", "threads": "1"}
+    rebuilt = config_from("pn-dqn", {**FAST, **sets})
     assert as_dict(rebuilt) == as_dict(cfg)
 
 

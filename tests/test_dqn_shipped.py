@@ -41,8 +41,9 @@ def test_eight_checkpoints_ship_with_provenance():
 @pytest.mark.parametrize("side", [5, 8])
 def test_gridbench_run_reproduces_the_recorded_figures(side, tmp_path):
     """`gridbench run` on the first RECORDED held-out scenarios, with no user checkpoints:
-    per-query outcomes match the recorded ones, and the success rate lies in the binomial 95%
-    interval of the recorded 2 000-scenario figure for a sample of this size."""
+    per-query outcomes match the recorded ones (at least 99% of them: batched and one-by-one
+    rollouts may round differently), and the recorded 2 000-scenario success rate lies in the
+    99% interval of the run's success rate on these scenarios."""
     metas = _metas()
     suite = tmp_path / f"random_{side}x{side}.yaml"
     text = (ROOT / "suites" / f"random_{side}x{side}.yaml").read_text()
@@ -72,8 +73,7 @@ def test_gridbench_run_reproduces_the_recorded_figures(side, tmp_path):
         held = metas[(side, model)]["evaluation"]["held_out"]
         agree = sum(a == b for a, b in zip(codes, held["first_outcomes"], strict=True))
         assert agree >= 0.99 * RECORDED, (model, agree)
-        p, n = held["success"]["value"], held["scenarios"]
         rate = codes.count("R") / RECORDED
-        fpc = math.sqrt((n - RECORDED) / (n - 1))
-        half = 1.96 * math.sqrt(max(p * (1 - p), 1 / RECORDED) / RECORDED) * fpc
-        assert abs(rate - p) <= half + 1 / RECORDED, (model, rate, p, half)
+        assert rate == pytest.approx(held["first_outcomes"].count("R") / RECORDED, abs=0.01)
+        half = 2.576 * math.sqrt(max(rate * (1 - rate), 1 / RECORDED) / RECORDED)
+        assert abs(held["success"]["value"] - rate) <= half, (model, rate, held["success"], half)

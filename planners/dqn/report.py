@@ -3,6 +3,7 @@
     python -m planners.dqn.report ship CHECKPOINT...   # copy into planners/dqn/shipped/
     python -m planners.dqn.report seeds CHECKPOINT...  # evaluate a seed study
     python -m planners.dqn.report table                # leaderboard/paper-table3.md + plots
+    python -m planners.dqn.report image-cost           # measure image observations' cost
 
 ``ship`` copies a checkpoint made by ``gridbench train`` into the package (``SHIPPED``), where
 ``gridbench run`` finds it when the user has trained none of their own. On the way it adds the
@@ -37,7 +38,7 @@ from gridbench.errors import GridbenchError
 
 SHIPPED = Path(__file__).resolve().parent / "shipped"
 #: Queries whose outcomes are recorded one by one (for the reproduction test).
-RECORDED = 300
+RECORDED = 500
 #: The second evaluation set is drawn with the suite's seed plus this.
 SECOND_SEED_OFFSET = 1_000
 #: The paper's Table 3 (test, last 50 000 steps): (map side, model) -> (success, accuracy, loss).
@@ -54,8 +55,8 @@ PAPER_TABLE3: dict[tuple[int, str], tuple[float, float, float]] = {
 MODELS = ("dqn", "p-dqn", "n-dqn", "pn-dqn")
 #: Two-sided 95% Student t quantiles by degrees of freedom (mean across seeds).
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
-#: Settings that do not change what is learned (left out of the remaking command).
-_NOT_LEARNING = {"threads", "eval_every", "eval_count", "log_every", "save_every", "total_steps"}
+#: Settings the remaking command leaves out (``--steps`` gives the total).
+_LEFT_OUT = {"total_steps", "model"}
 
 
 # -- evaluation -------------------------------------------------------------------------------
@@ -137,9 +138,7 @@ def remaking_command(meta: dict[str, Any]) -> str:
     config = meta["config"]
     default = as_dict(config_from(meta["model"], dict(FAST)))
     sets = [
-        f"--set {k}={v}"
-        for k, v in config.items()
-        if k not in _NOT_LEARNING and k != "model" and default.get(k) != v
+        f"--set {k}={v}" for k, v in config.items() if k not in _LEFT_OUT and default.get(k) != v
     ]
     parts = [
         f"gridbench train {meta['model']} --suite {meta['suite']['path']}",
@@ -484,6 +483,73 @@ def _plots(shipped: dict, folder: Path) -> list[str]:
     return lines
 
 
+def image_cost(
+    out: Path = Path("leaderboard/dqn-image-cost.md"), vector_steps: int = 12, threads: int = 1
+) -> Path:
+    """Measure training speed with ``image`` observations (the paper's 80x80 networks) against
+    ``grid``, for each model on 8x8 with the default loop, and project the time of our budget
+    and of the paper's; written as a Markdown section that ``table`` includes."""
+    import tempfile
+
+    from gridbench.suite import load_suite
+    from planners.dqn.config import FAST, config_from
+    from planners.dqn.train import train
+
+    suite = load_suite("suites/random_8x8.yaml")
+    k = FAST["num_envs"]
+    rows = []
+    for model in MODELS:
+        speed = {}
+        for observation in ("grid", "image"):
+            settings = {
+                **FAST,
+                "pre_train_steps": 4 * k,
+                "total_steps": (4 + vector_steps) * k,
+                "eval_every": 0,
+                "eval_count": 8,
+                "log_every": 4 * k,
+                "threads": threads,
+            }
+            with tempfile.TemporaryDirectory() as tmp:
+                result = train(
+                    config_from(model, settings),
+                    suite,
+                    observation=observation,
+                    out=Path(tmp) / "ck.pt",
+                    progress=False,
+                )
+                rows_ = _read_curves(result.curves)
+                speed[observation] = float(rows_[-1]["steps_per_s"])
+        rows.append((model, speed["grid"], speed["image"]))
+    budget, paper = 400_000, 2_000_000
+    lines = [
+        "## Image observations: measured cost and projection",
+        "",
+        f"Measured by `python -m planners.dqn.report image-cost` on {machine()}: the default "
+        f"loop ({k} environments, one gradient step of {FAST['batch_size']} per vector step) "
+        f"on 8×8, {threads} torch thread, learning phase only ({vector_steps} vector steps), "
+        "environment steps per second. The projections assume that speed for the whole run "
+        "(pre-training is faster).",
+        "",
+        "| model | grid steps/s | image steps/s | image / grid cost | 400 000 steps, image "
+        "| 2.0 M steps (paper), image |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for model, grid, image in rows:
+        lines.append(
+            f"| {model} | {grid:.0f} | {image:.1f} | {grid / image:.1f}× "
+            f"| {budget / image / 3600:.1f} h | {paper / image / 3600:.1f} h |"
+        )
+    lines += [
+        "",
+        "The image rows are not trained here: at these speeds one 8×8 run at our budget takes "
+        "hours per model on a CPU core, against about 18 minutes with `grid` observations.",
+    ]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m planners.dqn.report", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -496,6 +562,7 @@ def main(argv: list[str] | None = None) -> int:
     p_seeds.add_argument("checkpoints", nargs="+")
     p_seeds.add_argument("--out", default="leaderboard/dqn-seeds.json")
     sub.add_parser("table", help="write leaderboard/paper-table3.md and its plots")
+    sub.add_parser("image-cost", help="measure the image observation's cost (a few minutes)")
     args = parser.parse_args(argv)
     try:
         if args.command == "ship":
@@ -505,6 +572,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {write_provenance()}")
         elif args.command == "seeds":
             print(f"wrote {seed_study(args.checkpoints, Path(args.out))}")
+        elif args.command == "image-cost":
+            print(f"wrote {image_cost()}")
         else:
             print(f"wrote {table()}")
     except GridbenchError as exc:
