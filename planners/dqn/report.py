@@ -367,6 +367,7 @@ def table(
             if meta is not None:
                 prov = meta["provenance"]
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
+    lines += _orderings_5x5(shipped)
     lines += _seed_section(seeds_file)
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
@@ -374,6 +375,63 @@ def table(
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return out
+
+
+#: The paper's ordering, as adjacent pairs (better, worse).
+PAPER_ORDER = (("pn-dqn", "n-dqn"), ("n-dqn", "p-dqn"), ("p-dqn", "dqn"))
+
+
+def _verdict(low: float, high: float) -> str:
+    if low > 0:
+        return "supported"
+    if high < 0:
+        return "contradicted"
+    return "not resolved (the interval includes 0)"
+
+
+def _orderings_5x5(shipped: dict) -> list[str]:
+    """The paper's ordering against the shipped 5x5 models: one seed each, so the intervals
+    are over scenarios only (a paired bootstrap of the held-out success difference)."""
+    runs = {m: shipped.get((5, m)) for m in MODELS}
+    if any(v is None for v in runs.values()):
+        return []
+    lines = [
+        "",
+        "## The paper's ordering on 5×5 (one seed per model)",
+        "",
+        "Paired bootstrap (2 000 resamples) of the difference in held-out success on the same "
+        "2 000 scenarios. One training seed per model, so this says nothing about "
+        "seed-to-seed spread.",
+        "",
+    ]
+    outcomes = {m: _held_out_outcomes(runs[m]) for m in MODELS}
+    rng = np.random.default_rng(0)
+    n = next(iter(outcomes.values())).size
+    idx = rng.integers(0, n, size=(2000, n))
+    for better, worse in PAPER_ORDER:
+        diff = outcomes[better].astype(float) - outcomes[worse].astype(float)
+        boots = diff[idx].mean(axis=1)
+        low, high = np.quantile(boots, [0.025, 0.975])
+        lines.append(
+            f"- {better} > {worse}: {diff.mean():+.4f} [{low:+.4f}, {high:+.4f}]: "
+            f"{_verdict(low, high)}"
+        )
+    return lines
+
+
+def _held_out_outcomes(meta: dict) -> np.ndarray:
+    """Per-scenario success of a shipped checkpoint on its suite's held-out scenarios."""
+    import torch
+
+    from gridbench.suite import load_suite
+    from planners.dqn.planner import DQNPlanner
+
+    suite = load_suite(meta["suite"]["path"])
+    planner = DQNPlanner(SHIPPED / meta["_file"])
+    grids, starts, goals, _ = scenario_arrays(suite, suite.seed, suite.count)
+    with torch.inference_mode():
+        reached, _, _, _ = planner._rollout(grids, starts, goals, planner.max_steps)
+    return reached
 
 
 def _seed_section(seeds_file: Path) -> list[str]:
@@ -414,19 +472,23 @@ def _seed_section(seeds_file: Path) -> list[str]:
             f"| {_minutes(wall)} |"
         )
     lines += ["", "Differences between models (mean over seeds, 95% Welch interval):", ""]
-    pairs = [("pn-dqn", "dqn"), ("pn-dqn", "n-dqn"), ("n-dqn", "p-dqn"), ("p-dqn", "dqn")]
+    pairs = [("pn-dqn", "dqn"), *PAPER_ORDER]
     for a_, b_ in pairs:
-        if a_ in values and b_ in values and min(len(values[a_]["success"]), 2) == 2:
-            if len(values[b_]["success"]) < 2:
-                continue
-            for metric in ("success", "accuracy"):
-                d, lo, hi = welch_ci(values[a_][metric], values[b_][metric])
-                verdict = (
-                    "larger than the seed-to-seed spread"
-                    if lo > 0 or hi < 0
-                    else "within the seed-to-seed spread"
-                )
-                lines.append(f"- {a_} − {b_}, {metric}: {d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {verdict}")
+        if len(values.get(a_, {}).get("success", [])) < 2:
+            continue
+        if len(values.get(b_, {}).get("success", [])) < 2:
+            continue
+        for metric in ("success", "accuracy"):
+            d, lo, hi = welch_ci(values[a_][metric], values[b_][metric])
+            spread = (
+                "larger than the seed-to-seed spread"
+                if lo > 0 or hi < 0
+                else "within the seed-to-seed spread"
+            )
+            lines.append(
+                f"- {a_} > {b_}, {metric}: {d:+.4f} [{lo:+.4f}, {hi:+.4f}]: "
+                f"{_verdict(lo, hi).split(' (')[0]}, {spread}"
+            )
     return lines
 
 
