@@ -264,7 +264,8 @@ def seed_study(paths: list[str], out: Path) -> Path:
             "training": meta["metrics"],
             "evaluation": evaluations(path, suite),
         }
-        print(f"{path}: held-out success {rows[Path(path).name]['evaluation']['held_out']}")
+        held = rows[Path(path).name]["evaluation"]["held_out"]
+        print(f"{path}: held-out success {held['success']['value']:.4f}")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     return out
@@ -602,10 +603,14 @@ def image_cost(
             f"| {model} | {grid:.0f} | {image:.1f} | {grid / image:.1f}× "
             f"| {budget / image / 3600:.1f} h | {paper / image / 3600:.1f} h |"
         )
+    hours = [budget / image / 3600 for _, _, image in rows]
     lines += [
         "",
-        "The image rows are not trained here: at these speeds one 8×8 run at our budget takes "
-        "hours per model on a CPU core, against about 18 minutes with `grid` observations.",
+        "No image row is trained: at these speeds one 8×8 run at our budget would take "
+        f"{min(hours):.1f}–{max(hours):.1f} h per model on one CPU core (the plain network "
+        "shrinks 80×80 quickly, so DQN and P-DQN cost little more than with `grid`; the dense "
+        "network of Table 1 keeps 20×20 maps through its first block), against 10–13 minutes "
+        "with `grid` observations. A short measurement (a few seconds per row): expect ±20%.",
     ]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
