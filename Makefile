@@ -39,7 +39,7 @@ leaderboard: $(STAMP)
 	$(BIN)/gridbench leaderboard --db $(LEADERBOARD_DB) --out leaderboard
 
 # The paper's Table 3 beside ours (leaderboard/paper-table3.md and its plots), from the shipped
-# checkpoints and the seed study. `make train-paper` remakes both from scratch: about 3 hours on
+# checkpoints and the seed study. `make train-paper` remakes both from scratch: about 100 min on
 # two CPU cores (two trainings at a time, one thread each).
 paper-table3: $(STAMP)
 	$(BIN)/python -m planners.dqn.report table
