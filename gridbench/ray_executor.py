@@ -73,6 +73,25 @@ def import_ray() -> Any:
     return ray
 
 
+def start_ray(address: str | None, cpus: int | None = None) -> bool:
+    """Connect to the cluster at ``address``, or start a local instance of ``cpus`` CPUs
+    (default: all); quietly. True if this call started it (the caller then shuts it down);
+    False if Ray was already initialised in this process."""
+    ray = import_ray()
+    if ray.is_initialized():
+        return False
+    quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.ERROR}
+    try:
+        if address:
+            ray.init(address=address, **quiet)
+        else:
+            ray.init(address="local", num_cpus=cpus or os.cpu_count() or 1, **quiet)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        where = f"at {address}" if address else "locally"
+        raise GridbenchError(f"cannot start Ray {where}: {exc}") from None
+    return True
+
+
 # In a Ray worker process: its one isolated planner process, reused by every task it runs.
 _INNER: dict[str, Any] = {}
 
@@ -132,23 +151,7 @@ class RayPool:
     ) -> None:
         ray = self._ray = import_ray()
         self.limits = limits or Limits()
-        self._owns_ray = False
-        if not ray.is_initialized():
-            quiet = {
-                "include_dashboard": False,
-                "log_to_driver": False,
-                "logging_level": logging.ERROR,
-            }
-            try:
-                if address:
-                    ray.init(address=address, **quiet)
-                else:
-                    cpus = max(1, int(workers)) if workers else os.cpu_count() or 1
-                    ray.init(address="local", num_cpus=cpus, **quiet)
-            except (ConnectionError, ValueError, RuntimeError) as exc:
-                where = f"at {address}" if address else "locally"
-                raise GridbenchError(f"cannot start Ray {where}: {exc}") from None
-            self._owns_ray = True
+        self._owns_ray = start_ray(address, max(1, int(workers)) if workers else None)
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.size = max(1, int(workers)) if workers else max(1, cpus)
         self.isolate = isolate

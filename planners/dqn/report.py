@@ -62,28 +62,6 @@ _LEFT_OUT = {"total_steps", "model"}
 # -- evaluation -------------------------------------------------------------------------------
 
 
-def scenario_arrays(suite: Any, seed: int, count: int) -> tuple[np.ndarray, ...]:
-    """(grids, starts, goals, optimal) of ``count`` scenarios of ``suite`` drawn with ``seed``."""
-    from gridbench.scenarios import generate_scenarios
-
-    scen = generate_scenarios(
-        suite.generator,
-        suite.params,
-        suite.height,
-        suite.width,
-        count,
-        seed,
-        min_distance=suite.min_distance,
-        max_distance=suite.max_distance,
-    )
-    w = suite.width
-    grids = np.stack([s.grid for s in scen])
-    starts = np.array([s.start[0] * w + s.start[1] for s in scen])
-    goals = np.array([s.goal[0] * w + s.goal[1] for s in scen])
-    optimal = np.array([s.optimal for s in scen], dtype=float)
-    return grids, starts, goals, optimal
-
-
 def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, Any]:
     """Greedy rollouts of checkpoint ``path`` (loaded as ``gridbench run`` loads it) on
     ``count`` scenarios of ``suite`` drawn with ``seed``: success and accuracy with 95%
@@ -92,6 +70,7 @@ def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, A
 
     from gridbench.metrics import bootstrap_ci
     from planners.dqn.planner import DQNPlanner
+    from planners.dqn.train import scenario_arrays
 
     planner = DQNPlanner(path)
     grids, starts, goals, optimal = scenario_arrays(suite, seed, count)
@@ -426,6 +405,7 @@ def _held_out_outcomes(meta: dict) -> np.ndarray:
 
     from gridbench.suite import load_suite
     from planners.dqn.planner import DQNPlanner
+    from planners.dqn.train import scenario_arrays
 
     suite = load_suite(meta["suite"]["path"])
     planner = DQNPlanner(SHIPPED / meta["_file"])

@@ -66,14 +66,12 @@ class JobOutcome:
         )
 
 
-def job_path(job: TrainJob) -> Path:
+def job_path(job: TrainJob, suite: Any) -> Path:
     """Where ``job`` writes its checkpoint: ``job.out``, or the default for its seed."""
-    from gridbench.suite import load_suite
     from planners.dqn import checkpoint
 
     if job.out:
         return Path(job.out)
-    suite = load_suite(job.suite)
     return checkpoint.default_path(job.model, job.observation, suite.distribution(), job.seed)
 
 
@@ -97,7 +95,7 @@ def run_job(job: TrainJob, threads: int | None = None) -> JobOutcome:
             suite,
             observation=job.observation,
             seed=job.seed,
-            out=job_path(job),
+            out=job_path(job, suite),
             restart=job.restart,
             progress=False,
         )
@@ -116,11 +114,6 @@ def run_job(job: TrainJob, threads: int | None = None) -> JobOutcome:
     )
 
 
-def _run_job_quietly(job: TrainJob, threads: int) -> JobOutcome:
-    os.environ.setdefault("TQDM_DISABLE", "1")
-    return run_job(job, threads)
-
-
 def run_local(jobs: list[TrainJob], workers: int, threads: int) -> Iterator[JobOutcome]:
     """``jobs`` in ``workers`` spawned processes; yields outcomes as jobs finish."""
     if workers <= 1 or len(jobs) == 1:
@@ -133,7 +126,7 @@ def run_local(jobs: list[TrainJob], workers: int, threads: int) -> Iterator[JobO
 
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(_run_job_quietly, job, threads): job for job in jobs}
+        futures = {pool.submit(run_job, job, threads): job for job in jobs}
         for future in as_completed(futures):
             try:
                 yield future.result()
@@ -143,26 +136,13 @@ def run_local(jobs: list[TrainJob], workers: int, threads: int) -> Iterator[JobO
 
 def run_ray(jobs: list[TrainJob], threads: int, address: str | None = None) -> Iterator[JobOutcome]:
     """``jobs`` as Ray tasks of ``threads`` CPUs; yields outcomes as tasks finish."""
-    import logging
-
-    from gridbench.ray_executor import _ray_error, import_ray
+    from gridbench.ray_executor import _ray_error, import_ray, start_ray
 
     ray = import_ray()
-    owns = False
-    if not ray.is_initialized():
-        quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.ERROR}
-        try:
-            if address:
-                ray.init(address=address, **quiet)
-            else:
-                ray.init(address="local", num_cpus=os.cpu_count() or 1, **quiet)
-        except (ConnectionError, ValueError, RuntimeError) as exc:
-            where = f"at {address}" if address else "locally"
-            raise GridbenchError(f"cannot start Ray {where}: {exc}") from None
-        owns = True
+    owns = start_ray(address)
     # max_retries=1: a task whose worker or node died runs once more and resumes from the
     # job's saved training state.
-    task = ray.remote(num_cpus=threads, max_retries=1)(_run_job_quietly)
+    task = ray.remote(num_cpus=threads, max_retries=1)(run_job)
     pending = {task.remote(job, threads): job for job in jobs}
     try:
         while pending:

@@ -188,7 +188,9 @@ def _versions() -> dict[str, str]:
     return provenance()["versions"]
 
 
-def _eval_scenarios(suite: Any, count: int):
+def scenario_arrays(suite: Any, seed: int, count: int) -> tuple[np.ndarray, ...]:
+    """(grids, starts as flat cells, goals, BFS optima) of ``count`` scenarios of ``suite``'s
+    distribution drawn with ``seed`` (the suite's own seed gives its held-out scenarios)."""
     from gridbench.scenarios import generate_scenarios
 
     scen = generate_scenarios(
@@ -196,8 +198,8 @@ def _eval_scenarios(suite: Any, count: int):
         suite.params,
         suite.height,
         suite.width,
-        min(count, suite.count),
-        suite.seed,
+        count,
+        seed,
         min_distance=suite.min_distance,
         max_distance=suite.max_distance,
     )
@@ -207,6 +209,11 @@ def _eval_scenarios(suite: Any, count: int):
     goals = np.array([s.goal[0] * w + s.goal[1] for s in scen])
     optimal = np.array([s.optimal for s in scen])
     return grids, starts, goals, optimal
+
+
+def _eval_scenarios(suite: Any, count: int):
+    """The first ``count`` held-out scenarios of the suite (periodic evaluation)."""
+    return scenario_arrays(suite, suite.seed, min(count, suite.count))
 
 
 def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float]:
