@@ -11,7 +11,13 @@ torch = pytest.importorskip("torch")
 
 from planners.dqn import checkpoint  # noqa: E402
 from planners.dqn.config import FAST, as_dict, config_from  # noqa: E402
-from planners.dqn.report import mean_ci, remaking_command, table, welch_ci  # noqa: E402
+from planners.dqn.report import (  # noqa: E402
+    mean_ci,
+    paired_difference,
+    remaking_command,
+    table,
+    welch_ci,
+)
 from tests.conftest import ROOT  # noqa: E402
 
 
@@ -45,6 +51,18 @@ def test_seed_intervals():
     assert lo < 0 < hi
 
 
+def test_paired_difference():
+    rng = np.random.default_rng(1)
+    a = rng.random(2000) < 0.9
+    d, lo, hi = paired_difference(a, a)
+    assert d == lo == hi == 0.0
+    b = a & (rng.random(2000) < 0.9)  # b fails on about a tenth of a's successes
+    d, lo, hi = paired_difference(a, b)
+    assert d == pytest.approx(a.mean() - b.mean()) and 0 < lo < d < hi
+    d, lo, hi = paired_difference(b, a)
+    assert lo < d < hi < 0
+
+
 def test_committed_table_is_what_the_command_writes(tmp_path):
     if not list(checkpoint.SHIPPED_DIR.glob("*.pt")):
         pytest.skip("no shipped checkpoints")
@@ -52,6 +70,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
     out = table(
         out=tmp_path / "paper-table3.md",
         seeds_file=ROOT / "leaderboard" / "dqn-seeds.json",
+        budget_file=ROOT / "leaderboard" / "dqn-budget.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

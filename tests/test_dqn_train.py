@@ -99,6 +99,14 @@ def test_checkpoint_that_needs_unpickling_is_refused(tmp_path):
         checkpoint.load(bad)
 
 
+def _assert_same_weights(path_a, path_b):
+    a, _ = checkpoint.load(path_a)
+    b, _ = checkpoint.load(path_b)
+    for net in ("q", "e"):
+        for key in a[net]:
+            assert torch.equal(a[net][key], b[net][key]), (net, key)
+
+
 def test_interrupted_training_resumes_exactly(tmp_path):
     suite = load_suite(SUITE_5)
     settings = _tiny(total_steps=600, pre_train_steps=200)
@@ -109,12 +117,15 @@ def test_interrupted_training_resumes_exactly(tmp_path):
     assert part.interrupted and part.steps == 360 and not (tmp_path / "b.pt").exists()
     rest = train(config_from("pn-dqn", settings), suite, out=tmp_path / "b.pt", progress=False)
     assert rest.resumed_from == 360 and rest.steps == 600
-    a, _ = checkpoint.load(whole.path)
-    b, _ = checkpoint.load(rest.path)
-    for net in ("q", "e"):
-        for key in a[net]:
-            assert torch.equal(a[net][key], b[net][key]), (net, key)
+    _assert_same_weights(whole.path, rest.path)
     assert whole.metrics == rest.metrics
+    # A finished run continued to a larger budget is the run made with that budget at once
+    # (how the shipped 8x8 checkpoints were trained in stages).
+    longer = {**settings, "total_steps": 840}
+    at_once = train(config_from("pn-dqn", longer), suite, out=tmp_path / "c.pt", progress=False)
+    extended = train(config_from("pn-dqn", longer), suite, out=tmp_path / "b.pt", progress=False)
+    assert extended.resumed_from == 600 and extended.steps == 840
+    _assert_same_weights(at_once.path, extended.path)
     # Other settings cannot resume this state.
     with pytest.raises(GridbenchError, match="--restart"):
         train(

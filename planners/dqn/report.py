@@ -83,14 +83,17 @@ def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, A
     def est(e: Any) -> dict[str, float] | None:
         return None if e is None else {"value": e.value, "low": e.low, "high": e.high}
 
-    code = np.where(reached, "R", np.where(crashed, "C", "L"))
+    code = "".join(np.where(reached, "R", np.where(crashed, "C", "L")))
     return {
         "suite": suite.name,
         "seed": seed,
         "scenarios": int(count),
-        # Per-query outcome of the first RECORDED scenarios (Reach, Crash, step Limit) and
-        # steps, so a test can check that `gridbench run` reproduces them query by query.
-        "first_outcomes": "".join(code[:RECORDED]),
+        # Per-query outcome of every scenario (Reach, Crash, step Limit), for paired
+        # comparisons between checkpoints on the same scenarios.
+        "outcomes": code,
+        # And of the first RECORDED with their steps, so a test can check that `gridbench run`
+        # reproduces them query by query.
+        "first_outcomes": code[:RECORDED],
         "first_steps": [int(x) for x in steps[:RECORDED]],
         "success": est(success),
         "accuracy": est(accuracy),
@@ -221,33 +224,63 @@ def write_provenance(folder: Path = SHIPPED) -> Path:
     return out
 
 
-# -- the seed study ---------------------------------------------------------------------------
+# -- the seed and budget studies -------------------------------------------------------------
+
+
+def _study_row(path: str | Path) -> dict[str, Any]:
+    """Evaluation (held-out and second set) and provenance of one checkpoint, with its
+    held-out evaluation curve (every ``eval_every`` steps during training) when its CSV is
+    next to it."""
+    from gridbench.suite import load_suite
+    from planners.dqn import checkpoint
+
+    _, meta = checkpoint.load(path)
+    suite = load_suite(meta["suite"]["path"])
+    curve = []
+    csv_path = checkpoint.curves_path(Path(path))
+    if csv_path.is_file():
+        for r in _read_curves(csv_path):
+            if r.get("eval_success") not in ("", None):
+                curve.append([int(r["step"]), float(r["eval_success"]), float(r["wall_s"])])
+    row = {
+        "model": meta["model"],
+        "map": f"{meta['height']}x{meta['width']}",
+        "seed": meta["seed"],
+        "steps": meta["steps"],
+        "wall_s": meta["wall_s"],
+        "command": remaking_command(meta),
+        "training": meta["metrics"],
+        "eval_curve": curve,
+        "evaluation": evaluations(path, suite),
+    }
+    held = row["evaluation"]["held_out"]
+    print(f"{path} ({meta['steps']:,} steps): held-out success {held['success']['value']:.4f}")
+    return row
+
+
+def _study(paths: list[str], out: Path, key: Any) -> Path:
+    rows = json.loads(out.read_text()) if out.is_file() else {}
+    for path in paths:
+        row = _study_row(path)
+        rows[key(Path(path), row)] = row
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return out
 
 
 def seed_study(paths: list[str], out: Path) -> Path:
     """Evaluate each checkpoint (held-out and second set) into ``out`` (JSON), keyed by file."""
-    from gridbench.suite import load_suite
-    from planners.dqn import checkpoint
+    return _study(paths, out, lambda path, row: path.name)
 
-    rows = json.loads(out.read_text()) if out.is_file() else {}
-    for path in paths:
-        _, meta = checkpoint.load(path)
-        suite = load_suite(meta["suite"]["path"])
-        rows[Path(path).name] = {
-            "model": meta["model"],
-            "map": f"{meta['height']}x{meta['width']}",
-            "seed": meta["seed"],
-            "steps": meta["steps"],
-            "wall_s": meta["wall_s"],
-            "command": remaking_command(meta),
-            "training": meta["metrics"],
-            "evaluation": evaluations(path, suite),
-        }
-        held = rows[Path(path).name]["evaluation"]["held_out"]
-        print(f"{path}: held-out success {held['success']['value']:.4f}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-    return out
+
+def budget_study(paths: list[str], out: Path) -> Path:
+    """Evaluate checkpoints of one run saved at several budgets into ``out`` (JSON), keyed by
+    model, map, seed and steps (the files share a name, so each lies in its own folder)."""
+    return _study(
+        paths,
+        out,
+        lambda path, row: f"{row['model']} {row['map']} seed {row['seed']} {row['steps']}",
+    )
 
 
 def mean_ci(values: list[float]) -> tuple[float, float, float]:
@@ -297,6 +330,7 @@ def _minutes(seconds: float) -> str:
 def table(
     out: Path = Path("leaderboard/paper-table3.md"),
     seeds_file: Path = Path("leaderboard/dqn-seeds.json"),
+    budget_file: Path = Path("leaderboard/dqn-budget.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -349,6 +383,7 @@ def table(
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
     lines += _orderings_5x5(shipped)
     lines += _seed_section(seeds_file)
+    lines += _budget_section(budget_file, out.parent / "plots")
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -385,22 +420,29 @@ def _orderings_5x5(shipped: dict) -> list[str]:
         "",
     ]
     outcomes = {m: _held_out_outcomes(runs[m]) for m in MODELS}
-    rng = np.random.default_rng(0)
-    n = next(iter(outcomes.values())).size
-    idx = rng.integers(0, n, size=(2000, n))
     for better, worse in PAPER_ORDER:
-        diff = outcomes[better].astype(float) - outcomes[worse].astype(float)
-        boots = diff[idx].mean(axis=1)
-        low, high = np.quantile(boots, [0.025, 0.975])
+        diff, low, high = paired_difference(outcomes[better], outcomes[worse])
         lines.append(
-            f"- {better} > {worse}: {diff.mean():+.4f} [{low:+.4f}, {high:+.4f}]: "
-            f"{_verdict(low, high)}"
+            f"- {better} > {worse}: {diff:+.4f} [{low:+.4f}, {high:+.4f}]: {_verdict(low, high)}"
         )
     return lines
 
 
+def paired_difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
+    """Difference in success mean(a) - mean(b) of two checkpoints on the same scenarios
+    (per-scenario booleans), with a 95% paired bootstrap interval (2 000 resamples)."""
+    diff = a.astype(float) - b.astype(float)
+    idx = np.random.default_rng(0).integers(0, diff.size, size=(2000, diff.size))
+    low, high = np.quantile(diff[idx].mean(axis=1), [0.025, 0.975])
+    return float(diff.mean()), float(low), float(high)
+
+
 def _held_out_outcomes(meta: dict) -> np.ndarray:
-    """Per-scenario success of a shipped checkpoint on its suite's held-out scenarios."""
+    """Per-scenario success of a shipped checkpoint on its suite's held-out scenarios: the
+    recorded outcomes, or (files shipped before they were recorded) a rollout."""
+    recorded = meta["evaluation"]["held_out"].get("outcomes")
+    if recorded:
+        return np.frombuffer(recorded.encode("ascii"), dtype=np.uint8) == ord("R")
     import torch
 
     from gridbench.suite import load_suite
@@ -471,6 +513,100 @@ def _seed_section(seeds_file: Path) -> list[str]:
                 f"{_verdict(lo, hi).split(' (')[0]}, {spread}"
             )
     return lines
+
+
+def _budget_section(budget_file: Path, folder: Path) -> list[str]:
+    """The same runs evaluated at several budgets: does a smaller one reach the success of the
+    largest? Paired on the 2 000 held-out scenarios, plus the held-out curve of each run."""
+    if not budget_file.is_file():
+        return []
+    rows = json.loads(budget_file.read_text(encoding="utf-8"))
+    runs: dict[tuple[str, str, int], list[dict]] = {}
+    for row in rows.values():
+        runs.setdefault((row["map"], row["model"], row["seed"]), []).append(row)
+    lines = [
+        "",
+        "## Training budget: does a smaller budget reach a larger one's success?",
+        "",
+        "Each run below was trained once and evaluated at several budgets on its way (a "
+        "finished run continued to a larger budget is bit-identical to one trained with that "
+        "budget at once; `tests/test_dqn_train.py` checks it). Held-out success on the 2 000 "
+        "held-out scenarios; the last column is the paired difference from the largest budget "
+        "of the same run on the same scenarios, with a 95% paired bootstrap interval.",
+        "",
+        "| map | model | seed | steps | wall time | held-out success | held-out accuracy "
+        "| second-set success | against the largest budget |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    order = {m: i for i, m in enumerate(MODELS)}
+    for key in sorted(runs, key=lambda k: (k[0], order.get(k[1], 99), k[2])):
+        stages = sorted(runs[key], key=lambda r: r["steps"])
+        final = stages[-1]["evaluation"]["held_out"]
+        for row in stages:
+            ev = row["evaluation"]
+            if row is stages[-1]:
+                versus = "(largest)"
+            else:
+                d, lo, hi = paired_difference(
+                    _outcomes(ev["held_out"]["outcomes"]), _outcomes(final["outcomes"])
+                )
+                word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
+                versus = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+            lines.append(
+                f"| {key[0].replace('x', '×')} | {key[1]} | {key[2]} | {row['steps']:,} "
+                f"| {_minutes(row['wall_s'])} | {_est(ev['held_out']['success'])} "
+                f"| {_est(ev['held_out']['accuracy'])} | {_est(ev['second_set']['success'])} "
+                f"| {versus} |"
+            )
+    lines += [
+        "",
+        "Commands (the largest budget of each run):",
+        "",
+    ]
+    for key in sorted(runs, key=lambda k: (k[0], order.get(k[1], 99), k[2])):
+        last = max(runs[key], key=lambda r: r["steps"])
+        lines.append(f"- `{last['command']}`")
+    lines += _budget_plot(runs, folder)
+    return lines
+
+
+def _outcomes(codes: str) -> np.ndarray:
+    return np.frombuffer(codes.encode("ascii"), dtype=np.uint8) == ord("R")
+
+
+def _budget_plot(runs: dict, folder: Path) -> list[str]:
+    """Held-out success (the first eval_count scenarios) during training, per run."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    folder.mkdir(parents=True, exist_ok=True)
+    plt.rcParams["svg.hashsalt"] = "gridbench"
+    f, ax = plt.subplots(figsize=(6.4, 3.6))
+    for (side, model, seed), stages in sorted(runs.items()):
+        curve = max(stages, key=lambda r: r["steps"])["eval_curve"]
+        if curve:
+            steps, success = [c[0] for c in curve], [c[1] for c in curve]
+            ax.plot(
+                steps,
+                success,
+                marker="o",
+                markersize=3,
+                linewidth=1,
+                label=f"{model} {side} seed {seed}",
+            )
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("held-out success (first 500)")
+    ax.set_title("Held-out success during training")
+    ax.legend()
+    f.tight_layout()
+    name = "dqn-budget-held-out.svg"
+    f.savefig(folder / name, metadata={"Date": None})
+    plt.close(f)
+    return ["", f"![held-out success during training](plots/{name})"]
 
 
 def _read_curves(path: Path) -> list[dict[str, str]]:
@@ -608,6 +744,9 @@ def main(argv: list[str] | None = None) -> int:
     p_seeds = sub.add_parser("seeds", help="evaluate checkpoints of a seed study")
     p_seeds.add_argument("checkpoints", nargs="+")
     p_seeds.add_argument("--out", default="leaderboard/dqn-seeds.json")
+    p_budget = sub.add_parser("budget", help="evaluate one run saved at several budgets")
+    p_budget.add_argument("checkpoints", nargs="+")
+    p_budget.add_argument("--out", default="leaderboard/dqn-budget.json")
     sub.add_parser("table", help="write leaderboard/paper-table3.md and its plots")
     sub.add_parser("image-cost", help="measure the image observation's cost (a few minutes)")
     args = parser.parse_args(argv)
@@ -619,6 +758,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {write_provenance()}")
         elif args.command == "seeds":
             print(f"wrote {seed_study(args.checkpoints, Path(args.out))}")
+        elif args.command == "budget":
+            print(f"wrote {budget_study(args.checkpoints, Path(args.out))}")
         elif args.command == "image-cost":
             print(f"wrote {image_cost()}")
         else:
