@@ -39,21 +39,41 @@ leaderboard: $(STAMP)
 	$(BIN)/gridbench leaderboard --db $(LEADERBOARD_DB) --out leaderboard
 
 # The paper's Table 3 beside ours (leaderboard/paper-table3.md and its plots), from the shipped
-# checkpoints and the seed study. `make train-paper` remakes both from scratch: about 100 min on
-# two CPU cores (two trainings at a time, one thread each).
+# checkpoints, the seed study and the budget study. `make train-paper` remakes all three from
+# scratch: about 4 h 20 min on two CPU cores (two trainings at a time, one thread each).
 paper-table3: $(STAMP)
 	$(BIN)/python -m planners.dqn.report table
 
 TRAIN_SET := --set threads=1 --set eval_every=100000 --no-progress
+HASH_5 := cb769bfe2ee7
+HASH_8 := f26119edf982
+# The budget study: seed 0 of each 8x8 model, continued from the seed study's 400 000 steps
+# and kept at each of these totals (a run continued to a larger budget is bit-identical to one
+# trained with that budget at once). The shipped 8x8 checkpoints are the 1 200 000-step ones.
+STAGES := 400000 800000 1200000
+STAGES_pn-dqn := $(STAGES) 1600000 2000000
+SHIP_8 := 1200000
+
 train-paper: $(STAMP)
 	$(BIN)/gridbench train dqn,p-dqn,n-dqn,pn-dqn --suite suites/random_5x5.yaml \
 		--steps 300000 $(TRAIN_SET) --set eval_every=50000
 	$(BIN)/gridbench train dqn,p-dqn,n-dqn,pn-dqn --suite suites/random_8x8.yaml \
 		--seeds 0,1,2 --steps 400000 $(TRAIN_SET)
-	$(BIN)/python -m planners.dqn.report ship checkpoints/*-grid-cb769bfe2ee7.pt \
-		checkpoints/*-grid-f26119edf982.pt
-	$(BIN)/python -m planners.dqn.report seeds checkpoints/*-grid-f26119edf982*.pt
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/*-grid-$(HASH_8)*.pt
+	$(MAKE) -j2 stages-pn-dqn stages-dqn stages-p-dqn stages-n-dqn
+	$(BIN)/python -m planners.dqn.report ship checkpoints/*-grid-$(HASH_5).pt \
+		checkpoints/stages/$(SHIP_8)/*-grid-$(HASH_8).pt
+	$(BIN)/python -m planners.dqn.report budget checkpoints/stages/*/*-grid-$(HASH_8).pt
 	$(BIN)/python -m planners.dqn.report table
+
+stages-%: $(STAMP)
+	for steps in $(or $(STAGES_$*),$(STAGES)); do \
+		$(BIN)/gridbench train $* --suite suites/random_8x8.yaml --steps $$steps \
+			$(TRAIN_SET) || exit 1; \
+		mkdir -p checkpoints/stages/$$steps; \
+		cp checkpoints/$*-grid-$(HASH_8).pt checkpoints/$*-grid-$(HASH_8).csv \
+			checkpoints/stages/$$steps/ || exit 1; \
+	done
 
 lint: $(STAMP)
 	$(BIN)/ruff check gridbench planners tests
