@@ -16,8 +16,9 @@ from gridbench.errors import GridbenchError  # noqa: E402
 from gridbench.suite import load_suite  # noqa: E402
 from planners.dqn import checkpoint  # noqa: E402
 from planners.dqn.config import config_from  # noqa: E402
-from planners.dqn.networks import ENetwork, q_network  # noqa: E402
-from planners.dqn.train import _eval_scenarios, evaluate, train  # noqa: E402
+from planners.dqn.networks import ENetwork, q_input, q_network  # noqa: E402
+from planners.dqn.replay import Batch  # noqa: E402
+from planners.dqn.train import _eval_scenarios, evaluate, q_loss, train  # noqa: E402
 from tests.conftest import ROOT, cli_env, run_cli, write_suite  # noqa: E402
 
 SUITE_5 = ROOT / "suites" / "random_5x5.yaml"
@@ -303,3 +304,65 @@ def test_damaged_foreign_and_newer_checkpoints_are_one_line_errors(tmp_path):
         assert "\n" not in str(info.value)
     with pytest.raises(GridbenchError, match="a dqn checkpoint, not pn-dqn"):
         registry.make("pn-dqn", checkpoint=str(good.path))
+
+
+def test_target_bn_batch_normalises_the_target_with_the_batch_statistics():
+    rng = np.random.default_rng(0)
+    n = 16
+    grids = rng.random((n, 5, 5)) < 0.2
+    batch = Batch(
+        grids=grids,
+        agents=rng.integers(0, 25, n),
+        actions=rng.integers(0, 4, n),
+        rewards=np.zeros(n, np.float32),
+        next_agents=rng.integers(0, 25, n),
+        goals=rng.integers(0, 25, n),
+        terminals=np.zeros(n, bool),
+    )
+    torch.manual_seed(0)
+    q_net = q_network("dense", "grid", 5, 5)
+    target = q_network("dense", "grid", 5, 5)
+    for module in target.modules():  # running statistics far from any batch's
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.running_mean.fill_(3.0)
+            module.running_var.fill_(0.01)
+    target.eval()
+    s_next = q_input(batch.grids, batch.next_agents, batch.goals, "grid")
+    with torch.no_grad():
+        running = target(s_next).max(dim=1).values
+    q_net.train()
+    losses = {}
+    for mode in ("running", "batch"):
+        copy = q_network("dense", "grid", 5, 5)
+        copy.load_state_dict(target.state_dict())
+        copy.eval()
+        losses[mode] = float(q_loss(q_net, copy, batch, 0.9, "grid", mode).detach())
+        assert not copy.training  # left in evaluation mode
+        if mode == "batch":
+            copy.train()
+            with torch.no_grad():
+                batch_stats = copy(s_next).max(dim=1).values
+    q_sa = q_net(q_input(batch.grids, batch.agents, batch.goals, "grid"))
+    q_sa = q_sa.gather(1, torch.from_numpy(batch.actions)[:, None])[:, 0].detach()
+    assert losses["running"] == pytest.approx(float(((q_sa - 0.9 * running) ** 2).mean()), rel=1e-4)
+    assert losses["batch"] == pytest.approx(
+        float(((q_sa - 0.9 * batch_stats) ** 2).mean()), rel=1e-4
+    )
+    assert losses["running"] != pytest.approx(losses["batch"], rel=0.1)
+
+
+def test_a_state_saved_before_a_new_setting_resumes_at_its_default(tmp_path):
+    suite = load_suite(SUITE_5)
+    settings = _tiny(total_steps=600, pre_train_steps=200)
+    out = tmp_path / "a.pt"
+    train(config_from("dqn", settings), suite, out=out, progress=False, stop_at=360)
+    state_file = checkpoint.state_path(out)
+    state = torch.load(state_file, weights_only=True)
+    meta = json.loads(state["meta"])
+    del meta["identity"]["config"]["target_bn"]  # as saved before target_bn existed
+    state["meta"] = json.dumps(meta)
+    torch.save(state, state_file)
+    rest = train(config_from("dqn", settings), suite, out=out, progress=False)
+    assert rest.resumed_from == 360 and rest.steps == 600
+    with pytest.raises(GridbenchError, match="--restart"):
+        train(config_from("dqn", {**settings, "target_bn": "batch"}), suite, out=out)

@@ -36,6 +36,9 @@ PAPER_BUDGETS: dict[tuple[int, int], tuple[int, int]] = {
 #: (policy change 3: not stored at all).
 TRUNCATION = ("terminal", "bootstrap", "drop")
 
+#: Batch norm statistics of the target network (``DQNConfig.target_bn``).
+TARGET_BN = ("running", "batch")
+
 #: The faster, documented default of ``gridbench train`` (see the module docstring).
 FAST: dict[str, Any] = {
     "num_envs": 32,
@@ -86,6 +89,11 @@ class DQNConfig:
     max_grad_norm: float | None = None
     """Clip the Q network's gradient to this norm before each Adam step (None: no clipping, as
     in the paper)."""
+    target_bn: str = "running"
+    """How the target network's batch norm layers normalise when they compute
+    max_a q_t(s', a): ``running`` (evaluation mode, the running statistics; PyTorch's usual
+    choice) or ``batch`` (the statistics of the s' mini-batch, as the online network's
+    q(s, a) is normalised while it learns). Choice; the paper does not say. See the README."""
     greedy_random_p: float = 0.3
     """Greedy-random policy of the parallel structure: the probability of a random action
     (choice; otherwise the move towards the goal, ignoring obstacles)."""
@@ -109,6 +117,10 @@ class DQNConfig:
     def __post_init__(self) -> None:
         if self.network not in ("plain", "dense"):
             raise GridbenchError(f"network must be 'plain' or 'dense', got {self.network!r}")
+        if self.target_bn not in TARGET_BN:
+            raise GridbenchError(
+                f"target_bn must be one of {', '.join(TARGET_BN)}, got {self.target_bn!r}"
+            )
         if self.truncation not in TRUNCATION:
             raise GridbenchError(
                 f"truncation must be one of {', '.join(TRUNCATION)}, got {self.truncation!r}"
@@ -228,6 +240,7 @@ __all__ = [
     "FAST",
     "PAPER_BUDGETS",
     "TRUNCATION",
+    "TARGET_BN",
     "config_from",
     "as_dict",
     "from_dict",

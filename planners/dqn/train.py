@@ -34,7 +34,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -107,14 +107,18 @@ def q_loss(
     batch: Batch,
     gamma: float,
     observation: str,
+    target_bn: str = "running",
 ) -> torch.Tensor:
-    """eq. 14: y = r if terminal else r + gamma max_a q_t(s', a); loss = mean (q(s, a) - y)^2."""
+    """eq. 14: y = r if terminal else r + gamma max_a q_t(s', a); loss = mean (q(s, a) - y)^2.
+    ``target_bn="batch"`` normalises q_t with the s' batch's statistics (``DQNConfig``)."""
     s = q_input(batch.grids, batch.agents, batch.goals, observation)
     actions = torch.from_numpy(batch.actions.astype(np.int64))[:, None]
     q_sa = q_net(s).gather(1, actions)[:, 0]
     with torch.no_grad():
         s_next = q_input(batch.grids, batch.next_agents, batch.goals, observation)
+        target_net.train(target_bn == "batch")
         best_next = target_net(s_next).max(dim=1).values
+        target_net.eval()
         not_terminal = torch.from_numpy((~batch.terminals).astype(np.float32))
         y = torch.from_numpy(batch.rewards) + gamma * not_terminal * best_next
     return F.mse_loss(q_sa, y)
@@ -325,7 +329,7 @@ def train(
     if state_file.is_file() and not restart:
         saved = torch.load(state_file, map_location="cpu", weights_only=True)
         meta = json.loads(saved["meta"])
-        if meta["identity"] != json.loads(json.dumps(identity)):
+        if _with_new_defaults(meta["identity"], cfg) != json.loads(json.dumps(identity)):
             raise GridbenchError(
                 f"{state_file}: a training state with other settings is there; rerun with "
                 f"--restart to start over, or --out to train elsewhere"
@@ -518,6 +522,7 @@ def train(
                         buffer.sample(cfg.batch_size, rngs["replay"]),
                         cfg.gamma,
                         observation,
+                        cfg.target_bn,
                     )
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
@@ -625,6 +630,17 @@ def train(
         tensors["e"] = e_net.state_dict()
     checkpoint.save(path, tensors, meta)
     return TrainResult(path, step, final, False, resumed_from, curves)
+
+
+def _with_new_defaults(saved: dict[str, Any], cfg: DQNConfig) -> dict[str, Any]:
+    """A saved identity whose config predates a setting gets that setting's default, so that
+    states saved before it existed still resume when it is left at its default."""
+    defaults = {f.name: f.default for f in fields(cfg)}
+    config = dict(saved["config"])
+    for key, value in defaults.items():
+        if key not in config and key not in RESUMABLE_CHANGES:
+            config[key] = value
+    return {**saved, "config": config}
 
 
 def _final_metrics(rows: list[dict], last_eval: dict[str, float], total: int, k: int) -> dict:
