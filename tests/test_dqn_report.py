@@ -71,6 +71,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         out=tmp_path / "paper-table3.md",
         seeds_file=ROOT / "leaderboard" / "dqn-seeds.json",
         budget_file=ROOT / "leaderboard" / "dqn-budget.json",
+        target_bn_file=ROOT / "leaderboard" / "dqn-target-bn.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

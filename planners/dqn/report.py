@@ -236,10 +236,12 @@ def _study_row(path: str | Path) -> dict[str, Any]:
 
     _, meta = checkpoint.load(path)
     suite = load_suite(meta["suite"]["path"])
-    curve = []
+    curve, losses = [], []
     csv_path = checkpoint.curves_path(Path(path))
     if csv_path.is_file():
         for r in _read_curves(csv_path):
+            if r.get("loss") not in ("", None):
+                losses.append(float(r["loss"]))
             if r.get("eval_success") not in ("", None):
                 curve.append([int(r["step"]), float(r["eval_success"]), float(r["wall_s"])])
     row = {
@@ -251,6 +253,7 @@ def _study_row(path: str | Path) -> dict[str, Any]:
         "command": remaking_command(meta),
         "training": meta["metrics"],
         "eval_curve": curve,
+        "max_loss": max(losses) if losses else None,
         "evaluation": evaluations(path, suite),
     }
     held = row["evaluation"]["held_out"]
@@ -331,6 +334,7 @@ def table(
     out: Path = Path("leaderboard/paper-table3.md"),
     seeds_file: Path = Path("leaderboard/dqn-seeds.json"),
     budget_file: Path = Path("leaderboard/dqn-budget.json"),
+    target_bn_file: Path = Path("leaderboard/dqn-target-bn.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -384,6 +388,7 @@ def table(
     lines += _orderings_5x5(shipped)
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
+    lines += _target_bn_section(target_bn_file, seeds_file)
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -567,6 +572,52 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
         last = max(runs[key], key=lambda r: r["steps"])
         lines.append(f"- `{last['command']}`")
     lines += _budget_plot(runs, folder)
+    return lines
+
+
+def _target_bn_section(target_bn_file: Path, seeds_file: Path) -> list[str]:
+    """Runs with ``--set target_bn=batch`` beside the seed study's runs of the same model and
+    seed (running statistics, the default)."""
+    if not target_bn_file.is_file():
+        return []
+    rows = json.loads(target_bn_file.read_text(encoding="utf-8"))
+    seeds = json.loads(seeds_file.read_text(encoding="utf-8")) if seeds_file.is_file() else {}
+    default = {(r["model"], r["map"], r["seed"], r["steps"]): r for r in seeds.values()}
+    lines = [
+        "",
+        "## The target network's batch norm statistics (`target_bn`)",
+        "",
+        "The same model, seed and budget trained with the target network normalising with the "
+        "s' batch's statistics (`--set target_bn=batch`) beside the default (running "
+        "statistics, the seed study above). Held-out success on the 2 000 held-out scenarios "
+        "and the largest TD loss of a logged training interval.",
+        "",
+        "| map | model | seed | steps | target_bn | held-out success | second-set success "
+        "| largest TD loss | paired difference (batch − running) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in sorted(rows.values(), key=lambda r: (r["map"], r["model"], r["seed"])):
+        key = (row["model"], row["map"], row["seed"], row["steps"])
+        pair = [("running", default.get(key)), ("batch", row)]
+        for mode, run in pair:
+            if run is None:
+                continue
+            ev = run["evaluation"]
+            versus = ""
+            if mode == "batch" and default.get(key) is not None:
+                d, lo, hi = paired_difference(
+                    _outcomes(ev["held_out"]["outcomes"]),
+                    _outcomes(default[key]["evaluation"]["held_out"]["outcomes"]),
+                )
+                versus = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]"
+            peak = run.get("max_loss")
+            lines.append(
+                f"| {row['map'].replace('x', '×')} | {row['model']} | {row['seed']} "
+                f"| {row['steps']:,} | {mode} | {_est(ev['held_out']['success'])} "
+                f"| {_est(ev['second_set']['success'])} | {_loss(peak)} | {versus} |"
+            )
+    lines += ["", "Commands:", ""]
+    lines += [f"- `{r['command']}`" for r in sorted(rows.values(), key=lambda r: r["seed"])]
     return lines
 
 
