@@ -64,7 +64,17 @@ train-paper: $(STAMP)
 	$(BIN)/python -m planners.dqn.report ship checkpoints/*-grid-$(HASH_5).pt \
 		checkpoints/stages/$(SHIP_8)/*-grid-$(HASH_8).pt
 	$(BIN)/python -m planners.dqn.report budget checkpoints/stages/*/*-grid-$(HASH_8).pt
+	$(MAKE) -j2 target-bn-0 target-bn-2
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/target-bn/*.pt \
+		--out leaderboard/dqn-target-bn.json
 	$(BIN)/python -m planners.dqn.report table
+
+# The two N-DQN seeds that collapsed in the seed study, retrained with the target network
+# normalising with the batch's statistics.
+target-bn-%: $(STAMP)
+	$(BIN)/gridbench train n-dqn --suite suites/random_8x8.yaml --steps 400000 --seed $* \
+		$(TRAIN_SET) --set eval_every=50000 --set target_bn=batch \
+		--out checkpoints/target-bn/n-dqn-grid-$(HASH_8)$(if $(filter 0,$*),,-seed$*).pt
 
 stages-%: $(STAMP)
 	for steps in $(or $(STAGES_$*),$(STAGES)); do \
