@@ -34,6 +34,10 @@ def test_eight_checkpoints_ship_with_provenance():
         for name in ("held_out", "second_set"):
             ev = meta["evaluation"][name]
             assert ev["scenarios"] >= 2000 and len(ev["first_outcomes"]) == RECORDED
+            # Every scenario's outcome, and the recorded success is their mean.
+            assert len(ev["outcomes"]) == ev["scenarios"]
+            assert ev["outcomes"].startswith(ev["first_outcomes"])
+            assert ev["outcomes"].count("R") / ev["scenarios"] == ev["success"]["value"]
         assert meta["evaluation"]["second_set"]["seed"] != meta["evaluation"]["held_out"]["seed"]
     assert all(p.stat().st_size < 8_000_000 for p in SHIPPED)  # float16 weights
 

@@ -378,14 +378,19 @@ def table(
                 f"| {_fmt(tr.get('train_accuracy'))} | {_loss(tr.get('train_loss'))} "
                 f"| {meta['steps']:,} | {_minutes(meta['wall_s'])} |"
             )
-    lines += ["", "Remaking commands (each ran on one core, two trainings at a time):", ""]
+    lines += [
+        "",
+        "Remaking commands (each ran with one torch thread, two or more trainings sharing the "
+        "two cores; wall times are as measured, so they include that sharing):",
+        "",
+    ]
     for side in (5, 8):
         for model in MODELS:
             meta = shipped.get((side, model))
             if meta is not None:
                 prov = meta["provenance"]
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
-    lines += _orderings_5x5(shipped)
+    lines += _orderings(shipped)
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
     lines += _target_bn_section(target_bn_file, seeds_file)
@@ -409,27 +414,31 @@ def _verdict(low: float, high: float) -> str:
     return "not resolved (the interval includes 0)"
 
 
-def _orderings_5x5(shipped: dict) -> list[str]:
-    """The paper's ordering against the shipped 5x5 models: one seed each, so the intervals
-    are over scenarios only (a paired bootstrap of the held-out success difference)."""
-    runs = {m: shipped.get((5, m)) for m in MODELS}
-    if any(v is None for v in runs.values()):
-        return []
+def _orderings(shipped: dict) -> list[str]:
+    """The paper's ordering against the shipped models of each size: one seed each, so the
+    intervals are over scenarios only (a paired bootstrap of the held-out success
+    difference)."""
     lines = [
         "",
-        "## The paper's ordering on 5×5 (one seed per model)",
+        "## The paper's ordering on the shipped checkpoints (one seed per model)",
         "",
         "Paired bootstrap (2 000 resamples) of the difference in held-out success on the same "
         "2 000 scenarios. One training seed per model, so this says nothing about "
-        "seed-to-seed spread.",
-        "",
+        "seed-to-seed spread (see the seed study below for that).",
     ]
-    outcomes = {m: _held_out_outcomes(runs[m]) for m in MODELS}
-    for better, worse in PAPER_ORDER:
-        diff, low, high = paired_difference(outcomes[better], outcomes[worse])
-        lines.append(
-            f"- {better} > {worse}: {diff:+.4f} [{low:+.4f}, {high:+.4f}]: {_verdict(low, high)}"
-        )
+    for side in (5, 8):
+        runs = {m: shipped.get((side, m)) for m in MODELS}
+        if any(v is None for v in runs.values()):
+            continue
+        steps = ", ".join(sorted({f"{r['steps']:,}" for r in runs.values()}))
+        lines += ["", f"{side}×{side}, {steps} steps each:", ""]
+        outcomes = {m: _outcomes(r["evaluation"]["held_out"]["outcomes"]) for m, r in runs.items()}
+        for better, worse in (("pn-dqn", "dqn"), *PAPER_ORDER):
+            diff, low, high = paired_difference(outcomes[better], outcomes[worse])
+            lines.append(
+                f"- {better} > {worse}: {diff:+.4f} [{low:+.4f}, {high:+.4f}]: "
+                f"{_verdict(low, high)}"
+            )
     return lines
 
 
@@ -440,26 +449,6 @@ def paired_difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float
     idx = np.random.default_rng(0).integers(0, diff.size, size=(2000, diff.size))
     low, high = np.quantile(diff[idx].mean(axis=1), [0.025, 0.975])
     return float(diff.mean()), float(low), float(high)
-
-
-def _held_out_outcomes(meta: dict) -> np.ndarray:
-    """Per-scenario success of a shipped checkpoint on its suite's held-out scenarios: the
-    recorded outcomes, or (files shipped before they were recorded) a rollout."""
-    recorded = meta["evaluation"]["held_out"].get("outcomes")
-    if recorded:
-        return np.frombuffer(recorded.encode("ascii"), dtype=np.uint8) == ord("R")
-    import torch
-
-    from gridbench.suite import load_suite
-    from planners.dqn.planner import DQNPlanner
-    from planners.dqn.train import scenario_arrays
-
-    suite = load_suite(meta["suite"]["path"])
-    planner = DQNPlanner(SHIPPED / meta["_file"])
-    grids, starts, goals, _ = scenario_arrays(suite, suite.seed, suite.count)
-    with torch.inference_mode():
-        reached, _, _, _ = planner._rollout(grids, starts, goals, planner.max_steps)
-    return reached
 
 
 def _seed_section(seeds_file: Path) -> list[str]:
