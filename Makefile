@@ -40,7 +40,8 @@ leaderboard: $(STAMP)
 
 # The paper's Table 3 beside ours (leaderboard/paper-table3.md and its plots), from the shipped
 # checkpoints, the seed study and the budget study. `make train-paper` remakes all three from
-# scratch: about 4 h 20 min on two CPU cores (two trainings at a time, one thread each).
+# scratch: about 3.5 h on two CPU cores (two trainings at a time, one thread each), estimated from
+# the measured speed of each part; not yet run end to end in this form.
 paper-table3: $(STAMP)
 	$(BIN)/python -m planners.dqn.report table
 
