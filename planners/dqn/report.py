@@ -243,7 +243,7 @@ def _study_row(path: str | Path) -> dict[str, Any]:
             if r.get("loss") not in ("", None):
                 losses.append(float(r["loss"]))
             if r.get("eval_success") not in ("", None):
-                curve.append([int(r["step"]), float(r["eval_success"]), float(r["wall_s"])])
+                curve.append([int(r["step"]), float(r["eval_success"])])
     row = {
         "model": meta["model"],
         "map": f"{meta['height']}x{meta['width']}",
@@ -533,7 +533,8 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     order = {m: i for i, m in enumerate(MODELS)}
-    for key in sorted(runs, key=lambda k: (k[0], order.get(k[1], 99), k[2])):
+    keys = sorted(runs, key=lambda k: (k[0], order.get(k[1], 99), k[2]))
+    for key in keys:
         stages = sorted(runs[key], key=lambda r: r["steps"])
         final = stages[-1]["evaluation"]["held_out"]
         for row in stages:
@@ -557,7 +558,7 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
         "Commands (the largest budget of each run):",
         "",
     ]
-    for key in sorted(runs, key=lambda k: (k[0], order.get(k[1], 99), k[2])):
+    for key in keys:
         last = max(runs[key], key=lambda r: r["steps"])
         lines.append(f"- `{last['command']}`")
     lines += _budget_plot(runs, folder)
@@ -614,25 +615,37 @@ def _outcomes(codes: str) -> np.ndarray:
     return np.frombuffer(codes.encode("ascii"), dtype=np.uint8) == ord("R")
 
 
-def _budget_plot(runs: dict, folder: Path) -> list[str]:
-    """Held-out success (the first eval_count scenarios) during training, per run."""
+def _pyplot(folder: Path) -> Any:
+    """matplotlib's pyplot, set up for reproducible SVGs in ``folder``; None without it."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        return []
+        return None
     folder.mkdir(parents=True, exist_ok=True)
     plt.rcParams["svg.hashsalt"] = "gridbench"
+    return plt
+
+
+def _save(plt: Any, fig: Any, folder: Path, name: str) -> None:
+    fig.tight_layout()
+    fig.savefig(folder / name, metadata={"Date": None})
+    plt.close(fig)
+
+
+def _budget_plot(runs: dict, folder: Path) -> list[str]:
+    """Held-out success (the first eval_count scenarios) during training, per run."""
+    plt = _pyplot(folder)
+    if plt is None:
+        return []
     f, ax = plt.subplots(figsize=(6.4, 3.6))
     for (side, model, seed), stages in sorted(runs.items()):
         curve = max(stages, key=lambda r: r["steps"])["eval_curve"]
         if curve:
-            steps, success = [c[0] for c in curve], [c[1] for c in curve]
             ax.plot(
-                steps,
-                success,
+                *zip(*curve, strict=True),
                 marker="o",
                 markersize=3,
                 linewidth=1,
@@ -642,10 +655,8 @@ def _budget_plot(runs: dict, folder: Path) -> list[str]:
     ax.set_ylabel("held-out success (first 500)")
     ax.set_title("Held-out success during training")
     ax.legend()
-    f.tight_layout()
     name = "dqn-budget-held-out.svg"
-    f.savefig(folder / name, metadata={"Date": None})
-    plt.close(f)
+    _save(plt, f, folder, name)
     return ["", f"![held-out success during training](plots/{name})"]
 
 
@@ -658,14 +669,9 @@ def _plots(shipped: dict, folder: Path) -> list[str]:
     """Training curves of the shipped runs: success (Fig. 8) and loss (Fig. 10) per size."""
     from planners.dqn import checkpoint
 
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = _pyplot(folder)
+    if plt is None:
         return ["", "(plots need the leaderboard extra: matplotlib)"]
-    folder.mkdir(parents=True, exist_ok=True)
     lines = ["", "## Training curves", ""]
     for side in (5, 8):
         curves = {}
@@ -682,7 +688,6 @@ def _plots(shipped: dict, folder: Path) -> list[str]:
             ("success", "training success rate", "fig8", False),
             ("loss", "TD loss", "fig10", True),
         ):
-            plt.rcParams["svg.hashsalt"] = "gridbench"
             f, ax = plt.subplots(figsize=(6.4, 3.6))
             for model, rows in curves.items():
                 pts = [(int(r["step"]), float(r[key])) for r in rows if r[key] not in ("", None)]
@@ -694,10 +699,8 @@ def _plots(shipped: dict, folder: Path) -> list[str]:
                 ax.set_yscale("log")
             ax.set_title(f"{side}×{side}: {label} ({'Fig. 8' if fig == 'fig8' else 'Fig. 10'})")
             ax.legend()
-            f.tight_layout()
             name = f"paper-{fig}-{key}-{side}x{side}.svg"
-            f.savefig(folder / name, metadata={"Date": None})
-            plt.close(f)
+            _save(plt, f, folder, name)
             lines.append(f"![{side}×{side} {label}](plots/{name})")
     return lines
 
