@@ -18,7 +18,13 @@ from planners.dqn import checkpoint  # noqa: E402
 from planners.dqn.config import config_from  # noqa: E402
 from planners.dqn.networks import ENetwork, q_input, q_network  # noqa: E402
 from planners.dqn.replay import Batch  # noqa: E402
-from planners.dqn.train import _eval_scenarios, evaluate, q_loss, train  # noqa: E402
+from planners.dqn.train import (  # noqa: E402
+    _eval_scenarios,
+    evaluate,
+    learning_rate,
+    q_loss,
+    train,
+)
 from tests.conftest import ROOT, cli_env, run_cli, write_suite  # noqa: E402
 
 SUITE_5 = ROOT / "suites" / "random_5x5.yaml"
@@ -135,6 +141,30 @@ def test_interrupted_training_resumes_exactly(tmp_path):
             out=tmp_path / "b.pt",
             progress=False,
         )
+
+
+def test_linear_lr_decay_falls_to_zero_over_the_learning_phase_and_resumes_exactly(tmp_path):
+    flat = config_from("pn-dqn", {"lr": 1e-3})
+    linear = config_from("pn-dqn", {"lr": 1e-3, "lr_decay": "linear"})
+    assert [learning_rate(flat, s, 200, 1000) for s in (200, 600, 1000)] == [1e-3] * 3
+    assert [learning_rate(linear, s, 200, 1000) for s in (200, 600, 1000)] == pytest.approx(
+        [1e-3, 5e-4, 0.0]
+    )
+    with pytest.raises(GridbenchError, match="lr_decay must be one of none, linear"):
+        config_from("pn-dqn", {"lr_decay": "cosine"})
+    suite = load_suite(SUITE_5)
+    settings = _tiny(total_steps=600, pre_train_steps=200)
+    runs = {}
+    for decay in ("none", "linear"):
+        cfg = config_from("pn-dqn", {**settings, "lr_decay": decay})
+        runs[decay] = train(cfg, suite, out=tmp_path / f"{decay}.pt", progress=False)
+    q_none, q_linear = (checkpoint.load(runs[d].path)[0]["q"] for d in ("none", "linear"))
+    assert any(not torch.equal(q_none[k], q_linear[k]) for k in q_none)
+    cfg = config_from("pn-dqn", {**settings, "lr_decay": "linear"})
+    train(cfg, suite, out=tmp_path / "part.pt", progress=False, stop_at=360)
+    rest = train(cfg, suite, out=tmp_path / "part.pt", progress=False)
+    assert rest.resumed_from == 360
+    _assert_same_weights(runs["linear"].path, rest.path)
 
 
 def test_step_limit_transitions_are_not_stored_with_the_switch_on(tmp_path):

@@ -39,6 +39,9 @@ TRUNCATION = ("terminal", "bootstrap", "drop")
 #: Batch norm statistics of the target network (``DQNConfig.target_bn``).
 TARGET_BN = ("running", "batch")
 
+#: Learning-rate schedules of the Q network (``DQNConfig.lr_decay``).
+LR_DECAY = ("none", "linear")
+
 #: The faster, documented default of ``gridbench train`` (see the module docstring).
 FAST: dict[str, Any] = {
     "num_envs": 32,
@@ -86,6 +89,10 @@ class DQNConfig:
     """Adam learning rate (choice)."""
     e_lr: float = 1e-3
     """Adam learning rate of E (choice)."""
+    lr_decay: str = "none"
+    """Learning-rate schedule of the Q network: ``none`` (constant ``lr``, as in the paper) or
+    ``linear`` (from ``lr`` at the end of pre-training down to 0 at ``total_steps``; choice).
+    Continuing a finished ``linear`` run to a larger budget raises the rate again from there."""
     max_grad_norm: float | None = None
     """Clip the Q network's gradient to this norm before each Adam step (None: no clipping, as
     in the paper)."""
@@ -120,6 +127,10 @@ class DQNConfig:
         if self.target_bn not in TARGET_BN:
             raise GridbenchError(
                 f"target_bn must be one of {', '.join(TARGET_BN)}, got {self.target_bn!r}"
+            )
+        if self.lr_decay not in LR_DECAY:
+            raise GridbenchError(
+                f"lr_decay must be one of {', '.join(LR_DECAY)}, got {self.lr_decay!r}"
             )
         if self.truncation not in TRUNCATION:
             raise GridbenchError(
@@ -177,9 +188,9 @@ MODELS: dict[str, type[DQNConfig]] = {
 
 def _parse(value: str, kind: Any) -> Any:
     text = value.strip()
-    if text.lower() in ("none", "null"):
-        return None
     kind = str(kind)
+    if text.lower() in ("none", "null") and "None" in kind:
+        return None
     if kind == "bool":
         if text.lower() in ("1", "true", "yes", "on"):
             return True
@@ -241,6 +252,7 @@ __all__ = [
     "PAPER_BUDGETS",
     "TRUNCATION",
     "TARGET_BN",
+    "LR_DECAY",
     "config_from",
     "as_dict",
     "from_dict",

@@ -116,12 +116,26 @@ def q_loss(
     q_sa = q_net(s).gather(1, actions)[:, 0]
     with torch.no_grad():
         s_next = q_input(batch.grids, batch.next_agents, batch.goals, observation)
-        target_net.train(target_bn == "batch")
+        set_mode(target_net, target_bn == "batch")
         best_next = target_net(s_next).max(dim=1).values
-        target_net.eval()
+        set_mode(target_net, False)
         not_terminal = torch.from_numpy((~batch.terminals).astype(np.float32))
         y = torch.from_numpy(batch.rewards) + gamma * not_terminal * best_next
     return F.mse_loss(q_sa, y)
+
+
+def set_mode(net: torch.nn.Module | None, training: bool) -> None:
+    """``net.train(training)``, skipped when already so: the call walks every submodule, which
+    cost ~6% of a training step when made a few times per step."""
+    if net is not None and net.training != training:
+        net.train(training)
+
+
+def learning_rate(cfg: DQNConfig, step: int, pre: int, total: int) -> float:
+    """The Q network's learning rate at environment step ``step`` (``DQNConfig.lr_decay``)."""
+    if cfg.lr_decay == "none":
+        return cfg.lr
+    return cfg.lr * max(0.0, (total - step) / max(1, total - pre))
 
 
 def stored_transitions(
@@ -397,6 +411,10 @@ def train(
         return curves
 
     eval_set = _eval_scenarios(suite, cfg.eval_count)
+    # The target network copies Q (parameters and batch-norm buffers) in place: the same values
+    # load_state_dict would give, without rebuilding a state dict every few gradient steps.
+    target_tensors = list(target_net.state_dict().values())
+    q_tensors = list(q_net.state_dict().values())
     counters = _Counters(since_step=step)
     if resumed_from:
         for key, value in meta["counters"].items():
@@ -457,12 +475,12 @@ def train(
                 actions = random_actions
                 was_greedy = np.zeros(k, dtype=bool)
             else:
-                q_net.eval()
+                set_mode(q_net, False)
                 with torch.no_grad():
                     q = q_net(q_input(env.grids, env.agents, env.goals, observation))
                     e = None
                     if e_net is not None:
-                        e_net.eval()
+                        set_mode(e_net, False)
                         e = e_net(e_input(env.grids, env.agents, env.goals))
                 explore = explore_rng.random(k) < eps
                 actions = np.where(explore, random_actions, greedy(q, e))
@@ -514,7 +532,9 @@ def train(
 
             # 4. learning
             if learning:
-                q_net.train()
+                set_mode(q_net, True)
+                for group in opt.param_groups:
+                    group["lr"] = learning_rate(cfg, step, pre, total)
                 for _ in range(cfg.gradient_steps):
                     loss = q_loss(
                         q_net,
@@ -534,9 +554,9 @@ def train(
                     counters.loss_n += 1
                     counters.updates += 1
                     if grad_steps % cfg.target_every == 0:
-                        target_net.load_state_dict(q_net.state_dict())
+                        torch._foreach_copy_(target_tensors, q_tensors)
             elif e_net is not None and len(buffer) > cfg.batch_size:
-                e_net.train()
+                set_mode(e_net, True)
                 for _ in range(cfg.gradient_steps):
                     loss = e_loss(e_net, buffer.sample(cfg.batch_size, rngs["replay"]))
                     e_opt.zero_grad(set_to_none=True)
@@ -549,7 +569,7 @@ def train(
             # 5. terminal_w, and episodes that ended
             if cfg.breadth and structure.active.any():
                 inside = np.flatnonzero(structure.active)
-                q_net.eval()
+                set_mode(q_net, False)
                 with torch.no_grad():
                     g2 = np.repeat(env.grids[inside], 2, axis=0)
                     a2 = structure.agents[inside].ravel()
