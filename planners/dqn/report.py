@@ -335,6 +335,7 @@ def table(
     seeds_file: Path = Path("leaderboard/dqn-seeds.json"),
     budget_file: Path = Path("leaderboard/dqn-budget.json"),
     target_bn_file: Path = Path("leaderboard/dqn-target-bn.json"),
+    lr_decay_file: Path = Path("leaderboard/dqn-lr-decay.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -394,6 +395,7 @@ def table(
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
     lines += _target_bn_section(target_bn_file, seeds_file)
+    lines += _lr_decay_section(lr_decay_file, seeds_file, budget_file)
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -565,50 +567,107 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
     return lines
 
 
-def _target_bn_section(target_bn_file: Path, seeds_file: Path) -> list[str]:
-    """Runs with ``--set target_bn=batch`` beside the seed study's runs of the same model and
-    seed (running statistics, the default)."""
-    if not target_bn_file.is_file():
+def _variant_section(
+    variant_file: Path,
+    baseline_files: list[Path],
+    setting: str,
+    values: tuple[str, str],
+    title: str,
+    intro: str,
+) -> list[str]:
+    """Runs trained with one setting changed (``values``: default, variant) beside the runs of
+    the same model, map, seed and budget with the default, found in ``baseline_files``; paired
+    differences on the 2 000 held-out scenarios. A variant run is also set against the largest
+    default budget of its model, map and seed when that one is larger."""
+    if not variant_file.is_file():
         return []
-    rows = json.loads(target_bn_file.read_text(encoding="utf-8"))
-    seeds = json.loads(seeds_file.read_text(encoding="utf-8")) if seeds_file.is_file() else {}
-    default = {(r["model"], r["map"], r["seed"], r["steps"]): r for r in seeds.values()}
+    rows = json.loads(variant_file.read_text(encoding="utf-8"))
+    default: dict[tuple, dict] = {}
+    for path in baseline_files:
+        if path.is_file():
+            for r in json.loads(path.read_text(encoding="utf-8")).values():
+                default[(r["model"], r["map"], r["seed"], r["steps"])] = r
     lines = [
         "",
-        "## The target network's batch norm statistics (`target_bn`)",
+        f"## {title}",
         "",
-        "The same model, seed and budget trained with the target network normalising with the "
-        "s' batch's statistics (`--set target_bn=batch`) beside the default (running "
-        "statistics, the seed study above). Held-out success on the 2 000 held-out scenarios "
-        "and the largest TD loss of a logged training interval.",
+        intro,
         "",
-        "| map | model | seed | steps | target_bn | held-out success | second-set success "
-        "| largest TD loss | paired difference (batch − running) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        f"| map | model | seed | steps | {setting} | held-out success | held-out accuracy "
+        "| second-set success | largest TD loss | wall time "
+        f"| paired difference ({values[1]} − {values[0]}) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for row in sorted(rows.values(), key=lambda r: (r["map"], r["model"], r["seed"])):
+
+    def versus(run: dict, base: dict) -> tuple[float, float, float]:
+        return paired_difference(
+            _outcomes(run["evaluation"]["held_out"]["outcomes"]),
+            _outcomes(base["evaluation"]["held_out"]["outcomes"]),
+        )
+
+    ordered = sorted(rows.values(), key=lambda r: (r["map"], r["model"], r["seed"], r["steps"]))
+    against_largest = []
+    for row in ordered:
         key = (row["model"], row["map"], row["seed"], row["steps"])
-        pair = [("running", default.get(key)), ("batch", row)]
-        for mode, run in pair:
+        for value, run in ((values[0], default.get(key)), (values[1], row)):
             if run is None:
                 continue
             ev = run["evaluation"]
-            versus = ""
-            if mode == "batch" and default.get(key) is not None:
-                d, lo, hi = paired_difference(
-                    _outcomes(ev["held_out"]["outcomes"]),
-                    _outcomes(default[key]["evaluation"]["held_out"]["outcomes"]),
-                )
-                versus = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]"
-            peak = run.get("max_loss")
+            diff = ""
+            if run is row and default.get(key) is not None:
+                diff = "{:+.4f} [{:+.4f}, {:+.4f}]".format(*versus(row, default[key]))
             lines.append(
                 f"| {row['map'].replace('x', '×')} | {row['model']} | {row['seed']} "
-                f"| {row['steps']:,} | {mode} | {_est(ev['held_out']['success'])} "
-                f"| {_est(ev['second_set']['success'])} | {_loss(peak)} | {versus} |"
+                f"| {row['steps']:,} | {value} | {_est(ev['held_out']['success'])} "
+                f"| {_est(ev['held_out']['accuracy'])} | {_est(ev['second_set']['success'])} "
+                f"| {_loss(run.get('max_loss'))} | {_minutes(run['wall_s'])} | {diff} |"
             )
+        same_run = [k for k in default if k[:3] == key[:3]]
+        largest = max(same_run, key=lambda k: k[3]) if same_run else None
+        if largest is not None and largest[3] > row["steps"]:
+            d, lo, hi = versus(row, default[largest])
+            word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
+            against_largest.append(
+                f"- {row['model']} {row['map'].replace('x', '×')} seed {row['seed']}, "
+                f"{setting}={values[1]} at {row['steps']:,} steps against {values[0]} at "
+                f"{largest[3]:,}: {d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+            )
+    if against_largest:
+        lines += ["", f"Against the largest budget trained with {setting}={values[0]}:", ""]
+        lines += against_largest
     lines += ["", "Commands:", ""]
-    lines += [f"- `{r['command']}`" for r in sorted(rows.values(), key=lambda r: r["seed"])]
+    lines += [f"- `{r['command']}`" for r in ordered]
     return lines
+
+
+def _target_bn_section(target_bn_file: Path, seeds_file: Path) -> list[str]:
+    return _variant_section(
+        target_bn_file,
+        [seeds_file],
+        "target_bn",
+        ("running", "batch"),
+        "The target network's batch norm statistics (`target_bn`)",
+        "The same model, seed and budget trained with the target network normalising with "
+        "the s' batch's statistics (`--set target_bn=batch`) beside the default (running "
+        "statistics, the seed study above). Held-out success on the 2 000 held-out scenarios "
+        "and the largest TD loss of a logged training interval.",
+    )
+
+
+def _lr_decay_section(lr_file: Path, seeds_file: Path, budget_file: Path) -> list[str]:
+    return _variant_section(
+        lr_file,
+        [seeds_file, budget_file],
+        "lr_decay",
+        ("none", "linear"),
+        "A decaying learning rate (`lr_decay`)",
+        "The same model and seed trained with the Q network's learning rate falling linearly "
+        "from 2.5e-4 at the end of pre-training to 0 at the run's last step (`--set "
+        "lr_decay=linear`) beside the constant rate (the budget study above, whose runs "
+        "were evaluated on their way to 2.0 M steps; a linear run's schedule depends on its "
+        "budget, so each budget is a run of its own). Paired differences on the 2 000 "
+        "held-out scenarios.",
+    )
 
 
 def _outcomes(codes: str) -> np.ndarray:
