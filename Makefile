@@ -68,7 +68,18 @@ train-paper: $(STAMP)
 	$(MAKE) -j2 target-bn-0 target-bn-2
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/target-bn/*.pt \
 		--out leaderboard/dqn-target-bn.json
+	$(MAKE) -j2 $(addprefix lr-decay-,$(LR_DECAY_STEPS))
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/lr-linear/*.pt \
+		--out leaderboard/dqn-lr-decay.json
 	$(BIN)/python -m planners.dqn.report table
+
+# PN-DQN 8x8 with the learning rate falling linearly to 0: its schedule depends on the budget,
+# so each budget is a run of its own.
+LR_DECAY_STEPS := 1200000 2000000
+lr-decay-%: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps $* \
+		$(TRAIN_SET) --set eval_every=50000 --set lr_decay=linear \
+		--out checkpoints/lr-linear/pn-dqn-$*.pt
 
 # The two N-DQN seeds that collapsed in the seed study, retrained with the target network
 # normalising with the batch's statistics.

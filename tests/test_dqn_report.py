@@ -73,6 +73,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         budget_file=ROOT / "leaderboard" / "dqn-budget.json",
         target_bn_file=ROOT / "leaderboard" / "dqn-target-bn.json",
         lr_decay_file=ROOT / "leaderboard" / "dqn-lr-decay.json",
+        paper_loop_file=ROOT / "leaderboard" / "dqn-paper-loop.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

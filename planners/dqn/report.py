@@ -254,6 +254,7 @@ def _study_row(path: str | Path) -> dict[str, Any]:
         "training": meta["metrics"],
         "eval_curve": curve,
         "max_loss": max(losses) if losses else None,
+        "config": meta["config"],
         "evaluation": evaluations(path, suite),
     }
     held = row["evaluation"]["held_out"]
@@ -336,6 +337,7 @@ def table(
     budget_file: Path = Path("leaderboard/dqn-budget.json"),
     target_bn_file: Path = Path("leaderboard/dqn-target-bn.json"),
     lr_decay_file: Path = Path("leaderboard/dqn-lr-decay.json"),
+    paper_loop_file: Path = Path("leaderboard/dqn-paper-loop.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -396,6 +398,7 @@ def table(
     lines += _budget_section(budget_file, out.parent / "plots")
     lines += _target_bn_section(target_bn_file, seeds_file)
     lines += _lr_decay_section(lr_decay_file, seeds_file, budget_file)
+    lines += _paper_loop_section(paper_loop_file)
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -567,26 +570,30 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
     return lines
 
 
+def _rows(*files: Path) -> list[dict]:
+    """The evaluated runs of study files (those that exist), in file order."""
+    rows: list[dict] = []
+    for path in files:
+        if path.is_file():
+            rows += json.loads(path.read_text(encoding="utf-8")).values()
+    return rows
+
+
 def _variant_section(
-    variant_file: Path,
-    baseline_files: list[Path],
+    variants: list[dict],
+    baselines: list[dict],
     setting: str,
     values: tuple[str, str],
     title: str,
     intro: str,
 ) -> list[str]:
     """Runs trained with one setting changed (``values``: default, variant) beside the runs of
-    the same model, map, seed and budget with the default, found in ``baseline_files``; paired
-    differences on the 2 000 held-out scenarios. A variant run is also set against the largest
-    default budget of its model, map and seed when that one is larger."""
-    if not variant_file.is_file():
+    the same model, map, seed and budget with the default (``baselines``); paired differences
+    on the 2 000 held-out scenarios. A variant run is also set against the largest default
+    budget of its model, map and seed when that one is larger."""
+    if not variants:
         return []
-    rows = json.loads(variant_file.read_text(encoding="utf-8"))
-    default: dict[tuple, dict] = {}
-    for path in baseline_files:
-        if path.is_file():
-            for r in json.loads(path.read_text(encoding="utf-8")).values():
-                default[(r["model"], r["map"], r["seed"], r["steps"])] = r
+    default = {(r["model"], r["map"], r["seed"], r["steps"]): r for r in baselines}
     lines = [
         "",
         f"## {title}",
@@ -605,7 +612,7 @@ def _variant_section(
             _outcomes(base["evaluation"]["held_out"]["outcomes"]),
         )
 
-    ordered = sorted(rows.values(), key=lambda r: (r["map"], r["model"], r["seed"], r["steps"]))
+    ordered = sorted(variants, key=lambda r: (r["map"], r["model"], r["seed"], r["steps"]))
     against_largest = []
     for row in ordered:
         key = (row["model"], row["map"], row["seed"], row["steps"])
@@ -642,8 +649,8 @@ def _variant_section(
 
 def _target_bn_section(target_bn_file: Path, seeds_file: Path) -> list[str]:
     return _variant_section(
-        target_bn_file,
-        [seeds_file],
+        _rows(target_bn_file),
+        _rows(seeds_file),
         "target_bn",
         ("running", "batch"),
         "The target network's batch norm statistics (`target_bn`)",
@@ -656,8 +663,8 @@ def _target_bn_section(target_bn_file: Path, seeds_file: Path) -> list[str]:
 
 def _lr_decay_section(lr_file: Path, seeds_file: Path, budget_file: Path) -> list[str]:
     return _variant_section(
-        lr_file,
-        [seeds_file, budget_file],
+        _rows(lr_file),
+        _rows(seeds_file, budget_file),
         "lr_decay",
         ("none", "linear"),
         "A decaying learning rate (`lr_decay`)",
@@ -667,6 +674,25 @@ def _lr_decay_section(lr_file: Path, seeds_file: Path, budget_file: Path) -> lis
         "were evaluated on their way to 2.0 M steps; a linear run's schedule depends on its "
         "budget, so each budget is a run of its own). Paired differences on the 2 000 "
         "held-out scenarios.",
+    )
+
+
+def _paper_loop_section(loop_file: Path) -> list[str]:
+    """The paper-exact loop (``--paper``: one environment, one gradient step of 32 per step,
+    Adam lr 1e-4, no clipping) beside the default at the same number of environment steps."""
+    rows = _rows(loop_file)
+    paper = [r for r in rows if r.get("config", {}).get("num_envs") == 1]
+    return _variant_section(
+        paper,
+        [r for r in rows if r not in paper],
+        "loop",
+        ("default", "paper-exact"),
+        "The paper-exact training loop against the default",
+        "The same model and seed trained for the same number of environment steps with the "
+        "paper's loop (`--paper`: one environment, one gradient step of 32 samples per step, "
+        "Adam lr 1e-4 without clipping) and with the default (`FAST`: 32 environments, one "
+        "gradient step of 128 per vector step, lr 2.5e-4, gradient norm clipped to 10). Both "
+        "ran with one torch thread.",
     )
 
 
