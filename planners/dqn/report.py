@@ -118,12 +118,15 @@ def remaking_command(meta: dict[str, Any]) -> str:
     from planners.dqn.config import FAST, as_dict, config_from
 
     config = meta["config"]
-    default = as_dict(config_from(meta["model"], dict(FAST)))
+    paper = as_dict(config_from(meta["model"]))
+    paper_loop = all(config.get(k) == paper[k] for k in FAST)  # what --paper sets
+    default = paper if paper_loop else as_dict(config_from(meta["model"], dict(FAST)))
     sets = [
         f"--set {k}={v}" for k, v in config.items() if k not in _LEFT_OUT and default.get(k) != v
     ]
     parts = [
         f"gridbench train {meta['model']} --suite {meta['suite']['path']}",
+        *(["--paper"] if paper_loop else []),
         f"--steps {meta['steps']}",
         *([f"--obs {meta['observation']}"] if meta["observation"] != "grid" else []),
         *([f"--seed {meta['seed']}"] if meta["seed"] else []),
@@ -678,22 +681,49 @@ def _lr_decay_section(lr_file: Path, seeds_file: Path, budget_file: Path) -> lis
 
 
 def _paper_loop_section(loop_file: Path) -> list[str]:
-    """The paper-exact loop (``--paper``: one environment, one gradient step of 32 per step,
-    Adam lr 1e-4, no clipping) beside the default at the same number of environment steps."""
-    rows = _rows(loop_file)
+    """The paper-exact loop (``--paper``) beside the default loop trained for as many
+    environment steps and for longer, sorted by wall time; paired differences from the
+    paper-exact run on the 2 000 held-out scenarios."""
+    rows = sorted(_rows(loop_file), key=lambda r: r["wall_s"])
     paper = [r for r in rows if r.get("config", {}).get("num_envs") == 1]
-    return _variant_section(
-        paper,
-        [r for r in rows if r not in paper],
-        "loop",
-        ("default", "paper-exact"),
-        "The paper-exact training loop against the default",
-        "The same model and seed trained for the same number of environment steps with the "
-        "paper's loop (`--paper`: one environment, one gradient step of 32 samples per step, "
-        "Adam lr 1e-4 without clipping) and with the default (`FAST`: 32 environments, one "
-        "gradient step of 128 per vector step, lr 2.5e-4, gradient norm clipped to 10). Both "
-        "ran with one torch thread.",
-    )
+    if not paper:
+        return []
+    base = paper[0]
+    lines = [
+        "",
+        "## The paper-exact training loop against the default",
+        "",
+        f"{base['model']} on {base['map'].replace('x', '×')}, seed {base['seed']}, one torch "
+        "thread each (sharing the two cores with one other training). The paper's loop "
+        "(`--paper`: one environment, one gradient step of 32 samples per step, Adam lr 1e-4 "
+        "without clipping) against the default (`FAST`: 32 environments, one gradient step of "
+        "128 per vector step, lr 2.5e-4, gradient norm clipped to 10) at the same number of "
+        "environment steps and at larger budgets (continued runs). Last column: paired "
+        "difference from the paper-exact run on the 2 000 held-out scenarios.",
+        "",
+        "| loop | steps | wall time | held-out success | held-out accuracy | second-set success "
+        "| against the paper-exact run |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows:
+        ev = row["evaluation"]
+        versus = "(paper-exact)"
+        if row is not base:
+            d, lo, hi = paired_difference(
+                _outcomes(ev["held_out"]["outcomes"]),
+                _outcomes(base["evaluation"]["held_out"]["outcomes"]),
+            )
+            word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
+            versus = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+        loop = "paper-exact" if row in paper else "default"
+        lines.append(
+            f"| {loop} | {row['steps']:,} | {_minutes(row['wall_s'])} "
+            f"| {_est(ev['held_out']['success'])} | {_est(ev['held_out']['accuracy'])} "
+            f"| {_est(ev['second_set']['success'])} | {versus} |"
+        )
+    lines += ["", "Commands:", ""]
+    lines += [f"- `{r['command']}`" for r in rows]
+    return lines
 
 
 def _outcomes(codes: str) -> np.ndarray:
