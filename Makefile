@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper
+.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,7 +40,7 @@ leaderboard: $(STAMP)
 
 # The paper's Table 3 beside ours (leaderboard/paper-table3.md and its plots), from the shipped
 # checkpoints, the seed study and the budget study. `make train-paper` remakes all three from
-# scratch: about 3.5 h on two CPU cores (two trainings at a time, one thread each), estimated from
+# scratch: about 6 h on two CPU cores (two trainings at a time, one thread each), estimated from
 # the measured speed of each part; not yet run end to end in this form.
 paper-table3: $(STAMP)
 	$(BIN)/python -m planners.dqn.report table
@@ -61,17 +61,37 @@ train-paper: $(STAMP)
 	$(BIN)/gridbench train dqn,p-dqn,n-dqn,pn-dqn --suite suites/random_8x8.yaml \
 		--seeds 0,1,2 --steps 400000 $(TRAIN_SET)
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/*-grid-$(HASH_8)*.pt
-	$(MAKE) -j2 stages-pn-dqn stages-dqn stages-p-dqn stages-n-dqn
+	$(MAKE) -j2 stages-pn-dqn stages-dqn stages-p-dqn stages-n-dqn pn-dqn-seed1-2000k
 	$(BIN)/python -m planners.dqn.report ship checkpoints/*-grid-$(HASH_5).pt \
 		checkpoints/stages/$(SHIP_8)/*-grid-$(HASH_8).pt
-	$(BIN)/python -m planners.dqn.report budget checkpoints/stages/*/*-grid-$(HASH_8).pt
+	$(BIN)/python -m planners.dqn.report budget checkpoints/stages/*/*-grid-$(HASH_8).pt \
+		checkpoints/pn-dqn-grid-$(HASH_8)-seed1.pt checkpoints/seed1-2000k/*.pt
 	$(MAKE) -j2 target-bn-0 target-bn-2
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/target-bn/*.pt \
 		--out leaderboard/dqn-target-bn.json
 	$(MAKE) -j2 $(addprefix lr-decay-,$(LR_DECAY_STEPS))
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/lr-linear/*.pt \
 		--out leaderboard/dqn-lr-decay.json
+	$(MAKE) -j2 paper-loop fast-loop
+	$(BIN)/python -m planners.dqn.report budget checkpoints/paper-loop/*/pn-dqn-*.pt \
+		--out leaderboard/dqn-paper-loop.json
 	$(BIN)/python -m planners.dqn.report table
+
+# The paper-exact loop against the default on 5x5 (PN-DQN, seed 0): the same number of steps,
+# then the default continued to 600 000 and 1 400 000 steps (about the paper-exact run's wall
+# time), each budget kept in its own folder.
+paper-loop: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_5x5.yaml --paper --steps 150000 \
+		--set threads=1 --no-progress --out checkpoints/paper-loop/paper/pn-dqn-paper.pt
+
+fast-loop: $(STAMP)
+	for steps in 150000 600000 1400000; do \
+		$(BIN)/gridbench train pn-dqn --suite suites/random_5x5.yaml --steps $$steps \
+			--set threads=1 --no-progress --out checkpoints/paper-loop/pn-dqn-fast.pt || exit 1; \
+		mkdir -p checkpoints/paper-loop/fast-$$steps; \
+		cp checkpoints/paper-loop/pn-dqn-fast.pt checkpoints/paper-loop/pn-dqn-fast.csv \
+			checkpoints/paper-loop/fast-$$steps/ || exit 1; \
+	done
 
 # PN-DQN 8x8 with the learning rate falling linearly to 0: its schedule depends on the budget,
 # so each budget is a run of its own.
@@ -80,6 +100,14 @@ lr-decay-%: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps $* \
 		$(TRAIN_SET) --set eval_every=50000 --set lr_decay=linear \
 		--out checkpoints/lr-linear/pn-dqn-$*.pt
+
+# A second PN-DQN seed at the paper's budget, continued from the seed study's 400 000 steps
+# (whose checkpoint stays where it is).
+pn-dqn-seed1-2000k: $(STAMP)
+	mkdir -p checkpoints/seed1-2000k
+	cp checkpoints/pn-dqn-grid-$(HASH_8)-seed1.state checkpoints/seed1-2000k/
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --seed 1 --steps 2000000 \
+		$(TRAIN_SET) --out checkpoints/seed1-2000k/pn-dqn-grid-$(HASH_8)-seed1.pt
 
 # The two N-DQN seeds that collapsed in the seed study, retrained with the target network
 # normalising with the batch's statistics.
