@@ -66,7 +66,7 @@ train-paper: $(STAMP)
 		checkpoints/stages/$(SHIP_8)/*-grid-$(HASH_8).pt
 	$(BIN)/python -m planners.dqn.report budget checkpoints/stages/*/*-grid-$(HASH_8).pt \
 		checkpoints/pn-dqn-grid-$(HASH_8)-seed1.pt checkpoints/seed1-2000k/*.pt
-	$(MAKE) -j2 target-bn-0 target-bn-2
+	$(MAKE) -j2 $(addprefix target-bn-,$(TARGET_BN_RUNS))
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/target-bn/*.pt \
 		--out leaderboard/dqn-target-bn.json
 	$(MAKE) -j2 $(addprefix lr-decay-,$(LR_DECAY_STEPS))
@@ -109,12 +109,15 @@ pn-dqn-seed1-2000k: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --seed 1 --steps 2000000 \
 		$(TRAIN_SET) --out checkpoints/seed1-2000k/pn-dqn-grid-$(HASH_8)-seed1.pt
 
-# The two N-DQN seeds that collapsed in the seed study, retrained with the target network
-# normalising with the batch's statistics.
+# Seed-study runs that diverged (TD loss 40-347), retrained with the target network
+# normalising with the batch's statistics: target-bn-<model>-<seed>.
+TARGET_BN_RUNS := n-dqn-0 n-dqn-2 dqn-1 p-dqn-1
+tb_seed = $(lastword $(subst -, ,$1))
+tb_model = $(patsubst %-$(call tb_seed,$1),%,$1)
 target-bn-%: $(STAMP)
-	$(BIN)/gridbench train n-dqn --suite suites/random_8x8.yaml --steps 400000 --seed $* \
-		$(TRAIN_SET) --set eval_every=50000 --set target_bn=batch \
-		--out checkpoints/target-bn/n-dqn-grid-$(HASH_8)$(if $(filter 0,$*),,-seed$*).pt
+	$(BIN)/gridbench train $(call tb_model,$*) --suite suites/random_8x8.yaml --steps 400000 \
+		--seed $(call tb_seed,$*) $(TRAIN_SET) --set eval_every=50000 --set target_bn=batch \
+		--out checkpoints/target-bn/$(call tb_model,$*)-grid-$(HASH_8)$(if $(filter 0,$(call tb_seed,$*)),,-seed$(call tb_seed,$*)).pt
 
 stages-%: $(STAMP)
 	for steps in $(or $(STAGES_$*),$(STAGES)); do \
