@@ -167,6 +167,19 @@ def test_linear_lr_decay_falls_to_zero_over_the_learning_phase_and_resumes_exact
     _assert_same_weights(runs["linear"].path, rest.path)
 
 
+def test_target_network_copies_q_with_its_batch_norm_buffers(tmp_path):
+    # target_every=1: the target copies Q after every gradient step, so the saved state of a
+    # finished run holds the same parameters and batch-norm statistics in both.
+    suite = load_suite(SUITE_5)
+    cfg = config_from("n-dqn", _tiny(target_every=1))
+    train(cfg, suite, out=tmp_path / "a.pt", progress=False)
+    state = torch.load(checkpoint.state_path(tmp_path / "a.pt"), weights_only=True)
+    assert state["q"].keys() == state["target"].keys()
+    assert any("running_mean" in k for k in state["q"])
+    assert all(torch.equal(state["q"][k], state["target"][k]) for k in state["q"])
+    assert any(v.float().abs().sum() > 0 for k, v in state["q"].items() if "running_mean" in k)
+
+
 def test_step_limit_transitions_are_not_stored_with_the_switch_on(tmp_path):
     # max_steps 1: every episode ends after one move: reach, crash or the step limit.
     suite_path = write_suite(

@@ -113,14 +113,22 @@ def evaluations(path: str | Path, suite: Any) -> dict[str, Any]:
 # -- provenance and shipping ------------------------------------------------------------------
 
 
+def is_paper_loop(config: dict[str, Any]) -> bool:
+    """Whether a recorded config ran the paper-exact loop: every setting ``FAST`` changes (what
+    ``--paper`` leaves out) at the config's own default."""
+    from planners.dqn.config import FAST, as_dict, config_from
+
+    paper = as_dict(config_from(config["model"]))
+    return all(config.get(k) == paper[k] for k in FAST)
+
+
 def remaking_command(meta: dict[str, Any]) -> str:
     """The ``gridbench train`` command that remakes a checkpoint from its recorded config."""
     from planners.dqn.config import FAST, as_dict, config_from
 
     config = meta["config"]
-    paper = as_dict(config_from(meta["model"]))
-    paper_loop = all(config.get(k) == paper[k] for k in FAST)  # what --paper sets
-    default = paper if paper_loop else as_dict(config_from(meta["model"], dict(FAST)))
+    paper_loop = is_paper_loop(config)
+    default = as_dict(config_from(meta["model"], {} if paper_loop else dict(FAST)))
     sets = [
         f"--set {k}={v}" for k, v in config.items() if k not in _LEFT_OUT and default.get(k) != v
     ]
@@ -459,6 +467,19 @@ def paired_difference(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float
     return float(diff.mean()), float(low), float(high)
 
 
+def _held_out_versus(run: dict, base: dict, word: bool = True) -> str:
+    """Paired difference in held-out success of two evaluated runs, "d [low, high]", with
+    "below", "above" or "not distinguishable" unless ``word`` is false."""
+    d, lo, hi = paired_difference(
+        _outcomes(run["evaluation"]["held_out"]["outcomes"]),
+        _outcomes(base["evaluation"]["held_out"]["outcomes"]),
+    )
+    text = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]"
+    if not word:
+        return text
+    return text + ": " + ("below" if hi < 0 else "above" if lo > 0 else "not distinguishable")
+
+
 def _seed_section(seeds_file: Path) -> list[str]:
     lines = ["", "## Several seeds on 8×8", ""]
     if not seeds_file.is_file():
@@ -544,17 +565,9 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
     keys = sorted(runs, key=lambda k: (k[0], order.get(k[1], 99), k[2]))
     for key in keys:
         stages = sorted(runs[key], key=lambda r: r["steps"])
-        final = stages[-1]["evaluation"]["held_out"]
         for row in stages:
             ev = row["evaluation"]
-            if row is stages[-1]:
-                versus = "(largest)"
-            else:
-                d, lo, hi = paired_difference(
-                    _outcomes(ev["held_out"]["outcomes"]), _outcomes(final["outcomes"])
-                )
-                word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
-                versus = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+            versus = "(largest)" if row is stages[-1] else _held_out_versus(row, stages[-1])
             lines.append(
                 f"| {key[0].replace('x', '×')} | {key[1]} | {key[2]} | {row['steps']:,} "
                 f"| {_minutes(row['wall_s'])} | {_est(ev['held_out']['success'])} "
@@ -609,12 +622,6 @@ def _variant_section(
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
 
-    def versus(run: dict, base: dict) -> tuple[float, float, float]:
-        return paired_difference(
-            _outcomes(run["evaluation"]["held_out"]["outcomes"]),
-            _outcomes(base["evaluation"]["held_out"]["outcomes"]),
-        )
-
     ordered = sorted(variants, key=lambda r: (r["map"], r["model"], r["seed"], r["steps"]))
     against_largest = []
     for row in ordered:
@@ -625,7 +632,7 @@ def _variant_section(
             ev = run["evaluation"]
             diff = ""
             if run is row and default.get(key) is not None:
-                diff = "{:+.4f} [{:+.4f}, {:+.4f}]".format(*versus(row, default[key]))
+                diff = _held_out_versus(row, default[key], word=False)
             lines.append(
                 f"| {row['map'].replace('x', '×')} | {row['model']} | {row['seed']} "
                 f"| {row['steps']:,} | {value} | {_est(ev['held_out']['success'])} "
@@ -635,12 +642,10 @@ def _variant_section(
         same_run = [k for k in default if k[:3] == key[:3]]
         largest = max(same_run, key=lambda k: k[3]) if same_run else None
         if largest is not None and largest[3] > row["steps"]:
-            d, lo, hi = versus(row, default[largest])
-            word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
             against_largest.append(
                 f"- {row['model']} {row['map'].replace('x', '×')} seed {row['seed']}, "
                 f"{setting}={values[1]} at {row['steps']:,} steps against {values[0]} at "
-                f"{largest[3]:,}: {d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+                f"{largest[3]:,}: {_held_out_versus(row, default[largest])}"
             )
     if against_largest:
         lines += ["", f"Against the largest budget trained with {setting}={values[0]}:", ""]
@@ -685,7 +690,7 @@ def _paper_loop_section(loop_file: Path) -> list[str]:
     environment steps and for longer, sorted by wall time; paired differences from the
     paper-exact run on the 2 000 held-out scenarios."""
     rows = sorted(_rows(loop_file), key=lambda r: r["wall_s"])
-    paper = [r for r in rows if r.get("config", {}).get("num_envs") == 1]
+    paper = [r for r in rows if "config" in r and is_paper_loop(r["config"])]
     if not paper:
         return []
     base = paper[0]
@@ -707,14 +712,7 @@ def _paper_loop_section(loop_file: Path) -> list[str]:
     ]
     for row in rows:
         ev = row["evaluation"]
-        versus = "(paper-exact)"
-        if row is not base:
-            d, lo, hi = paired_difference(
-                _outcomes(ev["held_out"]["outcomes"]),
-                _outcomes(base["evaluation"]["held_out"]["outcomes"]),
-            )
-            word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
-            versus = f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+        versus = "(paper-exact)" if row is base else _held_out_versus(row, base)
         loop = "paper-exact" if row in paper else "default"
         lines.append(
             f"| {loop} | {row['steps']:,} | {_minutes(row['wall_s'])} "
