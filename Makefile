@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k
+.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k fast-30
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -109,9 +109,36 @@ pn-dqn-seed1-2000k: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --seed 1 --steps 2000000 \
 		$(TRAIN_SET) --out checkpoints/seed1-2000k/pn-dqn-grid-$(HASH_8)-seed1.pt
 
+# PN-DQN beyond the paper's budget: seeds 0 and 1 continued from their 2 000 000-step states
+# (the budget study's and the second seed's) and kept at each of these totals in
+# checkpoints/beyond/<steps>/.
+BEYOND_STEPS := 2400000 2800000 3200000
+beyond_suffix = $(if $(filter 0,$1),,-seed$1)
+beyond_from_0 := checkpoints/pn-dqn-grid-$(HASH_8).state
+beyond_from_1 := checkpoints/seed1-2000k/pn-dqn-grid-$(HASH_8)-seed1.state
+pn-dqn-beyond-%: $(STAMP)
+	mkdir -p checkpoints/beyond
+	cp $(beyond_from_$*) checkpoints/beyond/
+	for steps in $(BEYOND_STEPS); do \
+		$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --seed $* --steps $$steps \
+			$(TRAIN_SET) --out checkpoints/beyond/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).pt \
+			|| exit 1; \
+		mkdir -p checkpoints/beyond/$$steps; \
+		cp checkpoints/beyond/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).pt \
+			checkpoints/beyond/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).csv \
+			checkpoints/beyond/$$steps/ || exit 1; \
+	done
+
+# One PN-DQN 8x8 run at the paper's 2.0 M steps given both cores, with half the default's replay
+# ratio (64 environments, 2 replayed samples per step) and bfloat16 arithmetic: the speed target.
+fast-30: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 \
+		--set num_envs=64 --set precision=bfloat16 --set threads=2 --set eval_every=100000 \
+		--no-progress --out checkpoints/fast-30/pn-dqn-grid-$(HASH_8).pt
+
 # Seed-study runs that diverged (TD loss 40-347), retrained with the target network
 # normalising with the batch's statistics: target-bn-<model>-<seed>.
-TARGET_BN_RUNS := n-dqn-0 n-dqn-2 dqn-1 p-dqn-1
+TARGET_BN_RUNS := n-dqn-0 n-dqn-2 dqn-1 p-dqn-1 pn-dqn-0
 tb_seed = $(lastword $(subst -, ,$1))
 tb_model = $(patsubst %-$(call tb_seed,$1),%,$1)
 target-bn-%: $(STAMP)

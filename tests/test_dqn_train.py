@@ -409,3 +409,46 @@ def test_a_state_saved_before_a_new_setting_resumes_at_its_default(tmp_path):
     assert rest.resumed_from == 360 and rest.steps == 600
     with pytest.raises(GridbenchError, match="--restart"):
         train(config_from("dqn", {**settings, "target_bn": "batch"}), suite, out=out)
+
+
+def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_path):
+    with pytest.raises(GridbenchError, match="precision must be one of float32, bfloat16"):
+        config_from("pn-dqn", {"precision": "float16"})
+    rng = np.random.default_rng(1)
+    n = 64
+    batch = Batch(
+        grids=rng.random((n, 5, 5)) < 0.2,
+        agents=rng.integers(0, 25, n),
+        actions=rng.integers(0, 4, n),
+        rewards=rng.choice(np.array([-1.0, 0.0, 1.0], np.float32), n),
+        next_agents=rng.integers(0, 25, n),
+        goals=rng.integers(0, 25, n),
+        terminals=rng.random(n) < 0.3,
+    )
+    torch.manual_seed(0)
+    q_net, target = q_network("dense", "grid", 5, 5), q_network("dense", "grid", 5, 5)
+    target.eval()
+    losses, grads = {}, {}
+    for precision in ("float32", "bfloat16"):
+        q_net.zero_grad()
+        loss = q_loss(q_net, target, batch, 0.9, "grid", "running", precision)
+        assert loss.dtype == torch.float32
+        loss.backward()
+        losses[precision] = float(loss.detach())
+        grads[precision] = torch.cat([p.grad.flatten() for p in q_net.parameters()])
+    # bfloat16 arithmetic: close to float32 (about 3 significant digits) but not the same.
+    assert losses["bfloat16"] == pytest.approx(losses["float32"], rel=0.05)
+    assert losses["bfloat16"] != losses["float32"]
+    cosine = torch.nn.functional.cosine_similarity(grads["float32"], grads["bfloat16"], dim=0)
+    assert float(cosine) > 0.8  # 0.89 here; two mini-batches' float32 gradients differ far more
+    # A bfloat16 run saves float32 weights that the float32 planner loads.
+    settings = _tiny(total_steps=400, pre_train_steps=200)
+    result = train(
+        config_from("n-dqn", {**settings, "precision": "bfloat16"}),
+        load_suite(SUITE_5),
+        out=tmp_path / "bf.pt",
+        progress=False,
+    )
+    tensors, meta = checkpoint.load(result.path)
+    assert meta["config"]["precision"] == "bfloat16"
+    assert all(t.dtype != torch.bfloat16 for t in tensors["q"].values())

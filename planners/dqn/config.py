@@ -41,6 +41,8 @@ TARGET_BN = ("running", "batch")
 
 #: Learning-rate schedules of the Q network (``DQNConfig.lr_decay``).
 LR_DECAY = ("none", "linear")
+#: Arithmetic of the Q network's passes while training (``DQNConfig.precision``).
+PRECISION = ("float32", "bfloat16")
 
 #: The faster, documented default of ``gridbench train`` (see the module docstring).
 FAST: dict[str, Any] = {
@@ -101,6 +103,11 @@ class DQNConfig:
     max_a q_t(s', a): ``running`` (evaluation mode, the running statistics; PyTorch's usual
     choice) or ``batch`` (the statistics of the s' mini-batch, as the online network's
     q(s, a) is normalised while it learns). Choice; the paper does not say. See the README."""
+    precision: str = "float32"
+    """Arithmetic of the Q network's forward and backward passes while training: ``float32``,
+    or ``bfloat16`` (CPU autocast: convolutions and linear layers in bfloat16, weights, Adam and
+    the TD loss in float32; faster on CPUs with bfloat16 units). Choice for speed; the trained
+    weights are float32 either way, and planning and evaluation always run in float32."""
     greedy_random_p: float = 0.3
     """Greedy-random policy of the parallel structure: the probability of a random action
     (choice; otherwise the move towards the goal, ignoring obstacles)."""
@@ -131,6 +138,10 @@ class DQNConfig:
         if self.lr_decay not in LR_DECAY:
             raise GridbenchError(
                 f"lr_decay must be one of {', '.join(LR_DECAY)}, got {self.lr_decay!r}"
+            )
+        if self.precision not in PRECISION:
+            raise GridbenchError(
+                f"precision must be one of {', '.join(PRECISION)}, got {self.precision!r}"
             )
         if self.truncation not in TRUNCATION:
             raise GridbenchError(

@@ -108,20 +108,29 @@ def q_loss(
     gamma: float,
     observation: str,
     target_bn: str = "running",
+    precision: str = "float32",
 ) -> torch.Tensor:
     """eq. 14: y = r if terminal else r + gamma max_a q_t(s', a); loss = mean (q(s, a) - y)^2.
-    ``target_bn="batch"`` normalises q_t with the s' batch's statistics (``DQNConfig``)."""
+    ``target_bn="batch"`` normalises q_t with the s' batch's statistics; ``precision`` is the
+    networks' arithmetic (``DQNConfig``); the loss itself is float32."""
     s = q_input(batch.grids, batch.agents, batch.goals, observation)
     actions = torch.from_numpy(batch.actions.astype(np.int64))[:, None]
-    q_sa = q_net(s).gather(1, actions)[:, 0]
+    with autocast(precision):
+        q_sa = q_net(s).float().gather(1, actions)[:, 0]
     with torch.no_grad():
         s_next = q_input(batch.grids, batch.next_agents, batch.goals, observation)
         set_mode(target_net, target_bn == "batch")
-        best_next = target_net(s_next).max(dim=1).values
+        with autocast(precision):
+            best_next = target_net(s_next).float().max(dim=1).values
         set_mode(target_net, False)
         not_terminal = torch.from_numpy((~batch.terminals).astype(np.float32))
         y = torch.from_numpy(batch.rewards) + gamma * not_terminal * best_next
     return F.mse_loss(q_sa, y)
+
+
+def autocast(precision: str) -> torch.autocast:
+    """The context of the Q network's passes while training (``DQNConfig.precision``)."""
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16")
 
 
 def set_mode(net: torch.nn.Module | None, training: bool) -> None:
@@ -477,7 +486,8 @@ def train(
             else:
                 set_mode(q_net, False)
                 with torch.no_grad():
-                    q = q_net(q_input(env.grids, env.agents, env.goals, observation))
+                    with autocast(cfg.precision):
+                        q = q_net(q_input(env.grids, env.agents, env.goals, observation)).float()
                     e = None
                     if e_net is not None:
                         set_mode(e_net, False)
@@ -543,6 +553,7 @@ def train(
                         cfg.gamma,
                         observation,
                         cfg.target_bn,
+                        cfg.precision,
                     )
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
@@ -574,7 +585,8 @@ def train(
                     g2 = np.repeat(env.grids[inside], 2, axis=0)
                     a2 = structure.agents[inside].ravel()
                     goal2 = np.repeat(env.goals[inside], 2)
-                    q2 = q_net(q_input(g2, a2, goal2, observation))
+                    with autocast(cfg.precision):
+                        q2 = q_net(q_input(g2, a2, goal2, observation)).float()
                     e2 = e_net(e_input(g2, a2, goal2)) if e_net is not None else None
                 now = np.zeros((k, 2), dtype=np.int64)
                 now[inside] = greedy(q2, e2).reshape(-1, 2)
