@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -452,3 +453,43 @@ def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_pat
     tensors, meta = checkpoint.load(result.path)
     assert meta["config"]["precision"] == "bfloat16"
     assert all(t.dtype != torch.bfloat16 for t in tensors["q"].values())
+
+
+def test_select_best_keeps_the_weights_that_scored_best_on_the_validation_scenarios(tmp_path):
+    from planners.dqn.train import VALIDATION_SEED_OFFSET, _validation_scenarios
+
+    with pytest.raises(GridbenchError, match="select must be one of last, best"):
+        config_from("pn-dqn", {"select": "first"})
+    suite = load_suite(SUITE_5)
+    settings = _tiny(total_steps=1600, pre_train_steps=200, eval_every=200, eval_count=200)
+    best_run = train(
+        config_from("pn-dqn", {**settings, "select": "best"}), suite, out=tmp_path / "best.pt"
+    )
+    tensors, meta = checkpoint.load(best_run.path)
+    chosen = meta["selected"]
+    assert chosen["validation_seed"] == suite.seed + VALIDATION_SEED_OFFSET
+    with open(best_run.curves, encoding="utf-8") as fh:
+        curve = [r for r in csv.DictReader(fh) if r["validation_success"]]
+    scores = {int(r["step"]): float(r["validation_success"]) for r in curve}
+    assert sorted(scores) == list(range(400, 1601, 200))  # every 200 steps once learning
+    assert chosen["validation_success"] == max(scores.values())
+    assert chosen["step"] == max(s for s, v in scores.items() if v == max(scores.values()))
+    # The same run stopped at the chosen step has exactly the kept weights ...
+    stopped = tmp_path / "stopped.pt"
+    train(config_from("pn-dqn", settings), suite, out=stopped, stop_at=chosen["step"])
+    state = torch.load(checkpoint.state_path(stopped), weights_only=True)
+    for name in ("q", "e"):
+        assert state[name].keys() == tensors[name].keys()
+        assert all(torch.equal(state[name][k], tensors[name][k]) for k in state[name])
+    # ... and they score what was recorded on the validation scenarios.
+    q_net = q_network("dense", "grid", 5, 5)
+    q_net.load_state_dict(tensors["q"])
+    e_net = ENetwork()
+    e_net.load_state_dict(tensors["e"])
+    again = evaluate(q_net, e_net, "grid", _validation_scenarios(suite, 200), meta["max_steps"])
+    assert again["success"] == chosen["validation_success"]
+    # Selection does not change training: the last weights equal those of a select=last run.
+    last_run = train(config_from("pn-dqn", settings), suite, out=tmp_path / "last.pt")
+    best_state = torch.load(checkpoint.state_path(best_run.path), weights_only=True)
+    last_tensors, _ = checkpoint.load(last_run.path)
+    assert all(torch.equal(best_state["q"][k], v) for k, v in last_tensors["q"].items())

@@ -41,6 +41,8 @@ TARGET_BN = ("running", "batch")
 
 #: Learning-rate schedules of the Q network (``DQNConfig.lr_decay``).
 LR_DECAY = ("none", "linear")
+#: Which weights a finished run's checkpoint holds (``DQNConfig.select``).
+SELECT = ("last", "best")
 #: Arithmetic of the Q network's passes while training (``DQNConfig.precision``).
 PRECISION = ("float32", "bfloat16")
 
@@ -121,6 +123,13 @@ class DQNConfig:
     """Evaluate greedily on held-out scenarios every this many environment steps."""
     eval_count: int = 500
     """Held-out scenarios per evaluation (the first ones of the suite)."""
+    select: str = "last"
+    """Which weights the checkpoint keeps: ``last`` (those of the last step), or ``best``: at
+    every periodic evaluation the policy is also scored on ``eval_count`` validation scenarios
+    (the suite's distribution drawn with its seed + 2 000, so none of its held-out or
+    second-set scenarios, nor training's), and the checkpoint keeps the weights that scored
+    highest there (the latest among ties). Choice; the paper reports its last weights. May
+    change when a run is continued; the best is then taken over the evaluations made with it."""
     log_every: int = 2_000
     """Write a row of training curves every this many environment steps."""
     save_every: int = 100_000
@@ -139,6 +148,8 @@ class DQNConfig:
             raise GridbenchError(
                 f"lr_decay must be one of {', '.join(LR_DECAY)}, got {self.lr_decay!r}"
             )
+        if self.select not in SELECT:
+            raise GridbenchError(f"select must be one of {', '.join(SELECT)}, got {self.select!r}")
         if self.precision not in PRECISION:
             raise GridbenchError(
                 f"precision must be one of {', '.join(PRECISION)}, got {self.precision!r}"

@@ -66,6 +66,7 @@ RESUMABLE_CHANGES = {
     "total_steps",
     "eval_every",
     "eval_count",
+    "select",
     "log_every",
     "save_every",
     "threads",
@@ -83,6 +84,7 @@ CURVE_FIELDS = [
     "structures",
     "eval_success",
     "eval_accuracy",
+    "validation_success",
     "wall_s",
     "steps_per_s",
     "updates",
@@ -243,6 +245,17 @@ def _eval_scenarios(suite: Any, count: int):
     return scenario_arrays(suite, suite.seed, min(count, suite.count))
 
 
+#: Validation scenarios (``select=best``) are drawn with the suite's seed plus this; the
+#: report's second evaluation set uses + 1 000.
+VALIDATION_SEED_OFFSET = 2_000
+
+
+def _validation_scenarios(suite: Any, count: int):
+    """``count`` scenarios of the suite's distribution that neither of its evaluation sets
+    holds (``select=best`` chooses the kept weights on them)."""
+    return scenario_arrays(suite, suite.seed + VALIDATION_SEED_OFFSET, count)
+
+
 def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float]:
     """Greedy success rate and accuracy (optimum / steps over successes) on scenarios."""
     grids, starts, goals, optimal = scenarios
@@ -348,6 +361,8 @@ def train(
         "distribution": checkpoint.distribution_hash(distribution),
     }
 
+    # select=best: the best validation score so far (step, success, accuracy) and its weights.
+    best: dict[str, Any] = {}
     resumed_from = 0
     if state_file.is_file() and not restart:
         saved = torch.load(state_file, map_location="cpu", weights_only=True)
@@ -379,6 +394,8 @@ def train(
             meta["rows"],
         )
         resumed_from = step
+        if "best" in meta and cfg.select == "best":
+            best.update(meta["best"], q=saved["best_q"], e=saved.get("best_e"))
 
     def save_state() -> None:
         meta = {
@@ -390,6 +407,8 @@ def train(
             "rngs": {n: g.bit_generator.state for n, g in rngs.items()},
             "counters": {k: v for k, v in vars(counters).items() if k != "since_s"},
         }
+        if best:
+            meta["best"] = {k: best[k] for k in ("step", "success", "accuracy")}
         blob = {
             "meta": json.dumps(meta, default=int),
             "q": q_net.state_dict(),
@@ -405,6 +424,10 @@ def train(
         }
         if e_net is not None:
             blob.update(e=e_net.state_dict(), e_opt=e_opt.state_dict())
+        if best:
+            blob["best_q"] = best["q"]
+            if best["e"] is not None:
+                blob["best_e"] = best["e"]
         state_file.parent.mkdir(parents=True, exist_ok=True)
         tmp = state_file.with_name(state_file.name + ".tmp")
         torch.save(blob, tmp)
@@ -420,6 +443,30 @@ def train(
         return curves
 
     eval_set = _eval_scenarios(suite, cfg.eval_count)
+    validation = _validation_scenarios(suite, cfg.eval_count) if cfg.select == "best" else None
+
+    def score_for_selection() -> dict[str, float] | None:
+        """select=best: score the current weights on the validation scenarios, keep a copy if
+        they are the best so far."""
+        if validation is None:
+            return None
+        scored = evaluate(q_net, e_net, observation, validation, max_steps)
+        if not best or scored["success"] >= best["success"]:
+
+            def copy(net: torch.nn.Module | None) -> dict[str, torch.Tensor] | None:
+                if net is None:
+                    return None
+                return {name: t.detach().clone() for name, t in net.state_dict().items()}
+
+            best.update(
+                step=step,
+                success=scored["success"],
+                accuracy=scored["accuracy"],
+                q=copy(q_net),
+                e=copy(e_net),
+            )
+        return scored
+
     # The target network copies Q (parameters and batch-norm buffers) in place: the same values
     # load_state_dict would give, without rebuilding a state dict every few gradient steps.
     target_tensors = list(target_net.state_dict().values())
@@ -442,7 +489,9 @@ def train(
         smoothing=0.05,
     )
 
-    def log_row(eval_metrics: dict[str, float] | None) -> None:
+    def log_row(
+        eval_metrics: dict[str, float] | None, validated: dict[str, float] | None = None
+    ) -> None:
         now = time.perf_counter()
         c = counters
         row = {
@@ -459,6 +508,7 @@ def train(
             "structures": structure.started,
             "eval_success": eval_metrics["success"] if eval_metrics else "",
             "eval_accuracy": eval_metrics["accuracy"] if eval_metrics else "",
+            "validation_success": validated["success"] if validated else "",
             "wall_s": round(wall_before + now - t_start, 2),
             "steps_per_s": round((step - c.since_step) / max(now - c.since_s, 1e-9), 1),
             "updates": c.updates,
@@ -611,7 +661,7 @@ def train(
 
             if crossed(cfg.eval_every) and learning:
                 last_eval = evaluate(q_net, e_net, observation, eval_set, max_steps)
-                log_row(last_eval)
+                log_row(last_eval, score_for_selection())
                 write_curves()  # so a long run can be watched
             elif crossed(cfg.log_every):
                 log_row(None)
@@ -630,6 +680,9 @@ def train(
             last_eval["success"],
             last_eval["accuracy"],
         )
+        validated = score_for_selection()
+        if validated is not None:
+            rows[-1]["validation_success"] = validated["success"]
         final = _final_metrics(rows, last_eval, total, k)
     bar.close()
     save_state()
@@ -660,6 +713,16 @@ def train(
     tensors = {"q": q_net.state_dict()}
     if e_net is not None:
         tensors["e"] = e_net.state_dict()
+    if best:
+        tensors = {"q": best["q"]} | ({"e": best["e"]} if best["e"] is not None else {})
+        meta["selected"] = {
+            "step": best["step"],
+            "validation_success": best["success"],
+            "validation_accuracy": best["accuracy"],
+            "validation_seed": suite.seed + VALIDATION_SEED_OFFSET,
+            "validation_scenarios": len(validation[0]),
+            "note": "the weights are those of this step, the best on the validation scenarios",
+        }
     checkpoint.save(path, tensors, meta)
     return TrainResult(path, step, final, False, resumed_from, curves)
 
