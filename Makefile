@@ -64,8 +64,13 @@ train-paper: $(STAMP)
 	$(MAKE) -j2 stages-pn-dqn stages-dqn stages-p-dqn stages-n-dqn pn-dqn-seed1-2000k
 	$(BIN)/python -m planners.dqn.report ship checkpoints/*-grid-$(HASH_5).pt \
 		checkpoints/stages/$(SHIP_8)/*-grid-$(HASH_8).pt
+	$(MAKE) -j2 pn-dqn-beyond-0 pn-dqn-beyond-1
 	$(BIN)/python -m planners.dqn.report budget checkpoints/stages/*/*-grid-$(HASH_8).pt \
-		checkpoints/pn-dqn-grid-$(HASH_8)-seed1.pt checkpoints/seed1-2000k/*.pt
+		checkpoints/pn-dqn-grid-$(HASH_8)-seed1.pt checkpoints/seed1-2000k/*.pt \
+		checkpoints/beyond/*/*.pt
+	$(MAKE) -j2 select-pn-dqn-0 select-pn-dqn-1
+	$(BIN)/python -m planners.dqn.report select checkpoints/select/*.pt \
+		checkpoints/select/last/*.pt
 	$(MAKE) -j2 $(addprefix target-bn-,$(TARGET_BN_RUNS))
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/target-bn/*.pt \
 		--out leaderboard/dqn-target-bn.json
@@ -75,6 +80,9 @@ train-paper: $(STAMP)
 	$(MAKE) -j2 paper-loop fast-loop
 	$(BIN)/python -m planners.dqn.report budget checkpoints/paper-loop/*/pn-dqn-*.pt \
 		--out leaderboard/dqn-paper-loop.json
+	$(MAKE) fast-30
+	$(BIN)/python -m planners.dqn.report budget checkpoints/fast-30/*.pt \
+		--out leaderboard/dqn-fast-30.json
 	$(BIN)/python -m planners.dqn.report table
 
 # The paper-exact loop against the default on 5x5 (PN-DQN, seed 0): the same number of steps,
@@ -128,6 +136,23 @@ pn-dqn-beyond-%: $(STAMP)
 			checkpoints/beyond/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).csv \
 			checkpoints/beyond/$$steps/ || exit 1; \
 	done
+
+# The same two runs continued 800 000 steps further with select=best (the checkpoint keeps the
+# weights that scored best on validation scenarios), then their last weights written beside
+# (checkpoints/select/last/): select-pn-dqn-<seed>.
+SELECT_STEPS_0 := 4000000
+SELECT_STEPS_1 := 3600000
+select-pn-dqn-%: $(STAMP)
+	mkdir -p checkpoints/select/last
+	cp checkpoints/beyond/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).state checkpoints/select/
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --seed $* \
+		--steps $(SELECT_STEPS_$*) $(TRAIN_SET) --set eval_every=50000 --set select=best \
+		--out checkpoints/select/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).pt
+	cp checkpoints/select/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).state \
+		checkpoints/select/last/
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --seed $* \
+		--steps $(SELECT_STEPS_$*) $(TRAIN_SET) --set eval_every=50000 --set select=last \
+		--out checkpoints/select/last/pn-dqn-grid-$(HASH_8)$(call beyond_suffix,$*).pt
 
 # One PN-DQN 8x8 run at the paper's 2.0 M steps given both cores, with half the default's replay
 # ratio (64 environments, 2 replayed samples per step) and bfloat16 arithmetic: the speed target.

@@ -74,6 +74,8 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         target_bn_file=ROOT / "leaderboard" / "dqn-target-bn.json",
         lr_decay_file=ROOT / "leaderboard" / "dqn-lr-decay.json",
         paper_loop_file=ROOT / "leaderboard" / "dqn-paper-loop.json",
+        select_file=ROOT / "leaderboard" / "dqn-select.json",
+        fast_file=ROOT / "leaderboard" / "dqn-fast-30.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

@@ -266,6 +266,7 @@ def _study_row(path: str | Path) -> dict[str, Any]:
         "eval_curve": curve,
         "max_loss": max(losses) if losses else None,
         "config": meta["config"],
+        "selected": meta.get("selected"),
         "evaluation": evaluations(path, suite),
     }
     held = row["evaluation"]["held_out"]
@@ -295,6 +296,19 @@ def budget_study(paths: list[str], out: Path) -> Path:
         paths,
         out,
         lambda path, row: f"{row['model']} {row['map']} seed {row['seed']} {row['steps']}",
+    )
+
+
+def select_study(paths: list[str], out: Path) -> Path:
+    """Evaluate runs kept with ``select=best`` and their last weights into ``out`` (JSON),
+    keyed by model, map, seed, steps and ``select``."""
+    return _study(
+        paths,
+        out,
+        lambda path, row: (
+            f"{row['model']} {row['map']} seed {row['seed']} {row['steps']} "
+            f"select={row['config'].get('select', 'last')}"
+        ),
     )
 
 
@@ -349,6 +363,8 @@ def table(
     target_bn_file: Path = Path("leaderboard/dqn-target-bn.json"),
     lr_decay_file: Path = Path("leaderboard/dqn-lr-decay.json"),
     paper_loop_file: Path = Path("leaderboard/dqn-paper-loop.json"),
+    select_file: Path = Path("leaderboard/dqn-select.json"),
+    fast_file: Path = Path("leaderboard/dqn-fast-30.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -409,7 +425,9 @@ def table(
     lines += _budget_section(budget_file, out.parent / "plots")
     lines += _target_bn_section(target_bn_file, seeds_file)
     lines += _lr_decay_section(lr_decay_file, seeds_file, budget_file)
+    lines += _select_section(select_file)
     lines += _paper_loop_section(paper_loop_file)
+    lines += _fast_section(fast_file, budget_file)
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -633,6 +651,8 @@ def _variant_section(
             diff = ""
             if run is row and default.get(key) is not None:
                 diff = _held_out_versus(row, default[key], word=False)
+            if run.get("selected"):
+                value += f" (kept step {run['selected']['step']:,})"
             lines.append(
                 f"| {row['map'].replace('x', '×')} | {row['model']} | {row['seed']} "
                 f"| {row['steps']:,} | {value} | {_est(ev['held_out']['success'])} "
@@ -683,6 +703,66 @@ def _lr_decay_section(lr_file: Path, seeds_file: Path, budget_file: Path) -> lis
         "budget, so each budget is a run of its own). Paired differences on the 2 000 "
         "held-out scenarios.",
     )
+
+
+def _select_section(select_file: Path) -> list[str]:
+    rows = _rows(select_file)
+    return _variant_section(
+        [r for r in rows if r["config"].get("select") == "best"],
+        [r for r in rows if r["config"].get("select", "last") == "last"],
+        "select",
+        ("last", "best"),
+        "Keeping the weights that score best on validation scenarios (`select`)",
+        "The same run's checkpoint with the weights of its last step (`select=last`, the "
+        "default, as the paper reports) and with the weights that scored best on 500 "
+        "validation scenarios at its periodic evaluations (`--set select=best`; the "
+        "validation scenarios are drawn with the suite's seed + 2 000, so they are neither "
+        "the held-out nor the second set). The runs continue the budget study's runs above, "
+        "so the best is taken over the evaluations after the continuation started. Paired "
+        "differences on the 2 000 held-out scenarios.",
+    )
+
+
+def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
+    """Runs made for the 30-minute target beside the default run of the same model, map and
+    seed at the same budget (the budget study)."""
+    runs = _rows(fast_file)
+    if not runs:
+        return []
+    default = {(r["model"], r["map"], r["seed"], r["steps"]): r for r in _rows(budget_file)}
+    lines = [
+        "",
+        "## A full 8×8 training run in under 30 minutes?",
+        "",
+        "Runs given both cores (`--set threads=2`) and nothing else running, beside the "
+        "default run of the same model, seed and budget (the budget study, one core shared "
+        "with one other training). Paired differences on the 2 000 held-out scenarios.",
+        "",
+        "| model | seed | steps | environments | replayed samples per step | precision "
+        "| threads | wall time | held-out success | held-out accuracy | second-set success "
+        "| against the default |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in sorted(runs, key=lambda r: (r["model"], r["seed"], r["steps"])):
+        base = default.get((row["model"], row["map"], row["seed"], row["steps"]))
+        for run in (base, row):
+            if run is None:
+                continue
+            c, ev = run["config"], run["evaluation"]
+            ratio = c["batch_size"] * c["gradient_steps"] / c["num_envs"]
+            versus = "(default)" if run is base else ""
+            if run is row and base is not None:
+                versus = _held_out_versus(row, base)
+            lines.append(
+                f"| {run['model']} | {run['seed']} | {run['steps']:,} | {c['num_envs']} "
+                f"| {ratio:g} | {c.get('precision', 'float32')} | {c['threads']} "
+                f"| {_minutes(run['wall_s'])} | {_est(ev['held_out']['success'])} "
+                f"| {_est(ev['held_out']['accuracy'])} | {_est(ev['second_set']['success'])} "
+                f"| {versus} |"
+            )
+    lines += ["", "Commands:", ""]
+    lines += [f"- `{r['command']}`" for r in runs]
+    return lines
 
 
 def _paper_loop_section(loop_file: Path) -> list[str]:
@@ -903,6 +983,9 @@ def main(argv: list[str] | None = None) -> int:
     p_budget = sub.add_parser("budget", help="evaluate one run saved at several budgets")
     p_budget.add_argument("checkpoints", nargs="+")
     p_budget.add_argument("--out", default="leaderboard/dqn-budget.json")
+    p_select = sub.add_parser("select", help="evaluate select=best runs and their last weights")
+    p_select.add_argument("checkpoints", nargs="+")
+    p_select.add_argument("--out", default="leaderboard/dqn-select.json")
     sub.add_parser("table", help="write leaderboard/paper-table3.md and its plots")
     sub.add_parser("image-cost", help="measure the image observation's cost (a few minutes)")
     args = parser.parse_args(argv)
@@ -916,6 +999,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {seed_study(args.checkpoints, Path(args.out))}")
         elif args.command == "budget":
             print(f"wrote {budget_study(args.checkpoints, Path(args.out))}")
+        elif args.command == "select":
+            print(f"wrote {select_study(args.checkpoints, Path(args.out))}")
         elif args.command == "image-cost":
             print(f"wrote {image_cost()}")
         else:
