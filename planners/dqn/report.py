@@ -723,6 +723,18 @@ def _select_section(select_file: Path) -> list[str]:
     )
 
 
+def _recorded_config(row: dict) -> dict[str, Any]:
+    """A study row's config; rows evaluated before rows recorded it get it back from their
+    remaking command (the default loop, or ``--paper``, with its ``--set`` settings)."""
+    if "config" in row:
+        return row["config"]
+    from planners.dqn.config import FAST, as_dict, config_from
+
+    words = row["command"].split()
+    sets = dict(w.split("=", 1) for w, flag in zip(words[1:], words) if flag == "--set")
+    return as_dict(config_from(row["model"], ({} if "--paper" in words else dict(FAST)) | sets))
+
+
 def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
     """Runs made for the 30-minute target beside the default run of the same model, map and
     seed at the same budget (the budget study)."""
@@ -748,7 +760,7 @@ def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
         for run in (base, row):
             if run is None:
                 continue
-            c, ev = run["config"], run["evaluation"]
+            c, ev = _recorded_config(run), run["evaluation"]
             ratio = c["batch_size"] * c["gradient_steps"] / c["num_envs"]
             versus = "(default)" if run is base else ""
             if run is row and base is not None:
