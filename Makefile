@@ -5,7 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k fast-30
+.PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k fast-30 \
+	precision-bf16 ratio-2
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -83,6 +84,10 @@ train-paper: $(STAMP)
 	$(MAKE) fast-30
 	$(BIN)/python -m planners.dqn.report budget checkpoints/fast-30/*.pt \
 		--out leaderboard/dqn-fast-30.json
+	$(MAKE) -j2 precision-bf16 ratio-2
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/bf16/*.pt --out leaderboard/dqn-bf16.json
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/ratio-2/*.pt \
+		--out leaderboard/dqn-ratio-2.json
 	$(BIN)/python -m planners.dqn.report table
 
 # The paper-exact loop against the default on 5x5 (PN-DQN, seed 0): the same number of steps,
@@ -160,6 +165,18 @@ fast-30: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 \
 		--set num_envs=64 --set precision=bfloat16 --set threads=2 --set eval_every=100000 \
 		--no-progress --out checkpoints/fast-30/pn-dqn-grid-$(HASH_8).pt
+
+# Its two changes one at a time, one thread each: bfloat16 alone (PN-DQN 8x8 seed 0, 400 000
+# steps) and the halved replay ratio alone (1 200 000 steps), each beside the default run of
+# the same seed and budget.
+precision-bf16: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 400000 $(TRAIN_SET) \
+		--set eval_every=50000 --set precision=bfloat16 \
+		--out checkpoints/bf16/pn-dqn-grid-$(HASH_8).pt
+
+ratio-2: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 1200000 $(TRAIN_SET) \
+		--set num_envs=64 --out checkpoints/ratio-2/pn-dqn-grid-$(HASH_8).pt
 
 # Seed-study runs that diverged (TD loss 40-347), retrained with the target network
 # normalising with the batch's statistics: target-bn-<model>-<seed>.

@@ -76,6 +76,8 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         paper_loop_file=ROOT / "leaderboard" / "dqn-paper-loop.json",
         select_file=ROOT / "leaderboard" / "dqn-select.json",
         fast_file=ROOT / "leaderboard" / "dqn-fast-30.json",
+        bf16_file=ROOT / "leaderboard" / "dqn-bf16.json",
+        ratio_file=ROOT / "leaderboard" / "dqn-ratio-2.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

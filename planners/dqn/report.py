@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import json
 import math
 import platform
@@ -365,6 +366,8 @@ def table(
     paper_loop_file: Path = Path("leaderboard/dqn-paper-loop.json"),
     select_file: Path = Path("leaderboard/dqn-select.json"),
     fast_file: Path = Path("leaderboard/dqn-fast-30.json"),
+    bf16_file: Path = Path("leaderboard/dqn-bf16.json"),
+    ratio_file: Path = Path("leaderboard/dqn-ratio-2.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -428,6 +431,7 @@ def table(
     lines += _select_section(select_file)
     lines += _paper_loop_section(paper_loop_file)
     lines += _fast_section(fast_file, budget_file)
+    lines += _speed_change_sections(bf16_file, ratio_file, seeds_file, budget_file)
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -723,6 +727,35 @@ def _select_section(select_file: Path) -> list[str]:
     )
 
 
+def _speed_change_sections(
+    bf16_file: Path, ratio_file: Path, seeds_file: Path, budget_file: Path
+) -> list[str]:
+    """The fast-30 run's two changes, each alone beside the default."""
+    baselines = _rows(seeds_file, budget_file)
+    lines = _variant_section(
+        _rows(bf16_file),
+        baselines,
+        "precision",
+        ("float32", "bfloat16"),
+        "bfloat16 alone (`precision`)",
+        "The default loop with the Q network's passes in bfloat16 while training (`--set "
+        "precision=bfloat16`) beside the same run in float32 (the seed study). Paired "
+        "differences on the 2 000 held-out scenarios.",
+    )
+    lines += _variant_section(
+        _rows(ratio_file),
+        baselines,
+        "num_envs",
+        ("32", "64"),
+        "Half the replay ratio alone (`num_envs=64`)",
+        "The default loop with 64 environments instead of 32, so one gradient step of 128 per "
+        "vector step replays 2 samples per environment step instead of 4 (`--set "
+        "num_envs=64`), float32, beside the default run of the same seed and budget (the "
+        "budget study). Paired differences on the 2 000 held-out scenarios.",
+    )
+    return lines
+
+
 def _recorded_config(row: dict) -> dict[str, Any]:
     """A study row's config; rows evaluated before rows recorded it get it back from their
     remaking command (the default loop, or ``--paper``, with its ``--set`` settings)."""
@@ -731,7 +764,7 @@ def _recorded_config(row: dict) -> dict[str, Any]:
     from planners.dqn.config import FAST, as_dict, config_from
 
     words = row["command"].split()
-    sets = dict(w.split("=", 1) for w, flag in zip(words[1:], words) if flag == "--set")
+    sets = dict(w.split("=", 1) for flag, w in itertools.pairwise(words) if flag == "--set")
     return as_dict(config_from(row["model"], ({} if "--paper" in words else dict(FAST)) | sets))
 
 
