@@ -41,7 +41,7 @@ leaderboard: $(STAMP)
 
 # The paper's Table 3 beside ours (leaderboard/paper-table3.md and its plots), from the shipped
 # checkpoints, the seed study and the budget study. `make train-paper` remakes all three from
-# scratch: about 6 h on two CPU cores (two trainings at a time, one thread each), estimated from
+# scratch: about 8 h on two CPU cores (two trainings at a time, one thread each), estimated from
 # the measured speed of each part; not yet run end to end in this form.
 paper-table3: $(STAMP)
 	$(BIN)/python -m planners.dqn.report table
