@@ -423,7 +423,7 @@ def table(
             if meta is not None:
                 prov = meta["provenance"]
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
-    lines += _orderings(shipped)
+    lines += _orderings(shipped, _rows(budget_file))
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
     lines += _target_bn_section(target_bn_file, seeds_file)
@@ -452,10 +452,11 @@ def _verdict(low: float, high: float) -> str:
     return "not resolved (the interval includes 0)"
 
 
-def _orderings(shipped: dict) -> list[str]:
+def _orderings(shipped: dict, budget_rows: list[dict]) -> list[str]:
     """The paper's ordering against the shipped models of each size: one seed each, so the
     intervals are over scenarios only (a paired bootstrap of the held-out success
-    difference)."""
+    difference). Models are compared at one budget: a model shipped with a larger one is
+    represented by the same run's checkpoint at the others' budget (the budget study)."""
     lines = [
         "",
         "## The paper's ordering on the shipped checkpoints (one seed per model)",
@@ -468,8 +469,24 @@ def _orderings(shipped: dict) -> list[str]:
         runs = {m: shipped.get((side, m)) for m in MODELS}
         if any(v is None for v in runs.values()):
             continue
+        common = min(r["steps"] for r in runs.values())
+        stand_ins = []
+        for model, run in runs.items():
+            same = [
+                b
+                for b in budget_rows
+                if (b["model"], b["map"], b["seed"], b["steps"])
+                == (model, f"{side}x{side}", run["seed"], common)
+            ]
+            if run["steps"] != common and same:
+                runs[model] = same[0]
+                stand_ins.append(
+                    f"{model} is shipped at {run['steps']:,} steps; here its run's "
+                    f"{common:,}-step checkpoint (the budget study)."
+                )
         steps = ", ".join(sorted({f"{r['steps']:,}" for r in runs.values()}))
         lines += ["", f"{side}×{side}, {steps} steps each:", ""]
+        lines += [f"- {text}" for text in stand_ins]
         outcomes = {m: _outcomes(r["evaluation"]["held_out"]["outcomes"]) for m, r in runs.items()}
         for better, worse in (("pn-dqn", "dqn"), *PAPER_ORDER):
             diff, low, high = paired_difference(outcomes[better], outcomes[worse])
