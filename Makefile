@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k fast-30 \
-	precision-bf16 ratio-2
+	precision-bf16 precision-bf16-1200k ratio-2
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -86,6 +86,9 @@ train-paper: $(STAMP)
 		--out leaderboard/dqn-fast-30.json
 	$(MAKE) -j2 precision-bf16 ratio-2
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/bf16/*.pt --out leaderboard/dqn-bf16.json
+	$(MAKE) precision-bf16-1200k
+	$(BIN)/python -m planners.dqn.report budget checkpoints/bf16-2t/*.pt \
+		--out leaderboard/dqn-bf16.json
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/ratio-2/*.pt \
 		--out leaderboard/dqn-ratio-2.json
 	$(BIN)/python -m planners.dqn.report table
@@ -173,6 +176,12 @@ precision-bf16: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 400000 $(TRAIN_SET) \
 		--set eval_every=50000 --set precision=bfloat16 \
 		--out checkpoints/bf16/pn-dqn-grid-$(HASH_8).pt
+
+# bfloat16 at the default replay ratio given both cores, 1 200 000 steps (its speed there).
+precision-bf16-1200k: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 1200000 \
+		--set precision=bfloat16 --set threads=2 --set eval_every=100000 --no-progress \
+		--out checkpoints/bf16-2t/pn-dqn-grid-$(HASH_8).pt
 
 ratio-2: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 1200000 $(TRAIN_SET) \
