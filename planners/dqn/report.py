@@ -349,6 +349,14 @@ def _est(e: dict[str, float] | None) -> str:
     return f"{e['value']:.4f} [{e['low']:.4f}, {e['high']:.4f}]"
 
 
+def _scores(ev: dict) -> str:
+    """The held-out success, held-out accuracy and second-set success cells of a table row."""
+    return (
+        f"{_est(ev['held_out']['success'])} | {_est(ev['held_out']['accuracy'])} "
+        f"| {_est(ev['second_set']['success'])}"
+    )
+
+
 def _loss(x: float | None) -> str:
     return "–" if x is None else f"{x:.3e}"
 
@@ -406,8 +414,7 @@ def table(
             ev, tr = meta["evaluation"], meta["metrics"]
             lines.append(
                 f"| {side}×{side} | {model} | {paper[0]:.4f} | {paper[1]:.4f} | {paper[2]:.3e} "
-                f"| {_est(ev['held_out']['success'])} | {_est(ev['held_out']['accuracy'])} "
-                f"| {_est(ev['second_set']['success'])} | {_fmt(tr.get('train_success'))} "
+                f"| {_scores(ev)} | {_fmt(tr.get('train_success'))} "
                 f"| {_fmt(tr.get('train_accuracy'))} | {_loss(tr.get('train_loss'))} "
                 f"| {meta['steps']:,} | {_minutes(meta['wall_s'])} |"
             )
@@ -609,9 +616,7 @@ def _budget_section(budget_file: Path, folder: Path) -> list[str]:
             versus = "(largest)" if row is stages[-1] else _held_out_versus(row, stages[-1])
             lines.append(
                 f"| {key[0].replace('x', '×')} | {key[1]} | {key[2]} | {row['steps']:,} "
-                f"| {_minutes(row['wall_s'])} | {_est(ev['held_out']['success'])} "
-                f"| {_est(ev['held_out']['accuracy'])} | {_est(ev['second_set']['success'])} "
-                f"| {versus} |"
+                f"| {_minutes(row['wall_s'])} | {_scores(ev)} | {versus} |"
             )
     lines += [
         "",
@@ -676,8 +681,7 @@ def _variant_section(
                 value += f" (kept step {run['selected']['step']:,})"
             lines.append(
                 f"| {row['map'].replace('x', '×')} | {row['model']} | {row['seed']} "
-                f"| {row['steps']:,} | {value} | {_est(ev['held_out']['success'])} "
-                f"| {_est(ev['held_out']['accuracy'])} | {_est(ev['second_set']['success'])} "
+                f"| {row['steps']:,} | {value} | {_scores(ev)} "
                 f"| {_loss(run.get('max_loss'))} | {_minutes(run['wall_s'])} | {diff} |"
             )
         same_run = [k for k in default if k[:3] == key[:3]]
@@ -818,9 +822,7 @@ def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
             lines.append(
                 f"| {run['model']} | {run['seed']} | {run['steps']:,} | {c['num_envs']} "
                 f"| {ratio:g} | {c.get('precision', 'float32')} | {c['threads']} "
-                f"| {_minutes(run['wall_s'])} | {_est(ev['held_out']['success'])} "
-                f"| {_est(ev['held_out']['accuracy'])} | {_est(ev['second_set']['success'])} "
-                f"| {versus} |"
+                f"| {_minutes(run['wall_s'])} | {_scores(ev)} | {versus} |"
             )
     lines += ["", "Commands:", ""]
     lines += [f"- `{r['command']}`" for r in runs]
@@ -832,7 +834,7 @@ def _paper_loop_section(loop_file: Path) -> list[str]:
     environment steps and for longer, sorted by wall time; paired differences from the
     paper-exact run on the 2 000 held-out scenarios."""
     rows = sorted(_rows(loop_file), key=lambda r: r["wall_s"])
-    paper = [r for r in rows if "config" in r and is_paper_loop(r["config"])]
+    paper = [r for r in rows if is_paper_loop(_recorded_config(r))]
     if not paper:
         return []
     base = paper[0]
@@ -857,9 +859,7 @@ def _paper_loop_section(loop_file: Path) -> list[str]:
         versus = "(paper-exact)" if row is base else _held_out_versus(row, base)
         loop = "paper-exact" if row in paper else "default"
         lines.append(
-            f"| {loop} | {row['steps']:,} | {_minutes(row['wall_s'])} "
-            f"| {_est(ev['held_out']['success'])} | {_est(ev['held_out']['accuracy'])} "
-            f"| {_est(ev['second_set']['success'])} | {versus} |"
+            f"| {loop} | {row['steps']:,} | {_minutes(row['wall_s'])} | {_scores(ev)} | {versus} |"
         )
     lines += ["", "Commands:", ""]
     lines += [f"- `{r['command']}`" for r in rows]

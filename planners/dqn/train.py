@@ -452,18 +452,12 @@ def train(
             return None
         scored = evaluate(q_net, e_net, observation, validation, max_steps)
         if not best or scored["success"] >= best["success"]:
-
-            def copy(net: torch.nn.Module | None) -> dict[str, torch.Tensor] | None:
-                if net is None:
-                    return None
-                return {name: t.detach().clone() for name, t in net.state_dict().items()}
-
             best.update(
                 step=step,
                 success=scored["success"],
                 accuracy=scored["accuracy"],
-                q=copy(q_net),
-                e=copy(e_net),
+                q=_copy_state(q_net),
+                e=_copy_state(e_net),
             )
         return scored
 
@@ -725,6 +719,13 @@ def train(
         }
     checkpoint.save(path, tensors, meta)
     return TrainResult(path, step, final, False, resumed_from, curves)
+
+
+def _copy_state(net: torch.nn.Module | None) -> dict[str, torch.Tensor] | None:
+    """A detached copy of ``net``'s state dict (None without a network)."""
+    if net is None:
+        return None
+    return {name: t.detach().clone() for name, t in net.state_dict().items()}
 
 
 def _with_new_defaults(saved: dict[str, Any], cfg: DQNConfig) -> dict[str, Any]:
