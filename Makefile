@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k fast-30 \
-	precision-bf16 precision-bf16-1200k ratio-2
+	precision-bf16 precision-bf16-1200k ratio-2 ratio-2-lr ratio-2-lr35 envs-48-bf16
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -186,6 +186,24 @@ precision-bf16-1200k: $(STAMP)
 ratio-2: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 1200000 $(TRAIN_SET) \
 		--set num_envs=64 --out checkpoints/ratio-2/pn-dqn-grid-$(HASH_8).pt
+
+# Half the replay ratio with a larger step size to make up for the halved number of updates:
+# lr 5e-4 given both cores (timed: the loop of every half-ratio float32 run), then lr 3.5e-4
+# and, between the two ratios, 48 environments (2.67 replayed samples per step) in bfloat16,
+# those two one thread each (PN-DQN 8x8 seed 0, 2.0 M steps).
+ratio-2-lr: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 \
+		--set num_envs=64 --set lr=5e-4 --set threads=2 --set eval_every=100000 \
+		--no-progress --out checkpoints/ratio-2-lr/pn-dqn-grid-$(HASH_8).pt
+
+ratio-2-lr35: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 $(TRAIN_SET) \
+		--set num_envs=64 --set lr=3.5e-4 --out checkpoints/ratio-2-lr35/pn-dqn-grid-$(HASH_8).pt
+
+envs-48-bf16: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 $(TRAIN_SET) \
+		--set num_envs=48 --set precision=bfloat16 \
+		--out checkpoints/envs-48-bf16/pn-dqn-grid-$(HASH_8).pt
 
 # Seed-study runs that diverged (TD loss 40-347), retrained with the target network
 # normalising with the batch's statistics: target-bn-<model>-<seed>.

@@ -493,3 +493,58 @@ def test_select_best_keeps_the_weights_that_scored_best_on_the_validation_scenar
     best_state = torch.load(checkpoint.state_path(best_run.path), weights_only=True)
     last_tensors, _ = checkpoint.load(last_run.path)
     assert all(torch.equal(best_state["q"][k], v) for k, v in last_tensors["q"].items())
+
+
+def test_terminal_w_is_judged_by_the_current_weights_at_both_wandering_states(
+    tmp_path, monkeypatch
+):
+    """The parallel structure ends (terminal_w) when the current weights' greedy choice,
+    argmax q·e, at either of its two wandering states differs from the wandering action.
+    Each check's greedy actions are recomputed here, one structure at a time, with the
+    networks as they are when the check is made."""
+    from planners.dqn import train as train_mod
+    from planners.dqn.policy import greedy
+
+    made: dict[str, list] = {"q": [], "e": [], "env": [], "structure": []}
+
+    def record(name, factory):
+        def make(*args, **kwargs):
+            obj = factory(*args, **kwargs)
+            made[name].append(obj)
+            return obj
+
+        return make
+
+    monkeypatch.setattr(train_mod, "q_network", record("q", train_mod.q_network))
+    monkeypatch.setattr(train_mod, "ENetwork", record("e", train_mod.ENetwork))
+    monkeypatch.setattr(train_mod, "BatchEnv", record("env", train_mod.BatchEnv))
+    monkeypatch.setattr(
+        train_mod, "ParallelStructure", record("structure", train_mod.ParallelStructure)
+    )
+    checks = {"structures": 0, "ended": 0}
+    real_ends = train_mod.structure_ends
+
+    def spy(active, greedy_now, wander_actions, episode_done):
+        q_net, e_net, env = made["q"][0], made["e"][0], made["env"][0]
+        structure = made["structure"][0]
+        assert not q_net.training and not e_net.training
+        for i in np.flatnonzero(active):
+            grids = np.repeat(env.grids[i : i + 1], 2, axis=0)
+            agents, goals = structure.agents[i], np.repeat(env.goals[i : i + 1], 2)
+            with torch.no_grad():
+                q = q_net(q_input(grids, agents, goals, "grid"))
+                e = e_net(train_mod.e_input(grids, agents, goals))
+            assert (greedy_now[i] == greedy(q, e)).all()
+            checks["structures"] += 1
+        ends = real_ends(active, greedy_now, wander_actions, episode_done)
+        checks["ended"] += int(ends.sum())
+        return ends
+
+    monkeypatch.setattr(train_mod, "structure_ends", spy)
+    train(
+        config_from("pn-dqn", _tiny(total_steps=1200, eval_count=5)),
+        load_suite(SUITE_5),
+        out=tmp_path / "ck.pt",
+        progress=False,
+    )
+    assert checks["structures"] > 0 and checks["ended"] > 0

@@ -804,16 +804,19 @@ def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
         "default run of the same model, seed and budget (the budget study, one core shared "
         "with one other training). Paired differences on the 2 000 held-out scenarios.",
         "",
-        "| model | seed | steps | environments | replayed samples per step | precision "
+        "| model | seed | steps | environments | replayed samples per step | lr | precision "
         "| threads | wall time | held-out success | held-out accuracy | second-set success "
-        "| against the default |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| largest TD loss | against the default |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for row in sorted(runs, key=lambda r: (r["model"], r["seed"], r["steps"])):
-        base = default.get((row["model"], row["map"], row["seed"], row["steps"]))
+    shown = set()
+    for row in sorted(runs, key=lambda r: (r["model"], r["seed"], r["steps"], r["wall_s"])):
+        key = (row["model"], row["map"], row["seed"], row["steps"])
+        base = default.get(key)
         for run in (base, row):
-            if run is None:
+            if run is None or (run is base and key in shown):
                 continue
+            shown.add(key)
             c, ev = _recorded_config(run), run["evaluation"]
             ratio = c["batch_size"] * c["gradient_steps"] / c["num_envs"]
             versus = "(default)" if run is base else ""
@@ -821,8 +824,9 @@ def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
                 versus = _held_out_versus(row, base)
             lines.append(
                 f"| {run['model']} | {run['seed']} | {run['steps']:,} | {c['num_envs']} "
-                f"| {ratio:g} | {c.get('precision', 'float32')} | {c['threads']} "
-                f"| {_minutes(run['wall_s'])} | {_scores(ev)} | {versus} |"
+                f"| {ratio:g} | {c['lr']:g} | {c.get('precision', 'float32')} | {c['threads']} "
+                f"| {_minutes(run['wall_s'])} | {_scores(ev)} | {_loss(run.get('max_loss'))} "
+                f"| {versus} |"
             )
     lines += ["", "Commands:", ""]
     lines += [f"- `{r['command']}`" for r in runs]
