@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: run test bench lint install clean leaderboard paper-table3 train-paper paper-loop fast-loop pn-dqn-seed1-2000k fast-30 \
-	precision-bf16 precision-bf16-1200k ratio-2 ratio-2-lr ratio-2-lr35 envs-48-bf16
+	precision-bf16 precision-bf16-1200k ratio-2 ratio-2-lr ratio-2-lr35 envs-48-bf16 fast-48 fast-48-seed1
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -91,6 +91,15 @@ train-paper: $(STAMP)
 		--out leaderboard/dqn-bf16.json
 	$(BIN)/python -m planners.dqn.report seeds checkpoints/ratio-2/*.pt \
 		--out leaderboard/dqn-ratio-2.json
+	$(MAKE) ratio-2-lr
+	$(BIN)/python -m planners.dqn.report seeds checkpoints/ratio-2-lr/*.pt \
+		--out leaderboard/dqn-fast-30.json
+	$(MAKE) -j2 ratio-2-lr35 envs-48-bf16
+	$(BIN)/python -m planners.dqn.report runs checkpoints/ratio-2-lr35/*.pt \
+		checkpoints/envs-48-bf16/*.pt --out leaderboard/dqn-between.json
+	$(MAKE) fast-48 && $(MAKE) fast-48-seed1
+	$(BIN)/python -m planners.dqn.report runs checkpoints/fast-48/*.pt \
+		--out leaderboard/dqn-fast-30.json
 	$(BIN)/python -m planners.dqn.report table
 
 # The paper-exact loop against the default on 5x5 (PN-DQN, seed 0): the same number of steps,
@@ -204,6 +213,18 @@ envs-48-bf16: $(STAMP)
 	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 $(TRAIN_SET) \
 		--set num_envs=48 --set precision=bfloat16 \
 		--out checkpoints/envs-48-bf16/pn-dqn-grid-$(HASH_8).pt
+
+# 48 environments in bfloat16 given both cores: its speed, and a second run of it (seed 0);
+# fast-48-seed1: the same with seed 1, beside the default's seed 1.
+fast-48: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 \
+		--set num_envs=48 --set precision=bfloat16 --set threads=2 --set eval_every=100000 \
+		--no-progress --out checkpoints/fast-48/pn-dqn-grid-$(HASH_8).pt
+
+fast-48-seed1: $(STAMP)
+	$(BIN)/gridbench train pn-dqn --suite suites/random_8x8.yaml --steps 2000000 --seed 1 \
+		--set num_envs=48 --set precision=bfloat16 --set threads=2 --set eval_every=100000 \
+		--no-progress --out checkpoints/fast-48/pn-dqn-grid-$(HASH_8)-seed1.pt
 
 # Seed-study runs that diverged (TD loss 40-347), retrained with the target network
 # normalising with the batch's statistics: target-bn-<model>-<seed>.

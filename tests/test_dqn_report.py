@@ -78,6 +78,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         fast_file=ROOT / "leaderboard" / "dqn-fast-30.json",
         bf16_file=ROOT / "leaderboard" / "dqn-bf16.json",
         ratio_file=ROOT / "leaderboard" / "dqn-ratio-2.json",
+        between_file=ROOT / "leaderboard" / "dqn-between.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

@@ -2,6 +2,9 @@
 
     python -m planners.dqn.report ship CHECKPOINT...   # copy into planners/dqn/shipped/
     python -m planners.dqn.report seeds CHECKPOINT...  # evaluate a seed study
+    python -m planners.dqn.report budget CHECKPOINT... # one run kept at several budgets
+    python -m planners.dqn.report runs CHECKPOINT...   # runs with different settings
+    python -m planners.dqn.report select CHECKPOINT... # select=best runs, last weights
     python -m planners.dqn.report table                # leaderboard/paper-table3.md + plots
     python -m planners.dqn.report image-cost           # measure image observations' cost
 
@@ -300,6 +303,12 @@ def budget_study(paths: list[str], out: Path) -> Path:
     )
 
 
+def runs_study(paths: list[str], out: Path) -> Path:
+    """Evaluate runs that differ in their settings into ``out`` (JSON), keyed by the command
+    that remakes each (the files may share a name and a budget)."""
+    return _study(paths, out, lambda path, row: row["command"])
+
+
 def select_study(paths: list[str], out: Path) -> Path:
     """Evaluate runs kept with ``select=best`` and their last weights into ``out`` (JSON),
     keyed by model, map, seed, steps and ``select``."""
@@ -376,6 +385,7 @@ def table(
     fast_file: Path = Path("leaderboard/dqn-fast-30.json"),
     bf16_file: Path = Path("leaderboard/dqn-bf16.json"),
     ratio_file: Path = Path("leaderboard/dqn-ratio-2.json"),
+    between_file: Path = Path("leaderboard/dqn-between.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -439,6 +449,14 @@ def table(
     lines += _paper_loop_section(paper_loop_file)
     lines += _fast_section(fast_file, budget_file)
     lines += _speed_change_sections(bf16_file, ratio_file, seeds_file, budget_file)
+    lines += _fast_section(
+        between_file,
+        budget_file,
+        "Between the default and the fast-30 run: step size and replay ratio",
+        "One thread each, two trainings sharing the two cores (as in the budget study), so "
+        "their wall times are not those of a run given both cores; beside the default run of "
+        "the same model, seed and budget. Paired differences on the 2 000 held-out scenarios.",
+    )
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
@@ -789,20 +807,41 @@ def _recorded_config(row: dict) -> dict[str, Any]:
     return as_dict(config_from(row["model"], ({} if "--paper" in words else dict(FAST)) | sets))
 
 
-def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
+FAST_INTRO = (
+    "Runs given both cores (`--set threads=2`) and nothing else running, beside the default "
+    "run of the same model, seed and budget (the budget study, one core shared with one other "
+    "training). Paired differences on the 2 000 held-out scenarios."
+)
+
+
+def _same_budget(row: dict, defaults: list[dict]) -> dict | None:
+    """The default run of ``row``'s model, map and seed at its budget: the same steps, to
+    within one vector step (a run of K environments stops at the first multiple of K)."""
+    k = _recorded_config(row)["num_envs"]
+    for base in defaults:
+        same = all(base[f] == row[f] for f in ("model", "map", "seed"))
+        if same and base["steps"] <= row["steps"] < base["steps"] + k:
+            return base
+    return None
+
+
+def _fast_section(
+    fast_file: Path,
+    budget_file: Path,
+    title: str = "A full 8×8 training run in under 30 minutes?",
+    intro: str = FAST_INTRO,
+) -> list[str]:
     """Runs made for the 30-minute target beside the default run of the same model, map and
-    seed at the same budget (the budget study)."""
+    seed at the same budget (the budget study), with the loop settings that set their speed."""
     runs = _rows(fast_file)
     if not runs:
         return []
-    default = {(r["model"], r["map"], r["seed"], r["steps"]): r for r in _rows(budget_file)}
+    defaults = _rows(budget_file)
     lines = [
         "",
-        "## A full 8×8 training run in under 30 minutes?",
+        f"## {title}",
         "",
-        "Runs given both cores (`--set threads=2`) and nothing else running, beside the "
-        "default run of the same model, seed and budget (the budget study, one core shared "
-        "with one other training). Paired differences on the 2 000 held-out scenarios.",
+        intro,
         "",
         "| model | seed | steps | environments | replayed samples per step | lr | precision "
         "| threads | wall time | held-out success | held-out accuracy | second-set success "
@@ -811,12 +850,11 @@ def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
     ]
     shown = set()
     for row in sorted(runs, key=lambda r: (r["model"], r["seed"], r["steps"], r["wall_s"])):
-        key = (row["model"], row["map"], row["seed"], row["steps"])
-        base = default.get(key)
+        base = _same_budget(row, defaults)
         for run in (base, row):
-            if run is None or (run is base and key in shown):
+            if run is None or (run is base and id(base) in shown):
                 continue
-            shown.add(key)
+            shown.add(id(base))
             c, ev = _recorded_config(run), run["evaluation"]
             ratio = c["batch_size"] * c["gradient_steps"] / c["num_envs"]
             versus = "(default)" if run is base else ""
@@ -824,7 +862,7 @@ def _fast_section(fast_file: Path, budget_file: Path) -> list[str]:
                 versus = _held_out_versus(row, base)
             lines.append(
                 f"| {run['model']} | {run['seed']} | {run['steps']:,} | {c['num_envs']} "
-                f"| {ratio:g} | {c['lr']:g} | {c.get('precision', 'float32')} | {c['threads']} "
+                f"| {ratio:.3g} | {c['lr']:g} | {c.get('precision', 'float32')} | {c['threads']} "
                 f"| {_minutes(run['wall_s'])} | {_scores(ev)} | {_loss(run.get('max_loss'))} "
                 f"| {versus} |"
             )
@@ -1049,6 +1087,9 @@ def main(argv: list[str] | None = None) -> int:
     p_budget = sub.add_parser("budget", help="evaluate one run saved at several budgets")
     p_budget.add_argument("checkpoints", nargs="+")
     p_budget.add_argument("--out", default="leaderboard/dqn-budget.json")
+    p_runs = sub.add_parser("runs", help="evaluate runs that differ in their settings")
+    p_runs.add_argument("checkpoints", nargs="+")
+    p_runs.add_argument("--out", default="leaderboard/dqn-between.json")
     p_select = sub.add_parser("select", help="evaluate select=best runs and their last weights")
     p_select.add_argument("checkpoints", nargs="+")
     p_select.add_argument("--out", default="leaderboard/dqn-select.json")
@@ -1065,6 +1106,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {seed_study(args.checkpoints, Path(args.out))}")
         elif args.command == "budget":
             print(f"wrote {budget_study(args.checkpoints, Path(args.out))}")
+        elif args.command == "runs":
+            print(f"wrote {runs_study(args.checkpoints, Path(args.out))}")
         elif args.command == "select":
             print(f"wrote {select_study(args.checkpoints, Path(args.out))}")
         elif args.command == "image-cost":

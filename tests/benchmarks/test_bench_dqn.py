@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -75,4 +76,57 @@ def test_training_throughput(benchmark, tmp_path, model, observation, loop):
         updates_per_s=round(steps_per_s * settings["gradient_steps"] / k, 1),
         samples_per_env_step=settings["batch_size"] * settings["gradient_steps"] / k,
         num_envs=k,
+    )
+
+
+#: The parts of one iteration of the default loop (PN-DQN 8x8, grid), each timed alone on
+#: both cores: what bounds the default's speed. 2.0 M steps at 32 environments are 57 800
+#: gradient steps after pre-training, so the parts of one gradient step times 57 800 are the
+#: least a full run can take with the default's replay ratio.
+ITERATION_PARTS = ("online forward+backward", "target forward", "clip+adam", "action pass")
+
+
+@pytest.mark.parametrize("part", ITERATION_PARTS)
+def test_default_iteration_parts(benchmark, part):
+    from planners.dqn.networks import q_input, q_network
+
+    torch.set_num_threads(2)
+    rng = np.random.default_rng(0)
+    batch, envs = FAST["batch_size"], FAST["num_envs"]
+    q_net, target_net = (q_network("dense", "grid", 8, 8) for _ in range(2))
+    target_net.load_state_dict(q_net.state_dict())
+    target_net.eval()
+    opt = torch.optim.Adam(q_net.parameters(), lr=FAST["lr"])
+
+    def states(count):
+        grids = rng.random((count, 8, 8)) < 0.2
+        return q_input(grids, rng.integers(64, size=count), rng.integers(64, size=count), "grid")
+
+    s, s_next, s_act = states(batch), states(batch), states(envs)
+    actions = torch.from_numpy(rng.integers(4, size=(batch, 1)))
+
+    def online():
+        q_net.train()
+        q_net(s).gather(1, actions).sum().backward()
+
+    def target():
+        with torch.no_grad():
+            target_net(s_next).max(dim=1)
+
+    def step():
+        torch.nn.utils.clip_grad_norm_(q_net.parameters(), FAST["max_grad_norm"])
+        opt.step()
+
+    def act():
+        q_net.eval()
+        with torch.no_grad():
+            q_net(s_act).argmax(dim=1)
+
+    online()  # gradients for clip+adam
+    run = dict(zip(ITERATION_PARTS, (online, target, step, act), strict=True))[part]
+    benchmark.group = "dqn-default-iteration-8x8"
+    benchmark.pedantic(run, rounds=50, iterations=1, warmup_rounds=5)
+    per_call = benchmark.stats.stats.mean
+    benchmark.extra_info.update(
+        ms=round(per_call * 1e3, 2), minutes_for_57800=round(per_call * 57_800 / 60, 1)
     )
