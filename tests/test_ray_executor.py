@@ -97,8 +97,9 @@ def local_ray():
 
 
 def test_ray_gives_the_scenarios_and_outcomes_of_the_process_pool(tmp_path, local_ray):
-    # A time limit no plan() of A* comes near, even on two busy cores: outcomes, not timing.
-    suite = load_suite(_suite(tmp_path, 300, time_s=2.0))
+    # A time limit no plan() of A* comes near, even on two cores busy with a training beside
+    # the tests (2 s was once exceeded there by a worker's first query): outcomes, not timing.
+    suite = load_suite(_suite(tmp_path, 300, time_s=30.0))
     stored = {}
     # The process pool, Ray (isolated, the default) and Ray planning in its worker processes.
     for executor, isolate in (("local", True), ("ray", True), ("ray", False)):
