@@ -98,8 +98,10 @@ train-paper: $(STAMP)
 	$(BIN)/python -m planners.dqn.report runs checkpoints/ratio-2-lr35/*.pt \
 		checkpoints/envs-48-bf16/*.pt --out leaderboard/dqn-between.json
 	$(MAKE) fast-48 && $(MAKE) fast-48-seed1
-	$(BIN)/python -m planners.dqn.report runs checkpoints/fast-48/*.pt \
+	$(BIN)/python -m planners.dqn.report runs checkpoints/fast-48/*-$(HASH_8).pt \
 		--out leaderboard/dqn-fast-30.json
+	$(BIN)/python -m planners.dqn.report runs checkpoints/fast-48/*-seed1.pt \
+		--out leaderboard/dqn-fast-seed1.json
 	$(BIN)/python -m planners.dqn.report table
 
 # The paper-exact loop against the default on 5x5 (PN-DQN, seed 0): the same number of steps,

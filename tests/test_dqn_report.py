@@ -79,6 +79,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         bf16_file=ROOT / "leaderboard" / "dqn-bf16.json",
         ratio_file=ROOT / "leaderboard" / "dqn-ratio-2.json",
         between_file=ROOT / "leaderboard" / "dqn-between.json",
+        second_seed_file=ROOT / "leaderboard" / "dqn-fast-seed1.json",
         image_note=ROOT / "leaderboard" / "dqn-image-cost.md",
     )
     assert out.read_text() == committed.read_text()

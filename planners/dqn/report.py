@@ -386,6 +386,7 @@ def table(
     bf16_file: Path = Path("leaderboard/dqn-bf16.json"),
     ratio_file: Path = Path("leaderboard/dqn-ratio-2.json"),
     between_file: Path = Path("leaderboard/dqn-between.json"),
+    second_seed_file: Path = Path("leaderboard/dqn-fast-seed1.json"),
     image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
@@ -456,6 +457,14 @@ def table(
         "One thread each, two trainings sharing the two cores (as in the budget study), so "
         "their wall times are not those of a run given both cores; beside the default run of "
         "the same model, seed and budget. Paired differences on the 2 000 held-out scenarios.",
+    )
+    lines += _fast_section(
+        second_seed_file,
+        budget_file,
+        "The 48-environment bfloat16 run on a second seed",
+        "Given both cores, but the test suite ran beside it for part of the run, so its wall "
+        "time is not a timing (seed 0's run above is); beside the default run of the same "
+        "seed and budget. Paired differences on the 2 000 held-out scenarios.",
     )
     lines += _plots(shipped, out.parent / "plots")
     if image_note is not None and image_note.is_file():
