@@ -97,7 +97,7 @@ train-paper: $(STAMP)
 	$(MAKE) -j2 ratio-2-lr35 envs-48-bf16
 	$(BIN)/python -m planners.dqn.report runs checkpoints/ratio-2-lr35/*.pt \
 		checkpoints/envs-48-bf16/*.pt --out leaderboard/dqn-between.json
-	$(MAKE) fast-48 && $(MAKE) fast-48-seed1
+	$(MAKE) fast-48 fast-48-seed1
 	$(BIN)/python -m planners.dqn.report runs checkpoints/fast-48/*-$(HASH_8).pt \
 		--out leaderboard/dqn-fast-30.json
 	$(BIN)/python -m planners.dqn.report runs checkpoints/fast-48/*-seed1.pt \

@@ -506,14 +506,9 @@ def _orderings(shipped: dict, budget_rows: list[dict]) -> list[str]:
         common = min(r["steps"] for r in runs.values())
         stand_ins = []
         for model, run in runs.items():
-            same = [
-                b
-                for b in budget_rows
-                if (b["model"], b["map"], b["seed"], b["steps"])
-                == (model, f"{side}x{side}", run["seed"], common)
-            ]
-            if run["steps"] != common and same:
-                runs[model] = same[0]
+            same = _run_at(budget_rows, model, f"{side}x{side}", run["seed"], common)
+            if run["steps"] != common and same is not None:
+                runs[model] = same
                 stand_ins.append(
                     f"{model} is shipped at {run['steps']:,} steps; here its run's "
                     f"{common:,}-step checkpoint (the budget study)."
@@ -823,15 +818,23 @@ FAST_INTRO = (
 )
 
 
-def _same_budget(row: dict, defaults: list[dict]) -> dict | None:
-    """The default run of ``row``'s model, map and seed at its budget: the same steps, to
-    within one vector step (a run of K environments stops at the first multiple of K)."""
-    k = _recorded_config(row)["num_envs"]
-    for base in defaults:
-        same = all(base[f] == row[f] for f in ("model", "map", "seed"))
-        if same and base["steps"] <= row["steps"] < base["steps"] + k:
-            return base
+def _run_at(
+    rows: list[dict], model: str, map_: str, seed: int, steps: int, within: int = 1
+) -> dict | None:
+    """The first of ``rows`` of that model, map and seed whose budget is ``steps`` or up to
+    ``within - 1`` steps fewer (a run of K environments stops at the first multiple of K)."""
+    for r in rows:
+        if (r["model"], r["map"], r["seed"]) == (model, map_, seed):
+            if 0 <= steps - r["steps"] < within:
+                return r
     return None
+
+
+def _same_budget(row: dict, defaults: list[dict]) -> dict | None:
+    """The default run of ``row``'s model, map and seed at its budget, to within one vector
+    step of ``row``'s environments."""
+    k = _recorded_config(row)["num_envs"]
+    return _run_at(defaults, row["model"], row["map"], row["seed"], row["steps"], k)
 
 
 def _fast_section(
