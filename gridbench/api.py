@@ -1,15 +1,34 @@
-"""The planner contract: what gridbench hands a planner and what it gets back.
+"""The planner contract: everything gridbench hands a planner, and everything a planner can
+return or declare. Nothing outside this module is part of the contract.
 
 Cells are ``(row, col)`` tuples; a grid is a 2-D numpy bool array with ``True`` = blocked.
 No planner grades itself: the runner times every ``plan()`` call and validates every path.
+
+What a plugin registers under the ``gridbench.planners`` entry-point group is one of:
+
+- a *factory*: a callable ``(**config) -> Planner | Declared``; the suite's ``planners:``
+  section supplies ``config``;
+- a factory wrapped with :func:`suite_aware`: it is called ``(suite: SuiteInfo, **config)``, so a
+  learned planner can find the weights trained on the suite's map distribution;
+- a :class:`PlannerFamily` (entry-point name ending in ``:*``): one object, many planners.
+
+A factory that has no weights for the suite raises :class:`Untrained`; one whose ``config`` is
+wrong raises :class:`ConfigError` (:func:`parse_config` does both the checking and the message).
+Trainers are registered under ``gridbench.trainers`` (see :class:`Trainer`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import types
+import typing
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
+
+from gridbench.errors import GridbenchError, close_matches
 
 Cell = tuple[int, int]
 
@@ -20,7 +39,10 @@ MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
 @dataclass(frozen=True)
 class Problem:
-    """One planning query: find a path from ``start`` to ``goal`` on ``grid``."""
+    """One planning query: find a path from ``start`` to ``goal`` on ``grid``.
+
+    ``start`` and ``goal`` must lie on the grid, on free cells (``ValueError`` otherwise).
+    """
 
     grid: np.ndarray
     start: Cell
@@ -35,8 +57,21 @@ class Problem:
             )
         if self.connectivity != 4:
             raise ValueError(f"Problem.connectivity must be 4, got {self.connectivity}")
-        object.__setattr__(self, "start", (int(self.start[0]), int(self.start[1])))
-        object.__setattr__(self, "goal", (int(self.goal[0]), int(self.goal[1])))
+        for what in ("start", "goal"):
+            cell = getattr(self, what)
+            try:
+                r, c = int(cell[0]), int(cell[1])
+            except (TypeError, ValueError, IndexError):
+                raise ValueError(
+                    f"Problem.{what} must be a (row, col) pair, got {cell!r}"
+                ) from None
+            if not (0 <= r < grid.shape[0] and 0 <= c < grid.shape[1]):
+                raise ValueError(
+                    f"Problem.{what} {(r, c)} is outside the {grid.shape[0]}x{grid.shape[1]} grid"
+                )
+            if grid[r, c]:
+                raise ValueError(f"Problem.{what} {(r, c)} is a blocked cell")
+            object.__setattr__(self, what, (r, c))
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -47,9 +82,10 @@ class Problem:
 class Budget:
     """What a planner may spend on one query.
 
-    ``time_s`` is the wall-clock limit the runner enforces; ``max_steps`` is the rollout step
-    limit for learned planners (the paper's max_step); ``train_episodes`` bounds learners that
-    train on the query map itself.
+    ``time_s`` is the wall-clock limit the runner enforces. ``max_steps`` is the suite's step
+    limit: a path with more steps than this is a failure (``too-long``) whoever returned it, and
+    rollout planners stop there. ``train_episodes`` bounds learners that train on the query map
+    itself.
     """
 
     time_s: float = 1.0
@@ -59,28 +95,249 @@ class Budget:
 
 @dataclass
 class PlanResult:
-    """What a planner returns. ``path`` runs from start to goal inclusive, or is None."""
+    """What ``plan()`` returns.
+
+    ``path`` runs from start to goal inclusive (each step to one of the 4 neighbours), or is
+    None. ``failure`` says why there is no path, in a few words (``"crash"``, ``"no solution
+    within the time limit"``); it becomes the failure's reason in the results and the
+    leaderboard. Counters: ``expansions`` = nodes taken off the open list (search planners),
+    ``samples`` = states sampled (sampling planners), ``steps`` = rollout steps (learners).
+    ``info`` is free-form JSON-able detail, stored with the result.
+    """
 
     path: list[Cell] | None
     expansions: int = 0
     samples: int = 0
     steps: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    failure: str = ""
 
 
 @runtime_checkable
 class Planner(Protocol):
-    """A planner: re-entrant, silent, no global state, all randomness from ``rng``."""
+    """A planner: re-entrant, silent, no global state, all randomness from ``rng``.
+
+    The runner builds one planner object per worker process and reuses it for every query of a
+    batch, so whatever a factory does once (loading weights, JIT compilation, warming up) is not
+    timed; only ``plan()`` is.
+    """
 
     def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult: ...
 
 
+@dataclass(frozen=True)
+class SuiteInfo:
+    """What a :func:`suite_aware` factory is told about the suite it runs on.
+
+    ``distribution`` is ``Suite.distribution()``: the map distribution a learner was trained on
+    (generator, size, parameters, step limit; ``generator`` is None for maps read from files),
+    the same for every seed, count and time limit. ``ref`` names the suite on the command line
+    (a shipped suite's name, or its file's path), for messages such as the train command.
+    """
+
+    name: str
+    distribution: Mapping[str, Any]
+    budget: Budget
+    ref: str = ""
+
+
+@dataclass(frozen=True)
+class Declaration:
+    """What a planner declares about itself (return it from a factory inside :class:`Declared`).
+
+    - ``rollout``: the planner walks a policy step by step, bounded by ``Budget.max_steps``
+      (its ``PlanResult.steps`` are rollout steps).
+    - ``weights``: a digest of the weights it loaded; part of the run's identity, so retrained
+      or changed weights make a new run. ``weights_path`` says where they came from.
+    - ``train_steps``, ``train_time_s``: what training those weights cost (stored with the run,
+      shown beside planning time).
+
+    A planner's identity is its distribution's version (or ``version``, where set) plus
+    ``weights``.
+    """
+
+    rollout: bool = False
+    version: str = ""
+    weights: str = ""
+    weights_path: str = ""
+    train_steps: int | None = None
+    train_time_s: float | None = None
+
+
+@dataclass(frozen=True)
+class Declared:
+    """A factory's return value when it has something to declare: the planner and its
+    :class:`Declaration`."""
+
+    planner: Planner
+    declaration: Declaration
+
+
+class Untrained(Exception):
+    """Raised by a factory that has no weights for the suite's distribution. The message is the
+    command that trains them (``gridbench train pn-dqn --suite maze_31x31``); the runner records
+    every query as ``untrained`` with it, and the leaderboard lists the planner apart."""
+
+
+class ConfigError(GridbenchError, ValueError):
+    """A planner's configuration is wrong: the message names the planner and the key or value
+    at fault (one line)."""
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+@dataclass(frozen=True)
+class SuiteAwareFactory:
+    """A factory that is called ``(suite: SuiteInfo, **config)``; made by :func:`suite_aware`."""
+
+    factory: Callable[..., Any]
+
+    def __call__(self, suite: SuiteInfo | None = None, **config: Any) -> Any:
+        return self.factory(suite, **config)
+
+    @property
+    def __doc__(self) -> str | None:  # type: ignore[override]
+        return self.factory.__doc__
+
+
+def suite_aware(factory: Callable[..., Any]) -> SuiteAwareFactory:
+    """Mark a factory as wanting the :class:`SuiteInfo` of the suite it runs on (first
+    argument; None when the planner is made outside a suite)."""
+    return SuiteAwareFactory(factory)
+
+
 @runtime_checkable
-class Learner(Planner, Protocol):
-    """A planner that is trained before it plans, and whose weights can be saved and loaded."""
+class PlannerFamily(Protocol):
+    """Many planners behind one entry point (``ompl:*``): members are ``prefix:name``."""
 
-    def train(self, source: Any, budget: Budget, **kwargs: Any) -> dict[str, Any]: ...
+    def names(self) -> list[str]:
+        """The member names, without the prefix."""
+        ...
 
-    def save(self, path: str) -> None: ...
+    def make(self, name: str, **config: Any) -> Planner | Declared:
+        """Build member ``name`` with ``config``."""
+        ...
 
-    def load(self, path: str) -> None: ...
+
+@runtime_checkable
+class Trainer(Protocol):
+    """What ``gridbench train NAME`` resolves NAME to (entry-point group ``gridbench.trainers``).
+
+    ``train`` trains on the suite's map distribution and returns a one-line summary; it writes
+    its weights where the matching planner's factory will find them (or to ``out``), resumes
+    from its own saved state unless ``restart``, and raises :class:`ConfigError` for a bad
+    setting in ``settings`` (``--set FIELD=VALUE``, values as strings).
+    """
+
+    def train(
+        self,
+        suite: Any,
+        *,
+        seed: int = 0,
+        steps: int | None = None,
+        settings: Mapping[str, str] | None = None,
+        out: str | None = None,
+        restart: bool = False,
+        progress: bool | None = None,
+    ) -> str: ...
+
+    def threads(self, settings: Mapping[str, str] | None = None) -> int:
+        """CPU threads one training with ``settings`` uses (a sweep reserves that many)."""
+        ...
+
+
+def _accepts(hint: Any, value: Any) -> Any:
+    """``value`` as type ``hint`` (ints for floats, exact types otherwise), or raise TypeError."""
+    origin = typing.get_origin(hint)
+    if hint is Any:
+        return value
+    if origin is typing.Union or origin is types.UnionType:
+        for arm in typing.get_args(hint):
+            try:
+                return _accepts(arm, value)
+            except TypeError:
+                continue
+        raise TypeError
+    if origin is typing.Literal:
+        if (
+            value in typing.get_args(hint)
+            and type(value) is not bool
+            or (isinstance(value, bool) and value in typing.get_args(hint))
+        ):
+            return value
+        raise TypeError
+    if hint is type(None):
+        if value is None:
+            return None
+        raise TypeError
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        raise TypeError
+    if hint is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise TypeError
+    if hint is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        raise TypeError
+    if hint is str:
+        if isinstance(value, str):
+            return value
+        raise TypeError
+    if origin in (tuple, list) and isinstance(value, list | tuple):
+        args = typing.get_args(hint)
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(args) != len(value):
+                raise TypeError
+            return tuple(_accepts(a, v) for a, v in zip(args, value, strict=True))
+        inner = args[0] if args else Any
+        items = [_accepts(inner, v) for v in value]
+        return tuple(items) if origin is tuple else items
+    if origin in (dict, Mapping) and isinstance(value, Mapping):
+        return dict(value)
+    if isinstance(hint, type) and isinstance(value, hint):
+        return value
+    raise TypeError
+
+
+def _type_text(hint: Any) -> str:
+    if typing.get_origin(hint) is typing.Literal:
+        return " or ".join(repr(a) for a in typing.get_args(hint))
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
+
+
+C = TypeVar("C")
+
+
+def parse_config(cls: type[C], config: Mapping[str, Any], planner: str) -> C:
+    """``cls(**config)`` for a dataclass ``cls``, checked against its type hints: an unknown
+    key gets "did you mean", a value of the wrong type names the key, its value and the type
+    wanted (an int is accepted for a float), and a ValueError raised by the dataclass's own
+    ``__post_init__`` (range checks) becomes a ConfigError with its message. Every built-in
+    planner checks its config with this."""
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    hints = typing.get_type_hints(cls)
+    values: dict[str, Any] = {}
+    for key, value in config.items():
+        if key not in fields:
+            hint = close_matches(str(key), fields, quote=True)
+            known = ", ".join(sorted(fields)) or "none"
+            raise ConfigError(
+                f"unknown config key {key!r} for planner {planner!r}{hint}; known keys: {known}"
+            )
+        try:
+            values[key] = _accepts(hints[key], value)
+        except TypeError:
+            raise ConfigError(
+                f"config key {key!r} for planner {planner!r} must be {_type_text(hints[key])}, "
+                f"got {value!r}"[:300]
+            ) from None
+    try:
+        return cls(**values)
+    except GridbenchError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"planner {planner!r}: {exc}".splitlines()[0][:300]) from None

@@ -1,4 +1,4 @@
-"""The ``gridbench`` command line: run | planners | suites | show | leaderboard | train.
+"""The ``gridbench`` command line: run | planners | suites | show | leaderboard | train | forget.
 
 Every user error ends with one line on stderr (``gridbench: error: ...``) and exit code 2;
 ``--debug`` shows the traceback instead.
@@ -29,7 +29,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run planners on a suite and store the results")
     run.add_argument("suite", help="suite YAML file")
     run.add_argument(
-        "--planners", default="all", help="'all' or comma-separated names (default: all)"
+        "--planners",
+        default="all",
+        help="'all', or comma-separated names; a family's members as one: 'ompl:*' "
+        "(default: all; see `gridbench planners`)",
     )
     run.add_argument(
         "--workers",
@@ -52,6 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(
+        "--rerun",
+        action="store_true",
+        help="plan every query again into a new run, even where results are stored",
+    )
+    run.add_argument(
         "--grace",
         type=float,
         default=1.0,
@@ -72,11 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("planners", help="list planners and whether they are available")
 
-    suites = sub.add_parser("suites", help="list suites")
-    suites.add_argument("--dir", default="suites", help="folder to search (default: suites)")
+    suites = sub.add_parser("suites", help="list the shipped suites, by the name to use")
+    suites.add_argument("--dir", default=None, help="list the suite files in this folder instead")
 
     show = sub.add_parser("show", help="describe a suite and optionally draw some of its maps")
-    show.add_argument("suite", help="suite YAML file")
+    show.add_argument("suite", help="a shipped suite's name (see `gridbench suites`) or YAML file")
     show.add_argument("--png", default=None, help="write a PNG of the first maps here")
     show.add_argument("--count", type=int, default=6, help="maps in the PNG (default: 6)")
     show.add_argument("--planner", default=None, help="draw this planner's paths too")
@@ -96,13 +104,15 @@ def build_parser() -> argparse.ArgumentParser:
     board.add_argument("--out", default="leaderboard", help="output folder (default: leaderboard)")
     board.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default: 0)")
 
-    train = sub.add_parser("train", help="train a learned planner (dqn, p-dqn, n-dqn, pn-dqn)")
+    train = sub.add_parser("train", help="train a learned planner (see `gridbench train --list`)")
     train.add_argument(
-        "model", help="dqn, p-dqn, n-dqn or pn-dqn; several, comma-separated, make a sweep"
+        "model",
+        nargs="?",
+        help="a registered trainer (gridbench.trainers); several, comma-separated, make a sweep",
     )
-    train.add_argument("--suite", required=True, help="suite YAML file: its map distribution")
+    train.add_argument("--list", action="store_true", help="list the registered trainers")
+    train.add_argument("--suite", help="suite (name or YAML file): its map distribution")
     train.add_argument("--steps", type=int, default=None, help="environment steps in all")
-    train.add_argument("--obs", choices=["grid", "image"], default="grid", help="observation")
     train.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
     train.add_argument(
         "--seeds",
@@ -114,25 +124,35 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs",
         type=int,
         default=None,
-        help="trainings at once in a sweep (default: one per core, one thread each)",
+        help="trainings at once in a sweep (default: as many as the cores allow, at the "
+        "trainer's threads each: --set threads=1 for one per core)",
     )
     _add_executor(train)
-    train.add_argument("--device", default="cpu", help="torch device (default: cpu)")
-    train.add_argument(
-        "--paper",
-        action="store_true",
-        help="paper-exact loop: 1 environment, 1 gradient step of 32 per step (slow)",
-    )
     train.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="change a setting of the model's config, e.g. --set depth=false (repeatable)",
+        help="a setting of the trainer, e.g. --set depth=false or --set obs=image (repeatable)",
     )
     train.add_argument("--out", default=None, help="checkpoint file (default: where run looks)")
     train.add_argument("--restart", action="store_true", help="ignore a saved training state")
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    forget = sub.add_parser(
+        "forget", help="remove stored runs (by planner, suite or config) and their results"
+    )
+    forget.add_argument(
+        "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
+    )
+    forget.add_argument("--planner", default=None, help="planner name, or a glob: 'ompl:*'")
+    forget.add_argument("--suite", default=None, help="suite name or suite hash")
+    forget.add_argument(
+        "--config", default=None, metavar="JSON", help="planner config, as JSON: '{\"w\": 2}'"
+    )
+    forget.add_argument(
+        "--yes", action="store_true", help="remove without asking (needed without a terminal)"
+    )
     return parser
 
 
@@ -200,21 +220,23 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cmd_leaderboard(args)
     if args.command == "train":
         return cmd_train(args)
+    if args.command == "forget":
+        return cmd_forget(args)
     raise GridbenchError(f"unknown command {args.command!r}")
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from gridbench import registry
-    from gridbench.metrics import summarize
+    from gridbench.execution import Limits
     from gridbench.runner import run_suite
+    from gridbench.stats import summarize
     from gridbench.store import Store, default_db
     from gridbench.suite import load_suite
-    from gridbench.workers import Limits
 
     if args.workers is not None and args.workers < 1:
         raise GridbenchError(f"--workers must be at least 1, got {args.workers}")
     if args.executor == "ray":
-        from gridbench.ray_executor import import_ray
+        from gridbench.execution.ray_pool import import_ray
 
         import_ray()  # without Ray: one line that says how to install it
     elif args.ray_address:
@@ -253,18 +275,25 @@ def cmd_run(args: argparse.Namespace) -> int:
             limits=limits,
             executor=args.executor,
             ray_address=args.ray_address,
+            rerun=args.rerun,
         )
-        results = {o.planner: store.results(o.run_id) for o in outcomes}
-    summaries = [summarize(name, rows, seed=suite.seed) for name, rows in results.items()]
+        results = {o.planner: store.results(o.run_id) for o in outcomes if not o.untrained}
+    # The leaderboard's default bootstrap seed (0), so that both print the same intervals.
+    summaries = [summarize(name, rows) for name, rows in results.items()]
     print(
         f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
         f"{suite.count} scenarios) -> {db}"
     )
-    if suite.source_report() is not None:
-        print(f"  maps: {suite.source_report().describe()}")
+    if suite.scenario_report() is not None:
+        print(f"  maps: {suite.scenario_report().describe()}")
     for o in outcomes:
-        if o.skipped:
-            print(f"  {o.planner}: {o.skipped} results already in the database, {o.new} new")
+        if o.untrained:
+            print(f"  {o.planner}: not trained for this suite; {o.untrained}")
+        elif o.skipped:
+            print(
+                f"  {o.planner}: {o.skipped} results already in the database, {o.new} new "
+                "(--rerun plans them again)"
+            )
     print(format_summary(summaries))
     for name, rows in results.items():
         reasons = Counter(r["reason"] for r in rows if not r["success"])
@@ -307,7 +336,7 @@ def format_summary(summaries: Sequence) -> str:
 
 
 def _scaled(est, factor: float):
-    from gridbench.metrics import Estimate
+    from gridbench.stats import Estimate
 
     return Estimate(est.value * factor, est.low * factor, est.high * factor, est.n)
 
@@ -347,32 +376,32 @@ def cmd_planners() -> int:
 
 
 def cmd_suites(args: argparse.Namespace) -> int:
-    from gridbench.suite import find_suites, load_suite
+    """The shipped suites by the name ``run``, ``show`` and ``train`` take (or the files of
+    ``--dir``), with the name results are stored under, maps, scenarios and description."""
+    from gridbench.suite import find_suites, load_suite, shipped_suites
 
-    paths = find_suites(args.dir)
-    if not paths:
-        raise GridbenchError(f"{args.dir}: no suite files (*.yaml) found")
-    for path in paths:
+    if args.dir is None:
+        suites = shipped_suites()
+    else:
+        suites = {str(path): path for path in find_suites(args.dir)}
+        if not suites:
+            raise GridbenchError(f"{args.dir}: no suite files (*.yaml) found")
+    width = max(len(label) for label in suites)
+    print(f"{'SUITE':{width}s}  {'STORED AS':16s} {'MAPS':8s} {'SIZE':>9s} {'SCENARIOS':>9s}")
+    for label, path in suites.items():
         try:
             s = load_suite(path)
         except GridbenchError as exc:
-            print(f"{path}  invalid: {exc}")
+            print(f"{label:{width}s}  invalid: {exc}")
             continue
         if s.maps is not None:
             # Reads no map file: the maps may not be here (see --maps-dir).
-            count = ".scen" if s.requested_count is None else str(s.requested_count)
+            kind, count = s.source, ".scen" if s.requested_count is None else str(s.count)
             n = len(s.maps.files)  # entries: a folder or glob may stand for several maps
             size = f"{n} map{'' if n == 1 else 's'}"
-            print(
-                f"{str(path):32s} {s.name:16s} {s.source:8s} {size:>9s} "
-                f"{count:>6s} scenarios  {s.description}"
-            )
-            continue
-        size = f"{s.height}x{s.width}"
-        print(
-            f"{str(path):32s} {s.name:16s} {s.generator:8s} {size:>9s} "
-            f"{s.count:6d} scenarios  {s.description}"
-        )
+        else:
+            kind, count, size = str(s.generator), str(s.count), f"{s.height}x{s.width}"
+        print(f"{label:{width}s}  {s.name:16s} {kind:8s} {size:>9s} {count:>9s}  {s.description}")
     return 0
 
 
@@ -387,8 +416,8 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"description: {suite.description}")
     print(f"hash:        {suite.hash}   seed: {suite.seed}")
     print(f"maps:        {suite.describe_maps()}")
-    if suite.source_report() is not None:
-        print(f"             {suite.source_report().describe()}")
+    if suite.scenario_report() is not None:
+        print(f"             {suite.scenario_report().describe()}")
         shapes = sorted({m.grid.shape for m in suite.map_files()})
         sizes = ", ".join(f"{h}x{w}" for h, w in shapes[:6]) + (", ..." if len(shapes) > 6 else "")
         print(f"             sizes {sizes}")
@@ -407,7 +436,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         s = chosen[0]
         octile = "" if s.octile_optimal is None else f", .scen octile length {s.octile_optimal}"
         print(
-            f"scenario:    #{s.index} id {s.id} ({s.source}): start {s.start}, goal {s.goal}, "
+            f"scenario:    #{s.index} id {s.id} ({s.origin}): start {s.start}, goal {s.goal}, "
             f"BFS optimum {s.optimal}{octile}"
         )
     else:
@@ -438,10 +467,17 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
     paths: list = [None] * len(scenarios)
     if planner_name:
         from gridbench import registry
-        from gridbench.api import Problem
-        from gridbench.runner import query_rng
+        from gridbench.api import Problem, Untrained
+        from gridbench.execution.worker import query_rng
+        from gridbench.runner import suite_info
 
-        planner = registry.make(planner_name, **suite.config_for(planner_name))
+        try:
+            built = registry.build(planner_name, suite.config_for(planner_name), suite_info(suite))
+        except Untrained as exc:
+            raise GridbenchError(
+                f"--planner {planner_name}: not trained for this suite; {exc}"
+            ) from None
+        planner = built.planner
         for i, s in enumerate(scenarios):
             res = planner.plan(
                 Problem(s.grid, s.start, s.goal),
@@ -500,50 +536,47 @@ def _with_checkpoints(suite, values: Sequence[str]):
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from gridbench import registry
     from gridbench.suite import load_suite
 
-    try:
-        from planners.dqn.config import FAST, config_from
-        from planners.dqn.train import train
-    except ImportError as exc:
-        raise GridbenchError(f"training needs the learn extra (torch): {exc}") from None
+    if args.list:
+        for name in registry.trainer_names():
+            print(name)
+        return 0
+    if not args.model:
+        raise GridbenchError("train: name a trainer (gridbench train --list shows them)")
+    if not args.suite:
+        raise GridbenchError("train: --suite is required")
     if args.steps is not None and args.steps < 1:
         raise GridbenchError(f"--steps must be at least 1, got {args.steps}")
     if args.seed < 0:
         raise GridbenchError(f"--seed must be >= 0, got {args.seed}")
-    suite = load_suite(args.suite)
-    overrides: dict = {} if args.paper else dict(FAST)
-    overrides.update(_pairs(args.set, "--set"))
-    if args.steps is not None:
-        overrides["total_steps"] = args.steps
-    models = [m.strip() for m in args.model.split(",") if m.strip()]
-    seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
-    for model in models:
-        config_from(model, overrides)  # every model and setting checked before anything runs
     if args.ray_address and args.executor != "ray":
         raise GridbenchError("--ray-address needs --executor ray")
-    if len(models) * len(seeds) > 1 or args.executor == "ray":
-        return _train_sweep(args, suite, models, seeds, overrides)
-    config = config_from(models[0], overrides)
-    result = train(
-        config,
-        suite,
-        observation=args.obs,
-        seed=seeds[0],
-        device=args.device,
-        out=args.out,
-        restart=args.restart,
-        progress=False if args.no_progress else None,
-    )
-    if result.resumed_from:
-        print(f"resumed at step {result.resumed_from}")
-    m = result.metrics
-    print(
-        f"{config.model} ({args.obs}) trained {result.steps} steps on {suite.name}: "
-        f"held-out success {m['eval_success']:.3f}, accuracy {m['eval_accuracy']:.3f} -> "
-        f"{result.path} (curves {result.curves})"
-    )
-    return 0
+    if args.jobs is not None and args.jobs < 1:
+        raise GridbenchError(f"--jobs must be at least 1, got {args.jobs}")
+    suite = load_suite(args.suite)
+    settings = _pairs(args.set, "--set")
+    names = [m.strip() for m in args.model.split(",") if m.strip()]
+    if not names:
+        raise GridbenchError(f"train: no trainer named in {args.model!r}")
+    trainers = {name: registry.trainer(name) for name in names}
+    seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
+    if len(names) * len(seeds) == 1 and args.executor == "local":
+        line = trainers[names[0]].train(
+            suite,
+            seed=seeds[0],
+            steps=args.steps,
+            settings=settings,
+            out=args.out,
+            restart=args.restart,
+            progress=False if args.no_progress else None,
+        )
+        print(line)
+        return 0
+    if args.out:
+        raise GridbenchError("--out names one checkpoint; a sweep writes each to its default path")
+    return _train_sweep(args, suite, trainers, seeds, settings)
 
 
 def _seeds(text: str) -> list[int]:
@@ -558,35 +591,89 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
-def _train_sweep(args, suite, models: list[str], seeds: list[int], overrides: dict) -> int:
-    from planners.dqn.sweep import TrainJob, run_sweep
+def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) -> int:
+    """Each (trainer, seed) as one task of the execution layer (local processes or Ray)."""
+    import os
 
-    if args.out:
-        raise GridbenchError("--out names one checkpoint; a sweep writes each to its default path")
-    if args.device != "cpu":
-        raise GridbenchError("training runs on the CPU in this version; use --device cpu")
-    if args.jobs is not None and args.jobs < 1:
-        raise GridbenchError(f"--jobs must be at least 1, got {args.jobs}")
+    from gridbench.execution.tasks import run_tasks
+    from gridbench.training import train_one
+
     if args.executor == "ray":
-        from gridbench.ray_executor import import_ray
+        from gridbench.execution.ray_pool import import_ray
 
         import_ray()
-    jobs = [
-        TrainJob(m, str(suite.path), args.obs, s, overrides, restart=args.restart, index=i)
-        for i, (m, s) in enumerate((m, s) for m in models for s in seeds)
+    jobs = [(name, seed) for name in trainers for seed in seeds]
+    items = [
+        {
+            "trainer": name,
+            "suite": str(suite.path),
+            "seed": seed,
+            "steps": args.steps,
+            "settings": settings,
+            "restart": args.restart,
+        }
+        for name, seed in jobs
     ]
-    print(f"training {len(jobs)} jobs ({', '.join(models)} x seeds {seeds}) on {args.executor}")
-    outcomes = run_sweep(
-        jobs,
-        executor=args.executor,
-        workers=args.jobs,
-        threads=int(overrides["threads"]) if "threads" in overrides else None,
-        address=args.ray_address,
-        report=lambda outcome: print(outcome.line(), flush=True),
+    cores = os.cpu_count() or 1
+    cpus = max(trainers[name].threads(settings) for name in trainers)
+    workers = args.jobs or max(1, min(len(items), cores // cpus))
+    print(
+        f"training {len(items)} jobs ({', '.join(trainers)} x seeds {seeds}) on {args.executor}",
+        flush=True,
     )
-    failed = [o for o in outcomes if not o.ok]
-    print(f"{len(outcomes) - len(failed)} of {len(outcomes)} trainings finished")
+    failed = 0
+    for outcome in run_tasks(
+        train_one, items, args.executor, workers=workers, cpus=cpus, address=args.ray_address
+    ):
+        name, seed = jobs[outcome.index]
+        if outcome.ok:
+            print(f"{name} seed {seed}: {outcome.value} ({outcome.wall_s:.0f} s)", flush=True)
+        else:
+            failed += 1
+            print(f"FAILED {name} seed {seed}: {outcome.error}", flush=True)
+    print(f"{len(items) - failed} of {len(items)} trainings finished")
     return 1 if failed else 0
+
+
+def cmd_forget(args: argparse.Namespace) -> int:
+    import json
+
+    from gridbench.store import Store, default_db
+
+    if args.planner is None and args.suite is None and args.config is None:
+        raise GridbenchError("forget: say which runs: --planner, --suite and/or --config")
+    config = None
+    if args.config is not None:
+        try:
+            config = json.loads(args.config)
+        except ValueError as exc:
+            raise GridbenchError(f"--config is not JSON: {exc}") from None
+        if not isinstance(config, dict):
+            raise GridbenchError("--config must be a JSON object, e.g. '{}'")
+    db = args.db or default_db()
+    if not Path(db).is_file():
+        raise GridbenchError(f"{db}: no such results database")
+    with Store(db) as store:
+        runs = store.matching_runs(args.planner, args.suite, config)
+        if not runs:
+            print(f"no stored run matches in {db}")
+            return 0
+        print(f"{len(runs)} run(s) in {db} will be removed:")
+        for r in runs:
+            print(
+                f"  run {r['id']}: {r['planner']} {r['planner_config']} on {r['suite']} "
+                f"(hash {r['suite_hash']}, seed {r['seed']}), {r['results']} results"
+            )
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise GridbenchError("forget: nothing removed; add --yes to remove these runs")
+            answer = input("remove them? [y/N] ").strip().lower()
+            if answer not in ("y", "yes"):
+                print("nothing removed")
+                return 0
+        removed = store.forget(r["id"] for r in runs)
+    print(f"removed {removed} run(s)")
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,14 +1,11 @@
-"""The paper's grid navigation MDP (PAPER.md, "The task" and "Observation") as a gymnasium env.
+"""The paper's grid navigation MDP as a gymnasium environment, and its observations.
 
-``GridNavEnv`` is one episode at a time, registered as ``gridbench/GridNav-v0`` when gridbench
-is imported; ``gridbench.vector_env.GridNavVectorEnv`` steps many at once with numpy (it is the
-id's vector entry point, so ``gymnasium.make_vec`` builds it). Both follow the rules defined
-here:
-
-- a move into a free cell goes there; a move into an obstacle or off the grid is a *crash*: the
-  agent stays where it was and the episode terminates with ``Rewards.crash``;
-- entering the goal terminates with ``Rewards.reach``; any other move earns ``Rewards.step``;
-- after ``max_steps`` moves without either, the episode is truncated.
+The MDP is that of Lv et al., "Path Planning via an Improved DQN-based Learning Policy" (IEEE
+Access 2019); its rules (moves, crashes, reaching the goal, the step limit, the rewards of
+eq. 9) are written once, in ``gridbench.mdp``. ``GridNavEnv`` plays one episode at a time and is
+registered as ``gridbench/GridNav-v0`` when gridbench is imported;
+``gridbench.vector_env.GridNavVectorEnv`` steps many at once (it is the id's vector entry point,
+so ``gymnasium.make_vec`` builds it). Both wrap ``gridbench.mdp.Episodes``.
 
 Observations are four binary planes [background, obstacle, agent, goal]: ``grid`` at cell
 resolution (4 x H x W), ``image`` the paper's 80 x 80 version. Each cell belongs to exactly one
@@ -21,7 +18,6 @@ makes the image from the grid planes (numpy or torch, any batch shape); ``paper_
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
 from typing import Any
 
 import cv2
@@ -29,10 +25,14 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from gridbench.api import MOVES, Cell
+from gridbench.api import Cell
 from gridbench.errors import GridbenchError
+from gridbench.mdp import Episodes
+from gridbench.mdp import Rewards as Rewards  # re-exported: the env's public names
+from gridbench.mdp import neighbour_table as neighbour_table
+from gridbench.mdp import transition_table as transition_table
 from gridbench.render import draw_map
-from gridbench.scenario_source import ScenarioQueue, as_source, check_fixed_scenario
+from gridbench.scenarios import ScenarioBatch, as_source, check_fixed_scenario
 
 ENV_ID = "gridbench/GridNav-v0"
 
@@ -60,57 +60,6 @@ PAPER_COLOURS: dict[str, tuple[int, int, int]] = {
 #: Marker of the agent in ``render()`` pictures (the map, start and goal come from
 #: ``gridbench.render.draw_map``).
 AGENT_COLOUR = (255, 150, 0)
-
-
-@dataclass(frozen=True)
-class Rewards:
-    """Reward values (the paper's eq. 9 with our choice r_reach = +1, r_crash = -1)."""
-
-    reach: float = 1.0
-    """Entering the goal (terminates)."""
-    crash: float = -1.0
-    """Moving into an obstacle or off the grid (terminates; the agent does not move)."""
-    step: float = 0.0
-    """Every other move, including one that ends the episode by the step limit."""
-
-    @classmethod
-    def of(cls, value: Rewards | Mapping[str, float] | None) -> Rewards:
-        """``value`` as Rewards: None gives the defaults, a mapping overrides some of them."""
-        if value is None:
-            return cls()
-        if isinstance(value, Rewards):
-            return value
-        if not isinstance(value, Mapping):
-            raise GridbenchError(f"rewards must be a Rewards or a mapping, got {value!r}")
-        known = [f.name for f in fields(cls)]
-        for key, number in value.items():
-            if key not in known:
-                raise GridbenchError(f"unknown reward {key!r}; known: {', '.join(known)}")
-            if isinstance(number, bool) or not isinstance(number, int | float | np.number):
-                raise GridbenchError(f"reward {key!r} must be a number, got {number!r}")
-        return cls(**{key: float(number) for key, number in value.items()})
-
-
-def neighbour_table(height: int, width: int) -> np.ndarray:
-    """(H*W, 4) int64: the flat cell that action ``a`` leads to from each cell, -1 off the grid."""
-    rows, cols = np.divmod(np.arange(height * width), width)
-    table = np.empty((height * width, len(MOVES)), dtype=np.int64)
-    for action, (dr, dc) in enumerate(MOVES):
-        r, c = rows + dr, cols + dc
-        inside = (r >= 0) & (r < height) & (c >= 0) & (c < width)
-        table[:, action] = np.where(inside, r * width + c, -1)
-    return table
-
-
-def transition_table(grid: np.ndarray) -> np.ndarray:
-    """(H*W, 4) int64: where action ``a`` takes the agent from each cell; -1 means a crash.
-
-    The deterministic dynamics of the MDP on one map, for learners that step it many times.
-    """
-    grid = np.asarray(grid, dtype=np.bool_)
-    table = neighbour_table(*grid.shape)
-    blocked = np.append(grid.ravel(), True)  # index -1 (off the grid) reads the True at the end
-    return np.where(blocked[table], -1, table)
 
 
 def grid_planes(grid: np.ndarray, agent: Cell, goal: Cell) -> np.ndarray:
@@ -277,11 +226,11 @@ class GridNavEnv(gymnasium.Env):
     """Navigate a grid map from a start cell to a goal cell without touching an obstacle.
 
     ## Description
-    The MDP of Lv et al., "Path Planning via an Improved DQN-Based Learning Policy" (IEEE Access
-    2019), as PAPER.md pins it down. Every episode is a fresh scenario E(M, s, g): a 4-connected
-    grid map with obstacles and a start and a goal that are connected. By default it is the
-    paper's 8x8 setting (every cell blocked with probability p ~ U[0.1, 0.3] drawn per map, step
-    limit 25); any suite, generator or fixed list of scenarios can stand in.
+    The MDP of Lv et al., "Path Planning via an Improved DQN-based Learning Policy" (IEEE Access
+    2019), with the rules of ``gridbench.mdp``. Every episode is a fresh scenario E(M, s, g): a
+    4-connected grid map with obstacles and a start and a goal that are connected. By default it
+    is the paper's 8x8 setting (every cell blocked with probability p ~ U[0.1, 0.3] drawn per map,
+    step limit 25); any suite, generator or fixed list of scenarios can stand in.
 
     ## Action Space
     `Discrete(4)`: one cell per step.
@@ -329,7 +278,7 @@ class GridNavEnv(gymnasium.Env):
                          params={"loops": 0.1}, max_steps=100)
     ```
     - `source`: where episodes come from: a `Suite` or suite file (its *distribution*, never
-      its evaluation scenarios), a `gridbench.scenario_source.ScenarioSource`, or one or a list
+      its evaluation scenarios), a `gridbench.scenarios.ScenarioSource`, or one or a list
       of fixed scenarios. None: the distribution given by `generator` ("random"), `params`
       (the generator's defaults), `size` (8), `min_distance` (1) and `max_distance` (the step
       limit, so every episode can be solved).
@@ -367,12 +316,11 @@ class GridNavEnv(gymnasium.Env):
         self.batch_size = batch_size
         self.observation_space = observation_space(observation, self.height, self.width, image_size)
         self.action_space = spaces.Discrete(len(ACTIONS))
-        self._neighbours = neighbour_table(self.height, self.width)
-        self._queue: ScenarioQueue | None = None
-        self._blocked = np.zeros(self.height * self.width + 1, dtype=np.bool_)
-        self._grid = np.zeros((self.height, self.width), dtype=np.bool_)
-        self._start = self._agent = self._goal = 0
-        self._optimal = self._steps = 0
+        # One episode of the MDP; its scenarios are drawn batch_size at a time.
+        self._episode = Episodes(
+            self.source, 1, max_steps=self.max_steps, rewards=self.rewards, batch_size=batch_size
+        )
+        self._start = 0
         self._done = True
         self._reset_called = False
         self._trail: list[Cell] = []
@@ -387,8 +335,9 @@ class GridNavEnv(gymnasium.Env):
         unknown = sorted(set(options) - {"scenario"})
         if unknown:
             raise GridbenchError(f"unknown reset option {unknown[0]!r}; known: scenario")
-        if seed is not None or self._queue is None:
-            self._queue = ScenarioQueue(self.source, self.np_random, self.batch_size)
+        episode = self._episode
+        if seed is not None or episode.queue is None:
+            episode.seed(self.np_random)
         if "scenario" in options:
             grid, start, goal, optimal = check_fixed_scenario(options["scenario"], "scenario")
             if grid.shape != (self.height, self.width):
@@ -396,18 +345,22 @@ class GridNavEnv(gymnasium.Env):
                     f"scenario: the map is {grid.shape[0]}x{grid.shape[1]}, this environment's "
                     f"observations are for {self.height}x{self.width} maps"
                 )
+            w = self.width
+            episode.start(
+                np.array([0]),
+                ScenarioBatch(
+                    np.array(grid, dtype=np.bool_)[None],
+                    np.array([start[0] * w + start[1]]),
+                    np.array([goal[0] * w + goal[1]]),
+                    np.array([optimal]),
+                ),
+            )
         else:
-            grid, start, goal, optimal = self._queue.take(1).cells(0)
-        self._grid = np.array(grid, dtype=np.bool_)
-        self._blocked[:-1] = self._grid.ravel()
-        self._blocked[-1] = True  # index -1: off the grid
-        self._start = self._agent = start[0] * self.width + start[1]
-        self._goal = goal[0] * self.width + goal[1]
-        self._optimal = int(optimal)
-        self._steps = 0
+            episode.reset()
+        self._start = int(episode.agents[0])
         self._done = False
         self._reset_called = True
-        self._trail = [start]
+        self._trail = [self.agent]
         return self._observe(), self._info(False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -416,19 +369,12 @@ class GridNavEnv(gymnasium.Env):
             raise gymnasium.error.ResetNeeded(
                 "the episode has ended (or never started): call reset() before step()"
             )
-        target = int(self._neighbours[self._agent, action])
-        self._steps += 1
-        if self._blocked[target]:
-            terminated, reached, reward = True, False, self.rewards.crash
-        else:
-            self._agent = target
-            self._trail.append(divmod(target, self.width))
-            reached = target == self._goal
-            terminated = reached
-            reward = self.rewards.reach if reached else self.rewards.step
-        truncated = not terminated and self._steps >= self.max_steps
+        t = self._episode.step(np.array([action]))
+        if not t.crashed[0]:
+            self._trail.append(self.agent)
+        terminated, truncated = bool(t.terminated[0]), bool(t.truncated[0])
         self._done = terminated or truncated
-        return self._observe(), float(reward), terminated, truncated, self._info(reached)
+        return self._observe(), float(t.rewards[0]), terminated, truncated, self._info(t.reached[0])
 
     def render(self) -> np.ndarray | None:
         """RGB picture (uint8) of the map, start, goal, the trail so far and the agent."""
@@ -440,10 +386,9 @@ class GridNavEnv(gymnasium.Env):
         if not self._reset_called:
             raise gymnasium.error.ResetNeeded("call reset() before render()")
         start = divmod(self._start, self.width)
-        goal = divmod(self._goal, self.width)
-        image = draw_map(self._grid, start, goal, path=self._trail)
+        image = draw_map(self.grid, start, self.goal, path=self._trail)
         px = image.shape[0] // self.height
-        r, c = divmod(self._agent, self.width)
+        r, c = self.agent
         inset = max(1, px // 4)
         cv2.rectangle(
             image,
@@ -459,27 +404,31 @@ class GridNavEnv(gymnasium.Env):
     @property
     def agent(self) -> Cell:
         """The agent's cell."""
-        return divmod(self._agent, self.width)
+        return divmod(int(self._episode.agents[0]), self.width)
 
     @property
     def goal(self) -> Cell:
-        return divmod(self._goal, self.width)
+        return divmod(int(self._episode.goals[0]), self.width)
 
     @property
     def grid(self) -> np.ndarray:
         """The current map (a copy; True = blocked)."""
-        return self._grid.copy()
+        return self._episode.grids[0].copy()
 
     def _observe(self) -> np.ndarray:
-        planes = grid_planes_batch(
-            self._grid[None], np.array([self._agent]), np.array([self._goal])
-        )[0]
+        episode = self._episode
+        planes = grid_planes_batch(episode.grids, episode.agents, episode.goals)[0]
         if self.observation == "image":
             return grid_to_image_planes(planes, self.image_size)
         return planes
 
     def _info(self, reached: bool) -> dict[str, Any]:
-        return {"optimal": self._optimal, "steps": self._steps, "reached": bool(reached)}
+        episode = self._episode
+        return {
+            "optimal": int(episode.optimal[0]),
+            "steps": int(episode.steps[0]),
+            "reached": bool(reached),
+        }
 
 
 def make_source(source: Any, max_steps: int | None, distribution: Mapping[str, Any]) -> Any:
@@ -491,6 +440,20 @@ def make_source(source: Any, max_steps: int | None, distribution: Mapping[str, A
             f"unknown environment argument {unknown[0]!r}; the scenario distribution takes "
             f"{', '.join(sorted(known))}"
         )
+    from pathlib import Path
+
+    from gridbench.scenarios import DistributionSource
+    from gridbench.suite import Suite, load_suite
+
+    if isinstance(source, str | Path):
+        source = load_suite(source)
+    if isinstance(source, Suite):
+        if distribution:
+            raise GridbenchError(
+                f"{', '.join(sorted(distribution))} cannot be given together with a source "
+                "(a suite): the source already says where scenarios come from"
+            )
+        source = DistributionSource.from_suite(source)
     distribution = dict(distribution)
     if source is None and "max_distance" not in distribution:
         # Every episode of the default distribution can be solved within the step limit.

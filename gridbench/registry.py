@@ -6,27 +6,39 @@ package metadata only: listing names and descriptions imports no plugin code (de
 read from the plugin's source with ``ast``). A plugin is imported when it is made or checked, and
 one that fails to import is reported as unavailable with its error while the others still work.
 
-A *family* entry point has a name ending in ``:*`` (``ompl:*``) and resolves to an object with
-``names() -> list[str]`` (the member names without the prefix) and ``make(name, **config)``;
-its members appear as ``ompl:<Name>``. Members are known only once the family is loaded.
+What an entry point may resolve to (a factory, a ``suite_aware`` factory, a ``PlannerFamily``)
+and what a factory may return or raise is the contract in ``gridbench.api``. A *family* entry
+point has a name ending in ``:*`` (``ompl:*``); its members appear as ``ompl:<Name>`` and are
+known only once the family is loaded. ``build`` makes a planner and says what identifies it: its
+distribution's version plus, for learners, the digest of the weights it declared.
+
+The same discovery serves trainers (group ``gridbench.trainers``): ``trainer(name)``.
 """
 
 from __future__ import annotations
 
 import ast
-import difflib
 import importlib.util
-import inspect
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from gridbench.api import Planner
-from gridbench.errors import GridbenchError
+from gridbench.api import (
+    ConfigError,
+    Declaration,
+    Declared,
+    Planner,
+    PlannerFamily,
+    SuiteAwareFactory,
+    SuiteInfo,
+    Trainer,
+)
+from gridbench.errors import GridbenchError, close_matches
 
 GROUP = "gridbench.planners"
+TRAINER_GROUP = "gridbench.trainers"
 FAMILY_SUFFIX = ":*"
 
 
@@ -41,20 +53,46 @@ class PlannerInfo:
     distribution: str = ""
 
 
-@cache
-def _entry_points() -> dict[str, EntryPoint]:
+@dataclass(frozen=True)
+class Built:
+    """A planner made for a run, with what it declared and what identifies it."""
+
+    planner: Planner
+    declaration: Declaration = field(default_factory=Declaration)
+    version: str = ""
+
+    @property
+    def identity(self) -> dict[str, str]:
+        """Part of the run's key: the planner's version and its weights' digest."""
+        ident = {"version": self.declaration.version or self.version}
+        if self.declaration.weights:
+            ident["weights"] = self.declaration.weights
+        return ident
+
+
+def _discover(group: str, what: str) -> dict[str, EntryPoint]:
     found: dict[str, EntryPoint] = {}
-    for ep in entry_points(group=GROUP):
+    for ep in entry_points(group=group):
         if ep.name in found and found[ep.name].value != ep.value:
             warnings.warn(
-                f"planner name {ep.name!r} is claimed by both {found[ep.name].value} and "
+                f"{what} name {ep.name!r} is claimed by both {found[ep.name].value} and "
                 f"{ep.value}; using the first",
                 RuntimeWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
             continue
         found[ep.name] = ep
     return found
+
+
+@cache
+def _entry_points() -> dict[str, EntryPoint]:
+    return _discover(GROUP, "planner")
+
+
+@cache
+def _trainer_points() -> dict[str, EntryPoint]:
+    return _discover(TRAINER_GROUP, "trainer")
 
 
 def _families() -> dict[str, EntryPoint]:
@@ -99,37 +137,57 @@ def names(expand_families: bool = True) -> list[str]:
 
 def _unknown(name: str) -> GridbenchError:
     known = names()
-    close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
-    hint = f"; did you mean {', '.join(close)}?" if close else ""
-    return GridbenchError(f"unknown planner {name!r}{hint} (known: {', '.join(known)})")
+    return GridbenchError(
+        f"unknown planner {name!r}{close_matches(name, known)} (known: {', '.join(known)})"
+    )
 
 
-def _accepts_suite(factory: Any) -> bool:
-    try:
-        return "suite" in inspect.signature(factory).parameters
-    except (TypeError, ValueError):
-        return False
-
-
-def make(name: str, suite: dict[str, Any] | None = None, **config: Any) -> Planner:
-    """Build the planner registered as ``name`` with ``config``.
-
-    ``suite`` describes the suite being run (``Suite.distribution()``); it is passed on only to
-    factories that take a ``suite`` parameter (learners use it to find the checkpoint trained on
-    that distribution), so ``suite`` is a reserved configuration key.
-    """
+def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | None = None) -> Built:
+    """Build the planner registered as ``name`` with ``config``, for ``suite`` (told to
+    ``suite_aware`` factories only). Raises ``ConfigError`` for a bad config, ``Untrained`` from
+    a learner without weights for the suite, ``GridbenchError`` for an unknown name."""
+    config = dict(config or {})
     if name in _entry_points() and not name.endswith(FAMILY_SUFFIX):
-        factory = _load(name)
-        if suite is not None and _accepts_suite(factory):
-            config = {**config, "suite": suite}
-        return factory(**config)
-    prefix, sep, member = name.partition(":")
-    if sep and prefix in _families():
+        target = _load(name)
+        if isinstance(target, SuiteAwareFactory):
+            made = target.factory(suite, **config)
+        elif callable(target):
+            made = target(**config)
+        else:
+            raise GridbenchError(
+                f"planner {name!r}: its entry point is a {type(target).__name__}, "
+                "not a factory (see gridbench.api)"
+            )
+    else:
+        prefix, sep, member = name.partition(":")
+        if not (sep and prefix in _families()):
+            raise _unknown(name)
         family = _load(prefix + FAMILY_SUFFIX)
+        if not isinstance(family, PlannerFamily):
+            raise GridbenchError(f"planner family {prefix!r} is not a PlannerFamily")
         if member not in family.names():
             raise _unknown(name)
-        return family.make(member, **config)
-    raise _unknown(name)
+        made = family.make(member, **config)
+    version = version_of(name)
+    if isinstance(made, Declared):
+        return Built(made.planner, made.declaration, version)
+    if not isinstance(made, Planner):
+        raise ConfigError(
+            f"planner {name!r}: its factory returned a {type(made).__name__}, not a Planner"
+        )
+    return Built(made, Declaration(), version)
+
+
+def make(name: str, **config: Any) -> Planner:
+    """The planner registered as ``name``, made with ``config`` outside any suite."""
+    return build(name, config).planner
+
+
+def version_of(name: str) -> str:
+    """The version of the distribution that registers ``name`` ("" if unknown)."""
+    ep = _entry_point_for(name)
+    dist = ep.dist if ep is not None else None
+    return str(dist.version) if dist is not None else ""
 
 
 def check(name: str) -> PlannerInfo:
@@ -156,8 +214,8 @@ def _entry_point_for(name: str) -> EntryPoint | None:
 
 def _distribution(name: str) -> str:
     ep = _entry_point_for(name)
-    dist = getattr(ep, "dist", None) if ep is not None else None
-    return getattr(dist, "name", "") or ""
+    dist = ep.dist if ep is not None else None
+    return str(dist.name) if dist is not None else ""
 
 
 def describe(name: str) -> str:
@@ -222,8 +280,34 @@ def resolve(spec: str) -> list[str]:
     return list(dict.fromkeys(out))
 
 
+def trainer_names() -> list[str]:
+    """Registered trainer names, sorted."""
+    return sorted(_trainer_points())
+
+
+def trainer(name: str) -> Trainer:
+    """The trainer registered as ``name`` (group ``gridbench.trainers``)."""
+    eps = _trainer_points()
+    if name not in eps:
+        known = trainer_names()
+        raise GridbenchError(
+            f"unknown trainer {name!r}{close_matches(name, known)} "
+            f"(known: {', '.join(known) or 'none'})"
+        )
+    try:
+        obj = eps[name].load()
+    except Exception as exc:  # a broken plugin is unavailable, not fatal
+        raise GridbenchError(
+            f"trainer {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
+        ) from exc
+    if not isinstance(obj, Trainer):
+        raise GridbenchError(f"trainer {name!r}: {type(obj).__name__} is not a gridbench Trainer")
+    return obj
+
+
 def refresh() -> None:
     """Forget discovered entry points and loaded plugins (after installing a plugin)."""
     _entry_points.cache_clear()
+    _trainer_points.cache_clear()
     _load.cache_clear()
     _source_docstring.cache_clear()

@@ -1,14 +1,18 @@
-"""The leaderboard's statistics: seeded, vectorised bootstrap intervals and paired tests.
+"""Every interval and test of gridbench: seeded, vectorised bootstrap intervals and paired tests.
 
-Everything here is plain numpy (no scipy at run time) and deterministic for a given seed.
+The ``gridbench run`` summary and the leaderboard both call :func:`summarize_arrays` (the summary
+through :func:`summarize`), so for the same results and seed they print the same numbers.
+Everything here is plain numpy (no scipy, pandas or matplotlib at run time) and deterministic for
+a given seed.
 
-- Resampling is over *scenarios*. One suite's bootstrap is one matrix of resample counts ``W``
-  (``n_boot`` rows, one column per scenario; each row is a multinomial draw of n scenarios out of
-  n). Every mean on that suite (a planner's success rate, its accuracy over its successes, a
-  paired difference between two planners) is a ratio of weighted sums, ``W @ (x * m) / W @ m``,
-  where the mask ``m`` marks the scenarios the statistic is defined on. All planners and pairs of
-  one suite share ``W``, so a difference is resampled scenario by scenario: that is what makes the
-  bootstrap paired. One matrix product computes thousands of replicates of hundreds of statistics.
+- Resampling is over *scenarios*. A bootstrap on n scenarios is one matrix of resample counts
+  ``W`` (``n_boot`` rows, one column per scenario; each row is a multinomial draw of n scenarios
+  out of n), and :func:`scenario_resample` draws it from the seed and n alone. Every mean on those
+  scenarios (a planner's success rate, its accuracy over its successes, a paired difference between
+  two planners) is a ratio of weighted sums, ``W @ (x * m) / W @ m``, where the mask ``m`` marks
+  the scenarios the statistic is defined on. All planners and pairs of one suite share ``W``, so a
+  difference is resampled scenario by scenario: that is what makes the bootstrap paired. One
+  matrix product computes thousands of replicates of hundreds of statistics.
 - Quantiles (median and p95 planning time) use the exact law of a resample's order statistics
   instead of resampling: the (j+1)-th smallest of n uniforms is Beta(j+1, n-j), and a resample of
   sorted data ``x`` is ``x[floor(n * U)]`` for uniform ``U``. Drawing that Beta variable (and the
@@ -23,12 +27,15 @@ Everything here is plain numpy (no scipy at run time) and deterministic for a gi
 
 from __future__ import annotations
 
+import functools
+import json
 import math
-from dataclasses import dataclass
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-
-from gridbench.metrics import Estimate
 
 #: Bootstrap replicates per statistic.
 N_BOOT = 2000
@@ -36,19 +43,44 @@ N_BOOT = 2000
 CONFIDENCE = 0.95
 #: Significance level of every comparison.
 ALPHA = 0.05
+#: Per-query means a summary carries: the result counters, then the training that learners which
+#: train on each query's own map report in a result's ``info``.
+COUNTERS = ("expansions", "samples", "steps", "train_steps", "train_time_s")
+#: The status of the results of a learned planner that has no weights for the suite.
+UNTRAINED = "untrained"
 
 _NAN = float("nan")
+# Streams of one bootstrap seed: the scenario resample and the order-statistic draws.
+_RESAMPLE, _QUANTILES = 0, 1
+
+Seed = int | np.random.SeedSequence | np.random.Generator
 
 
-def _generator(seed: int | np.random.SeedSequence | np.random.Generator) -> np.random.Generator:
+@dataclass(frozen=True)
+class Estimate:
+    """A statistic with its 95% bootstrap confidence interval; NaN where there is no data."""
+
+    value: float
+    low: float
+    high: float
+    n: int
+
+    def format(self, fmt: str = "{:.4f}") -> str:
+        if self.n == 0 or np.isnan(self.value):
+            return "n/a"
+        return f"{fmt.format(self.value)} [{fmt.format(self.low)}, {fmt.format(self.high)}]"
+
+
+_NO_DATA = Estimate(_NAN, _NAN, _NAN, 0)
+
+
+def _generator(seed: Seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
     return np.random.default_rng(seed)
 
 
-def resample_counts(
-    n: int, n_boot: int = N_BOOT, seed: int | np.random.SeedSequence | np.random.Generator = 0
-) -> np.ndarray:
+def resample_counts(n: int, n_boot: int = N_BOOT, seed: Seed = 0) -> np.ndarray:
     """``(n_boot, n)`` float32 counts: how often each of ``n`` items is in each resample."""
     rng = _generator(seed)
     counts = np.zeros((n_boot, n), dtype=np.float32)
@@ -62,6 +94,21 @@ def resample_counts(
         idx += offsets[:k]
         counts[start : start + k] = np.bincount(idx.ravel(), minlength=k * n).reshape(k, n)
     return counts
+
+
+@functools.lru_cache(maxsize=2)
+def scenario_resample(n: int, n_boot: int = N_BOOT, seed: int = 0) -> np.ndarray:
+    """The resample counts of ``n`` scenarios under bootstrap seed ``seed``: the one matrix every
+    mean on those scenarios uses (run summary, leaderboard entries and paired comparisons).
+    Read-only, and drawn once for all the runs of a suite."""
+    counts = resample_counts(n, n_boot, np.random.SeedSequence([seed, _RESAMPLE]))
+    counts.flags.writeable = False
+    return counts
+
+
+def quantile_generator(seed: int = 0) -> np.random.Generator:
+    """The generator of the order-statistic draws of bootstrap seed ``seed``."""
+    return np.random.default_rng(np.random.SeedSequence([seed, _QUANTILES]))
 
 
 def percentile_interval(replicates: np.ndarray, confidence: float = CONFIDENCE) -> np.ndarray:
@@ -128,16 +175,13 @@ def mean_estimates(
     return [
         Estimate(float(point[j]), float(interval[0, j]), float(interval[1, j]), int(sizes[j]))
         if sizes[j] > 0
-        else Estimate(_NAN, _NAN, _NAN, 0)
+        else _NO_DATA
         for j in range(point.size)
     ]
 
 
 def quantile_replicates(
-    values: np.ndarray,
-    q: float,
-    n_boot: int = N_BOOT,
-    seed: int | np.random.SeedSequence | np.random.Generator = 0,
+    values: np.ndarray, q: float, n_boot: int = N_BOOT, seed: Seed = 0
 ) -> tuple[float, np.ndarray]:
     """``np.quantile(values, q)`` and ``n_boot`` bootstrap replicates of it, drawn from the exact
     law of a resample's order statistics (see the module docstring). NaNs are dropped."""
@@ -166,16 +210,145 @@ def quantile_ci(
     values: np.ndarray,
     q: float,
     n_boot: int = N_BOOT,
-    seed: int | np.random.SeedSequence | np.random.Generator = 0,
+    seed: Seed = 0,
     confidence: float = CONFIDENCE,
 ) -> Estimate:
     """The ``q`` quantile of ``values`` with its percentile-bootstrap interval."""
     value, reps = quantile_replicates(values, q, n_boot, seed)
     n = int(np.count_nonzero(~np.isnan(np.asarray(values, dtype=float))))
     if n == 0:
-        return Estimate(_NAN, _NAN, _NAN, 0)
+        return _NO_DATA
     low, high = percentile_interval(reps, confidence)[:, 0]
     return Estimate(value, float(low), float(high), n)
+
+
+def bootstrap_ci(
+    values: Sequence[float] | np.ndarray,
+    statistic: str = "mean",
+    n_boot: int = N_BOOT,
+    confidence: float = CONFIDENCE,
+    seed: int = 0,
+) -> Estimate:
+    """``statistic`` (``mean``, ``median`` or ``pNN``) of one sample with its percentile-bootstrap
+    interval: :func:`mean_estimates` over :func:`scenario_resample`, or :func:`quantile_ci`."""
+    x = np.asarray(values, dtype=float).ravel()
+    if statistic == "mean":
+        return mean_estimates(scenario_resample(x.size, n_boot, seed), x, confidence=confidence)[0]
+    if statistic == "median":
+        q = 0.5
+    elif statistic.startswith("p") and statistic[1:].isdigit() and int(statistic[1:]) <= 100:
+        q = int(statistic[1:]) / 100.0
+    else:
+        raise ValueError(f"unknown statistic {statistic!r} (mean, median or pNN)")
+    return quantile_ci(x, q, n_boot, quantile_generator(seed), confidence)
+
+
+# --------------------------------------------------------------------------------------------
+# One planner's summary on one suite
+
+
+@dataclass(frozen=True)
+class Summary:
+    """The summary of one planner (one run) on one suite."""
+
+    planner: str
+    queries: int
+    success: Estimate
+    accuracy: Estimate  # over successful queries
+    time_median: Estimate  # seconds, over the queries with a planning time
+    time_p95: Estimate
+    failures: dict[str, int]  # status -> count, over the queries that failed
+    #: Mean per query of each of :data:`COUNTERS` (``n == 0`` where no result has it).
+    counters: dict[str, Estimate] = field(default_factory=dict)
+
+    @property
+    def untrained(self) -> bool:
+        """Every query is ``untrained``: a learned planner without weights for the suite."""
+        return self.queries > 0 and self.failures.get(UNTRAINED, 0) == self.queries
+
+
+def summarize_arrays(
+    planner: str,
+    success: np.ndarray,
+    accuracy: np.ndarray,
+    time_s: np.ndarray,
+    status: Sequence[str] | np.ndarray,
+    counters: Mapping[str, np.ndarray] | None = None,
+    seed: int = 0,
+    n_boot: int = N_BOOT,
+) -> Summary:
+    """The summary of one run from its results as arrays, one entry per scenario in suite order
+    (NaN where a value is missing): success and accuracy (over successes) and each counter as
+    means over :func:`scenario_resample`, planning time median and p95 by :func:`quantile_ci`."""
+    ok = np.asarray(success, dtype=bool).ravel()
+    n = ok.size
+    counters = counters or {}
+    columns = [ok.astype(float), np.asarray(accuracy, dtype=float).ravel()]
+    columns += [np.asarray(counters.get(c, np.full(n, _NAN)), dtype=float) for c in COUNTERS]
+    masks = [np.ones(n, dtype=bool), ok] + [np.ones(n, dtype=bool)] * len(COUNTERS)
+    means = mean_estimates(
+        scenario_resample(n, n_boot, seed), np.column_stack(columns), np.column_stack(masks)
+    )
+    times = np.asarray(time_s, dtype=float).ravel()
+    times = times[np.isfinite(times)]
+    rng = quantile_generator(seed)
+    time_median = quantile_ci(times, 0.5, n_boot, rng)
+    time_p95 = quantile_ci(times, 0.95, n_boot, rng)
+    failed = Counter(str(s) for s, good in zip(status, ok, strict=True) if not good)
+    return Summary(
+        planner=planner,
+        queries=n,
+        success=means[0],
+        accuracy=means[1],
+        time_median=time_median,
+        time_p95=time_p95,
+        failures=dict(sorted(failed.items())),
+        counters=dict(zip(COUNTERS, means[2:], strict=True)),
+    )
+
+
+def summarize(
+    planner: str, rows: Sequence[Mapping[str, Any]], seed: int = 0, n_boot: int = N_BOOT
+) -> Summary:
+    """The summary of one run from its result rows (as ``Store.results`` gives them: ``success``,
+    ``accuracy``, ``time_s``, ``status`` and the counters; a learner's per-query training in
+    ``info``), in scenario order. The leaderboard computes the same numbers."""
+    rows = sorted(rows, key=lambda r: (r.get("scenario_index", 0), str(r.get("scenario_id", ""))))
+
+    def column(name: str) -> np.ndarray:
+        return np.array([_number(r, name) for r in rows], dtype=float)
+
+    return summarize_arrays(
+        planner,
+        np.array([bool(r["success"]) for r in rows], dtype=bool),
+        column("accuracy"),
+        column("time_s"),
+        [str(r["status"]) for r in rows],
+        {c: column(c) for c in COUNTERS},
+        seed=seed,
+        n_boot=n_boot,
+    )
+
+
+def _number(row: Mapping[str, Any], name: str) -> float:
+    """``row[name]`` as a float (NaN where missing); a learner's per-query training figures are
+    read from the row's ``info`` when the row has no such key."""
+    value = row.get(name)
+    if value is None and name in ("train_steps", "train_time_s"):
+        info = row.get("info")
+        if isinstance(info, str):
+            try:
+                info = json.loads(info)
+            except ValueError:
+                info = None
+        value = info.get(name) if isinstance(info, Mapping) else None
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        return _NAN
+    return float(value)
+
+
+# --------------------------------------------------------------------------------------------
+# Tests and paired comparisons
 
 
 def binomial_two_sided_p(k: int, n: int) -> float:
@@ -208,6 +381,62 @@ def mcnemar(a: np.ndarray, b: np.ndarray) -> McNemar:
     only_a = int(np.count_nonzero(a & ~b))
     only_b = int(np.count_nonzero(b & ~a))
     return McNemar(only_a, only_b, binomial_two_sided_p(only_a, only_a + only_b))
+
+
+@dataclass(frozen=True)
+class Paired:
+    """A paired comparison of runs A and B on the scenarios both have results for."""
+
+    success: Estimate  # A's success rate minus B's
+    accuracy: Estimate  # mean of A's accuracy minus B's, on the scenarios both solved
+    log_time_ratio: Estimate  # mean of log(B's time / A's time)
+    time_ratio: Estimate  # its exponential: the geometric mean of B's time / A's (> 1: A faster)
+    mcnemar: McNemar
+
+    @property
+    def significant(self) -> dict[str, bool]:
+        """Per metric: success by McNemar at :data:`ALPHA`, the others when the interval of
+        the difference excludes zero."""
+        return {
+            "success": self.mcnemar.p_value < ALPHA,
+            "accuracy": excludes(self.accuracy),
+            "time": excludes(self.log_time_ratio),
+        }
+
+
+def compare_pairs(
+    counts: np.ndarray,
+    pairs: Sequence[tuple[int, int]],
+    present: np.ndarray,
+    success: np.ndarray,
+    accuracy: np.ndarray,
+    time_s: np.ndarray,
+) -> list[Paired]:
+    """Paired comparisons of columns ``(i, j)`` of the ``(scenario, run)`` arrays (``present``:
+    the run has a result for the scenario), all under the resample ``counts``."""
+    if not pairs:
+        return []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_t = np.where(time_s > 0, np.log(time_s), np.nan)
+    diffs, masks = [], []
+    for i, j in pairs:
+        both = present[:, i] & present[:, j]
+        diffs += [
+            success[:, i].astype(float) - success[:, j],
+            accuracy[:, i] - accuracy[:, j],
+            log_t[:, j] - log_t[:, i],
+        ]
+        masks += [both, both & success[:, i] & success[:, j], both]
+    est = mean_estimates(counts, np.column_stack(diffs), np.column_stack(masks))
+    out = []
+    for k, (i, j) in enumerate(pairs):
+        both = present[:, i] & present[:, j]
+        succ, acc, log_ratio = est[3 * k : 3 * k + 3]
+        ratio = Estimate(
+            *(math.exp(x) for x in (log_ratio.value, log_ratio.low, log_ratio.high)), log_ratio.n
+        )
+        out.append(Paired(succ, acc, log_ratio, ratio, mcnemar(success[both, i], success[both, j])))
+    return out
 
 
 def excludes(estimate: Estimate, value: float = 0.0) -> bool:

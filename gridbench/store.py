@@ -1,9 +1,12 @@
 """The results store: SQLite in WAL mode, one row per run and one per (run, scenario).
 
-A run is identified by (suite hash, planner, planner config, seed): running the same command again
-finds the same run and skips the scenarios it already holds, so a killed run resumes where it
-stopped. Results are committed as they arrive; ``UNIQUE(run_id, scenario_id)`` guarantees each
-(planner, scenario) result is stored exactly once.
+This module is the only one that knows the schema: everything else reads and writes through
+``Store``. A run is identified by (suite hash, planner, planner config, planner identity, seed,
+attempt): the planner identity is its package version plus, for learners, a digest of the weights
+it loaded, so a retrained planner makes a new run. Running the same command again finds the same
+run and skips the scenarios it already holds, so a killed run resumes where it stopped;
+``--rerun`` opens the next attempt instead. Results are committed as they arrive;
+``UNIQUE(run_id, scenario_id)`` guarantees each (planner, scenario) result is stored once.
 """
 
 from __future__ import annotations
@@ -12,8 +15,8 @@ import json
 import os
 import sqlite3
 import time
-from collections.abc import Iterable
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +25,8 @@ from gridbench.errors import GridbenchError
 #: Where results go unless ``--db`` or ``GRIDBENCH_DB`` says otherwise.
 DEFAULT_DB = "results.sqlite"
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -40,7 +44,12 @@ CREATE TABLE IF NOT EXISTS runs (
     machine TEXT NOT NULL,
     started REAL NOT NULL,
     finished REAL,
-    UNIQUE (suite_hash, planner, planner_config, seed)
+    planner_identity TEXT NOT NULL DEFAULT '{}',
+    attempt INTEGER NOT NULL DEFAULT 0,
+    train_steps INTEGER,
+    train_time_s REAL,
+    weights_path TEXT NOT NULL DEFAULT '',
+    UNIQUE (suite_hash, planner, planner_config, planner_identity, seed, attempt)
 );
 CREATE TABLE IF NOT EXISTS results (
     run_id INTEGER NOT NULL REFERENCES runs(id),
@@ -84,6 +93,13 @@ RESULT_FIELDS = (
 
 @dataclass(frozen=True)
 class RunKey:
+    """What identifies a run (and what is stored with it).
+
+    ``planner_identity`` is ``{"version": ..., "weights": ...}`` (``registry.Built.identity``);
+    ``train_steps``, ``train_time_s`` and ``weights_path`` are a learner's training record,
+    stored with the run but not part of its identity.
+    """
+
     suite: str
     suite_path: str
     suite_hash: str
@@ -91,39 +107,94 @@ class RunKey:
     planner_config: dict[str, Any]
     seed: int
     scenarios: int
+    planner_identity: dict[str, str] = field(default_factory=dict)
+    train_steps: int | None = None
+    train_time_s: float | None = None
+    weights_path: str = ""
+
+    def config_text(self) -> str:
+        return json.dumps(self.planner_config, sort_keys=True, default=str)
+
+    def identity_text(self) -> str:
+        return json.dumps(self.planner_identity, sort_keys=True)
 
 
 class Store:
-    """A results database. Use as a context manager or call ``close()``."""
+    """A results database. Use as a context manager or call ``close()``.
 
-    def __init__(self, path: str | Path, timeout_s: float = 30.0) -> None:
+    ``readonly`` opens an existing database for reading (the leaderboard): nothing is created
+    or migrated, and a file that is missing or not a gridbench database is an error.
+    """
+
+    def __init__(self, path: str | Path, timeout_s: float = 30.0, readonly: bool = False) -> None:
         self.path = Path(path)
+        self.readonly = readonly
+        if readonly and not self.path.is_file():
+            raise GridbenchError(f"{self.path}: no such results database")
         if self.path.parent and not self.path.parent.exists():
             raise GridbenchError(f"{self.path}: the database's folder does not exist")
         try:
-            self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
+            if readonly:
+                uri = f"file:{self.path.resolve()}?mode=ro"
+                self.conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None)
+            else:
+                self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
             self.conn.row_factory = sqlite3.Row
-            self.conn.execute("PRAGMA journal_mode=WAL")
-            self.conn.execute("PRAGMA synchronous=NORMAL")
-            self.conn.execute("PRAGMA foreign_keys=ON")
-            with self._transaction():
-                for statement in _SCHEMA.split(";"):
-                    if statement.strip():
-                        self.conn.execute(statement)
-                self.conn.execute(
-                    "INSERT OR IGNORE INTO meta(key, value) VALUES ('schema_version', ?)",
-                    (str(SCHEMA_VERSION),),
-                )
+            if not readonly:
+                self.conn.execute("PRAGMA journal_mode=WAL")
+                self.conn.execute("PRAGMA synchronous=NORMAL")
+                self.conn.execute("PRAGMA foreign_keys=ON")
+                with self._transaction():
+                    for statement in _SCHEMA.split(";"):
+                        if statement.strip():
+                            self.conn.execute(statement)
+                    self.conn.execute(
+                        "INSERT OR IGNORE INTO meta(key, value) VALUES ('schema_version', ?)",
+                        (str(SCHEMA_VERSION),),
+                    )
             version = self.conn.execute(
                 "SELECT value FROM meta WHERE key = 'schema_version'"
             ).fetchone()[0]
-        except sqlite3.DatabaseError as exc:
+        except (sqlite3.DatabaseError, TypeError) as exc:
             raise GridbenchError(f"{self.path}: not a usable gridbench database: {exc}") from None
-        if int(version) > SCHEMA_VERSION:
+        try:
+            version = int(version)
+        except ValueError:
+            raise GridbenchError(
+                f"{self.path}: not a usable gridbench database: schema_version {version!r}"
+            ) from None
+        if version > SCHEMA_VERSION:
             raise GridbenchError(
                 f"{self.path}: made by a newer gridbench (schema {version}, this one reads "
                 f"{SCHEMA_VERSION})"
             )
+        if version < SCHEMA_VERSION and not readonly:
+            self._migrate(version)
+        self.version = version if readonly else SCHEMA_VERSION
+
+    def _migrate(self, version: int) -> None:
+        """Schema 1 -> 2: runs gain the planner identity, an attempt number and the training
+        record, and the identity joins the run key. Old runs keep an empty identity, so the
+        next run of the same planner plans again (what made the old results is unknown)."""
+        if version != 1:
+            raise GridbenchError(f"{self.path}: unknown schema version {version}")
+        old = (
+            "id, suite, suite_path, suite_hash, planner, planner_config, seed, scenarios, "
+            "versions, git_commit, machine, started, finished"
+        )
+        self.conn.execute("PRAGMA foreign_keys=OFF")
+        try:
+            with self._transaction():
+                self.conn.execute("ALTER TABLE runs RENAME TO runs_v1")
+                create = _SCHEMA.split("CREATE TABLE IF NOT EXISTS runs")[1].split(";")[0]
+                self.conn.execute("CREATE TABLE runs" + create)
+                self.conn.execute(f"INSERT INTO runs ({old}) SELECT {old} FROM runs_v1")
+                self.conn.execute("DROP TABLE runs_v1")
+                self.conn.execute(
+                    "UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),)
+                )
+        finally:
+            self.conn.execute("PRAGMA foreign_keys=ON")
 
     def _transaction(self):
         return _Transaction(self.conn)
@@ -137,33 +208,44 @@ class Store:
     def close(self) -> None:
         self.conn.close()
 
-    def open_run(self, key: RunKey, provenance: dict[str, Any]) -> int:
-        """The id of the run for ``key``, created if new."""
-        config = json.dumps(key.planner_config, sort_keys=True, default=str)
+    def _find(self, key: RunKey) -> sqlite3.Row | None:
+        """The latest attempt of the run ``key`` names, if any."""
+        return self.conn.execute(
+            "SELECT id, attempt FROM runs WHERE suite_hash=? AND planner=? AND planner_config=? "
+            "AND planner_identity=? AND seed=? ORDER BY attempt DESC LIMIT 1",
+            (key.suite_hash, key.planner, key.config_text(), key.identity_text(), key.seed),
+        ).fetchone()
+
+    def open_run(self, key: RunKey, provenance: dict[str, Any], rerun: bool = False) -> int:
+        """The id of the run for ``key`` (its latest attempt), created if new; with ``rerun``,
+        always a new attempt."""
         with self._transaction():
-            row = self.conn.execute(
-                "SELECT id FROM runs WHERE suite_hash=? AND planner=? AND planner_config=? "
-                "AND seed=?",
-                (key.suite_hash, key.planner, config, key.seed),
-            ).fetchone()
-            if row is not None:
+            row = self._find(key)
+            if row is not None and not rerun:
                 return int(row["id"])
+            attempt = 0 if row is None else int(row["attempt"]) + 1
             cur = self.conn.execute(
                 "INSERT INTO runs (suite, suite_path, suite_hash, planner, planner_config, seed, "
-                "scenarios, versions, git_commit, machine, started) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+                "scenarios, versions, git_commit, machine, started, planner_identity, attempt, "
+                "train_steps, train_time_s, weights_path) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                 (
                     key.suite,
                     key.suite_path,
                     key.suite_hash,
                     key.planner,
-                    config,
+                    key.config_text(),
                     key.seed,
                     key.scenarios,
                     json.dumps(provenance.get("versions", {}), sort_keys=True),
                     provenance.get("git_commit", ""),
                     json.dumps(provenance.get("machine", {}), sort_keys=True),
                     time.time(),
+                    key.identity_text(),
+                    attempt,
+                    key.train_steps,
+                    key.train_time_s,
+                    key.weights_path,
                 ),
             )
             return int(cur.lastrowid)
@@ -207,6 +289,7 @@ class Store:
             self.conn.execute("UPDATE runs SET finished=? WHERE id=?", (time.time(), run_id))
 
     def results(self, run_id: int) -> list[dict[str, Any]]:
+        """One run's results in scenario order, ``path`` and ``info`` parsed."""
         rows = self.conn.execute(
             "SELECT * FROM results WHERE run_id=? ORDER BY scenario_index", (run_id,)
         ).fetchall()
@@ -219,8 +302,70 @@ class Store:
             out.append(d)
         return out
 
+    def all_results(self, columns: Sequence[str] | None = None) -> list[dict[str, Any]]:
+        """Every stored result as stored (``path`` and ``info`` as JSON text, ``success`` 0/1),
+        ``columns`` only where given (plus ``run_id``)."""
+        known = ("run_id", *RESULT_FIELDS, "created")
+        wanted = list(known) if columns is None else ["run_id", *columns]
+        unknown = [c for c in wanted if c not in known]
+        if unknown:
+            raise ValueError(f"unknown result columns {unknown}")
+        rows = self.conn.execute(
+            f"SELECT {', '.join(dict.fromkeys(wanted))} FROM results ORDER BY run_id, "
+            "scenario_index"
+        )
+        return [dict(r) for r in rows]
+
     def runs(self) -> list[dict[str, Any]]:
+        """Every run, oldest first: all columns, JSON columns as text."""
         return [dict(r) for r in self.conn.execute("SELECT * FROM runs ORDER BY id").fetchall()]
+
+    def training_curves(self) -> list[dict[str, Any]]:
+        """Rows of the optional ``training`` table (``run_id``, ``step``, then any logged
+        numbers, one row per run and logged step); [] where the database has none."""
+        found = self.conn.execute(
+            "SELECT 1 FROM sqlite_master WHERE type='table' AND name='training'"
+        ).fetchone()
+        if found is None:
+            return []
+        return [dict(r) for r in self.conn.execute("SELECT * FROM training").fetchall()]
+
+    def matching_runs(
+        self,
+        planner: str | None = None,
+        suite: str | None = None,
+        config: dict[str, Any] | None = None,
+    ) -> list[dict[str, Any]]:
+        """Runs of ``planner`` (a name, or a glob such as ``ompl:*``) on ``suite`` (its name or
+        hash) with ``config``, each with its result count (``results``)."""
+        clauses, args = [], []
+        if planner is not None:
+            clauses.append("planner GLOB ?")
+            args.append(planner)
+        if suite is not None:
+            clauses.append("(suite = ? OR suite_hash = ?)")
+            args += [suite, suite]
+        if config is not None:
+            clauses.append("planner_config = ?")
+            args.append(json.dumps(config, sort_keys=True, default=str))
+        where = f"WHERE {' AND '.join(clauses)}" if clauses else ""
+        rows = self.conn.execute(
+            "SELECT runs.*, (SELECT COUNT(*) FROM results WHERE results.run_id = runs.id) "
+            f"AS results FROM runs {where} ORDER BY id",
+            args,
+        )
+        return [dict(r) for r in rows]
+
+    def forget(self, run_ids: Iterable[int]) -> int:
+        """Remove these runs and their results; returns the number of runs removed."""
+        ids = [int(i) for i in run_ids]
+        if not ids:
+            return 0
+        marks = ",".join("?" * len(ids))
+        with self._transaction():
+            self.conn.execute(f"DELETE FROM results WHERE run_id IN ({marks})", ids)
+            cur = self.conn.execute(f"DELETE FROM runs WHERE id IN ({marks})", ids)
+            return cur.rowcount
 
 
 class _Transaction:

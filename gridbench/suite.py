@@ -1,5 +1,11 @@
 """Suites: YAML files that describe a distribution of maps and the budget of every query.
 
+``load_suite`` takes the path of a suite file, or the name of a suite that ships with gridbench:
+its file's path under the shipped folder without ``.yaml`` (``random_8x8``, ``movingai/sample10``,
+``images/floorplan``; ``gridbench suites`` lists them). A path to an existing file wins over a
+name. The shipped suites are package data (``gridbench/suites``, a link to the repository's
+``suites/`` folder), so names work from any folder and in an installed wheel.
+
 A suite file looks like this (every key but ``map.generator`` and ``map.size`` has a default)::
 
     name: random_8x8              # defaults to the file name
@@ -20,7 +26,7 @@ A suite file looks like this (every key but ``map.generator`` and ``map.size`` h
     planners:                     # optional per-planner configuration
       astar: {}
 
-Maps can also come from files (``gridbench.maps.sources``), with ``map.source``::
+Maps can also come from files (``gridbench.maps.files``), with ``map.source``::
 
     map:                          # MovingAI maps with their .scen files
       source: movingai
@@ -41,9 +47,10 @@ Maps can also come from files (``gridbench.maps.sources``), with ``map.source``:
 Relative paths resolve against the suite file's folder, then ``--maps-dir`` (``maps_dirs``), then
 ``$GRIDBENCH_MAPS``; nothing is read until ``scenarios()`` or ``hash`` is asked for. With .scen
 files every line is a scenario (``count`` is how many there are) except those skipped and
-counted in ``source_report()``; ``scenario.min_distance``/``max_distance`` filter them only when
-given. ``suite.source`` tells the kinds apart; ``generator``, ``height``, ``width`` and
-``params`` are None/empty for file sources, whose hash covers the bytes of the files read.
+counted in ``scenario_report()``; ``scenario.min_distance``/``max_distance`` filter them only
+when given. ``suite.source`` tells the kinds of map source apart; ``generator``, ``height``,
+``width`` and ``params`` are None/empty for file sources, whose hash covers the bytes of the
+files read.
 
 Validation errors name the file and the field, in one line.
 """
@@ -62,8 +69,8 @@ import numpy as np
 import yaml
 
 from gridbench.api import Budget
-from gridbench.errors import GridbenchError
-from gridbench.maps.sources import SOURCE_KINDS, SOURCE_OPTIONS, FileSource
+from gridbench.errors import GridbenchError, close_matches
+from gridbench.maps.files import MAP_SOURCE_OPTIONS, MAP_SOURCES, MapSource
 
 TOP_KEYS = {"name", "description", "seed", "count", "map", "scenario", "budget", "planners"}
 MAP_KEYS = {"generator", "size"}
@@ -96,10 +103,10 @@ class Suite:
     max_distance: int | None
     budget: Budget
     planner_config: dict[str, dict[str, Any]] = field(default_factory=dict)
-    #: Where the maps come from: "generator", "movingai", "images" or "ros".
+    #: The kind of map source (``map.source``): "generator", "movingai", "images" or "ros".
     source: str = "generator"
-    #: The file source (None for generator suites).
-    maps: FileSource | None = None
+    #: The map files (None for generator suites).
+    maps: MapSource | None = None
     #: Extra folders relative map paths are looked up in (--maps-dir, then $GRIDBENCH_MAPS).
     maps_dirs: tuple[Path, ...] = ()
 
@@ -193,7 +200,7 @@ class Suite:
         """The same suite with other extra map folders (``$GRIDBENCH_MAPS`` is kept last)."""
         from dataclasses import replace
 
-        from gridbench.maps.sources import env_maps_dirs
+        from gridbench.maps.files import env_maps_dirs
 
         dirs = tuple(Path(d).expanduser() for d in maps_dirs) + env_maps_dirs()
         return replace(self, maps_dirs=dirs)
@@ -206,8 +213,9 @@ class Suite:
         """The resolved maps of a file source (``MapFile``: name, path, grid, .scen files)."""
         return list(self._maps)
 
-    def source_report(self):
-        """What building the scenarios did (a ``SourceReport``); None for generator suites."""
+    def scenario_report(self):
+        """What building the scenarios from map files did (a
+        ``gridbench.scenarios.ScenarioReport``); None for generator suites."""
         return self._from_files[1] if self.maps is not None else None
 
     def describe_maps(self) -> str:
@@ -218,7 +226,7 @@ class Suite:
 
     @cached_property
     def _maps(self) -> list:
-        from gridbench.maps.sources import load_maps
+        from gridbench.maps.files import load_maps
 
         if self.maps is None:
             raise SuiteError(f"{self.path}: a generator suite has no map files")
@@ -229,16 +237,17 @@ class Suite:
 
     @cached_property
     def _content_digest(self) -> str:
-        from gridbench.maps.sources import content_digest
+        from gridbench.maps.files import content_digest
 
+        maps = self._maps
         try:
-            return content_digest(self._maps)
+            return content_digest(maps)
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from None
 
     @cached_property
     def _from_files(self) -> tuple[tuple, Any]:
-        from gridbench.maps.sources import sampled_scenarios, scen_scenarios
+        from gridbench.scenarios import sampled_scenarios, scen_scenarios
 
         assert self.maps is not None
         maps = self._maps
@@ -290,12 +299,9 @@ class _Reader:
         if known is not None:
             unknown = sorted(set(value) - known)
             if unknown:
-                import difflib
-
-                close = difflib.get_close_matches(unknown[0], sorted(known), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                hint = close_matches(unknown[0], sorted(known), quote=True)
                 listed = ", ".join(sorted(known))
-                raise self.fail(f"unknown key {unknown[0]!r} in {where}{hint}; known: {listed}")
+                raise self.fail(f"unknown key {unknown[0]!r} in {where}{hint} (known: {listed})")
         return value
 
     def integer(self, value: Any, where: str, low: int, high: int) -> int:
@@ -319,13 +325,52 @@ class _Reader:
         return value
 
 
-def load_suite(path: str | Path, maps_dirs: Sequence[str | Path] | str | Path = ()) -> Suite:
-    """Read and validate a suite YAML file.
+def shipped_dir() -> Path:
+    """The folder of the suites that ship with gridbench (package data ``gridbench/suites``)."""
+    return (Path(__file__).resolve().parent / "suites").resolve()
+
+
+def shipped_suites() -> dict[str, Path]:
+    """The shipped suites by name (``random_8x8``, ``movingai/sample10``), sorted by name."""
+    root = shipped_dir()
+    return {p.relative_to(root).with_suffix("").as_posix(): p for p in find_suites(root)}
+
+
+def _exists(path: Path, test: Any) -> bool:
+    try:
+        return bool(test(path))
+    except (OSError, ValueError):  # a name too long, or with a NUL byte: not a file
+        return False
+
+
+def suite_file(suite: str | Path) -> Path:
+    """The file of ``suite``: a path to an existing file, else the name of a shipped suite
+    (with or without ``.yaml``); ``SuiteError`` with the closest names when it is neither."""
+    path = Path(suite).expanduser()
+    if _exists(path, Path.is_file):
+        return path
+    key = str(suite).replace("\\", "/")
+    shipped = shipped_suites()
+    for name in (key, key.removesuffix(".yaml"), key.removesuffix(".yml")):
+        if name in shipped:
+            return shipped[name]
+    if _exists(path, Path.exists):  # a folder: reading it gives the informative error
+        return path
+    stem = key.removesuffix(".yaml").removesuffix(".yml")
+    hint = close_matches(stem, shipped) or close_matches(stem.rsplit("/", 1)[-1], shipped)
+    raise SuiteError(
+        f"{suite}: suite file not found, and no shipped suite has that name{hint} "
+        "(`gridbench suites` lists them)"
+    )
+
+
+def load_suite(suite: str | Path, maps_dirs: Sequence[str | Path] | str | Path = ()) -> Suite:
+    """Read and validate a suite: a YAML file's path, or a shipped suite's name (module doc).
 
     ``maps_dirs``: extra folders for relative map paths (after the suite's own folder, before
     ``$GRIDBENCH_MAPS``).
     """
-    path = Path(path)
+    path = suite_file(suite)
     if isinstance(maps_dirs, str | Path):
         maps_dirs = [maps_dirs]
     try:
@@ -364,13 +409,10 @@ def parse_suite(data: Any, path: Path) -> Suite:
     if source is None:
         raise r.fail("missing key 'map.generator' (or 'map.source' for maps from files)")
     source = r.string(source, "map.source")
-    if source not in SOURCE_KINDS:
-        import difflib
-
-        close = difflib.get_close_matches(source, SOURCE_KINDS, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+    if source not in MAP_SOURCES:
         raise r.fail(
-            f"map.source: unknown source {source!r}{hint}; known: {', '.join(SOURCE_KINDS)}"
+            f"map.source: unknown source {source!r}{close_matches(source, MAP_SOURCES, quote=True)}"
+            f" (known: {', '.join(MAP_SOURCES)})"
         )
     file_source = None
     generator: str | None = None
@@ -461,24 +503,21 @@ def _strings(r: _Reader, value: Any, where: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> FileSource:
+def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> MapSource:
     """The ``map:`` section of a MovingAI, image or ROS suite (no file is read here)."""
     from gridbench.maps.image import UNKNOWN_POLICIES, check_options
     from gridbench.maps.movingai import POLICIES
 
-    defaults = SOURCE_OPTIONS[kind]
+    defaults = MAP_SOURCE_OPTIONS[kind]
     known = FILE_MAP_KEYS | set(defaults)
     if kind != "movingai":
         known -= {"scen", "per_map"}
     unknown = sorted(set(section) - known)
     if unknown:
-        import difflib
-
-        close = difflib.get_close_matches(unknown[0], sorted(known), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = close_matches(unknown[0], sorted(known), quote=True)
         raise r.fail(
-            f"unknown key {unknown[0]!r} in map for source {kind!r}{hint}; "
-            f"known: {', '.join(sorted(known))}"
+            f"unknown key {unknown[0]!r} in map for source {kind!r}{hint} "
+            f"(known: {', '.join(sorted(known))})"
         )
     if "files" not in section:
         raise r.fail(f"missing key 'map.files' (the {kind} maps)")
@@ -522,7 +561,7 @@ def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> FileSource:
             if field_name in ("occupied_thresh", "free_thresh") and threshold is not None:
                 field_name = "threshold"
             raise r.fail(f"map.{field_name}: {exc}") from None
-    return FileSource(kind=kind, files=files, scen=scen, per_map=per_map, options=options)
+    return MapSource(kind=kind, files=files, scen=scen, per_map=per_map, options=options)
 
 
 def _size(r: _Reader, value: Any) -> tuple[int, int]:
@@ -541,23 +580,21 @@ def _check_generator(
     r: _Reader, generator: str, params: dict[str, Any], height: int, width: int
 ) -> None:
     """Check the generator name and its parameters by drawing one map with a throwaway rng."""
-    import difflib
-
     from gridbench.maps.generators import GENERATOR_PARAMS, GENERATORS
 
     if generator not in GENERATORS:
-        close = difflib.get_close_matches(generator, sorted(GENERATORS), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        known = sorted(GENERATORS)
         raise r.fail(
-            f"map.generator: unknown generator {generator!r}{hint}; "
-            f"known: {', '.join(sorted(GENERATORS))}"
+            f"map.generator: unknown generator {generator!r}"
+            f"{close_matches(generator, known, quote=True)} (known: {', '.join(known)})"
         )
     known = set(GENERATOR_PARAMS.get(generator, {}))
     unknown = sorted(set(params) - known)
     if unknown:
-        listed = ", ".join(sorted(MAP_KEYS | known))
+        listed = sorted(MAP_KEYS | known)
         raise r.fail(
-            f"unknown key {unknown[0]!r} in map for generator {generator!r}; known: {listed}"
+            f"unknown key {unknown[0]!r} in map for generator {generator!r}"
+            f"{close_matches(unknown[0], listed, quote=True)} (known: {', '.join(listed)})"
         )
     try:
         GENERATORS[generator](np.random.default_rng(0), height, width, **params)
@@ -567,9 +604,9 @@ def _check_generator(
         raise r.fail(f"map: invalid parameters for generator {generator!r}: {exc}") from None
 
 
-def find_suites(directory: str | Path = "suites") -> list[Path]:
-    """Suite files in ``directory`` (recursively), sorted."""
-    directory = Path(directory)
+def find_suites(directory: str | Path | None = None) -> list[Path]:
+    """Suite files in ``directory`` (recursively; default: the shipped suites), sorted."""
+    directory = shipped_dir() if directory is None else Path(directory)
     if not directory.is_dir():
         return []
     return sorted(p for p in directory.rglob("*.y*ml") if p.suffix in {".yaml", ".yml"})

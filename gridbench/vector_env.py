@@ -1,14 +1,16 @@
-"""Many grid navigation episodes at once: the training environment of every learner.
+"""Many grid navigation episodes at once, as a gymnasium vector environment.
 
-``GridNavVectorEnv`` is a ``gymnasium.vector.VectorEnv`` with the rules of ``gridbench.env``
-(the same MDP as ``GridNavEnv``, checked against it in the tests), stepped with a handful of
-numpy array operations for all environments together:
+``GridNavVectorEnv`` is a ``gymnasium.vector.VectorEnv`` around ``gridbench.mdp.Episodes``: the
+same MDP step as ``GridNavEnv`` (checked against it in the tests), for all environments
+together with a handful of numpy operations. What it adds is gymnasium's interface:
 
-- a move is one gather from the neighbour table, a crash one gather from the maps, padded with
-  an always-blocked cell that index -1 (off the grid) reads;
-- the cell-resolution planes are kept up to date in place (only the two cells an agent moves
-  between change); an ``image`` observation is upscaled from them with ``np.repeat``;
-- finished environments get new scenarios from a ``ScenarioQueue`` that draws them in batches.
+- spaces, checked actions, infos, and autoreset (below);
+- observations: the cell-resolution planes are kept up to date in place (only the two cells an
+  agent moves between change), rendered for a whole batch of scenarios as it is drawn; an
+  ``image`` observation is upscaled from them with ``np.repeat``.
+
+Learners that need the cell-resolution state, reset apart from step, their own generator or
+exact resumption can use ``gridbench.mdp.Episodes`` directly (planners/dqn's trainer does).
 
 Autoreset follows gymnasium 1.x: ``NEXT_STEP`` (default) resets an environment on the step after
 it terminated or truncated (that step ignores its action and returns reward 0, not terminated,
@@ -32,16 +34,15 @@ from gridbench.env import (
     ACTIONS,
     IMAGE_SIZE,
     PLANES,
-    Rewards,
     check_observation,
     grid_planes_batch,
     grid_to_image_planes,
     make_source,
-    neighbour_table,
     observation_space,
 )
 from gridbench.errors import GridbenchError
-from gridbench.scenario_source import ScenarioBatch, ScenarioQueue
+from gridbench.mdp import Episodes, Rewards
+from gridbench.scenarios import ScenarioBatch
 
 
 class GridNavVectorEnv(VectorEnv):
@@ -106,19 +107,16 @@ class GridNavVectorEnv(VectorEnv):
         n, cells = self.num_envs, self.height * self.width
         self._cells = cells
         self._rows = np.arange(n)
-        self._neighbours = neighbour_table(self.height, self.width).ravel()
-        # Maps as (n, cells + 1): the last column is always blocked, and index -1 reads it.
-        self._blocked = np.ones((n, cells + 1), dtype=np.bool_)
-        self._agent = np.zeros(n, dtype=np.int64)
-        self._goal = np.zeros(n, dtype=np.int64)
-        self._optimal = np.zeros(n, dtype=np.int64)
-        self._steps = np.zeros(n, dtype=np.int64)
+        self._episodes = Episodes(
+            self.source,
+            n,
+            max_steps=self.max_steps,
+            rewards=self.rewards,
+            batch_size=self.batch_size,
+            prepare=self._prepare,
+        )
         self._planes = np.zeros((n, len(PLANES), cells), dtype=np.float32)
         self._autoreset = np.zeros(n, dtype=np.bool_)
-        self._queue: ScenarioQueue | None = None
-        self._rewards = np.array(
-            [self.rewards.step, self.rewards.crash, self.rewards.reach], dtype=np.float64
-        )
 
     # -- gymnasium API --------------------------------------------------------------------------
 
@@ -134,10 +132,8 @@ class GridNavVectorEnv(VectorEnv):
         unknown = sorted(set(options) - {"reset_mask"})
         if unknown:
             raise GridbenchError(f"unknown reset option {unknown[0]!r}; known: reset_mask")
-        if seed is not None or self._queue is None:
-            self._queue = ScenarioQueue(
-                self.source, self.np_random, self.batch_size, prepare=self._prepare
-            )
+        if seed is not None or self._episodes.queue is None:
+            self._episodes.seed(self.np_random)
         if "reset_mask" in options:
             mask = np.asarray(options["reset_mask"])
             if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
@@ -155,23 +151,16 @@ class GridNavVectorEnv(VectorEnv):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        if self._queue is None:
+        if self._episodes.queue is None:
             raise GridbenchError("call reset() before step()")
-        actions = self._check_actions(actions)
-        agent = self._agent
-        target = self._neighbours[agent * len(ACTIONS) + actions]
-        crashed = self._blocked[self._rows, target]
-        reached = target == self._goal
-        moved = (~crashed).nonzero()[0]
-        self._move(moved, agent[moved], target[moved])
+        t = self._episodes.step(self._check_actions(actions))
+        moved = (~t.crashed).nonzero()[0]
+        self._move(moved, t.agents[moved], t.next_agents[moved])
+        reached, terminated, truncated, rewards = t.reached, t.terminated, t.truncated, t.rewards
         if reached.any():
             # The agent hides the goal it stands on.
             done = reached.nonzero()[0]
-            self._planes[done, 3, self._goal[done]] = 0.0
-        self._steps += 1
-        terminated = crashed | reached
-        truncated = ~terminated & (self._steps >= self.max_steps)
-        rewards = self._rewards[crashed + 2 * reached]
+            self._planes[done, 3, self._episodes.goals[done]] = 0.0
 
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             restart = self._autoreset.nonzero()[0]
@@ -209,16 +198,16 @@ class GridNavVectorEnv(VectorEnv):
     @property
     def agents(self) -> np.ndarray:
         """Agent cells as flat indices ``row * width + col`` (a copy)."""
-        return self._agent.copy()
+        return self._episodes.agents.copy()
 
     @property
     def goals(self) -> np.ndarray:
-        return self._goal.copy()
+        return self._episodes.goals.copy()
 
     @property
     def optimal(self) -> np.ndarray:
         """BFS shortest-path length of every environment's scenario (a copy)."""
-        return self._optimal.copy()
+        return self._episodes.optimal.copy()
 
     # -- helpers --------------------------------------------------------------------------------
 
@@ -241,7 +230,8 @@ class GridNavVectorEnv(VectorEnv):
         return actions
 
     def _move(self, which: np.ndarray, old: np.ndarray, new: np.ndarray) -> None:
-        """Move the agents of environments ``which`` from cells ``old`` to ``new`` (in place)."""
+        """Move the agents of environments ``which`` from cells ``old`` to ``new`` in the
+        observation planes (in place)."""
         planes = self._planes.reshape(-1)
         cells = self._cells
         base = which * (len(PLANES) * cells)
@@ -249,7 +239,6 @@ class GridNavVectorEnv(VectorEnv):
         planes[base + 2 * cells + old] = 0.0
         planes[base + new] = 0.0
         planes[base + 2 * cells + new] = 1.0
-        self._agent[which] = new
 
     def _prepare(self, batch: ScenarioBatch) -> ScenarioBatch:
         """Render the first planes of a whole batch of scenarios at once, as it is drawn."""
@@ -258,16 +247,9 @@ class GridNavVectorEnv(VectorEnv):
 
     def _reset_envs(self, which: np.ndarray) -> None:
         """Give the environments ``which`` new scenarios from the queue."""
-        if which.size == 0:
-            return
-        assert self._queue is not None
-        batch = self._queue.take(which.size)
-        self._blocked[which, :-1] = batch.grids.reshape(which.size, self._cells)
-        self._agent[which] = batch.starts
-        self._goal[which] = batch.goals
-        self._optimal[which] = batch.optimal
-        self._steps[which] = 0
-        self._planes[which] = batch.planes
+        batch = self._episodes.reset(which)
+        if batch is not None:
+            self._planes[which] = batch.planes
 
     def _observe(self, which: np.ndarray | None = None) -> np.ndarray:
         planes = self._planes if which is None else self._planes[which]
@@ -279,8 +261,8 @@ class GridNavVectorEnv(VectorEnv):
     def _info(self, reached: np.ndarray) -> dict[str, Any]:
         every = np.ones(self.num_envs, dtype=np.bool_)  # one mask: every key is set everywhere
         return {
-            "optimal": self._optimal.copy(),
-            "steps": self._steps.copy(),
+            "optimal": self._episodes.optimal.copy(),
+            "steps": self._episodes.steps.copy(),
             "reached": reached.copy(),
             "_optimal": every,
             "_steps": every,

@@ -13,14 +13,12 @@ generated; the goal itself is not expanded, so ``start == goal`` costs zero expa
 
 from __future__ import annotations
 
-import difflib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-from gridbench.api import Budget, Cell, PlanResult, Problem
-from gridbench.errors import GridbenchError
+from gridbench.api import Budget, PlanResult, Problem, parse_config
 
 # The moves of gridbench.api.MOVES as two tuples, which numba freezes into constants.
 _DROW = (-1, 1, 0, 0)
@@ -36,6 +34,13 @@ class SearchConfig:
 
     max_expansions: int | None = None
     """Give up (path None) after expanding this many nodes; None means search until done."""
+
+    def __post_init__(self) -> None:
+        if self.max_expansions is not None and self.max_expansions < 0:
+            raise ValueError(
+                f"config key 'max_expansions' must be a non-negative integer or null, "
+                f"got {self.max_expansions!r}"
+            )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -191,28 +196,6 @@ def _bfs_path(
     return np.empty((0, 2), dtype=np.int64), expansions
 
 
-def _parse_config(config: dict[str, object], planner: str) -> SearchConfig:
-    """Check ``config`` against SearchConfig; GridbenchError names any key or value at fault."""
-    known = [f.name for f in fields(SearchConfig)]
-    for key in config:
-        if key not in known:
-            hint = difflib.get_close_matches(key, known, n=1)
-            did_you_mean = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise GridbenchError(
-                f"unknown config key {key!r} for planner {planner!r}{did_you_mean};"
-                f" known keys: {', '.join(known)}"
-            )
-    limit = config.get("max_expansions")
-    if limit is not None and (
-        isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0
-    ):
-        raise GridbenchError(
-            f"config key 'max_expansions' for planner {planner!r} must be a non-negative integer"
-            f" or null, got {limit!r}"
-        )
-    return SearchConfig(max_expansions=None if limit is None else int(limit))
-
-
 def _flat_query(problem: Problem) -> tuple[np.ndarray, int, int]:
     """The problem's grid as a C-contiguous bool array and its start and goal as flat indices."""
     grid = np.ascontiguousarray(problem.grid, dtype=np.bool_)
@@ -225,9 +208,14 @@ def _flat_query(problem: Problem) -> tuple[np.ndarray, int, int]:
     return grid, start, goal
 
 
-def _result(path: np.ndarray, expansions: int) -> PlanResult:
-    cells: list[Cell] | None = [(r, c) for r, c in path.tolist()] if len(path) else None
-    return PlanResult(path=cells, expansions=int(expansions))
+def _result(path: np.ndarray, expansions: int, limit: int | None) -> PlanResult:
+    if len(path):
+        return PlanResult(path=[(r, c) for r, c in path.tolist()], expansions=int(expansions))
+    if limit is not None and expansions >= limit:
+        failure = f"gave up after max_expansions={limit}"
+    else:
+        failure = "the goal is unreachable from the start"
+    return PlanResult(path=None, expansions=int(expansions), failure=failure)
 
 
 class AStar:
@@ -244,7 +232,7 @@ class AStar:
         grid, start, goal = _flat_query(problem)
         limit = self.config.max_expansions
         path, expansions = _astar(grid, start, goal, _NO_LIMIT if limit is None else limit)
-        return _result(path, expansions)
+        return _result(path, expansions, limit)
 
 
 class BFS:
@@ -261,7 +249,7 @@ class BFS:
         grid, start, goal = _flat_query(problem)
         limit = self.config.max_expansions
         path, expansions = _bfs_path(grid, start, goal, _NO_LIMIT if limit is None else limit)
-        return _result(path, expansions)
+        return _result(path, expansions, limit)
 
 
 def _warmed_up(planner: AStar | BFS) -> AStar | BFS:
@@ -273,9 +261,9 @@ def _warmed_up(planner: AStar | BFS) -> AStar | BFS:
 
 def make(**config: object) -> AStar:
     """A* (Manhattan heuristic, optimal, compiled); config: max_expansions."""
-    return _warmed_up(AStar(_parse_config(config, "astar")))
+    return _warmed_up(AStar(parse_config(SearchConfig, config, "astar")))
 
 
 def make_bfs(**config: object) -> BFS:
     """Breadth-first search (optimal, compiled); config: max_expansions."""
-    return _warmed_up(BFS(_parse_config(config, "bfs")))
+    return _warmed_up(BFS(parse_config(SearchConfig, config, "bfs")))

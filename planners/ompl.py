@@ -90,7 +90,7 @@ from typing import Any
 
 import numpy as np
 
-from gridbench.api import Budget, Cell, PlanResult, Problem
+from gridbench.api import Budget, Cell, PlanResult, Problem, parse_config
 from gridbench.errors import GridbenchError
 
 
@@ -423,6 +423,21 @@ class OMPLConfig:
     """Planner parameters: every other key, the planner's setter in snake_case (``range`` calls
     setRange, ``goal_bias`` setGoalBias, ``rewire_factor`` setRewireFactor, ...)."""
 
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(
+                f"config key 'mode' must be one of {', '.join(MODES)}, got {self.mode!r}"
+            )
+        if not 0 <= self.time_margin < 1:
+            raise ValueError(
+                f"config key 'time_margin' must be a number in [0, 1), got {self.time_margin!r}"
+            )
+        if self.log_level not in LOG_LEVELS:
+            raise ValueError(
+                f"config key 'log_level' must be one of {', '.join(LOG_LEVELS)}, "
+                f"got {self.log_level!r}"
+            )
+
 
 _ADAPTER_KEYS = ("mode", "simplify", "time_margin", "log_level", "record_polyline")
 
@@ -449,43 +464,12 @@ def planner_parameters(planner_class: type) -> dict[str, str]:
 
 
 def _parse_config(name: str, config: dict[str, Any]) -> OMPLConfig:
-    """Check ``config`` for ``ompl:<name>``; GridbenchError names the key or value at fault."""
-    planner = f"ompl:{name}"
-    mode = config.get("mode", "first")
-    if mode not in MODES:
-        raise GridbenchError(
-            f"config key 'mode' for planner {planner!r} must be one of {', '.join(MODES)}, "
-            f"got {mode!r}"
-        )
-    flags = {}
-    for key, default in (("simplify", True), ("record_polyline", False)):
-        flags[key] = config.get(key, default)
-        if not isinstance(flags[key], bool):
-            raise GridbenchError(
-                f"config key {key!r} for planner {planner!r} must be true or false, "
-                f"got {flags[key]!r}"
-            )
-    margin = config.get("time_margin", 0.1)
-    if isinstance(margin, bool) or not isinstance(margin, int | float) or not 0 <= margin < 1:
-        raise GridbenchError(
-            f"config key 'time_margin' for planner {planner!r} must be a number in [0, 1), "
-            f"got {margin!r}"
-        )
-    log_level = config.get("log_level", "none")
-    if log_level not in LOG_LEVELS:
-        raise GridbenchError(
-            f"config key 'log_level' for planner {planner!r} must be one of "
-            f"{', '.join(LOG_LEVELS)}, got {log_level!r}"
-        )
+    """Check ``config`` for ``ompl:<name>``: the adapter's own keys against OMPLConfig (every
+    other key is a planner parameter, checked against the planner's setters when it is made);
+    ConfigError names the key or value at fault."""
+    adapter = {k: v for k, v in config.items() if k in _ADAPTER_KEYS}
     params = {k: v for k, v in config.items() if k not in _ADAPTER_KEYS}
-    return OMPLConfig(
-        mode=mode,
-        simplify=flags["simplify"],
-        time_margin=float(margin),
-        log_level=log_level,
-        record_polyline=flags["record_polyline"],
-        params=params,
-    )
+    return parse_config(OMPLConfig, {**adapter, "params": params}, f"ompl:{name}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -877,7 +861,8 @@ class OMPLPlanner:
             path = first_path
         if path is None:
             info["length"] = None
-            return PlanResult(path=None, samples=samples, info=info)
+            failure = f"OMPL: {info['status']}" if info.get("status") else "OMPL found no path"
+            return PlanResult(path=None, samples=samples, info=info, failure=failure)
         info["length"] = path.length()
         simplify = self.config.simplify
         if simplify:  # only the simplified path's vertices are read, unless it is refused
@@ -895,7 +880,7 @@ class OMPLPlanner:
             or abs(ends[3] - goal_y) > 1e-6
         ):  # an OMPL bug, not a solution (AORRTC in 2.0.1 returned such paths)
             info["status"] = f"OMPL's path runs from {ends[:2]} to {ends[2:]}, not start to goal"
-            return PlanResult(path=None, samples=samples, info=info)
+            return PlanResult(path=None, samples=samples, info=info, failure=info["status"])
         info["simplified_length"] = None
         path_cell_ids = _kernels().path_cell_ids
         if simplify:

@@ -24,18 +24,17 @@ chunks of ``CHUNK_STEPS`` uniforms; the time budget is checked between chunks. C
 
 from __future__ import annotations
 
-import difflib
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numba
 import numpy as np
 
+from gridbench import api
 from gridbench.api import Budget, Cell, PlanResult, Problem
 from gridbench.env import Rewards, transition_table
-from gridbench.errors import GridbenchError
 
 #: Uniforms drawn (and training moves made at most) per call of the compiled loop.
 CHUNK_STEPS = 8192
@@ -71,6 +70,9 @@ class QLearningConfig:
     rewards: Mapping[str, float] | None = None
     """Reward values (reach, crash, step), as gridbench.env.Rewards; None: +1, -1, 0."""
 
+    def __post_init__(self) -> None:
+        _check(self)
+
 
 DEFAULT_EPISODES = 2000
 
@@ -84,48 +86,27 @@ _FLOATS = {
 }
 
 
-def parse_config(config: Mapping[str, Any]) -> QLearningConfig:
-    """Check ``config`` against QLearningConfig; GridbenchError names any key or value at fault."""
-    known = [f.name for f in fields(QLearningConfig)]
-    for key in config:
-        if key not in known:
-            hint = difflib.get_close_matches(str(key), known, n=1)
-            did_you_mean = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise GridbenchError(
-                f"unknown config key {key!r} for planner 'qlearning'{did_you_mean};"
-                f" known keys: {', '.join(known)}"
-            )
-    values = dict(config)
+def _check(cfg: QLearningConfig) -> None:
+    """The ranges of QLearningConfig's values (ValueError names the key)."""
     for key, (low, high, low_ok) in _FLOATS.items():
-        if key not in values:
-            continue
-        value = values[key]
-        number = not isinstance(value, bool) and isinstance(value, int | float | np.number)
-        if not number or not (low <= value <= high) or (value == low and not low_ok):
+        value = getattr(cfg, key)
+        if not (low <= value <= high) or (value == low and not low_ok):
             interval = f"{'[' if low_ok else '('}{low}, {high}]"
-            raise GridbenchError(
+            raise ValueError(
                 f"config key {key!r} for planner 'qlearning' must be a number in {interval}, "
                 f"got {value!r}"
             )
-        values[key] = float(value)
-    if "q_init" in values:
-        value = values["q_init"]
-        if isinstance(value, bool) or not isinstance(value, int | float | np.number):
-            raise GridbenchError(
-                f"config key 'q_init' for planner 'qlearning' must be a number, got {value!r}"
-            )
-        values["q_init"] = float(value)
-    episodes = values.get("episodes")
-    if episodes is not None and (
-        isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1
-    ):
-        raise GridbenchError(
+    if cfg.episodes is not None and cfg.episodes < 1:
+        raise ValueError(
             f"config key 'episodes' for planner 'qlearning' must be an integer >= 1 or null, "
-            f"got {episodes!r}"
+            f"got {cfg.episodes!r}"
         )
-    cfg = QLearningConfig(**values)
     Rewards.of(cfg.rewards)  # checks the reward names and values
-    return cfg
+
+
+def parse_config(config: Mapping[str, Any]) -> QLearningConfig:
+    """Check ``config`` against QLearningConfig; ConfigError names any key or value at fault."""
+    return api.parse_config(QLearningConfig, config, "qlearning")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -225,7 +206,6 @@ class QLearning:
     """Tabular Q-learning on the query map, then its greedy policy up to the step limit."""
 
     #: The runner enforces budget.max_steps on the returned path.
-    step_limited = True
 
     def __init__(self, config: QLearningConfig | None = None) -> None:
         self.config = config or QLearningConfig()
@@ -289,13 +269,14 @@ class QLearning:
             expansions=int(progress[3]),
             steps=len(flat) - 1,
             info=info,
+            failure="" if reached else "the learned greedy policy does not reach the goal",
         )
 
 
-def make(**config: Any) -> QLearning:
+def make(**config: Any) -> api.Declared:
     """Tabular Q-learning trained on each query map (episode and time budget from the suite)."""
     planner = QLearning(parse_config(config))
     # Compile (or load from numba's cache) now, so the first query's time does not include it.
     tiny = Problem(np.zeros((1, 2), dtype=np.bool_), (0, 0), (0, 1))
     planner.plan(tiny, Budget(time_s=60.0, max_steps=2, train_episodes=1), np.random.default_rng(0))
-    return planner
+    return api.Declared(planner, api.Declaration(rollout=True))

@@ -14,14 +14,20 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED_MOVINGAI = ROOT.parent / "shared" / "data" / "movingai"
 
 
-def write_plugin(folder: Path, dist: str, entry_points: dict[str, str], source: str) -> Path:
-    """Install a fake distribution ``dist`` into ``folder`` (a sys.path entry): a module named
-    ``dist`` with ``source`` and a dist-info that declares ``entry_points``."""
+def write_plugin(
+    folder: Path, dist: str, entry_points: dict[str, str], source: str, version: str = "0.1"
+) -> Path:
+    """Install a fake distribution ``dist`` of ``version`` into ``folder`` (a sys.path entry): a
+    module named ``dist`` with ``source`` and a dist-info that declares ``entry_points``."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / f"{dist}.py").write_text(textwrap.dedent(source))
-    info = folder / f"{dist}-0.1.dist-info"
+    for old in folder.glob(f"{dist}-*.dist-info"):
+        for child in old.iterdir():
+            child.unlink()
+        old.rmdir()
+    info = folder / f"{dist}-{version}.dist-info"
     info.mkdir(exist_ok=True)
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1\n")
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
     lines = "\n".join(f"{name} = {target}" for name, target in entry_points.items())
     (info / "entry_points.txt").write_text(f"[gridbench.planners]\n{lines}\n")
     return folder

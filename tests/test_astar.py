@@ -48,6 +48,7 @@ def _random_problem(rng: np.random.Generator, max_side: int = 40) -> Problem:
     grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
     start = (int(rng.integers(height)), int(rng.integers(width)))
     goal = (int(rng.integers(height)), int(rng.integers(width)))
+    grid[start] = grid[goal] = False  # a Problem's start and goal are free cells
     return Problem(grid, start, goal)
 
 
@@ -229,7 +230,7 @@ def test_astar_matches_bfs_optimum_on_ten_thousand_scenarios() -> None:
             problem = scenario.problem()
             result = astar.plan(problem, BUDGET, rng)
             assert_valid_path(problem, result.path)
-            assert len(result.path) - 1 == scenario.optimal, scenario.source
+            assert len(result.path) - 1 == scenario.optimal, scenario.origin
             assert len(bfs.plan(problem, BUDGET, rng).path) - 1 == scenario.optimal
             checked += 1
     assert checked >= 10_000

@@ -12,8 +12,10 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from planners.dqn import checkpoint  # noqa: E402
-from planners.dqn.report import RECORDED  # noqa: E402
 from tests.conftest import ROOT, cli_env, run_cli  # noqa: E402
+
+#: How many first outcomes per checkpoint research/lv2019/report.py records in provenance.json.
+RECORDED = 500
 
 MODELS = ("dqn", "p-dqn", "n-dqn", "pn-dqn")
 SHIPPED = sorted(checkpoint.SHIPPED_DIR.glob("*.pt"))

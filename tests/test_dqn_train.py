@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -12,19 +11,20 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from gridbench import registry  # noqa: E402
-from gridbench.api import Budget, Problem  # noqa: E402
+from gridbench.api import Budget, ConfigError, Problem, SuiteInfo  # noqa: E402
 from gridbench.errors import GridbenchError  # noqa: E402
 from gridbench.suite import load_suite  # noqa: E402
 from planners.dqn import checkpoint  # noqa: E402
 from planners.dqn.config import config_from  # noqa: E402
 from planners.dqn.networks import ENetwork, q_input, q_network  # noqa: E402
 from planners.dqn.replay import Batch  # noqa: E402
-from planners.dqn.train import (  # noqa: E402
-    _eval_scenarios,
-    evaluate,
-    learning_rate,
-    q_loss,
-    train,
+from planners.dqn.train import _eval_scenarios, evaluate, q_loss, train  # noqa: E402
+from planners.dqn.trainer import (  # noqa: E402
+    DQN_TRAINER,
+    N_DQN_TRAINER,
+    P_DQN_TRAINER,
+    PN_DQN_TRAINER,
+    SettingError,
 )
 from tests.conftest import ROOT, cli_env, run_cli, write_suite  # noqa: E402
 
@@ -144,30 +144,6 @@ def test_interrupted_training_resumes_exactly(tmp_path):
         )
 
 
-def test_linear_lr_decay_falls_to_zero_over_the_learning_phase_and_resumes_exactly(tmp_path):
-    flat = config_from("pn-dqn", {"lr": 1e-3})
-    linear = config_from("pn-dqn", {"lr": 1e-3, "lr_decay": "linear"})
-    assert [learning_rate(flat, s, 200, 1000) for s in (200, 600, 1000)] == [1e-3] * 3
-    assert [learning_rate(linear, s, 200, 1000) for s in (200, 600, 1000)] == pytest.approx(
-        [1e-3, 5e-4, 0.0]
-    )
-    with pytest.raises(GridbenchError, match="lr_decay must be one of none, linear"):
-        config_from("pn-dqn", {"lr_decay": "cosine"})
-    suite = load_suite(SUITE_5)
-    settings = _tiny(total_steps=600, pre_train_steps=200)
-    runs = {}
-    for decay in ("none", "linear"):
-        cfg = config_from("pn-dqn", {**settings, "lr_decay": decay})
-        runs[decay] = train(cfg, suite, out=tmp_path / f"{decay}.pt", progress=False)
-    q_none, q_linear = (checkpoint.load(runs[d].path)[0]["q"] for d in ("none", "linear"))
-    assert any(not torch.equal(q_none[k], q_linear[k]) for k in q_none)
-    cfg = config_from("pn-dqn", {**settings, "lr_decay": "linear"})
-    train(cfg, suite, out=tmp_path / "part.pt", progress=False, stop_at=360)
-    rest = train(cfg, suite, out=tmp_path / "part.pt", progress=False)
-    assert rest.resumed_from == 360
-    _assert_same_weights(runs["linear"].path, rest.path)
-
-
 def test_target_network_copies_q_with_its_batch_norm_buffers(tmp_path):
     # target_every=1: the target copies Q after every gradient step, so the saved state of a
     # finished run holds the same parameters and batch-norm statistics in both.
@@ -212,17 +188,32 @@ def _distribution(path=SUITE_5):
     return load_suite(path).distribution()
 
 
-def test_missing_checkpoint_names_the_train_command(tmp_path, monkeypatch):
+def test_missing_checkpoint_message_is_true_for_any_suite(tmp_path, monkeypatch):
     monkeypatch.setenv(checkpoint.ENV_VAR, str(tmp_path))
-    monkeypatch.setenv(checkpoint.SHIPPED_ENV_VAR, "")
     monkeypatch.chdir(ROOT)
-    with pytest.raises(GridbenchError) as info:
-        registry.make("pn-dqn", suite=_distribution())
-    message = str(info.value)
+    message = checkpoint.missing_message("pn-dqn", "grid", _distribution(), "random_5x5")
     assert "\n" not in message
+    assert message.startswith(
+        "no pn-dqn checkpoint for suite random_5x5 (random 5x5 maps {'density': [0.1, 0.3]}, "
+        "max_steps 15)"
+    )
     assert message.endswith("make one with: gridbench train pn-dqn --suite suites/random_5x5.yaml")
-    with pytest.raises(GridbenchError, match="--obs image"):
-        registry.make("dqn", suite=_distribution(), obs="image")
+    image = checkpoint.missing_message("dqn", "image", _distribution(), "random_5x5")
+    assert image.endswith("--suite suites/random_5x5.yaml --set obs=image")
+    # A distribution no suite file draws: the command names the suite by its name.
+    other = {**_distribution(), "max_steps": 99}
+    assert checkpoint.missing_message("dqn", "grid", other, "mine").endswith(
+        "gridbench train dqn --suite mine"
+    )
+    # Map files (here an image) are no distribution to train on: it says so.
+    plan = load_suite(ROOT / "suites" / "images" / "floorplan.yaml")
+    files = checkpoint.missing_message("pn-dqn", "grid", plan.distribution(), plan.name)
+    assert "None" not in files and "\n" not in files
+    assert files.startswith("no pn-dqn checkpoint for suite floorplan: its maps come from files")
+    assert files.endswith("run this one with --checkpoint pn-dqn=PATH")
+    # ... and training on it is refused with a one-line reason.
+    with pytest.raises(GridbenchError, match="no map distribution to train on"):
+        DQN_TRAINER.train(plan, settings={"threads": "1"}, out=str(tmp_path / "x.pt"))
 
 
 def test_planner_rolls_out_the_trained_policy(tmp_path, monkeypatch):
@@ -230,9 +221,10 @@ def test_planner_rolls_out_the_trained_policy(tmp_path, monkeypatch):
     suite = load_suite(SUITE_5)
     train(config_from("p-dqn", _tiny()), suite, progress=False)
     assert checkpoint.default_path("p-dqn", "grid", suite.distribution()).is_file()
-    planner = registry.make("p-dqn", suite=suite.distribution())
-    assert planner.step_limited
     budget = Budget(time_s=1.0, max_steps=15)
+    built = registry.build("p-dqn", suite=SuiteInfo(suite.name, suite.distribution(), budget))
+    planner = built.planner
+    assert built.declaration.rollout
     rng = np.random.default_rng(0)
     outcomes = set()
     for s in suite.scenarios()[:30]:
@@ -268,29 +260,16 @@ def test_cli_train_then_run_with_checkpoint_override(tmp_path):
         "train", "n-dqn", "--suite", str(suite), "--steps", "300", "--no-progress", *sets, env=env
     )
     assert done.returncode == 0, done.stderr
-    assert "trained 304 steps" in done.stdout or "trained 300 steps" in done.stdout
+    assert "n-dqn (grid, seed 0) trained 304 steps on tiny5" in done.stdout
     made = list((tmp_path / "ck").glob("n-dqn-grid-*.pt"))
     assert len(made) == 1 and made[0].with_suffix(".csv").is_file()
+    again = run_cli(
+        "train", "n-dqn", "--suite", str(suite), "--steps", "300", "--no-progress", *sets, env=env
+    )
+    assert again.returncode == 0 and "already trained 304 steps" in again.stdout, again.stderr
     db = str(tmp_path / "r.sqlite")
-    ran = run_cli(
-        "run", str(suite), "--planners", "n-dqn,pn-dqn", "--db", db, "--no-progress", env=env
-    )
+    ran = run_cli("run", str(suite), "--planners", "n-dqn", "--db", db, "--no-progress", env=env)
     assert ran.returncode == 0, ran.stderr
-    import sqlite3
-
-    with sqlite3.connect(db) as con:
-        reasons = dict(
-            con.execute(
-                "SELECT runs.planner, group_concat(DISTINCT results.reason) FROM results "
-                "JOIN runs ON runs.id = results.run_id GROUP BY runs.planner"
-            ).fetchall()
-        )
-    assert reasons["pn-dqn"].startswith(
-        "cannot build planner: GridbenchError: no pn-dqn checkpoint"
-    )
-    # The tiny suite draws from the same distribution as the shipped 5x5 suite.
-    assert reasons["pn-dqn"].endswith("gridbench train pn-dqn --suite suites/random_5x5.yaml")
-    assert "cannot build" not in (reasons["n-dqn"] or "")
     # --checkpoint NAME=PATH: pn-dqn's queries run the n-dqn file (a model mismatch is refused).
     other = run_cli(
         "run",
@@ -350,66 +329,38 @@ def test_damaged_foreign_and_newer_checkpoints_are_one_line_errors(tmp_path):
         registry.make("pn-dqn", checkpoint=str(good.path))
 
 
-def test_target_bn_batch_normalises_the_target_with_the_batch_statistics():
-    rng = np.random.default_rng(0)
-    n = 16
-    grids = rng.random((n, 5, 5)) < 0.2
-    batch = Batch(
-        grids=grids,
-        agents=rng.integers(0, 25, n),
-        actions=rng.integers(0, 4, n),
-        rewards=np.zeros(n, np.float32),
-        next_agents=rng.integers(0, 25, n),
-        goals=rng.integers(0, 25, n),
-        terminals=np.zeros(n, bool),
-    )
-    torch.manual_seed(0)
-    q_net = q_network("dense", "grid", 5, 5)
-    target = q_network("dense", "grid", 5, 5)
-    for module in target.modules():  # running statistics far from any batch's
-        if isinstance(module, torch.nn.BatchNorm2d):
-            module.running_mean.fill_(3.0)
-            module.running_var.fill_(0.01)
-    target.eval()
-    s_next = q_input(batch.grids, batch.next_agents, batch.goals, "grid")
-    with torch.no_grad():
-        running = target(s_next).max(dim=1).values
-    q_net.train()
-    losses = {}
-    for mode in ("running", "batch"):
-        copy = q_network("dense", "grid", 5, 5)
-        copy.load_state_dict(target.state_dict())
-        copy.eval()
-        losses[mode] = float(q_loss(q_net, copy, batch, 0.9, "grid", mode).detach())
-        assert not copy.training  # left in evaluation mode
-        if mode == "batch":
-            copy.train()
-            with torch.no_grad():
-                batch_stats = copy(s_next).max(dim=1).values
-    q_sa = q_net(q_input(batch.grids, batch.agents, batch.goals, "grid"))
-    q_sa = q_sa.gather(1, torch.from_numpy(batch.actions)[:, None])[:, 0].detach()
-    assert losses["running"] == pytest.approx(float(((q_sa - 0.9 * running) ** 2).mean()), rel=1e-4)
-    assert losses["batch"] == pytest.approx(
-        float(((q_sa - 0.9 * batch_stats) ** 2).mean()), rel=1e-4
-    )
-    assert losses["running"] != pytest.approx(losses["batch"], rel=0.1)
+def _edit_saved_config(state_file, edit):
+    state = torch.load(state_file, weights_only=True)
+    meta = json.loads(state["meta"])
+    edit(meta["identity"]["config"])
+    state["meta"] = json.dumps(meta)
+    torch.save(state, state_file)
 
 
-def test_a_state_saved_before_a_new_setting_resumes_at_its_default(tmp_path):
+@pytest.mark.parametrize(
+    ("edit", "resumes"),
+    [
+        # saved before precision existed: it resumes at precision's default
+        (lambda config: config.pop("precision"), True),
+        # saved with a setting since removed, at the value that behaves as this version does
+        (lambda config: config.update(target_bn="running", lr_decay="none"), True),
+        # ... or at another value: that run was another training
+        (lambda config: config.update(target_bn="batch"), False),
+        (lambda config: config.update(lr=0.5), False),
+    ],
+)
+def test_a_state_saved_by_another_version_resumes_when_it_agrees(tmp_path, edit, resumes):
     suite = load_suite(SUITE_5)
     settings = _tiny(total_steps=600, pre_train_steps=200)
     out = tmp_path / "a.pt"
     train(config_from("dqn", settings), suite, out=out, progress=False, stop_at=360)
-    state_file = checkpoint.state_path(out)
-    state = torch.load(state_file, weights_only=True)
-    meta = json.loads(state["meta"])
-    del meta["identity"]["config"]["target_bn"]  # as saved before target_bn existed
-    state["meta"] = json.dumps(meta)
-    torch.save(state, state_file)
-    rest = train(config_from("dqn", settings), suite, out=out, progress=False)
-    assert rest.resumed_from == 360 and rest.steps == 600
-    with pytest.raises(GridbenchError, match="--restart"):
-        train(config_from("dqn", {**settings, "target_bn": "batch"}), suite, out=out)
+    _edit_saved_config(checkpoint.state_path(out), edit)
+    if resumes:
+        rest = train(config_from("dqn", settings), suite, out=out, progress=False)
+        assert rest.resumed_from == 360 and rest.steps == 600
+    else:
+        with pytest.raises(GridbenchError, match="--restart"):
+            train(config_from("dqn", settings), suite, out=out, progress=False)
 
 
 def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_path):
@@ -432,7 +383,7 @@ def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_pat
     losses, grads = {}, {}
     for precision in ("float32", "bfloat16"):
         q_net.zero_grad()
-        loss = q_loss(q_net, target, batch, 0.9, "grid", "running", precision)
+        loss = q_loss(q_net, target, batch, 0.9, "grid", precision)
         assert loss.dtype == torch.float32
         loss.backward()
         losses[precision] = float(loss.detach())
@@ -453,46 +404,6 @@ def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_pat
     tensors, meta = checkpoint.load(result.path)
     assert meta["config"]["precision"] == "bfloat16"
     assert all(t.dtype != torch.bfloat16 for t in tensors["q"].values())
-
-
-def test_select_best_keeps_the_weights_that_scored_best_on_the_validation_scenarios(tmp_path):
-    from planners.dqn.train import VALIDATION_SEED_OFFSET, _validation_scenarios
-
-    with pytest.raises(GridbenchError, match="select must be one of last, best"):
-        config_from("pn-dqn", {"select": "first"})
-    suite = load_suite(SUITE_5)
-    settings = _tiny(total_steps=1600, pre_train_steps=200, eval_every=200, eval_count=200)
-    best_run = train(
-        config_from("pn-dqn", {**settings, "select": "best"}), suite, out=tmp_path / "best.pt"
-    )
-    tensors, meta = checkpoint.load(best_run.path)
-    chosen = meta["selected"]
-    assert chosen["validation_seed"] == suite.seed + VALIDATION_SEED_OFFSET
-    with open(best_run.curves, encoding="utf-8") as fh:
-        curve = [r for r in csv.DictReader(fh) if r["validation_success"]]
-    scores = {int(r["step"]): float(r["validation_success"]) for r in curve}
-    assert sorted(scores) == list(range(400, 1601, 200))  # every 200 steps once learning
-    assert chosen["validation_success"] == max(scores.values())
-    assert chosen["step"] == max(s for s, v in scores.items() if v == max(scores.values()))
-    # The same run stopped at the chosen step has exactly the kept weights ...
-    stopped = tmp_path / "stopped.pt"
-    train(config_from("pn-dqn", settings), suite, out=stopped, stop_at=chosen["step"])
-    state = torch.load(checkpoint.state_path(stopped), weights_only=True)
-    for name in ("q", "e"):
-        assert state[name].keys() == tensors[name].keys()
-        assert all(torch.equal(state[name][k], tensors[name][k]) for k in state[name])
-    # ... and they score what was recorded on the validation scenarios.
-    q_net = q_network("dense", "grid", 5, 5)
-    q_net.load_state_dict(tensors["q"])
-    e_net = ENetwork()
-    e_net.load_state_dict(tensors["e"])
-    again = evaluate(q_net, e_net, "grid", _validation_scenarios(suite, 200), meta["max_steps"])
-    assert again["success"] == chosen["validation_success"]
-    # Selection does not change training: the last weights equal those of a select=last run.
-    last_run = train(config_from("pn-dqn", settings), suite, out=tmp_path / "last.pt")
-    best_state = torch.load(checkpoint.state_path(best_run.path), weights_only=True)
-    last_tensors, _ = checkpoint.load(last_run.path)
-    assert all(torch.equal(best_state["q"][k], v) for k, v in last_tensors["q"].items())
 
 
 def test_terminal_w_is_judged_by_the_current_weights_at_both_wandering_states(
@@ -517,7 +428,7 @@ def test_terminal_w_is_judged_by_the_current_weights_at_both_wandering_states(
 
     monkeypatch.setattr(train_mod, "q_network", record("q", train_mod.q_network))
     monkeypatch.setattr(train_mod, "ENetwork", record("e", train_mod.ENetwork))
-    monkeypatch.setattr(train_mod, "BatchEnv", record("env", train_mod.BatchEnv))
+    monkeypatch.setattr(train_mod, "Episodes", record("env", train_mod.Episodes))
     monkeypatch.setattr(
         train_mod, "ParallelStructure", record("structure", train_mod.ParallelStructure)
     )
@@ -548,3 +459,88 @@ def test_terminal_w_is_judged_by_the_current_weights_at_both_wandering_states(
         progress=False,
     )
     assert checks["structures"] > 0 and checks["ended"] > 0
+
+
+#: What a sweep hands each training: settings as strings, as ``--set`` gives them.
+TINY_SETTINGS = {
+    "num_envs": "8",
+    "batch_size": "16",
+    "pre_train_steps": "80",
+    "decline_steps": "80",
+    "eval_every": "0",
+    "eval_count": "20",
+    "threads": "1",
+}
+
+
+def test_trainers_are_gridbench_trainers_and_parse_settings():
+    from gridbench.api import Trainer
+
+    trainers = (DQN_TRAINER, P_DQN_TRAINER, N_DQN_TRAINER, PN_DQN_TRAINER)
+    assert [t.model for t in trainers] == ["dqn", "p-dqn", "n-dqn", "pn-dqn"]
+    assert all(isinstance(t, Trainer) for t in trainers)
+    # FAST by default; paper=true is the paper-exact loop; --steps is total_steps.
+    fast, run = PN_DQN_TRAINER.parse({}, steps=300)
+    assert (fast.num_envs, fast.batch_size, fast.lr, fast.max_grad_norm) == (32, 128, 2.5e-4, 10.0)
+    assert fast.total_steps == 300 and run == {"obs": "grid", "paper": False, "device": "cpu"}
+    paper, run = PN_DQN_TRAINER.parse({"paper": "true", "obs": "image", "depth": "false"})
+    assert (paper.num_envs, paper.batch_size, paper.lr, paper.max_grad_norm) == (1, 32, 1e-4, None)
+    assert run["obs"] == "image" and paper.depth is False and paper.network == "dense"
+    # The CPUs one training uses: its threads setting.
+    assert DQN_TRAINER.threads({}) == 2 and DQN_TRAINER.threads({"threads": "1"}) == 1
+    for settings, message in [
+        ({"dept": "1"}, "pn-dqn: unknown setting 'dept'; did you mean depth"),
+        ({"depth": "maybe"}, "pn-dqn setting depth: not a boolean"),
+        ({"network": "nope"}, "pn-dqn: network must be 'plain' or 'dense'"),
+        ({"obs": "rgb"}, "setting obs must be grid or image"),
+        ({"paper": "sometimes"}, "setting paper: not a boolean"),
+        ({"device": "cuda"}, "training runs on the CPU"),
+        ({"select": "best"}, "unknown setting 'select'"),  # a rejected switch, removed
+        ({"target_bn": "batch"}, "unknown setting 'target_bn'"),
+        ({"lr_decay": "linear"}, "unknown setting 'lr_decay'"),
+    ]:
+        with pytest.raises(ConfigError, match=message) as info:
+            PN_DQN_TRAINER.threads(settings)
+        assert isinstance(info.value, GridbenchError) and "\n" not in str(info.value)
+    with pytest.raises(SettingError, match="steps must be an integer >= 1"):
+        DQN_TRAINER.parse({}, steps=0)
+
+
+def test_trainer_writes_one_checkpoint_per_model_and_seed_and_keeps_finished_ones(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setenv(checkpoint.ENV_VAR, str(tmp_path))
+    suite = load_suite(SUITE_5)
+    lines = [
+        DQN_TRAINER.train(suite, seed=seed, steps=240, settings=TINY_SETTINGS, progress=False)
+        for seed in (0, 2)
+    ]
+    assert lines[0].startswith("dqn (grid, seed 0) trained 240 steps on random_5x5: held-out")
+    assert "\n" not in lines[0] and "seed 2" in lines[1]
+    names = sorted(p.name for p in tmp_path.glob("*.pt"))
+    assert len(names) == 2 and sum(n.endswith("-seed2.pt") for n in names) == 1
+    paths = [tmp_path / n for n in names]
+    assert sorted(checkpoint.load(p)[1]["seed"] for p in paths) == [0, 2]
+    # The same training again: the checkpoint there is kept, nothing runs.
+    seed0 = checkpoint.default_path("dqn", "grid", suite.distribution())
+    before = seed0.stat().st_mtime_ns
+    again = DQN_TRAINER.train(suite, seed=0, steps=240, settings=TINY_SETTINGS, progress=False)
+    assert again.startswith("dqn (grid, seed 0) already trained 240 steps on random_5x5")
+    assert seed0.stat().st_mtime_ns == before
+    # Settings that do not change the weights (how often to log, evaluate) keep it too.
+    quiet = {**TINY_SETTINGS, "log_every": "120", "eval_count": "10"}
+    assert "already trained" in DQN_TRAINER.train(suite, steps=240, settings=quiet)
+    # restart trains it again, to the same weights.
+    weights = checkpoint.load(seed0)[0]["q"]
+    redone = DQN_TRAINER.train(
+        suite, seed=0, steps=240, settings=TINY_SETTINGS, restart=True, progress=False
+    )
+    assert " trained 240 steps" in redone and "already" not in redone
+    assert seed0.stat().st_mtime_ns != before
+    assert all(torch.equal(v, checkpoint.load(seed0)[0]["q"][k]) for k, v in weights.items())
+    # A larger budget is not done: it continues from the saved state.
+    longer = DQN_TRAINER.train(suite, seed=0, steps=320, settings=TINY_SETTINGS, progress=False)
+    assert "trained 320 steps on random_5x5 (resumed at step 240)" in longer
+    # Other settings are another training: its state there is refused.
+    with pytest.raises(GridbenchError, match="--restart"):
+        DQN_TRAINER.train(suite, steps=240, settings={**TINY_SETTINGS, "lr": "0.01"})

@@ -30,15 +30,14 @@ from gridbench.env import (
 )
 from gridbench.errors import GridbenchError
 from gridbench.oracle import bfs_distances
-from gridbench.scenario_source import (
+from gridbench.scenarios import (
     DistributionSource,
     FixedSource,
     ScenarioQueue,
-    _sample_pairs,
-    _sample_pairs_bits,
+    generate_scenarios,
     sample_start_goal_batch,
 )
-from gridbench.scenarios import generate_scenarios
+from gridbench.scenarios.sampling import _sample_pairs, _sample_pairs_bits
 from gridbench.suite import load_suite
 from gridbench.vector_env import GridNavVectorEnv
 
@@ -81,10 +80,12 @@ def test_check_env_passes_on_the_made_env(observation: str) -> None:
     check_env(gymnasium.make(ENV_ID, observation=observation))
 
 
-def test_importing_gridbench_registers_the_env_without_importing_gymnasium() -> None:
+def test_importing_gridbench_registers_the_env_and_patches_nothing() -> None:
     code = (
-        "import sys, gridbench\n"
-        "assert 'gymnasium' not in sys.modules\n"
+        "import sys\n"
+        "finders, hooks = list(sys.meta_path), list(sys.path_hooks)\n"
+        "import gridbench\n"
+        "assert sys.meta_path == finders and sys.path_hooks == hooks\n"
         "import gymnasium\n"
         "print(gymnasium.spec('gridbench/GridNav-v0').entry_point)\n"
     )
@@ -336,7 +337,8 @@ def test_an_action_outside_0_to_3_is_a_clear_error(action: object) -> None:
 
 
 def test_a_fixed_scenario_whose_start_is_blocked_is_a_clear_error() -> None:
-    blocked_start = Problem(CORRIDOR, (1, 1), (2, 3))
+    # A mapping: a Problem with a blocked start cannot be made at all.
+    blocked_start = {"grid": CORRIDOR, "start": (1, 1), "goal": (2, 3)}
     with pytest.raises(GridbenchError, match=r"start \(1, 1\) is a blocked cell"):
         GridNavEnv(blocked_start)
     env = corridor_env()
@@ -347,8 +349,11 @@ def test_a_fixed_scenario_whose_start_is_blocked_is_a_clear_error() -> None:
 @pytest.mark.parametrize(
     ("scenario", "message"),
     [
-        (Problem(CORRIDOR, (0, 0), (1, 2)), r"goal \(1, 2\) is a blocked cell"),
-        (Problem(CORRIDOR, (0, 0), (3, 0)), r"goal \(3, 0\) is outside the 3x4 grid"),
+        ({"grid": CORRIDOR, "start": (0, 0), "goal": (1, 2)}, r"goal \(1, 2\) is a blocked cell"),
+        (
+            {"grid": CORRIDOR, "start": (0, 0), "goal": (3, 0)},
+            r"goal \(3, 0\) is outside the 3x4 grid",
+        ),
         (Problem(CORRIDOR, (0, 0), (0, 0)), "start and goal are the same cell"),
         (Problem(np.array([[0, 1, 0]], bool), (0, 0), (0, 2)), "cannot be reached"),
         (Problem(np.zeros((4, 4), bool), (0, 0), (3, 3)), "the map is 4x4"),
@@ -610,3 +615,59 @@ def test_moves_match_the_api_action_order() -> None:
         env.reset(seed=0)
         env.step(action)
         assert env.agent == (1 + dr, 1 + dc)
+
+
+# -- the MDP step itself (gridbench.mdp) ------------------------------------------------------
+
+
+def test_the_mdp_step_moves_crashes_reaches_and_truncates_a_batch() -> None:
+    from gridbench.mdp import GridMDP, blocked_cells
+
+    mdp = GridMDP(3, 4, max_steps=3, rewards={"step": -0.1})
+    # Two maps; the four episodes are on maps 0, 0, 1, 1 (``rows``).
+    blocked = blocked_cells(np.stack([CORRIDOR, np.zeros((3, 4), bool)]))
+    agents = np.array([0, 0, 4, 10])  # cells (0, 0), (0, 0), (1, 0), (2, 2)
+    goals = np.array([11, 1, 11, 11])
+    steps = np.array([0, 0, 2, 1])
+    actions = np.array([UP, RIGHT, RIGHT, RIGHT])
+    t = mdp.step(blocked, agents, goals, steps, actions, rows=np.array([0, 0, 1, 1]))
+    # off the grid: a crash, the agent stays; into the goal: reach; a free cell on the step
+    # limit: truncated; a free cell before it: a plain move.
+    assert t.next_agents.tolist() == [0, 1, 5, 11]
+    assert t.crashed.tolist() == [True, False, False, False]
+    assert t.reached.tolist() == [False, True, False, True]
+    assert t.terminated.tolist() == [True, True, False, True]
+    assert t.truncated.tolist() == [False, False, True, False]
+    assert t.done.tolist() == [True, True, True, True]
+    assert t.rewards.tolist() == [-1.0, 1.0, -0.1, 1.0] and t.steps.tolist() == [1, 1, 3, 2]
+    # From (0, 1) down into the obstacle (1, 1) of map 0: a crash; the inputs are unchanged.
+    t = mdp.step(blocked, np.array([1]), np.array([11]), np.array([0]), np.array([DOWN]))
+    assert t.crashed.tolist() == [True] and t.next_agents.tolist() == [1]
+    assert agents.tolist() == [0, 0, 4, 10] and steps.tolist() == [0, 0, 2, 1]
+
+
+def test_episodes_save_and_restore_their_state_exactly() -> None:
+    from gridbench.mdp import Episodes
+
+    source = DistributionSource.from_suite(load_suite(SUITE_5))
+
+    def play(episodes: Episodes, rng: np.random.Generator, count: int) -> list:
+        seen = []
+        for _ in range(count):
+            t = episodes.step(rng.integers(4, size=episodes.num_envs))
+            seen.append((t.next_agents.copy(), t.rewards.copy(), episodes.grids.copy()))
+            episodes.reset(t.done)
+        return seen
+
+    draws, actions = np.random.default_rng(1), np.random.default_rng(2)
+    episodes = Episodes(source, 6, draws, batch_size=16)
+    episodes.reset()
+    play(episodes, actions, 25)
+    saved, saved_rngs = episodes.state(), (draws.bit_generator.state, actions.bit_generator.state)
+    expected = play(episodes, actions, 40)  # more than the 16 scenarios drawn at a time
+    draws2, actions2 = np.random.default_rng(), np.random.default_rng()
+    draws2.bit_generator.state, actions2.bit_generator.state = saved_rngs
+    again = Episodes(source, 6, draws2, batch_size=16)
+    again.restore(saved)
+    for (a, r, g), (a2, r2, g2) in zip(expected, play(again, actions2, 40), strict=True):
+        assert (a == a2).all() and (r == r2).all() and (g == g2).all()

@@ -18,7 +18,7 @@ from conftest import run_cli
 
 from gridbench import leaderboard
 from gridbench.errors import GridbenchError
-from gridbench.metrics import Estimate
+from gridbench.stats import Estimate, summarize
 from gridbench.store import RunKey, Store
 
 XSS = "<script>alert(1)</script>"
@@ -34,6 +34,12 @@ class Spec:
     expansions: int = 100
     info: dict[str, Any] = field(default_factory=dict)
     broken: bool = False  # every query fails before planning (no time), like an unbuildable one
+    failure: str = "no-path"  # the status of a failed query
+    reason: str = "the planner returned no path"  # and its reason
+    untrained: str = ""  # a learner without weights: every query untrained, with this command
+    identity: dict[str, str] = field(default_factory=dict)  # the planner identity of the run
+    train_steps: int | None = None  # the run's training record
+    train_time_s: float | None = None
 
 
 def write_synthetic_db(
@@ -60,7 +66,17 @@ def write_synthetic_db(
     with Store(path) as store:
         for name, spec in planners.items():
             key = RunKey(
-                suite, f"suites/{suite}.yaml", suite_hash, name, config or {}, suite_seed, scenarios
+                suite,
+                f"suites/{suite}.yaml",
+                suite_hash,
+                name,
+                config or {},
+                suite_seed,
+                scenarios,
+                planner_identity=spec.identity,
+                train_steps=spec.train_steps,
+                train_time_s=spec.train_time_s,
+                weights_path="weights/x.safetensors" if spec.train_steps else "",
             )
             run_id = store.open_run(key, provenance)
             solved = (rng.random(scenarios) < spec.success) & (not spec.broken)
@@ -69,13 +85,16 @@ def write_synthetic_db(
             rows = []
             for i in range(stored if stored is not None else scenarios):
                 length = int(optimal[i] + extra[i])
+                if spec.untrained:
+                    rows.append(_untrained_row(i, int(optimal[i]), spec.untrained))
+                    continue
                 rows.append(
                     {
                         "scenario_id": f"sc{i:05d}",
                         "scenario_index": i,
                         "success": bool(solved[i]),
-                        "status": "ok" if solved[i] else "error" if spec.broken else "no-path",
-                        "reason": "" if solved[i] else "the planner returned no path",
+                        "status": "ok" if solved[i] else "error" if spec.broken else spec.failure,
+                        "reason": "" if solved[i] else spec.reason,
                         "optimal": int(optimal[i]),
                         "path_length": length if solved[i] else None,
                         "accuracy": optimal[i] / length if solved[i] else None,
@@ -91,6 +110,26 @@ def write_synthetic_db(
             if finished:
                 store.finish_run(run_id)
     return path
+
+
+def _untrained_row(index: int, optimal: int, command: str) -> dict[str, Any]:
+    """What the runner stores for a query of a learned planner that has no weights."""
+    return {
+        "scenario_id": f"sc{index:05d}",
+        "scenario_index": index,
+        "success": False,
+        "status": "untrained",
+        "reason": command,
+        "optimal": optimal,
+        "path_length": None,
+        "accuracy": None,
+        "time_s": None,
+        "expansions": 0,
+        "samples": 0,
+        "steps": 0,
+        "path": None,
+        "info": {},
+    }
 
 
 def _board(db: Path, **kwargs: Any) -> leaderboard.Leaderboard:
@@ -275,9 +314,11 @@ def test_training_columns_only_when_present(tmp_path: Path):
         tmp_path / "learn.sqlite",
         {
             "astar": Spec(),
+            "pn-dqn": Spec(train_steps=2_000_000, train_time_s=2700.0),
             "qlearning": Spec(info={"train_steps": 5000, "train_time_s": 0.25}),
         },
     )
+    # Learning curves of pn-dqn (run 2), as a learner may log them.
     with sqlite3.connect(db) as conn:
         conn.execute("CREATE TABLE training (run_id INTEGER, step INTEGER, wall_s REAL, ret REAL)")
         conn.executemany(
@@ -288,13 +329,159 @@ def test_training_columns_only_when_present(tmp_path: Path):
     board = leaderboard.generate(db, out, n_boot=300)
     (section,) = board.sections
     table = leaderboard.ranking_table(section)
+    # The run's training record beside planning time; per-query training of learners that
+    # train on the query's map in columns of their own.
+    assert table.headers.index("training") == table.headers.index("time p95 ms [95% CI]") + 1
     assert "training steps / query [95% CI]" in table.headers
-    assert "training steps" in table.headers and "training wall time s" in table.headers
+    cells = {row[1].text: row[table.headers.index("training")].text for row in table.rows}
+    assert cells == {"astar": "-", "pn-dqn": "2.0 M steps, 45 min", "qlearning": "-"}
+    dqn = next(e for e in section.entries if e.planner == "pn-dqn")
+    assert (dqn.train_steps, dqn.train_time_s) == (2_000_000, 2700.0)
     q = next(e for e in section.entries if e.planner == "qlearning")
-    assert q.counters["train_steps"].value == 5000
-    assert q.training == {"steps": 10_000.0, "wall_s": 10.0}
+    assert q.counters["train_steps"].value == 5000 and q.train_steps is None
+    assert "2.0 M steps, 45 min" in (out / "README.md").read_text()
+    assert "2.0 M steps, 45 min" in (out / "index.html").read_text()
+
+    summary = pd.read_csv(out / "summary.csv").set_index("planner")
+    assert summary.loc["pn-dqn", "train_steps"] == 2_000_000
+    assert summary.loc["pn-dqn", "train_time_s"] == 2700.0
+    assert summary[["train_steps", "train_time_s"]].drop(index="pn-dqn").isna().all().all()
+    assert summary.loc["qlearning", "train_steps_per_query"] == 5000
+    raw = (out / "summary.csv").read_text().splitlines()
+    assert ",2000000,2700," in next(line for line in raw if ",pn-dqn," in line)
+
+    runs = {
+        json.loads(line)["planner"]: json.loads(line)
+        for line in (out / "runs.jsonl").read_text().splitlines()
+    }
+    assert runs["pn-dqn"]["train_steps"] == 2_000_000
+    assert runs["pn-dqn"]["weights_path"] == "weights/x.safetensors"
+    assert runs["astar"]["train_steps"] is None
+
     assert (out / "plots" / "synthetic-training.svg").is_file()
     assert "training" in section.plots
+
+
+def test_training_text():
+    assert leaderboard.training_text(2_000_000, 2700.0) == "2.0 M steps, 45 min"
+    assert leaderboard.training_text(12_500, 90.0) == "12.5 k steps, 1.5 min"
+    assert leaderboard.training_text(500, None) == "500 steps"
+    assert leaderboard.training_text(None, 3 * 3600.0) == "3.0 h"
+    assert leaderboard.training_text(None, 12.34) == "12.3 s"
+    assert leaderboard.training_text(None, None) == "-"
+
+
+UNTRAINED = "gridbench train pn-dqn --suite synthetic"
+
+
+def test_untrained_runs_are_listed_apart_not_ranked_or_compared(tmp_path: Path):
+    db = tmp_path / "r.sqlite"
+    planners = {"astar": Spec(success=1.0), "bfs": Spec(), "pn-dqn": Spec(untrained=UNTRAINED)}
+    write_synthetic_db(db, planners, scenarios=100)
+    # Another suite where the learner is the only planner.
+    write_synthetic_db(
+        db, {"pn-dqn": Spec(untrained=UNTRAINED)}, scenarios=20, suite="maze", suite_hash="aa11"
+    )
+    out = tmp_path / "board"
+    board = leaderboard.generate(db, out, n_boot=300)
+    maze, synthetic = board.sections
+    assert [e.label for e in synthetic.entries] == ["astar", "bfs"]
+    assert [e.rank for e in synthetic.entries] == [1, 2]
+    (untrained,) = synthetic.untrained
+    assert (untrained.planner, untrained.queries, untrained.command) == ("pn-dqn", 100, UNTRAINED)
+    assert all("pn-dqn" not in (c.a, c.b) for c in synthetic.comparisons)
+    assert len(synthetic.comparisons) == 3  # astar vs bfs only
+    assert "pn-dqn" not in synthetic.times
+    # A suite with untrained runs only: listed, nothing ranked, no plots.
+    assert maze.entries == [] and maze.comparisons == [] and maze.plots == {}
+    assert [u.planner for u in maze.untrained] == ["pn-dqn"]
+    assert sorted(p.name for p in (out / "plots").iterdir()) == [
+        "synthetic-intervals.svg",
+        "synthetic-time-ecdf.svg",
+    ]
+    assert b"pn-dqn" not in (out / "plots" / "synthetic-intervals.svg").read_bytes()
+
+    readme = (out / "README.md").read_text()
+    part = readme.split("## synthetic")[1]
+    assert "2 planners ranked, 1 not trained for this suite" in part
+    ranking = part.split("### Ranking")[1].split("###")[0]
+    assert "pn-dqn" not in ranking
+    listed = part.split("### Not trained for this suite")[1].split("###")[0]
+    assert f"| pn-dqn | {{}} | 100 | {UNTRAINED} |" in listed
+    assert "No trained planner has results" in readme.split("## maze")[1].split("\n## ")[0]
+    page = (out / "index.html").read_text()
+    assert page.count("<h3>Not trained for this suite</h3>") == 2 and UNTRAINED in page
+
+    summary = pd.read_csv(out / "summary.csv", dtype={"rank": "Int64"})
+    rows = summary.set_index(["suite", "planner"])
+    assert pd.isna(rows.loc[("synthetic", "pn-dqn"), "rank"])
+    assert pd.isna(rows.loc[("maze", "pn-dqn"), "rank"])
+    assert pd.isna(rows.loc[("synthetic", "pn-dqn"), "success"])
+    assert list(rows.loc[("synthetic", "astar") : ("synthetic", "bfs"), "rank"]) == [1, 2]
+    assert json.loads(rows.loc[("synthetic", "pn-dqn"), "failures"]) == {"untrained": 100}
+    raw = (out / "summary.csv").read_text()
+    assert "synthetic,5e7d1a2b3c4d5e6f,1,astar," in raw  # ranks stay integers
+    assert "synthetic,5e7d1a2b3c4d5e6f,,pn-dqn," in raw
+    # Untrained is not failed: no failure rows; its results are still exported.
+    failures = pd.read_csv(out / "failures.csv")
+    assert "pn-dqn" not in set(failures["planner"]) and "untrained" not in set(failures["status"])
+    results = pd.read_csv(out / "results" / "synthetic.csv")
+    assert (results[results["planner"] == "pn-dqn"]["status"] == "untrained").all()
+
+
+def test_a_path_over_the_step_limit_is_a_failure_with_its_reason(tmp_path: Path):
+    reason = "path has 40 moves, over the step limit 30"
+    planners = {"astar": Spec(), "walker": Spec(success=0.7, failure="too-long", reason=reason)}
+    db = write_synthetic_db(tmp_path / "r.sqlite", planners, scenarios=100)
+    out = tmp_path / "board"
+    (section,) = leaderboard.generate(db, out, n_boot=200).sections
+    walker = next(e for e in section.entries if e.planner == "walker")
+    failed = 100 - round(walker.success.value * 100)
+    assert walker.failures == {"too-long": failed}
+    table = leaderboard.ranking_table(section)
+    row = next(r for r in table.rows if r[1].text == "walker")
+    assert row[-1].text == f"too-long: {failed}"
+    failures = pd.read_csv(out / "failures.csv")
+    rows = failures[failures["planner"] == "walker"]
+    assert rows[["status", "reason", "count"]].values.tolist() == [["too-long", reason, failed]]
+
+
+def test_runs_of_one_planner_with_other_weights_get_their_own_label(tmp_path: Path):
+    db = tmp_path / "r.sqlite"
+    write_synthetic_db(db, {"pn-dqn": Spec(identity={"version": "1", "weights": "aaaa1111bbbb"})})
+    write_synthetic_db(db, {"pn-dqn": Spec(identity={"version": "1", "weights": "cccc2222dddd"})})
+    (section,) = _board(db).sections
+    assert sorted(e.label for e in section.entries) == [
+        "pn-dqn weights aaaa1111",
+        "pn-dqn weights cccc2222",
+    ]
+    assert {(c.a, c.b) for c in section.comparisons} == {tuple(e.label for e in section.entries)}
+
+
+def test_run_summary_and_leaderboard_give_identical_numbers(tmp_path: Path):
+    """`gridbench run` prints stats.summarize of a run's results; the leaderboard's entry for
+    that run, with the same seed, is the same numbers (one code path)."""
+    db = write_synthetic_db(
+        tmp_path / "r.sqlite",
+        {
+            "astar": Spec(success=0.97, info={"train_steps": 10}),
+            "bfs": Spec(success=0.6, failure="too-long", reason="over the step limit"),
+            "broken": Spec(broken=True),
+        },
+        scenarios=150,
+    )
+    write_synthetic_db(db, {"stopped": Spec()}, scenarios=150, stored=40, finished=False)
+    for seed in (0, 5):
+        board = _board(db, seed=seed)
+        (section,) = board.sections
+        with Store(db) as store:
+            for e in section.entries:
+                s = summarize(e.planner, store.results(e.run_id), seed=seed, n_boot=500)
+                assert (s.success, s.accuracy) == (e.success, e.accuracy), e.label
+                assert (s.time_median, s.time_p95) == (e.time_median, e.time_p95), e.label
+                assert s.failures == e.failures and s.queries == e.queries
+                assert {c: s.counters[c] for c in e.counters} == e.counters
+        assert section.entries[0].success.n > 0
 
 
 def test_empty_database_and_errors(tmp_path: Path):

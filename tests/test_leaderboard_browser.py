@@ -12,7 +12,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -37,19 +36,21 @@ FLAGS = [
 REQUIRED = os.environ.get("GRIDBENCH_REQUIRE_BROWSER") == "1"
 
 
-def _unavailable(reason: str) -> None:
-    if REQUIRED:
+def _unavailable(reason: str, required: bool = REQUIRED) -> None:
+    if required:
         pytest.fail(f"{reason}, and GRIDBENCH_REQUIRE_BROWSER=1")
     pytest.skip(reason)
 
 
-def _chromium() -> str:
-    path = shutil.which("chromium") or (
-        "/usr/bin/chromium" if os.access("/usr/bin/chromium", os.X_OK) else None
-    )
-    if path is None:
-        _unavailable("no chromium installed (apt-get install chromium)")
-    return str(path)
+def _chromium(
+    required: bool = REQUIRED, candidates: tuple[str, ...] = ("chromium", "/usr/bin/chromium")
+) -> str:
+    for name in candidates:
+        path = shutil.which(name)
+        if path is not None:
+            return path
+    _unavailable("no chromium installed (apt-get install chromium)", required)
+    raise AssertionError("unreachable")
 
 
 class DevTools:
@@ -185,6 +186,8 @@ def _column(devtools: DevTools, index: int) -> list[str]:
 
 def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     db = write_synthetic_db(tmp_path / "r.sqlite", PLANNERS, scenarios=300)
+    # A learner without weights for the suite: listed apart, with its command.
+    write_synthetic_db(db, {"pn-dqn": Spec(untrained=f"gridbench train {XSS}")}, scenarios=300)
     board = leaderboard.generate(db, tmp_path / "board", n_boot=500)
     entries = board.sections[0].entries
     assert [e.planner for e in entries] == list(PLANNERS)
@@ -218,6 +221,12 @@ def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     browser.click(f"#ranking-0 thead th:nth-child({planner_col + 1})")
     assert _column(browser, planner_col) == sorted(PLANNERS, key=str.lower)
 
+    untrained = browser.evaluate(
+        "Array.from(document.querySelectorAll('#untrained-0 tbody tr'))"
+        ".map(r => Array.from(r.cells).map(c => c.textContent))"
+    )
+    assert untrained == [["pn-dqn", "{}", "300", f"gridbench train {XSS}"]]
+
     # The planner named <script>alert(1)</script> is text in its cell, not a script.
     assert XSS in _column(browser, planner_col)
     assert browser.evaluate("document.scripts.length") == 1
@@ -234,13 +243,9 @@ def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     assert logged == []
 
 
-def test_a_missing_browser_fails_when_required(monkeypatch: pytest.MonkeyPatch):
-    module = sys.modules[__name__]
-    monkeypatch.setattr(shutil, "which", lambda name: None)
-    monkeypatch.setattr(os, "access", lambda path, mode: False)
-    monkeypatch.setattr(module, "REQUIRED", True)
+def test_a_missing_browser_fails_when_required():
+    missing = ("no-such-browser-here",)
     with pytest.raises(pytest.fail.Exception, match="GRIDBENCH_REQUIRE_BROWSER=1"):
-        module._chromium()
-    monkeypatch.setattr(module, "REQUIRED", False)
+        _chromium(required=True, candidates=missing)
     with pytest.raises(pytest.skip.Exception):
-        module._chromium()
+        _chromium(required=False, candidates=missing)

@@ -344,10 +344,13 @@ def test_fuzz_map_bodies(height, width, rows):
 @FUZZ
 @given(st.binary(max_size=200))
 def test_fuzz_parse_map_on_raw_bytes(data):
+    # Any bytes either parse into a 2-D bool grid or give the one error type, nothing else.
     try:
-        parse_map(data, "raw.map")
-    except GridbenchError:
-        pass
+        grid = parse_map(data, "raw.map")
+    except GridbenchError as exc:
+        assert "raw.map" in str(exc) and "\n" not in str(exc)
+        return
+    assert grid.ndim == 2 and grid.dtype == bool
 
 
 scen_field = st.text(alphabet="0123456789.-ae x", max_size=6)

@@ -32,8 +32,9 @@ BUDGET = Budget(time_s=10.0, max_steps=25, train_episodes=500)
 
 
 def test_it_learns_a_shortest_path_and_reports_its_counters() -> None:
-    planner = make()
-    assert planner.step_limited is True
+    made = make()
+    assert made.declaration.rollout is True
+    planner = made.planner
     result = planner.plan(PROBLEM, BUDGET, np.random.default_rng(0))
     cells, reason = validate_path(DETOUR, PROBLEM.start, PROBLEM.goal, result.path, 25)
     assert cells is not None, reason
@@ -45,7 +46,7 @@ def test_it_learns_a_shortest_path_and_reports_its_counters() -> None:
 
 
 def test_it_is_repeatable_and_reentrant() -> None:
-    planner = make()
+    planner = make().planner
     a = planner.plan(PROBLEM, BUDGET, np.random.default_rng(3))
     other = Problem(DETOUR, (2, 0), (0, 3))
     planner.plan(other, BUDGET, np.random.default_rng(4))
@@ -56,23 +57,23 @@ def test_it_is_repeatable_and_reentrant() -> None:
 
 def test_the_episode_budget_comes_from_the_suite_unless_configured() -> None:
     rng = np.random.default_rng(0)
-    assert make().plan(PROBLEM, Budget(10.0, 25, 37), rng).info["episodes"] == 37
-    assert make().plan(PROBLEM, Budget(10.0, 25, None), rng).info["episodes"] == 2000
-    assert make(episodes=12).plan(PROBLEM, BUDGET, rng).info["episodes"] == 12
+    assert make().planner.plan(PROBLEM, Budget(10.0, 25, 37), rng).info["episodes"] == 37
+    assert make().planner.plan(PROBLEM, Budget(10.0, 25, None), rng).info["episodes"] == 2000
+    assert make(episodes=12).planner.plan(PROBLEM, BUDGET, rng).info["episodes"] == 12
 
 
 def test_the_time_budget_stops_learning() -> None:
     # 128x128 empty map, no step limit: two million episodes cannot finish in 50 ms.
     grid = np.zeros((128, 128), dtype=bool)
     problem = Problem(grid, (0, 0), (127, 127))
-    result = make().plan(problem, Budget(0.1, None, 2_000_000), np.random.default_rng(0))
+    result = make().planner.plan(problem, Budget(0.1, None, 2_000_000), np.random.default_rng(0))
     assert result.info["stopped"] == "time"
     assert 0 < result.info["episodes"] < 2_000_000
 
 
 def test_no_path_when_the_greedy_policy_does_not_reach_the_goal() -> None:
     # One episode of one step cannot find a goal 8 moves away.
-    result = make(episodes=1).plan(PROBLEM, Budget(10.0, 1, None), np.random.default_rng(0))
+    result = make(episodes=1).planner.plan(PROBLEM, Budget(10.0, 1, None), np.random.default_rng(0))
     assert result.path is None and result.info["reached"] is False
     assert result.steps <= 1
 
@@ -119,7 +120,7 @@ def test_config_errors_are_clear() -> None:
         make(episodes=0)
     with pytest.raises(GridbenchError, match="unknown reward 'win'"):
         make(rewards={"win": 1})
-    assert make(alpha=1, q_init=0).config == QLearningConfig(alpha=1.0, q_init=0.0)
+    assert make(alpha=1, q_init=0).planner.config == QLearningConfig(alpha=1.0, q_init=0.0)
 
 
 def test_it_is_registered() -> None:
@@ -132,7 +133,7 @@ def test_random_8x8_success_with_the_suites_budget() -> None:
     """The issue's bar: >= 0.99 success on the paper's 8x8 suite, here on 300 of its scenarios
     (the whole suite runs in the CLI test below)."""
     suite = load_suite(SUITE_8)
-    planner = make(**suite.config_for("qlearning"))
+    planner = make(**suite.config_for("qlearning")).planner
     successes, accuracies = 0, []
     for scenario in suite.scenarios()[:300]:
         rng = np.random.default_rng(scenario.index)

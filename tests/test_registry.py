@@ -112,7 +112,7 @@ def test_third_party_plugin_and_broken_plugin(tmp_path, small_suite):
 
 
 SUITE_AWARE = """
-from gridbench.api import PlanResult
+from gridbench.api import PlanResult, suite_aware
 from planners.astar import make as make_astar
 
 
@@ -123,10 +123,12 @@ class Aware:
 
     def plan(self, problem, budget, rng):
         res = self.inner.plan(problem, budget, rng)
-        return PlanResult(path=res.path, info={"trained_for": self.suite})
+        info = {"trained_for": dict(self.suite.distribution), "suite": self.suite.name}
+        return PlanResult(path=res.path, info=info)
 
 
-def make(suite=None, **config):
+@suite_aware
+def make(suite, **config):
     '''Sees the suite's distribution (as learners do to find their checkpoint).'''
     return Aware(suite)
 """
@@ -142,7 +144,9 @@ def test_factories_that_take_suite_get_the_suite_distribution(tmp_path, small_su
     with sqlite3.connect(db) as conn:
         infos = {r[0] for r in conn.execute("SELECT info FROM results")}
     assert len(infos) == 1
-    seen = json.loads(infos.pop())["trained_for"]
+    info = json.loads(infos.pop())
+    seen = info["trained_for"]
+    assert info["suite"] == "small"
     assert seen == {
         "generator": "random",
         "height": 8,

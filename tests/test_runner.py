@@ -84,12 +84,17 @@ def test_grade_rejects_what_the_planner_cannot_claim():
     )
     assert slow["status"] == "timeout" and not slow["success"]
     long = [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]
-    limited = grade(
-        RawResult(0, "x", path=long, time_s=0.0, step_limited=True), s, Budget(max_steps=3)
-    )
-    free = grade(RawResult(0, "x", path=long, time_s=0.0), s, Budget(max_steps=3))
-    assert free["success"], "a planner that is not a rollout is not held to the step limit"
-    assert limited["status"] == "invalid-path" and "step limit" in limited["reason"]
+    # The suite's step limit is one rule for every planner: a longer path is a failure.
+    limited = grade(RawResult(0, "x", path=long, time_s=0.0), s, Budget(max_steps=3))
+    assert limited["status"] == "too-long" and not limited["success"]
+    assert "4 steps, over the suite's max_steps 3" in limited["reason"]
+    assert limited["path_length"] == 4
+    fits = grade(RawResult(0, "x", path=long, time_s=0.0), s, Budget(max_steps=4))
+    assert fits["success"]
+    told = grade(RawResult(0, "x", path=None, failure="gave up early"), s, Budget())
+    assert told["status"] == "no-path" and told["reason"] == "gave up early"
+    silent = grade(RawResult(0, "x", path=None), s, Budget())
+    assert silent["reason"] == "the planner returned no path"
     err = grade(RawResult(0, "x", status="error", reason="ValueError: no"), s, Budget())
     assert err["status"] == "error" and err["reason"] == "ValueError: no"
 

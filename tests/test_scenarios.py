@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import subprocess
 import sys
 from pathlib import Path
@@ -17,12 +18,15 @@ from gridbench.maps.generators import GENERATORS
 from gridbench.oracle import bfs_distances, shortest_path_length
 from gridbench.scenarios import (
     MAX_START_TRIES,
+    DistributionSource,
     Scenario,
     generate_scenarios,
     sample_start_goal,
+    sample_start_goal_batch,
     scenario_id,
     scenarios_digest,
 )
+from gridbench.suite import load_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -128,6 +132,45 @@ def test_sample_start_goal_validates_distances() -> None:
     assert MAX_START_TRIES >= 1
 
 
+def test_scalar_sampler_is_the_batched_one_with_integer_picks() -> None:
+    # One core: a batched draw whose uniforms pick the same cells as the scalar draw's integers
+    # gives the same start, goal and optimum.
+    grid = GENERATORS["random"](np.random.default_rng(3), 12, 12, density=0.3)
+    start, goal, optimal = sample_start_goal(grid, np.random.default_rng(4), 2, 9)
+    free = np.flatnonzero(~grid.ravel())
+    dist = bfs_distances(grid, start).ravel()
+    matches = np.flatnonzero((dist >= 2) & (dist <= 9))
+    s_pick = int(np.searchsorted(free, start[0] * 12 + start[1]))
+    g_pick = int(np.searchsorted(matches, goal[0] * 12 + goal[1]))
+    uniforms = np.array([(s_pick + 0.5) / free.size, (g_pick + 0.5) / matches.size])
+
+    class Picks:  # the generator the batched sampler reads its uniforms from
+        def random(self, shape):
+            return np.resize(uniforms, shape)
+
+    batch = sample_start_goal_batch(grid[None], Picks(), 2, 9)  # type: ignore[arg-type]
+    assert batch.cells(0)[1:] == (start, goal, optimal)
+
+
+def test_shipped_draws_are_pinned() -> None:
+    """Suite scenarios and training draws never change: results and checkpoints key on them."""
+    expected = {
+        "random_8x8": "2eab8ff84b4447552774a3ec077ea0365a1921c625f5b700462647883f488641",
+        "random_5x5": "fecf17d68b00ab7ad58edef0b75256df1a93c6fc79b0b8f54ad7cf39b0bf78e6",
+        "maze_31x31": "1767bd6eb67191abc002d4567bd8482d95be6a931e9db326e0e7e119798faf1c",
+        "images/floorplan": "2392b9f27f974813b7e64db0f8d360e7ecb48884ea3d6e3d517813c608692fd4",
+    }
+    for name, digest in expected.items():
+        assert scenarios_digest(load_suite(name).scenarios()) == digest, name
+    # The batched sampler: the bit-parallel kernel (8x8) and the general one (32x32).
+    for name, digest in (("random_8x8", "f2867180b9f459ec"), ("random_32x32", "9659044849099999")):
+        batch = DistributionSource.from_suite(load_suite(name)).draw(300, np.random.default_rng(0))
+        h = hashlib.sha256()
+        for array in (batch.grids, batch.starts, batch.goals, batch.optimal):
+            h.update(np.ascontiguousarray(array).tobytes())
+        assert h.hexdigest()[:16] == digest, name
+
+
 @pytest.mark.parametrize(
     ("generator", "params", "size"),
     [
@@ -146,7 +189,7 @@ def test_generated_scenarios_are_valid(generator: str, params: dict, size: int) 
         assert s.optimal >= 2
         assert bfs_distances(s.grid, s.goal)[s.start] == s.optimal
         assert s.id == scenario_id(s.grid, s.start, s.goal)
-        assert generator in s.source
+        assert generator in s.origin
         problem = s.problem()
         assert isinstance(problem, Problem)
         assert (problem.start, problem.goal) == (s.start, s.goal)
@@ -166,7 +209,7 @@ def test_generation_is_deterministic_and_independent_of_count() -> None:
 
 def test_scenario_equality_and_hash_use_the_id() -> None:
     s = generate_scenarios("maze", {}, 9, 9, 1, seed=0)[0]
-    twin = Scenario(s.id, s.index, s.grid.copy(), s.start, s.goal, s.optimal, s.source)
+    twin = Scenario(s.id, s.index, s.grid.copy(), s.start, s.goal, s.optimal, s.origin)
     assert s == twin
     assert hash(s) == hash(twin)
     assert len({s, twin}) == 1

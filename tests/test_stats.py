@@ -1,4 +1,5 @@
-"""The leaderboard's statistics on synthetic data with known truth, all with fixed seeds.
+"""gridbench's statistics (the run summary's and the leaderboard's) on synthetic data with known
+truth, all with fixed seeds.
 
 Calibration: intervals contain the true value about 95% of the time over many synthetic draws,
 comparisons call a real difference significant, and call no difference significant at about the
@@ -15,7 +16,7 @@ import pytest
 from scipy import stats as scipy_stats
 
 from gridbench import stats
-from gridbench.metrics import Estimate, bootstrap_ci
+from gridbench.stats import Estimate, bootstrap_ci, summarize
 
 DRAWS = 1000  # synthetic data sets per calibration check
 N = 200  # scenarios per data set
@@ -71,13 +72,109 @@ def test_a_difference_seen_on_two_scenarios_only_is_not_significant():
     assert not stats.excludes(est)
 
 
-def test_mean_estimate_agrees_with_metrics_bootstrap():
+def test_bootstrap_ci_is_the_shared_resample_and_quantile_code():
     x = np.random.default_rng(5).lognormal(size=300)
-    ours = stats.mean_estimates(stats.resample_counts(300, 4000, seed=6), x)[0]
-    theirs = bootstrap_ci(x, "mean", n_boot=4000, seed=7)
-    assert ours.value == pytest.approx(theirs.value)
-    assert ours.low == pytest.approx(theirs.low, rel=0.02)
-    assert ours.high == pytest.approx(theirs.high, rel=0.02)
+    mean = bootstrap_ci(x, "mean", n_boot=4000, seed=7)
+    assert mean == stats.mean_estimates(stats.scenario_resample(300, 4000, seed=7), x)[0]
+    p95 = bootstrap_ci(x, "p95", n_boot=4000, seed=7)
+    assert p95 == stats.quantile_ci(x, 0.95, 4000, stats.quantile_generator(7))
+    assert bootstrap_ci(x, "median", seed=7) == bootstrap_ci(x, "p50", seed=7)
+    with pytest.raises(ValueError, match="unknown statistic"):
+        bootstrap_ci(x, "mode")
+
+
+def test_mean_interval_agrees_with_resampling_by_index():
+    x = np.random.default_rng(5).lognormal(size=300)
+    ours = bootstrap_ci(x, "mean", n_boot=4000, seed=6)
+    idx = np.random.default_rng(7).integers(0, 300, size=(4000, 300))
+    low, high = np.quantile(x[idx].mean(axis=1), [0.025, 0.975])
+    assert ours.value == pytest.approx(x.mean())
+    assert ours.low == pytest.approx(low, rel=0.02)
+    assert ours.high == pytest.approx(high, rel=0.02)
+
+
+def _rows(n: int = 120, seed: int = 0) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for i in range(n):
+        ok = bool(rng.random() < 0.8)
+        rows.append(
+            {
+                "scenario_id": f"s{i:04d}",
+                "scenario_index": i,
+                "success": ok,
+                "status": "ok" if ok else ("too-long" if i % 2 else "no-path"),
+                "accuracy": float(rng.uniform(0.7, 1.0)) if ok else None,
+                "time_s": float(rng.lognormal(-7, 0.5)),
+                "expansions": int(rng.integers(10, 100)),
+                "samples": 0,
+                "steps": 0,
+                "info": {"train_steps": 50} if i % 3 == 0 else {},
+            }
+        )
+    return rows
+
+
+def test_summarize_point_estimates_failures_and_counters():
+    rows = _rows()
+    s = summarize("a", rows, seed=3, n_boot=500)
+    solved = [r for r in rows if r["success"]]
+    assert s.queries == 120 and s.success.n == 120
+    assert s.success.value == pytest.approx(len(solved) / 120)
+    assert s.accuracy.value == pytest.approx(np.mean([r["accuracy"] for r in solved]))
+    assert s.accuracy.n == len(solved)
+    assert s.time_median.value == np.median([r["time_s"] for r in rows])
+    assert s.success.low <= s.success.value <= s.success.high
+    failed = [r["status"] for r in rows if not r["success"]]
+    assert s.failures == {k: failed.count(k) for k in sorted(set(failed))}
+    assert list(s.failures) == sorted(s.failures)
+    assert s.counters["expansions"].value == pytest.approx(np.mean([r["expansions"] for r in rows]))
+    # Per-query training from info, over the queries that report it.
+    assert s.counters["train_steps"].value == 50 and s.counters["train_steps"].n == 40
+    assert s.counters["train_time_s"].n == 0 and not s.untrained
+
+
+def test_summarize_is_deterministic_and_independent_of_row_order():
+    rows = _rows()
+    a = summarize("a", rows, seed=1, n_boot=500)
+    assert summarize("a", rows[::-1], seed=1, n_boot=500) == a
+    assert summarize("a", rows, seed=2, n_boot=500) != a
+
+
+def test_summarize_of_an_untrained_run():
+    rows = [
+        {
+            "success": False,
+            "status": "untrained",
+            "reason": "gridbench train x",
+            "accuracy": None,
+            "time_s": None,
+        }
+        for _ in range(5)
+    ]
+    s = summarize("x", rows)
+    assert s.untrained and s.failures == {"untrained": 5}
+    assert s.time_median.n == 0 and s.accuracy.n == 0
+    assert not summarize("x", []).untrained
+
+
+def test_compare_pairs_matches_single_pair_statistics():
+    rng = np.random.default_rng(21)
+    n = 150
+    success = rng.random((n, 3)) < [0.9, 0.7, 0.8]
+    accuracy = np.where(success, rng.uniform(0.8, 1.0, (n, 3)), np.nan)
+    time_s = rng.lognormal(-6, 0.4, (n, 3)) * [1.0, 2.0, 1.0]
+    present = np.ones((n, 3), dtype=bool)
+    present[100:, 2] = False
+    counts = stats.scenario_resample(n, 1000, seed=4)
+    a_b, a_c = stats.compare_pairs(counts, [(0, 1), (0, 2)], present, success, accuracy, time_s)
+    assert a_b.success.value == pytest.approx(success[:, 0].mean() - success[:, 1].mean())
+    assert a_b.mcnemar == stats.mcnemar(success[:, 0], success[:, 1])
+    assert a_c.success.n == 100 and a_c.mcnemar == stats.mcnemar(success[:100, 0], success[:100, 2])
+    ratio = np.exp(np.mean(np.log(time_s[:, 1] / time_s[:, 0])))
+    assert a_b.time_ratio.value == pytest.approx(ratio)
+    assert a_b.significant["time"] and not a_c.significant["time"]
+    assert stats.compare_pairs(counts, [], present, success, accuracy, time_s) == []
 
 
 def test_empty_and_all_masked_columns_are_nan_not_warnings():

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT, run_cli, write_suite
 
-from gridbench.suite import SuiteError, find_suites, load_suite
+from gridbench.suite import SuiteError, find_suites, load_suite, shipped_suites
 
 GOOD = """
 name: t
@@ -127,3 +127,63 @@ def test_family_configuration_is_overlaid_by_the_members_own(tmp_path):
     assert suite.config_for("ompl:RRT") == {"mode": "first", "simplify": True, "range": 2.0}
     assert suite.config_for("ompl:PRM") == {"mode": "first", "simplify": False}
     assert suite.config_for("astar") == {}
+
+
+# --- the shipped suites, by name -----------------------------------------------------------------
+
+
+def test_shipped_suites_are_named_by_their_path_under_suites():
+    files = sorted((ROOT / "suites").rglob("*.yaml"))
+    names = shipped_suites()
+    assert set(names) == {p.relative_to(ROOT / "suites").with_suffix("").as_posix() for p in files}
+    assert {"random_8x8", "movingai/sample10", "images/floorplan"} <= set(names)
+    for name, path in names.items():  # the same files, wherever the package data lies
+        assert path.read_bytes() == (ROOT / "suites" / f"{name}.yaml").read_bytes()
+
+
+def test_load_suite_by_name_from_an_empty_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    suite = load_suite("random_5x5")
+    assert suite.name == "random_5x5" and suite.hash == "9668680b58727fc9"
+    assert load_suite("random_5x5.yaml").hash == suite.hash
+    assert load_suite(ROOT / "suites" / "random_5x5.yaml").hash == suite.hash
+    assert len(load_suite("images/floorplan").scenarios()) == 100  # its image lies beside it
+
+
+def test_a_file_wins_over_a_shipped_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_suite(tmp_path / "random_5x5", GOOD)
+    assert load_suite("random_5x5").count == 5
+
+
+def test_unknown_suite_name_suggests_shipped_names(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SuiteError, match=r"random_8x9: .*did you mean random_8x8"):
+        load_suite("random_8x9")
+    with pytest.raises(SuiteError, match=r"did you mean movingai/sample10"):
+        load_suite("movingai/sampel10")
+
+
+def test_gridbench_suites_lists_the_shipped_suites_from_any_folder(tmp_path):
+    proc = run_cli("suites", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = {line.split()[0]: line for line in proc.stdout.splitlines()[1:]}
+    assert {"random_8x8", "random_5x5", "movingai/sample10", "images/floorplan"} <= set(rows)
+    assert "2000" in rows["random_8x8"] and "mapf_sample10" in rows["movingai/sample10"]
+    listed = run_cli("suites", "--dir", str(ROOT / "suites" / "movingai"), cwd=tmp_path)
+    assert listed.returncode == 0 and "movingai/sample10.yaml" in listed.stdout
+    assert "random_8x8" not in listed.stdout
+
+
+def test_show_takes_a_suite_name(tmp_path):
+    proc = run_cli("show", "maze_31x31", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "suite:       maze_31x31" in proc.stdout and "scenarios:   300" in proc.stdout
+
+
+def test_unknown_suite_name_is_one_line_with_did_you_mean_exit_2(tmp_path):
+    proc = run_cli("show", "random_8x9", cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "random_8x9" in lines[0] and "did you mean random_8x8" in lines[0]

@@ -15,16 +15,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gridbench.errors import GridbenchError
+from gridbench.maps.files import MAPS_ENV
 from gridbench.maps.image import write_image, write_ros_map
 from gridbench.maps.movingai import read_map, read_scen, write_map
-from gridbench.maps.sources import (
-    MAPS_ENV,
-    SKIP_BLOCKED,
-    SKIP_DISTANCE,
-    SKIP_UNREACHABLE,
-)
 from gridbench.oracle import shortest_path_length
-from gridbench.scenarios import scenario_id
+from gridbench.scenarios import SKIP_BLOCKED, SKIP_DISTANCE, SKIP_UNREACHABLE, scenario_id
 from gridbench.suite import SuiteError, find_suites, load_suite, parse_suite
 
 needs_data = pytest.mark.skipif(
@@ -63,7 +58,7 @@ def test_scen_suite_scenarios_are_the_scen_lines(tmp_path):
     assert suite.source == "movingai" and suite.generator is None
     scenarios = suite.scenarios()
     assert suite.count == len(scenarios) == 2630
-    report = suite.source_report()
+    report = suite.scenario_report()
     assert (report.maps, report.lines, report.used) == (10, 2630, 2630)
     assert sum(report.skipped.values()) == 0
     assert "2630 used, 0 skipped" in report.describe()
@@ -71,7 +66,7 @@ def test_scen_suite_scenarios_are_the_scen_lines(tmp_path):
     by_name = {m.path.name: m for m in suite.map_files()}
     berlin = read_scen(SHARED_MOVINGAI / "Berlin_1_256-even-10.scen")
     first = scenarios[0]  # "*.map" sorts Berlin_1_256.map first
-    assert first.source == "Berlin_1_256-even-10.scen:2"
+    assert first.origin == "Berlin_1_256-even-10.scen:2"
     assert (first.start, first.goal) == (berlin[0].start, berlin[0].goal)
     assert first.octile_optimal == berlin[0].optimal
     for s in scenarios[::37]:
@@ -87,12 +82,12 @@ def test_scen_suite_scenarios_are_the_scen_lines(tmp_path):
 def test_per_map_cap_and_distance_filter(tmp_path):
     capped = load_suite(scen_suite(tmp_path, map_extra="  per_map: 5"), [SHARED_MOVINGAI])
     assert capped.count == 50
-    assert capped.source_report().lines == 50
+    assert capped.scenario_report().lines == 50
     far = load_suite(
         scen_suite(tmp_path, "empty-16-16.map", "scenario: {min_distance: 10}\n"),
         [SHARED_MOVINGAI],
     )
-    report = far.source_report()
+    report = far.scenario_report()
     assert all(s.optimal >= 10 for s in far.scenarios())
     assert report.used + report.skipped[SKIP_DISTANCE] == report.lines == 128
 
@@ -181,7 +176,7 @@ def test_globs_folders_and_duplicates(tmp_path):
     suite = load_suite(write_suite(tmp_path / "s.yaml", text))
     assert [m.path.name for m in suite.map_files()] == ["x1.map", "x2.map", "y.map"]
     # Sampled: scenario i on map i mod 3.
-    assert [s.source.split(" ")[0] for s in suite.scenarios()[:4]] == [
+    assert [s.origin.split(" ")[0] for s in suite.scenarios()[:4]] == [
         "maps/x1.map", "maps/x2.map", "maps/y.map", "maps/x1.map",
     ]  # fmt: skip
 
@@ -213,14 +208,14 @@ def test_water_pairs_are_skipped_and_counted(tmp_path):
     )
     text = "map: {source: movingai, files: [m.map], scen: '{stem}.scen'}\n"
     suite = load_suite(write_suite(tmp_path / "s.yaml", text))
-    report = suite.source_report()
+    report = suite.scenario_report()
     assert report.skipped == {SKIP_UNREACHABLE: 1, SKIP_BLOCKED: 1}
-    assert [s.source for s in suite.scenarios()] == ["m.scen:4", "m.scen:5"]
+    assert [s.origin for s in suite.scenarios()] == ["m.scen:4", "m.scen:5"]
     assert suite.scenarios()[1].optimal == 0
     assert "2 skipped" in report.describe() and "not 4-connected reachable" in report.describe()
     wet_text = text.replace("files:", "water: free, files:")
     wet = load_suite(write_suite(tmp_path / "w.yaml", wet_text))
-    assert wet.count == 4 and sum(wet.source_report().skipped.values()) == 0
+    assert wet.count == 4 and sum(wet.scenario_report().skipped.values()) == 0
     assert wet.scenarios()[0].optimal == 11  # through the water gap at the top
 
 
@@ -336,7 +331,7 @@ def test_bad_file_source_is_one_line_naming_file_and_field(tmp_path, label, text
 
 def test_generator_suites_keep_their_attributes_and_hashes():
     suite = load_suite(ROOT / "suites" / "random_8x8.yaml")
-    assert suite.source == "generator" and suite.maps is None and suite.source_report() is None
+    assert suite.source == "generator" and suite.maps is None and suite.scenario_report() is None
     assert (suite.generator, suite.height, suite.width) == ("random", 8, 8)
     # Hashes from before file sources existed: results stored then still match.
     expected = {"random_8x8": "a26da7e3f2fa60a4", "random_5x5": "9668680b58727fc9"}
@@ -376,6 +371,18 @@ def test_shipped_suite_without_maps_says_where_to_point(tmp_path):
 def test_sample10_suite_runs_on_the_shared_maps():
     suite = load_suite(ROOT / "suites" / "movingai" / "sample10.yaml", [SHARED_MOVINGAI])
     assert suite.count == 2630 and len(suite.map_files()) == 10
+
+
+@needs_data
+def test_movingai_suite_by_name_finds_its_maps_in_a_maps_dir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    by_path = load_suite(ROOT / "suites" / "movingai" / "sample10.yaml", [SHARED_MOVINGAI])
+    by_name = load_suite("movingai/sample10", maps_dirs=[SHARED_MOVINGAI])
+    assert by_name.hash == by_path.hash and by_name.count == 2630
+    monkeypatch.setenv(MAPS_ENV, str(SHARED_MOVINGAI))
+    assert load_suite("movingai/sample10").hash == by_path.hash
+    proc = run_cli("show", "movingai/sample10", "--maps-dir", str(SHARED_MOVINGAI), cwd=tmp_path)
+    assert proc.returncode == 0 and "scenarios:   2630" in proc.stdout, proc.stderr
 
 
 @needs_data

@@ -11,7 +11,6 @@ checks names against it, and ``validate_params`` checks names and values with on
 
 from __future__ import annotations
 
-import difflib
 import numbers
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -19,7 +18,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from gridbench.errors import GridbenchError
+from gridbench.errors import GridbenchError, close_matches
 
 MapGenerator = Callable[..., np.ndarray]
 
@@ -69,18 +68,16 @@ def _check_name(name: str) -> None:
     if name in GENERATOR_PARAMS:
         return
     known = sorted(GENERATOR_PARAMS)
-    close = difflib.get_close_matches(str(name), known, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
     raise GridbenchError(
-        f"unknown map generator {name!r}{hint}; known generators: {', '.join(known)}"
+        f"unknown map generator {name!r}{close_matches(str(name), known, quote=True)} "
+        f"(known generators: {', '.join(known)})"
     )
 
 
 def _unknown_param_message(name: str, key: str, known: list[str]) -> str:
-    close = difflib.get_close_matches(key, known, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    hint = close_matches(key, known, quote=True)
     listed = ", ".join(known) if known else "none"
-    return f"map generator {name!r} has no parameter {key!r}{hint}; its parameters: {listed}"
+    return f"map generator {name!r} has no parameter {key!r}{hint} (its parameters: {listed})"
 
 
 def _is_real(value: Any) -> bool:

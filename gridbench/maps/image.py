@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 import yaml
 
-from gridbench.errors import GridbenchError
+from gridbench.errors import GridbenchError, close_matches
 
 #: File name endings read as images when a suite names a folder.
 IMAGE_SUFFIXES = (".png", ".pgm", ".ppm", ".pbm", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -253,11 +253,8 @@ def read_ros_map(path: str | Path, unknown: str = "blocked", downsample: int = 1
         raise ImageMapError(f"{path}: a ROS map YAML must be a mapping, got {type(data).__name__}")
     for key in data:
         if key not in ROS_KEYS:
-            import difflib
-
-            close = difflib.get_close_matches(str(key), ROS_KEYS, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ImageMapError(f"{path}: unknown key {key!r}{hint}; known: {', '.join(ROS_KEYS)}")
+            hint = close_matches(str(key), ROS_KEYS, quote=True)
+            raise ImageMapError(f"{path}: unknown key {key!r}{hint} (known: {', '.join(ROS_KEYS)})")
     for key in ("image", "resolution"):
         if key not in data:
             raise ImageMapError(f"{path}: missing key {key!r}")

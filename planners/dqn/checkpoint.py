@@ -55,7 +55,7 @@ def default_path(model: str, observation: str, distribution: dict[str, Any], see
     return checkpoint_dir() / checkpoint_name(model, observation, distribution, seed)
 
 
-#: Checkpoints shipped with the package (``python -m planners.dqn.report ship``).
+#: Checkpoints shipped with the package (``python research/lv2019/report.py ship``).
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
 #: Set to another folder, or to nothing to ignore the shipped checkpoints.
 SHIPPED_ENV_VAR = "GRIDBENCH_SHIPPED_CHECKPOINTS"
@@ -105,21 +105,38 @@ def suite_for(distribution: dict[str, Any], folder: str | Path = "suites") -> Pa
     return None
 
 
-def missing_message(model: str, observation: str, distribution: dict[str, Any]) -> str:
-    """One line: no checkpoint, and the ``gridbench train`` command that makes one."""
+def missing_message(
+    model: str,
+    observation: str,
+    distribution: dict[str, Any],
+    suite_name: str | None = None,
+) -> str:
+    """One line: no checkpoint for the suite (named ``suite_name``, drawing ``distribution``),
+    what its maps are, and the ``gridbench train`` command that makes one, or why none can."""
     path = default_path(model, observation, distribution)
-    suite = suite_for(distribution)
-    obs = "" if observation == "grid" else f" --obs {observation}"
-    if suite is not None:
-        command = f"gridbench train {model} --suite {suite}{obs}"
-    else:
-        size = f"{distribution.get('height')}x{distribution.get('width')}"
-        command = (
-            f"gridbench train {model} --suite SUITE{obs} (a suite drawing "
-            f"{distribution.get('generator')} {size} maps with {distribution.get('params')}, "
-            f"max_steps {distribution.get('max_steps')})"
+    suite = f"suite {suite_name}" if suite_name else "this suite"
+    generator = distribution.get("generator")
+    if generator is None:
+        # A suite of map files (MovingAI, images, ROS maps) has no distribution to train on.
+        return (
+            f"no {model} checkpoint for {suite}: its maps come from files, and {model} trains on "
+            f"a generated map distribution (a suite with map.generator); train on such a suite "
+            f"with maps of the same size (gridbench train {model} --suite SUITE) and run this one "
+            f"with --checkpoint {model}=PATH"
         )
-    return f"no {model} checkpoint for this suite's maps at {path}; make one with: {command}"
+    limit = distribution.get("max_steps")
+    maps = (
+        f"{generator} {distribution.get('height')}x{distribution.get('width')} maps"
+        f" {distribution.get('params') or {}}, "
+        + (f"max_steps {limit}" if limit is not None else "the default step limit")
+    )
+    found = suite_for(distribution)
+    target = str(found) if found is not None else suite_name or "SUITE"
+    obs = "" if observation == "grid" else f" --set obs={observation}"
+    return (
+        f"no {model} checkpoint for {suite} ({maps}) at {path}; make one with: "
+        f"gridbench train {model} --suite {target}{obs}"
+    )
 
 
 def save(path: str | Path, tensors: dict[str, dict], meta: dict[str, Any]) -> None:

@@ -7,14 +7,11 @@ fill these same dataclasses (``config_from``).
 
 Speed settings (``num_envs``, ``batch_size``, ``gradient_steps``) default to the paper-exact
 loop: one environment, one gradient step of 32 samples per environment step.
-``FAST`` is the default of ``gridbench train`` (``--paper`` gives the paper-exact loop): 32
-environments stepped together and one gradient step of 128 samples per vector step, i.e. 4
-replayed samples per environment step instead of the paper's 32, Adam at lr 2.5e-4 and the
-gradient clipped to norm 10. On these 2 CPU cores a gradient step costs ~0.3-0.4 ms per sample
-with any of the four Q networks, so the paper's replay ratio caps training at ~50 environment
-steps/s; FAST runs ~400 steps/s per core. Measured on PN-DQN 8x8 (one core each, two trainings at
-once): lr 1e-4 without clipping reached held-out success 0.30 at 400 000 steps, lr 2.5e-4 with
-clipping 0.81; lr 5e-4 without clipping diverged (TD loss ~90). See the README.
+``FAST`` is the default of ``gridbench train`` (``--set paper=true`` gives the paper-exact
+loop): 32 environments stepped together and one gradient step of 128 samples per vector step,
+i.e. 4 replayed samples per environment step instead of the paper's 32, Adam at lr 2.5e-4 and
+the gradient clipped to norm 10. Why these values (measured speed and what they do to learning)
+is in the Lv et al. 2019 study's findings, research/lv2019/README.md.
 """
 
 from __future__ import annotations
@@ -36,13 +33,6 @@ PAPER_BUDGETS: dict[tuple[int, int], tuple[int, int]] = {
 #: (policy change 3: not stored at all).
 TRUNCATION = ("terminal", "bootstrap", "drop")
 
-#: Batch norm statistics of the target network (``DQNConfig.target_bn``).
-TARGET_BN = ("running", "batch")
-
-#: Learning-rate schedules of the Q network (``DQNConfig.lr_decay``).
-LR_DECAY = ("none", "linear")
-#: Which weights a finished run's checkpoint holds (``DQNConfig.select``).
-SELECT = ("last", "best")
 #: Arithmetic of the Q network's passes while training (``DQNConfig.precision``).
 PRECISION = ("float32", "bfloat16")
 
@@ -93,18 +83,9 @@ class DQNConfig:
     """Adam learning rate (choice)."""
     e_lr: float = 1e-3
     """Adam learning rate of E (choice)."""
-    lr_decay: str = "none"
-    """Learning-rate schedule of the Q network: ``none`` (constant ``lr``, as in the paper) or
-    ``linear`` (from ``lr`` at the end of pre-training down to 0 at ``total_steps``; choice).
-    Continuing a finished ``linear`` run to a larger budget raises the rate again from there."""
     max_grad_norm: float | None = None
     """Clip the Q network's gradient to this norm before each Adam step (None: no clipping, as
     in the paper)."""
-    target_bn: str = "running"
-    """How the target network's batch norm layers normalise when they compute
-    max_a q_t(s', a): ``running`` (evaluation mode, the running statistics; PyTorch's usual
-    choice) or ``batch`` (the statistics of the s' mini-batch, as the online network's
-    q(s, a) is normalised while it learns). Choice; the paper does not say. See the README."""
     precision: str = "float32"
     """Arithmetic of the Q network's forward and backward passes while training: ``float32``,
     or ``bfloat16`` (CPU autocast: convolutions and linear layers in bfloat16, weights, Adam and
@@ -123,13 +104,6 @@ class DQNConfig:
     """Evaluate greedily on held-out scenarios every this many environment steps."""
     eval_count: int = 500
     """Held-out scenarios per evaluation (the first ones of the suite)."""
-    select: str = "last"
-    """Which weights the checkpoint keeps: ``last`` (those of the last step), or ``best``: at
-    every periodic evaluation the policy is also scored on ``eval_count`` validation scenarios
-    (the suite's distribution drawn with its seed + 2 000, so none of its held-out or
-    second-set scenarios, nor training's), and the checkpoint keeps the weights that scored
-    highest there (the latest among ties). Choice; the paper reports its last weights. May
-    change when a run is continued; the best is then taken over the evaluations made with it."""
     log_every: int = 2_000
     """Write a row of training curves every this many environment steps."""
     save_every: int = 100_000
@@ -140,16 +114,6 @@ class DQNConfig:
     def __post_init__(self) -> None:
         if self.network not in ("plain", "dense"):
             raise GridbenchError(f"network must be 'plain' or 'dense', got {self.network!r}")
-        if self.target_bn not in TARGET_BN:
-            raise GridbenchError(
-                f"target_bn must be one of {', '.join(TARGET_BN)}, got {self.target_bn!r}"
-            )
-        if self.lr_decay not in LR_DECAY:
-            raise GridbenchError(
-                f"lr_decay must be one of {', '.join(LR_DECAY)}, got {self.lr_decay!r}"
-            )
-        if self.select not in SELECT:
-            raise GridbenchError(f"select must be one of {', '.join(SELECT)}, got {self.select!r}")
         if self.precision not in PRECISION:
             raise GridbenchError(
                 f"precision must be one of {', '.join(PRECISION)}, got {self.precision!r}"
@@ -208,7 +172,9 @@ MODELS: dict[str, type[DQNConfig]] = {
 }
 
 
-def _parse(value: str, kind: Any) -> Any:
+def parse_value(value: str, kind: Any) -> Any:
+    """``value`` (a string from the command line) as the type named by ``kind`` (a field type
+    annotation, e.g. ``"int | None"``, ``"bool"``); ValueError when it is not one."""
     text = value.strip()
     kind = str(kind)
     if text.lower() in ("none", "null") and "None" in kind:
@@ -245,7 +211,7 @@ def config_from(model: str, overrides: dict[str, Any] | None = None) -> DQNConfi
             )
         if isinstance(value, str):
             try:
-                value = _parse(value, known[key].type)
+                value = parse_value(value, known[key].type)
             except ValueError as exc:
                 raise GridbenchError(f"{model} setting {key}: {exc}") from None
         values[key] = value
@@ -273,8 +239,7 @@ __all__ = [
     "FAST",
     "PAPER_BUDGETS",
     "TRUNCATION",
-    "TARGET_BN",
-    "LR_DECAY",
+    "PRECISION",
     "config_from",
     "as_dict",
     "from_dict",

@@ -1,34 +1,50 @@
 """The four learned planners: a greedy rollout of a trained Q network (argmax q*e for the
 models with ``depth``) on the query map, up to the suite's step limit.
 
-``make_dqn``, ``make_p_dqn``, ``make_n_dqn`` and ``make_pn_dqn`` are the registry's factories.
-Each finds the checkpoint trained on the suite's distribution (``checkpoint.find``: model,
-observation kind and the hash of ``Suite.distribution()``; the user's own first, then the ones
-shipped in the package), or takes ``checkpoint=PATH``;
-when there is none it raises ``GridbenchError`` naming the ``gridbench train`` command that
-makes one. Loading and warming up happen in the factory; ``plan()`` only runs the rollout. The
-runner holds the planner to the step limit itself (``step_limited``) and validates the path.
+``make_dqn``, ``make_p_dqn``, ``make_n_dqn`` and ``make_pn_dqn`` are the registry's factories,
+``suite_aware`` (gridbench.api): each finds the checkpoint trained on the suite's distribution
+(``checkpoint.find``: model, observation kind and the hash of ``Suite.distribution()``; the
+user's own first, then the ones shipped in the package: 5x5 and 8x8 random maps), or takes
+``checkpoint=PATH``. Without one it raises ``api.Untrained`` with the ``gridbench train`` command
+that makes one. Each declares a rollout, the digest of its weights (part of the run's identity)
+and their training steps and wall time. Loading and warming up happen in the factory; ``plan()``
+only runs the rollout; the runner holds every path to the suite's step limit and validates it.
 
 A rollout succeeds only if it enters the goal without a crash within the step limit; a crash or
-the step limit gives ``path=None`` with ``info["outcome"]`` saying which.
+the step limit gives ``path=None`` with ``failure`` (and ``info["outcome"]``) saying which.
 """
 
 from __future__ import annotations
 
+import hashlib
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from gridbench.api import Budget, PlanResult, Problem
+from gridbench.api import (
+    Budget,
+    Declaration,
+    Declared,
+    PlanResult,
+    Problem,
+    SuiteInfo,
+    Untrained,
+    parse_config,
+    suite_aware,
+)
 from gridbench.errors import GridbenchError
 from planners.dqn import checkpoint
+
+#: Why a rollout returned no path (``info["outcome"]`` -> ``PlanResult.failure``).
+FAILURES = {
+    "crash": "the rollout moved into an obstacle or off the map",
+    "step-limit": "the rollout reached the step limit before the goal",
+}
 
 
 class DQNPlanner:
     """A trained DQN-family policy as a planner."""
-
-    step_limited = True
 
     def __init__(self, path: str | Path, model: str | None = None, threads: int = 1) -> None:
         import torch
@@ -85,75 +101,107 @@ class DQNPlanner:
         outcome = "reach" if reached[0] else "crash" if crashed[0] else "step-limit"
         info = {"outcome": outcome, "model": self.meta["model"], "observation": self.observation}
         if not reached[0]:
-            return PlanResult(path=None, steps=n, info=info)
+            return PlanResult(path=None, steps=n, info=info, failure=FAILURES[outcome])
         path = [divmod(int(c), w) for c in trace[: n + 1, 0]]
         return PlanResult(path=path, steps=n, info=info)
 
 
-def _make(
-    model: str,
-    suite: dict[str, Any] | None,
-    checkpoint_path: str | None,
-    observation: str,
-    threads: int,
-) -> DQNPlanner:
-    from gridbench.env import check_observation
+@dataclass(frozen=True)
+class DQNPlannerConfig:
+    """Settings of the four DQN planners (the suite's ``planners: pn-dqn: {...}``)."""
 
-    check_observation(observation)
-    if checkpoint_path is None:
+    checkpoint: str | None = None
+    """A checkpoint file to use instead of the one trained on the suite's distribution."""
+    obs: str = "grid"
+    """Observation the network was trained on: ``grid`` (the default) or ``image`` (80x80)."""
+    threads: int = 1
+    """Torch threads for inference (the runner runs one planner per worker process)."""
+
+    def __post_init__(self) -> None:
+        from gridbench.env import check_observation
+
+        check_observation(self.obs)
+        if self.threads < 1:
+            raise ValueError(f"config key 'threads' must be at least 1, got {self.threads}")
+
+
+def weights_digest(path: Path) -> str:
+    """The first 16 hex digits of the checkpoint file's SHA-256."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()[:16]
+
+
+def train_command(model: str, observation: str, suite: SuiteInfo) -> str:
+    """The command that trains ``model`` for ``suite``."""
+    obs = "" if observation == "grid" else f" --set obs={observation}"
+    return f"gridbench train {model} --suite {suite.ref or suite.name}{obs}"
+
+
+def _make(model: str, suite: SuiteInfo | None, config: dict) -> Declared:
+    cfg = parse_config(DQNPlannerConfig, config, model)
+    if cfg.checkpoint is None:
         if suite is None:
             raise GridbenchError(
                 f"{model} needs a checkpoint: run it on a suite (gridbench run), or pass "
                 f"checkpoint=PATH in the suite's planners section"
             )
-        path = checkpoint.find(model, observation, suite)
+        distribution = dict(suite.distribution)
+        if distribution.get("generator") is None:
+            raise Untrained(
+                f"{model} trains on generated maps of one size; this suite reads its maps from "
+                "files, so no weights can be trained for it (pass checkpoint=PATH to try others)"
+            )
+        path = checkpoint.find(model, cfg.obs, distribution)
         if path is None:
-            raise GridbenchError(checkpoint.missing_message(model, observation, suite))
+            where = checkpoint.default_path(model, cfg.obs, distribution)
+            raise Untrained(
+                f"no {model} weights for this suite's maps (none at {where} or shipped); "
+                f"train them with: {train_command(model, cfg.obs, suite)}"
+            )
     else:
-        path = Path(checkpoint_path)
-    planner = DQNPlanner(path, model=model, threads=threads)
-    if suite is not None and checkpoint_path is None:
+        path = Path(cfg.checkpoint)
+        if not path.is_file():
+            raise GridbenchError(f"{model}: checkpoint {path} not found")
+    planner = DQNPlanner(path, model=model, threads=cfg.threads)
+    if suite is not None and cfg.checkpoint is None:
         # The default path is the distribution's hash; the file must agree with its name.
-        if planner.meta.get("distribution_hash") != checkpoint.distribution_hash(suite):
+        if planner.meta.get("distribution_hash") != checkpoint.distribution_hash(
+            dict(suite.distribution)
+        ):
             raise GridbenchError(f"{path}: trained on another distribution than its name says")
-    return planner
+    meta = planner.meta
+    declaration = Declaration(
+        rollout=True,
+        weights=weights_digest(path),
+        weights_path=str(path),
+        train_steps=int(meta["steps"]) if "steps" in meta else None,
+        train_time_s=float(meta["wall_s"]) if "wall_s" in meta else None,
+    )
+    return Declared(planner, declaration)
 
 
-def make_dqn(
-    suite: dict[str, Any] | None = None,
-    checkpoint: str | None = None,
-    obs: str = "grid",
-    threads: int = 1,
-) -> DQNPlanner:
-    """DQN (Lv et al. 2019): plain Q network, greedy rollout; needs `gridbench train dqn`."""
-    return _make("dqn", suite, checkpoint, obs, threads)
+@suite_aware
+def make_dqn(suite: SuiteInfo | None, **config: object) -> Declared:
+    """DQN (Lv et al. 2019): plain Q network, greedy rollout; shipped weights for 5x5 and 8x8."""
+    return _make("dqn", suite, config)
 
 
-def make_p_dqn(
-    suite: dict[str, Any] | None = None,
-    checkpoint: str | None = None,
-    obs: str = "grid",
-    threads: int = 1,
-) -> DQNPlanner:
-    """P-DQN (Lv et al. 2019): plain Q net + 3 policy changes; needs `gridbench train p-dqn`."""
-    return _make("p-dqn", suite, checkpoint, obs, threads)
+@suite_aware
+def make_p_dqn(suite: SuiteInfo | None, **config: object) -> Declared:
+    """P-DQN (Lv et al. 2019): plain Q net + 3 policy changes; shipped weights for 5x5 and 8x8."""
+    return _make("p-dqn", suite, config)
 
 
-def make_n_dqn(
-    suite: dict[str, Any] | None = None,
-    checkpoint: str | None = None,
-    obs: str = "grid",
-    threads: int = 1,
-) -> DQNPlanner:
-    """N-DQN (Lv et al. 2019): dense Q network of Table 1; needs `gridbench train n-dqn`."""
-    return _make("n-dqn", suite, checkpoint, obs, threads)
+@suite_aware
+def make_n_dqn(suite: SuiteInfo | None, **config: object) -> Declared:
+    """N-DQN (Lv et al. 2019): dense Q network of Table 1; shipped weights for 5x5 and 8x8."""
+    return _make("n-dqn", suite, config)
 
 
-def make_pn_dqn(
-    suite: dict[str, Any] | None = None,
-    checkpoint: str | None = None,
-    obs: str = "grid",
-    threads: int = 1,
-) -> DQNPlanner:
-    """PN-DQN (Lv et al. 2019): dense Q net + 3 policy changes; needs `gridbench train pn-dqn`."""
-    return _make("pn-dqn", suite, checkpoint, obs, threads)
+@suite_aware
+def make_pn_dqn(suite: SuiteInfo | None, **config: object) -> Declared:
+    """PN-DQN (Lv et al. 2019): dense Q net + 3 policy changes; shipped weights for 5x5, 8x8."""
+    return _make("pn-dqn", suite, config)

@@ -143,13 +143,14 @@ def greedy_rollout(
     """Run the greedy policy (argmax q, or argmax q*e with E) on B scenarios at once, up to
     ``max_steps`` moves each. Returns (reached (B,), crashed (B,), steps (B,), trace), where
     ``trace`` (max_steps + 1, B) holds each episode's cell after every move (it stays put once
-    the episode ends). Networks must be in eval mode."""
-    from gridbench.env import neighbour_table
+    the episode ends). The moves are the MDP's (``gridbench.mdp.GridMDP.step``). Networks must
+    be in eval mode."""
+    from gridbench.mdp import GridMDP, blocked_cells
     from planners.dqn.networks import e_input, q_input
 
     count, height, width = grids.shape
-    table = neighbour_table(height, width)
-    blocked = np.append(grids.reshape(count, -1), np.ones((count, 1), bool), 1)
+    mdp = GridMDP(height, width, max_steps)
+    blocked = blocked_cells(grids)
     agents = starts.astype(np.int64).copy()
     goals = goals.astype(np.int64)
     running = np.ones(count, dtype=np.bool_)
@@ -166,14 +167,11 @@ def greedy_rollout(
         g, a, goal = grids[idx], agents[idx], goals[idx]
         q = q_net(q_input(g, a, goal, observation))
         e = e_net(e_input(g, a, goal)) if e_net is not None else None
-        actions = greedy(q, e)
-        target = table[a, actions]
-        crash = blocked[idx, target]
-        agents[idx] = np.where(crash, a, target)
-        steps[idx] += 1
-        hit = ~crash & (agents[idx] == goal)
-        crashed[idx] = crash
-        reached[idx] = hit
-        running[idx] = ~(crash | hit)
+        moved = mdp.step(blocked, a, goal, steps[idx], greedy(q, e), rows=idx)
+        agents[idx] = moved.next_agents
+        steps[idx] = moved.steps
+        crashed[idx] = moved.crashed
+        reached[idx] = moved.reached
+        running[idx] = ~moved.done
         trace[t + 1] = agents
     return reached, crashed, steps, trace

@@ -2,28 +2,35 @@
 
 Read top to bottom: ``q_loss`` (eq. 14) and ``e_loss`` (eq. 11), then ``train``, whose loop is
 Algorithm 2 with each policy change behind its switch of the config (``depth``, ``breadth``,
-``truncation``); with all three off it is Algorithm 1.
+``truncation``); with all three off it is Algorithm 1. ``train`` is a few named steps of a
+``_Training`` (setup, then per vector step ``collect``, ``learn``, ``end_episodes``,
+``evaluate_and_save``, and ``finish``), described here in the order they run.
 
-One pass of the loop is one *vector step*: each of the ``num_envs`` environments moves once.
+One pass of the loop is one *vector step*: each of the ``num_envs`` environments moves once
+(``gridbench.mdp.Episodes``: the MDP step that ``gridbench.env`` wraps, on cell-resolution
+states, reset apart from the step so that the final state can be looked at first).
 
-1. Actions. During pre-training every action is random. Afterwards: epsilon-greedy, the greedy
-   action being argmax q (argmax q*e with ``depth``, eq. 13); environments inside the parallel
-   structure (``breadth``) follow the greedy-random policy instead.
+1. Actions (``collect``). During pre-training every action is random. Afterwards:
+   epsilon-greedy, the greedy action being argmax q (argmax q*e with ``depth``, eq. 13);
+   environments inside the parallel structure (``breadth``) follow the greedy-random policy.
 2. Store ex_t = (s_t, a_t, r_t, s_{t+1}) (cell-resolution states). A step-limit transition is
    terminal (y = r, Algorithm 1), bootstrapped, or not stored (``truncation="drop"``, policy
    change 3).
 3. Breadth: environments inside the structure add their two wandering experiences again;
    greedy A B A B wandering starts the structure.
-4. Learning. Pre-training trains E (``depth``) on replay samples; afterwards ``gradient_steps``
-   gradient steps of Q, and the target network copies Q every ``target_every`` of them.
-5. terminal_w: the structure ends where the updated weights choose another action at a
-   wandering state, or where the episode ended. Finished episodes restart on a fresh scenario.
+4. Learning (``learn``). Pre-training trains E (``depth``) on replay samples; afterwards
+   ``gradient_steps`` gradient steps of Q, and the target network copies Q every
+   ``target_every`` of them.
+5. terminal_w (``end_episodes``): the structure ends where the updated weights choose another
+   action at a wandering state, or where the episode ended. Finished episodes restart on a fresh
+   scenario.
 
 Seeding happens in one place (``_generators``): the environments, the exploration and the
 replay sampling each get their own ``numpy.random.Generator`` spawned from the run's seed and a
 fixed training key, so the training scenarios never coincide with the suite's evaluation
 streams. Interrupting (Ctrl-C, SIGTERM) saves the full training state at the end of the current
-vector step; the same command resumes exactly where it stopped.
+vector step; the same command resumes exactly where it stopped. A checkpoint already at the
+target path from the same settings and budget is not trained again.
 """
 
 from __future__ import annotations
@@ -43,8 +50,8 @@ import torch
 import torch.nn.functional as F
 
 from gridbench.errors import GridbenchError
+from gridbench.mdp import Episodes, Transition
 from planners.dqn import checkpoint
-from planners.dqn.batch_env import BatchEnv
 from planners.dqn.config import DQNConfig, as_dict
 from planners.dqn.networks import ENetwork, e_input, q_input, q_network
 from planners.dqn.policy import (
@@ -66,11 +73,14 @@ RESUMABLE_CHANGES = {
     "total_steps",
     "eval_every",
     "eval_count",
-    "select",
     "log_every",
     "save_every",
     "threads",
 }
+
+#: Settings that earlier versions had, at the value that behaves as this version does: a state
+#: or checkpoint saved with them still resumes (or counts as trained); any other value does not.
+REMOVED_SETTINGS = {"target_bn": "running", "lr_decay": "none", "select": "last"}
 
 CURVE_FIELDS = [
     "step",
@@ -84,7 +94,6 @@ CURVE_FIELDS = [
     "structures",
     "eval_success",
     "eval_accuracy",
-    "validation_success",
     "wall_s",
     "steps_per_s",
     "updates",
@@ -109,22 +118,20 @@ def q_loss(
     batch: Batch,
     gamma: float,
     observation: str,
-    target_bn: str = "running",
     precision: str = "float32",
 ) -> torch.Tensor:
     """eq. 14: y = r if terminal else r + gamma max_a q_t(s', a); loss = mean (q(s, a) - y)^2.
-    ``target_bn="batch"`` normalises q_t with the s' batch's statistics; ``precision`` is the
-    networks' arithmetic (``DQNConfig``); the loss itself is float32."""
+    The target network is in evaluation mode (its batch norm layers use their running
+    statistics); ``precision`` is the networks' arithmetic (``DQNConfig``); the loss itself is
+    float32."""
     s = q_input(batch.grids, batch.agents, batch.goals, observation)
     actions = torch.from_numpy(batch.actions.astype(np.int64))[:, None]
     with autocast(precision):
         q_sa = q_net(s).float().gather(1, actions)[:, 0]
     with torch.no_grad():
         s_next = q_input(batch.grids, batch.next_agents, batch.goals, observation)
-        set_mode(target_net, target_bn == "batch")
         with autocast(precision):
             best_next = target_net(s_next).float().max(dim=1).values
-        set_mode(target_net, False)
         not_terminal = torch.from_numpy((~batch.terminals).astype(np.float32))
         y = torch.from_numpy(batch.rewards) + gamma * not_terminal * best_next
     return F.mse_loss(q_sa, y)
@@ -140,13 +147,6 @@ def set_mode(net: torch.nn.Module | None, training: bool) -> None:
     cost ~6% of a training step when made a few times per step."""
     if net is not None and net.training != training:
         net.train(training)
-
-
-def learning_rate(cfg: DQNConfig, step: int, pre: int, total: int) -> float:
-    """The Q network's learning rate at environment step ``step`` (``DQNConfig.lr_decay``)."""
-    if cfg.lr_decay == "none":
-        return cfg.lr
-    return cfg.lr * max(0.0, (total - step) / max(1, total - pre))
 
 
 def stored_transitions(
@@ -171,6 +171,8 @@ class TrainResult:
     interrupted: bool = False
     resumed_from: int = 0
     curves: Path | None = None
+    already: bool = False
+    """The checkpoint at ``path`` was already trained with these settings; nothing ran."""
 
 
 @dataclass
@@ -245,17 +247,6 @@ def _eval_scenarios(suite: Any, count: int):
     return scenario_arrays(suite, suite.seed, min(count, suite.count))
 
 
-#: Validation scenarios (``select=best``) are drawn with the suite's seed plus this; the
-#: report's second evaluation set uses + 1 000.
-VALIDATION_SEED_OFFSET = 2_000
-
-
-def _validation_scenarios(suite: Any, count: int):
-    """``count`` scenarios of the suite's distribution that neither of its evaluation sets
-    holds (``select=best`` chooses the kept weights on them)."""
-    return scenario_arrays(suite, suite.seed + VALIDATION_SEED_OFFSET, count)
-
-
 def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float]:
     """Greedy success rate and accuracy (optimum / steps over successes) on scenarios."""
     grids, starts, goals, optimal = scenarios
@@ -304,435 +295,505 @@ def train(
 ) -> TrainResult:
     """Train ``config``'s model on ``suite``'s distribution; write checkpoint, curves, state.
 
-    ``out`` defaults to ``checkpoint.default_path`` (where ``gridbench run`` looks). A training
-    state next to it from the same settings is resumed unless ``restart``. ``stop_at`` stops
-    (as an interruption does) once that many environment steps are done.
+    ``out`` defaults to ``checkpoint.default_path`` (where ``gridbench run`` looks). Unless
+    ``restart``: a checkpoint there from the same settings and budget is kept as it is
+    (``TrainResult.already``), and a training state next to it from the same settings is
+    resumed. ``stop_at`` stops (as an interruption does) once that many environment steps are
+    done.
     """
-    from tqdm import tqdm
+    run = _Training(config, suite, observation, seed, device, out)
+    if not restart:
+        done = run.finished_checkpoint()
+        if done is not None:
+            return done
+        run.resume()
+    interrupted = False
+    with _StopFlag() as stop:
+        run.start_clock(progress)
+        while run.step < run.total:
+            learning = run.step >= run.pre
+            transition = run.collect(learning)
+            run.learn(learning)
+            run.end_episodes(transition)
+            step_before = run.step
+            run.advance()
+            run.evaluate_and_save(step_before, learning)
+            if stop.requested or (stop_at is not None and stop_at <= run.step < run.total):
+                interrupted = True
+                break
+    if interrupted:
+        result = run.pause()
+        if stop.requested:
+            raise KeyboardInterrupt
+        return result
+    return run.finish()
 
-    from gridbench.env import check_observation
-    from gridbench.scenario_source import DistributionSource
 
-    cfg = config
-    check_observation(observation)
-    if device != "cpu" and not device.startswith("cuda"):
-        raise GridbenchError(f"--device must be cpu or cuda[:N], got {device!r}")
-    if device != "cpu":
-        raise GridbenchError("training runs on the CPU in this version; use --device cpu")
-    height, width = suite.height, suite.width
-    source = DistributionSource.from_suite(suite)
-    max_steps = source.max_steps
-    distribution = suite.distribution()
-    pre, total = cfg.budgets(height, width)
-    path = Path(out) if out else checkpoint.default_path(cfg.model, observation, distribution, seed)
-    state_file = checkpoint.state_path(path)
-    torch.set_num_threads(max(1, cfg.threads))
+class _Training:
+    """The state of one training and its named steps (see ``train`` and the module docstring).
 
-    # -- networks, optimisers, replay, environments --------------------------------------------
-    with torch.random.fork_rng():
-        torch.manual_seed(seed)
-        q_net = q_network(cfg.network, observation, height, width)
-        target_net = q_network(cfg.network, observation, height, width)
-        e_net = ENetwork() if cfg.depth else None
-    target_net.load_state_dict(q_net.state_dict())
-    target_net.eval()
-    opt = torch.optim.Adam(q_net.parameters(), lr=cfg.lr)
-    e_opt = torch.optim.Adam(e_net.parameters(), lr=cfg.e_lr) if e_net is not None else None
-    buffer = ReplayBuffer(cfg.buffer_size, height, width)
-    rngs = _generators(seed)
-    env = BatchEnv(source, cfg.num_envs, rngs["env"], max_steps)
-    tracker = WanderTracker(cfg.num_envs)
-    tracker.start(np.ones(cfg.num_envs, bool), env.agents)
-    structure = ParallelStructure(cfg.num_envs)
-    empty = {
-        "agents": np.zeros(cfg.num_envs, np.int64),
-        "actions": np.zeros(cfg.num_envs, np.int64),
-        "rewards": np.zeros(cfg.num_envs, np.float32),
-        "next_agents": np.zeros(cfg.num_envs, np.int64),
-        "terminals": np.zeros(cfg.num_envs, bool),
-    }
-    previous = {k: v.copy() for k, v in empty.items()}
-    step, grad_steps, wall_before, rows = 0, 0, 0.0, []
-    comparable = {k: v for k, v in as_dict(cfg).items() if k not in RESUMABLE_CHANGES}
-    identity = {
-        "config": comparable,
-        "observation": observation,
-        "seed": seed,
-        "distribution": checkpoint.distribution_hash(distribution),
-    }
+    Setup (``__init__``) builds the networks, optimisers, replay memory and environments from the
+    config and seed; ``resume`` reloads a saved training state over them."""
 
-    # select=best: the best validation score so far (step, success, accuracy) and its weights.
-    best: dict[str, Any] = {}
-    resumed_from = 0
-    if state_file.is_file() and not restart:
-        saved = torch.load(state_file, map_location="cpu", weights_only=True)
+    def __init__(
+        self,
+        cfg: DQNConfig,
+        suite: Any,
+        observation: str,
+        seed: int,
+        device: str,
+        out: str | Path | None,
+    ) -> None:
+        from gridbench.env import check_observation
+        from gridbench.scenarios import DistributionSource
+
+        check_observation(observation)
+        if device != "cpu" and not device.startswith("cuda"):
+            raise GridbenchError(f"device must be cpu or cuda[:N], got {device!r}")
+        if device != "cpu":
+            raise GridbenchError("training runs on the CPU in this version; use device=cpu")
+        self.cfg, self.suite, self.observation, self.seed = cfg, suite, observation, seed
+        self.height, self.width = suite.height, suite.width
+        source = DistributionSource.from_suite(suite)
+        self.max_steps = source.max_steps
+        self.distribution = suite.distribution()
+        self.pre, self.total = cfg.budgets(self.height, self.width)
+        self.path = (
+            Path(out)
+            if out
+            else checkpoint.default_path(cfg.model, observation, self.distribution, seed)
+        )
+        self.state_file = checkpoint.state_path(self.path)
+        torch.set_num_threads(max(1, cfg.threads))
+
+        # Networks, optimisers, replay, environments.
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.q_net = q_network(cfg.network, observation, self.height, self.width)
+            self.target_net = q_network(cfg.network, observation, self.height, self.width)
+            self.e_net = ENetwork() if cfg.depth else None
+        self.target_net.load_state_dict(self.q_net.state_dict())
+        self.target_net.eval()
+        self.opt = torch.optim.Adam(self.q_net.parameters(), lr=cfg.lr)
+        self.e_opt = (
+            torch.optim.Adam(self.e_net.parameters(), lr=cfg.e_lr)
+            if self.e_net is not None
+            else None
+        )
+        self.buffer = ReplayBuffer(cfg.buffer_size, self.height, self.width)
+        self.rngs = _generators(seed)
+        self.k = k = cfg.num_envs
+        self.env = Episodes(source, k, self.rngs["env"], max_steps=self.max_steps)
+        self.env.reset()
+        self.tracker = WanderTracker(k)
+        self.tracker.start(np.ones(k, bool), self.env.agents)
+        self.structure = ParallelStructure(k)
+        #: ex_{t-1} of every environment (breadth: the first of two wandering experiences).
+        self.previous = {
+            "agents": np.zeros(k, np.int64),
+            "actions": np.zeros(k, np.int64),
+            "rewards": np.zeros(k, np.float32),
+            "next_agents": np.zeros(k, np.int64),
+            "terminals": np.zeros(k, bool),
+        }
+        self.step, self.grad_steps, self.wall_before = 0, 0, 0.0
+        self.rows: list[dict[str, Any]] = []
+        self.resumed_from = 0
+        self.identity = {
+            "config": {k: v for k, v in as_dict(cfg).items() if k not in RESUMABLE_CHANGES},
+            "observation": observation,
+            "seed": seed,
+            "distribution": checkpoint.distribution_hash(self.distribution),
+        }
+        self.eval_set = _eval_scenarios(suite, cfg.eval_count)
+        self.last_eval: dict[str, float] = {}
+        # The target network copies Q (parameters and batch-norm buffers) in place: the same
+        # values load_state_dict would give, without rebuilding a state dict every few steps.
+        self.target_tensors = list(self.target_net.state_dict().values())
+        self.q_tensors = list(self.q_net.state_dict().values())
+        self.counters = _Counters()
+        self.t_start = time.perf_counter()
+        self.bar: Any = None
+
+    # -- setup: an earlier run of the same settings ---------------------------------------------
+
+    def finished_checkpoint(self) -> TrainResult | None:
+        """The checkpoint at the target path if it was trained with these settings to this
+        budget (the loop would end at the step it records), else None."""
+        if not self.path.is_file():
+            return None
+        try:
+            _, meta = checkpoint.load(self.path)
+            saved = {
+                "config": {k: v for k, v in meta["config"].items() if k not in RESUMABLE_CHANGES},
+                "observation": meta["observation"],
+                "seed": meta["seed"],
+                "distribution": meta["distribution_hash"],
+            }
+            steps = int(meta["steps"])
+        except (GridbenchError, KeyError, TypeError, ValueError):
+            return None  # not one of ours, or damaged: train (and overwrite it)
+        final_step = -(-self.total // self.k) * self.k
+        if steps != final_step or not self._same_identity(saved):
+            return None
+        curves = checkpoint.curves_path(self.path)
+        return TrainResult(
+            self.path,
+            steps,
+            dict(meta.get("metrics") or {}),
+            curves=curves if curves.is_file() else None,
+            already=True,
+        )
+
+    def _same_identity(self, saved: dict[str, Any]) -> bool:
+        """Whether a saved identity is this run's, after ``_with_new_defaults``."""
+        return _with_new_defaults(saved, self.cfg) == json.loads(json.dumps(self.identity))
+
+    def resume(self) -> None:
+        """Load the saved training state next to the checkpoint, if there is one."""
+        if not self.state_file.is_file():
+            return
+        saved = torch.load(self.state_file, map_location="cpu", weights_only=True)
         meta = json.loads(saved["meta"])
-        if _with_new_defaults(meta["identity"], cfg) != json.loads(json.dumps(identity)):
+        if not self._same_identity(meta["identity"]):
             raise GridbenchError(
-                f"{state_file}: a training state with other settings is there; rerun with "
+                f"{self.state_file}: a training state with other settings is there; rerun with "
                 f"--restart to start over, or --out to train elsewhere"
             )
-        q_net.load_state_dict(saved["q"])
-        target_net.load_state_dict(saved["target"])
-        opt.load_state_dict(saved["opt"])
-        if e_net is not None:
-            e_net.load_state_dict(saved["e"])
-            e_opt.load_state_dict(saved["e_opt"])
-        buffer.restore(_to_numpy(saved["buffer"]))
-        env.restore(_to_numpy(saved["env"]))
+        self.q_net.load_state_dict(saved["q"])
+        self.target_net.load_state_dict(saved["target"])
+        self.opt.load_state_dict(saved["opt"])
+        if self.e_net is not None:
+            self.e_net.load_state_dict(saved["e"])
+            self.e_opt.load_state_dict(saved["e_opt"])
+        self.buffer.restore(_to_numpy(saved["buffer"]))
+        self.env.restore(_to_numpy(saved["env"]))
+        tracker = self.tracker
         tracker.history, tracker.length, tracker.greedy = (
             saved["tracker"][k].numpy().copy() for k in ("history", "length", "greedy")
         )
-        structure.restore(_to_numpy(saved["structure"]))
-        previous = {k: v.numpy().copy() for k, v in saved["previous"].items()}
-        for name, gen in rngs.items():
+        self.structure.restore(_to_numpy(saved["structure"]))
+        self.previous = {k: v.numpy().copy() for k, v in saved["previous"].items()}
+        for name, gen in self.rngs.items():
             gen.bit_generator.state = meta["rngs"][name]
-        step, grad_steps, wall_before, rows = (
-            meta["step"],
-            meta["grad_steps"],
-            meta["wall_s"],
-            meta["rows"],
+        self.step, self.grad_steps = meta["step"], meta["grad_steps"]
+        self.wall_before = meta["wall_s"]
+        # Rows saved by an earlier version may have columns since removed.
+        self.rows = [{k: v for k, v in row.items() if k in CURVE_FIELDS} for row in meta["rows"]]
+        self.resumed_from = self.step
+        self.counters = _Counters(**meta["counters"])
+
+    def start_clock(self, progress: bool | None) -> None:
+        """Start timing (wall_s, steps/s) and the progress bar."""
+        from tqdm import tqdm
+
+        self.t_start = time.perf_counter()
+        self.counters.since_s = self.t_start
+        self.bar = tqdm(
+            total=self.total,
+            initial=min(self.step, self.total),
+            unit="step",
+            desc=self.cfg.model,
+            disable=(not progress) if progress is not None else None,
+            file=sys.stderr,
+            dynamic_ncols=True,
+            smoothing=0.05,
         )
-        resumed_from = step
-        if "best" in meta and cfg.select == "best":
-            best.update(meta["best"], q=saved["best_q"], e=saved.get("best_e"))
 
-    def save_state() -> None:
-        meta = {
-            "identity": identity,
-            "step": step,
-            "grad_steps": grad_steps,
-            "wall_s": wall_before + time.perf_counter() - t_start,
-            "rows": rows,
-            "rngs": {n: g.bit_generator.state for n, g in rngs.items()},
-            "counters": {k: v for k, v in vars(counters).items() if k != "since_s"},
-        }
-        if best:
-            meta["best"] = {k: best[k] for k in ("step", "success", "accuracy")}
-        blob = {
-            "meta": json.dumps(meta, default=int),
-            "q": q_net.state_dict(),
-            "target": target_net.state_dict(),
-            "opt": opt.state_dict(),
-            "buffer": _to_torch(buffer.state()),
-            "env": _to_torch(env.state()),
-            "tracker": _to_torch(
-                {"history": tracker.history, "length": tracker.length, "greedy": tracker.greedy}
-            ),
-            "structure": _to_torch(structure.state()),
-            "previous": _to_torch(previous),
-        }
-        if e_net is not None:
-            blob.update(e=e_net.state_dict(), e_opt=e_opt.state_dict())
-        if best:
-            blob["best_q"] = best["q"]
-            if best["e"] is not None:
-                blob["best_e"] = best["e"]
-        state_file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = state_file.with_name(state_file.name + ".tmp")
-        torch.save(blob, tmp)
-        tmp.replace(state_file)
+    # -- one vector step --------------------------------------------------------------------------
 
-    def write_curves() -> Path:
-        curves = checkpoint.curves_path(path)
-        curves.parent.mkdir(parents=True, exist_ok=True)
-        with open(curves, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
-            writer.writeheader()
-            writer.writerows(rows)
-        return curves
+    def collect(self, learning: bool) -> Transition:
+        """Steps 1-3: choose the actions, move every environment, store ex_t (and, with
+        breadth, the wandering experiences; greedy wandering starts the structure)."""
+        cfg, env, k, structure = self.cfg, self.env, self.k, self.structure
+        eps = epsilon(self.step, self.pre, cfg.decline_steps, cfg.epsilon_start, cfg.epsilon_end)
+        explore_rng = self.rngs["explore"]
+        random_actions = explore_rng.integers(4, size=k)
+        # 1. actions
+        if not learning:
+            actions = random_actions
+            was_greedy = np.zeros(k, dtype=bool)
+        else:
+            set_mode(self.q_net, False)
+            with torch.no_grad():
+                with autocast(cfg.precision):
+                    q_in = q_input(env.grids, env.agents, env.goals, self.observation)
+                    q = self.q_net(q_in).float()
+                e = None
+                if self.e_net is not None:
+                    set_mode(self.e_net, False)
+                    e = self.e_net(e_input(env.grids, env.agents, env.goals))
+            explore = explore_rng.random(k) < eps
+            actions = np.where(explore, random_actions, greedy(q, e))
+            was_greedy = ~explore
+            if cfg.breadth and structure.active.any():
+                gr = towards_goal(
+                    env.agents, env.goals, self.width, cfg.greedy_random_p, explore_rng
+                )
+                actions = np.where(structure.active, gr, actions)
+                was_greedy &= ~structure.active
+        grids_now = env.grids.copy()
+        res = env.step(actions)
+        rewards = res.rewards.astype(np.float32)
 
-    eval_set = _eval_scenarios(suite, cfg.eval_count)
-    validation = _validation_scenarios(suite, cfg.eval_count) if cfg.select == "best" else None
+        # 2. store ex_t; step-limit transitions per the truncation switch
+        keep, terminals = stored_transitions(res.terminated, res.truncated, cfg.truncation)
+        self.buffer.add(
+            grids_now[keep],
+            res.agents[keep],
+            actions[keep],
+            rewards[keep],
+            res.next_agents[keep],
+            env.goals[keep],
+            terminals[keep],
+        )
 
-    def score_for_selection() -> dict[str, float] | None:
-        """select=best: score the current weights on the validation scenarios, keep a copy if
-        they are the best so far."""
-        if validation is None:
-            return None
-        scored = evaluate(q_net, e_net, observation, validation, max_steps)
-        if not best or scored["success"] >= best["success"]:
-            best.update(
-                step=step,
-                success=scored["success"],
-                accuracy=scored["accuracy"],
-                q=_copy_state(q_net),
-                e=_copy_state(e_net),
-            )
-        return scored
+        # 3. breadth: wandering experiences again; greedy A B A B starts the structure
+        if cfg.breadth:
+            current = {
+                "agents": res.agents,
+                "actions": actions,
+                "rewards": rewards,
+                "next_agents": res.next_agents,
+                "terminals": terminals,
+            }
+            inside = np.flatnonzero(structure.active)
+            if inside.size:
+                self.buffer.add(
+                    np.repeat(grids_now[inside], 2, axis=0),
+                    structure.agents[inside].ravel(),
+                    structure.actions[inside].ravel(),
+                    structure.rewards[inside].ravel(),
+                    structure.next_agents[inside].ravel(),
+                    np.repeat(env.goals[inside], 2),
+                    structure.terminals[inside].ravel(),
+                )
+            wandering = self.tracker.push(res.next_agents, was_greedy)
+            structure.start(wandering & ~res.done & ~structure.active, self.previous, current)
+            self.previous = {name: np.array(v, copy=True) for name, v in current.items()}
+        return res
 
-    # The target network copies Q (parameters and batch-norm buffers) in place: the same values
-    # load_state_dict would give, without rebuilding a state dict every few gradient steps.
-    target_tensors = list(target_net.state_dict().values())
-    q_tensors = list(q_net.state_dict().values())
-    counters = _Counters(since_step=step)
-    if resumed_from:
-        for key, value in meta["counters"].items():
-            setattr(counters, key, value)
-    k = cfg.num_envs
-    last_eval: dict[str, float] = {}
-    t_start = time.perf_counter()
-    bar = tqdm(
-        total=total,
-        initial=min(step, total),
-        unit="step",
-        desc=cfg.model,
-        disable=(not progress) if progress is not None else None,
-        file=sys.stderr,
-        dynamic_ncols=True,
-        smoothing=0.05,
-    )
+    def learn(self, learning: bool) -> None:
+        """Step 4: gradient steps of Q (after pre-training) or of E (during it, with depth)."""
+        cfg, counters = self.cfg, self.counters
+        if learning:
+            set_mode(self.q_net, True)
+            for _ in range(cfg.gradient_steps):
+                loss = q_loss(
+                    self.q_net,
+                    self.target_net,
+                    self.buffer.sample(cfg.batch_size, self.rngs["replay"]),
+                    cfg.gamma,
+                    self.observation,
+                    cfg.precision,
+                )
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg.max_grad_norm is not None:
+                    torch.nn.utils.clip_grad_norm_(self.q_net.parameters(), cfg.max_grad_norm)
+                self.opt.step()
+                self.grad_steps += 1
+                counters.loss += float(loss.detach())
+                counters.loss_n += 1
+                counters.updates += 1
+                if self.grad_steps % cfg.target_every == 0:
+                    torch._foreach_copy_(self.target_tensors, self.q_tensors)
+        elif self.e_net is not None and len(self.buffer) > cfg.batch_size:
+            set_mode(self.e_net, True)
+            for _ in range(cfg.gradient_steps):
+                loss = e_loss(self.e_net, self.buffer.sample(cfg.batch_size, self.rngs["replay"]))
+                self.e_opt.zero_grad(set_to_none=True)
+                loss.backward()
+                self.e_opt.step()
+                counters.e_loss += float(loss.detach())
+                counters.e_loss_n += 1
+                counters.updates += 1
 
-    def log_row(
-        eval_metrics: dict[str, float] | None, validated: dict[str, float] | None = None
-    ) -> None:
+    def end_episodes(self, res: Transition) -> None:
+        """Step 5: terminal_w judged by the updated weights at both wandering states; finished
+        episodes are counted and restart on fresh scenarios."""
+        cfg, env, structure = self.cfg, self.env, self.structure
+        if cfg.breadth and structure.active.any():
+            inside = np.flatnonzero(structure.active)
+            set_mode(self.q_net, False)
+            with torch.no_grad():
+                g2 = np.repeat(env.grids[inside], 2, axis=0)
+                a2 = structure.agents[inside].ravel()
+                goal2 = np.repeat(env.goals[inside], 2)
+                with autocast(cfg.precision):
+                    q2 = self.q_net(q_input(g2, a2, goal2, self.observation)).float()
+                e2 = self.e_net(e_input(g2, a2, goal2)) if self.e_net is not None else None
+            now = np.zeros((self.k, 2), dtype=np.int64)
+            now[inside] = greedy(q2, e2).reshape(-1, 2)
+            structure.active &= ~structure_ends(structure.active, now, structure.actions, res.done)
+        done = res.done
+        if done.any():
+            counters = self.counters
+            counters.episodes += int(done.sum())
+            hit = done & res.reached
+            counters.successes += int(hit.sum())
+            counters.accuracy += float((env.optimal[hit] / env.steps[hit]).sum())
+            structure.active &= ~done
+            env.reset(done)
+            self.tracker.start(done, env.agents)
+
+    def advance(self) -> None:
+        """Count the vector step: every environment moved once."""
+        before = self.step
+        self.step += self.k
+        self.bar.update(min(self.step, self.total) - min(before, self.total))
+
+    def evaluate_and_save(self, step_before: int, learning: bool) -> None:
+        """Every ``eval_every`` steps (once learning): a greedy evaluation on held-out scenarios
+        and a row of curves; every ``log_every`` a row; every ``save_every`` the state."""
+        cfg, step = self.cfg, self.step
+
+        def crossed(every: int) -> bool:
+            return every > 0 and step // every > step_before // every
+
+        if crossed(cfg.eval_every) and learning:
+            self.last_eval = self.evaluate()
+            self.log_row(self.last_eval)
+            self.write_curves()  # so a long run can be watched
+        elif crossed(cfg.log_every):
+            self.log_row(None)
+        if crossed(cfg.save_every) and step < self.total:
+            self.save_state()
+
+    # -- evaluation, curves, saving -------------------------------------------------------------
+
+    def evaluate(self) -> dict[str, float]:
+        return evaluate(self.q_net, self.e_net, self.observation, self.eval_set, self.max_steps)
+
+    def log_row(self, eval_metrics: dict[str, float] | None) -> None:
+        """A row of the training curves from the counters since the last one."""
+        cfg, c, step = self.cfg, self.counters, self.step
         now = time.perf_counter()
-        c = counters
         row = {
             "step": step,
-            "phase": "pre-train" if step <= pre else "train",
+            "phase": "pre-train" if step <= self.pre else "train",
             "epsilon": round(
-                epsilon(step, pre, cfg.decline_steps, cfg.epsilon_start, cfg.epsilon_end), 5
+                epsilon(step, self.pre, cfg.decline_steps, cfg.epsilon_start, cfg.epsilon_end), 5
             ),
             "loss": c.loss / c.loss_n if c.loss_n else "",
             "e_loss": c.e_loss / c.e_loss_n if c.e_loss_n else "",
             "episodes": c.episodes,
             "success": c.successes / c.episodes if c.episodes else "",
             "accuracy": c.accuracy / c.successes if c.successes else "",
-            "structures": structure.started,
+            "structures": self.structure.started,
             "eval_success": eval_metrics["success"] if eval_metrics else "",
             "eval_accuracy": eval_metrics["accuracy"] if eval_metrics else "",
-            "validation_success": validated["success"] if validated else "",
-            "wall_s": round(wall_before + now - t_start, 2),
+            "wall_s": round(self.wall_before + now - self.t_start, 2),
             "steps_per_s": round((step - c.since_step) / max(now - c.since_s, 1e-9), 1),
             "updates": c.updates,
         }
-        rows.append(row)
+        self.rows.append(row)
         short = {"succ": row["success"], "acc": row["accuracy"], "loss": row["loss"]}
-        bar.set_postfix(
+        self.bar.set_postfix(
             {key: f"{v:.3g}" if isinstance(v, float) else "-" for key, v in short.items()}
             | ({"eval": f"{eval_metrics['success']:.3f}"} if eval_metrics else {}),
             refresh=False,
         )
-        counters.__init__(since_step=step)
+        self.counters = _Counters(since_step=step)
 
-    interrupted = False
-    with _StopFlag() as stop:
-        while step < total:
-            eps = epsilon(step, pre, cfg.decline_steps, cfg.epsilon_start, cfg.epsilon_end)
-            explore_rng = rngs["explore"]
-            random_actions = explore_rng.integers(4, size=k)
-            learning = step >= pre
-            # 1. actions
-            if not learning:
-                actions = random_actions
-                was_greedy = np.zeros(k, dtype=bool)
-            else:
-                set_mode(q_net, False)
-                with torch.no_grad():
-                    with autocast(cfg.precision):
-                        q = q_net(q_input(env.grids, env.agents, env.goals, observation)).float()
-                    e = None
-                    if e_net is not None:
-                        set_mode(e_net, False)
-                        e = e_net(e_input(env.grids, env.agents, env.goals))
-                explore = explore_rng.random(k) < eps
-                actions = np.where(explore, random_actions, greedy(q, e))
-                was_greedy = ~explore
-                if cfg.breadth and structure.active.any():
-                    gr = towards_goal(
-                        env.agents, env.goals, width, cfg.greedy_random_p, explore_rng
-                    )
-                    actions = np.where(structure.active, gr, actions)
-                    was_greedy &= ~structure.active
-            grids_now = env.grids.copy()
-            res = env.step(actions)
+    def write_curves(self) -> Path:
+        curves = checkpoint.curves_path(self.path)
+        curves.parent.mkdir(parents=True, exist_ok=True)
+        with open(curves, "w", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+            writer.writeheader()
+            writer.writerows(self.rows)
+        return curves
 
-            # 2. store ex_t; step-limit transitions per the truncation switch
-            keep, terminals = stored_transitions(res.terminated, res.truncated, cfg.truncation)
-            buffer.add(
-                grids_now[keep],
-                res.agents[keep],
-                actions[keep],
-                res.rewards[keep],
-                res.next_agents[keep],
-                env.goals[keep],
-                terminals[keep],
-            )
-
-            # 3. breadth: wandering experiences again; greedy A B A B starts the structure
-            current = {
-                "agents": res.agents,
-                "actions": actions,
-                "rewards": res.rewards,
-                "next_agents": res.next_agents,
-                "terminals": terminals,
-            }
-            if cfg.breadth:
-                inside = np.flatnonzero(structure.active)
-                if inside.size:
-                    buffer.add(
-                        np.repeat(grids_now[inside], 2, axis=0),
-                        structure.agents[inside].ravel(),
-                        structure.actions[inside].ravel(),
-                        structure.rewards[inside].ravel(),
-                        structure.next_agents[inside].ravel(),
-                        np.repeat(env.goals[inside], 2),
-                        structure.terminals[inside].ravel(),
-                    )
-                wandering = tracker.push(res.next_agents, was_greedy)
-                structure.start(wandering & ~res.done & ~structure.active, previous, current)
-                previous = {name: np.array(v, copy=True) for name, v in current.items()}
-
-            # 4. learning
-            if learning:
-                set_mode(q_net, True)
-                for group in opt.param_groups:
-                    group["lr"] = learning_rate(cfg, step, pre, total)
-                for _ in range(cfg.gradient_steps):
-                    loss = q_loss(
-                        q_net,
-                        target_net,
-                        buffer.sample(cfg.batch_size, rngs["replay"]),
-                        cfg.gamma,
-                        observation,
-                        cfg.target_bn,
-                        cfg.precision,
-                    )
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    if cfg.max_grad_norm is not None:
-                        torch.nn.utils.clip_grad_norm_(q_net.parameters(), cfg.max_grad_norm)
-                    opt.step()
-                    grad_steps += 1
-                    counters.loss += float(loss.detach())
-                    counters.loss_n += 1
-                    counters.updates += 1
-                    if grad_steps % cfg.target_every == 0:
-                        torch._foreach_copy_(target_tensors, q_tensors)
-            elif e_net is not None and len(buffer) > cfg.batch_size:
-                set_mode(e_net, True)
-                for _ in range(cfg.gradient_steps):
-                    loss = e_loss(e_net, buffer.sample(cfg.batch_size, rngs["replay"]))
-                    e_opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    e_opt.step()
-                    counters.e_loss += float(loss.detach())
-                    counters.e_loss_n += 1
-                    counters.updates += 1
-
-            # 5. terminal_w, and episodes that ended
-            if cfg.breadth and structure.active.any():
-                inside = np.flatnonzero(structure.active)
-                set_mode(q_net, False)
-                with torch.no_grad():
-                    g2 = np.repeat(env.grids[inside], 2, axis=0)
-                    a2 = structure.agents[inside].ravel()
-                    goal2 = np.repeat(env.goals[inside], 2)
-                    with autocast(cfg.precision):
-                        q2 = q_net(q_input(g2, a2, goal2, observation)).float()
-                    e2 = e_net(e_input(g2, a2, goal2)) if e_net is not None else None
-                now = np.zeros((k, 2), dtype=np.int64)
-                now[inside] = greedy(q2, e2).reshape(-1, 2)
-                structure.active &= ~structure_ends(
-                    structure.active, now, structure.actions, res.done
-                )
-            done = res.done
-            if done.any():
-                counters.episodes += int(done.sum())
-                hit = done & res.reached
-                counters.successes += int(hit.sum())
-                counters.accuracy += float((env.optimal[hit] / env.steps[hit]).sum())
-                structure.active &= ~done
-                env.reset(done)
-                tracker.start(done, env.agents)
-            step_before = step
-            step += k
-            bar.update(min(step, total) - min(step_before, total))
-
-            def crossed(every: int, now: int = step, before: int = step_before) -> bool:
-                return every > 0 and now // every > before // every
-
-            if crossed(cfg.eval_every) and learning:
-                last_eval = evaluate(q_net, e_net, observation, eval_set, max_steps)
-                log_row(last_eval, score_for_selection())
-                write_curves()  # so a long run can be watched
-            elif crossed(cfg.log_every):
-                log_row(None)
-            if crossed(cfg.save_every) and step < total:
-                save_state()
-            if stop.requested or (stop_at is not None and step >= stop_at and step < total):
-                interrupted = True
-                break
-
-    final: dict[str, Any] = {}
-    if not interrupted:
-        if counters.episodes or counters.loss_n:
-            log_row(None)
-        last_eval = evaluate(q_net, e_net, observation, eval_set, max_steps)
-        rows[-1]["eval_success"], rows[-1]["eval_accuracy"] = (
-            last_eval["success"],
-            last_eval["accuracy"],
-        )
-        validated = score_for_selection()
-        if validated is not None:
-            rows[-1]["validation_success"] = validated["success"]
-        final = _final_metrics(rows, last_eval, total, k)
-    bar.close()
-    save_state()
-    curves = write_curves()
-    wall = wall_before + time.perf_counter() - t_start
-    if interrupted:
-        if stop.requested:
-            raise KeyboardInterrupt
-        return TrainResult(path, step, {}, True, resumed_from, curves)
-    meta = {
-        "model": cfg.model,
-        "config": as_dict(cfg),
-        "observation": observation,
-        "height": height,
-        "width": width,
-        "max_steps": max_steps,
-        "distribution": distribution,
-        "distribution_hash": checkpoint.distribution_hash(distribution),
-        "suite": {"name": suite.name, "path": str(suite.path), "hash": suite.hash},
-        "steps": step,
-        "gradient_steps": grad_steps,
-        "pre_train_steps": pre,
-        "seed": seed,
-        "wall_s": round(wall, 1),
-        "versions": _versions(),
-        "metrics": final,
-    }
-    tensors = {"q": q_net.state_dict()}
-    if e_net is not None:
-        tensors["e"] = e_net.state_dict()
-    if best:
-        tensors = {"q": best["q"]} | ({"e": best["e"]} if best["e"] is not None else {})
-        meta["selected"] = {
-            "step": best["step"],
-            "validation_success": best["success"],
-            "validation_accuracy": best["accuracy"],
-            "validation_seed": suite.seed + VALIDATION_SEED_OFFSET,
-            "validation_scenarios": len(validation[0]),
-            "note": "the weights are those of this step, the best on the validation scenarios",
+    def save_state(self) -> None:
+        """The resumable training state, next to the checkpoint (written atomically)."""
+        meta = {
+            "identity": self.identity,
+            "step": self.step,
+            "grad_steps": self.grad_steps,
+            "wall_s": self.wall_before + time.perf_counter() - self.t_start,
+            "rows": self.rows,
+            "rngs": {n: g.bit_generator.state for n, g in self.rngs.items()},
+            "counters": {k: v for k, v in vars(self.counters).items() if k != "since_s"},
         }
-    checkpoint.save(path, tensors, meta)
-    return TrainResult(path, step, final, False, resumed_from, curves)
+        tracker = self.tracker
+        blob = {
+            "meta": json.dumps(meta, default=int),
+            "q": self.q_net.state_dict(),
+            "target": self.target_net.state_dict(),
+            "opt": self.opt.state_dict(),
+            "buffer": _to_torch(self.buffer.state()),
+            "env": _to_torch(self.env.state()),
+            "tracker": _to_torch(
+                {"history": tracker.history, "length": tracker.length, "greedy": tracker.greedy}
+            ),
+            "structure": _to_torch(self.structure.state()),
+            "previous": _to_torch(self.previous),
+        }
+        if self.e_net is not None:
+            blob.update(e=self.e_net.state_dict(), e_opt=self.e_opt.state_dict())
+        self.state_file.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.state_file.with_name(self.state_file.name + ".tmp")
+        torch.save(blob, tmp)
+        tmp.replace(self.state_file)
 
+    # -- the end: an interruption or the checkpoint ----------------------------------------------
 
-def _copy_state(net: torch.nn.Module | None) -> dict[str, torch.Tensor] | None:
-    """A detached copy of ``net``'s state dict (None without a network)."""
-    if net is None:
-        return None
-    return {name: t.detach().clone() for name, t in net.state_dict().items()}
+    def pause(self) -> TrainResult:
+        """Stopped early: save the state and the curves so far, no checkpoint."""
+        self.bar.close()
+        self.save_state()
+        curves = self.write_curves()
+        return TrainResult(self.path, self.step, {}, True, self.resumed_from, curves)
+
+    def finish(self) -> TrainResult:
+        """The budget is spent: last row, final evaluation, state, curves and the checkpoint."""
+        if self.counters.episodes or self.counters.loss_n:
+            self.log_row(None)
+        self.last_eval = self.evaluate()
+        self.rows[-1]["eval_success"] = self.last_eval["success"]
+        self.rows[-1]["eval_accuracy"] = self.last_eval["accuracy"]
+        final = _final_metrics(self.rows, self.last_eval, self.total, self.k)
+        self.bar.close()
+        self.save_state()
+        curves = self.write_curves()
+        wall = self.wall_before + time.perf_counter() - self.t_start
+        suite = self.suite
+        meta = {
+            "model": self.cfg.model,
+            "config": as_dict(self.cfg),
+            "observation": self.observation,
+            "height": self.height,
+            "width": self.width,
+            "max_steps": self.max_steps,
+            "distribution": self.distribution,
+            "distribution_hash": checkpoint.distribution_hash(self.distribution),
+            "suite": {"name": suite.name, "path": str(suite.path), "hash": suite.hash},
+            "steps": self.step,
+            "gradient_steps": self.grad_steps,
+            "pre_train_steps": self.pre,
+            "seed": self.seed,
+            "wall_s": round(wall, 1),
+            "versions": _versions(),
+            "metrics": final,
+        }
+        tensors = {"q": self.q_net.state_dict()}
+        if self.e_net is not None:
+            tensors["e"] = self.e_net.state_dict()
+        checkpoint.save(self.path, tensors, meta)
+        return TrainResult(self.path, self.step, final, False, self.resumed_from, curves)
 
 
 def _with_new_defaults(saved: dict[str, Any], cfg: DQNConfig) -> dict[str, Any]:
-    """A saved identity whose config predates a setting gets that setting's default, so that
-    states saved before it existed still resume when it is left at its default."""
+    """A saved identity in this version's terms: a setting it predates gets its default, and a
+    removed one at the value that behaves as this version does (``REMOVED_SETTINGS``) is
+    dropped, so that states saved before still resume when they agree with this version."""
     defaults = {f.name: f.default for f in fields(cfg)}
-    config = dict(saved["config"])
+    config = {
+        key: value
+        for key, value in saved["config"].items()
+        if not (key in REMOVED_SETTINGS and value == REMOVED_SETTINGS[key])
+    }
     for key, value in defaults.items():
         if key not in config and key not in RESUMABLE_CHANGES:
             config[key] = value

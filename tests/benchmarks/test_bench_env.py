@@ -18,7 +18,7 @@ import pytest
 
 from gridbench.api import Budget
 from gridbench.env import GridNavEnv, grid_planes_batch, grid_to_image_planes
-from gridbench.scenario_source import DistributionSource
+from gridbench.scenarios import DistributionSource
 from gridbench.suite import load_suite
 from gridbench.vector_env import GridNavVectorEnv
 from planners.qlearning import make as make_qlearning

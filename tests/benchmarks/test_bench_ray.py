@@ -16,13 +16,13 @@ import time
 import pytest
 from conftest import ROOT
 
-from gridbench.runner import Query, batch_size, grade
+from gridbench.execution import PlanJob, Query, WorkerPool
+from gridbench.runner import batch_size, grade
 from gridbench.suite import load_suite
-from gridbench.workers import WorkerPool
 
 ray = pytest.importorskip("ray")
 
-from gridbench.ray_executor import RayPool  # noqa: E402 - only with Ray installed
+from gridbench.execution.ray_pool import RayPool  # noqa: E402 - only with Ray installed
 
 WORKERS = 2
 ROUNDS = 5
@@ -49,7 +49,8 @@ def _sweep(pool, suite, queries) -> list[dict]:
     queries, scenarios = queries
     size = batch_size(len(queries), pool.size)
     rows = []
-    for raws in pool.run("astar", {}, queries, suite.budget, suite.seed, size):
+    job = PlanJob("astar", {}, suite.budget, suite.seed)
+    for raws in pool.run(job, queries, size):
         rows += [grade(r, scenarios[r.index], suite.budget) for r in raws]
     return rows
 

@@ -1,4 +1,4 @@
-"""Isolated worker processes: planners run here, never in the driver.
+"""The process pool: isolated worker processes; planners run there, never in the driver.
 
 Each worker is a separate process that builds planners by name from the registry and plans the
 queries it is sent, streaming one result back per query. The driver (``WorkerPool``) enforces
@@ -29,6 +29,14 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from gridbench.api import Budget
+from gridbench.execution.worker import (
+    PlanJob,
+    Query,
+    RawResult,
+    build_planner,
+    failed_batch,
+    plan_one,
+)
 
 #: Seconds a worker may take to import and build a planner before its first query.
 BUILD_TIMEOUT_S = 300.0
@@ -52,13 +60,12 @@ class Limits:
 
 def _context() -> mp.context.BaseContext:
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["gridbench.runner"])
+    ctx.set_forkserver_preload(["gridbench.execution.worker"])
     return ctx
 
 
 def _worker_main(conn: Connection) -> None:
-    """A worker's loop: receive (planner, config, queries, budget, seed, suite), stream results."""
-    from gridbench.runner import RawResult, build_planner, plan_one
+    """A worker's loop: receive (job, queries), stream one result per query."""
 
     # The driver decides how a run stops; Ctrl-C in the terminal must not kill a worker
     # halfway through sending a result.
@@ -70,18 +77,17 @@ def _worker_main(conn: Connection) -> None:
             return
         if msg is None:
             return
-        name, config, queries, budget, seed, suite = msg
+        job, queries = msg
         try:
-            planner = build_planner(name, config, suite)
+            planner = build_planner(job)
         except BaseException as exc:  # noqa: BLE001 - a planner that cannot be built fails its queries
-            reason = f"cannot build planner: {type(exc).__name__}: {exc}".splitlines()[0]
             conn.send(_READY)
-            for q in queries:
-                conn.send(RawResult(q.index, q.scenario_id, status="error", reason=reason))
+            for raw in failed_batch(queries, exc):
+                conn.send(raw)
             continue
         conn.send(_READY)
         for q in queries:
-            conn.send(plan_one(planner, name, q, budget, seed))
+            conn.send(plan_one(planner, job.planner, q, job.budget, job.seed))
 
 
 @dataclass
@@ -165,16 +171,10 @@ class WorkerPool:
             self._retire(worker, kill=True)
 
     def run(
-        self,
-        name: str,
-        config: dict[str, Any],
-        queries: Sequence[Any],
-        budget: Budget,
-        seed: int,
-        batch_size: int,
-        suite: dict[str, Any] | None = None,
-    ) -> Iterator[list[Any]]:
+        self, job: PlanJob, queries: Sequence[Query], batch_size: int
+    ) -> Iterator[list[RawResult]]:
         """Plan every query; yields lists of RawResult as they arrive (completion order)."""
+        budget = job.budget
         todo: deque = deque(
             list(queries[i : i + batch_size]) for i in range(0, len(queries), batch_size)
         )
@@ -190,7 +190,7 @@ class WorkerPool:
                     worker.ready = False
                     worker.since = time.monotonic()
                     try:
-                        worker.conn.send((name, config, batch, budget, seed, suite))
+                        worker.conn.send((job, batch))
                     except (OSError, BrokenPipeError):
                         todo.appendleft(batch)
                         worker.batch.clear()
@@ -240,8 +240,6 @@ class WorkerPool:
         kill: bool = False,
     ) -> list[Any]:
         """Record the query ``worker`` was running as failed, requeue the rest, replace it."""
-        from gridbench.runner import RawResult
-
         query = worker.batch.popleft()
         failed = [query]
         if worker.batch and not worker.ready:

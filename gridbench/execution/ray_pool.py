@@ -1,4 +1,4 @@
-"""The Ray executor: the jobs of ``gridbench.workers.WorkerPool``, sent to a Ray cluster.
+"""The Ray executor: the jobs of ``gridbench.execution.pool.WorkerPool``, sent to a Ray cluster.
 
 ``RayPool`` has the interface of ``WorkerPool`` (``run`` yields lists of ``RawResult`` as they
 arrive, ``close``, a context manager), so ``run_suite`` drives either one and the driver alone
@@ -12,7 +12,7 @@ per-query time limit (``timeout``), memory limit (``memory``), a planner that se
 cluster's nodes work.
 
 With ``isolate=False`` (``--executor ray --in-process``) the batch runs in the Ray worker process
-itself (``runner.plan_batch``): no relay through a second process, so throughput is that of the
+itself (``worker.plan_batch``): no relay through a second process, so throughput is that of the
 process pool, but no per-query limits either: a planner that crashes takes its Ray worker and so
 its whole batch with it (retried once, then recorded as ``crash``), and a hung one is stopped
 only by the watchdog below (its batch recorded as ``timeout``).
@@ -44,9 +44,9 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from gridbench.api import Budget
 from gridbench.errors import GridbenchError
-from gridbench.workers import Limits, WorkerPool
+from gridbench.execution.pool import Limits, WorkerPool
+from gridbench.execution.worker import PlanJob, Query, RawResult, plan_batch
 
 #: How to get Ray, said wherever it is missing.
 INSTALL_HINT = "pip install 'gridbench[ray]'"
@@ -96,15 +96,7 @@ def start_ray(address: str | None, cpus: int | None = None) -> bool:
 _INNER: dict[str, Any] = {}
 
 
-def plan_task(
-    name: str,
-    config: dict[str, Any],
-    queries: Sequence[Any],
-    budget: Budget,
-    seed: int,
-    suite: dict[str, Any] | None,
-    limits: Limits,
-) -> list[Any]:
+def plan_task(job: PlanJob, queries: Sequence[Query], limits: Limits) -> list[RawResult]:
     """The body of one Ray task: plan ``queries`` under ``limits``; one RawResult per query."""
     pool = _INNER.get("pool")
     if pool is None or _INNER.get("limits") != limits:
@@ -113,20 +105,18 @@ def plan_task(
         pool = _INNER["pool"] = WorkerPool(1, limits)
         _INNER["limits"] = limits
     results: list[Any] = []
-    for raws in pool.run(name, config, queries, budget, seed, len(queries), suite):
+    for raws in pool.run(job, queries, len(queries)):
         results.extend(raws)
     return results
 
 
-def plan_batch_task(*args: Any) -> list[Any]:
-    """The body of one Ray task without isolation: ``runner.plan_batch`` in the Ray worker."""
-    from gridbench.runner import plan_batch
-
-    return plan_batch(*args)
+def plan_batch_task(job: PlanJob, queries: Sequence[Query]) -> list[RawResult]:
+    """The body of one Ray task without isolation: ``worker.plan_batch`` in the Ray worker."""
+    return plan_batch(job, queries)
 
 
 @dataclass
-class _Job:
+class _Batch:
     queries: list[Any]
     attempts: int = 0
     since: float = 0.0
@@ -158,7 +148,7 @@ class RayPool:
         self._task = ray.remote(num_cpus=1, max_retries=0)(
             plan_task if isolate else plan_batch_task
         )
-        self._inflight: dict[Any, _Job] = {}
+        self._inflight: dict[Any, _Batch] = {}
 
     def __enter__(self) -> RayPool:
         return self
@@ -181,53 +171,48 @@ class RayPool:
         self._inflight.clear()
 
     def run(
-        self,
-        name: str,
-        config: dict[str, Any],
-        queries: Sequence[Any],
-        budget: Budget,
-        seed: int,
-        batch_size: int,
-        suite: dict[str, Any] | None = None,
-    ) -> Iterator[list[Any]]:
+        self, job: PlanJob, queries: Sequence[Query], batch_size: int
+    ) -> Iterator[list[RawResult]]:
         """Plan every query; yields lists of RawResult as tasks finish (completion order)."""
         ray = self._ray
-        todo: deque[_Job] = deque(
-            _Job(list(queries[i : i + batch_size])) for i in range(0, len(queries), batch_size)
+        budget = job.budget
+        todo: deque[_Batch] = deque(
+            _Batch(list(queries[i : i + batch_size])) for i in range(0, len(queries), batch_size)
         )
-        args = (name, config)
-        rest = (budget, seed, suite, self.limits) if self.isolate else (budget, seed, suite)
+        rest = (self.limits,) if self.isolate else ()
 
-        def allowance(job: _Job) -> float:
-            worst = self.limits.build_timeout_s + len(job.queries) * self.limits.deadline_s(budget)
+        def allowance(batch: _Batch) -> float:
+            worst = self.limits.build_timeout_s + len(batch.queries) * self.limits.deadline_s(
+                budget
+            )
             return WATCHDOG * IN_FLIGHT * worst
 
         try:
             while todo or self._inflight:
                 while todo and len(self._inflight) < IN_FLIGHT * self.size:
-                    job = todo.popleft()
-                    job.attempts += 1
-                    job.since = time.monotonic()
-                    self._inflight[self._task.remote(*args, job.queries, *rest)] = job
+                    batch = todo.popleft()
+                    batch.attempts += 1
+                    batch.since = time.monotonic()
+                    self._inflight[self._task.remote(job, batch.queries, *rest)] = batch
                 ready, _ = ray.wait(list(self._inflight), num_returns=1, timeout=POLL_S)
                 arrived: list[Any] = []
                 for ref in ready:
-                    job = self._inflight.pop(ref)
+                    batch = self._inflight.pop(ref)
                     try:
                         arrived.extend(ray.get(ref))
                     except ray.exceptions.RayTaskError as exc:
-                        arrived.extend(self._failed(job, "error", _task_error(exc), retry=False))
+                        arrived.extend(self._failed(batch, "error", _task_error(exc), retry=False))
                     except ray.exceptions.OutOfMemoryError as exc:
-                        arrived.extend(self._failed(job, "memory", _ray_error(exc), todo=todo))
+                        arrived.extend(self._failed(batch, "memory", ray_error(exc), todo=todo))
                     except ray.exceptions.RayError as exc:
-                        arrived.extend(self._failed(job, "crash", _ray_error(exc), todo=todo))
+                        arrived.extend(self._failed(batch, "crash", ray_error(exc), todo=todo))
                 now = time.monotonic()
-                for ref, job in list(self._inflight.items()):
-                    if now - job.since > allowance(job):
+                for ref, batch in list(self._inflight.items()):
+                    if now - batch.since > allowance(batch):
                         ray.cancel(ref, force=True)
                         del self._inflight[ref]
-                        reason = f"the Ray task did not finish within {allowance(job):.0f} s"
-                        arrived.extend(self._failed(job, "timeout", reason, todo=todo))
+                        reason = f"the Ray task did not finish within {allowance(batch):.0f} s"
+                        arrived.extend(self._failed(batch, "timeout", reason, todo=todo))
                 if arrived:
                     yield arrived
         finally:
@@ -236,28 +221,26 @@ class RayPool:
 
     def _failed(
         self,
-        job: _Job,
+        batch: _Batch,
         status: str,
         reason: str,
-        todo: deque[_Job] | None = None,
+        todo: deque[_Batch] | None = None,
         retry: bool = True,
     ) -> list[Any]:
-        """Requeue ``job`` if it may be retried (returns nothing), else its failed results."""
-        from gridbench.runner import RawResult
-
-        job.failures.append(reason)
-        if retry and todo is not None and job.attempts <= RETRIES:
-            todo.appendleft(job)
+        """Requeue ``batch`` if it may be retried (returns nothing), else its failed results."""
+        batch.failures.append(reason)
+        if retry and todo is not None and batch.attempts <= RETRIES:
+            todo.appendleft(batch)
             return []
-        if len(job.failures) > 1:
-            reason = f"{reason} (attempt {len(job.failures)}; first: {job.failures[0]})"
+        if len(batch.failures) > 1:
+            reason = f"{reason} (attempt {len(batch.failures)}; first: {batch.failures[0]})"
         return [
             RawResult(q.index, q.scenario_id, status=status, reason=reason[:500])
-            for q in job.queries
+            for q in batch.queries
         ]
 
 
-def _ray_error(exc: BaseException) -> str:
+def ray_error(exc: BaseException) -> str:
     """One line for a Ray system error: its class and the first line that says something."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
     return f"Ray: {type(exc).__name__}: {lines[0] if lines else ''}"[:300]
@@ -269,4 +252,4 @@ def _task_error(exc: BaseException) -> str:
     if isinstance(cause, BaseException):
         text = str(cause).splitlines()
         return f"in the Ray task: {type(cause).__name__}: {text[0] if text else ''}"[:300]
-    return _ray_error(exc)
+    return ray_error(exc)

@@ -1,12 +1,16 @@
-"""Shipping, evaluating and reporting the trained models (the paper's Table 3 beside ours).
+"""The Lv et al. 2019 reproduction: shipping, evaluating and reporting the trained models (the
+paper's Table 3 beside ours). A study script, run from the repository root (suite and
+checkpoint paths are relative to it; ``make -C research/lv2019 ...`` does that):
 
-    python -m planners.dqn.report ship CHECKPOINT...   # copy into planners/dqn/shipped/
-    python -m planners.dqn.report seeds CHECKPOINT...  # evaluate a seed study
-    python -m planners.dqn.report budget CHECKPOINT... # one run kept at several budgets
-    python -m planners.dqn.report runs CHECKPOINT...   # runs with different settings
-    python -m planners.dqn.report select CHECKPOINT... # select=best runs, last weights
-    python -m planners.dqn.report table                # leaderboard/paper-table3.md + plots
-    python -m planners.dqn.report image-cost           # measure image observations' cost
+    python research/lv2019/report.py ship CHECKPOINT...   # copy into planners/dqn/shipped/
+    python research/lv2019/report.py seeds CHECKPOINT...  # evaluate a seed study
+    python research/lv2019/report.py budget CHECKPOINT... # one run kept at several budgets
+    python research/lv2019/report.py runs CHECKPOINT...   # runs with different settings
+    python research/lv2019/report.py select CHECKPOINT... # select=best runs, last weights
+    python research/lv2019/report.py table                # paper-table3.md + plots
+    python research/lv2019/report.py image-cost           # measure image observations' cost
+
+It uses gridbench and planners as any user does; nothing imports it.
 
 ``ship`` copies a checkpoint made by ``gridbench train`` into the package (``SHIPPED``), where
 ``gridbench run`` finds it when the user has trained none of their own. On the way it adds the
@@ -17,9 +21,15 @@ scenarios (its own seed and count) and on a second set drawn with another seed
 (the evaluation is of the stored weights, so the recorded figures are exactly what a user
 gets); the training curves are copied next to each file.
 
-``seeds`` evaluates several checkpoints the same way and writes ``leaderboard/dqn-seeds.json``;
-``table`` turns the shipped provenance and that file into ``leaderboard/paper-table3.md`` and
-the training-curve plots (the paper's Figures 8 and 10) under ``leaderboard/plots/``.
+``seeds`` evaluates several checkpoints the same way and writes ``results/dqn-seeds.json``;
+``table`` turns the shipped provenance and the study files in ``results/`` into
+``paper-table3.md`` and the training-curve plots (the paper's Figures 8 and 10) under
+``plots/`` (all in this folder, ``research/lv2019/``).
+
+Recorded rows are history: their configs may hold settings that were tried and removed
+(``target_bn``, ``lr_decay``, ``select``) and their commands the old flags (``--paper``,
+``--obs``). They are rendered from what was recorded; new commands use ``--set paper=true`` and
+``--set obs=...``.
 """
 
 from __future__ import annotations
@@ -39,8 +49,11 @@ from typing import Any
 import numpy as np
 
 from gridbench.errors import GridbenchError
+from planners.dqn.checkpoint import SHIPPED_DIR as SHIPPED
 
-SHIPPED = Path(__file__).resolve().parent / "shipped"
+#: This study's folder, and the study files in it.
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
 #: Queries whose outcomes are recorded one by one (for the reproduction test).
 RECORDED = 500
 #: The second evaluation set is drawn with the suite's seed plus this.
@@ -61,6 +74,9 @@ MODELS = ("dqn", "p-dqn", "n-dqn", "pn-dqn")
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 #: Settings the remaking command leaves out (``--steps`` gives the total).
 _LEFT_OUT = {"total_steps", "model"}
+#: Settings that were tried and removed, at the value they had by default: a recorded config
+#: holding one at this value ran without it (README.md, "Rejected switches").
+_REMOVED_DEFAULTS = {"target_bn": "running", "lr_decay": "none", "select": "last"}
 
 
 # -- evaluation -------------------------------------------------------------------------------
@@ -72,7 +88,7 @@ def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, A
     bootstrap intervals (accuracy = optimum / steps over successes, as the runner grades)."""
     import torch
 
-    from gridbench.metrics import bootstrap_ci
+    from gridbench.stats import bootstrap_ci
     from planners.dqn.planner import DQNPlanner
     from planners.dqn.train import scenario_arrays
 
@@ -119,7 +135,7 @@ def evaluations(path: str | Path, suite: Any) -> dict[str, Any]:
 
 def is_paper_loop(config: dict[str, Any]) -> bool:
     """Whether a recorded config ran the paper-exact loop: every setting ``FAST`` changes (what
-    ``--paper`` leaves out) at the config's own default."""
+    ``--set paper=true`` leaves out) at the config's own default."""
     from planners.dqn.config import FAST, as_dict, config_from
 
     paper = as_dict(config_from(config["model"]))
@@ -132,17 +148,22 @@ def remaking_command(meta: dict[str, Any]) -> str:
 
     config = meta["config"]
     paper_loop = is_paper_loop(config)
-    default = as_dict(config_from(meta["model"], {} if paper_loop else dict(FAST)))
-    sets = [
-        f"--set {k}={v}" for k, v in config.items() if k not in _LEFT_OUT and default.get(k) != v
-    ]
+    default = _REMOVED_DEFAULTS | as_dict(
+        config_from(meta["model"], {} if paper_loop else dict(FAST))
+    )
+    chosen = {"paper": "true"} if paper_loop else {}
+    if meta["observation"] != "grid":
+        chosen["obs"] = meta["observation"]
+    chosen |= {
+        k: v
+        for k, v in config.items()
+        if k not in _LEFT_OUT and k not in chosen and default.get(k) != v
+    }
     parts = [
         f"gridbench train {meta['model']} --suite {meta['suite']['path']}",
-        *(["--paper"] if paper_loop else []),
         f"--steps {meta['steps']}",
-        *([f"--obs {meta['observation']}"] if meta["observation"] != "grid" else []),
         *([f"--seed {meta['seed']}"] if meta["seed"] else []),
-        *sets,
+        *(f"--set {k}={v}" for k, v in chosen.items()),
     ]
     return " ".join(parts)
 
@@ -375,28 +396,28 @@ def _minutes(seconds: float) -> str:
 
 
 def table(
-    out: Path = Path("leaderboard/paper-table3.md"),
-    seeds_file: Path = Path("leaderboard/dqn-seeds.json"),
-    budget_file: Path = Path("leaderboard/dqn-budget.json"),
-    target_bn_file: Path = Path("leaderboard/dqn-target-bn.json"),
-    lr_decay_file: Path = Path("leaderboard/dqn-lr-decay.json"),
-    paper_loop_file: Path = Path("leaderboard/dqn-paper-loop.json"),
-    select_file: Path = Path("leaderboard/dqn-select.json"),
-    fast_file: Path = Path("leaderboard/dqn-fast-30.json"),
-    bf16_file: Path = Path("leaderboard/dqn-bf16.json"),
-    ratio_file: Path = Path("leaderboard/dqn-ratio-2.json"),
-    between_file: Path = Path("leaderboard/dqn-between.json"),
-    second_seed_file: Path = Path("leaderboard/dqn-fast-seed1.json"),
-    image_note: Path | None = Path("leaderboard/dqn-image-cost.md"),
+    out: Path = HERE / "paper-table3.md",
+    seeds_file: Path = RESULTS / "dqn-seeds.json",
+    budget_file: Path = RESULTS / "dqn-budget.json",
+    target_bn_file: Path = RESULTS / "dqn-target-bn.json",
+    lr_decay_file: Path = RESULTS / "dqn-lr-decay.json",
+    paper_loop_file: Path = RESULTS / "dqn-paper-loop.json",
+    select_file: Path = RESULTS / "dqn-select.json",
+    fast_file: Path = RESULTS / "dqn-fast-30.json",
+    bf16_file: Path = RESULTS / "dqn-bf16.json",
+    ratio_file: Path = RESULTS / "dqn-ratio-2.json",
+    between_file: Path = RESULTS / "dqn-between.json",
+    second_seed_file: Path = RESULTS / "dqn-fast-seed1.json",
+    image_note: Path | None = RESULTS / "dqn-image-cost.md",
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
     shipped = {(m["height"], m["model"]): m for m in shipped_meta() if m["observation"] == "grid"}
     lines = [
         "# The paper's Table 3 beside ours",
         "",
-        "Generated by `make paper-table3` (`python -m planners.dqn.report table`) from the "
+        "Generated by `make paper-table3` (`python research/lv2019/report.py table`) from the "
         "shipped checkpoints in `planners/dqn/shipped/` and the seed study in "
-        "`leaderboard/dqn-seeds.json`. Do not edit by hand.",
+        "`research/lv2019/results/dqn-seeds.json`. Do not edit by hand.",
         "",
         "- **paper**: Lv et al. 2019, Table 3: the last 50 000 training steps, image "
         "observations, one run per model, the paper's full budgets (1.5 M steps on 5×5, 2.0 M "
@@ -551,7 +572,7 @@ def _held_out_versus(run: dict, base: dict, word: bool = True) -> str:
 def _seed_section(seeds_file: Path) -> list[str]:
     lines = ["", "## Several seeds on 8×8", ""]
     if not seeds_file.is_file():
-        return lines + ["No seed study yet (`python -m planners.dqn.report seeds ...`)."]
+        return lines + ["No seed study yet (`python research/lv2019/report.py seeds ...`)."]
     rows = json.loads(seeds_file.read_text(encoding="utf-8"))
     by_model: dict[str, list[dict]] = {}
     for row in rows.values():
@@ -801,14 +822,25 @@ def _speed_change_sections(
 
 def _recorded_config(row: dict) -> dict[str, Any]:
     """A study row's config; rows evaluated before rows recorded it get it back from their
-    remaking command (the default loop, or ``--paper``, with its ``--set`` settings)."""
+    remaking command (the default loop, or the paper's: ``--paper`` in old commands,
+    ``--set paper=true`` in new ones, with its ``--set`` settings). A setting the product no
+    longer has (``_REMOVED_DEFAULTS``) is kept as the recorded string."""
     if "config" in row:
         return row["config"]
     from planners.dqn.config import FAST, as_dict, config_from
 
     words = row["command"].split()
     sets = dict(w.split("=", 1) for flag, w in itertools.pairwise(words) if flag == "--set")
-    return as_dict(config_from(row["model"], ({} if "--paper" in words else dict(FAST)) | sets))
+    paper = "--paper" in words or sets.pop("paper", "false").lower() == "true"
+    sets.pop("obs", None)
+    known = as_dict(config_from(row["model"]))
+    config = as_dict(
+        config_from(
+            row["model"],
+            ({} if paper else dict(FAST)) | {k: v for k, v in sets.items() if k in known},
+        )
+    )
+    return config | {k: v for k, v in sets.items() if k not in known}
 
 
 FAST_INTRO = (
@@ -884,7 +916,7 @@ def _fast_section(
 
 
 def _paper_loop_section(loop_file: Path) -> list[str]:
-    """The paper-exact loop (``--paper``) beside the default loop trained for as many
+    """The paper-exact loop (``--set paper=true``) beside the default loop trained for as many
     environment steps and for longer, sorted by wall time; paired differences from the
     paper-exact run on the 2 000 held-out scenarios."""
     rows = sorted(_rows(loop_file), key=lambda r: r["wall_s"])
@@ -1015,7 +1047,7 @@ def _plots(shipped: dict, folder: Path) -> list[str]:
 
 
 def image_cost(
-    out: Path = Path("leaderboard/dqn-image-cost.md"), vector_steps: int = 12, threads: int = 1
+    out: Path = RESULTS / "dqn-image-cost.md", vector_steps: int = 12, threads: int = 1
 ) -> Path:
     """Measure training speed with ``image`` observations (the paper's 80x80 networks) against
     ``grid``, for each model on 8x8 with the default loop, and project the time of our budget
@@ -1056,7 +1088,7 @@ def image_cost(
     lines = [
         "## Image observations: measured cost and projection",
         "",
-        f"Measured by `python -m planners.dqn.report image-cost` on {machine()}: the default "
+        f"Measured by `python research/lv2019/report.py image-cost` on {machine()}: the default "
         f"loop ({k} environments, one gradient step of {FAST['batch_size']} per vector step) "
         f"on 8×8, {threads} torch thread, learning phase only ({vector_steps} vector steps), "
         "environment steps per second. The projections assume that speed for the whole run "
@@ -1086,7 +1118,11 @@ def image_cost(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m planners.dqn.report", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python research/lv2019/report.py",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     p_ship = sub.add_parser("ship", help="copy checkpoints into the package, with provenance")
     p_ship.add_argument("checkpoints", nargs="+")
@@ -1095,17 +1131,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     p_seeds = sub.add_parser("seeds", help="evaluate checkpoints of a seed study")
     p_seeds.add_argument("checkpoints", nargs="+")
-    p_seeds.add_argument("--out", default="leaderboard/dqn-seeds.json")
+    p_seeds.add_argument("--out", default=str(RESULTS / "dqn-seeds.json"))
     p_budget = sub.add_parser("budget", help="evaluate one run saved at several budgets")
     p_budget.add_argument("checkpoints", nargs="+")
-    p_budget.add_argument("--out", default="leaderboard/dqn-budget.json")
+    p_budget.add_argument("--out", default=str(RESULTS / "dqn-budget.json"))
     p_runs = sub.add_parser("runs", help="evaluate runs that differ in their settings")
     p_runs.add_argument("checkpoints", nargs="+")
-    p_runs.add_argument("--out", default="leaderboard/dqn-between.json")
+    p_runs.add_argument("--out", default=str(RESULTS / "dqn-between.json"))
     p_select = sub.add_parser("select", help="evaluate select=best runs and their last weights")
     p_select.add_argument("checkpoints", nargs="+")
-    p_select.add_argument("--out", default="leaderboard/dqn-select.json")
-    sub.add_parser("table", help="write leaderboard/paper-table3.md and its plots")
+    p_select.add_argument("--out", default=str(RESULTS / "dqn-select.json"))
+    sub.add_parser("table", help="write research/lv2019/paper-table3.md and its plots")
     sub.add_parser("image-cost", help="measure the image observation's cost (a few minutes)")
     args = parser.parse_args(argv)
     try:

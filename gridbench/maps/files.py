@@ -1,23 +1,16 @@
-"""Map sources of a suite that come from files: MovingAI maps, folders of images, ROS map YAMLs.
+"""Map files: where a suite's map files are, and their grids (MovingAI maps, images, ROS maps).
 
-A ``FileSource`` is what a suite's ``map:`` section says (file names as written, options); turning
-it into scenarios takes *roots*, the folders relative paths are looked up in: the suite file's
-folder, then every ``--maps-dir``, then every folder of ``$GRIDBENCH_MAPS`` (``os.pathsep``
-separated). An entry of ``files`` is a file, a folder (every map file in it: ``*.map``, images,
-``*.yaml``/``*.yml``) or a glob pattern; the first root where it exists (or matches) wins.
+A ``MapSource`` is a suite's ``map:`` section for maps from files (file names as written, and
+options); ``load_maps`` resolves and reads it into ``MapFile`` objects (name, path, grid, and the
+.scen files of a MovingAI map). Relative names are looked up in *roots*: the suite file's folder,
+then every ``--maps-dir``, then every folder of ``$GRIDBENCH_MAPS`` (``os.pathsep`` separated).
+An entry of ``files`` is a file, a folder (every map file in it: ``*.map``, images,
+``*.yaml``/``*.yml``) or a glob pattern; the first root where it exists (or matches) wins. A
+``.scen`` pattern (``{stem}`` is the map's file name without ``.map``, ``{name}`` with it) is
+looked up beside its map, then in the roots.
 
-Scenarios come from one of two places:
-
-- MovingAI ``.scen`` files (``scen`` patterns; ``{stem}`` is the map's file name without
-  ``.map``, ``{name}`` with it): every line, in file order, up to ``per_map`` per map. A line
-  whose start or goal is blocked under the suite's water/swamp rule, or whose cells are not
-  4-connected reachable from each other, is *skipped* and counted in the ``SourceReport`` (a
-  MovingAI pair is always reachable with 8-connected moves without corner cutting, which on the
-  same cells means 4-connected reachable, so only water and swamp can cause this). ``optimal`` is
-  the 4-connected BFS optimum; the ``.scen`` length stays in ``Scenario.octile_optimal``.
-- our sampler (no ``scen``; the only way for images and ROS maps): scenario ``i`` lies on map
-  ``i mod len(maps)`` and draws start and goal from ``SeedSequence(seed, spawn_key=(i,))`` exactly
-  as ``gridbench.scenarios.sample_start_goal`` does for generated maps.
+Grids only: the scenarios on these maps (``.scen`` lines or sampled start/goal pairs) are drawn
+by ``gridbench.scenarios``.
 """
 
 from __future__ import annotations
@@ -25,7 +18,6 @@ from __future__ import annotations
 import glob
 import hashlib
 import os
-from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
@@ -33,14 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from gridbench.errors import GridbenchError
-from gridbench.oracle import shortest_path_length
-from gridbench.scenarios import Scenario, sample_start_goal, scenario_id
+from gridbench.errors import GridbenchError, close_matches
 
-#: Where a suite's maps can come from ("generator" is gridbench.maps.generators).
-SOURCE_KINDS = ("generator", "movingai", "images", "ros")
+#: Where a suite's maps can come from: ``map.generator`` (gridbench.maps.generators), or
+#: ``map.source`` files of one of the other kinds.
+MAP_SOURCES = ("generator", "movingai", "images", "ros")
 #: The options of every file source, with their defaults.
-SOURCE_OPTIONS: dict[str, dict[str, Any]] = {
+MAP_SOURCE_OPTIONS: dict[str, dict[str, Any]] = {
     "movingai": {"water": "blocked", "swamp": "free"},
     "images": {
         "threshold": None,
@@ -59,13 +50,6 @@ FOLDER_SUFFIXES: dict[str, tuple[str, ...]] = {
 }
 #: Environment variable with extra map folders.
 MAPS_ENV = "GRIDBENCH_MAPS"
-#: Sampling rounds (each of ``scenarios.MAX_START_TRIES`` starts) before a map is given up.
-MAX_SAMPLE_ROUNDS = 20
-
-SKIP_BLOCKED = "start or goal on a blocked cell"
-SKIP_UNREACHABLE = "not 4-connected reachable"
-SKIP_DISTANCE = "BFS distance outside scenario.min_distance..max_distance"
-SKIP_DUPLICATE = "duplicate of an earlier start/goal on the same map"
 
 
 def env_maps_dirs() -> tuple[Path, ...]:
@@ -75,8 +59,9 @@ def env_maps_dirs() -> tuple[Path, ...]:
 
 
 @dataclass(frozen=True)
-class FileSource:
-    """A suite's file-based map source, as written in the suite (nothing resolved yet)."""
+class MapSource:
+    """Where a suite's maps come from when they are files: its ``map:`` section as written
+    (kind, file entries, .scen patterns, options; nothing resolved or read yet)."""
 
     kind: str
     files: tuple[str, ...]
@@ -86,7 +71,7 @@ class FileSource:
 
     @property
     def sampled(self) -> bool:
-        """True when start and goal are drawn by our sampler (no .scen files)."""
+        """True when start and goal are drawn by gridbench.scenarios (no .scen files)."""
         return not self.scen
 
     def canonical(self) -> dict[str, Any]:
@@ -115,27 +100,6 @@ class MapFile:
     grid: np.ndarray
     scen: tuple[Path, ...] = ()
     files: tuple[Path, ...] = ()
-
-
-@dataclass
-class SourceReport:
-    """What building the scenarios did: lines read, used, and skipped (by reason)."""
-
-    maps: int = 0
-    lines: int = 0
-    used: int = 0
-    skipped: Counter = field(default_factory=Counter)
-
-    def describe(self) -> str:
-        maps = f"{self.maps} map{'' if self.maps == 1 else 's'}"
-        if not self.lines:
-            return f"{maps}, {self.used} scenarios sampled"
-        total = sum(self.skipped.values())
-        text = f"{maps}, {self.lines} .scen lines, {self.used} used, {total} skipped"
-        if total:
-            reasons = "; ".join(f"{n} {why}" for why, n in sorted(self.skipped.items()))
-            text += f" ({reasons})"
-        return text
 
 
 def _has_magic(text: str) -> bool:
@@ -212,7 +176,7 @@ def resolve_scen(pattern: str, map_path: Path, roots: Sequence[Path], where: str
     )
 
 
-def resolve_files(source: FileSource, roots: Sequence[Path]) -> list[tuple[Path, tuple[Path, ...]]]:
+def resolve_files(source: MapSource, roots: Sequence[Path]) -> list[tuple[Path, tuple[Path, ...]]]:
     """Every map file of ``source`` (duplicates dropped, order kept) with its .scen files."""
     seen: set[Path] = set()
     out = []
@@ -256,10 +220,14 @@ def _load_grid(kind: str, path: Path, options: Mapping[str, Any]) -> tuple[np.nd
             path, unknown=options.get("unknown", "blocked"), downsample=options.get("downsample", 1)
         )
         return ros.grid, [path, ros.image]
-    raise GridbenchError(f"unknown map source {kind!r}; known: {', '.join(SOURCE_KINDS[1:])}")
+    known = MAP_SOURCES[1:]
+    raise GridbenchError(
+        f"unknown map source {kind!r}{close_matches(kind, known, quote=True)} "
+        f"(known: {', '.join(known)})"
+    )
 
 
-def load_maps(source: FileSource, roots: Sequence[Path]) -> list[MapFile]:
+def load_maps(source: MapSource, roots: Sequence[Path]) -> list[MapFile]:
     """Resolve and read every map of ``source``."""
     maps = []
     for path, scen in resolve_files(source, roots):
@@ -288,105 +256,3 @@ def content_digest(maps: Sequence[MapFile]) -> str:
                 raise GridbenchError(f"{path}: cannot read: {exc.strerror or exc}") from None
             digest.update(hashlib.sha256(data).digest())
     return digest.hexdigest()
-
-
-def scen_scenarios(
-    maps: Sequence[MapFile],
-    per_map: int | None = None,
-    min_distance: int = 0,
-    max_distance: int | None = None,
-) -> tuple[list[Scenario], SourceReport]:
-    """The scenarios of every map's .scen files (see the module doc for what is skipped)."""
-    from gridbench.maps.movingai import MovingAIError, read_scen
-
-    report = SourceReport(maps=len(maps))
-    scenarios: list[Scenario] = []
-    upper = max_distance if max_distance is not None else np.iinfo(np.int64).max
-    for m in maps:
-        height, width = m.grid.shape
-        used = 0
-        seen: set[str] = set()
-        for scen_path in m.scen:
-            for entry in read_scen(scen_path):
-                if per_map is not None and used >= per_map:
-                    break
-                report.lines += 1
-                if (entry.width, entry.height) != (width, height):
-                    raise MovingAIError(
-                        f"{scen_path}:{entry.line}: map size {entry.width}x{entry.height} "
-                        f"(width x height) does not match {m.path.name} ({width}x{height})"
-                    )
-                if PurePath(entry.map.replace("\\", "/")).name != m.path.name:
-                    raise MovingAIError(
-                        f"{scen_path}:{entry.line}: names map {entry.map!r}, but the suite pairs "
-                        f"it with {m.path.name}"
-                    )
-                if m.grid[entry.start] or m.grid[entry.goal]:
-                    report.skipped[SKIP_BLOCKED] += 1
-                    continue
-                optimal = shortest_path_length(m.grid, entry.start, entry.goal)
-                if optimal is None:
-                    report.skipped[SKIP_UNREACHABLE] += 1
-                    continue
-                if not min_distance <= optimal <= upper:
-                    report.skipped[SKIP_DISTANCE] += 1
-                    continue
-                sid = scenario_id(m.grid, entry.start, entry.goal)
-                if sid in seen:
-                    report.skipped[SKIP_DUPLICATE] += 1
-                    continue
-                seen.add(sid)
-                scenarios.append(
-                    Scenario(
-                        id=sid,
-                        index=len(scenarios),
-                        grid=m.grid,
-                        start=entry.start,
-                        goal=entry.goal,
-                        optimal=optimal,
-                        source=f"{scen_path.name}:{entry.line}",
-                        octile_optimal=entry.optimal,
-                    )
-                )
-                used += 1
-    report.used = len(scenarios)
-    return scenarios, report
-
-
-def sampled_scenarios(
-    maps: Sequence[MapFile],
-    count: int,
-    seed: int,
-    min_distance: int = 1,
-    max_distance: int | None = None,
-) -> tuple[list[Scenario], SourceReport]:
-    """``count`` scenarios, scenario ``i`` on map ``i mod len(maps)`` (module doc)."""
-    if not maps:
-        raise GridbenchError("no maps to draw scenarios on")
-    scenarios = []
-    for index in range(count):
-        m = maps[index % len(maps)]
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(index,)))
-        for _ in range(MAX_SAMPLE_ROUNDS):
-            pair = sample_start_goal(m.grid, rng, min_distance, max_distance)
-            if pair is not None:
-                break
-        else:
-            upper = "inf" if max_distance is None else str(max_distance)
-            raise GridbenchError(
-                f"{m.path}: no connected start/goal with {min_distance} <= distance <= {upper} "
-                f"found (scenario {index})"
-            )
-        start, goal, optimal = pair
-        scenarios.append(
-            Scenario(
-                id=scenario_id(m.grid, start, goal),
-                index=index,
-                grid=m.grid,
-                start=start,
-                goal=goal,
-                optimal=optimal,
-                source=f"{m.name} #{index}",
-            )
-        )
-    return scenarios, SourceReport(maps=len(maps), used=len(scenarios))

@@ -1,0 +1,104 @@
+"""The leaderboard's input: runs, results and learning curves, read through :mod:`gridbench.store`
+(opened read-only) into pandas frames."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from gridbench.errors import GridbenchError
+from gridbench.store import Store
+
+#: The runs columns the leaderboard reads, with the value a database from before a column
+#: existed stands for (schema 1 has no identity, attempt or training record).
+RUN_COLUMNS = {
+    "run_id": None,
+    "suite": None,
+    "suite_path": None,
+    "suite_hash": None,
+    "planner": None,
+    "planner_config": None,
+    "seed": None,
+    "scenarios": None,
+    "versions": None,
+    "git_commit": None,
+    "machine": None,
+    "started": None,
+    "finished": None,
+    "planner_identity": "{}",
+    "attempt": 0,
+    "train_steps": None,
+    "train_time_s": None,
+    "weights_path": "",
+}
+RESULT_COLUMNS = (
+    "scenario_id",
+    "scenario_index",
+    "success",
+    "status",
+    "reason",
+    "optimal",
+    "path_length",
+    "accuracy",
+    "time_s",
+    "expansions",
+    "samples",
+    "steps",
+)
+#: Per-query training figures of learners that train on each query's own map, read from
+#: a result's ``info``.
+INFO_KEYS = ("train_steps", "train_time_s")
+
+
+def load(db: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | None]:
+    """``(runs, results, training)`` from a results database, opened read-only. ``training`` (the
+    learners' logged curves, one row per run and step) is None when the database holds none."""
+    path = Path(db)
+    if not path.is_file():
+        raise GridbenchError(f"{db}: no such results database")
+    with Store(path, readonly=True) as store:
+        runs = store.runs()
+        results = store.all_results([*RESULT_COLUMNS, "info"])
+        curves = store.training_curves()
+    return _runs(runs), _results(results), _curves(db, curves)
+
+
+def _runs(rows: list[dict]) -> pd.DataFrame:
+    records = [{"run_id": r["id"], **r} for r in rows]
+    runs = pd.DataFrame.from_records(records, columns=list(RUN_COLUMNS))
+    for column, default in RUN_COLUMNS.items():
+        if default is not None:
+            runs[column] = runs[column].fillna(default)
+    for column in ("train_steps", "train_time_s"):
+        runs[column] = pd.to_numeric(runs[column], errors="coerce")
+    return runs
+
+
+def _results(rows: list[dict]) -> pd.DataFrame:
+    df = pd.DataFrame.from_records(rows, columns=["run_id", *RESULT_COLUMNS, "info"])
+    infos = [_json_dict(text) for text in df.pop("info")]
+    for k in INFO_KEYS:
+        df[k] = pd.to_numeric(pd.Series([i.get(k) for i in infos], dtype=object), errors="coerce")
+    df["success"] = df["success"].astype(bool)
+    return df
+
+
+def _json_dict(text: object) -> dict:
+    if text == "{}" or not isinstance(text, str):
+        return {}
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _curves(db: str | Path, rows: list[dict]) -> pd.DataFrame | None:
+    if not rows:
+        return None
+    curves = pd.DataFrame.from_records(rows)
+    if not {"run_id", "step"} <= set(curves.columns):
+        raise GridbenchError(f"{db}: the training curves lack the columns run_id and step")
+    return curves

@@ -1,0 +1,512 @@
+"""What the leaderboard says, as data: sections of entries, their ranking and paired comparisons.
+
+The numbers come from :mod:`gridbench.stats`: an entry's statistics are the ``gridbench run``
+summary of its results (:func:`~gridbench.stats.summarize_arrays`: same seed, same numbers);
+the comparisons of a section share one resample of its scenarios
+(:func:`~gridbench.stats.compare_pairs`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from gridbench import stats
+from gridbench.stats import Estimate
+
+#: Per-query means (:data:`gridbench.stats.COUNTERS`) and their column titles; a counter gets a
+#: column where some entry of the section has a non-zero (planner counters) or any (training) value.
+COUNTERS = {
+    "expansions": "expansions",
+    "samples": "samples",
+    "steps": "rollout steps",
+    "train_steps": "training steps / query",
+    "train_time_s": "training time / query s",
+}
+_PLANNER_COUNTERS = ("expansions", "samples", "steps")
+
+
+@dataclass
+class Entry:
+    """One run on one section: a planner with one configuration (and one set of weights)."""
+
+    run_id: int
+    planner: str
+    config: str
+    label: str
+    queries: int
+    expected: int  # distinct scenarios of the section (identical scenarios share one id)
+    finished: bool  # the run ended normally (it was not killed, or was resumed to the end)
+    success: Estimate
+    accuracy: Estimate
+    time_median: Estimate
+    time_p95: Estimate
+    counters: dict[str, Estimate]
+    failures: dict[str, int]
+    provenance: dict[str, Any]
+    #: What training the run's weights cost (learned planners; None otherwise).
+    train_steps: int | None = None
+    train_time_s: float | None = None
+    rank: int = 0
+
+    @property
+    def complete(self) -> bool:
+        return self.finished and self.queries >= self.expected
+
+    def queries_text(self) -> str:
+        if self.complete:
+            return str(self.queries)
+        total = max(self.expected, int(self.provenance.get("scenarios", 0)))
+        if self.queries < total:
+            return f"{self.queries} of {total} (incomplete)"
+        return f"{self.queries} (run unfinished)"
+
+
+@dataclass
+class Untrained:
+    """A run of a learned planner that has no weights for the section's suite: every result is
+    ``untrained``. Listed apart from the ranking, with the command that trains it."""
+
+    run_id: int
+    planner: str
+    config: str
+    label: str
+    queries: int
+    command: str  # the results' reason: the ``gridbench train ...`` command
+    provenance: dict[str, Any]
+
+
+@dataclass
+class Comparison:
+    """A paired comparison of entries ``a`` and ``b`` (``a`` ranked no lower) on one metric."""
+
+    a: str
+    b: str
+    metric: str
+    paired: int
+    effect: Estimate
+    significant: bool
+    verdict: str
+    test: str
+    p_value: float | None = None
+
+
+@dataclass
+class Section:
+    """The leaderboard of one set of scenarios (a suite name and hash)."""
+
+    suite: str
+    suite_hash: str
+    suite_path: str
+    seed: int
+    scenarios: int  # the suite's count
+    distinct: int  # distinct scenario ids among the results (identical scenarios share one)
+    title: str
+    slug: str
+    entries: list[Entry]
+    comparisons: list[Comparison]
+    counters: list[str]
+    times: dict[str, np.ndarray]
+    curves: pd.DataFrame | None = None
+    plots: dict[str, bytes] = field(default_factory=dict)
+    untrained: list[Untrained] = field(default_factory=list)
+
+
+@dataclass
+class Leaderboard:
+    db_name: str
+    sections: list[Section]
+    seed: int
+    n_boot: int
+    runs: pd.DataFrame
+    results: pd.DataFrame
+
+
+def build(
+    runs: pd.DataFrame,
+    results: pd.DataFrame,
+    training: pd.DataFrame | None = None,
+    seed: int = 0,
+    n_boot: int = stats.N_BOOT,
+    db_name: str = "",
+) -> Leaderboard:
+    """Every section's entries, ranking and comparisons from :func:`load`'s frames (no plots
+    yet; see :func:`gridbench.leaderboard.write`)."""
+    counts = results.groupby("run_id").size()
+    runs = runs[runs["run_id"].isin(counts.index)]
+    if runs.empty:
+        return Leaderboard(db_name, [], seed, n_boot, runs, results)
+    hashes_per_suite = runs.groupby("suite")["suite_hash"].nunique()
+    first_start = runs.groupby(["suite", "suite_hash"])["started"].min()
+    order = sorted(first_start.index, key=lambda k: (k[0], first_start[k], k[1]))
+    by_run = dict(tuple(results.groupby("run_id", sort=False)))
+    sections = []
+    slugs: set[str] = set()
+    for suite, suite_hash in order:
+        section_runs = runs[(runs["suite"] == suite) & (runs["suite_hash"] == suite_hash)]
+        section_runs = section_runs.sort_values(["planner", "planner_config", "run_id"])
+        frames = {int(r): by_run[r] for r in section_runs["run_id"]}
+        several = hashes_per_suite[suite] > 1
+        sections.append(_section(section_runs, frames, training, several, seed, n_boot, slugs))
+    return Leaderboard(db_name, sections, seed, n_boot, runs, results)
+
+
+def _slug(text: str, taken: set[str]) -> str:
+    base = re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("._")[:60] or "suite"
+    slug, i = base, 2
+    while slug in taken:
+        slug, i = f"{base}-{i}", i + 1
+    taken.add(slug)
+    return slug
+
+
+@dataclass(frozen=True)
+class _Matrices:
+    """A section's results as (scenario x run) arrays: one row per scenario (the union over its
+    runs, in suite order), one column per run, NaN where a run has no result."""
+
+    ids: np.ndarray
+    present: np.ndarray
+    success: np.ndarray
+    accuracy: np.ndarray
+    time_s: np.ndarray
+
+    @classmethod
+    def of(cls, res: pd.DataFrame, run_ids: list[int]) -> _Matrices:
+        scen = res.groupby("scenario_id")["scenario_index"].min().reset_index()
+        ids = scen.sort_values(["scenario_index", "scenario_id"], kind="mergesort")["scenario_id"]
+        ids = ids.to_numpy()
+
+        def wide(column: str) -> np.ndarray:
+            table = res.pivot(index="scenario_id", columns="run_id", values=column)
+            return table.reindex(index=ids, columns=run_ids).to_numpy(dtype=float)
+
+        return cls(
+            ids=ids,
+            present=~np.isnan(wide("scenario_index")),
+            success=np.nan_to_num(wide("success")) > 0.5,
+            accuracy=wide("accuracy"),
+            time_s=wide("time_s"),
+        )
+
+
+def _shown_counters(res: pd.DataFrame) -> list[str]:
+    """Counters worth a column: planner counters that are not all zero, learner training
+    figures that are present at all."""
+    shown = []
+    for c in COUNTERS:
+        v = res[c].to_numpy(dtype=float)
+        if np.nansum(np.abs(v)) > 0 if c in _PLANNER_COUNTERS else np.isfinite(v).any():
+            shown.append(c)
+    return shown
+
+
+def _summary(planner: str, rows: pd.DataFrame, seed: int, n_boot: int) -> stats.Summary:
+    """The run's summary: :func:`gridbench.stats.summarize` of its rows, in scenario order."""
+    rows = rows.sort_values(["scenario_index", "scenario_id"], kind="mergesort")
+    return stats.summarize_arrays(
+        planner,
+        rows["success"].to_numpy(dtype=bool),
+        rows["accuracy"].to_numpy(dtype=float),
+        rows["time_s"].to_numpy(dtype=float),
+        rows["status"].to_numpy(dtype=str),
+        {c: rows[c].to_numpy(dtype=float) for c in stats.COUNTERS},
+        seed=seed,
+        n_boot=n_boot,
+    )
+
+
+def _is_untrained(rows: pd.DataFrame) -> bool:
+    return bool((rows["status"] == stats.UNTRAINED).all())
+
+
+def _section(
+    section_runs: pd.DataFrame,
+    frames: dict[int, pd.DataFrame],
+    training: pd.DataFrame | None,
+    several_hashes: bool,
+    seed: int,
+    n_boot: int,
+    slugs: set[str],
+) -> Section:
+    first = section_runs.iloc[0]
+    suite, suite_hash = str(first["suite"]), str(first["suite_hash"])
+    untrained_ids = {r for r, rows in frames.items() if _is_untrained(rows)}
+    ranked_runs = section_runs[~section_runs["run_id"].isin(untrained_ids)]
+    idle_runs = section_runs[section_runs["run_id"].isin(untrained_ids)]
+    run_ids = [int(r) for r in ranked_runs["run_id"]]
+    distinct = pd.concat(frames.values())["scenario_id"].nunique()
+    labels = _labels(ranked_runs) | _labels(idle_runs)
+
+    entries = []
+    res = pd.concat([frames[r] for r in run_ids], ignore_index=True) if run_ids else None
+    shown = _shown_counters(res) if res is not None else []
+    for _, run in ranked_runs.iterrows():
+        run_id, planner = int(run["run_id"]), str(run["planner"])
+        summary = _summary(planner, frames[run_id], seed, n_boot)
+        entries.append(
+            Entry(
+                run_id=run_id,
+                planner=planner,
+                config=str(run["planner_config"]),
+                label=labels[run_id],
+                queries=summary.queries,
+                expected=distinct,
+                finished=not pd.isna(run["finished"]),
+                success=summary.success,
+                accuracy=summary.accuracy,
+                time_median=summary.time_median,
+                time_p95=summary.time_p95,
+                counters={c: summary.counters[c] for c in shown},
+                failures=summary.failures,
+                provenance=provenance(run),
+                train_steps=_optional(run["train_steps"], int),
+                train_time_s=_optional(run["train_time_s"], float),
+            )
+        )
+    untrained = [
+        Untrained(
+            run_id=int(run["run_id"]),
+            planner=str(run["planner"]),
+            config=str(run["planner_config"]),
+            label=labels[int(run["run_id"])],
+            queries=len(frames[int(run["run_id"])]),
+            command=_command(frames[int(run["run_id"])]),
+            provenance=provenance(run),
+        )
+        for _, run in idle_runs.iterrows()
+    ]
+    ranked = rank(entries)
+    comparisons: list[Comparison] = []
+    times: dict[str, np.ndarray] = {}
+    if res is not None:
+        mx = _Matrices.of(res, run_ids)
+        column = {r: k for k, r in enumerate(run_ids)}
+        comparisons = compare(ranked, column, mx, seed, n_boot)
+        times = {
+            e.label: mx.time_s[mx.present[:, column[e.run_id]], column[e.run_id]] for e in ranked
+        }
+    return Section(
+        suite=suite,
+        suite_hash=suite_hash,
+        suite_path=str(first["suite_path"]),
+        seed=int(first["seed"]),
+        scenarios=int(section_runs["scenarios"].max()),
+        distinct=distinct,
+        title=f"{suite} (seed {first['seed']}, hash {suite_hash})" if several_hashes else suite,
+        slug=_slug(f"{suite}-{suite_hash[:8]}" if several_hashes else suite, slugs),
+        entries=ranked,
+        comparisons=comparisons,
+        counters=shown,
+        times=times,
+        curves=_curves(ranked, training),
+        untrained=untrained,
+    )
+
+
+def _labels(section_runs: pd.DataFrame) -> dict[int, str]:
+    """A label per run, unique in its section: the planner's name, followed by what tells its
+    runs apart (configuration, then weights or version, then attempt) where it has several."""
+    labels: dict[int, str] = {}
+    for planner, runs in section_runs.groupby("planner", sort=False):
+        several = {c: runs[c].nunique() > 1 for c in ("planner_config", "planner_identity")}
+        several["attempt"] = runs["attempt"].nunique() > 1
+        for _, run in runs.iterrows():
+            parts = [str(planner)]
+            if several["planner_config"]:
+                parts.append(str(run["planner_config"]))
+            if several["planner_identity"]:
+                parts.append(_identity_text(_json_dict(run["planner_identity"])))
+            if several["attempt"]:
+                parts.append(f"attempt {int(run['attempt'])}")
+            labels[int(run["run_id"])] = " ".join(parts)
+    return labels
+
+
+def _identity_text(identity: dict[str, Any]) -> str:
+    if identity.get("weights"):
+        return f"weights {str(identity['weights'])[:8]}"
+    if identity.get("version"):
+        return f"version {identity['version']}"
+    return "no identity"
+
+
+def _command(rows: pd.DataFrame) -> str:
+    reasons = rows["reason"].fillna("").astype(str)
+    reasons = reasons[reasons != ""]
+    return str(reasons.value_counts().index[0]) if not reasons.empty else ""
+
+
+def _optional(value: Any, kind: type) -> Any:
+    if value is None or pd.isna(value):
+        return None
+    return kind(value)
+
+
+def _curves(entries: list[Entry], training: pd.DataFrame | None) -> pd.DataFrame | None:
+    """The section's learning curves (rows of the store's training curves of its entries)."""
+    if training is None:
+        return None
+    curves = training[training["run_id"].isin([e.run_id for e in entries])]
+    return None if curves.empty else curves
+
+
+def _json_dict(text: Any) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except (TypeError, ValueError):
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def provenance(run: pd.Series) -> dict[str, Any]:
+    """What runs.jsonl and the provenance table say about a run."""
+    return {
+        "run_id": int(run["run_id"]),
+        "suite": str(run["suite"]),
+        "suite_path": str(run["suite_path"]),
+        "suite_hash": str(run["suite_hash"]),
+        "planner": str(run["planner"]),
+        "planner_config": _json_dict(run["planner_config"]),
+        "planner_identity": _json_dict(run["planner_identity"]),
+        "attempt": int(run["attempt"]),
+        "seed": int(run["seed"]),
+        "scenarios": int(run["scenarios"]),
+        "versions": _json_dict(run["versions"]),
+        "git_commit": str(run["git_commit"]),
+        "machine": _json_dict(run["machine"]),
+        "train_steps": _optional(run["train_steps"], int),
+        "train_time_s": _optional(run["train_time_s"], float),
+        "weights_path": str(run["weights_path"]),
+        "started": _iso(run["started"]),
+        "finished": _iso(run["finished"]),
+    }
+
+
+def _iso(timestamp: Any) -> str:
+    if timestamp is None or (isinstance(timestamp, float) and math.isnan(timestamp)):
+        return ""
+    return datetime.fromtimestamp(float(timestamp), UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+# --------------------------------------------------------------------------------------------
+# Ranking and comparisons
+
+#: The ranking's criteria, in order: (attribute, higher is better).
+CRITERIA = (("success", True), ("accuracy", True), ("time_median", False))
+
+
+def rank(entries: Sequence[Entry]) -> list[Entry]:
+    """Entries in rank order, with ``rank`` set (ties share a rank: 1, 1, 3, ...).
+
+    By success; the entries whose interval overlaps the best remaining one's form a tie group,
+    ordered in turn by accuracy, then median planning time, the same way.
+    """
+
+    def key(e: Entry, level: int) -> tuple:
+        keys = []
+        for attr, higher in CRITERIA[level:]:
+            v = getattr(e, attr).value
+            keys.append(math.inf if math.isnan(v) else (-v if higher else v))
+        return (*keys, e.label, e.config)
+
+    def groups(members: list[Entry], level: int) -> list[list[Entry]]:
+        if level == len(CRITERIA) or len(members) <= 1:
+            return [sorted(members, key=lambda e: key(e, 0))]
+        attr = CRITERIA[level][0]
+        ordered = sorted(members, key=lambda e: key(e, level))
+        out: list[list[Entry]] = []
+        current = [ordered[0]]
+        for e in ordered[1:]:
+            if stats.overlap(getattr(current[0], attr), getattr(e, attr)):
+                current.append(e)
+            else:
+                out += groups(current, level + 1)
+                current = [e]
+        return out + groups(current, level + 1)
+
+    ranked: list[Entry] = []
+    for group in groups(list(entries), 0):
+        for e in group:
+            e.rank = len(ranked) + 1
+        ranked += group
+    return ranked
+
+
+def compare(
+    ranked: list[Entry], column: dict[int, int], mx: _Matrices, seed: int, n_boot: int
+) -> list[Comparison]:
+    """Every pair (a above b in rank order), on success, accuracy and planning time."""
+    pairs = [(a, b) for i, a in enumerate(ranked) for b in ranked[i + 1 :]]
+    if not pairs:
+        return []
+    # Every pair of the section shares one resample of its scenarios: the bootstrap is paired.
+    counts = stats.scenario_resample(len(mx.ids), n_boot, seed)
+    tests = stats.compare_pairs(
+        counts,
+        [(column[a.run_id], column[b.run_id]) for a, b in pairs],
+        mx.present,
+        mx.success,
+        mx.accuracy,
+        mx.time_s,
+    )
+    out = []
+    for (a, b), t in zip(pairs, tests, strict=True):
+        significant = t.significant
+        mcnemar = (
+            f"McNemar exact p {_p_text(t.mcnemar.p_value)} "
+            f"({t.mcnemar.only_a} vs {t.mcnemar.only_b} discordant)"
+        )
+        metrics = {  # metric: (effect, its sign says who is better, how, p-value)
+            "success": (t.success, t.success.value, mcnemar, t.mcnemar.p_value),
+            "accuracy": (t.accuracy, t.accuracy.value, _HOW["accuracy"], None),
+            # Time as a ratio, B's time / A's (geometric mean over scenarios): > 1, A is faster.
+            "time": (t.time_ratio, t.log_time_ratio.value, _HOW["time"], None),
+        }
+        for metric, (effect, sign, how, p_value) in metrics.items():
+            verdict = _verdict(a.label, b.label, metric, sign, significant[metric])
+            out.append(
+                Comparison(
+                    a.label,
+                    b.label,
+                    metric,
+                    effect.n,
+                    effect,
+                    significant[metric],
+                    verdict,
+                    how,
+                    p_value,
+                )
+            )
+    return out
+
+
+_HOW = {
+    "accuracy": "paired bootstrap of the mean difference (both solved)",
+    "time": "paired bootstrap of the geometric mean time ratio",
+}
+
+
+def _p_text(p: float) -> str:
+    return "< 1e-12" if p < 1e-12 else f"= {p:.3g}"
+
+
+def _verdict(a: str, b: str, metric: str, effect: float, significant: bool) -> str:
+    """``"A beats B on success: significant"``; ``effect`` > 0 means A is better."""
+    if math.isnan(effect):
+        what = "no scenario both solved" if metric == "accuracy" else "no paired results"
+        return f"{a} vs {b} on {metric}: {what}"
+    if effect == 0:
+        return f"{a} and {b} are level on {metric}: not significant"
+    better, worse = (a, b) if effect > 0 else (b, a)
+    return (
+        f"{better} beats {worse} on {metric}: {'significant' if significant else 'not significant'}"
+    )

@@ -1,0 +1,310 @@
+"""The paper's grid navigation MDP, one step of N episodes at once (numpy).
+
+The MDP is that of Lv et al., "Path Planning via an Improved DQN-based Learning Policy" (IEEE
+Access 2019), §III-A and eq. 9, with the choices of gridbench's docs: a 4-connected H x W map,
+action ``a`` moves by ``gridbench.api.MOVES[a]`` (up, down, left, right), and
+
+- a move into a free cell goes there;
+- a move into an obstacle or off the grid is a *crash*: the agent stays where it was and the
+  episode terminates with ``Rewards.crash``;
+- entering the goal terminates with ``Rewards.reach``; any other move earns ``Rewards.step``;
+- after ``max_steps`` moves without either, the episode is truncated (not terminated).
+
+This module is the only place those rules are written. ``GridMDP.step`` applies them to a batch
+of episodes given as arrays (cells are flat indices ``row * width + col``; maps are "blocked"
+rows of ``H * W + 1`` bools whose last entry, read by the index -1 of "off the grid", is always
+True). ``Episodes`` holds N episodes of one map size, steps them with ``GridMDP.step`` and
+restarts finished ones on scenarios drawn from a scenario source; its state can be saved and
+restored exactly.
+
+Who uses it: ``gridbench.env.GridNavEnv`` is one ``Episodes`` episode behind gymnasium's
+``Env``; ``gridbench.vector_env.GridNavVectorEnv`` is N of them behind ``VectorEnv``
+(observations and autoreset are the wrappers' business); learners that need the
+cell-resolution state, stepping apart from resetting, their own generator and exact resumption
+(the DQN trainer in ``planners/dqn``) use ``Episodes`` directly; greedy rollouts call
+``GridMDP.step`` on the episodes still running.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gridbench.api import MOVES
+from gridbench.errors import GridbenchError
+
+if TYPE_CHECKING:
+    from gridbench.scenarios import ScenarioBatch, ScenarioQueue
+
+
+@dataclass(frozen=True)
+class Rewards:
+    """Reward values (the paper's eq. 9 with our choice r_reach = +1, r_crash = -1)."""
+
+    reach: float = 1.0
+    """Entering the goal (terminates)."""
+    crash: float = -1.0
+    """Moving into an obstacle or off the grid (terminates; the agent does not move)."""
+    step: float = 0.0
+    """Every other move, including one that ends the episode by the step limit."""
+
+    @classmethod
+    def of(cls, value: Rewards | Mapping[str, float] | None) -> Rewards:
+        """``value`` as Rewards: None gives the defaults, a mapping overrides some of them."""
+        if value is None:
+            return cls()
+        if isinstance(value, Rewards):
+            return value
+        if not isinstance(value, Mapping):
+            raise GridbenchError(f"rewards must be a Rewards or a mapping, got {value!r}")
+        known = [f.name for f in fields(cls)]
+        for key, number in value.items():
+            if key not in known:
+                raise GridbenchError(f"unknown reward {key!r}; known: {', '.join(known)}")
+            if isinstance(number, bool) or not isinstance(number, int | float | np.number):
+                raise GridbenchError(f"reward {key!r} must be a number, got {number!r}")
+        return cls(**{key: float(number) for key, number in value.items()})
+
+
+def neighbour_table(height: int, width: int) -> np.ndarray:
+    """(H*W, 4) int64: the flat cell that action ``a`` leads to from each cell, -1 off the grid."""
+    rows, cols = np.divmod(np.arange(height * width), width)
+    table = np.empty((height * width, len(MOVES)), dtype=np.int64)
+    for action, (dr, dc) in enumerate(MOVES):
+        r, c = rows + dr, cols + dc
+        inside = (r >= 0) & (r < height) & (c >= 0) & (c < width)
+        table[:, action] = np.where(inside, r * width + c, -1)
+    return table
+
+
+def blocked_cells(grids: np.ndarray) -> np.ndarray:
+    """(N, H*W + 1) bool: the maps (N, H, W) flattened, each with an always-blocked last entry
+    (the cell that index -1, "off the grid", reads)."""
+    grids = np.asarray(grids, dtype=np.bool_)
+    count = grids.shape[0]
+    blocked = np.ones((count, grids.shape[1] * grids.shape[2] + 1), dtype=np.bool_)
+    blocked[:, :-1] = grids.reshape(count, -1)
+    return blocked
+
+
+def transition_table(grid: np.ndarray) -> np.ndarray:
+    """(H*W, 4) int64: where action ``a`` takes the agent from each cell; -1 means a crash.
+
+    The deterministic dynamics of the MDP on one map, for learners that step it many times.
+    """
+    grid = np.asarray(grid, dtype=np.bool_)
+    table = neighbour_table(*grid.shape)
+    blocked = blocked_cells(grid[None])[0]
+    return np.where(blocked[table], -1, table)
+
+
+@dataclass
+class Transition:
+    """What one step did to B episodes (arrays of shape (B,))."""
+
+    agents: np.ndarray
+    """Cells before the move (the array that was given)."""
+    next_agents: np.ndarray
+    """Cells after it: the target cell, or the same cell after a crash."""
+    steps: np.ndarray
+    """Moves made, this one included."""
+    rewards: np.ndarray
+    """float64: ``Rewards.reach``, ``.crash`` or ``.step``."""
+    terminated: np.ndarray
+    """Reached the goal or crashed."""
+    truncated: np.ndarray
+    """Neither, and ``steps`` reached the step limit."""
+    reached: np.ndarray
+    crashed: np.ndarray
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+
+class GridMDP:
+    """The rules on ``height`` x ``width`` maps with step limit ``max_steps`` and ``rewards``."""
+
+    def __init__(
+        self,
+        height: int,
+        width: int,
+        max_steps: int,
+        rewards: Rewards | Mapping[str, float] | None = None,
+    ) -> None:
+        self.height, self.width = int(height), int(width)
+        self.cells = self.height * self.width
+        self.max_steps = int(max_steps)
+        self.rewards = Rewards.of(rewards)
+        # Flat, so that a move is one 1-D gather: cell * 4 + action.
+        self._neighbours = neighbour_table(self.height, self.width).ravel()
+        # Indexed by crashed + 2 * reached (never both).
+        self._reward_of = np.array(
+            [self.rewards.step, self.rewards.crash, self.rewards.reach], dtype=np.float64
+        )
+
+    def step(
+        self,
+        blocked: np.ndarray,
+        agents: np.ndarray,
+        goals: np.ndarray,
+        steps: np.ndarray,
+        actions: np.ndarray,
+        rows: np.ndarray | None = None,
+    ) -> Transition:
+        """Move B agents once. ``blocked`` holds the maps (see ``blocked_cells``); episode ``i``
+        is on map ``rows[i]`` (default: map ``i``); ``agents``, ``goals`` are flat cells,
+        ``steps`` the moves made so far and ``actions`` ints in 0..3, all (B,). Nothing given is
+        changed: the caller writes back ``next_agents`` and ``steps``."""
+        if rows is None:
+            rows = np.arange(len(agents))
+        target = self._neighbours[agents * len(MOVES) + actions]
+        crashed = blocked[rows, target]
+        reached = ~crashed & (target == goals)
+        next_agents = np.where(crashed, agents, target)
+        steps = steps + 1
+        terminated = crashed | reached
+        truncated = ~terminated & (steps >= self.max_steps)
+        rewards = self._reward_of[crashed + 2 * reached]
+        return Transition(
+            agents, next_agents, steps, rewards, terminated, truncated, reached, crashed
+        )
+
+
+class Episodes:
+    """``num_envs`` episodes on maps of one size, stepped together with ``GridMDP.step``.
+
+    Scenarios come from ``source`` (a ``gridbench.scenarios`` source: ``draw(count, rng)``
+    and ``height``, ``width``, ``max_steps``), drawn ``batch_size`` at a time with the generator
+    given to ``seed`` (a ``ScenarioQueue``). ``step`` moves every episode, finished or not;
+    finished ones keep their final state until ``reset`` gives them new scenarios, so a caller
+    can look at the final state first. ``prepare`` is applied to every batch of scenarios as it
+    is drawn (the vector env renders its observation planes there); ``reset`` returns the
+    scenarios it handed out, prepared.
+
+    The state is public arrays, owned by this object and changed in place: ``blocked``
+    (N, H*W + 1), ``agents``, ``goals``, ``optimal`` (BFS shortest-path length), ``steps``
+    (moves made), all (N,); ``grids`` is a (N, H, W) view of the maps.
+    """
+
+    def __init__(
+        self,
+        source: Any,
+        num_envs: int,
+        rng: np.random.Generator | None = None,
+        *,
+        max_steps: int | None = None,
+        rewards: Rewards | Mapping[str, float] | None = None,
+        batch_size: int = 1024,
+        prepare: Callable[[ScenarioBatch], ScenarioBatch] | None = None,
+    ) -> None:
+        self.source = source
+        self.num_envs = int(num_envs)
+        self.height, self.width = int(source.height), int(source.width)
+        limit = source.max_steps if max_steps is None else max_steps
+        self.mdp = GridMDP(self.height, self.width, int(limit), rewards)
+        self.max_steps = self.mdp.max_steps
+        self.batch_size = batch_size  # checked by the queue
+        self.prepare = prepare
+        n = self.num_envs
+        self.blocked = np.ones((n, self.mdp.cells + 1), dtype=np.bool_)
+        self.agents = np.zeros(n, dtype=np.int64)
+        self.goals = np.zeros(n, dtype=np.int64)
+        self.optimal = np.zeros(n, dtype=np.int64)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self._rows = np.arange(n)
+        self.queue: ScenarioQueue | None = None
+        if rng is not None:
+            self.seed(rng)
+
+    @property
+    def grids(self) -> np.ndarray:
+        """The maps, (N, H, W) bool (a view: do not write to it)."""
+        return self.blocked[:, :-1].reshape(self.num_envs, self.height, self.width)
+
+    def seed(self, rng: np.random.Generator) -> None:
+        """Draw the scenarios of every later ``reset`` with ``rng`` (a fresh queue)."""
+        from gridbench.scenarios import ScenarioQueue
+
+        self.queue = ScenarioQueue(self.source, rng, self.batch_size, prepare=self.prepare)
+
+    def start(self, which: np.ndarray, batch: ScenarioBatch) -> None:
+        """Start episodes ``which`` (indices) on the scenarios of ``batch`` (one each)."""
+        self.blocked[which, :-1] = batch.grids.reshape(len(batch), self.mdp.cells)
+        self.agents[which] = batch.starts
+        self.goals[which] = batch.goals
+        self.optimal[which] = batch.optimal
+        self.steps[which] = 0
+
+    def reset(self, which: np.ndarray | None = None) -> ScenarioBatch | None:
+        """New scenarios from the queue for episodes ``which`` (indices, or a bool mask of
+        shape (N,); None: all). Returns the scenarios, or None when ``which`` is empty."""
+        if self.queue is None:
+            raise GridbenchError("Episodes.reset before seed(): no generator to draw with")
+        if which is None:
+            which = np.arange(self.num_envs)
+        which = np.asarray(which)
+        if which.dtype == np.bool_:
+            which = np.flatnonzero(which)
+        if which.size == 0:
+            return None
+        batch = self.queue.take(which.size)
+        self.start(which, batch)
+        return batch
+
+    def step(self, actions: np.ndarray) -> Transition:
+        """Move every episode by its action (ints in 0..3, shape (N,), not checked here)."""
+        t = self.mdp.step(
+            self.blocked, self.agents.copy(), self.goals, self.steps, actions, self._rows
+        )
+        self.agents[:] = t.next_agents
+        self.steps[:] = t.steps
+        return t
+
+    # -- exact save and restore (resumable training) -------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """Everything ``restore`` needs to go on exactly (numpy arrays, ints, None); the
+        generator's own state is the caller's to save."""
+        queue = self.queue
+        # ScenarioQueue has no public state: its current batch and position are read here.
+        batch = None if queue is None else queue._batch
+        return {
+            "grids": self.grids.copy(),
+            "agents": self.agents.copy(),
+            "goals": self.goals.copy(),
+            "optimal": self.optimal.copy(),
+            "steps": self.steps.copy(),
+            "next": 0 if queue is None else queue._next,
+            "pool": None
+            if batch is None
+            else {
+                "grids": batch.grids,
+                "starts": batch.starts,
+                "goals": batch.goals,
+                "optimal": batch.optimal,
+            },
+        }
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        """Go back to a ``state()`` (``seed`` first, with the generator in its saved state)."""
+        from gridbench.scenarios import ScenarioBatch
+
+        if self.queue is None:
+            raise GridbenchError("Episodes.restore before seed(): no queue to restore")
+        grids = np.asarray(state["grids"], dtype=np.bool_)
+        self.blocked[:, :-1] = grids.reshape(self.num_envs, self.mdp.cells)
+        for name in ("agents", "goals", "optimal", "steps"):
+            getattr(self, name)[:] = np.asarray(state[name])
+        pool = state["pool"]
+        batch = None
+        if pool is not None:
+            names = ("grids", "starts", "goals", "optimal")
+            batch = ScenarioBatch(*(np.array(pool[name]) for name in names))
+            if self.prepare is not None:
+                batch = self.prepare(batch)
+        self.queue._batch = batch
+        self.queue._next = int(state["next"])

@@ -1,0 +1,278 @@
+"""Start and goal sampling: the one sampler, scalar (``sample_start_goal``) and batched
+(``sample_start_goal_batch``).
+
+Both draw the same distribution: the start uniform among the free cells, the goal uniform among
+the cells whose BFS distance from the start lies in ``[min_distance, max_distance]``; a start
+without such a goal is redrawn, up to ``MAX_START_TRIES`` times. Both use one core, the oracle's
+BFS from the start (``gridbench.oracle``), ``_count_within`` and ``_nth_within``; they differ
+only in where the two picks of a try come from:
+
+- scalar: ``rng.integers(free cells)`` and ``rng.integers(matching cells)``, drawn as needed
+  (a suite's scenarios are drawn this way, so this stream must never change);
+- batched: a table of uniforms drawn up front, ``FIRST_PASS_TRIES`` tries per map for the whole
+  batch, then the rest for the few maps that failed them; maps of at most 64 cells take a
+  bit-parallel kernel (same rule, goals enumerated level by level).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+
+from gridbench.api import Cell
+from gridbench.errors import GridbenchError
+from gridbench.oracle import _bfs
+from gridbench.scenarios.scenario import ScenarioBatch
+
+#: How many start cells are tried on one map before the sampler gives up on the map.
+MAX_START_TRIES = 32
+
+#: Start tries in the first batched pass; maps that fail them all get the remaining
+#: ``MAX_START_TRIES - FIRST_PASS_TRIES`` tries in a second pass (a few percent of maps).
+FIRST_PASS_TRIES = 2
+
+#: ``max_distance=None`` as a number.
+_NO_LIMIT = np.iinfo(np.int64).max
+
+
+def check_distances(min_distance: Any, max_distance: Any) -> None:
+    """``GridbenchError`` unless ``1 <= min_distance <= max_distance`` (None: no upper limit)."""
+    if isinstance(min_distance, bool) or not isinstance(min_distance, int | np.integer):
+        raise GridbenchError(f"min_distance must be an integer >= 1, got {min_distance!r}")
+    if min_distance < 1:
+        raise GridbenchError(f"min_distance must be an integer >= 1, got {min_distance!r}")
+    if max_distance is None:
+        return
+    if isinstance(max_distance, bool) or not isinstance(max_distance, int | np.integer):
+        raise GridbenchError(f"max_distance must be an integer or null, got {max_distance!r}")
+    if max_distance < min_distance:
+        raise GridbenchError(
+            f"max_distance ({max_distance}) must be >= min_distance ({min_distance})"
+        )
+
+
+@numba.njit(cache=True, nogil=True)
+def _count_within(dist: np.ndarray, min_distance: int, max_distance: int) -> int:
+    """Cells of the flat distance array ``dist`` in ``[min_distance, max_distance]``."""
+    matches = 0
+    for d in dist:
+        if min_distance <= d <= max_distance:
+            matches += 1
+    return matches
+
+
+@numba.njit(cache=True, nogil=True)
+def _nth_within(dist: np.ndarray, min_distance: int, max_distance: int, pick: int) -> int:
+    """The ``pick``-th (0-based, row-major: as ``np.flatnonzero`` lists them) cell counted by
+    ``_count_within``."""
+    for cell in range(dist.size):
+        d = dist[cell]
+        if min_distance <= d <= max_distance:
+            if pick == 0:
+                return cell
+            pick -= 1
+    return -1
+
+
+def sample_start_goal(
+    grid: np.ndarray,
+    rng: np.random.Generator,
+    min_distance: int = 1,
+    max_distance: int | None = None,
+) -> tuple[Cell, Cell, int] | None:
+    """Draw a connected start and goal on ``grid``; return ``(start, goal, optimal)`` or None.
+
+    ``optimal`` is the BFS distance between them. None when all ``MAX_START_TRIES`` starts fail
+    (the map has no suitable pair, or it is too rare to find).
+    """
+    check_distances(min_distance, max_distance)
+    grid = np.ascontiguousarray(grid, dtype=np.bool_)
+    free = np.flatnonzero(~grid)
+    if free.size < 2:
+        return None
+    width = grid.shape[1]
+    upper = _NO_LIMIT if max_distance is None else int(max_distance)
+    for _ in range(MAX_START_TRIES):
+        start = int(free[rng.integers(free.size)])
+        dist = _bfs(grid, start, -1).ravel()
+        matches = _count_within(dist, min_distance, upper)
+        if matches:
+            goal = _nth_within(dist, min_distance, upper, int(rng.integers(matches)))
+            return divmod(start, width), divmod(goal, width), int(dist[goal])
+    return None
+
+
+@numba.njit(cache=True, nogil=True)
+def _sample_pairs(
+    grids: np.ndarray,
+    width: int,
+    uniforms: np.ndarray,
+    min_distance: int,
+    max_distance: int,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    optimal: np.ndarray,
+) -> None:
+    """For each flat map ``grids[b]`` with ``starts[b] < 0``: try ``uniforms.shape[1] // 2``
+    starts, ``sample_start_goal``'s tries with picks ``min(int(u * n), n - 1)`` from the
+    uniforms ``grids[b]``'s row holds. Maps that fail every try keep ``starts < 0``."""
+    count, n = grids.shape
+    tries = uniforms.shape[1] // 2
+    free = np.empty(n, dtype=np.int64)
+    for b in range(count):
+        if starts[b] >= 0:
+            continue
+        flat = grids[b]
+        nfree = 0
+        for cell in range(n):
+            if not flat[cell]:
+                free[nfree] = cell
+                nfree += 1
+        if nfree < 2:
+            continue
+        grid = flat.reshape(n // width, width)
+        for t in range(tries):
+            start = free[min(int(uniforms[b, 2 * t] * nfree), nfree - 1)]
+            dist = _bfs(grid, start, -1).ravel()
+            matches = _count_within(dist, min_distance, max_distance)
+            if matches == 0:
+                continue
+            pick = min(int(uniforms[b, 2 * t + 1] * matches), matches - 1)
+            goal = _nth_within(dist, min_distance, max_distance, pick)
+            starts[b] = start
+            goals[b] = goal
+            optimal[b] = dist[goal]
+            break
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _popcount(x: np.uint64) -> int:
+    """Number of set bits (SWAR; numba has no popcount intrinsic)."""
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return int((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _nth_bit(x: np.uint64, k: int) -> int:
+    """Position of the ``k``-th (0-based, from the least significant) set bit of ``x``."""
+    for _ in range(k):
+        x &= x - np.uint64(1)
+    low = x & (~x + np.uint64(1))
+    position = 0
+    while low > np.uint64(1):
+        low >>= np.uint64(1)
+        position += 1
+    return position
+
+
+@numba.njit(cache=True, nogil=True)
+def _sample_pairs_bits(
+    grids: np.ndarray,
+    width: int,
+    uniforms: np.ndarray,
+    min_distance: int,
+    max_distance: int,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    optimal: np.ndarray,
+) -> None:
+    """``_sample_pairs`` for maps of at most 64 cells, ten times faster: each map is one uint64
+    (bit ``row * width + col``), and BFS moves a whole frontier per level with four shifts, so
+    there are no data-dependent branches per cell. Start and goal are picked with the same
+    uniforms and rule, the goal among the matching cells taken level by level instead of in
+    row-major order: the same distribution, other draws than ``_sample_pairs`` would make."""
+    count, n = grids.shape
+    tries = uniforms.shape[1] // 2
+    one = np.uint64(1)
+    every = np.uint64(0xFFFFFFFFFFFFFFFF) if n == 64 else (one << np.uint64(n)) - one
+    not_first = np.uint64(0)  # cells that have a left neighbour
+    not_last = np.uint64(0)  # cells that have a right neighbour
+    for cell in range(n):
+        c = cell % width
+        if c != 0:
+            not_first |= one << np.uint64(cell)
+        if c != width - 1:
+            not_last |= one << np.uint64(cell)
+    w = np.uint64(width)
+    levels = np.empty(n + 1, dtype=np.uint64)
+    for b in range(count):
+        if starts[b] >= 0:
+            continue
+        flat = grids[b]
+        free = np.uint64(0)
+        for cell in range(n):
+            if not flat[cell]:
+                free |= one << np.uint64(cell)
+        nfree = _popcount(free)
+        if nfree < 2:
+            continue
+        for t in range(tries):
+            start = _nth_bit(free, min(int(uniforms[b, 2 * t] * nfree), nfree - 1))
+            frontier = one << np.uint64(start)
+            visited = frontier
+            depth = 0
+            matches = 0
+            while frontier:
+                levels[depth] = frontier
+                if min_distance <= depth <= max_distance:
+                    matches += _popcount(frontier)
+                spread = (
+                    ((frontier & not_first) >> one)
+                    | ((frontier & not_last) << one)
+                    | (frontier >> w)
+                    | ((frontier << w) & every)
+                )
+                frontier = spread & free & ~visited
+                visited |= frontier
+                depth += 1
+            if matches == 0:
+                continue
+            pick = min(int(uniforms[b, 2 * t + 1] * matches), matches - 1)
+            stop = depth if max_distance >= depth else max_distance + 1
+            for level in range(min_distance, stop):
+                k = _popcount(levels[level])
+                if pick < k:
+                    starts[b] = start
+                    goals[b] = _nth_bit(levels[level], pick)
+                    optimal[b] = level
+                    break
+                pick -= k
+            break
+
+
+def sample_start_goal_batch(
+    grids: np.ndarray,
+    rng: np.random.Generator,
+    min_distance: int = 1,
+    max_distance: int | None = None,
+) -> ScenarioBatch:
+    """Start and goal for every map of ``grids`` (B, H, W), from ``sample_start_goal``'s
+    distribution (module doc).
+
+    Returns a batch of the maps that got a pair (in order); maps without one are left out.
+    """
+    check_distances(min_distance, max_distance)
+    grids = np.ascontiguousarray(grids, dtype=np.bool_)
+    count, height, width = grids.shape
+    upper = _NO_LIMIT if max_distance is None else int(max_distance)
+    flat = grids.reshape(count, height * width)
+    starts = np.full(count, -1, dtype=np.int64)
+    goals = np.full(count, -1, dtype=np.int64)
+    optimal = np.zeros(count, dtype=np.int64)
+    kernel = _sample_pairs_bits if height * width <= 64 else _sample_pairs
+    first = min(FIRST_PASS_TRIES, MAX_START_TRIES)
+    kernel(flat, width, rng.random((count, 2 * first)), min_distance, upper, starts, goals, optimal)
+    failed = np.flatnonzero(starts < 0)
+    if failed.size and MAX_START_TRIES > first:
+        rest = rng.random((failed.size, 2 * (MAX_START_TRIES - first)))
+        s, g, o = starts[failed], goals[failed], optimal[failed]
+        kernel(flat[failed], width, rest, min_distance, upper, s, g, o)
+        starts[failed], goals[failed], optimal[failed] = s, g, o
+    ok = starts >= 0
+    if ok.all():
+        return ScenarioBatch(grids, starts, goals, optimal)
+    return ScenarioBatch(grids[ok], starts[ok], goals[ok], optimal[ok])
