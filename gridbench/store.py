@@ -216,9 +216,15 @@ class Store:
             (key.suite_hash, key.planner, key.config_text(), key.identity_text(), key.seed),
         ).fetchone()
 
-    def open_run(self, key: RunKey, provenance: dict[str, Any], rerun: bool = False) -> int:
-        """The id of the run for ``key`` (its latest attempt), created if new; with ``rerun``,
-        always a new attempt."""
+    def open_run(
+        self,
+        key: RunKey,
+        provenance: dict[str, Any],
+        rerun: bool = False,
+        started: float | None = None,
+    ) -> int:
+        """The id of the run for ``key`` (its latest attempt), created if new (``started`` at
+        that time, default now); with ``rerun``, always a new attempt."""
         with self._transaction():
             row = self._find(key)
             if row is not None and not rerun:
@@ -240,7 +246,7 @@ class Store:
                     json.dumps(provenance.get("versions", {}), sort_keys=True),
                     provenance.get("git_commit", ""),
                     json.dumps(provenance.get("machine", {}), sort_keys=True),
-                    time.time(),
+                    time.time() if started is None else started,
                     key.identity_text(),
                     attempt,
                     key.train_steps,
@@ -284,9 +290,11 @@ class Store:
             )
             return self.conn.total_changes - before
 
-    def finish_run(self, run_id: int) -> None:
+    def finish_run(self, run_id: int, at: float | None = None) -> None:
+        """Mark the run finished (at ``at``, default now)."""
+        when = time.time() if at is None else at
         with self._transaction():
-            self.conn.execute("UPDATE runs SET finished=? WHERE id=?", (time.time(), run_id))
+            self.conn.execute("UPDATE runs SET finished=? WHERE id=?", (when, run_id))
 
     def results(self, run_id: int) -> list[dict[str, Any]]:
         """One run's results in scenario order, ``path`` and ``info`` parsed."""

@@ -59,11 +59,11 @@ def main(argv: list[str] | None = None) -> int:
             listed.append(f"  MISSING in {'after' if key not in after else 'before'}: {key}")
             continue
         b, a = before[key], after[key]
-        if b[:2] == a[:2]:
-            per_planner[planner]["same"] += 1
-        elif a[2] in RULE_CHANGES:
+        if a[2] in RULE_CHANGES and b[2] != a[2]:
             per_planner[planner][f"rule:{a[2]}"] += 1
             listed.append(f"  rule change {b[2]} -> {a[2]}: {key[1]} on {key[0]} {key[3]}")
+        elif b[:2] == a[:2]:
+            per_planner[planner]["same"] += 1
         elif planner in noisy:
             per_planner[planner]["timing-dependent"] += 1
         else:
