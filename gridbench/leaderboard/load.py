@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from gridbench.errors import GridbenchError
-from gridbench.store import Store
+from gridbench.store import RESULT_FIELDS, Store
 
 #: The runs columns the leaderboard reads, with the value a database from before a column
 #: existed stands for (schema 1 has no identity, attempt or training record).
@@ -33,20 +33,8 @@ RUN_COLUMNS = {
     "train_time_s": None,
     "weights_path": "",
 }
-RESULT_COLUMNS = (
-    "scenario_id",
-    "scenario_index",
-    "success",
-    "status",
-    "reason",
-    "optimal",
-    "path_length",
-    "accuracy",
-    "time_s",
-    "expansions",
-    "samples",
-    "steps",
-)
+#: The result columns the leaderboard reads: all but the path (and ``info``, read apart).
+RESULT_COLUMNS = tuple(f for f in RESULT_FIELDS if f not in ("path", "info"))
 #: Per-query training figures of learners that train on each query's own map, read from
 #: a result's ``info``.
 INFO_KEYS = ("train_steps", "train_time_s")
