@@ -28,13 +28,14 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
+from gridbench import moves as movement
 from gridbench.errors import GridbenchError, close_matches
 
 Cell = tuple[int, int]
 
 #: The four moves of a 4-connected grid, as (d_row, d_col): up, down, left, right.
 #: The order is the action order of the paper's MDP (action 0 = up, ...).
-MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, -1), (0, 1))
+MOVES: tuple[Cell, ...] = movement.AXIS
 
 
 @dataclass(frozen=True)
@@ -42,12 +43,14 @@ class Problem:
     """One planning query: find a path from ``start`` to ``goal`` on ``grid``.
 
     ``start`` and ``goal`` must lie on the grid, on free cells (``ValueError`` otherwise).
+    ``moves`` is the movement model (``"4"``, ``"octile"`` or ``"moore"``; see
+    ``gridbench.moves``): which steps a path may take and what they cost.
     """
 
     grid: np.ndarray
     start: Cell
     goal: Cell
-    connectivity: int = 4
+    moves: str = "4"
 
     def __post_init__(self) -> None:
         grid = np.asarray(self.grid)
@@ -55,8 +58,10 @@ class Problem:
             raise ValueError(
                 f"Problem.grid must be a 2-D bool array, got {grid.dtype} {grid.shape}"
             )
-        if self.connectivity != 4:
-            raise ValueError(f"Problem.connectivity must be 4, got {self.connectivity}")
+        if not isinstance(self.moves, str) or self.moves not in movement.MODELS:
+            raise ValueError(
+                f"Problem.moves must be one of {', '.join(movement.MODELS)}, got {self.moves!r}"
+            )
         for what in ("start", "goal"):
             cell = getattr(self, what)
             try:
@@ -97,8 +102,8 @@ class Budget:
 class PlanResult:
     """What ``plan()`` returns.
 
-    ``path`` runs from start to goal inclusive (each step to one of the 4 neighbours), or is
-    None. ``failure`` says why there is no path, in a few words (``"crash"``, ``"no solution
+    ``path`` runs from start to goal inclusive (each step legal under ``Problem.moves``), or
+    is None. ``failure`` says why there is no path, in a few words (``"crash"``, ``"no solution
     within the time limit"``); it becomes the failure's reason in the results and the
     leaderboard. Counters: ``expansions`` = nodes taken off the open list (search planners),
     ``samples`` = states sampled (sampling planners), ``steps`` = rollout steps (learners).
@@ -133,12 +138,14 @@ class SuiteInfo:
     (generator, size, parameters, step limit; ``generator`` is None for maps read from files),
     the same for every seed, count and time limit. ``ref`` names the suite on the command line
     (a shipped suite's name, or its file's path), for messages such as the train command.
+    ``moves`` is the suite's movement model (``gridbench.moves``), that of every ``Problem``.
     """
 
     name: str
     distribution: Mapping[str, Any]
     budget: Budget
     ref: str = ""
+    moves: str = "4"
 
 
 @dataclass(frozen=True)

@@ -324,7 +324,7 @@ def _graded(
         yield [grade(r, by_index[r.index], suite.budget) for r in raws]
         return
     assert pool is not None
-    job = PlanJob(p.planner, p.config, suite.budget, suite.seed, info)
+    job = PlanJob(p.planner, p.config, suite.budget, suite.seed, info, suite.moves)
     size = IN_PROCESS_BATCH if isinstance(pool, InProcess) else batch_size(len(todo), pool.size)
     for raws in pool.run(job, todo, size):
         yield [grade(r, by_index[r.index], suite.budget) for r in raws]

@@ -12,6 +12,7 @@ A suite file looks like this (every key but ``map.generator`` and ``map.size`` h
     description: the paper's 8x8 setting
     seed: 0                       # scenario i is drawn from SeedSequence(seed, spawn_key=(i,))
     count: 2000                   # number of scenarios
+    moves: "4"                    # movement model: "4" | octile | moore (gridbench/moves.py)
     map:
       generator: random           # random | empty | maze | rooms
       size: 8                     # N, or [height, width]
@@ -71,8 +72,19 @@ import yaml
 from gridbench.api import Budget
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.maps.files import MAP_SOURCE_OPTIONS, MAP_SOURCES, MapSource
+from gridbench.moves import check as check_moves
 
-TOP_KEYS = {"name", "description", "seed", "count", "map", "scenario", "budget", "planners"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "seed",
+    "count",
+    "moves",
+    "map",
+    "scenario",
+    "budget",
+    "planners",
+}
 MAP_KEYS = {"generator", "size"}
 FILE_MAP_KEYS = {"source", "files", "scen", "per_map"}
 SCENARIO_KEYS = {"min_distance", "max_distance"}
@@ -109,6 +121,8 @@ class Suite:
     maps: MapSource | None = None
     #: Extra folders relative map paths are looked up in (--maps-dir, then $GRIDBENCH_MAPS).
     maps_dirs: tuple[Path, ...] = ()
+    #: The movement model (``gridbench.moves``): "4" (default), "octile" or "moore".
+    moves: str = "4"
 
     @property
     def count(self) -> int:
@@ -120,8 +134,16 @@ class Suite:
     def canonical(self) -> dict[str, Any]:
         """Everything that determines the scenarios and budgets (not the file's location).
 
-        For file sources this includes a digest of the files' bytes, so it reads them.
+        For file sources this includes a digest of the files' bytes, so it reads them. The
+        movement model is included when it is not the default ``4`` (so 4-connected suites keep
+        the hashes they had before movement models existed).
         """
+        out = self._canonical()
+        if self.moves != "4":
+            out["moves"] = self.moves
+        return out
+
+    def _canonical(self) -> dict[str, Any]:
         if self.maps is not None:
             return {
                 "seed": self.seed,
@@ -180,8 +202,9 @@ class Suite:
     def distribution(self) -> dict[str, Any]:
         """What a learner trained for this suite must match: the map distribution and the step
         limit, not the evaluation seed, count or time limit (so a checkpoint serves a re-drawn or
-        larger evaluation set)."""
-        return {
+        larger evaluation set). ``moves`` is there only when it is not the default ``4``, so
+        the 4-connected distributions keep their hashes (and their shipped checkpoints)."""
+        out = {
             "generator": self.generator,
             "height": self.height,
             "width": self.width,
@@ -190,11 +213,23 @@ class Suite:
             "max_distance": self.max_distance,
             "max_steps": self.budget.max_steps,
         }
+        if self.moves != "4":
+            out["moves"] = self.moves
+        return out
 
     def with_seed(self, seed: int) -> Suite:
         from dataclasses import replace
 
         return replace(self, seed=int(seed))
+
+    def with_moves(self, moves: str) -> Suite:
+        """The same maps under another movement model (``gridbench run --moves``): a new hash,
+        and scenarios whose optimum is taken under ``moves``."""
+        from dataclasses import replace
+
+        from gridbench.moves import check
+
+        return replace(self, moves=check(moves, "--moves"))
 
     def with_maps_dirs(self, maps_dirs: Sequence[str | Path]) -> Suite:
         """The same suite with other extra map folders (``$GRIDBENCH_MAPS`` is kept last)."""
@@ -465,6 +500,11 @@ def parse_suite(data: Any, path: Path) -> Suite:
     if train_episodes is not None:
         train_episodes = r.integer(train_episodes, "budget.train_episodes", 1, 100_000_000)
 
+    try:
+        moves = check_moves(top.get("moves", "4"), "moves")
+    except GridbenchError as exc:
+        raise r.fail(str(exc)) from None
+
     planners_section = r.mapping(top.get("planners"), "planners", None)
     planner_config = {
         str(k): dict(r.mapping(v, f"planners.{k}", None)) for k, v in planners_section.items()
@@ -485,6 +525,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
         planner_config=planner_config,
         source=source,
         maps=file_source,
+        moves=moves,
     )
 
 

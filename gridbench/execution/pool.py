@@ -87,7 +87,7 @@ def _worker_main(conn: Connection) -> None:
             continue
         conn.send(_READY)
         for q in queries:
-            conn.send(plan_one(planner, job.planner, q, job.budget, job.seed))
+            conn.send(plan_one(planner, job.planner, q, job.budget, job.seed, job.moves))
 
 
 @dataclass

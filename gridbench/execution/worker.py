@@ -41,6 +41,7 @@ class PlanJob:
     budget: Budget
     seed: int
     suite: SuiteInfo | None = None
+    moves: str = "4"
 
 
 @dataclass
@@ -117,9 +118,11 @@ def first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {first}"[:500]
 
 
-def plan_one(planner: Any, name: str, q: Query, budget: Budget, seed: int) -> RawResult:
+def plan_one(
+    planner: Any, name: str, q: Query, budget: Budget, seed: int, moves: str = "4"
+) -> RawResult:
     """Run and time one ``plan()`` call; whatever the planner does, return a RawResult."""
-    problem = Problem(q.grid, q.start, q.goal)
+    problem = Problem(q.grid, q.start, q.goal, moves)
     rng = query_rng(seed, name, q.index)
     t0 = time.perf_counter()
     try:
@@ -177,7 +180,7 @@ def plan_batch(job: PlanJob, queries: Sequence[Query]) -> list[RawResult]:
         planner = build_planner(job)
     except Exception as exc:  # a planner that cannot be built fails its queries, not the run
         return failed_batch(queries, exc)
-    return [plan_one(planner, job.planner, q, job.budget, job.seed) for q in queries]
+    return [plan_one(planner, job.planner, q, job.budget, job.seed, job.moves) for q in queries]
 
 
 def failed_batch(queries: Sequence[Query], exc: BaseException) -> list[RawResult]:
