@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
     )
     run.add_argument("--seed", type=int, default=None, help="override the suite's seed")
+    _add_moves(run)
     _add_maps_dir(run)
     run.add_argument(
         "--checkpoint",
@@ -93,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="draw only this scenario: its index in the suite, or its id",
     )
+    _add_moves(show)
     _add_maps_dir(show)
 
     board = sub.add_parser(
@@ -170,6 +172,23 @@ def _add_executor(parser: argparse.ArgumentParser) -> None:
         help="a running Ray cluster (host:port from `ray start --head`, or 'auto'); "
         "default: a local Ray instance for this run",
     )
+
+
+def _add_moves(parser: argparse.ArgumentParser) -> None:
+    from gridbench.moves import MODELS
+
+    parser.add_argument(
+        "--moves",
+        default=None,
+        metavar="|".join(MODELS),
+        help="movement model instead of the suite's `moves:` (4, octile or moore; "
+        "see gridbench/moves.py): the same maps, optima under this model, a new suite hash",
+    )
+
+
+def _with_moves(suite, moves: str | None):
+    """``suite`` under the ``--moves`` model, when one was given."""
+    return suite if moves is None else suite.with_moves(moves)
 
 
 def _add_maps_dir(parser: argparse.ArgumentParser) -> None:
@@ -250,6 +269,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.seed < 0:
             raise GridbenchError(f"--seed must be >= 0, got {args.seed}")
         suite = suite.with_seed(args.seed)
+    suite = _with_moves(suite, args.moves)
     suite = _with_checkpoints(suite, args.checkpoint)
     names = registry.resolve(args.planners)
     runnable = []
@@ -282,7 +302,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     summaries = [summarize(name, rows) for name, rows in results.items()]
     print(
         f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
-        f"{suite.count} scenarios) -> {db}"
+        f"moves {suite.moves}, {suite.count} scenarios) -> {db}"
     )
     if suite.scenario_report() is not None:
         print(f"  maps: {suite.scenario_report().describe()}")
@@ -408,13 +428,14 @@ def cmd_suites(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     from gridbench.suite import load_suite
 
-    suite = load_suite(args.suite, maps_dirs=args.maps_dir)
+    suite = _with_moves(load_suite(args.suite, maps_dirs=args.maps_dir), args.moves)
     scenarios = suite.scenarios()
     optima = [s.optimal for s in scenarios]
     blocked = [float(s.grid.mean()) for s in scenarios]
     print(f"suite:       {suite.name} ({suite.path})")
     print(f"description: {suite.description}")
     print(f"hash:        {suite.hash}   seed: {suite.seed}")
+    print(f"moves:       {suite.moves} ({_moves_text(suite.moves)})")
     print(f"maps:        {suite.describe_maps()}")
     if suite.scenario_report() is not None:
         print(f"             {suite.scenario_report().describe()}")
@@ -422,8 +443,8 @@ def cmd_show(args: argparse.Namespace) -> int:
         sizes = ", ".join(f"{h}x{w}" for h, w in shapes[:6]) + (", ..." if len(shapes) > 6 else "")
         print(f"             sizes {sizes}")
     print(
-        f"scenarios:   {len(scenarios)}; BFS optimum min {min(optima)}, "
-        f"mean {sum(optima) / len(optima):.2f}, max {max(optima)}"
+        f"scenarios:   {len(scenarios)}; optimum ({suite.moves}) min {_number(min(optima))}, "
+        f"mean {sum(optima) / len(optima):.2f}, max {_number(max(optima))}"
     )
     print(f"obstacles:   mean fraction {sum(blocked) / len(blocked):.3f}")
     b = suite.budget
@@ -437,7 +458,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         octile = "" if s.octile_optimal is None else f", .scen octile length {s.octile_optimal}"
         print(
             f"scenario:    #{s.index} id {s.id} ({s.origin}): start {s.start}, goal {s.goal}, "
-            f"BFS optimum {s.optimal}{octile}"
+            f"optimum ({suite.moves}) {_number(s.optimal)}{octile}"
         )
     else:
         chosen = scenarios[: max(1, args.count)]
@@ -445,6 +466,19 @@ def cmd_show(args: argparse.Namespace) -> int:
         _write_png(suite, chosen, args.png, args.planner)
         print(f"wrote {args.png}")
     return 0
+
+
+def _moves_text(moves: str) -> str:
+    return {
+        "4": "4-connected, every step costs 1",
+        "octile": "8-connected, diagonals cost sqrt 2, no corner cutting",
+        "moore": "8-connected, every step costs 1, corners may be cut",
+    }[moves]
+
+
+def _number(value: float) -> str:
+    """An optimum as shown: whole numbers without a fraction, others to 4 decimals."""
+    return str(int(value)) if float(value).is_integer() else f"{value:.4f}"
 
 
 def _pick_scenario(scenarios: Sequence, wanted: str):
@@ -480,7 +514,7 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
         planner = built.planner
         for i, s in enumerate(scenarios):
             res = planner.plan(
-                Problem(s.grid, s.start, s.goal),
+                Problem(s.grid, s.start, s.goal, suite.moves),
                 suite.budget,
                 query_rng(suite.seed, planner_name, s.index),
             )

@@ -5,7 +5,9 @@ Access 2019); its rules (moves, crashes, reaching the goal, the step limit, the 
 eq. 9) are written once, in ``gridbench.mdp``. ``GridNavEnv`` plays one episode at a time and is
 registered as ``gridbench/GridNav-v0`` when gridbench is imported;
 ``gridbench.vector_env.GridNavVectorEnv`` steps many at once (it is the id's vector entry point,
-so ``gymnasium.make_vec`` builds it). Both wrap ``gridbench.mdp.Episodes``.
+so ``gymnasium.make_vec`` builds it). Both wrap ``gridbench.mdp.Episodes``. Both take the
+movement model as ``moves`` (``gridbench.moves``): 4 actions for ``"4"``, 8 for ``"octile"`` and
+``"moore"`` (named in ``ACTION_NAMES[moves]``).
 
 Observations are four binary planes [background, obstacle, agent, goal]: ``grid`` at cell
 resolution (4 x H x W), ``image`` the paper's 80 x 80 version. Each cell belongs to exactly one
@@ -25,7 +27,8 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from gridbench.api import Cell
+from gridbench import moves as movement
+from gridbench.api import Cell, Problem
 from gridbench.errors import GridbenchError
 from gridbench.mdp import Episodes
 from gridbench.mdp import Rewards as Rewards  # re-exported: the env's public names
@@ -36,8 +39,17 @@ from gridbench.scenarios import ScenarioBatch, as_source, check_fixed_scenario
 
 ENV_ID = "gridbench/GridNav-v0"
 
-#: Action ``a`` moves by ``gridbench.api.MOVES[a]``.
+#: The names of the actions of the 4-connected MDP: action ``a`` moves by
+#: ``gridbench.api.MOVES[a]``.
 ACTIONS: tuple[str, ...] = ("up", "down", "left", "right")
+
+#: The names of each movement model's actions: action ``a`` moves by
+#: ``gridbench.moves.STEPS[moves][a]``.
+ACTION_NAMES: dict[str, tuple[str, ...]] = {
+    "4": ACTIONS,
+    "octile": (*ACTIONS, "up-left", "up-right", "down-left", "down-right"),
+    "moore": (*ACTIONS, "up-left", "up-right", "down-left", "down-right"),
+}
 
 #: The observation planes, in order.
 PLANES: tuple[str, ...] = ("background", "obstacle", "agent", "goal")
@@ -208,17 +220,19 @@ def observation_space(
     return spaces.Box(0.0, 1.0, shape=shape, dtype=np.float32)
 
 
-def check_action(action: Any) -> int:
-    """``action`` as an int in 0..3; ValueError otherwise."""
+def check_action(action: Any, moves: str = "4") -> int:
+    """``action`` as an int in 0..3 (0..7 for the 8-connected models); ValueError otherwise."""
+    names = ACTION_NAMES[moves]
+    last = len(names) - 1
     if isinstance(action, np.ndarray) and action.shape == ():
         action = action.item()
     if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
         raise ValueError(
-            f"action must be an integer in 0..3 ({', '.join(ACTIONS)}), "
+            f"action must be an integer in 0..{last} ({', '.join(names)}), "
             f"got {type(action).__name__} {action!r}"
         )
-    if not 0 <= action < len(ACTIONS):
-        raise ValueError(f"action must be in 0..3 ({', '.join(ACTIONS)}), got {action}")
+    if not 0 <= action < len(names):
+        raise ValueError(f"action must be in 0..{last} ({', '.join(names)}), got {action}")
     return int(action)
 
 
@@ -228,17 +242,23 @@ class GridNavEnv(gymnasium.Env):
     ## Description
     The MDP of Lv et al., "Path Planning via an Improved DQN-based Learning Policy" (IEEE Access
     2019), with the rules of ``gridbench.mdp``. Every episode is a fresh scenario E(M, s, g): a
-    4-connected grid map with obstacles and a start and a goal that are connected. By default it
-    is the paper's 8x8 setting (every cell blocked with probability p ~ U[0.1, 0.3] drawn per map,
-    step limit 25); any suite, generator or fixed list of scenarios can stand in.
+    grid map with obstacles and a start and a goal that are connected. By default it is the
+    paper's 8x8 setting (4-connected; every cell blocked with probability p ~ U[0.1, 0.3] drawn
+    per map, step limit 25); any suite, generator or fixed list of scenarios can stand in, and
+    any movement model of ``gridbench.moves``.
 
     ## Action Space
-    `Discrete(4)`: one cell per step.
+    `Discrete(4)` for `moves="4"` (the paper's), `Discrete(8)` for `"octile"` and `"moore"`:
+    one cell per step, in the order of `gridbench.moves.STEPS` (names in `ACTION_NAMES`).
 
     - 0: up (row - 1)
     - 1: down (row + 1)
     - 2: left (column - 1)
     - 3: right (column + 1)
+    - 4: up-left, 5: up-right, 6: down-left, 7: down-right (8-connected models only)
+
+    Under `"octile"` a diagonal move past a blocked side cell (the two cells it passes between)
+    is illegal: it is a crash. Under `"moore"` such a move is allowed.
 
     ## Observation Space
     Four binary planes [background, obstacle, agent, goal] as `float32` in a `Box(0, 1)`; each
@@ -257,7 +277,9 @@ class GridNavEnv(gymnasium.Env):
 
     ## Rewards
     `rewards.reach` (+1) for entering the goal, `rewards.crash` (-1) for moving into an obstacle
-    or off the grid, `rewards.step` (0) for any other move (the paper's eq. 9).
+    or off the grid (or an illegal diagonal), `rewards.step` (0) for any other move (the paper's
+    eq. 9). Rewards are per move: a diagonal costs sqrt(2) under `"octile"` but earns
+    `rewards.step` like any move.
 
     ## Episode End
     - Termination: the agent enters the goal, or crashes (it then stays where it was).
@@ -265,8 +287,9 @@ class GridNavEnv(gymnasium.Env):
       8x8, a suite's `budget.max_steps`).
 
     ## Information
-    `reset()` and `step()` return `{"optimal": BFS shortest-path length of the scenario,
-    "steps": moves made so far, "reached": whether this move entered the goal}`.
+    `reset()` and `step()` return `{"optimal": the scenario's optimal cost under `moves` (an int,
+    the BFS shortest-path length, for "4"; a float for "octile" and "moore"), "steps": moves
+    made so far, "reached": whether this move entered the goal}`.
 
     ## Arguments
     ```python
@@ -282,6 +305,10 @@ class GridNavEnv(gymnasium.Env):
       of fixed scenarios. None: the distribution given by `generator` ("random"), `params`
       (the generator's defaults), `size` (8), `min_distance` (1) and `max_distance` (the step
       limit, so every episode can be solved).
+    - `moves`: the movement model, "4", "octile" or "moore" (`gridbench.moves`); default: the
+      source's (a suite's `moves`, that of the `Scenario`s or `Problem`s given, a scenario
+      source's), else "4". Given, it replaces a suite's (the same maps under another model);
+      scenarios are then drawn, and their optimum taken, under it.
     - `observation`: "grid" or "image"; `image_size`: side of the image (80).
     - `max_steps`: step limit (default: the source's; the paper's for 5x5 and 8x8).
     - `rewards`: a `Rewards` or a mapping overriding some of reach, crash, step.
@@ -296,6 +323,7 @@ class GridNavEnv(gymnasium.Env):
         self,
         source: Any = None,
         *,
+        moves: str | None = None,
         observation: str = "grid",
         max_steps: int | None = None,
         rewards: Rewards | Mapping[str, float] | None = None,
@@ -304,7 +332,7 @@ class GridNavEnv(gymnasium.Env):
         batch_size: int = 64,
         **distribution: Any,
     ) -> None:
-        self.source = make_source(source, max_steps, distribution)
+        self.source, self.moves = make_source(source, max_steps, distribution, moves)
         self.height, self.width = int(self.source.height), int(self.source.width)
         self.max_steps = int(self.source.max_steps)
         self.observation = check_observation(observation)
@@ -315,10 +343,15 @@ class GridNavEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.batch_size = batch_size
         self.observation_space = observation_space(observation, self.height, self.width, image_size)
-        self.action_space = spaces.Discrete(len(ACTIONS))
+        self.action_space = spaces.Discrete(len(ACTION_NAMES[self.moves]))
         # One episode of the MDP; its scenarios are drawn batch_size at a time.
         self._episode = Episodes(
-            self.source, 1, max_steps=self.max_steps, rewards=self.rewards, batch_size=batch_size
+            self.source,
+            1,
+            max_steps=self.max_steps,
+            rewards=self.rewards,
+            batch_size=batch_size,
+            moves=self.moves,
         )
         self._start = 0
         self._done = True
@@ -339,22 +372,20 @@ class GridNavEnv(gymnasium.Env):
         if seed is not None or episode.queue is None:
             episode.seed(self.np_random)
         if "scenario" in options:
-            grid, start, goal, optimal = check_fixed_scenario(options["scenario"], "scenario")
+            grid, start, goal, optimal = check_fixed_scenario(
+                options["scenario"], "scenario", self.moves
+            )
             if grid.shape != (self.height, self.width):
                 raise GridbenchError(
                     f"scenario: the map is {grid.shape[0]}x{grid.shape[1]}, this environment's "
                     f"observations are for {self.height}x{self.width} maps"
                 )
             w = self.width
-            episode.start(
-                np.array([0]),
-                ScenarioBatch(
-                    np.array(grid, dtype=np.bool_)[None],
-                    np.array([start[0] * w + start[1]]),
-                    np.array([goal[0] * w + goal[1]]),
-                    np.array([optimal]),
-                ),
-            )
+            grids = np.array(grid, dtype=np.bool_)[None]
+            starts = np.array([start[0] * w + start[1]])
+            goals = np.array([goal[0] * w + goal[1]])
+            optimum = np.array([optimal])
+            episode.start(np.array([0]), ScenarioBatch(grids, starts, goals, optimum))
         else:
             episode.reset()
         self._start = int(episode.agents[0])
@@ -364,7 +395,7 @@ class GridNavEnv(gymnasium.Env):
         return self._observe(), self._info(False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        action = check_action(action)
+        action = check_action(action, self.moves)
         if self._done:
             raise gymnasium.error.ResetNeeded(
                 "the episode has ended (or never started): call reset() before step()"
@@ -424,15 +455,25 @@ class GridNavEnv(gymnasium.Env):
 
     def _info(self, reached: bool) -> dict[str, Any]:
         episode = self._episode
+        optimal = episode.optimal[0]
         return {
-            "optimal": int(episode.optimal[0]),
+            "optimal": int(optimal) if self.moves == "4" else float(optimal),
             "steps": int(episode.steps[0]),
             "reached": bool(reached),
         }
 
 
-def make_source(source: Any, max_steps: int | None, distribution: Mapping[str, Any]) -> Any:
-    """The scenario source of an environment (see ``GridNavEnv``'s ``source`` argument)."""
+def make_source(
+    source: Any,
+    max_steps: int | None,
+    distribution: Mapping[str, Any],
+    moves: str | None = None,
+) -> tuple[Any, str]:
+    """The scenario source of an environment (see ``GridNavEnv``'s ``source`` argument) and its
+    movement model: ``moves`` if given, else the source's (a suite's ``moves``, that of the
+    ``Scenario`` or ``Problem`` objects given when they agree, a scenario source's ``moves``),
+    else ``"4"``. Sources made here draw under that model (distance limits, optimum); a
+    ``ScenarioSource`` handed in must already draw under it."""
     known = {"generator", "params", "size", "min_distance", "max_distance"}
     unknown = sorted(set(distribution) - known)
     if unknown:
@@ -442,20 +483,46 @@ def make_source(source: Any, max_steps: int | None, distribution: Mapping[str, A
         )
     from pathlib import Path
 
-    from gridbench.scenarios import DistributionSource
+    from gridbench.scenarios import DistributionSource, FixedSource, Scenario
     from gridbench.suite import Suite, load_suite
 
     if isinstance(source, str | Path):
         source = load_suite(source)
+    given = None if moves is None else movement.check(moves, "moves")
     if isinstance(source, Suite):
         if distribution:
             raise GridbenchError(
                 f"{', '.join(sorted(distribution))} cannot be given together with a source "
                 "(a suite): the source already says where scenarios come from"
             )
+        moves = given or source.moves
+        if source.moves != moves:
+            source = source.with_moves(moves)
         source = DistributionSource.from_suite(source)
+    elif isinstance(source, Scenario | Problem | Mapping | list | tuple):
+        items = source if isinstance(source, list | tuple) else [source]
+        models = {item.moves for item in items if isinstance(item, Scenario | Problem)}
+        if given is None and len(models) > 1:
+            raise GridbenchError(
+                f"the scenarios have different movement models ({', '.join(sorted(models))}); "
+                "pass moves= to say which one the environment uses"
+            )
+        moves = given or (models.pop() if models else movement.DEFAULT)
+        source = FixedSource(source, moves=moves)
+    elif source is not None:
+        declared = getattr(source, "moves", movement.DEFAULT)  # sources made elsewhere may not say
+        moves = given or declared
+        if declared != moves:
+            raise GridbenchError(
+                f"the scenario source draws under movement model {declared}, not {moves}: "
+                "make it with that model, or leave moves= out"
+            )
+    else:
+        moves = given or movement.DEFAULT
     distribution = dict(distribution)
-    if source is None and "max_distance" not in distribution:
-        # Every episode of the default distribution can be solved within the step limit.
-        distribution["max_distance"] = as_source(None, max_steps, **distribution).max_steps
-    return as_source(source, max_steps=max_steps, **distribution)
+    if source is None:
+        distribution["moves"] = moves
+        if "max_distance" not in distribution:
+            # Every episode of the default distribution can be solved within the step limit.
+            distribution["max_distance"] = as_source(None, max_steps, **distribution).max_steps
+    return as_source(source, max_steps=max_steps, **distribution), moves

@@ -1,14 +1,23 @@
 """The paper's grid navigation MDP, one step of N episodes at once (numpy).
 
 The MDP is that of Lv et al., "Path Planning via an Improved DQN-based Learning Policy" (IEEE
-Access 2019), §III-A and eq. 9, with the choices of gridbench's docs: a 4-connected H x W map,
-action ``a`` moves by ``gridbench.api.MOVES[a]`` (up, down, left, right), and
+Access 2019), §III-A and eq. 9, with the choices of gridbench's docs: an H x W map, action ``a``
+moves by ``gridbench.moves.STEPS[moves][a]``, and
 
 - a move into a free cell goes there;
 - a move into an obstacle or off the grid is a *crash*: the agent stays where it was and the
   episode terminates with ``Rewards.crash``;
 - entering the goal terminates with ``Rewards.reach``; any other move earns ``Rewards.step``;
 - after ``max_steps`` moves without either, the episode is truncated (not terminated).
+
+The movement model ``moves`` (``gridbench.moves``) says which actions there are: ``"4"`` (the
+paper's, the default) has the four actions up, down, left, right (``gridbench.api.MOVES``);
+``"octile"`` and ``"moore"`` have eight, the same four and then up-left, up-right, down-left,
+down-right. Under ``"octile"`` a diagonal move past a blocked side cell (``(r + dr, c)`` or
+``(r, c + dc)``) is illegal, so it is a crash like a move into an obstacle: the agent stays and
+the episode terminates with ``Rewards.crash``. Under ``"moore"`` only the target cell matters.
+Rewards are per move whatever the move costs: a diagonal earns ``Rewards.step`` too, not
+sqrt(2) times it (the step limit also counts moves, not cost).
 
 This module is the only place those rules are written. ``GridMDP.step`` applies them to a batch
 of episodes given as arrays (cells are flat indices ``row * width + col``; maps are "blocked"
@@ -33,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gridbench.api import MOVES
+from gridbench import moves as movement
 from gridbench.errors import GridbenchError
 
 if TYPE_CHECKING:
@@ -69,15 +78,38 @@ class Rewards:
         return cls(**{key: float(number) for key, number in value.items()})
 
 
-def neighbour_table(height: int, width: int) -> np.ndarray:
-    """(H*W, 4) int64: the flat cell that action ``a`` leads to from each cell, -1 off the grid."""
+def neighbour_table(height: int, width: int, moves: str = "4") -> np.ndarray:
+    """(H*W, A) int64: the flat cell that action ``a`` leads to from each cell, -1 off the grid
+    (A = 4 for ``"4"``, 8 for ``"octile"`` and ``"moore"``; actions in ``STEPS[moves]`` order).
+    The corner rule is not in it: see ``side_tables``."""
+    steps = movement.STEPS[movement.check(moves)]
     rows, cols = np.divmod(np.arange(height * width), width)
-    table = np.empty((height * width, len(MOVES)), dtype=np.int64)
-    for action, (dr, dc) in enumerate(MOVES):
+    table = np.empty((height * width, len(steps)), dtype=np.int64)
+    for action, (dr, dc) in enumerate(steps):
         r, c = rows + dr, cols + dc
         inside = (r >= 0) & (r < height) & (c >= 0) & (c < width)
         table[:, action] = np.where(inside, r * width + c, -1)
     return table
+
+
+def side_tables(height: int, width: int, moves: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The two side cells of every move from every cell, for a model without corner cutting:
+    two (H*W, A) int64 arrays, ``(r + dr, c)`` and ``(r, c + dc)`` (-1 off the grid). For an
+    axis move they are the target and the cell itself, so they add nothing to its legality.
+    None for models where side cells do not matter (``"4"``, and ``"moore"``: it cuts
+    corners)."""
+    moves = movement.check(moves)
+    if moves == "4" or movement.CORNER_CUTTING[moves]:
+        return None
+    steps = movement.STEPS[moves]
+    rows, cols = np.divmod(np.arange(height * width), width)
+    vertical = np.empty((height * width, len(steps)), dtype=np.int64)
+    horizontal = np.empty_like(vertical)
+    for action, (dr, dc) in enumerate(steps):
+        r, c = rows + dr, cols + dc
+        vertical[:, action] = np.where((r >= 0) & (r < height), r * width + cols, -1)
+        horizontal[:, action] = np.where((c >= 0) & (c < width), rows * width + c, -1)
+    return vertical, horizontal
 
 
 def blocked_cells(grids: np.ndarray) -> np.ndarray:
@@ -90,15 +122,20 @@ def blocked_cells(grids: np.ndarray) -> np.ndarray:
     return blocked
 
 
-def transition_table(grid: np.ndarray) -> np.ndarray:
-    """(H*W, 4) int64: where action ``a`` takes the agent from each cell; -1 means a crash.
+def transition_table(grid: np.ndarray, moves: str = "4") -> np.ndarray:
+    """(H*W, A) int64: where action ``a`` takes the agent from each cell; -1 means a crash
+    (into an obstacle, off the grid, or, under ``"octile"``, past a blocked side cell).
 
     The deterministic dynamics of the MDP on one map, for learners that step it many times.
     """
     grid = np.asarray(grid, dtype=np.bool_)
-    table = neighbour_table(*grid.shape)
+    table = neighbour_table(*grid.shape, moves)
     blocked = blocked_cells(grid[None])[0]
-    return np.where(blocked[table], -1, table)
+    crash = blocked[table]
+    sides = side_tables(*grid.shape, moves)
+    if sides is not None:
+        crash |= blocked[sides[0]] | blocked[sides[1]]
+    return np.where(crash, -1, table)
 
 
 @dataclass
@@ -126,7 +163,8 @@ class Transition:
 
 
 class GridMDP:
-    """The rules on ``height`` x ``width`` maps with step limit ``max_steps`` and ``rewards``."""
+    """The rules on ``height`` x ``width`` maps with step limit ``max_steps``, ``rewards`` and
+    movement model ``moves`` (``actions`` actions: 4, or 8 for ``"octile"`` and ``"moore"``)."""
 
     def __init__(
         self,
@@ -134,13 +172,18 @@ class GridMDP:
         width: int,
         max_steps: int,
         rewards: Rewards | Mapping[str, float] | None = None,
+        moves: str = "4",
     ) -> None:
         self.height, self.width = int(height), int(width)
         self.cells = self.height * self.width
         self.max_steps = int(max_steps)
         self.rewards = Rewards.of(rewards)
-        # Flat, so that a move is one 1-D gather: cell * 4 + action.
-        self._neighbours = neighbour_table(self.height, self.width).ravel()
+        self.moves = movement.check(moves)
+        self.actions = len(movement.STEPS[self.moves])
+        # Flat, so that a move is one 1-D gather: cell * actions + action.
+        self._neighbours = neighbour_table(self.height, self.width, self.moves).ravel()
+        sides = side_tables(self.height, self.width, self.moves)
+        self._sides = None if sides is None else (sides[0].ravel(), sides[1].ravel())
         # Indexed by crashed + 2 * reached (never both).
         self._reward_of = np.array(
             [self.rewards.step, self.rewards.crash, self.rewards.reach], dtype=np.float64
@@ -157,12 +200,15 @@ class GridMDP:
     ) -> Transition:
         """Move B agents once. ``blocked`` holds the maps (see ``blocked_cells``); episode ``i``
         is on map ``rows[i]`` (default: map ``i``); ``agents``, ``goals`` are flat cells,
-        ``steps`` the moves made so far and ``actions`` ints in 0..3, all (B,). Nothing given is
-        changed: the caller writes back ``next_agents`` and ``steps``."""
+        ``steps`` the moves made so far and ``actions`` ints in 0..actions-1, all (B,). Nothing
+        given is changed: the caller writes back ``next_agents`` and ``steps``."""
         if rows is None:
             rows = np.arange(len(agents))
-        target = self._neighbours[agents * len(MOVES) + actions]
+        index = agents * self.actions + actions
+        target = self._neighbours[index]
         crashed = blocked[rows, target]
+        if self._sides is not None:  # no corner cutting: a blocked side cell is a crash too
+            crashed |= blocked[rows, self._sides[0][index]] | blocked[rows, self._sides[1][index]]
         reached = ~crashed & (target == goals)
         next_agents = np.where(crashed, agents, target)
         steps = steps + 1
@@ -185,9 +231,14 @@ class Episodes:
     is drawn (the vector env renders its observation planes there); ``reset`` returns the
     scenarios it handed out, prepared.
 
+    ``moves`` is the movement model of the MDP (``GridMDP``); the source must draw under it
+    (its ``moves``, ``"4"`` if it does not say; GridbenchError otherwise), so that a scenario's
+    ``optimal`` is its optimal cost under the model: the BFS shortest-path length (int64) for
+    ``"4"``, a float64 cost for ``"octile"`` and ``"moore"``.
+
     The state is public arrays, owned by this object and changed in place: ``blocked``
-    (N, H*W + 1), ``agents``, ``goals``, ``optimal`` (BFS shortest-path length), ``steps``
-    (moves made), all (N,); ``grids`` is a (N, H, W) view of the maps.
+    (N, H*W + 1), ``agents``, ``goals``, ``optimal`` (the optimum above), ``steps`` (moves
+    made), all (N,); ``grids`` is a (N, H, W) view of the maps.
     """
 
     def __init__(
@@ -200,20 +251,29 @@ class Episodes:
         rewards: Rewards | Mapping[str, float] | None = None,
         batch_size: int = 1024,
         prepare: Callable[[ScenarioBatch], ScenarioBatch] | None = None,
+        moves: str = "4",
     ) -> None:
         self.source = source
         self.num_envs = int(num_envs)
         self.height, self.width = int(source.height), int(source.width)
         limit = source.max_steps if max_steps is None else max_steps
-        self.mdp = GridMDP(self.height, self.width, int(limit), rewards)
+        self.mdp = GridMDP(self.height, self.width, int(limit), rewards, moves)
         self.max_steps = self.mdp.max_steps
+        self.moves = self.mdp.moves
+        # Sources that do not say draw 4-connected scenarios (the protocol predates the models).
+        drawn_under = getattr(source, "moves", movement.DEFAULT)
+        if drawn_under != self.moves:
+            raise GridbenchError(
+                f"the scenario source draws under movement model {drawn_under}; these "
+                f"episodes are under {self.moves}"
+            )
         self.batch_size = batch_size  # checked by the queue
         self.prepare = prepare
         n = self.num_envs
         self.blocked = np.ones((n, self.mdp.cells + 1), dtype=np.bool_)
         self.agents = np.zeros(n, dtype=np.int64)
         self.goals = np.zeros(n, dtype=np.int64)
-        self.optimal = np.zeros(n, dtype=np.int64)
+        self.optimal = np.zeros(n, dtype=np.int64 if self.moves == "4" else np.float64)
         self.steps = np.zeros(n, dtype=np.int64)
         self._rows = np.arange(n)
         self.queue: ScenarioQueue | None = None
@@ -256,7 +316,8 @@ class Episodes:
         return batch
 
     def step(self, actions: np.ndarray) -> Transition:
-        """Move every episode by its action (ints in 0..3, shape (N,), not checked here)."""
+        """Move every episode by its action (ints in 0..actions-1, shape (N,), not checked
+        here)."""
         t = self.mdp.step(
             self.blocked, self.agents.copy(), self.goals, self.steps, actions, self._rows
         )

@@ -1,6 +1,8 @@
 """Pictures of maps and paths (OpenCV).
 
-Free cells are white, obstacles dark gray, the path blue, the start green and the goal red.
+Free cells are white, obstacles dark gray, the path blue (its cells tinted, and a line from the
+centre of each cell to the next, so the diagonal steps of ``octile`` and ``moore`` paths are
+diagonal lines), the start green and the goal red.
 Images are H x W x 3 uint8 RGB arrays; ``write_png`` converts to OpenCV's BGR order only when
 writing.
 """

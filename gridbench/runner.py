@@ -38,7 +38,7 @@ from gridbench.execution import (
     make_executor,
 )
 from gridbench.execution.worker import MAX_INFO_CHARS, first_line
-from gridbench.metrics import validate_path
+from gridbench.metrics import path_cost, validate_path
 from gridbench.registry import Built
 from gridbench.store import RunKey, Store
 
@@ -61,6 +61,7 @@ def suite_info(suite: Any) -> SuiteInfo:
         distribution=suite.distribution(),
         budget=suite.budget,
         ref=suite_ref(suite),
+        moves=suite.moves,
     )
 
 
@@ -72,6 +73,13 @@ def _json_path(path: Any) -> Any:
     return json.loads(text) if len(text) <= MAX_INFO_CHARS else None
 
 
+def _optimal(value: Any) -> int | float:
+    """A scenario's optimum as stored: an int where it is whole (every ``4`` and ``moore``
+    optimum), else the float (``octile``; SQLite keeps it in the INTEGER column as a REAL)."""
+    value = float(value)
+    return int(value) if value.is_integer() else value
+
+
 def _row(raw: RawResult, scenario: Any) -> dict[str, Any]:
     return {
         "scenario_id": raw.scenario_id,
@@ -79,7 +87,7 @@ def _row(raw: RawResult, scenario: Any) -> dict[str, Any]:
         "success": False,
         "status": "ok",
         "reason": "",
-        "optimal": int(scenario.optimal),
+        "optimal": _optimal(scenario.optimal),
         "path_length": None,
         "accuracy": None,
         "time_s": raw.time_s,
@@ -91,13 +99,15 @@ def _row(raw: RawResult, scenario: Any) -> dict[str, Any]:
     }
 
 
-def grade(raw: RawResult, scenario: Any, budget: Budget) -> dict[str, Any]:
+def grade(raw: RawResult, scenario: Any, budget: Budget, moves: str = "4") -> dict[str, Any]:
     """Turn a worker's raw result into a stored result: the runner's own verdict.
 
     Statuses: ``ok``; ``no-path`` (reason: the planner's ``failure``, if it gave one);
-    ``invalid-path``; ``too-long`` (more steps than the suite's ``max_steps``, whoever returned
-    it); ``timeout`` (over the time limit); and what the executor reported (``error``,
-    ``memory``, ``crash``, ``timeout``).
+    ``invalid-path`` (a step that ``moves``, the suite's movement model, does not allow, among
+    others); ``too-long`` (more steps than the suite's ``max_steps``, whoever returned it);
+    ``timeout`` (over the time limit); and what the executor reported (``error``, ``memory``,
+    ``crash``, ``timeout``). ``path_length`` is the number of steps; ``accuracy`` is the
+    scenario's optimal cost over the path's cost under ``moves``.
     """
     row = _row(raw, scenario)
     if raw.status:
@@ -110,7 +120,9 @@ def grade(raw: RawResult, scenario: Any, budget: Budget) -> dict[str, Any]:
     if isinstance(raw.path, str):
         row.update(status="invalid-path", reason=f"path is not a list of cells: {raw.path}")
         return row
-    cells, reason = validate_path(scenario.grid, scenario.start, scenario.goal, raw.path)
+    cells, reason = validate_path(
+        scenario.grid, scenario.start, scenario.goal, raw.path, moves=moves
+    )
     if cells is None:
         # Keep what the planner claimed, for auditing, where it is JSON-able.
         row.update(status="invalid-path", reason=reason, path=_json_path(raw.path))
@@ -128,7 +140,8 @@ def grade(raw: RawResult, scenario: Any, budget: Budget) -> dict[str, Any]:
         row.update(status="timeout", reason=f"plan() took {raw.time_s:.3f} s > {budget.time_s} s")
         return row
     row["success"] = True
-    row["accuracy"] = scenario.optimal / length if length > 0 else 1.0
+    cost = path_cost(cells, moves)
+    row["accuracy"] = float(scenario.optimal) / cost if cost > 0 else 1.0
     return row
 
 
@@ -225,6 +238,7 @@ def run_key(suite: Any, p: Prepared) -> RunKey:
         train_steps=declaration.train_steps if declaration else None,
         train_time_s=declaration.train_time_s if declaration else None,
         weights_path=declaration.weights_path if declaration else "",
+        moves=suite.moves,
     )
 
 
@@ -321,10 +335,10 @@ def _graded(
         return
     if p.error:
         raws = [RawResult(q.index, q.scenario_id, status="error", reason=p.error) for q in todo]
-        yield [grade(r, by_index[r.index], suite.budget) for r in raws]
+        yield [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
         return
     assert pool is not None
     job = PlanJob(p.planner, p.config, suite.budget, suite.seed, info, suite.moves)
     size = IN_PROCESS_BATCH if isinstance(pool, InProcess) else batch_size(len(todo), pool.size)
     for raws in pool.run(job, todo, size):
-        yield [grade(r, by_index[r.index], suite.budget) for r in raws]
+        yield [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]

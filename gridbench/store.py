@@ -49,6 +49,7 @@ CREATE TABLE IF NOT EXISTS runs (
     train_steps INTEGER,
     train_time_s REAL,
     weights_path TEXT NOT NULL DEFAULT '',
+    moves TEXT NOT NULL DEFAULT '4',
     UNIQUE (suite_hash, planner, planner_config, planner_identity, seed, attempt)
 );
 CREATE TABLE IF NOT EXISTS results (
@@ -97,7 +98,8 @@ class RunKey:
 
     ``planner_identity`` is ``{"version": ..., "weights": ...}`` (``registry.Built.identity``);
     ``train_steps``, ``train_time_s`` and ``weights_path`` are a learner's training record,
-    stored with the run but not part of its identity.
+    stored with the run but not part of its identity. ``moves`` is the suite's movement model,
+    stored for the leaderboard; not part of the identity either (the suite hash covers it).
     """
 
     suite: str
@@ -111,6 +113,7 @@ class RunKey:
     train_steps: int | None = None
     train_time_s: float | None = None
     weights_path: str = ""
+    moves: str = "4"
 
     def config_text(self) -> str:
         return json.dumps(self.planner_config, sort_keys=True, default=str)
@@ -170,6 +173,8 @@ class Store:
             )
         if version < SCHEMA_VERSION and not readonly:
             self._migrate(version)
+        if not readonly:
+            self._add_moves_column()
         self.version = version if readonly else SCHEMA_VERSION
 
     def _migrate(self, version: int) -> None:
@@ -195,6 +200,18 @@ class Store:
                 )
         finally:
             self.conn.execute("PRAGMA foreign_keys=ON")
+
+    def _add_moves_column(self) -> None:
+        """Schema 2 gained ``runs.moves`` with movement models; a database written before
+        gets the column, every run in it ``'4'`` (the only model there was)."""
+        if "moves" in self._run_columns():
+            return
+        with self._transaction():  # checked again inside: another process may have added it
+            if "moves" not in self._run_columns():
+                self.conn.execute("ALTER TABLE runs ADD COLUMN moves TEXT NOT NULL DEFAULT '4'")
+
+    def _run_columns(self) -> set[str]:
+        return {row[1] for row in self.conn.execute("PRAGMA table_info(runs)")}
 
     def _transaction(self):
         return _Transaction(self.conn)
@@ -233,8 +250,8 @@ class Store:
             cur = self.conn.execute(
                 "INSERT INTO runs (suite, suite_path, suite_hash, planner, planner_config, seed, "
                 "scenarios, versions, git_commit, machine, started, planner_identity, attempt, "
-                "train_steps, train_time_s, weights_path) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                "train_steps, train_time_s, weights_path, moves) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                 (
                     key.suite,
                     key.suite_path,
@@ -252,6 +269,7 @@ class Store:
                     key.train_steps,
                     key.train_time_s,
                     key.weights_path,
+                    key.moves,
                 ),
             )
             return int(cur.lastrowid)

@@ -18,7 +18,7 @@ A suite file looks like this (every key but ``map.generator`` and ``map.size`` h
       size: 8                     # N, or [height, width]
       density: [0.1, 0.3]         # every other key is a parameter of the generator
     scenario:
-      min_distance: 1             # BFS distance between start and goal
+      min_distance: 1             # optimal cost between start and goal (under `moves`)
       max_distance: 25
     budget:
       time_s: 1.0                 # per-query wall-clock limit
@@ -43,7 +43,14 @@ Maps can also come from files (``gridbench.maps.files``), with ``map.source``::
       files: [floorplans/]        # a folder: every image in it
       threshold: 0.5              # images: or occupied_thresh / free_thresh; negate: false
       downsample: 4               # images and ros: 4x4 pixels per cell, any blocked pixel blocks
-      unknown: blocked            # images and ros: cells between the thresholds
+      unknown: blocked            # images and ros: cells between the thresholds (an error with
+                                  # one threshold, where no pixel is between them)
+
+    count: 500                    # a GPPN / Neural A* planning dataset (.npz): scenario i on
+    map:                          # map i mod N of the split, the dataset's goal, a start drawn
+      source: planning-dataset    # from its distance-percentile bands, the dataset's distance
+      file: mazes_032_moore_c8.npz  # as the optimum (checked against the oracle for `moves`)
+      split: test                 # train | valid | test
 
 Relative paths resolve against the suite file's folder, then ``--maps-dir`` (``maps_dirs``), then
 ``$GRIDBENCH_MAPS``; nothing is read until ``scenarios()`` or ``hash`` is asked for. With .scen
@@ -115,7 +122,8 @@ class Suite:
     max_distance: int | None
     budget: Budget
     planner_config: dict[str, dict[str, Any]] = field(default_factory=dict)
-    #: The kind of map source (``map.source``): "generator", "movingai", "images" or "ros".
+    #: The kind of map source (``map.source``): "generator", "movingai", "images", "ros" or
+    #: "planning-dataset".
     source: str = "generator"
     #: The map files (None for generator suites).
     maps: MapSource | None = None
@@ -195,6 +203,7 @@ class Suite:
                 self.seed,
                 min_distance=self.min_distance,
                 max_distance=self.max_distance,
+                moves=self.moves,
             )
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from exc
@@ -287,14 +296,26 @@ class Suite:
         assert self.maps is not None
         maps = self._maps
         try:
-            if self.maps.sampled:
+            if self.maps.kind == "planning-dataset":
+                from gridbench.scenarios.planning import planning_scenarios
+
+                assert self.requested_count is not None
+                scenarios, report = planning_scenarios(
+                    maps, self.requested_count, self.seed, self.moves
+                )
+            elif self.maps.sampled:
                 assert self.requested_count is not None
                 scenarios, report = sampled_scenarios(
-                    maps, self.requested_count, self.seed, self.min_distance, self.max_distance
+                    maps,
+                    self.requested_count,
+                    self.seed,
+                    self.min_distance,
+                    self.max_distance,
+                    self.moves,
                 )
             else:
                 scenarios, report = scen_scenarios(
-                    maps, self.maps.per_map, self.min_distance, self.max_distance
+                    maps, self.maps.per_map, self.min_distance, self.max_distance, self.moves
                 )
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from None
@@ -475,6 +496,12 @@ def parse_suite(data: Any, path: Path) -> Suite:
             count = None
 
     scen = r.mapping(top.get("scenario"), "scenario", SCENARIO_KEYS)
+    if scen and source == "planning-dataset":
+        raise r.fail(
+            f"scenario.{sorted(scen)[0]}: a planning-dataset suite draws its starts from the "
+            "dataset's distance bands (55-70, 70-85, 85-100th percentile); distance limits "
+            "do not apply"
+        )
     # .scen lines are filtered by distance only when asked (0 keeps start == goal lines).
     lowest = 0 if file_source is not None and not file_source.sampled else 1
     min_distance = r.integer(
@@ -549,6 +576,8 @@ def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> MapSource:
     from gridbench.maps.image import UNKNOWN_POLICIES, check_options
     from gridbench.maps.movingai import POLICIES
 
+    if kind == "planning-dataset":
+        return _planning_source(r, section)
     defaults = MAP_SOURCE_OPTIONS[kind]
     known = FILE_MAP_KEYS | set(defaults)
     if kind != "movingai":
@@ -602,7 +631,54 @@ def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> MapSource:
             if field_name in ("occupied_thresh", "free_thresh") and threshold is not None:
                 field_name = "threshold"
             raise r.fail(f"map.{field_name}: {exc}") from None
-    return MapSource(kind=kind, files=files, scen=scen, per_map=per_map, options=options)
+        if "unknown" in section and float(free) == float(occupied):
+            # One threshold splits every opaque pixel into free or blocked: nothing is unknown.
+            if threshold is not None:
+                how = f"map.threshold {threshold}"
+            elif options["occupied_thresh"] is None and options["free_thresh"] is None:
+                how = "the default threshold 0.5"
+            elif options["free_thresh"] is None:
+                how = f"map.occupied_thresh {occupied} and no map.free_thresh"
+            else:
+                how = f"map.free_thresh = map.occupied_thresh = {occupied}"
+            raise r.fail(
+                f"map.unknown does nothing with one threshold ({how}): every pixel is free or "
+                "blocked by it (transparent ones blocked); give map.occupied_thresh and "
+                "map.free_thresh (free_thresh < occupied_thresh) for a band of unknown pixels, "
+                "or leave map.unknown out"
+            )
+    return MapSource(
+        kind=kind,
+        files=files,
+        scen=scen,
+        per_map=per_map,
+        options=options,
+        given=frozenset(k for k in defaults if k in section),
+    )
+
+
+def _planning_source(r: _Reader, section: dict[str, Any]) -> MapSource:
+    """The ``map:`` section of a planning-dataset suite: ``file`` and ``split``."""
+    from gridbench.maps.planning_dataset import SPLITS
+
+    known = {"source", "file", "split"}
+    unknown = sorted(set(section) - known)
+    if unknown:
+        hint = close_matches(unknown[0], sorted(known), quote=True)
+        raise r.fail(
+            f"unknown key {unknown[0]!r} in map for source 'planning-dataset'{hint} "
+            f"(known: {', '.join(sorted(known))})"
+        )
+    for key, what in (("file", "the dataset's .npz file"), ("split", ", ".join(SPLITS))):
+        if key not in section:
+            raise r.fail(f"missing key 'map.{key}' ({what})")
+    file = r.string(section["file"], "map.file")
+    if not file.strip():
+        raise r.fail("map.file must not be empty")
+    split = section["split"]
+    if split not in SPLITS:
+        raise r.fail(f"map.split must be one of {', '.join(SPLITS)}, got {split!r}")
+    return MapSource(kind="planning-dataset", files=(file,), options={"split": split})
 
 
 def _size(r: _Reader, value: Any) -> tuple[int, int]:

@@ -31,7 +31,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gridbench.env import (
-    ACTIONS,
+    ACTION_NAMES,
     IMAGE_SIZE,
     PLANES,
     check_observation,
@@ -48,8 +48,8 @@ from gridbench.scenarios import ScenarioBatch
 class GridNavVectorEnv(VectorEnv):
     """``num_envs`` ``GridNavEnv`` episodes stepped together with numpy.
 
-    Takes the arguments of ``GridNavEnv`` (``source``, ``observation``, ``max_steps``,
-    ``rewards``, ``image_size``, the distribution keywords) and:
+    Takes the arguments of ``GridNavEnv`` (``source``, ``moves``, ``observation``,
+    ``max_steps``, ``rewards``, ``image_size``, the distribution keywords) and:
 
     - ``num_envs``: number of environments (256 is the training default of gridbench's
       learners);
@@ -58,8 +58,10 @@ class GridNavVectorEnv(VectorEnv):
 
     ``reset(seed=s)`` seeds the one generator all environments draw their scenarios from;
     ``reset(options={"reset_mask": mask})`` resets only the environments where ``mask`` is
-    True. Infos hold ``optimal``, ``steps`` and ``reached`` arrays (with gymnasium's ``_key``
-    masks). Observations are fresh arrays on every call.
+    True. Infos hold ``optimal`` (int64 for ``moves="4"``, float64 costs otherwise), ``steps``
+    and ``reached`` arrays (with gymnasium's ``_key`` masks). Observations are fresh arrays on
+    every call. The action space is ``Discrete(4)``, or ``Discrete(8)`` for the 8-connected
+    models, batched.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -69,6 +71,7 @@ class GridNavVectorEnv(VectorEnv):
         num_envs: int = 256,
         source: Any = None,
         *,
+        moves: str | None = None,
         observation: str = "grid",
         max_steps: int | None = None,
         rewards: Rewards | Mapping[str, float] | None = None,
@@ -83,7 +86,8 @@ class GridNavVectorEnv(VectorEnv):
         if render_mode is not None:
             raise GridbenchError("GridNavVectorEnv does not render; watch a GridNavEnv instead")
         self.num_envs = int(num_envs)
-        self.source = make_source(source, max_steps, distribution)
+        self.source, self.moves = make_source(source, max_steps, distribution, moves)
+        self._action_names = ACTION_NAMES[self.moves]
         self.height, self.width = int(self.source.height), int(self.source.width)
         self.max_steps = int(self.source.max_steps)
         self.observation = check_observation(observation)
@@ -100,7 +104,7 @@ class GridNavVectorEnv(VectorEnv):
         self.single_observation_space = observation_space(
             observation, self.height, self.width, image_size
         )
-        self.single_action_space = spaces.Discrete(len(ACTIONS))
+        self.single_action_space = spaces.Discrete(len(self._action_names))
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
@@ -114,6 +118,7 @@ class GridNavVectorEnv(VectorEnv):
             rewards=self.rewards,
             batch_size=self.batch_size,
             prepare=self._prepare,
+            moves=self.moves,
         )
         self._planes = np.zeros((n, len(PLANES), cells), dtype=np.float32)
         self._autoreset = np.zeros(n, dtype=np.bool_)
@@ -206,7 +211,8 @@ class GridNavVectorEnv(VectorEnv):
 
     @property
     def optimal(self) -> np.ndarray:
-        """BFS shortest-path length of every environment's scenario (a copy)."""
+        """The optimum of every environment's scenario (a copy): the BFS shortest-path length
+        for ``moves="4"``, the optimal cost under the model otherwise."""
         return self._episodes.optimal.copy()
 
     # -- helpers --------------------------------------------------------------------------------
@@ -220,12 +226,13 @@ class GridNavVectorEnv(VectorEnv):
             )
         actions = actions.astype(np.int64, copy=False)
         # One comparison: negative actions are huge as unsigned.
-        bad = actions.view(np.uint64) >= len(ACTIONS)
+        names = self._action_names
+        bad = actions.view(np.uint64) >= len(names)
         if bad.any():
             i = int(bad.nonzero()[0][0])
             raise ValueError(
-                f"actions must be in 0..3 ({', '.join(ACTIONS)}); environment {i} got "
-                f"{int(actions[i])}"
+                f"actions must be in 0..{len(names) - 1} ({', '.join(names)}); environment {i} "
+                f"got {int(actions[i])}"
             )
         return actions
 

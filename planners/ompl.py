@@ -25,7 +25,17 @@ Result conversion
     The solution polyline becomes the 4-connected cell path it traverses (``_polyline_cells``):
     a grid walk along each segment that, where the segment passes through a cell corner, inserts
     the orthogonal step through a free side cell (both side cells are free by the validator's
-    rule). The path is valid by construction, and the runner validates it anyway. Its cells are
+    rule). Under the 8-connected movement models (``Problem.moves``) two axis steps of that walk
+    that turn (a -> b -> c with c diagonal to a) become the one diagonal step a -> c where the
+    model allows it (``_merge_diagonals``, left to right, which joins as many pairs as any
+    choice could): under ``octile`` only if the other side cell (the one the walk did not pass)
+    is free, so no step cuts a corner (where the segment passes exactly through a corner both
+    side cells are free, so that is always a diagonal); under ``moore`` always. Every cell of
+    the path is still one the polyline touches, and its cost under the model is at most that of
+    the 4-connected walk. The validator stays the strict one under every model: a segment that
+    squeezes between two diagonal obstacles is refused even under ``moore``, where a cell path
+    could cut that corner, so ``moore`` paths are valid but may be longer than they need be.
+    The path is valid by construction, and the runner validates it anyway. Its cells are
     tuples shared by every path on grids of one shape (``_cell_table``): no new objects per cell.
     ``info`` holds OMPL's status, ``length`` (of the solution polyline), ``simplified_length``,
     ``first_solution_s`` (from the start of ``plan()`` to the first exact solution), ``setup_s``,
@@ -289,15 +299,58 @@ def _polyline_cells(blocked: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.n
     return out
 
 
-def _path_cell_ids(blocked: np.ndarray, xy: np.ndarray, check: bool) -> np.ndarray:
+def _merge_diagonals(blocked: np.ndarray, cells: np.ndarray, corner_cutting: bool) -> np.ndarray:
+    """A 4-connected cell path (k, 2) with every turn a -> b -> c (c diagonal to a) made the
+    diagonal step a -> c, left to right, where it is legal: always if ``corner_cutting``, else
+    only if the other side cell of the diagonal (not b) is free."""
+    k = cells.shape[0]
+    out = np.empty_like(cells)
+    out[0, 0] = cells[0, 0]
+    out[0, 1] = cells[0, 1]
+    n = 1
+    i = 0
+    while i < k - 1:
+        if i + 2 < k:
+            r0 = cells[i, 0]
+            c0 = cells[i, 1]
+            r2 = cells[i + 2, 0]
+            c2 = cells[i + 2, 1]
+            if abs(r2 - r0) == 1 and abs(c2 - c0) == 1:
+                # The side cells are b = cells[i + 1] and the one opposite it.
+                other_r = r0 + r2 - cells[i + 1, 0]
+                other_c = c0 + c2 - cells[i + 1, 1]
+                if corner_cutting or not blocked[other_r, other_c]:
+                    out[n, 0] = r2
+                    out[n, 1] = c2
+                    n += 1
+                    i += 2
+                    continue
+        out[n, 0] = cells[i + 1, 0]
+        out[n, 1] = cells[i + 1, 1]
+        n += 1
+        i += 1
+    return out[:n]
+
+
+#: ``_path_cell_ids``'s ``diagonals`` code of each movement model.
+DIAGONAL_CODES: dict[str, int] = {"4": 0, "octile": 1, "moore": 2}
+
+
+def _path_cell_ids(
+    blocked: np.ndarray, xy: np.ndarray, check: bool, diagonals: int = 0
+) -> np.ndarray:
     """``_polyline_cells`` of the polyline ``xy`` (its x coordinates, then its y coordinates) as
-    cell ids, ``row * width + col``; none if ``check`` and the polyline is not free."""
+    cell ids, ``row * width + col``; none if ``check`` and the polyline is not free.
+    ``diagonals`` (``DIAGONAL_CODES``): 0 keeps the 4-connected walk; 1 (``octile``) and 2
+    (``moore``) join its turns into diagonal steps with ``_merge_diagonals``."""
     n = len(xy) // 2
     xs = xy[:n]
     ys = xy[n:]
     if check and not _polyline_is_free(blocked, xs, ys):
         return np.empty(0, dtype=np.int64)
     cells = _polyline_cells(blocked, xs, ys)
+    if diagonals != 0:
+        cells = _merge_diagonals(blocked, cells, diagonals == 2)
     return cells[:, 0] * blocked.shape[1] + cells[:, 1]
 
 
@@ -309,6 +362,7 @@ class _Kernels:
     point_is_free: Any
     polyline_is_free: Any
     polyline_cells: Any
+    merge_diagonals: Any
     path_cell_ids: Any
 
 
@@ -330,6 +384,7 @@ def _kernels() -> _Kernels:
         _point_is_free,
         _polyline_is_free,
         _polyline_cells,
+        _merge_diagonals,
         _path_cell_ids,
     ):
         copy = types.FunctionType(func.__code__, namespace, func.__name__, func.__defaults__)
@@ -343,6 +398,7 @@ def _kernels() -> _Kernels:
         point_is_free=compiled["_point_is_free"],
         polyline_is_free=compiled["_polyline_is_free"],
         polyline_cells=compiled["_polyline_cells"],
+        merge_diagonals=compiled["_merge_diagonals"],
         path_cell_ids=compiled["_path_cell_ids"],
     )
 
@@ -694,7 +750,7 @@ class OMPLPlanner:
         warm = np.zeros((2, 2), dtype=np.bool_)
         with _LOCK:
             self._solve(
-                warm, (0, 0), (1, 1), Budget(time_s=1.0), 1, time.perf_counter(), {}, "first"
+                warm, (0, 0), (1, 1), Budget(time_s=1.0), 1, time.perf_counter(), {}, "first", "4"
             )
 
     def release(self) -> None:
@@ -752,7 +808,8 @@ class OMPLPlanner:
         return scaffold
 
     def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
-        """A path from start to goal on the cells the OMPL solution traverses, or None."""
+        """A path from start to goal on the cells the OMPL solution traverses, or None; its
+        steps are legal under ``problem.moves`` (see "Result conversion" above)."""
         t0 = time.perf_counter()
         grid = np.ascontiguousarray(problem.grid, dtype=np.bool_)
         height, width = grid.shape
@@ -767,7 +824,9 @@ class OMPLPlanner:
             info.update(status="start is the goal", first_solution_s=0.0, length=0.0)
             return PlanResult(path=[start], info=info)
         with _LOCK:
-            return self._solve(grid, start, goal, budget, seed, t0, info, self.config.mode)
+            return self._solve(
+                grid, start, goal, budget, seed, t0, info, self.config.mode, problem.moves
+            )
 
     def _solve(
         self,
@@ -779,6 +838,7 @@ class OMPLPlanner:
         t0: float,
         info: dict[str, Any],
         mode: str,
+        moves: str,
     ) -> PlanResult:
         ob, og, ou = _ompl_modules()
         # Seed first: every OMPL generator made from here on is determined by the seed. The
@@ -883,6 +943,7 @@ class OMPLPlanner:
             return PlanResult(path=None, samples=samples, info=info, failure=info["status"])
         info["simplified_length"] = None
         path_cell_ids = _kernels().path_cell_ids
+        diagonals = DIAGONAL_CODES[moves]
         if simplify:
             ids = None
             t_simplify = time.perf_counter()
@@ -895,16 +956,16 @@ class OMPLPlanner:
                 # The validator is exact, so simplifying cannot break the path; checking it
                 # costs microseconds and keeps the unsimplified path if it ever did.
                 xy = _vertices(shorter)
-                ids = path_cell_ids(grid, np.array(xy), True)
+                ids = path_cell_ids(grid, np.array(xy), True, diagonals)
                 if len(ids):
                     info["simplified_length"] = shorter.length()
                 else:
                     ids = None
             if ids is None:
                 xy = _vertices(path)
-                ids = path_cell_ids(grid, np.array(xy), False)
+                ids = path_cell_ids(grid, np.array(xy), False, diagonals)
         else:
-            ids = path_cell_ids(grid, np.array(xy), False)
+            ids = path_cell_ids(grid, np.array(xy), False, diagonals)
         if self.config.record_polyline:
             n = len(xy) // 2
             info["polyline"] = [[x, y] for x, y in zip(xy[:n], xy[n:], strict=True)]

@@ -16,6 +16,19 @@ Exploration is epsilon-greedy (greedy ties broken at random) from optimistic ini
 every untried action looks as good as reaching the goal, so the agent tries each once instead of
 wandering, which is what lets it find distant goals within the paper's step limits.
 
+Movement models: it plans under ``problem.moves`` (``gridbench.moves``), with the actions and
+the corner rule of ``gridbench.mdp`` (4 actions for ``"4"``; 8 for ``"octile"`` and
+``"moore"``, and under ``"octile"`` a diagonal past a blocked side cell is a crash), so its
+path is legal under the model. Under ``"4"`` and ``"moore"`` every move costs 1 and the update
+is the one above. Under ``"octile"`` a diagonal costs sqrt(2), and a discount per move would
+make the greedy policy take the fewest moves, not the least cost (two diagonals cost more than
+two axis moves that end in the same row). So a move of cost ``c`` counts as ``c`` time units
+(a semi-MDP discount): ``y = r + gamma**c * max_a' Q(s', a')``, and a move of cost ``c`` into
+the goal earns ``gamma**(c - 1) * r_reach``. Following a path of cost ``C`` to the goal is then
+worth ``gamma**(C - 1) * r_reach``, largest for the least-cost path. (The step reward stays per
+move, as in the environment; with the default 0 it does not matter.) For cost-1 moves the
+factors are exactly ``gamma`` and 1: the 4-connected learner is unchanged.
+
 The learning loop is compiled (numba) and draws its randomness from the query's generator in
 chunks of ``CHUNK_STEPS`` uniforms; the time budget is checked between chunks. Counters:
 ``expansions`` and ``info["updates"]`` are Q updates (one per training move),
@@ -33,6 +46,7 @@ import numba
 import numpy as np
 
 from gridbench import api
+from gridbench import moves as movement
 from gridbench.api import Budget, Cell, PlanResult, Problem
 from gridbench.env import Rewards, transition_table
 
@@ -118,7 +132,8 @@ def _learn(
     episodes: int,
     max_steps: int,
     alpha: float,
-    gamma: float,
+    discounts: np.ndarray,
+    reach_weights: np.ndarray,
     eps_start: float,
     eps_end: float,
     decay_episodes: float,
@@ -129,10 +144,12 @@ def _learn(
     """Q-learning moves until ``uniforms`` (one per move) or the episodes run out.
 
     ``progress`` = [episode, state, step in episode, updates] carries the loop between calls.
-    ``rewards`` = [reach, crash, step]. Each uniform ``x`` both decides and picks: ``x < eps``
-    explores with action ``floor(4 x / eps)``; otherwise ``(x - eps) / (1 - eps)`` picks one of
-    the greedy actions uniformly.
+    ``rewards`` = [reach, crash, step]; per action ``a`` (A = ``table.shape[1]`` of them),
+    ``discounts[a]`` = gamma ** cost and ``reach_weights[a]`` = gamma ** (cost - 1). Each
+    uniform ``x`` both decides and picks: ``x < eps`` explores with action ``floor(A x / eps)``;
+    otherwise ``(x - eps) / (1 - eps)`` picks one of the greedy actions uniformly.
     """
+    actions = table.shape[1]
     episode, state, step, updates = progress[0], progress[1], progress[2], progress[3]
     used = 0
     while episode < episodes and used < uniforms.shape[0]:
@@ -142,17 +159,17 @@ def _learn(
         used += 1
         action = 0
         if x < eps:
-            action = min(int(x / eps * 4.0), 3)
+            action = min(int(x / eps * actions), actions - 1)
         else:
             best = q[state, 0]
-            for b in range(1, 4):
+            for b in range(1, actions):
                 best = max(best, q[state, b])
             ties = 0
-            for b in range(4):
+            for b in range(actions):
                 if q[state, b] == best:
                     ties += 1
             pick = min(int((x - eps) / (1.0 - eps) * ties), ties - 1)
-            for b in range(4):
+            for b in range(actions):
                 if q[state, b] == best:
                     if pick == 0:
                         action = b
@@ -162,12 +179,12 @@ def _learn(
         if nxt < 0:
             target = rewards[1]
         elif nxt == goal:
-            target = rewards[0]
+            target = rewards[0] * reach_weights[action]
         else:
             best = q[nxt, 0]
-            for b in range(1, 4):
+            for b in range(1, actions):
                 best = max(best, q[nxt, b])
-            target = rewards[2] + gamma * best
+            target = rewards[2] + discounts[action] * best
         q[state, action] += alpha * (target - q[state, action])
         updates += 1
         step += 1
@@ -226,8 +243,12 @@ class QLearning:
         max_steps = budget.max_steps or height * width
         episodes = cfg.episodes or budget.train_episodes or DEFAULT_EPISODES
         deadline = t0 + cfg.time_fraction * budget.time_s
-        table = transition_table(grid)
-        q = np.full((height * width, 4), cfg.q_init, dtype=np.float64)
+        table = transition_table(grid, problem.moves)
+        costs = np.array(movement.COSTS[problem.moves])
+        # Exactly gamma and 1 for cost-1 moves (pow is not trusted to be exact there).
+        discounts = np.where(costs == 1.0, cfg.gamma, cfg.gamma**costs)
+        reach_weights = np.where(costs == 1.0, 1.0, cfg.gamma ** (costs - 1.0))
+        q = np.full((height * width, len(costs)), cfg.q_init, dtype=np.float64)
         progress = np.array([0, start, 0, 0], dtype=np.int64)
         stopped = "episodes"
         if start != goal:
@@ -243,7 +264,8 @@ class QLearning:
                     episodes,
                     max_steps,
                     cfg.alpha,
-                    cfg.gamma,
+                    discounts,
+                    reach_weights,
                     cfg.epsilon_start,
                     cfg.epsilon_end,
                     cfg.epsilon_decay * episodes,

@@ -1,4 +1,5 @@
-"""The A* and BFS planners return valid, optimal paths and keep no state between calls."""
+"""The A* and BFS planners return valid, optimal paths under every movement model and keep no
+state between calls."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 import planners.astar as astar_module
 from gridbench.api import Budget, Cell, Planner, PlanResult, Problem
 from gridbench.errors import GridbenchError
-from gridbench.oracle import shortest_path_length
+from gridbench.moves import MODELS, SQRT2, illegal_step, path_cost, reference_distances
 from gridbench.scenarios import generate_scenarios
 from planners.astar import BFS, AStar, SearchConfig, make, make_bfs
 
@@ -19,7 +20,8 @@ FACTORIES = {"astar": make, "bfs": make_bfs}
 
 
 def assert_valid_path(problem: Problem, path: list[Cell] | None) -> None:
-    """``path`` runs from start to goal over free in-bounds cells in 4-connected unit steps."""
+    """``path`` runs from start to goal over free in-bounds cells, each step legal under
+    ``problem.moves`` (``gridbench.moves.illegal_step``)."""
     assert path is not None
     assert all(isinstance(cell, tuple) and len(cell) == 2 for cell in path)
     assert all(isinstance(v, int) for cell in path for v in cell)
@@ -30,31 +32,47 @@ def assert_valid_path(problem: Problem, path: list[Cell] | None) -> None:
     assert (cells[:, 0] >= 0).all() and (cells[:, 0] < height).all()
     assert (cells[:, 1] >= 0).all() and (cells[:, 1] < width).all()
     assert not problem.grid[cells[:, 0], cells[:, 1]].any()
-    assert (np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1).all()
+    for a, b in zip(path, path[1:], strict=False):
+        assert illegal_step(problem.grid, a, b, problem.moves) == "", (a, b, problem.moves)
 
 
-def assert_optimal(problem: Problem, result: PlanResult) -> None:
-    """The result is a valid path as long as the BFS optimum, or None when there is no path."""
-    optimum = shortest_path_length(problem.grid, problem.start, problem.goal)
+def assert_optimal(problem: Problem, result: PlanResult, optimum: float | None = None) -> None:
+    """The result is a valid path whose cost is the optimum (by default that of the pure-Python
+    reference, ``gridbench.moves.reference_distances``), or None when there is no path."""
     if optimum is None:
+        optimum = float(
+            reference_distances(problem.grid, problem.goal, problem.moves)[problem.start]
+        )
+    if np.isinf(optimum):
         assert result.path is None
     else:
         assert_valid_path(problem, result.path)
-        assert len(result.path) - 1 == optimum
+        assert abs(path_cost(result.path, problem.moves) - optimum) <= 1e-9
 
 
-def _random_problem(rng: np.random.Generator, max_side: int = 40) -> Problem:
+def _random_problem(
+    rng: np.random.Generator, max_side: int = 40, moves: str | None = None
+) -> Problem:
+    """A random map (sides 1..max_side, density 0..0.45) and free start and goal; ``moves``
+    drawn at random unless given."""
     height, width = (int(x) for x in rng.integers(1, max_side + 1, size=2))
     grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
     start = (int(rng.integers(height)), int(rng.integers(width)))
     goal = (int(rng.integers(height)), int(rng.integers(width)))
     grid[start] = grid[goal] = False  # a Problem's start and goal are free cells
-    return Problem(grid, start, goal)
+    if moves is None:
+        moves = MODELS[int(rng.integers(len(MODELS)))]
+    return Problem(grid, start, goal, moves)
 
 
 @pytest.fixture(params=sorted(FACTORIES))
 def planner(request: pytest.FixtureRequest) -> Planner:
     return FACTORIES[request.param]()
+
+
+@pytest.fixture(params=MODELS)
+def moves(request: pytest.FixtureRequest) -> str:
+    return request.param
 
 
 def test_planners_satisfy_the_protocol() -> None:
@@ -86,37 +104,71 @@ def test_known_small_map(planner: Planner) -> None:
     assert result.expansions > 0
 
 
-def test_random_grids_are_optimal(planner: Planner) -> None:
+def test_known_small_map_8_connected(planner: Planner) -> None:
+    # Every diagonal towards the goal passes a blocked cell: moore takes them, octile goes
+    # round by axis steps.
+    grid = np.array(
+        [
+            [0, 0, 0, 0],
+            [1, 0, 1, 0],
+            [0, 0, 0, 0],
+        ],
+        dtype=bool,
+    )
+    rng = np.random.default_rng(0)
+    moore = planner.plan(Problem(grid, (0, 0), (2, 3), "moore"), BUDGET, rng)
+    assert_valid_path(Problem(grid, (0, 0), (2, 3), "moore"), moore.path)
+    assert len(moore.path) - 1 == 3  # (0,0) (1,1) (2,2) (2,3), cutting two corners
+    octile = planner.plan(Problem(grid, (0, 0), (2, 3), "octile"), BUDGET, rng)
+    assert octile.path is not None
+    assert_valid_path(Problem(grid, (0, 0), (2, 3), "octile"), octile.path)
+    assert path_cost(octile.path, "octile") == 5.0
+
+
+def test_corner_rule_of_each_model(planner: Planner, moves: str) -> None:
+    # Two free cells touching only at a corner: only moore may step between them.
+    grid = np.array([[0, 1], [1, 0]], dtype=bool)
+    result = planner.plan(Problem(grid, (0, 0), (1, 1), moves), BUDGET, np.random.default_rng(0))
+    assert result.path == ([(0, 0), (1, 1)] if moves == "moore" else None)
+    # One side cell free: octile (and 4) go round by it, moore still cuts the corner.
+    grid[1, 0] = False
+    result = planner.plan(Problem(grid, (0, 0), (1, 1), moves), BUDGET, np.random.default_rng(0))
+    assert result.path == ([(0, 0), (1, 1)] if moves == "moore" else [(0, 0), (1, 0), (1, 1)])
+
+
+def test_random_grids_are_optimal(planner: Planner, moves: str) -> None:
     rng = np.random.default_rng(7)
-    for _ in range(400):
-        problem = _random_problem(rng)
+    for _ in range(300):
+        problem = _random_problem(rng, moves=moves)
         assert_optimal(problem, planner.plan(problem, BUDGET, rng))
 
 
-def test_unreachable_goal_gives_none(planner: Planner) -> None:
+def test_unreachable_goal_gives_none(planner: Planner, moves: str) -> None:
     grid = np.zeros((6, 9), dtype=bool)
     grid[:, 4] = True
-    result = planner.plan(Problem(grid, (0, 0), (5, 8)), BUDGET, np.random.default_rng(0))
+    problem = Problem(grid, (0, 0), (5, 8), moves)
+    result = planner.plan(problem, BUDGET, np.random.default_rng(0))
     assert result.path is None
+    assert result.failure == "the goal is unreachable from the start"
     # Everything on the start's side of the wall is expanded before giving up.
     assert result.expansions == 6 * 4
 
 
 @pytest.mark.parametrize("blocked", ["start", "goal"])
-def test_blocked_endpoint_gives_none(planner: Planner, blocked: str) -> None:
+def test_blocked_endpoint_gives_none(planner: Planner, moves: str, blocked: str) -> None:
     grid = np.zeros((5, 5), dtype=bool)
-    problem = Problem(grid, (0, 0), (4, 4))
+    problem = Problem(grid, (0, 0), (4, 4), moves)
     grid[getattr(problem, blocked)] = True
     assert planner.plan(problem, BUDGET, np.random.default_rng(0)).path is None
 
 
-def test_start_equals_goal(planner: Planner) -> None:
+def test_start_equals_goal(planner: Planner, moves: str) -> None:
     grid = np.zeros((3, 4), dtype=bool)
     for cell in [(0, 0), (1, 2), (2, 3)]:
-        result = planner.plan(Problem(grid, cell, cell), BUDGET, np.random.default_rng(0))
+        result = planner.plan(Problem(grid, cell, cell, moves), BUDGET, np.random.default_rng(0))
         assert result.path == [cell]
         assert result.expansions == 0
-    one = Problem(np.zeros((1, 1), dtype=bool), (0, 0), (0, 0))
+    one = Problem(np.zeros((1, 1), dtype=bool), (0, 0), (0, 0), moves)
     assert planner.plan(one, BUDGET, np.random.default_rng(0)).path == [(0, 0)]
 
 
@@ -127,29 +179,55 @@ def test_out_of_bounds_endpoint_raises(planner: Planner) -> None:
             planner.plan(Problem(grid, start, goal), BUDGET, np.random.default_rng(0))
 
 
-def test_grid_views_and_grid_left_unchanged(planner: Planner) -> None:
+def test_grid_views_and_grid_left_unchanged(planner: Planner, moves: str) -> None:
     rng = np.random.default_rng(3)
     base = rng.random((60, 50)) < 0.2
     view = base[::2, ::-1]
     before = view.copy()
-    problem = Problem(view, (0, 0), (29, 24))
-    assert_optimal(problem, planner.plan(problem, BUDGET, rng))
+    view_problem = Problem(view, (0, 0), (29, 24), moves)
+    result = planner.plan(view_problem, BUDGET, rng)
+    assert_optimal(view_problem, result)
+    copied = planner.plan(Problem(view.copy(), (0, 0), (29, 24), moves), BUDGET, rng)
+    assert copied.path == result.path
     np.testing.assert_array_equal(view, before)
 
 
-def test_astar_tie_break_walks_straight_on_open_maps() -> None:
+@pytest.mark.parametrize(("moves", "expansions"), [("4", 44 + 55), ("octile", 55), ("moore", 55)])
+def test_astar_tie_break_walks_straight_on_open_maps(moves: str, expansions: int) -> None:
     # Preferring larger g on equal f expands only the cells of one shortest path.
     grid = np.zeros((50, 70), dtype=bool)
-    problem = Problem(grid, (3, 5), (47, 60))
+    problem = Problem(grid, (3, 5), (47, 60), moves)
     result = make().plan(problem, BUDGET, np.random.default_rng(0))
     assert_optimal(problem, result)
-    assert result.expansions == 44 + 55
+    assert result.expansions == expansions
     assert make_bfs().plan(problem, BUDGET, np.random.default_rng(0)).expansions > 1000
+
+
+def test_octile_costs_are_exact() -> None:
+    # 40 diagonals and 7 axis steps, as the model defines them; and the float sum agrees.
+    grid = np.zeros((41, 48), dtype=bool)
+    problem = Problem(grid, (0, 0), (40, 47), "octile")
+    for factory in FACTORIES.values():
+        result = factory().plan(problem, BUDGET, np.random.default_rng(0))
+        steps = np.abs(np.diff(np.array(result.path), axis=0)).sum(axis=1)
+        assert (steps == 2).sum() == 40 and (steps == 1).sum() == 7
+        assert path_cost(result.path, "octile") == pytest.approx(7 + 40 * SQRT2, abs=1e-12)
+
+
+def test_octile_open_list_that_outgrows_its_room_is_retried() -> None:
+    # The octile search starts with n + 1024 open-list slots and, if that was short, reruns
+    # with the 8n + 1 that always suffice; the answer is the same.
+    grid = np.zeros((20, 20), dtype=bool)
+    for informed in (True, False):
+        path, expansions = astar_module._octile_search(grid, 0, 399, 10**9, informed, 4)
+        assert expansions == -1 and len(path) == 0
+        path, expansions = astar_module._octile(grid, 0, 399, 10**9, informed)
+        assert len(path) == 20 and expansions > 0
 
 
 def test_interleaved_problems_are_independent(planner: Planner) -> None:
     rng = np.random.default_rng(11)
-    problems = [_random_problem(rng, max_side=64) for _ in range(20)]
+    problems = [_random_problem(rng, max_side=64) for _ in range(30)]
     fresh = type(planner)()
     alone = [fresh.plan(p, BUDGET, rng) for p in problems]
     for _ in range(3):
@@ -161,7 +239,7 @@ def test_interleaved_problems_are_independent(planner: Planner) -> None:
 
 def test_concurrent_threads_agree(planner: Planner) -> None:
     rng = np.random.default_rng(12)
-    problems = [_random_problem(rng, max_side=64) for _ in range(40)]
+    problems = [_random_problem(rng, max_side=64) for _ in range(60)]
     expected = [planner.plan(p, BUDGET, rng) for p in problems]
     with ThreadPoolExecutor(max_workers=2) as pool:
         got = list(pool.map(lambda p: planner.plan(p, BUDGET, np.random.default_rng(0)), problems))
@@ -185,17 +263,21 @@ def test_bad_max_expansions_is_rejected(name: str, value: object) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(FACTORIES))
-def test_max_expansions_limits_the_search(name: str) -> None:
-    grid = np.zeros((20, 20), dtype=bool)
-    problem = Problem(grid, (0, 0), (19, 19))
+def test_max_expansions_limits_the_search(name: str, moves: str) -> None:
+    grid = np.random.default_rng(5).random((20, 20)) < 0.2
+    grid[0, 0] = grid[19, 19] = False
+    problem = Problem(grid, (0, 0), (19, 19), moves)
     rng = np.random.default_rng(0)
     full = FACTORIES[name]().plan(problem, BUDGET, rng)
-    assert full.path is not None
+    assert full.path is not None and full.expansions > 1
     enough = FACTORIES[name](max_expansions=full.expansions).plan(problem, BUDGET, rng)
     assert enough.path == full.path
     short = FACTORIES[name](max_expansions=full.expansions - 1).plan(problem, BUDGET, rng)
     assert short.path is None
     assert short.expansions == full.expansions - 1
+    assert short.failure == f"gave up after max_expansions={full.expansions - 1}"
+    none = FACTORIES[name](max_expansions=0).plan(problem, BUDGET, rng)
+    assert none.path is None and none.expansions == 0
     assert FACTORIES[name](max_expansions=None).config == SearchConfig()
 
 
@@ -234,3 +316,50 @@ def test_astar_matches_bfs_optimum_on_ten_thousand_scenarios() -> None:
             assert len(bfs.plan(problem, BUDGET, rng).path) - 1 == scenario.optimal
             checked += 1
     assert checked >= 10_000
+
+
+def _reference_scenarios(moves: str, count: int, seed: int) -> list[tuple[Problem, float]]:
+    """``count`` scenarios under ``moves`` with their optimal costs by the pure-Python
+    reference: random maps (sides 1..40, density 0..0.45), one goal and five starts per map
+    (any free cells: some are cut off from the goal)."""
+    rng = np.random.default_rng(seed)
+    scenarios: list[tuple[Problem, float]] = []
+    while len(scenarios) < count:
+        height, width = (int(x) for x in rng.integers(1, 41, size=2))
+        grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
+        goal = (int(rng.integers(height)), int(rng.integers(width)))
+        grid[goal] = False
+        dist = reference_distances(grid, goal, moves)
+        rows, cols = np.nonzero(~grid)
+        for i in rng.integers(len(rows), size=5):
+            start = (int(rows[i]), int(cols[i]))
+            scenarios.append((Problem(grid, start, goal, moves), float(dist[start])))
+    return scenarios[:count]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_astar_and_bfs_match_the_reference_on_ten_thousand_scenarios(model: str) -> None:
+    scenarios = _reference_scenarios(model, 10_000, seed=MODELS.index(model))
+    assert sum(np.isinf(optimum) for _, optimum in scenarios) > 100  # unreachable pairs too
+    assert max(optimum for _, optimum in scenarios if np.isfinite(optimum)) > 40
+    astar, bfs = make(), make_bfs()
+    rng = np.random.default_rng(0)
+    for problem, optimum in scenarios:
+        assert_optimal(problem, astar.plan(problem, BUDGET, rng), optimum)
+        assert_optimal(problem, bfs.plan(problem, BUDGET, rng), optimum)
+
+
+@pytest.mark.parametrize("model", ["octile", "moore"])
+@pytest.mark.parametrize(
+    ("generator", "params"),
+    [("maze", {"loops": 0.0}), ("maze", {"loops": 0.2}), ("rooms", {"room_size": 6})],
+)
+def test_long_searches_match_the_reference(model: str, generator: str, params: dict) -> None:
+    # Mazes and rooms make long, winding searches, whose f climbs far above the start's.
+    astar, bfs = make(), make_bfs()
+    rng = np.random.default_rng(0)
+    for scenario in generate_scenarios(generator, params, 48, 48, 20, seed=3, moves=model):
+        problem = Problem(scenario.grid, scenario.start, scenario.goal, model)
+        optimum = float(reference_distances(problem.grid, problem.goal, model)[problem.start])
+        assert_optimal(problem, astar.plan(problem, BUDGET, rng), optimum)
+        assert_optimal(problem, bfs.plan(problem, BUDGET, rng), optimum)

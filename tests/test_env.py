@@ -29,6 +29,7 @@ from gridbench.env import (
     transition_table,
 )
 from gridbench.errors import GridbenchError
+from gridbench.moves import MODELS, STEPS, illegal_step, reference_distances
 from gridbench.oracle import bfs_distances
 from gridbench.scenarios import (
     DistributionSource,
@@ -506,11 +507,12 @@ def _scenario_of(planes: np.ndarray) -> Problem:
     return Problem(planes[1].astype(bool), agent, tuple(int(v) for v in goal[0]))
 
 
+@pytest.mark.parametrize("moves", MODELS)
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-def test_vector_env_steps_like_single_envs(mode: AutoresetMode) -> None:
+def test_vector_env_steps_like_single_envs(mode: AutoresetMode, moves: str) -> None:
     n = 16
-    envs = GridNavVectorEnv(n, SUITE_8, max_steps=6, autoreset_mode=mode)
-    singles = [GridNavEnv(SUITE_8, max_steps=6) for _ in range(n)]
+    envs = GridNavVectorEnv(n, SUITE_8, max_steps=6, autoreset_mode=mode, moves=moves)
+    singles = [GridNavEnv(SUITE_8, max_steps=6, moves=moves) for _ in range(n)]
     obs, info = envs.reset(seed=11)
     for i, env in enumerate(singles):
         single_obs, single_info = env.reset(options={"scenario": _scenario_of(obs[i])})
@@ -520,7 +522,7 @@ def test_vector_env_steps_like_single_envs(mode: AutoresetMode) -> None:
     restarting = np.zeros(n, dtype=bool)
     seen = {"terminated": 0, "truncated": 0, "reached": 0}
     for _ in range(200):
-        actions = rng.integers(0, 4, size=n)
+        actions = rng.integers(0, len(STEPS[moves]), size=n)
         obs, rewards, terminated, truncated, info = envs.step(actions)
         assert not (terminated & truncated).any()
         for i, env in enumerate(singles):
@@ -671,3 +673,177 @@ def test_episodes_save_and_restore_their_state_exactly() -> None:
     again.restore(saved)
     for (a, r, g), (a2, r2, g2) in zip(expected, play(again, actions2, 40), strict=True):
         assert (a == a2).all() and (r == r2).all() and (g == g2).all()
+
+
+# -- movement models (gridbench.moves) ----------------------------------------------------------
+
+#: A 3x3 map with one obstacle in the middle of the top row.
+NOTCH = np.array([[0, 1, 0], [0, 0, 0], [0, 0, 0]], dtype=bool)
+UP_LEFT, UP_RIGHT, DOWN_LEFT, DOWN_RIGHT = range(4, 8)
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+@pytest.mark.parametrize("observation", ["grid", "image"])
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_check_env_passes_under_every_model(
+    moves: str, observation: str, render_mode: str | None
+) -> None:
+    env = gymnasium.make(ENV_ID, moves=moves, observation=observation, render_mode=render_mode)
+    assert env.action_space == gymnasium.spaces.Discrete(8)
+    check_env(env.unwrapped)
+
+
+def test_the_action_spaces_follow_the_model() -> None:
+    assert GridNavEnv().action_space == gymnasium.spaces.Discrete(4)
+    assert GridNavEnv(moves=4).moves == "4"
+    for moves in MODELS:
+        envs = GridNavVectorEnv(3, moves=moves)
+        assert envs.single_action_space == gymnasium.spaces.Discrete(len(STEPS[moves]))
+    with pytest.raises(GridbenchError, match="moves: 'hex' is not a movement model"):
+        GridNavEnv(moves="hex")
+    with pytest.raises(GridbenchError, match="moves: 6 is not a movement model"):
+        GridNavVectorEnv(2, moves=6)
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+def test_the_eight_actions_follow_the_documented_order(moves: str) -> None:
+    assert STEPS[moves][4:] == ((-1, -1), (-1, 1), (1, -1), (1, 1))
+    env = GridNavEnv(Problem(np.zeros((3, 3), bool), (1, 1), (0, 0)), moves=moves)
+    for action, (dr, dc) in enumerate(STEPS[moves]):
+        env.reset(seed=0)
+        _, reward, terminated, _, _ = env.step(action)
+        assert env.agent == (1 + dr, 1 + dc)
+        assert (reward, terminated) == ((1.0, True) if action == UP_LEFT else (0.0, False))
+    with pytest.raises(ValueError, match=r"action must be in 0..7 \(up, .*down-right\), got 8"):
+        env.step(8)
+    envs = GridNavVectorEnv(2, moves=moves)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"in 0..7 .*environment 1 got 8"):
+        envs.step(np.array([7, 8]))
+
+
+def test_a_diagonal_past_a_blocked_side_cell_crashes_under_octile_only() -> None:
+    # From (0, 0) down-right to (1, 1) passes the obstacle (0, 1): illegal under octile (a
+    # crash: the agent stays), legal under moore. From (1, 0) up-right is into the obstacle.
+    for moves, crash in (("octile", True), ("moore", False)):
+        env = GridNavEnv(Problem(NOTCH, (0, 0), (2, 2)), moves=moves)
+        env.reset(seed=0)
+        _, reward, terminated, _, _ = env.step(DOWN_RIGHT)
+        assert (reward, terminated) == ((-1.0, True) if crash else (0.0, False))
+        assert env.agent == ((0, 0) if crash else (1, 1))
+        env.reset(seed=0)
+        env.step(DOWN)  # (1, 0)
+        _, reward, terminated, _, _ = env.step(UP_RIGHT)  # into the obstacle
+        assert (reward, terminated, env.agent) == (-1.0, True, (1, 0))
+
+
+@pytest.mark.parametrize("moves", MODELS)
+def test_transition_table_is_the_models_rule_and_the_envs(moves: str) -> None:
+    batch = DistributionSource(size=6, max_distance=30).draw(6, np.random.default_rng(1))
+    for i in range(len(batch)):
+        grid, _, goal, _ = batch.cells(i)
+        table = transition_table(grid, moves)
+        assert table.shape == (36, len(STEPS[moves]))
+        reachable = bfs_distances(grid, goal).ravel() > 0
+        env = GridNavEnv(Problem(grid, divmod(int(np.argmax(reachable)), 6), goal), moves=moves)
+        for cell in np.flatnonzero(~grid.ravel()):
+            here = divmod(int(cell), 6)
+            for action, (dr, dc) in enumerate(STEPS[moves]):
+                there = (here[0] + dr, here[1] + dc)
+                legal = (
+                    0 <= there[0] < 6
+                    and 0 <= there[1] < 6
+                    and not grid[there]
+                    and not illegal_step(grid, here, there, moves)
+                )
+                assert table[cell, action] == (there[0] * 6 + there[1] if legal else -1)
+                if not reachable[cell]:  # a fixed scenario's goal must be reachable
+                    continue
+                env.reset(options={"scenario": Problem(grid, here, goal)})
+                _, reward, terminated, _, _ = env.step(action)
+                assert env.agent == (there if legal else here)
+                assert (reward == -1.0) == (not legal)
+                assert terminated == (not legal or there == goal)
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+def test_the_optimum_in_info_is_the_models(moves: str) -> None:
+    env = GridNavEnv(SUITE_8, moves=moves)
+    envs = GridNavVectorEnv(32, SUITE_8, moves=moves)
+    obs, info = envs.reset(seed=4)
+    assert info["optimal"].dtype == np.float64
+    for i in range(32):
+        problem = _scenario_of(obs[i])
+        expected = reference_distances(problem.grid, problem.goal, moves)[problem.start]
+        assert info["optimal"][i] == pytest.approx(expected, abs=1e-9)
+        assert envs.optimal[i] == info["optimal"][i]
+        _, single = env.reset(options={"scenario": problem})
+        assert isinstance(single["optimal"], float)
+        assert single["optimal"] == pytest.approx(expected, abs=1e-9)
+    for _ in range(5):
+        _, info = env.reset()
+        grid, start, goal = env.grid, env.agent, env.goal
+        assert info["optimal"] == pytest.approx(reference_distances(grid, goal, moves)[start])
+    # The 4-connected optimum stays the BFS length, an int.
+    _, info = corridor_env().reset(seed=0)
+    assert info["optimal"] == 5 and isinstance(info["optimal"], int)
+
+
+def test_the_model_defaults_to_the_sources() -> None:
+    assert GridNavEnv(Problem(CORRIDOR, (0, 0), (2, 3), moves="moore")).moves == "moore"
+    suite = load_suite(SUITE_8)
+    octile_suite = suite.with_moves("octile")
+    assert GridNavEnv(octile_suite).moves == "octile"
+    assert GridNavVectorEnv(2, octile_suite).moves == "octile"
+    assert GridNavEnv(octile_suite, moves="4").moves == "4"  # an explicit model wins
+    assert GridNavEnv(suite).moves == GridNavEnv().moves == "4"
+    mixed = [Problem(CORRIDOR, (0, 0), (2, 3)), Problem(CORRIDOR, (0, 0), (2, 3), moves="moore")]
+    with pytest.raises(GridbenchError, match="different movement models"):
+        GridNavEnv(mixed)
+    assert GridNavEnv(mixed, moves="octile").action_space.n == 8
+    # A scenario source made elsewhere says its model; another one is refused.
+    moore_source = DistributionSource(size=5, moves="moore")
+    assert GridNavEnv(moore_source).moves == "moore"
+    with pytest.raises(GridbenchError, match="draws under movement model moore, not octile"):
+        GridNavVectorEnv(2, moore_source, moves="octile")
+
+
+def test_fixed_scenarios_are_taken_under_the_model() -> None:
+    # (0, 0) and (1, 1) touch only diagonally: reachable under moore alone.
+    grid = np.array([[0, 1], [1, 0]], dtype=bool)
+    env = GridNavEnv(Problem(grid, (0, 0), (1, 1)), moves="moore")
+    _, info = env.reset(seed=0)
+    assert info["optimal"] == 1.0
+    assert env.step(DOWN_RIGHT)[1:3] == (1.0, True)
+    with pytest.raises(GridbenchError, match="cannot be reached"):
+        GridNavEnv(Problem(grid, (0, 0), (1, 1)), moves="octile")
+    with pytest.raises(GridbenchError, match="cannot be reached"):
+        corridor_env(moves="octile").reset(options={"scenario": Problem(grid, (0, 0), (1, 1))})
+
+
+def test_episodes_save_and_restore_exactly_under_octile() -> None:
+    from gridbench.mdp import Episodes
+
+    source = DistributionSource.from_suite(load_suite(SUITE_5).with_moves("octile"))
+    with pytest.raises(GridbenchError, match="draws under movement model octile; these episo"):
+        Episodes(source, 4, moves="moore")
+    with pytest.raises(GridbenchError, match="draws under movement model 4; these episodes"):
+        Episodes(DistributionSource.from_suite(load_suite(SUITE_5)), 4, moves="octile")
+    draws, actions = np.random.default_rng(1), np.random.default_rng(2)
+    episodes = Episodes(source, 4, draws, batch_size=8, moves="octile")
+    episodes.reset()
+    assert episodes.optimal.dtype == np.float64
+    for _ in range(10):
+        episodes.reset(episodes.step(actions.integers(8, size=4)).done)
+    saved, rngs = episodes.state(), (draws.bit_generator.state, actions.bit_generator.state)
+    again_draws, again_actions = np.random.default_rng(), np.random.default_rng()
+    again_draws.bit_generator.state, again_actions.bit_generator.state = rngs
+    again = Episodes(source, 4, again_draws, batch_size=8, moves="octile")
+    again.restore(saved)
+    for _ in range(30):
+        a = actions.integers(8, size=4)
+        t, t2 = episodes.step(a), again.step(again_actions.integers(8, size=4))
+        assert (t.next_agents == t2.next_agents).all() and (t.rewards == t2.rewards).all()
+        np.testing.assert_array_equal(episodes.optimal, again.optimal)
+        episodes.reset(t.done)
+        again.reset(t2.done)

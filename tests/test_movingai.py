@@ -372,3 +372,186 @@ def test_fuzz_parse_scen_raises_only_gridbench_errors(first, lines, raw):
     for e in entries:
         assert 0 <= e.start[0] < e.height and 0 <= e.start[1] < e.width
         assert 0 <= e.goal[0] < e.height and 0 <= e.goal[1] < e.width
+
+
+# --- MovingAI in its own terms: moves: octile --------------------------------------------------
+
+
+@needs_data
+@pytest.mark.slow
+def test_octile_oracle_equals_the_published_length_on_every_scen_line():
+    from gridbench.oracle import distances
+
+    lines = 0
+    for scen in shared_scens():
+        entries = read_scen(scen)
+        grid = read_map(scen.with_name(entries[0].map))
+        for e in entries:
+            d = distances(grid, e.goal, "octile")[e.start]
+            assert abs(d - e.optimal) <= 1e-4, f"{scen.name}:{e.line}: {d} != {e.optimal}"
+            lines += 1
+    assert lines == 2630
+
+
+@needs_data
+@pytest.mark.slow
+def test_astar_octile_returns_a_valid_path_of_the_published_cost_on_every_scen_line():
+    from gridbench import registry
+    from gridbench.api import Budget, Problem
+    from gridbench.moves import illegal_step, path_cost
+
+    planner = registry.make("astar")
+    budget = Budget(time_s=60.0)
+    rng = np.random.default_rng(0)
+    lines = 0
+    for scen in shared_scens():
+        entries = read_scen(scen)
+        grid = read_map(scen.with_name(entries[0].map))
+        for e in entries:
+            where = f"{scen.name}:{e.line}"
+            result = planner.plan(Problem(grid, e.start, e.goal, moves="octile"), budget, rng)
+            path = [(int(r), int(c)) for r, c in result.path or []]
+            assert path and path[0] == e.start and path[-1] == e.goal, where
+            assert not any(grid[cell] for cell in path), where
+            for a, b in zip(path, path[1:], strict=False):
+                assert not illegal_step(grid, a, b, "octile"), f"{where}: {a} -> {b}"
+            assert abs(path_cost(path, "octile") - e.optimal) <= 1e-4, where
+            lines += 1
+    assert lines == 2630
+
+
+@needs_data
+def test_the_octile_suite_takes_every_published_length_as_the_optimum(tmp_path, monkeypatch):
+    from gridbench.suite import load_suite
+
+    monkeypatch.chdir(tmp_path)
+    octile = load_suite("movingai/sample10-octile", maps_dirs=[SHARED_MOVINGAI])
+    plain = load_suite("movingai/sample10", maps_dirs=[SHARED_MOVINGAI])
+    assert octile.moves == "octile" and octile.count == plain.count == 2630
+    report = octile.scenario_report()
+    assert report.used == report.lines == 2630 and not report.skipped
+    scenarios = octile.scenarios()
+    assert all(s.optimal == s.octile_optimal for s in scenarios)
+    assert any(s.optimal != int(s.optimal) for s in scenarios)
+    # The shipped file and `--moves octile` on the 4-connected suite are the same benchmark.
+    overridden = plain.with_moves("octile")
+    assert [(s.id, s.optimal) for s in overridden.scenarios()] == [
+        (s.id, s.optimal) for s in scenarios
+    ]
+    assert overridden.hash == octile.hash != plain.hash
+    # 4-connected optima stay BFS step counts, never below the octile length.
+    for four, eight in zip(plain.scenarios(), scenarios, strict=True):
+        assert type(four.optimal) is int and four.optimal >= eight.optimal - 1e-9
+
+
+MAP_6x4 = b"type octile\nheight 4\nwidth 6\nmap\n......\n......\n......\n......\n"
+
+
+def octile_scen_suite(tmp_path, map_bytes: bytes, lines: list[str], moves: str = "octile"):
+    from conftest import write_suite
+
+    tmp_path.mkdir(exist_ok=True)
+    (tmp_path / "m.map").write_bytes(map_bytes)
+    (tmp_path / "m.scen").write_text("version 1\n" + "".join(f"{line}\n" for line in lines))
+    text = f"moves: {moves}\nmap: {{source: movingai, files: [m.map], scen: '{{stem}}.scen'}}\n"
+    return write_suite(tmp_path / "s.yaml", text)
+
+
+def scen_line(start, goal, length, width=6, height=4) -> str:
+    (sx, sy), (gx, gy) = start, goal
+    return f"0\tm.map\t{width}\t{height}\t{sx}\t{sy}\t{gx}\t{gy}\t{length}"
+
+
+def test_a_disagreeing_length_is_skipped_and_reported(tmp_path):
+    from gridbench.scenarios import SKIP_DISAGREES
+    from gridbench.suite import load_suite
+
+    right = 3 * math.sqrt(2) + 2
+    path = octile_scen_suite(
+        tmp_path,
+        MAP_6x4,
+        [
+            scen_line((0, 0), (5, 3), f"{right:.8f}"),
+            scen_line((0, 0), (5, 2), "7"),
+            scen_line((0, 0), (5, 0), "5"),
+        ],
+    )
+    suite = load_suite(path)
+    report = suite.scenario_report()
+    assert report.skipped == {SKIP_DISAGREES: 1} and report.used == 2
+    assert report.first[SKIP_DISAGREES] == "m.scen:3: 7 in the file, 5.82843 by gridbench"
+    assert [s.origin for s in suite.scenarios()] == ["m.scen:2", "m.scen:4"]
+    assert suite.scenarios()[0].optimal == pytest.approx(right, abs=1e-8)
+    # Under 4-connected moves the same lines are all kept, with their BFS optima.
+    four = load_suite(path).with_moves("4")
+    assert [s.optimal for s in four.scenarios()] == [8, 7, 5] and not four.scenario_report().skipped
+    proc = run_cli("show", str(path))
+    assert proc.returncode == 0, proc.stderr
+    assert "1 optimal_length disagrees with gridbench's octile optimum, first m.scen:3" in (
+        proc.stdout
+    )
+
+
+def test_a_pair_unreachable_on_the_map_is_one_line_exit_2_and_loses_nothing(tmp_path):
+    import sqlite3
+
+    db = tmp_path / "r.sqlite"
+    good = octile_scen_suite(tmp_path / "good", MAP_6x4, [scen_line((0, 0), (5, 3), "6.24264069")])
+    proc = run_cli("run", str(good), "--db", str(db), "--planners", "bfs", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    with sqlite3.connect(db) as conn:
+        before = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
+    assert before == 1
+    walled = MAP_6x4.replace(b"......", b"..@...")
+    path = octile_scen_suite(
+        tmp_path, walled, [scen_line((0, 0), (1, 1), "1.41421356"), scen_line((0, 0), (5, 0), "5")]
+    )
+    for command in ("show", str(path)), ("run", str(path), "--db", str(db), "--planners", "bfs"):
+        proc = run_cli(*command)
+        assert proc.returncode == 2
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+        assert "m.scen:3: goal (x=5, y=0) cannot be reached from start (x=0, y=0)" in lines[0]
+        assert "octile moves" in lines[0]
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM results").fetchone()[0] == before
+
+
+def test_a_start_on_a_blocked_cell_is_an_error(tmp_path):
+    from gridbench.suite import SuiteError, load_suite
+
+    blocked = MAP_6x4.replace(b"......\n......\n", b"@.....\n......\n", 1)
+    for moves in ("4", "octile", "moore"):
+        path = octile_scen_suite(tmp_path, blocked, [scen_line((0, 0), (1, 1), "1")], moves)
+        with pytest.raises(SuiteError, match=r"m.scen:2: start \(x=0, y=0\) is a blocked cell"):
+            load_suite(path).scenarios()
+
+
+def test_pairs_the_water_rule_cuts_apart_are_skipped_under_every_model(tmp_path):
+    from gridbench.scenarios import SKIP_BLOCKED, skip_unreachable
+    from gridbench.suite import load_suite
+
+    wet = MAP_6x4.replace(b"......", b"..W...")
+    lines = [
+        scen_line((0, 0), (5, 0), "5"),
+        scen_line((0, 0), (2, 0), "2"),
+        scen_line((0, 0), (1, 1), "1.41421356"),
+    ]
+    for moves in ("4", "octile", "moore"):
+        suite = load_suite(octile_scen_suite(tmp_path, wet, lines, moves))
+        report = suite.scenario_report()
+        assert report.skipped == {skip_unreachable(moves): 1, SKIP_BLOCKED: 1}, moves
+        assert report.first == {skip_unreachable(moves): "m.scen:2", SKIP_BLOCKED: "m.scen:3"}
+        assert [s.origin for s in suite.scenarios()] == ["m.scen:4"]
+    assert skip_unreachable("4") == "not 4-connected reachable"
+
+
+def test_moore_pairs_may_cut_corners(tmp_path):
+    from gridbench.suite import SuiteError, load_suite
+
+    corners = b"type octile\nheight 2\nwidth 2\nmap\n.@\n@.\n"
+    line = scen_line((0, 0), (1, 1), "1.41421356", width=2, height=2)
+    moore = load_suite(octile_scen_suite(tmp_path, corners, [line], "moore"))
+    assert [s.optimal for s in moore.scenarios()] == [1.0]
+    with pytest.raises(SuiteError, match=r"m.scen:2: goal .* cannot be reached .* with 4 moves"):
+        load_suite(octile_scen_suite(tmp_path, corners, [line], "4")).scenarios()

@@ -23,6 +23,7 @@ from conftest import ROOT, cli_env, run_cli, write_plugin, write_suite
 from gridbench.api import Budget, Problem
 from gridbench.errors import GridbenchError
 from gridbench.metrics import validate_path
+from gridbench.moves import illegal_step, path_cost
 from gridbench.scenarios import generate_scenarios
 from gridbench.suite import load_suite
 
@@ -226,6 +227,66 @@ def test_corner_step_goes_through_the_free_side_cell(blocked_side):
     assert not grid[cells[1]]
 
 
+def _legal_under(grid: np.ndarray, cells: list, moves: str) -> bool:
+    """Whether every step of ``cells`` is legal under ``moves`` (free end cells, neighbours,
+    the corner rule)."""
+    return all(
+        not grid[b] and not illegal_step(grid, a, b, moves)
+        for a, b in zip(cells, cells[1:], strict=False)
+    )
+
+
+def test_merged_walks_take_diagonals_where_the_model_allows_them():
+    k = adapter._kernels()
+    # A 45-degree segment through corners on an empty map: all diagonal steps, both models.
+    grid = np.zeros((4, 4), dtype=np.bool_)
+    xs, ys = np.array([0.5, 3.5]), np.array([0.5, 3.5])
+    walk = k.polyline_cells(grid, xs, ys)
+    assert len(walk) == 7
+    for code in (1, 2):
+        assert k.merge_diagonals(grid, walk, code == 2).tolist() == [[i, i] for i in range(4)]
+    # A shallow segment from cell (0, 0) to cell (1, 3) walks (0, 1), (0, 2), then down into
+    # (1, 2). The turn (0, 1) -> (0, 2) -> (1, 2) would be the diagonal (0, 1) -> (1, 2) past
+    # the blocked (1, 1): moore takes it, octile keeps the axis steps and joins the next turn.
+    grid = np.zeros((2, 4), dtype=np.bool_)
+    grid[1, 1] = True
+    xs, ys = np.array([0.5, 3.5]), np.array([0.4, 1.6])
+    walk = k.polyline_cells(grid, xs, ys)
+    assert walk.tolist() == [[0, 0], [0, 1], [0, 2], [1, 2], [1, 3]]
+    assert k.merge_diagonals(grid, walk, False).tolist() == [[0, 0], [0, 1], [0, 2], [1, 3]]
+    assert k.merge_diagonals(grid, walk, True).tolist() == [[0, 0], [0, 1], [1, 2], [1, 3]]
+    assert adapter._merge_diagonals(grid, walk, False).tolist() == [[0, 0], [0, 1], [0, 2], [1, 3]]
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+def test_merged_walks_are_legal_touched_cheaper_and_compiled_like_python(moves):
+    k = adapter._kernels()
+    code = adapter.DIAGONAL_CODES[moves]
+    rng = np.random.default_rng(7)
+    side = 10
+    checked = merged = 0
+    while checked < 150:
+        grid = rng.random((side, side)) < 0.2
+        points = rng.uniform(0, side, (int(rng.integers(2, 6)), 2))
+        if rng.integers(2):  # corners and centres
+            points = np.round(points * 2) / 2
+        xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+        if not k.polyline_is_free(grid, xs, ys):
+            continue
+        checked += 1
+        xy = np.concatenate([xs, ys])
+        walk = [divmod(i, side) for i in k.path_cell_ids(grid, xy, False, 0).tolist()]
+        ids = k.path_cell_ids(grid, xy, False, code).tolist()
+        assert ids == adapter._path_cell_ids(grid, xy, False, code).tolist()
+        cells = [divmod(i, side) for i in ids]
+        assert cells[0] == walk[0] and cells[-1] == walk[-1]
+        assert _legal_under(grid, cells, moves)
+        assert set(cells) <= set(walk)  # only cells the polyline touches
+        assert path_cost(cells, moves) <= path_cost(walk, moves) + 1e-9
+        merged += len(cells) < len(walk)
+    assert merged > 50
+
+
 # --------------------------------------------------------------------------------------------
 # Discovery, registry, configuration.
 # --------------------------------------------------------------------------------------------
@@ -320,6 +381,29 @@ def test_every_planner_returns_valid_paths_and_records_what_it_did(planners):
             assert info["simplified_length"] >= straight - 1e-9
             assert res.samples >= 1 and info["motion_checks"] >= 1
         json.dumps(res.info)  # the store keeps info as JSON
+
+
+def test_paths_are_valid_under_every_model_and_no_dearer_than_4_connected(planners):
+    """The same query (same seed, so the same OMPL solution) under each movement model: a
+    path valid under the model, whose cost is at most the 4-connected path's."""
+    suite, scenarios = subset(ROOT / "suites" / "random_32x32.yaml", 10)
+    diagonal_steps = 0
+    for name, planner in planners.items():
+        for s in scenarios:
+            costs = {}
+            for moves in ("4", "octile", "moore"):
+                problem = Problem(s.grid, s.start, s.goal, moves)
+                res = planner.plan(problem, suite.budget, query_rng(s.index))
+                cells, reason = validate_path(s.grid, s.start, s.goal, res.path, moves=moves)
+                assert cells is not None, (name, moves, s.index, reason)
+                costs[moves] = path_cost(cells, moves)
+                diagonal_steps += sum(
+                    a[0] != b[0] and a[1] != b[1] for a, b in zip(cells, cells[1:], strict=False)
+                )
+            if name not in TIMING_DEPENDENT:
+                assert costs["octile"] <= costs["4"] + 1e-9, (name, s.index, costs)
+                assert costs["moore"] <= costs["octile"] + 1e-9, (name, s.index, costs)
+    assert diagonal_steps > 0
 
 
 @pytest.mark.parametrize("name", ["RRT", "RRTConnect"])

@@ -11,6 +11,7 @@ from gridbench.api import Budget, Problem
 from gridbench.env import GridNavEnv, transition_table
 from gridbench.errors import GridbenchError
 from gridbench.metrics import validate_path
+from gridbench.moves import SQRT2, path_cost, reference_distances
 from gridbench.oracle import shortest_path_length
 from gridbench.store import Store
 from gridbench.suite import load_suite
@@ -162,3 +163,63 @@ def test_gridbench_run_on_random_8x8(tmp_path) -> None:
     accuracy = np.mean([row["accuracy"] for row in rows if row["success"]])
     assert success >= 0.99 and accuracy >= 0.99
     assert all(row["info"]["episodes"] == 2000 for row in rows)
+
+
+# -- movement models --------------------------------------------------------------------------
+
+#: An open 3x6 map: under octile many paths of 5 moves lead from (1, 0) to (1, 5), and only the
+#: straight one costs 5 (the others take diagonals at sqrt(2)).
+OPEN = np.zeros((3, 6), dtype=bool)
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+@pytest.mark.parametrize(
+    ("grid", "start", "goal"), [(DETOUR, (0, 0), (0, 4)), (OPEN, (1, 0), (1, 5))]
+)
+def test_it_learns_a_least_cost_path_under_the_model(moves, grid, start, goal) -> None:
+    planner = make().planner
+    optimum = reference_distances(grid, goal, moves)[start]
+    for seed in range(5):
+        result = planner.plan(
+            Problem(grid, start, goal, moves), BUDGET, np.random.default_rng(seed)
+        )
+        cells, reason = validate_path(grid, start, goal, result.path, 25, moves=moves)
+        assert cells is not None, reason
+        assert path_cost(cells, moves) == pytest.approx(optimum, abs=1e-9)
+    # The models differ on the detour: moore cuts the obstacle's corners, octile may not.
+    assert reference_distances(DETOUR, (0, 4), "moore")[0, 0] == 4
+    assert reference_distances(DETOUR, (0, 4), "octile")[0, 0] == pytest.approx(4 + 2 * SQRT2)
+
+
+def test_under_octile_it_never_cuts_a_corner() -> None:
+    # The only 2-move route from (0, 0) to (1, 1) is the diagonal past the obstacle (0, 1):
+    # legal under moore, a crash under octile (which goes round: 2 axis moves).
+    grid = np.array([[0, 1], [0, 0]], dtype=bool)
+    planner = make().planner
+    budget = Budget(time_s=10.0, max_steps=10, train_episodes=200)
+    for moves, cost in (("moore", 1.0), ("octile", 2.0)):
+        result = planner.plan(
+            Problem(grid, (0, 0), (1, 1), moves), budget, np.random.default_rng(0)
+        )
+        assert validate_path(grid, (0, 0), (1, 1), result.path, moves=moves)[0] is not None
+        assert path_cost(result.path, moves) == cost
+    assert (
+        transition_table(grid, "octile")[0, 7] == -1 and transition_table(grid, "moore")[0, 7] == 3
+    )
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+def test_random_8x8_under_the_8_connected_models(moves: str) -> None:
+    """The paper's 8x8 maps with the suite's budget, under each 8-connected model: every one
+    of 60 queries succeeds with a least-cost path."""
+    suite = load_suite(SUITE_8)
+    planner = make(**suite.config_for("qlearning")).planner
+    for scenario in suite.scenarios()[:60]:
+        problem = Problem(scenario.grid, scenario.start, scenario.goal, moves)
+        result = planner.plan(problem, suite.budget, np.random.default_rng(scenario.index))
+        cells, reason = validate_path(
+            scenario.grid, scenario.start, scenario.goal, result.path, moves=moves
+        )
+        assert cells is not None, reason
+        optimum = reference_distances(scenario.grid, scenario.goal, moves)[scenario.start]
+        assert path_cost(cells, moves) == pytest.approx(optimum, abs=1e-9)

@@ -111,3 +111,20 @@ def test_write_png_failure_names_the_path(tmp_path: Path) -> None:
     assert "\n" not in str(info.value)
     with pytest.raises(GridbenchError, match="uint8"):
         write_png(tmp_path / "x.png", np.zeros((4, 4, 3), np.float32))
+
+
+def test_diagonal_steps_are_drawn_between_cell_centres() -> None:
+    """An 8-connected path: each diagonal step is a straight line from centre to centre, so the
+    corner point the two cells share is on the line (also past a blocked cell, under moore)."""
+    grid = np.zeros((4, 4), dtype=np.bool_)
+    grid[0, 1] = True
+    path = [(0, 0), (1, 1), (2, 2), (2, 3)]
+    px = 20
+    image = draw_map(grid, path=path, cell_px=px)
+    for (r0, c0), (r1, c1) in zip(path, path[1:], strict=False):
+        y = (r0 * px + px // 2 + r1 * px + px // 2) // 2
+        x = (c0 * px + px // 2 + c1 * px + px // 2) // 2
+        assert tuple(int(v) for v in image[y, x]) == render.PATH_LINE, ((r0, c0), (r1, c1))
+    # Off the line, the blocked cell (0, 1) and the free cell (1, 0) keep their colours.
+    assert pixel(image, (0, 1), px) == render.BLOCKED
+    assert pixel(image, (1, 0), px) == render.FREE

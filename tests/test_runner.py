@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import signal
 import sqlite3
 import subprocess
 
 import numpy as np
+import pytest
 from conftest import ROOT, cli_command, cli_env, run_cli, wait_for_results, write_plugin
 
 from gridbench.api import Budget
@@ -203,3 +205,139 @@ def test_a_suite_with_identical_scenarios_is_finished(tmp_path):
         assert len(store.results(outcome.run_id)) == len(distinct)
         (run,) = store.runs()
     assert run["finished"] is not None
+
+
+# --- movement models ------------------------------------------------------------------------------
+
+DESCEND = """
+'''A planner that walks down the oracle's cost field: optimal under every movement model.'''
+from gridbench.api import PlanResult
+from gridbench.moves import STEPS, illegal_step, step_cost
+from gridbench.oracle import distances
+
+
+class Descend:
+    def plan(self, problem, budget, rng):
+        dist = distances(problem.grid, problem.goal, problem.moves)
+        height, width = problem.shape
+        path = [problem.start]
+        while path[-1] != problem.goal:
+            here = path[-1]
+            for dr, dc in STEPS[problem.moves]:
+                nxt = (here[0] + dr, here[1] + dc)
+                if not (0 <= nxt[0] < height and 0 <= nxt[1] < width) or problem.grid[nxt]:
+                    continue
+                if illegal_step(problem.grid, here, nxt, problem.moves):
+                    continue
+                if abs(dist[nxt] + step_cost(here, nxt, problem.moves) - dist[here]) < 1e-9:
+                    path.append(nxt)
+                    break
+        return PlanResult(path=path)
+
+
+def make(**config):
+    '''Follows the oracle's costs down to the goal.'''
+    return Descend()
+"""
+
+
+def _corner_scenario(moves: str, optimal: float) -> Scenario:
+    """3x3, (0, 1) blocked: from (0, 0) to (2, 2)."""
+    grid = np.zeros((3, 3), dtype=bool)
+    grid[0, 1] = True
+    return Scenario("c", 0, grid, (0, 0), (2, 2), optimal, moves=moves)
+
+
+def test_grade_under_octile_and_moore():
+    octile = _corner_scenario("octile", 2 + math.sqrt(2))
+    best = [(0, 0), (1, 0), (2, 1), (2, 2)]
+    row = grade(RawResult(0, "c", path=best, time_s=0.0), octile, Budget(), "octile")
+    assert row["success"] and row["accuracy"] == pytest.approx(1.0)
+    assert row["path_length"] == 3 and row["optimal"] == pytest.approx(2 + math.sqrt(2))
+    detour = [(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)]
+    row = grade(RawResult(0, "c", path=detour, time_s=0.0), octile, Budget(), "octile")
+    assert row["success"] and row["accuracy"] == pytest.approx((2 + math.sqrt(2)) / 4)
+    cut = [(0, 0), (1, 1), (2, 2)]
+    row = grade(RawResult(0, "c", path=cut, time_s=0.0), octile, Budget(), "octile")
+    assert row["status"] == "invalid-path"
+    assert row["reason"] == (
+        "step 1 (1, 1) cuts the corner of blocked cell (0, 1) from step 0 (0, 0)"
+    )
+    moore = _corner_scenario("moore", 2.0)
+    row = grade(RawResult(0, "c", path=cut, time_s=0.0), moore, Budget(), "moore")
+    assert row["success"] and row["accuracy"] == 1.0 and row["optimal"] == 2
+    row = grade(RawResult(0, "c", path=best, time_s=0.0), moore, Budget(), "moore")
+    assert row["accuracy"] == pytest.approx(2 / 3)
+    # The step limit counts steps, not cost.
+    row = grade(RawResult(0, "c", path=best, time_s=0.0), octile, Budget(max_steps=2), "octile")
+    assert row["status"] == "too-long" and "3 steps" in row["reason"]
+    # Under 4 the diagonal is not a step at all.
+    four = grade(RawResult(0, "c", path=best, time_s=0.0), _scenario(), Budget())
+    assert four["status"] == "invalid-path" and "is not 4-adjacent to step" in four["reason"]
+
+
+def test_an_octile_run_stores_its_model_and_float_optima(tmp_path):
+    site = write_plugin(tmp_path / "site", "descendplug", {"descend": "descendplug:make"}, DESCEND)
+    suite_path = tmp_path / "m.yaml"
+    suite_path.write_text("seed: 2\ncount: 12\nmap: {generator: random, size: 10, density: 0.2}\n")
+    db = tmp_path / "r.sqlite"
+    args = ("run", str(suite_path), "--planners", "descend", "--db", str(db), "--no-progress")
+    proc = run_cli(*args, "--moves", "octile", env=cli_env(site))
+    assert proc.returncode == 0, proc.stderr
+    assert "seed 2, moves octile, 12 scenarios" in proc.stdout.splitlines()[0]
+    four = run_cli(*args, env=cli_env(site))
+    assert four.returncode == 0 and "moves 4, 12 scenarios" in four.stdout
+    expected = {s.id: s.optimal for s in load_suite(suite_path).with_moves("octile").scenarios()}
+    with sqlite3.connect(db) as conn:
+        runs = conn.execute("SELECT id, moves, suite_hash FROM runs ORDER BY id").fetchall()
+        rows = conn.execute(
+            "SELECT scenario_id, optimal, typeof(optimal), accuracy, path_length, success "
+            "FROM results WHERE run_id = ?",
+            (runs[0][0],),
+        ).fetchall()
+    assert [r[1] for r in runs] == ["octile", "4"] and runs[0][2] != runs[1][2]
+    assert len(rows) == len(expected)
+    for sid, optimal, kind, accuracy, length, success in rows:
+        assert success and accuracy == pytest.approx(1.0) and length >= 1
+        assert optimal == pytest.approx(expected[sid])
+        assert kind == ("integer" if float(expected[sid]).is_integer() else "real")
+    assert any(kind == "real" for _, _, kind, *_ in rows)
+
+    from gridbench.leaderboard.html import render_html
+    from gridbench.leaderboard.load import load
+    from gridbench.leaderboard.model import build
+    from gridbench.leaderboard.tables import render_markdown
+
+    board = build(*load(db), n_boot=50)
+    assert sorted(s.moves for s in board.sections) == ["4", "octile"]
+    markdown, page = render_markdown(board), render_html(board)
+    assert markdown.count("· moves octile ·") == 1 and markdown.count("· moves 4 ·") == 1
+    assert "· moves octile ·" in page
+
+
+def test_a_database_from_before_movement_models_gains_the_moves_column(tmp_path):
+    from gridbench.store import _SCHEMA, RunKey
+
+    db = tmp_path / "old.sqlite"
+    old_schema = _SCHEMA.replace("    moves TEXT NOT NULL DEFAULT '4',\n", "")
+    assert old_schema != _SCHEMA
+    with sqlite3.connect(db) as conn:
+        conn.executescript(old_schema)
+        conn.execute("INSERT INTO meta VALUES ('schema_version', '2')")
+        conn.execute(
+            "INSERT INTO runs (suite, suite_path, suite_hash, planner, planner_config, seed, "
+            "scenarios, versions, git_commit, machine, started) "
+            "VALUES ('s', 's.yaml', 'h', 'astar', '{}', 0, 1, '{}', '', '{}', 0)"
+        )
+    with Store(db, readonly=True) as store:
+        assert "moves" not in store.runs()[0]
+    from gridbench.leaderboard.load import load
+
+    assert list(load(db)[0]["moves"]) == ["4"]  # read-only: the runs of then were all 4
+    with Store(db) as store:
+        assert store.runs()[0]["moves"] == "4"
+        key = RunKey("s", "s.yaml", "h2", "astar", {}, 0, 1, moves="moore")
+        run_id = store.open_run(key, {})
+        assert store.runs()[-1]["moves"] == "moore" and run_id == 2
+    with Store(db) as again:  # opening it twice adds nothing twice
+        assert [r["moves"] for r in again.runs()] == ["4", "moore"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -15,11 +16,13 @@ from hypothesis import strategies as st
 from gridbench.api import Problem
 from gridbench.errors import GridbenchError
 from gridbench.maps.generators import GENERATORS
-from gridbench.oracle import bfs_distances, shortest_path_length
+from gridbench.oracle import bfs_distances, distances, shortest_cost, shortest_path_length
 from gridbench.scenarios import (
     MAX_START_TRIES,
     DistributionSource,
+    FixedSource,
     Scenario,
+    check_fixed_scenario,
     generate_scenarios,
     sample_start_goal,
     sample_start_goal_batch,
@@ -266,3 +269,98 @@ def test_same_seed_gives_byte_identical_scenarios_in_two_processes() -> None:
     here: dict = {}
     exec(_SUITE, here)
     assert outputs[0].decode().strip() == here["digest"]
+
+
+# --- movement models ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+def test_scenarios_under_8_connected_models(moves: str) -> None:
+    """``optimal`` is the model's optimum (a float), the distance limits are in its cost, the
+    problem carries the model; the draws are made as under ``4`` (the same random numbers)."""
+    scenarios = generate_scenarios(
+        "random",
+        {"density": 0.25},
+        16,
+        16,
+        40,
+        seed=3,
+        min_distance=6,
+        max_distance=12,
+        moves=moves,
+    )
+    for s in scenarios:
+        assert s.moves == moves and isinstance(s.optimal, float)
+        assert s.optimal == pytest.approx(shortest_cost(s.grid, s.start, s.goal, moves))
+        assert 6 <= s.optimal <= 12
+        assert s.problem().moves == moves
+    four = generate_scenarios(
+        "random", {"density": 0.25}, 16, 16, 40, seed=3, min_distance=6, max_distance=12
+    )
+    assert all(s.moves == "4" and isinstance(s.optimal, int) for s in four)
+    # The same maps: each scenario's map comes from its own stream, before any pair is drawn.
+    assert all((a.grid == b.grid).all() for a, b in zip(scenarios, four, strict=True))
+    assert scenarios_digest(scenarios) != scenarios_digest(four)
+
+
+def test_the_sampler_under_a_model_filters_on_the_models_distances() -> None:
+    """The scalar draw under ``moves`` is the ``4`` draw's rule on the model's distances: the
+    same start for the same stream, the goal the same pick among the matching cells."""
+    grid = GENERATORS["random"](np.random.default_rng(8), 12, 12, density=0.3)
+    for moves in ("octile", "moore"):
+        start, goal, optimal = sample_start_goal(grid, np.random.default_rng(4), 2, 9, moves)
+        rng = np.random.default_rng(4)
+        free = np.flatnonzero(~grid.ravel())
+        assert start == divmod(int(free[rng.integers(free.size)]), 12)
+        dist = distances(grid, start, moves).ravel()
+        matches = np.flatnonzero((dist >= 2) & (dist <= 9))
+        assert goal == divmod(int(matches[rng.integers(matches.size)]), 12)
+        assert optimal == dist[goal[0] * 12 + goal[1]]
+
+
+@pytest.mark.parametrize("moves", ["4", "octile", "moore"])
+@pytest.mark.parametrize("size", [7, 12])  # 7x7 = 49 cells: the bit-parallel kernel for 4
+def test_batched_sampler_under_every_model(moves: str, size: int) -> None:
+    grids = np.stack(
+        [GENERATORS["random"](np.random.default_rng(i), size, size, density=0.3) for i in range(40)]
+    )
+    batch = sample_start_goal_batch(grids, np.random.default_rng(1), 2, 3 * size, moves)
+    assert len(batch) > 30
+    assert batch.optimal.dtype == (np.int64 if moves == "4" else np.float64)
+    for i in range(len(batch)):
+        grid, start, goal, optimal = batch.cells(i)
+        assert isinstance(optimal, int if moves == "4" else float)
+        assert optimal == pytest.approx(shortest_cost(grid, start, goal, moves))
+        assert 2 <= optimal <= 3 * size
+
+
+def test_distribution_source_of_a_suite_draws_under_its_model(tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text("moves: moore\nmap: {generator: random, size: 10}\ncount: 3\n")
+    source = DistributionSource.from_suite(load_suite(path))
+    assert source.moves == "moore" and "moves=moore" in repr(source)
+    batch = source.draw(20, np.random.default_rng(0))
+    assert batch.optimal.dtype == np.float64
+    for i in range(len(batch)):
+        grid, start, goal, optimal = batch.cells(i)
+        assert optimal == shortest_cost(grid, start, goal, "moore")
+    with pytest.raises(GridbenchError, match="not a movement model"):
+        DistributionSource(moves="hex")
+
+
+def test_fixed_sources_take_the_optimum_under_their_model() -> None:
+    grid = np.zeros((3, 3), dtype=bool)
+    grid[0, 1] = True
+    problem = Problem(grid, (0, 0), (2, 2))
+    assert check_fixed_scenario(problem)[3] == 4
+    assert check_fixed_scenario(problem, moves="moore")[3] == 2.0
+    assert check_fixed_scenario(problem, moves="octile")[3] == pytest.approx(2 + math.sqrt(2))
+    source = FixedSource([problem], moves="octile")
+    assert source.moves == "octile"
+    assert source.draw(2, np.random.default_rng(0)).cells(1)[3] == pytest.approx(2 + math.sqrt(2))
+
+
+def test_scenario_equality_includes_the_model() -> None:
+    s = generate_scenarios("maze", {}, 9, 9, 1, seed=0)[0]
+    other = Scenario(s.id, s.index, s.grid, s.start, s.goal, s.optimal, s.origin, moves="moore")
+    assert s != other and s.problem().moves == "4" and other.problem().moves == "moore"

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import ROOT, run_cli, write_suite
 
+from gridbench.errors import GridbenchError
+from gridbench.maps.image import write_ros_map
+from gridbench.oracle import shortest_cost
 from gridbench.suite import SuiteError, find_suites, load_suite, shipped_suites
 
 GOOD = """
@@ -73,6 +77,7 @@ BAD = [
         GOOD + "scenario: {min_distance: 10, max_distance: 5}\n",
         "max_distance",
     ),
+    ("bad moves", GOOD + "moves: 6\n", "moves: 6 is not a movement model; use one of 4, octile"),
 ]
 
 
@@ -187,3 +192,117 @@ def test_unknown_suite_name_is_one_line_with_did_you_mean_exit_2(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert "random_8x9" in lines[0] and "did you mean random_8x8" in lines[0]
+
+
+# --- movement models ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("moves", ["octile", "moore"])
+def test_a_suites_moves_reach_its_scenarios(tmp_path: Path, moves: str):
+    four = load_suite(write_suite(tmp_path / "four.yaml", GOOD))
+    suite = load_suite(write_suite(tmp_path / "m.yaml", f"moves: {moves}\n" + GOOD))
+    assert suite.moves == moves and four.moves == "4"
+    assert suite.hash != four.hash and four.with_moves(moves).hash == suite.hash
+    assert suite.distribution()["moves"] == moves and "moves" not in four.distribution()
+    scenarios = suite.scenarios()
+    assert len(scenarios) == 5
+    for s in scenarios:
+        assert s.moves == moves and isinstance(s.optimal, float) and s.optimal >= 1
+        assert s.optimal == shortest_cost(s.grid, s.start, s.goal, moves)
+    assert all(isinstance(s.optimal, int) and s.moves == "4" for s in four.scenarios())
+
+
+def test_with_moves_rejects_an_unknown_model(tmp_path: Path):
+    suite = load_suite(write_suite(tmp_path / "s.yaml", GOOD))
+    with pytest.raises(GridbenchError, match="--moves: 'hex' is not a movement model"):
+        suite.with_moves("hex")
+
+
+def test_sampled_file_suites_draw_under_the_suites_model():
+    floorplan = load_suite("images/floorplan")
+    octile = floorplan.with_moves("octile")
+    four, eight = floorplan.scenarios()[:20], octile.scenarios()[:20]
+    for s in eight:
+        assert s.moves == "octile" and s.optimal >= floorplan.min_distance
+        assert s.optimal == pytest.approx(shortest_cost(s.grid, s.start, s.goal, "octile"))
+    assert all(isinstance(s.optimal, int) for s in four)
+    assert [s.grid.shape for s in four] == [s.grid.shape for s in eight]
+
+
+def test_show_prints_the_model_and_the_optimum_under_it(tmp_path):
+    proc = run_cli("show", "random_5x5", "--moves", "octile", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "moves:       octile (8-connected, diagonals cost sqrt 2" in proc.stdout
+    assert "optimum (octile) min 1, mean" in proc.stdout
+    plain = run_cli("show", "random_5x5", "--scenario", "0", cwd=tmp_path)
+    assert "moves:       4 (4-connected" in plain.stdout and "optimum (4) " in plain.stdout
+    bad = run_cli("show", "random_5x5", "--moves", "6", cwd=tmp_path)
+    assert bad.returncode == 2 and bad.stderr.strip() == (
+        "gridbench: error: --moves: '6' is not a movement model; use one of 4, octile, moore"
+    )
+
+
+# --- map options that do nothing are errors -------------------------------------------------------
+
+IMAGE_SUITE = "count: 3\nmap: {source: images, files: [m.png], %s}\n"
+INERT_IMAGE_OPTIONS = [
+    ("threshold", "threshold: 0.5, unknown: free", "one threshold (map.threshold 0.5)"),
+    ("default threshold", "unknown: blocked", "one threshold (the default threshold 0.5)"),
+    (
+        "occupied only",
+        "occupied_thresh: 0.6, unknown: free",
+        "one threshold (map.occupied_thresh 0.6 and no map.free_thresh)",
+    ),
+    (
+        "equal",
+        "occupied_thresh: 0.4, free_thresh: 0.4, unknown: free",
+        "one threshold (map.free_thresh = map.occupied_thresh = 0.4)",
+    ),
+    ("free at 0.5", "free_thresh: 0.5, unknown: free", "one threshold (map.free_thresh = map"),
+]
+
+
+@pytest.mark.parametrize(
+    "label,options,needle", INERT_IMAGE_OPTIONS, ids=[o[0] for o in INERT_IMAGE_OPTIONS]
+)
+def test_unknown_with_one_image_threshold_is_an_error(tmp_path, label, options, needle):
+    path = write_suite(tmp_path / "s.yaml", IMAGE_SUITE % options)
+    with pytest.raises(SuiteError) as info:
+        load_suite(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: map.unknown does nothing with {needle}"), message
+    assert "map.occupied_thresh and map.free_thresh" in message and "\n" not in message
+
+
+def test_unknown_with_a_band_of_unknown_pixels_is_accepted(tmp_path):
+    for options in ("occupied_thresh: 0.6, free_thresh: 0.2, unknown: free", "threshold: 0.4"):
+        suite = load_suite(write_suite(tmp_path / "s.yaml", IMAGE_SUITE % options))
+        assert suite.maps is not None and suite.maps.given <= {
+            "unknown",
+            "threshold",
+            "occupied_thresh",
+            "free_thresh",
+        }
+    # The options a suite set do not change its hash (a default spelled out is the default).
+    spelled = load_suite(write_suite(tmp_path / "a.yaml", IMAGE_SUITE % "negate: false"))
+    implied = load_suite(
+        write_suite(tmp_path / "b.yaml", "count: 3\nmap: {source: images, files: [m.png]}\n")
+    )
+    assert spelled.maps == implied.maps
+
+
+def test_unknown_on_a_ros_map_with_equal_thresholds_is_an_error(tmp_path):
+    grid = np.zeros((4, 5), dtype=bool)
+    grid[1, 2] = True
+    yaml_path = tmp_path / "office.yaml"
+    write_ros_map(yaml_path, grid)
+    suite_text = "count: 2\nmap: {source: ros, files: [office.yaml], unknown: free}\n"
+    assert len(load_suite(write_suite(tmp_path / "ok.yaml", suite_text)).scenarios()) == 2
+    yaml_path.write_text(yaml_path.read_text().replace("0.196", "0.65"))  # free = occupied
+    with pytest.raises(SuiteError) as info:
+        load_suite(write_suite(tmp_path / "bad.yaml", suite_text)).scenarios()
+    message = str(info.value)
+    assert f"{yaml_path}: map.unknown does nothing for this map" in message
+    assert "\n" not in message
+    no_unknown = "count: 2\nmap: {source: ros, files: [office.yaml]}\n"
+    assert len(load_suite(write_suite(tmp_path / "plain.yaml", no_unknown)).scenarios()) == 2

@@ -405,7 +405,13 @@ def test_shipped_suites_find_their_files_in_a_maps_dir(tmp_path, path):
     scenarios = local.scenarios()
     cap = suite.maps.per_map
     assert 0 < len(scenarios) <= (cap or 10**9) * len(present)
-    assert all(s.optimal == shortest_path_length(s.grid, s.start, s.goal) for s in scenarios)
+    if local.moves == "4":
+        assert all(s.optimal == shortest_path_length(s.grid, s.start, s.goal) for s in scenarios)
+    else:  # octile: the published length, checked against gridbench's own search
+        from gridbench.oracle import shortest_cost
+
+        for s in scenarios:
+            assert abs(s.optimal - shortest_cost(s.grid, s.start, s.goal, local.moves)) <= 1e-4
 
 
 # --- fuzzing the file-source sections ------------------------------------------------------------

@@ -16,6 +16,7 @@ from gridbench.leaderboard.tables import (
     UNTRAINED_NOTE,
     Table,
     comparison_table,
+    moves_text,
     planners_text,
     provenance_table,
     ranking_table,
@@ -107,7 +108,7 @@ def render_html(board: Leaderboard) -> str:
             f'<section id="s{k}" data-suite="{h(s.suite)}">',
             f"<h2>{h(s.title)}</h2>",
             f"<p><code>{h(s.suite_path)}</code> · hash {h(s.suite_hash)} · seed {s.seed} · "
-            f"{h(scenarios_text(s))} · {h(planners_text(s))}</p>",
+            f"{h(moves_text(s))} · {h(scenarios_text(s))} · {h(planners_text(s))}</p>",
             "<h3>Ranking</h3>",
             html_table(ranking_table(s), f"ranking-{k}")
             if s.entries

@@ -12,7 +12,8 @@ from gridbench.errors import GridbenchError
 from gridbench.store import RESULT_FIELDS, Store
 
 #: The runs columns the leaderboard reads, with the value a database from before a column
-#: existed stands for (schema 1 has no identity, attempt or training record).
+#: existed stands for (schema 1 has no identity, attempt or training record; databases from
+#: before movement models have no ``moves``: their runs are all ``4``).
 RUN_COLUMNS = {
     "run_id": None,
     "suite": None,
@@ -32,6 +33,7 @@ RUN_COLUMNS = {
     "train_steps": None,
     "train_time_s": None,
     "weights_path": "",
+    "moves": "4",
 }
 #: The result columns the leaderboard reads: all but the path (and ``info``, read apart).
 RESULT_COLUMNS = tuple(f for f in RESULT_FIELDS if f not in ("path", "info"))
@@ -56,9 +58,14 @@ def load(db: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | Non
 def _runs(rows: list[dict]) -> pd.DataFrame:
     records = [{"run_id": r["id"], **r} for r in rows]
     runs = pd.DataFrame.from_records(records, columns=list(RUN_COLUMNS))
+    stored = set(rows[0]) if rows else set()
     for column, default in RUN_COLUMNS.items():
-        if default is not None:
+        if default is None:
+            continue
+        if column in stored:
             runs[column] = runs[column].fillna(default)
+        else:  # a database from before the column existed
+            runs[column] = pd.Series([default] * len(runs), index=runs.index)
     for column in ("train_steps", "train_time_s"):
         runs[column] = pd.to_numeric(runs[column], errors="coerce")
     return runs

@@ -118,6 +118,8 @@ class Section:
     curves: pd.DataFrame | None = None
     plots: dict[str, bytes] = field(default_factory=dict)
     untrained: list[Untrained] = field(default_factory=list)
+    #: The suite's movement model (``gridbench.moves``), stored with its runs.
+    moves: str = "4"
 
 
 @dataclass
@@ -309,6 +311,7 @@ def _section(
         times=times,
         curves=_curves(ranked, training),
         untrained=untrained,
+        moves=str(first["moves"]),
     )
 
 

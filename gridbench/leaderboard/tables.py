@@ -217,6 +217,11 @@ def scenarios_text(s: Section) -> str:
     return f"{s.scenarios} scenarios"
 
 
+def moves_text(s: Section) -> str:
+    """The section's movement model, as its header line shows it."""
+    return f"moves {s.moves}"
+
+
 def planners_text(s: Section) -> str:
     if s.untrained:
         return f"{len(s.entries)} planners ranked, {len(s.untrained)} not trained for this suite"
@@ -262,7 +267,8 @@ def render_markdown(board: Leaderboard) -> str:
             f"## {md_escape(s.title)}",
             "",
             f"suite file {md_escape(s.suite_path)} · hash {md_escape(s.suite_hash)} · "
-            f"seed {s.seed} · {scenarios_text(s)} · {planners_text(s)}",
+            f"seed {s.seed} · {md_escape(moves_text(s))} · {scenarios_text(s)} · "
+            f"{planners_text(s)}",
             "",
             "### Ranking",
             "",

@@ -1,4 +1,5 @@
-"""Map files: where a suite's map files are, and their grids (MovingAI maps, images, ROS maps).
+"""Map files: where a suite's map files are, and their grids (MovingAI maps, images, ROS maps,
+planning datasets: one ``.npz`` file of many maps, ``gridbench.maps.planning_dataset``).
 
 A ``MapSource`` is a suite's ``map:`` section for maps from files (file names as written, and
 options); ``load_maps`` resolves and reads it into ``MapFile`` objects (name, path, grid, and the
@@ -26,10 +27,11 @@ from typing import Any
 import numpy as np
 
 from gridbench.errors import GridbenchError, close_matches
+from gridbench.maps.mapfile import MapFile as MapFile  # re-exported
 
 #: Where a suite's maps can come from: ``map.generator`` (gridbench.maps.generators), or
 #: ``map.source`` files of one of the other kinds.
-MAP_SOURCES = ("generator", "movingai", "images", "ros")
+MAP_SOURCES = ("generator", "movingai", "images", "ros", "planning-dataset")
 #: The options of every file source, with their defaults.
 MAP_SOURCE_OPTIONS: dict[str, dict[str, Any]] = {
     "movingai": {"water": "blocked", "swamp": "free"},
@@ -42,11 +44,13 @@ MAP_SOURCE_OPTIONS: dict[str, dict[str, Any]] = {
         "downsample": 1,
     },
     "ros": {"unknown": "blocked", "downsample": 1},
+    "planning-dataset": {"split": None},
 }
 #: File name endings a folder entry picks up, per source.
 FOLDER_SUFFIXES: dict[str, tuple[str, ...]] = {
     "movingai": (".map",),
     "ros": (".yaml", ".yml"),
+    "planning-dataset": (".npz",),
 }
 #: Environment variable with extra map folders.
 MAPS_ENV = "GRIDBENCH_MAPS"
@@ -68,6 +72,9 @@ class MapSource:
     scen: tuple[str, ...] = ()
     per_map: int | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
+    #: The options the suite file set itself (the others are defaults); not part of the
+    #: hash, only for telling an option that does nothing apart from a default.
+    given: frozenset[str] = field(default=frozenset(), compare=False)
 
     @property
     def sampled(self) -> bool:
@@ -86,20 +93,11 @@ class MapSource:
     def describe(self) -> str:
         files = ", ".join(self.files[:3]) + (", ..." if len(self.files) > 3 else "")
         how = f"scen {', '.join(self.scen)}" if self.scen else "start/goal sampled"
+        if self.kind == "planning-dataset":
+            how = "the dataset's goals, starts sampled"
         cap = f", at most {self.per_map} per map" if self.per_map else ""
         opts = ", ".join(f"{k}={v}" for k, v in sorted(self.options.items()) if v is not None)
         return f"{self.kind} [{files}] ({how}{cap}{'; ' + opts if opts else ''})"
-
-
-@dataclass(frozen=True, eq=False)
-class MapFile:
-    """One resolved map: where it is, its grid, and its .scen files (MovingAI with scen)."""
-
-    name: str
-    path: Path
-    grid: np.ndarray
-    scen: tuple[Path, ...] = ()
-    files: tuple[Path, ...] = ()
 
 
 def _has_magic(text: str) -> bool:
@@ -194,8 +192,12 @@ def resolve_files(source: MapSource, roots: Sequence[Path]) -> list[tuple[Path, 
     return out
 
 
-def _load_grid(kind: str, path: Path, options: Mapping[str, Any]) -> tuple[np.ndarray, list[Path]]:
-    """The grid of one map file and every file it was read from (for the content digest)."""
+def _load_grid(
+    kind: str, path: Path, options: Mapping[str, Any], given: frozenset[str] | None = None
+) -> tuple[np.ndarray, list[Path]]:
+    """The grid of one map file and every file it was read from (for the content digest).
+    ``given``: the options the suite set itself; one that does nothing for this file is an
+    error."""
     if kind == "movingai":
         from gridbench.maps.movingai import read_map
 
@@ -219,6 +221,12 @@ def _load_grid(kind: str, path: Path, options: Mapping[str, Any]) -> tuple[np.nd
         ros = read_ros_map(
             path, unknown=options.get("unknown", "blocked"), downsample=options.get("downsample", 1)
         )
+        if given is not None and "unknown" in given and not ros.has_unknown_band:
+            raise GridbenchError(
+                f"{path}: map.unknown does nothing for this map: its free_thresh equals its "
+                f"occupied_thresh ({ros.occupied_thresh}), so every pixel is free or blocked "
+                "(transparent ones blocked); leave map.unknown out"
+            )
         return ros.grid, [path, ros.image]
     known = MAP_SOURCES[1:]
     raise GridbenchError(
@@ -229,11 +237,26 @@ def _load_grid(kind: str, path: Path, options: Mapping[str, Any]) -> tuple[np.nd
 
 def load_maps(source: MapSource, roots: Sequence[Path]) -> list[MapFile]:
     """Resolve and read every map of ``source``."""
+    if source.kind == "planning-dataset":
+        return _dataset_maps(source, roots)
     maps = []
     for path, scen in resolve_files(source, roots):
-        grid, files = _load_grid(source.kind, path, source.options)
+        grid, files = _load_grid(source.kind, path, source.options, source.given)
         maps.append(MapFile(_display_name(path, roots), path, grid, scen, (*files, *scen)))
     return maps
+
+
+def _dataset_maps(source: MapSource, roots: Sequence[Path]) -> list[MapFile]:
+    """The maps of a planning dataset's split: one ``.npz`` file (``map.file``), many maps."""
+    from gridbench.maps.planning_dataset import dataset_maps
+
+    (entry,) = source.files
+    found = resolve_entry(entry, roots, source.kind, "map.file")
+    if len(found) != 1:
+        raise GridbenchError(
+            f"map.file: {entry!r} stands for {len(found)} files; a planning-dataset suite reads one"
+        )
+    return list(dataset_maps(found[0], source.options["split"], _display_name(found[0], roots)))
 
 
 def _display_name(path: Path, roots: Sequence[Path]) -> str:

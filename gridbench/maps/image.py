@@ -10,12 +10,15 @@ occupied. ``negate`` flips it to ``p = v / 255``. Then
   default, ``unknown="free"`` makes it free.
 
 A plain image is usually read with one ``threshold`` (both thresholds equal; the default 0.5 blocks
-pixels darker than mid-gray). A ROS map YAML gives ``image`` (relative to the YAML file),
-``resolution`` (metres per pixel), ``origin`` ([x, y, yaw] of the lower-left pixel),
-``negate``, ``occupied_thresh``, ``free_thresh`` and optionally ``mode``: ``trinary`` and
-``scale`` both read as above (the partly occupied values of ``scale`` count as unknown), and
-``raw`` reads the pixel value as the occupancy in percent (``p = v / 100``, values above 100
-unknown).
+pixels darker than mid-gray). With one threshold no opaque pixel is unknown, so ``unknown`` only
+decides transparent pixels; a suite that sets ``map.unknown`` with one threshold is an error (an
+option that does nothing), as is one whose ROS map has equal thresholds.
+
+A ROS map YAML gives ``image`` (relative to the YAML file), ``resolution`` (metres per pixel),
+``origin`` ([x, y, yaw] of the lower-left pixel), ``negate``, ``occupied_thresh``,
+``free_thresh`` and optionally ``mode``: ``trinary`` and ``scale`` both read as above (the partly
+occupied values of ``scale`` count as unknown), and ``raw`` reads the pixel value as the
+occupancy in percent (``p = v / 100``, values above 100 unknown).
 
 Grid rows follow the image: row 0 is the top row of pixels (ROS's map frame has its y axis
 pointing up, so grid row ``r`` lies at ``y = origin_y + (H - 1 - r + 0.5) * resolution``).
@@ -74,6 +77,12 @@ class RosMap:
     occupied_thresh: float
     free_thresh: float
     mode: str
+
+    @property
+    def has_unknown_band(self) -> bool:
+        """Whether opaque pixels can be unknown (so that ``unknown`` decides them): values
+        above 100 in ``raw`` mode, else pixels between distinct thresholds."""
+        return self.mode == "raw" or self.free_thresh < self.occupied_thresh
 
 
 def _is_number(value: Any) -> bool:

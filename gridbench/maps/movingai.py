@@ -26,20 +26,19 @@ default (it is entered from ground), ``swamp="blocked"`` removes it.
 ``bucket map width height start_x start_y goal_x goal_y optimal_length``. ``x`` is the column
 and ``y`` the row; ``read_scen`` returns cells as ``(row, col)`` like the rest of gridbench.
 ``optimal_length`` is the 8-connected optimum (diagonals cost sqrt 2, no corner cutting), not the
-4-connected one; ``octile_distance`` recomputes it. ``map`` is a bare file name or a relative
-path, kept as written.
+4-connected one; ``octile_distance`` recomputes it with gridbench's oracle, as a suite with
+``moves: octile`` does for every line (``gridbench.scenarios.scen_scenarios``). ``map`` is a bare
+file name or a relative path, kept as written.
 
 Bad input raises ``MovingAIError`` (a ``GridbenchError``) with a one-line ``file:line: message``.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from gridbench.api import Cell
@@ -334,69 +333,13 @@ def read_scen(path: str | Path) -> list[ScenEntry]:
     return parse_scen(_read_bytes(path, "scenario"), path)
 
 
-@numba.njit(cache=True, nogil=True)
-def _octile_astar(blocked: np.ndarray, source: int, target: int) -> float:
-    """A* with the octile heuristic on the 8-connected grid without corner cutting."""
-    height, width = blocked.shape
-    flat = blocked.ravel()
-    n = height * width
-    g = np.full(n, np.inf)
-    closed = np.zeros(n, dtype=np.bool_)
-    tr = target // width
-    tc = target - tr * width
-    g[source] = 0.0
-    # Entries (f, -g, cell): ties on f go to the larger g.
-    heap = [(0.0, 0.0, source)]
-    while heap:
-        _, neg_g, cell = heapq.heappop(heap)
-        gc = -neg_g
-        if closed[cell]:
-            continue
-        if cell == target:
-            return gc
-        closed[cell] = True
-        r = cell // width
-        c = cell - r * width
-        for dr in range(-1, 2):
-            for dc in range(-1, 2):
-                if dr == 0 and dc == 0:
-                    continue
-                nr = r + dr
-                nc = c + dc
-                if nr < 0 or nr >= height or nc < 0 or nc >= width:
-                    continue
-                nb = nr * width + nc
-                if flat[nb] or closed[nb]:
-                    continue
-                step = 1.0
-                if dr != 0 and dc != 0:
-                    # No corner cutting: both cells beside the diagonal must be free.
-                    if flat[r * width + nc] or flat[nr * width + c]:
-                        continue
-                    step = 1.4142135623730951
-                ng = gc + step
-                if ng < g[nb]:
-                    g[nb] = ng
-                    dy = abs(nr - tr)
-                    dx = abs(nc - tc)
-                    h = max(dx, dy) + (1.4142135623730951 - 1.0) * min(dx, dy)
-                    heapq.heappush(heap, (ng + h, -ng, nb))
-    return -1.0
-
-
 def octile_distance(grid: np.ndarray, start: Cell, goal: Cell) -> float | None:
     """Length of a shortest 8-connected path (diagonal sqrt 2, no corner cutting), or None.
 
-    This is how MovingAI computes ``optimal_length``; a diagonal move needs both orthogonal
-    neighbours free. Compiled A* with the octile heuristic.
+    This is how MovingAI computes ``optimal_length``: gridbench's ``octile`` movement model,
+    computed by the oracle (``gridbench.oracle.shortest_cost``). ``ValueError`` when a cell is
+    outside the grid.
     """
-    grid = np.ascontiguousarray(grid, dtype=np.bool_)
-    height, width = grid.shape
-    for cell in (start, goal):
-        if not (0 <= cell[0] < height and 0 <= cell[1] < width):
-            raise ValueError(f"cell {cell} is outside the {height}x{width} grid")
-    if grid[start] or grid[goal]:
-        return None
-    d = _octile_astar(grid, start[0] * width + start[1], goal[0] * width + goal[1])
-    # -0.0 never arises; a negative value means the goal was not reached.
-    return None if d < 0 else float(d)
+    from gridbench.oracle import shortest_cost
+
+    return shortest_cost(grid, start, goal, "octile")

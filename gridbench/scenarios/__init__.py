@@ -20,7 +20,9 @@ for training). Everything public is importable from ``gridbench.scenarios``.
 from gridbench.scenarios.lists import (
     MAX_MAP_TRIES,
     MAX_SAMPLE_ROUNDS,
+    SCEN_TOLERANCE,
     SKIP_BLOCKED,
+    SKIP_DISAGREES,
     SKIP_DISTANCE,
     SKIP_DUPLICATE,
     SKIP_UNREACHABLE,
@@ -29,6 +31,7 @@ from gridbench.scenarios.lists import (
     generate_scenarios,
     sampled_scenarios,
     scen_scenarios,
+    skip_unreachable,
 )
 from gridbench.scenarios.sampling import (
     FIRST_PASS_TRIES,
@@ -55,7 +58,9 @@ __all__ = [
     "MAX_SAMPLE_ROUNDS",
     "MAX_START_TRIES",
     "PAPER_MAX_STEPS",
+    "SCEN_TOLERANCE",
     "SKIP_BLOCKED",
+    "SKIP_DISAGREES",
     "SKIP_DISTANCE",
     "SKIP_DUPLICATE",
     "SKIP_UNREACHABLE",
@@ -75,6 +80,7 @@ __all__ = [
     "sample_start_goal",
     "sample_start_goal_batch",
     "scen_scenarios",
+    "skip_unreachable",
     "scenario_id",
     "scenarios_digest",
     "sampled_scenarios",

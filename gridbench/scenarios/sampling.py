@@ -2,16 +2,20 @@
 (``sample_start_goal_batch``).
 
 Both draw the same distribution: the start uniform among the free cells, the goal uniform among
-the cells whose BFS distance from the start lies in ``[min_distance, max_distance]``; a start
-without such a goal is redrawn, up to ``MAX_START_TRIES`` times. Both use one core, the oracle's
-BFS from the start (``gridbench.oracle``), ``_count_within`` and ``_nth_within``; they differ
-only in where the two picks of a try come from:
+the cells whose optimal cost from the start under the movement model ``moves`` (the BFS
+distance for ``4`` and ``moore``, the octile cost for ``octile``; ``gridbench.oracle``) lies in
+``[min_distance, max_distance]``; a start without such a goal is redrawn, up to
+``MAX_START_TRIES`` times. The draws are the same for every model (the same random numbers, the
+same rule); only the distances they filter on and the optimum they return are the model's, so a
+``4`` stream is what it was before movement models existed. Both use one core, the oracle's
+search from the start, ``_count_within`` and ``_nth_within``; they differ only in where the
+two picks of a try come from:
 
 - scalar: ``rng.integers(free cells)`` and ``rng.integers(matching cells)``, drawn as needed
   (a suite's scenarios are drawn this way, so this stream must never change);
 - batched: a table of uniforms drawn up front, ``FIRST_PASS_TRIES`` tries per map for the whole
-  batch, then the rest for the few maps that failed them; maps of at most 64 cells take a
-  bit-parallel kernel (same rule, goals enumerated level by level).
+  batch, then the rest for the few maps that failed them; 4-connected maps of at most 64 cells
+  take a bit-parallel kernel (same rule, goals enumerated level by level).
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import numpy as np
 
 from gridbench.api import Cell
 from gridbench.errors import GridbenchError
-from gridbench.oracle import _bfs
+from gridbench.moves import check as check_moves
+from gridbench.oracle import MODEL_CODES, _bfs, _model_distances
 from gridbench.scenarios.scenario import ScenarioBatch
 
 #: How many start cells are tried on one map before the sampler gives up on the map.
@@ -76,18 +81,27 @@ def _nth_within(dist: np.ndarray, min_distance: int, max_distance: int, pick: in
     return -1
 
 
+def _optimum(value: Any, moves: str) -> int | float:
+    """A distance of the oracle as ``Scenario.optimal``: an int for ``4``, else a float."""
+    return int(value) if moves == "4" else float(value)
+
+
 def sample_start_goal(
     grid: np.ndarray,
     rng: np.random.Generator,
     min_distance: int = 1,
     max_distance: int | None = None,
-) -> tuple[Cell, Cell, int] | None:
+    moves: str = "4",
+) -> tuple[Cell, Cell, int | float] | None:
     """Draw a connected start and goal on ``grid``; return ``(start, goal, optimal)`` or None.
 
-    ``optimal`` is the BFS distance between them. None when all ``MAX_START_TRIES`` starts fail
-    (the map has no suitable pair, or it is too rare to find).
+    ``optimal`` is the optimal cost between them under ``moves`` (an int for ``4``, a float
+    for ``octile`` and ``moore``), and ``min_distance``/``max_distance`` bound it. None
+    when all ``MAX_START_TRIES`` starts fail (the map has no suitable pair, or it is too rare to
+    find).
     """
     check_distances(min_distance, max_distance)
+    model = MODEL_CODES[check_moves(moves)]
     grid = np.ascontiguousarray(grid, dtype=np.bool_)
     free = np.flatnonzero(~grid)
     if free.size < 2:
@@ -96,11 +110,14 @@ def sample_start_goal(
     upper = _NO_LIMIT if max_distance is None else int(max_distance)
     for _ in range(MAX_START_TRIES):
         start = int(free[rng.integers(free.size)])
-        dist = _bfs(grid, start, -1).ravel()
+        if model == 0:
+            dist = _bfs(grid, start, -1).ravel()
+        else:
+            dist = _model_distances(grid, start, -1, model).ravel()
         matches = _count_within(dist, min_distance, upper)
         if matches:
             goal = _nth_within(dist, min_distance, upper, int(rng.integers(matches)))
-            return divmod(start, width), divmod(goal, width), int(dist[goal])
+            return divmod(start, width), divmod(goal, width), _optimum(dist[goal], moves)
     return None
 
 
@@ -136,6 +153,49 @@ def _sample_pairs(
         for t in range(tries):
             start = free[min(int(uniforms[b, 2 * t] * nfree), nfree - 1)]
             dist = _bfs(grid, start, -1).ravel()
+            matches = _count_within(dist, min_distance, max_distance)
+            if matches == 0:
+                continue
+            pick = min(int(uniforms[b, 2 * t + 1] * matches), matches - 1)
+            goal = _nth_within(dist, min_distance, max_distance, pick)
+            starts[b] = start
+            goals[b] = goal
+            optimal[b] = dist[goal]
+            break
+
+
+@numba.njit(cache=True, nogil=True)
+def _sample_pairs_model(
+    grids: np.ndarray,
+    width: int,
+    uniforms: np.ndarray,
+    min_distance: int,
+    max_distance: int,
+    starts: np.ndarray,
+    goals: np.ndarray,
+    optimal: np.ndarray,
+    model: int,
+) -> None:
+    """``_sample_pairs`` under movement model ``model`` (``gridbench.oracle.MODEL_CODES``):
+    the same tries and picks on the model's distances; ``optimal`` is float64."""
+    count, n = grids.shape
+    tries = uniforms.shape[1] // 2
+    free = np.empty(n, dtype=np.int64)
+    for b in range(count):
+        if starts[b] >= 0:
+            continue
+        flat = grids[b]
+        nfree = 0
+        for cell in range(n):
+            if not flat[cell]:
+                free[nfree] = cell
+                nfree += 1
+        if nfree < 2:
+            continue
+        grid = flat.reshape(n // width, width)
+        for t in range(tries):
+            start = free[min(int(uniforms[b, 2 * t] * nfree), nfree - 1)]
+            dist = _model_distances(grid, start, -1, model).ravel()
             matches = _count_within(dist, min_distance, max_distance)
             if matches == 0:
                 continue
@@ -249,21 +309,32 @@ def sample_start_goal_batch(
     rng: np.random.Generator,
     min_distance: int = 1,
     max_distance: int | None = None,
+    moves: str = "4",
 ) -> ScenarioBatch:
     """Start and goal for every map of ``grids`` (B, H, W), from ``sample_start_goal``'s
-    distribution (module doc).
+    distribution under ``moves`` (module doc); ``optimal`` is int64 for ``4``, float64 for the
+    8-connected models.
 
     Returns a batch of the maps that got a pair (in order); maps without one are left out.
     """
     check_distances(min_distance, max_distance)
+    model = MODEL_CODES[check_moves(moves)]
     grids = np.ascontiguousarray(grids, dtype=np.bool_)
     count, height, width = grids.shape
     upper = _NO_LIMIT if max_distance is None else int(max_distance)
     flat = grids.reshape(count, height * width)
     starts = np.full(count, -1, dtype=np.int64)
     goals = np.full(count, -1, dtype=np.int64)
-    optimal = np.zeros(count, dtype=np.int64)
-    kernel = _sample_pairs_bits if height * width <= 64 else _sample_pairs
+    optimal = np.zeros(count, dtype=np.int64 if model == 0 else np.float64)
+
+    def kernel(flat, width, uniforms, lower, upper, starts, goals, optimal) -> None:
+        if model != 0:
+            _sample_pairs_model(flat, width, uniforms, lower, upper, starts, goals, optimal, model)
+        elif height * width <= 64:
+            _sample_pairs_bits(flat, width, uniforms, lower, upper, starts, goals, optimal)
+        else:
+            _sample_pairs(flat, width, uniforms, lower, upper, starts, goals, optimal)
+
     first = min(FIRST_PASS_TRIES, MAX_START_TRIES)
     kernel(flat, width, rng.random((count, 2 * first)), min_distance, upper, starts, goals, optimal)
     failed = np.flatnonzero(starts < 0)

@@ -20,14 +20,16 @@ _ID_PREFIX = b"gridbench-scenario-v1\0"
 
 @dataclass(frozen=True, eq=False)
 class Scenario:
-    """One benchmark query on a map, with its BFS optimum.
+    """One benchmark query on a map, with its optimum under its movement model.
 
-    ``grid`` is bool (True = blocked); ``optimal`` is the BFS shortest-path length in moves.
-    ``index`` is its position in its suite, ``origin`` says where it came from (generator and
-    seed, map file, or .scen line). Two scenarios are equal when id, index, optimal and origin
-    are (``id`` hashes the content).
+    ``grid`` is bool (True = blocked); ``moves`` is the movement model (``gridbench.moves``)
+    and ``optimal`` the cost of an optimal path under it: the number of steps (an int) for
+    ``4``, a float for ``octile`` and ``moore`` (whose costs are step counts too). ``index``
+    is its position in its suite, ``origin`` says where it came from (generator and seed, map
+    file, or .scen line). Two scenarios are equal when id, index, optimal, origin and moves
+    are (``id`` hashes the map, start and goal).
     ``octile_optimal`` is the ``optimal_length`` of a MovingAI ``.scen`` line (8-connected,
-    diagonals sqrt 2, no corner cutting), kept for reference; None for other scenarios.
+    diagonals sqrt 2, no corner cutting), as published; None for other scenarios.
     """
 
     id: str
@@ -35,20 +37,21 @@ class Scenario:
     grid: np.ndarray
     start: Cell
     goal: Cell
-    optimal: int
+    optimal: int | float
     origin: str = ""
     octile_optimal: float | None = None
+    moves: str = "4"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", (int(self.start[0]), int(self.start[1])))
         object.__setattr__(self, "goal", (int(self.goal[0]), int(self.goal[1])))
 
     def problem(self) -> Problem:
-        """The planning query a planner is handed."""
-        return Problem(self.grid, self.start, self.goal)
+        """The planning query a planner is handed (under the scenario's movement model)."""
+        return Problem(self.grid, self.start, self.goal, self.moves)
 
-    def _key(self) -> tuple[str, int, int, str]:
-        return (self.id, self.index, self.optimal, self.origin)
+    def _key(self) -> tuple[str, int, int | float, str, str]:
+        return (self.id, self.index, self.optimal, self.origin, self.moves)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
@@ -89,7 +92,8 @@ class ScenarioBatch:
     """``len(batch)`` scenarios as arrays: cells are flat indices ``row * width + col``.
 
     ``grids`` is (B, H, W) bool (True = blocked); ``starts``, ``goals`` (B,) int64;
-    ``optimal`` (B,) int64, the BFS shortest-path length from start to goal. ``planes`` is
+    ``optimal`` (B,) the optimal cost from start to goal under the source's movement model:
+    int64 step counts for ``4``, float64 for the 8-connected models. ``planes`` is
     optional per-scenario data a consumer prepared for the whole batch at once (the vector env
     puts its observation planes there); it travels along with ``select`` and ``concatenate``.
     """
@@ -107,11 +111,12 @@ class ScenarioBatch:
     def width(self) -> int:
         return int(self.grids.shape[2])
 
-    def cells(self, i: int) -> tuple[np.ndarray, Cell, Cell, int]:
-        """Scenario ``i`` as ``(grid, start, goal, optimal)`` with (row, col) cells."""
+    def cells(self, i: int) -> tuple[np.ndarray, Cell, Cell, int | float]:
+        """Scenario ``i`` as ``(grid, start, goal, optimal)`` with (row, col) cells (``optimal``
+        an int, or a float for a float64 batch)."""
         w = self.width
         s, g = int(self.starts[i]), int(self.goals[i])
-        return self.grids[i], (s // w, s % w), (g // w, g % w), int(self.optimal[i])
+        return self.grids[i], (s // w, s % w), (g // w, g % w), self.optimal[i].item()
 
     def select(self, index: Any) -> ScenarioBatch:
         return ScenarioBatch(

@@ -28,7 +28,8 @@ import numpy as np
 from gridbench.api import Cell, Problem
 from gridbench.errors import GridbenchError
 from gridbench.maps.generators import get_generator, validate_params
-from gridbench.oracle import shortest_path_length
+from gridbench.moves import check as check_moves
+from gridbench.oracle import shortest_cost, shortest_path_length
 from gridbench.scenarios.lists import MAX_MAP_TRIES, describe_generator
 from gridbench.scenarios.sampling import check_distances, sample_start_goal_batch
 from gridbench.scenarios.scenario import Scenario, ScenarioBatch
@@ -95,7 +96,8 @@ class DistributionSource:
     """Fresh scenarios from a map generator and its parameters, like a suite describes them.
 
     ``size`` is N or (height, width); ``params`` are the generator's (``density`` etc.), merged
-    with its defaults; ``max_steps`` defaults to ``default_max_steps(height, width)``.
+    with its defaults; ``max_steps`` defaults to ``default_max_steps(height, width)``. ``moves``
+    is the movement model the distance limits and ``ScenarioBatch.optimal`` are in.
     """
 
     def __init__(
@@ -106,7 +108,9 @@ class DistributionSource:
         min_distance: int = 1,
         max_distance: int | None = None,
         max_steps: int | None = None,
+        moves: str = "4",
     ) -> None:
+        self.moves = check_moves(moves)
         self.generator = str(generator)
         self._make_map = get_generator(self.generator)
         self.params = validate_params(self.generator, dict(params or {}))
@@ -138,14 +142,16 @@ class DistributionSource:
             suite.min_distance,
             suite.max_distance,
             suite.budget.max_steps,
+            getattr(suite, "moves", "4"),
         )
 
     def __repr__(self) -> str:
         upper = "inf" if self.max_distance is None else self.max_distance
+        moves = "" if self.moves == "4" else f", moves={self.moves}"
         return (
             f"DistributionSource({describe_generator(self.generator, self.params)}, "
             f"{self.height}x{self.width}, distance {self.min_distance}..{upper}, "
-            f"max_steps={self.max_steps})"
+            f"max_steps={self.max_steps}{moves})"
         )
 
     def _maps(self, rng: np.random.Generator, count: int) -> np.ndarray:
@@ -168,7 +174,7 @@ class DistributionSource:
             want = count - have
             ask = want + want // 16 + 1
             batch = sample_start_goal_batch(
-                self._maps(rng, ask), rng, self.min_distance, self.max_distance
+                self._maps(rng, ask), rng, self.min_distance, self.max_distance, self.moves
             )
             tried += ask
             failed_in_a_row = 0 if len(batch) else failed_in_a_row + ask
@@ -196,12 +202,16 @@ def _as_scenario_arrays(item: Any, where: str) -> tuple[np.ndarray, Cell, Cell]:
     )
 
 
-def check_fixed_scenario(item: Any, where: str = "scenario") -> tuple[np.ndarray, Cell, Cell, int]:
-    """A scenario handed in by a user, checked: ``(grid, start, goal, optimal)``.
+def check_fixed_scenario(
+    item: Any, where: str = "scenario", moves: str = "4"
+) -> tuple[np.ndarray, Cell, Cell, int | float]:
+    """A scenario handed in by a user, checked: ``(grid, start, goal, optimal)``, ``optimal``
+    under ``moves`` (an int for ``4``, else a float).
 
     Raises ``GridbenchError`` when the grid is not 2-D, start or goal lie outside it or are
     blocked, they coincide, or the goal cannot be reached from the start.
     """
+    moves = check_moves(moves)
     grid, start, goal = _as_scenario_arrays(item, where)
     if grid.ndim != 2 or grid.size == 0:
         raise GridbenchError(f"{where}: grid must be a non-empty 2-D array, got {grid.shape}")
@@ -222,26 +232,35 @@ def check_fixed_scenario(item: Any, where: str = "scenario") -> tuple[np.ndarray
     start, goal = cells
     if start == goal:
         raise GridbenchError(f"{where}: start and goal are the same cell {start}")
-    optimal = shortest_path_length(grid, start, goal)
+    if moves == "4":
+        optimal: int | float | None = shortest_path_length(grid, start, goal)
+    else:
+        optimal = shortest_cost(grid, start, goal, moves)
     if optimal is None:
         raise GridbenchError(f"{where}: the goal {goal} cannot be reached from the start {start}")
-    return np.ascontiguousarray(grid), start, goal, int(optimal)
+    return np.ascontiguousarray(grid), start, goal, optimal
 
 
 class FixedSource:
     """Draws uniformly at random (with replacement) from a given list of scenarios.
 
     Items are ``Scenario`` or ``Problem`` objects, or mappings with grid, start and goal; all on
-    maps of one shape. Each is checked (``check_fixed_scenario``) when the source is made.
+    maps of one shape. Each is checked (``check_fixed_scenario``, its optimum under ``moves``)
+    when the source is made.
     """
 
-    def __init__(self, scenarios: Sequence[Any], max_steps: int | None = None) -> None:
+    def __init__(
+        self, scenarios: Sequence[Any], max_steps: int | None = None, moves: str = "4"
+    ) -> None:
+        self.moves = check_moves(moves)
         if isinstance(scenarios, Scenario | Problem | Mapping):
             scenarios = [scenarios]
         items = list(scenarios)
         if not items:
             raise GridbenchError("a fixed scenario source needs at least one scenario")
-        checked = [check_fixed_scenario(item, f"scenario {i}") for i, item in enumerate(items)]
+        checked = [
+            check_fixed_scenario(item, f"scenario {i}", self.moves) for i, item in enumerate(items)
+        ]
         shapes = {grid.shape for grid, *_ in checked}
         if len(shapes) > 1:
             raise GridbenchError(
@@ -253,7 +272,7 @@ class FixedSource:
             np.stack([grid for grid, *_ in checked]),
             np.array([s[0] * w + s[1] for _, s, _, _ in checked], dtype=np.int64),
             np.array([g[0] * w + g[1] for _, _, g, _ in checked], dtype=np.int64),
-            np.array([o for *_, o in checked], dtype=np.int64),
+            np.array([o for *_, o in checked], dtype=np.int64 if moves == "4" else np.float64),
         )
         self.max_steps = (
             default_max_steps(self.height, self.width)
@@ -312,6 +331,7 @@ class _WithStepLimit:
         self.source = source
         self.height, self.width = source.height, source.width
         self.max_steps = max_steps
+        self.moves = getattr(source, "moves", "4")
 
     def __repr__(self) -> str:
         return f"{self.source!r} with max_steps={self.max_steps}"

@@ -12,6 +12,10 @@ only runs the rollout; the runner holds every path to the suite's step limit and
 
 A rollout succeeds only if it enters the goal without a crash within the step limit; a crash or
 the step limit gives ``path=None`` with ``failure`` (and ``info["outcome"]``) saying which.
+
+The four models are the paper's 4-action models: on a suite whose movement model
+(``SuiteInfo.moves``) is not ``"4"`` the factories raise ``api.Untrained`` saying so
+(``moves_refusal``), with or without ``checkpoint=PATH``.
 """
 
 from __future__ import annotations
@@ -140,8 +144,15 @@ def train_command(model: str, observation: str, suite: SuiteInfo) -> str:
     return f"gridbench train {model} --suite {suite.ref or suite.name}{obs}"
 
 
+def moves_refusal(model: str, moves: str) -> str:
+    """Why ``model`` cannot plan under movement model ``moves`` (anything but ``"4"``)."""
+    return f"{model} has 4 actions (the 2019 paper's MDP); this suite's movement model is {moves}"
+
+
 def _make(model: str, suite: SuiteInfo | None, config: dict) -> Declared:
     cfg = parse_config(DQNPlannerConfig, config, model)
+    if suite is not None and suite.moves != "4":
+        raise Untrained(moves_refusal(model, suite.moves))
     if cfg.checkpoint is None:
         if suite is None:
             raise GridbenchError(

@@ -117,7 +117,14 @@ class DQNTrainer:
         restart: bool = False,
         progress: bool | None = None,
     ) -> str:
-        """Train on ``suite``'s map distribution; returns one line saying what was done."""
+        """Train on ``suite``'s map distribution; returns one line saying what was done.
+        A suite whose movement model is not ``"4"`` is refused (GridbenchError): the models
+        have the paper's 4 actions."""
+        if suite.moves != "4":
+            raise GridbenchError(
+                f"{self.model} has 4 actions (the 2019 paper's MDP) and cannot train on "
+                f"{suite.name}, whose movement model is {suite.moves}"
+            )
         config, run = self.parse(settings, steps)
         try:
             from planners.dqn.train import train

@@ -1,8 +1,17 @@
-"""Our compiled A* (and BFS) against python-pathfinding's A* on random maps, side by side.
+"""Our compiled A* (and BFS) against python-pathfinding's A* and pyastar2d's C++ A* on random
+maps, side by side.
 
-One group per map size (``astar-32x32``, ``astar-128x128``); 20% random obstacles, start and
-goal in one component at opposite corners. Every result is checked against the BFS optimum;
-``extra_info`` carries expansions and expansions/s.
+4-connected: one group per map size (``astar-32x32``, ``astar-128x128``) with gridbench's A* and
+BFS, python-pathfinding and pyastar2d (``allow_diagonal=False``). 8-connected: one group per
+model on 128x128 (``astar-moore-128x128``, ``astar-octile-128x128``) with gridbench's A* and
+BFS (Dijkstra under octile) and pyastar2d with ``allow_diagonal=True``. pyastar2d's diagonal
+mode is ``moore`` (unit costs, corners cut): in the octile group it answers the same queries
+under the easier model, so compare time per query there, not paths.
+
+All maps have 20% random obstacles; start and goal lie in one component (under the group's
+model) at opposite corners. Every path is checked: gridbench's against the optimum under the
+group's model, pyastar2d's against the ``moore`` optimum in the 8-connected groups.
+``extra_info`` carries expansions and expansions/s where a planner reports them.
 """
 
 from __future__ import annotations
@@ -14,37 +23,55 @@ import numpy as np
 import pytest
 
 from gridbench.api import Budget, Cell, PlanResult, Problem
+from gridbench.moves import illegal_step, path_cost, reference_distances
 from gridbench.oracle import bfs_distances
 from planners.astar import make, make_bfs
 
 DENSITY = 0.2
 BUDGET = Budget(time_s=60.0)
-ROUNDS = {32: (500, 50), 128: (200, 15)}  # size -> (rounds for ours, for pathfinding)
+# size -> (rounds for ours and pyastar2d, for python-pathfinding)
+ROUNDS = {32: (500, 50), 128: (200, 15)}
+DIAGONAL_SIZE = 128
+DIAGONAL_ROUNDS = 200
 
 
 @dataclass(frozen=True)
 class Query:
-    """A benchmark query and its BFS optimum."""
+    """A benchmark query and its optimal cost under its model."""
 
     size: int
     problem: Problem
-    optimum: int
+    optimum: float
+
+    @property
+    def group(self) -> str:
+        model = "" if self.problem.moves == "4" else f"{self.problem.moves}-"
+        return f"astar-{model}{self.size}x{self.size}"
 
 
-def _far_query(size: int) -> Query:
-    """A size x size map with 20% obstacles; start near (0, 0), goal the reachable free cell
-    nearest the opposite corner. Seeds are tried in order until that goal is far away."""
+def _distances(grid: np.ndarray, start: Cell, moves: str) -> np.ndarray:
+    """Optimal costs from ``start`` (inf where unreachable)."""
+    if moves == "4":
+        dist = bfs_distances(grid, start).astype(float)
+        dist[dist < 0] = np.inf
+        return dist
+    return reference_distances(grid, start, moves)
+
+
+def _far_query(size: int, moves: str = "4") -> Query:
+    """A size x size map with 20% obstacles; start near (0, 0), goal the cell reachable under
+    ``moves`` nearest the opposite corner. Seeds are tried in order until that goal is far."""
     for seed in range(100):
         rng = np.random.default_rng(seed)
         grid = rng.random((size, size)) < DENSITY
         start = (0, 0)
         grid[start] = False
-        dist = bfs_distances(grid, start)
-        rows, cols = np.nonzero(dist >= 0)
+        dist = _distances(grid, start, moves)
+        rows, cols = np.nonzero(np.isfinite(dist))
         best = int(np.argmax(rows + cols))
         goal = (int(rows[best]), int(cols[best]))
         if goal[0] + goal[1] >= 2 * (size - 2):
-            return Query(size, Problem(grid, start, goal), int(dist[goal]))
+            return Query(size, Problem(grid, start, goal, moves), float(dist[goal]))
     raise AssertionError(f"no far-apart connected pair on {size}x{size} in 100 seeds")
 
 
@@ -53,26 +80,44 @@ def query(request: pytest.FixtureRequest) -> Query:
     return _far_query(request.param)
 
 
-def _check_path(query: Query, path: list[Cell] | None) -> None:
-    """``path`` is a valid 4-connected path from start to goal as long as the BFS optimum."""
+@pytest.fixture(scope="module", params=["moore", "octile"])
+def diagonal_query(request: pytest.FixtureRequest) -> Query:
+    return _far_query(DIAGONAL_SIZE, request.param)
+
+
+def _check_path(query: Query, path: Any, moves: str | None = None) -> None:
+    """``path`` is a valid path from start to goal under ``moves`` (the query's by default) and
+    costs the optimum under it."""
     problem = query.problem
-    assert path is not None
-    assert path[0] == problem.start and path[-1] == problem.goal
-    cells = np.array(path)
-    assert not problem.grid[cells[:, 0], cells[:, 1]].any()
-    assert (np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1).all()
-    assert len(path) - 1 == query.optimum
-
-
-def _record(benchmark: Any, query: Query, planner: str, expansions: int) -> None:
-    benchmark.extra_info.update(
-        planner=planner, expansions=expansions, path_length=query.optimum, map_size=query.size
+    moves = moves or problem.moves
+    cells = [(int(r), int(c)) for r, c in path]
+    assert cells[0] == problem.start and cells[-1] == problem.goal
+    array = np.array(cells)
+    assert not problem.grid[array[:, 0], array[:, 1]].any()
+    for a, b in zip(cells, cells[1:], strict=False):
+        assert illegal_step(problem.grid, a, b, moves) == ""
+    optimum = (
+        query.optimum
+        if moves == problem.moves
+        else _distances(problem.grid, problem.start, moves)[problem.goal]
     )
-    if benchmark.stats:
-        benchmark.extra_info["expansions_per_s"] = expansions / benchmark.stats.stats.mean
+    assert abs(path_cost(cells, moves) - optimum) <= 1e-9
 
 
-def _bench_ours(benchmark: Any, query: Query, factory: Any, name: str) -> None:
+def _record(benchmark: Any, query: Query, planner: str, expansions: int | None) -> None:
+    benchmark.extra_info.update(
+        planner=planner,
+        moves=query.problem.moves,
+        optimum=query.optimum,
+        map_size=query.size,
+    )
+    if expansions is not None:
+        benchmark.extra_info["expansions"] = expansions
+        if benchmark.stats:
+            benchmark.extra_info["expansions_per_s"] = expansions / benchmark.stats.stats.mean
+
+
+def _bench_ours(benchmark: Any, query: Query, factory: Any, name: str, rounds: int) -> None:
     planner = factory()
     rng = np.random.default_rng(0)
 
@@ -82,20 +127,45 @@ def _bench_ours(benchmark: Any, query: Query, factory: Any, name: str) -> None:
     def plan(problem: Problem) -> PlanResult:
         return planner.plan(problem, BUDGET, rng)
 
-    benchmark.group = f"astar-{query.size}x{query.size}"
-    result = benchmark.pedantic(
-        plan, setup=setup, rounds=ROUNDS[query.size][0], warmup_rounds=2, iterations=1
-    )
+    benchmark.group = query.group
+    result = benchmark.pedantic(plan, setup=setup, rounds=rounds, warmup_rounds=2, iterations=1)
+    assert result.path is not None
     _check_path(query, result.path)
     _record(benchmark, query, name, result.expansions)
 
 
+def _bench_pyastar2d(benchmark: Any, query: Query, rounds: int) -> None:
+    pyastar2d = pytest.importorskip("pyastar2d")
+    problem = query.problem
+    diagonal = problem.moves != "4"
+    # pyastar2d's grid is a float32 cost per cell entered (>= 1), inf = blocked; built once,
+    # as a user of it would keep it.
+    weights = np.where(problem.grid, np.inf, 1.0).astype(np.float32)
+
+    def setup() -> tuple[tuple[np.ndarray, Cell, Cell], dict[str, Any]]:
+        return (weights, problem.start, problem.goal), {}
+
+    def plan(weights: np.ndarray, start: Cell, goal: Cell) -> Any:
+        return pyastar2d.astar_path(weights, start, goal, allow_diagonal=diagonal)
+
+    benchmark.group = query.group
+    path = benchmark.pedantic(plan, setup=setup, rounds=rounds, warmup_rounds=2, iterations=1)
+    assert path is not None
+    # Its diagonal mode is moore, whatever the group's model.
+    _check_path(query, path, "moore" if diagonal else "4")
+    _record(benchmark, query, f"pyastar2d (allow_diagonal={diagonal})", None)
+
+
 def test_gridbench_astar(benchmark: Any, query: Query) -> None:
-    _bench_ours(benchmark, query, make, "gridbench astar (numba)")
+    _bench_ours(benchmark, query, make, "gridbench astar (numba)", ROUNDS[query.size][0])
 
 
 def test_gridbench_bfs(benchmark: Any, query: Query) -> None:
-    _bench_ours(benchmark, query, make_bfs, "gridbench bfs (numba)")
+    _bench_ours(benchmark, query, make_bfs, "gridbench bfs (numba)", ROUNDS[query.size][0])
+
+
+def test_pyastar2d_astar(benchmark: Any, query: Query) -> None:
+    _bench_pyastar2d(benchmark, query, ROUNDS[query.size][0])
 
 
 def test_pathfinding_astar(benchmark: Any, query: Query) -> None:
@@ -119,9 +189,21 @@ def test_pathfinding_astar(benchmark: Any, query: Query) -> None:
     def plan(grid: Any, start: Any, goal: Any) -> tuple[list[Any], int]:
         return finder.find_path(start, goal, grid)
 
-    benchmark.group = f"astar-{query.size}x{query.size}"
+    benchmark.group = query.group
     path, runs = benchmark.pedantic(
         plan, setup=setup, rounds=ROUNDS[query.size][1], warmup_rounds=1, iterations=1
     )
     _check_path(query, [(node.y, node.x) for node in path])
     _record(benchmark, query, "python-pathfinding AStarFinder", runs)
+
+
+def test_gridbench_astar_diagonal(benchmark: Any, diagonal_query: Query) -> None:
+    _bench_ours(benchmark, diagonal_query, make, "gridbench astar (numba)", DIAGONAL_ROUNDS)
+
+
+def test_gridbench_bfs_diagonal(benchmark: Any, diagonal_query: Query) -> None:
+    _bench_ours(benchmark, diagonal_query, make_bfs, "gridbench bfs (numba)", DIAGONAL_ROUNDS)
+
+
+def test_pyastar2d_diagonal(benchmark: Any, diagonal_query: Query) -> None:
+    _bench_pyastar2d(benchmark, diagonal_query, DIAGONAL_ROUNDS)
