@@ -510,7 +510,7 @@ def make_source(
         moves = given or (models.pop() if models else movement.DEFAULT)
         source = FixedSource(source, moves=moves)
     elif source is not None:
-        declared = getattr(source, "moves", movement.DEFAULT)  # sources made elsewhere may not say
+        declared = source.moves
         moves = given or declared
         if declared != moves:
             raise GridbenchError(

@@ -260,8 +260,7 @@ class Episodes:
         self.mdp = GridMDP(self.height, self.width, int(limit), rewards, moves)
         self.max_steps = self.mdp.max_steps
         self.moves = self.mdp.moves
-        # Sources that do not say draw 4-connected scenarios (the protocol predates the models).
-        drawn_under = getattr(source, "moves", movement.DEFAULT)
+        drawn_under = source.moves
         if drawn_under != self.moves:
             raise GridbenchError(
                 f"the scenario source draws under movement model {drawn_under}; these "

@@ -52,6 +52,8 @@ class ScenarioSource(Protocol):
     width: int
     #: The step limit episodes from this source should have (the suite's budget.max_steps).
     max_steps: int
+    #: The movement model its scenarios' optima are under (``gridbench.moves``).
+    moves: str
 
     def draw(self, count: int, rng: np.random.Generator) -> ScenarioBatch: ...
 
@@ -130,9 +132,9 @@ class DistributionSource:
 
         Only suites with a map generator have one; suites of map files raise GridbenchError.
         """
-        if getattr(suite, "generator", None) is None:
+        if suite.generator is None:
             raise GridbenchError(
-                f"{suite.path}: its maps come from files ({getattr(suite, 'source', '?')}), so it "
+                f"{suite.path}: its maps come from files ({suite.source}), so it "
                 "has no map distribution to train on; use a suite with map.generator"
             )
         return cls(
@@ -142,7 +144,7 @@ class DistributionSource:
             suite.min_distance,
             suite.max_distance,
             suite.budget.max_steps,
-            getattr(suite, "moves", "4"),
+            suite.moves,
         )
 
     def __repr__(self) -> str:
@@ -331,7 +333,7 @@ class _WithStepLimit:
         self.source = source
         self.height, self.width = source.height, source.width
         self.max_steps = max_steps
-        self.moves = getattr(source, "moves", "4")
+        self.moves = source.moves
 
     def __repr__(self) -> str:
         return f"{self.source!r} with max_steps={self.max_steps}"
