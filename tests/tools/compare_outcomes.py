@@ -41,13 +41,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("before")
     parser.add_argument("after")
-    parser.add_argument("--noise", default=None, help="a second database made as BEFORE was")
+    parser.add_argument(
+        "--noise",
+        action="append",
+        default=[],
+        help="another database made as BEFORE was (repeatable)",
+    )
     args = parser.parse_args(argv)
     before, after = outcomes(args.before), outcomes(args.after)
     noisy = set()
-    if args.noise:
-        again = outcomes(args.noise)
-        noisy = {k[1] for k in before if k in again and before[k][:2] != again[k][:2]}
+    for other in args.noise:
+        again = outcomes(other)
+        noisy |= {k[1] for k in before if k in again and before[k][:2] != again[k][:2]}
     per_planner: dict[str, Counter] = defaultdict(Counter)
     listed: list[str] = []
     unexplained = 0
@@ -77,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{planner:22s} {total:5d} results: {detail}")
     if listed:
         print("differences:")
+        listed.sort(key=lambda line: "rule change" in line)  # unexplained ones first
         print("\n".join(listed[:200]))
         if len(listed) > 200:
             print(f"  ... and {len(listed) - 200} more")
