@@ -106,14 +106,6 @@ class Slow:
 
 slow = factory(Slow)
 
-
-class Slower(Slow):
-    def plan(self, problem, budget, rng):
-        time.sleep(0.03)
-        return self.inner.plan(problem, budget, rng)
-
-
-slower = factory(Slower)
 """
 
 NAMES = {
@@ -126,7 +118,6 @@ NAMES = {
     "h-garbage": "garbage",
     "h-weird": "weird_path",
     "h-slow": "slow",
-    "h-slower": "slower",
 }
 
 
@@ -167,7 +158,7 @@ def _statuses(db: Path) -> dict[str, set[str]]:
 def test_hostile_planners_are_recorded_with_their_reason_and_astar_is_intact(tmp_path, hostile_env):
     suite = _suite(tmp_path, 4)
     db = tmp_path / "r.sqlite"
-    planners = ",".join([*(n for n in NAMES if n not in ("h-slow", "h-slower")), "astar"])
+    planners = ",".join([*(n for n in NAMES if n != "h-slow"), "astar"])
     proc = run_cli(
         "run",
         str(suite),
@@ -262,14 +253,19 @@ def test_sigkill_at_random_moments_then_resume_matches_an_uninterrupted_run(tmp_
 
 
 def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
-    # 30 ms a query: the run lasts ~9 s, so SIGINT lands mid-run even on a busy machine.
-    suite = _suite(tmp_path, 300, seed=4)
+    suite = _suite(tmp_path, 400, seed=4)
     db = tmp_path / "r.sqlite"
-    args = cli_command(
-        "run", str(suite), "--planners", "h-slower", "--db", str(db), "--no-progress"
-    )
+    args = cli_command("run", str(suite), "--planners", "h-slow", "--db", str(db), "--no-progress")
+    # A shell's background job (make test &, nohup) starts with SIGINT ignored, and a child
+    # inherits that; give the run Ctrl-C's default meaning, as a terminal would.
     child = subprocess.Popen(
-        args, env=hostile_env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        args,
+        env=hostile_env,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     wait_for_results(db, at_least=20)
     child.send_signal(signal.SIGINT)
@@ -279,14 +275,14 @@ def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
     assert "interrupted" in err
     with sqlite3.connect(db) as conn:
         saved = conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
-    assert 0 < saved < 300
-    again = run_cli("run", str(suite), "--planners", "h-slower", "--db", str(db), env=hostile_env)
+    assert 0 < saved < 400
+    again = run_cli("run", str(suite), "--planners", "h-slow", "--db", str(db), env=hostile_env)
     assert again.returncode == 0, again.stderr
     assert f"{saved} results already in the database" in again.stdout
     with sqlite3.connect(db) as conn:
         assert conn.execute(
             "SELECT COUNT(DISTINCT scenario_id), COUNT(*) FROM results"
-        ).fetchone() == (300, 300)
+        ).fetchone() == (400, 400)
 
 
 def test_two_runs_on_one_database_do_not_corrupt_it(tmp_path, hostile_env):
