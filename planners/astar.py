@@ -19,6 +19,11 @@ Both searches keep every piece of state in arrays allocated inside one call, so 
 re-entrant and thread-safe (the compiled kernels release the GIL). ``expansions`` counts nodes
 taken off the open list (A*, Dijkstra) or queue (BFS) whose neighbours were generated; the goal
 itself is not expanded, so ``start == goal`` costs zero expansions.
+
+A* under ``octile`` is jump point search (Harabor & Grastien 2011, without corner cutting): only
+jump points enter its open list, so its ``expansions`` count the jump points taken off it, and
+its path is expanded back into unit steps. It finds an optimal path like plain A*, expanding
+far fewer nodes; Dijkstra (``bfs`` under ``octile``) stays a cell-by-cell search.
 """
 
 from __future__ import annotations
@@ -559,6 +564,300 @@ def _octile_search(
     return np.empty((0, 2), dtype=np.int64), expansions
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _jump_straight(free: np.ndarray, cell: int, step: int, side: int, goal: int) -> tuple[int, int]:
+    """The first jump point after ``cell`` moving by ``step`` (an axis step of the padded grid),
+    or -1 if the run ends at a blocked cell first, and the steps taken. ``side`` is the
+    perpendicular unit offset.
+    Under the no-corner-cutting rule a cell ``y`` of the run is a jump point when it is the goal
+    or when a side neighbour of ``y`` is free but the same-side neighbour of the previous cell is
+    blocked: that side cell (and the diagonal beyond it) can then only be reached optimally
+    through ``y``."""
+    prev = cell
+    nxt = cell + step
+    run = 1
+    while free[nxt]:
+        if (
+            nxt == goal
+            or ((free[nxt + side] & ~free[prev + side]) | (free[nxt - side] & ~free[prev - side]))
+            & 1
+        ):
+            return nxt, run
+        prev = nxt
+        nxt += step
+        run += 1
+    return -1, run
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _jump_diagonal(
+    free: np.ndarray, cell: int, vstep: int, hstep: int, goal: int
+) -> tuple[int, int]:
+    """The first jump point after ``cell`` moving by the diagonal ``vstep + hstep``, or -1, and
+    the steps taken.
+    A diagonal step needs both side cells free; a diagonal run has no forced neighbours under
+    that rule, so a cell of it is a jump point when it is the goal or when a straight run from
+    it along ``vstep`` or ``hstep`` reaches a jump point."""
+    width = vstep if vstep > 0 else -vstep
+    step = vstep + hstep
+    run = 0
+    while free[cell + vstep] & free[cell + hstep] & free[cell + step]:
+        cell += step
+        run += 1
+        if cell == goal:
+            return cell, run
+        if _jump_straight(free, cell, vstep, 1, goal)[0] >= 0:
+            return cell, run
+        if _jump_straight(free, cell, hstep, width, goal)[0] >= 0:
+            return cell, run
+    return -1, run
+
+
+@numba.njit(cache=True, nogil=True)
+def _octile_jps(
+    blocked: np.ndarray, start: int, goal: int, max_expansions: int, capacity: int
+) -> tuple[np.ndarray, int]:
+    """A* with jump point search under ``octile`` (Harabor & Grastien 2011, in its variant
+    without corner cutting: runs go along axes and diagonals only, and forced neighbours are
+    those of the no-corner-cutting rule); same return value as ``_astar``, the path expanded
+    back into unit steps.
+
+    Only jump points enter the open list, and ``expansions`` counts the jump points taken off
+    it whose successors were generated (the goal is not expanded). Costs between jump points
+    are runs of one kind of step, so g stays the exact pair (axis, diag) of ``_octile_search``
+    and f is compared as there, popped in (f, larger g) order. A jump point is pruned to the
+    successors of the direction it was reached in: all eight at the start; along a diagonal,
+    the two axis directions and the diagonal; along an axis, straight on plus, for each side
+    whose cell is free while the side cell behind is blocked, that side and the diagonal
+    towards it.
+
+    The grid is copied into an array of free cells (1) with a blocked border one cell wide, so
+    runs need no bounds checks. The open list is the ring of buckets of ``_octile_search``, wide
+    enough for the longest edge (a run of at most max(height, width) steps raises f by at most
+    twice its cost), with the same ``capacity`` and -1 return when it is short (each expansion
+    pushes at most eight successors: 8n + 1 always suffice).
+    """
+    height, width = blocked.shape
+    pw = width + 2
+    free = np.zeros((height + 2) * pw, dtype=np.uint8)
+    for r in range(height):
+        base = (r + 1) * pw + 1
+        for c in range(width):
+            free[base + c] = 0 if blocked[r, c] else 1
+    sr = start // width
+    sc = start - sr * width
+    gr = goal // width
+    gc = goal - gr * width
+    pstart = (sr + 1) * pw + sc + 1
+    pgoal = (gr + 1) * pw + gc + 1
+    expansions = 0
+    if not free[pstart] or not free[pgoal]:
+        return np.empty((0, 2), dtype=np.int64), expansions
+    m = free.size
+    axis = np.full(m, -1, dtype=np.int32)
+    diag = np.empty(m, dtype=np.int32)
+    parent = np.empty(m, dtype=np.int32)
+    closed = np.zeros(m, dtype=np.bool_)
+    # The direction each node was reached in, as (d_row, d_col) signs; (0, 0) at the start.
+    came_r = np.empty(m, dtype=np.int8)
+    came_c = np.empty(m, dtype=np.int8)
+    heap_f = np.empty(capacity, dtype=np.float64)
+    heap_h = np.empty(capacity, dtype=np.float64)
+    heap_cell = np.empty(capacity, dtype=np.int32)
+    # The ring of buckets, a power of two long so that a slot is a mask away.
+    ring = 1
+    while ring < int(2.0 * _SQRT2 * max(height, width) * _OCTILE_BUCKETS) + 3:
+        ring *= 2
+    mask = ring - 1
+    bucket_head = np.full(ring, -1, dtype=np.int32)
+    wait_f = np.empty(capacity, dtype=np.float64)
+    wait_h = np.empty(capacity, dtype=np.float64)
+    wait_cell = np.empty(capacity, dtype=np.int32)
+    wait_next = np.empty(capacity, dtype=np.int32)
+    free_entry = -1
+    used = 0
+    waiting = 0
+    dirs_r = np.empty(8, dtype=np.int64)
+    dirs_c = np.empty(8, dtype=np.int64)
+    axis[pstart] = 0
+    diag[pstart] = 0
+    parent[pstart] = pstart
+    came_r[pstart] = 0
+    came_c[pstart] = 0
+    dr0 = abs(sr - gr)
+    dc0 = abs(sc - gc)
+    lo0 = min(dr0, dc0)
+    h0 = (max(dr0, dc0) - lo0) + lo0 * _SQRT2
+    bucket = np.int64(h0 * _OCTILE_BUCKETS)
+    size = _heap2_push(heap_f, heap_h, heap_cell, 0, h0, h0, pstart)
+    found = False
+    while True:
+        while size == 0 and waiting > 0:
+            bucket += 1
+            slot = bucket & mask
+            entry = bucket_head[slot]
+            bucket_head[slot] = -1
+            while entry >= 0:
+                if size == capacity:
+                    return np.empty((0, 2), dtype=np.int64), -1
+                size = _heap2_push(
+                    heap_f, heap_h, heap_cell, size, wait_f[entry], wait_h[entry], wait_cell[entry]
+                )
+                waiting -= 1
+                after = wait_next[entry]
+                wait_next[entry] = free_entry
+                free_entry = entry
+                entry = after
+        if size == 0:
+            break
+        cell, size = _heap2_pop(heap_f, heap_h, heap_cell, size)
+        if closed[cell]:
+            continue
+        if cell == pgoal:
+            found = True
+            break
+        if expansions >= max_expansions:
+            return np.empty((0, 2), dtype=np.int64), expansions
+        closed[cell] = True
+        expansions += 1
+        a = axis[cell]
+        d = diag[cell]
+        r = cell // pw
+        c = cell - r * pw
+        vr = came_r[cell]
+        vc = came_c[cell]
+        # The pruned neighbour directions.
+        k = 0
+        if vr == 0 and vc == 0:
+            for s in range(8):
+                dirs_r[s] = _DROW8[s]
+                dirs_c[s] = _DCOL8[s]
+            k = 8
+        elif vr != 0 and vc != 0:
+            dirs_r[0] = vr
+            dirs_c[0] = 0
+            dirs_r[1] = 0
+            dirs_c[1] = vc
+            dirs_r[2] = vr
+            dirs_c[2] = vc
+            k = 3
+        elif vr == 0:
+            dirs_r[0] = 0
+            dirs_c[0] = vc
+            k = 1
+            for s in (-1, 1):
+                if free[cell + s * pw] and not free[cell + s * pw - vc]:
+                    dirs_r[k] = s
+                    dirs_c[k] = 0
+                    dirs_r[k + 1] = s
+                    dirs_c[k + 1] = vc
+                    k += 2
+        else:
+            dirs_r[0] = vr
+            dirs_c[0] = 0
+            k = 1
+            for s in (-1, 1):
+                if free[cell + s] and not free[cell + s - vr * pw]:
+                    dirs_r[k] = 0
+                    dirs_c[k] = s
+                    dirs_r[k + 1] = vr
+                    dirs_c[k + 1] = s
+                    k += 2
+        for i in range(k):
+            er = dirs_r[i]
+            ec = dirs_c[i]
+            if er == 0:
+                jp, run = _jump_straight(free, cell, ec, pw, pgoal)
+            elif ec == 0:
+                jp, run = _jump_straight(free, cell, er * pw, 1, pgoal)
+            else:
+                jp, run = _jump_diagonal(free, cell, er * pw, ec, pgoal)
+            if jp < 0 or closed[jp]:
+                continue
+            jr = r + er * run
+            jc = c + ec * run
+            if er != 0 and ec != 0:
+                na = a
+                nd = d + run
+            else:
+                na = a + run
+                nd = d
+            if axis[jp] >= 0 and not (na + nd * _SQRT2 < axis[jp] + diag[jp] * _SQRT2):
+                continue
+            axis[jp] = na
+            diag[jp] = nd
+            parent[jp] = cell
+            came_r[jp] = er
+            came_c[jp] = ec
+            hr = abs(jr - gr - 1)
+            hc = abs(jc - gc - 1)
+            lo = min(hr, hc)
+            h = (max(hr, hc) - lo) + lo * _SQRT2
+            # f summed as one pair, so that equal f are equal floats.
+            f = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2
+            to = np.int64(f * _OCTILE_BUCKETS)
+            if to == bucket:
+                if size == capacity:
+                    return np.empty((0, 2), dtype=np.int64), -1
+                size = _heap2_push(heap_f, heap_h, heap_cell, size, f, h, jp)
+                continue
+            if free_entry >= 0:
+                entry = free_entry
+                free_entry = wait_next[entry]
+            else:
+                if used == capacity:
+                    return np.empty((0, 2), dtype=np.int64), -1
+                entry = used
+                used += 1
+            wait_f[entry] = f
+            wait_h[entry] = h
+            wait_cell[entry] = jp
+            slot = to & mask
+            wait_next[entry] = bucket_head[slot]
+            bucket_head[slot] = entry
+            waiting += 1
+    if not found:
+        return np.empty((0, 2), dtype=np.int64), expansions
+    return _jps_path(parent, axis[pgoal] + diag[pgoal] + 1, pw, pstart, pgoal), expansions
+
+
+@numba.njit(cache=True, nogil=True)
+def _jps_path(parent: np.ndarray, length: int, pw: int, pstart: int, pgoal: int) -> np.ndarray:
+    """The ``length`` unit steps' cells from the start to ``pgoal`` (padded indices, rows of
+    ``pw``), filling in the straight and diagonal run between each jump point and its parent."""
+    path = np.empty((length, 2), dtype=np.int64)
+    i = length - 1
+    cell = pgoal
+    r = cell // pw
+    c = cell - r * pw
+    path[i, 0] = r - 1
+    path[i, 1] = c - 1
+    while cell != pstart:
+        up = parent[cell]
+        ur = up // pw
+        uc = up - ur * pw
+        sr = 1 if ur > r else (-1 if ur < r else 0)
+        sc = 1 if uc > c else (-1 if uc < c else 0)
+        while r != ur or c != uc:
+            r += sr
+            c += sc
+            i -= 1
+            path[i, 0] = r - 1
+            path[i, 1] = c - 1
+        cell = up
+    return path
+
+
+def _jps(grid: np.ndarray, start: int, goal: int, max_expansions: int) -> tuple[np.ndarray, int]:
+    """``_octile_jps`` with room for n + 1024 open-list entries, and again with the 8n + 1 that
+    always suffice if that was short (as ``_octile``)."""
+    n = grid.size
+    path, expansions = _octile_jps(grid, start, goal, max_expansions, n + 1024)
+    if expansions < 0:
+        path, expansions = _octile_jps(grid, start, goal, max_expansions, 8 * n + 1)
+    return path, expansions
+
+
 def _octile(
     grid: np.ndarray, start: int, goal: int, max_expansions: int, informed: bool
 ) -> tuple[np.ndarray, int]:
@@ -596,7 +895,8 @@ def _result(path: np.ndarray, expansions: int, limit: int | None) -> PlanResult:
 
 class AStar:
     """Optimal A* under ``Problem.moves``, with the model's heuristic (Manhattan, octile
-    distance, Chebyshev); ties on f broken toward larger g."""
+    distance, Chebyshev); ties on f broken toward larger g. Under ``octile`` it is jump point
+    search, and ``expansions`` counts the jump points expanded."""
 
     def __init__(self, config: SearchConfig | None = None) -> None:
         self.config = config or SearchConfig()
@@ -614,7 +914,7 @@ class AStar:
         elif problem.moves == "moore":
             path, expansions = _astar_moore(grid, start, goal, most)
         else:
-            path, expansions = _octile(grid, start, goal, most, True)
+            path, expansions = _jps(grid, start, goal, most)
         return _result(path, expansions, limit)
 
 

@@ -150,8 +150,13 @@ def test_unreachable_goal_gives_none(planner: Planner, moves: str) -> None:
     result = planner.plan(problem, BUDGET, np.random.default_rng(0))
     assert result.path is None
     assert result.failure == "the goal is unreachable from the start"
-    # Everything on the start's side of the wall is expanded before giving up.
-    assert result.expansions == 6 * 4
+    # Everything on the start's side of the wall is expanded before giving up; A* under octile
+    # is jump point search, which expands jump points only: the start, whose eight runs end at
+    # the wall or the border without meeting a forced neighbour.
+    if isinstance(planner, AStar) and moves == "octile":
+        assert result.expansions == 1
+    else:
+        assert result.expansions == 6 * 4
 
 
 @pytest.mark.parametrize("blocked", ["start", "goal"])
@@ -192,9 +197,11 @@ def test_grid_views_and_grid_left_unchanged(planner: Planner, moves: str) -> Non
     np.testing.assert_array_equal(view, before)
 
 
-@pytest.mark.parametrize(("moves", "expansions"), [("4", 44 + 55), ("octile", 55), ("moore", 55)])
+@pytest.mark.parametrize(("moves", "expansions"), [("4", 44 + 55), ("octile", 2), ("moore", 55)])
 def test_astar_tie_break_walks_straight_on_open_maps(moves: str, expansions: int) -> None:
-    # Preferring larger g on equal f expands only the cells of one shortest path.
+    # Preferring larger g on equal f expands only the cells of one shortest path. Under octile
+    # A* is jump point search, which expands jump points only: the start and the end of its
+    # diagonal run, (47, 49), from where the straight run along row 47 reaches the goal.
     grid = np.zeros((50, 70), dtype=bool)
     problem = Problem(grid, (3, 5), (47, 60), moves)
     result = make().plan(problem, BUDGET, np.random.default_rng(0))
