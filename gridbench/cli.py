@@ -7,6 +7,7 @@ Every user error ends with one line on stderr (``gridbench: error: ...``) and ex
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections import Counter
@@ -38,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=None,
-        help="worker processes, or Ray tasks at a time (default: 1; with Ray, every CPU)",
+        help="worker processes, or Ray tasks at a time (default: 1; with Ray, every CPU); at "
+        "most 4 per CPU of this machine, unless the tasks go to a cluster (--ray-address)",
     )
     _add_executor(run)
     run.add_argument(
@@ -202,15 +204,68 @@ def _add_maps_dir(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _stop_on_sigterm(signum: int, frame: object) -> None:
+#: The largest seed (and other integer flag) accepted: SQLite stores integers as signed
+#: 64-bit, and numpy's SeedSequence takes any integer >= 0.
+SEED_MAX = 2**63 - 1
+
+#: Worker processes per CPU at most (``--workers``, ``--jobs``): each is a Python process of
+#: some tens of MB, and more per CPU only wait for a core.
+WORKERS_PER_CPU = 4
+
+
+def _ignore_interrupts() -> None:
+    """From now on the process is stopping: further Ctrl-C or SIGTERM must not interrupt its
+    cleanup (closing workers, the database) with a second KeyboardInterrupt and a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """Ctrl-C or SIGTERM: the first one stops the command (KeyboardInterrupt); the cleanup
+    that follows is bounded and runs to its end, later ones are ignored."""
+    _ignore_interrupts()
     raise KeyboardInterrupt
+
+
+def _check_int(flag: str, value: int | None, low: int = 0, high: int = SEED_MAX) -> None:
+    """``value`` of ``flag`` within [low, high], or one line naming the flag."""
+    if value is not None and not low <= value <= high:
+        upper = "2**63 - 1" if high == SEED_MAX else str(high)
+        raise GridbenchError(f"{flag} must be in [{low}, {upper}], got {value}")
+
+
+def _usable_cpus() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _check_workers(flag: str, value: int | None) -> None:
+    """``flag`` (``--workers``, ``--jobs``) at least 1 and at most ``WORKERS_PER_CPU`` per
+    usable CPU of this machine, before any process starts."""
+    if value is None:
+        return
+    if value < 1:
+        raise GridbenchError(f"{flag} must be at least 1, got {value}")
+    cpus = _usable_cpus()
+    limit = WORKERS_PER_CPU * cpus
+    if value > limit:
+        raise GridbenchError(
+            f"{flag} {value} is more than this machine can run: at most {limit} "
+            f"({WORKERS_PER_CPU} per CPU, {cpus} CPUs)"
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    # SIGTERM stops a run the way Ctrl-C does: what is stored stays, the rerun resumes.
-    signal.signal(signal.SIGTERM, _stop_on_sigterm)
+    # SIGTERM stops a run the way Ctrl-C does: what is stored stays, the rerun resumes. Where
+    # Ctrl-C has its default meaning (not ignored, as in a background job), the same handler
+    # makes the first one stop the command and later ones wait for the cleanup.
+    signal.signal(signal.SIGTERM, _interrupt)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _interrupt)
     try:
         return _dispatch(args)
     except GridbenchError as exc:
@@ -222,6 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except KeyboardInterrupt:
+        _ignore_interrupts()  # also after a KeyboardInterrupt raised by code (training)
         print("gridbench: interrupted; results so far are saved, rerun to resume", file=sys.stderr)
         return 130
 
@@ -252,8 +308,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     from gridbench.store import Store, default_db
     from gridbench.suite import load_suite
 
-    if args.workers is not None and args.workers < 1:
-        raise GridbenchError(f"--workers must be at least 1, got {args.workers}")
+    if args.executor == "ray" and args.ray_address:
+        _check_int("--workers", args.workers, low=1)  # a cluster: its size is not known here
+    else:
+        _check_workers("--workers", args.workers)
+    _check_int("--seed", args.seed)
     if args.executor == "ray":
         from gridbench.execution.ray_pool import import_ray
 
@@ -266,8 +325,6 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise GridbenchError(f"--memory-limit-mb must be >= 0, got {args.memory_limit_mb}")
     suite = load_suite(args.suite, maps_dirs=args.maps_dir)
     if args.seed is not None:
-        if args.seed < 0:
-            raise GridbenchError(f"--seed must be >= 0, got {args.seed}")
         suite = suite.with_seed(args.seed)
     suite = _with_moves(suite, args.moves)
     suite = _with_checkpoints(suite, args.checkpoint)
@@ -364,6 +421,7 @@ def _scaled(est, factor: float):
 def cmd_leaderboard(args: argparse.Namespace) -> int:
     from gridbench.store import default_db
 
+    _check_int("--seed", args.seed)
     try:  # pandas and matplotlib come with the `leaderboard` extra
         import matplotlib  # noqa: F401
 
@@ -579,21 +637,23 @@ def cmd_train(args: argparse.Namespace) -> int:
         return 0
     if not args.model:
         raise GridbenchError("train: name a trainer (gridbench train --list shows them)")
-    if not args.suite:
-        raise GridbenchError("train: --suite is required")
-    if args.steps is not None and args.steps < 1:
-        raise GridbenchError(f"--steps must be at least 1, got {args.steps}")
-    if args.seed < 0:
-        raise GridbenchError(f"--seed must be >= 0, got {args.seed}")
-    if args.ray_address and args.executor != "ray":
-        raise GridbenchError("--ray-address needs --executor ray")
-    if args.jobs is not None and args.jobs < 1:
-        raise GridbenchError(f"--jobs must be at least 1, got {args.jobs}")
-    suite = load_suite(args.suite)
-    settings = _pairs(args.set, "--set")
     names = [m.strip() for m in args.model.split(",") if m.strip()]
     if not names:
-        raise GridbenchError(f"train: no trainer named in {args.model!r}")
+        raise GridbenchError(
+            f"train: no trainer named in {args.model!r} (gridbench train --list shows them)"
+        )
+    if not args.suite:
+        raise GridbenchError("train: --suite is required")
+    _check_int("--steps", args.steps, low=1)
+    _check_int("--seed", args.seed)
+    if args.ray_address and args.executor != "ray":
+        raise GridbenchError("--ray-address needs --executor ray")
+    if args.executor == "ray" and args.ray_address:
+        _check_int("--jobs", args.jobs, low=1)
+    else:
+        _check_workers("--jobs", args.jobs)
+    suite = load_suite(args.suite)
+    settings = _pairs(args.set, "--set")
     trainers = {name: registry.trainer(name) for name in names}
     seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
     if len(names) * len(seeds) == 1 and args.executor == "local":
@@ -620,8 +680,10 @@ def _seeds(text: str) -> list[int]:
         raise GridbenchError(
             f"--seeds must be integers separated by commas, got {text!r}"
         ) from None
-    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+    if not seeds or len(set(seeds)) != len(seeds):
         raise GridbenchError(f"--seeds must be distinct integers >= 0, got {text!r}")
+    for seed in seeds:
+        _check_int("--seeds", seed)
     return seeds
 
 

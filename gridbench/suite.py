@@ -74,12 +74,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from gridbench.api import Budget
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.maps.files import MAP_SOURCE_OPTIONS, MAP_SOURCES, MapSource
 from gridbench.moves import check as check_moves
+from gridbench.safe_yaml import load_yaml
 
 TOP_KEYS = {
     "name",
@@ -430,20 +430,9 @@ def load_suite(suite: str | Path, maps_dirs: Sequence[str | Path] | str | Path =
     if isinstance(maps_dirs, str | Path):
         maps_dirs = [maps_dirs]
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SuiteError(f"{path}: suite file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SuiteError(f"{path}: cannot read suite file: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise SuiteError(f"{path}:{where} YAML syntax error: {problem}") from None
-    except RecursionError:
-        raise SuiteError(f"{path}: YAML nested too deeply to be a suite") from None
+        data = load_yaml(path, "suite")
+    except GridbenchError as exc:
+        raise SuiteError(str(exc)) from None
     return parse_suite(data, path).with_maps_dirs(maps_dirs)
 
 

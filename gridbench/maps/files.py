@@ -28,6 +28,7 @@ import numpy as np
 
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.maps.mapfile import MapFile as MapFile  # re-exported
+from gridbench.safe_yaml import check_regular
 
 #: Where a suite's maps can come from: ``map.generator`` (gridbench.maps.generators), or
 #: ``map.source`` files of one of the other kinds.
@@ -151,6 +152,15 @@ def _resolve_entry(entry: str, roots: Sequence[Path], kind: str, where: str) -> 
     )
 
 
+def _check_regular(path: Path, what: str, where: str) -> None:
+    """``GridbenchError`` when ``path`` exists but is a FIFO, a device, a socket or a folder:
+    reading one could block forever or never end (``/dev/zero``)."""
+    try:
+        check_regular(path, what)
+    except GridbenchError as exc:
+        raise GridbenchError(f"{where}: {exc}") from None
+
+
 def _scen_name(pattern: str, map_path: Path) -> str:
     return pattern.replace("{stem}", map_path.stem).replace("{name}", map_path.name)
 
@@ -163,6 +173,7 @@ def resolve_scen(pattern: str, map_path: Path, roots: Sequence[Path], where: str
     else:
         candidates = [map_path.parent / name, *(root / name for root in roots)]
     for candidate in candidates:
+        _check_regular(candidate, "scenario", where)
         try:
             if candidate.is_file():
                 return candidate
@@ -179,7 +190,9 @@ def resolve_files(source: MapSource, roots: Sequence[Path]) -> list[tuple[Path, 
     seen: set[Path] = set()
     out = []
     for i, entry in enumerate(source.files):
-        for path in resolve_entry(entry, roots, source.kind, f"map.files[{i}]"):
+        where = f"map.files[{i}]"
+        for path in resolve_entry(entry, roots, source.kind, where):
+            _check_regular(path, f"{source.kind} map", where)
             key = path.resolve()
             if key in seen:
                 continue
@@ -252,6 +265,8 @@ def _dataset_maps(source: MapSource, roots: Sequence[Path]) -> list[MapFile]:
 
     (entry,) = source.files
     found = resolve_entry(entry, roots, source.kind, "map.file")
+    for path in found:
+        _check_regular(path, "planning dataset", "map.file")
     if len(found) != 1:
         raise GridbenchError(
             f"map.file: {entry!r} stands for {len(found)} files; a planning-dataset suite reads one"

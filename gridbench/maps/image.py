@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from gridbench.errors import GridbenchError, close_matches
+from gridbench.safe_yaml import check_regular, load_yaml
 
 #: File name endings read as images when a suite names a folder.
 IMAGE_SUFFIXES = (".png", ".pgm", ".ppm", ".pbm", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -246,18 +247,9 @@ def read_ros_map(path: str | Path, unknown: str = "blocked", downsample: int = 1
     """Read a ROS map_server map: the YAML at ``path`` and the image it names."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ImageMapError(f"{path}: map YAML file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ImageMapError(f"{path}: cannot read map YAML: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{mark.line + 1}:" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ImageMapError(f"{path}:{where} YAML syntax error: {problem}") from None
+        data = load_yaml(path, "map YAML")
+    except GridbenchError as exc:
+        raise ImageMapError(str(exc)) from None
     if not isinstance(data, dict):
         raise ImageMapError(f"{path}: a ROS map YAML must be a mapping, got {type(data).__name__}")
     for key in data:
@@ -292,6 +284,10 @@ def read_ros_map(path: str | Path, unknown: str = "blocked", downsample: int = 1
     image_path = Path(image).expanduser()
     if not image_path.is_absolute():
         image_path = path.parent / image_path
+    try:
+        check_regular(image_path, "image")
+    except GridbenchError as exc:
+        raise ImageMapError(str(exc)) from None
     values, transparent = _values(_decode(image_path))
     grid = occupancy_grid(
         values,

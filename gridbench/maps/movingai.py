@@ -109,6 +109,11 @@ class ScenEntry:
     line: int
 
 
+#: The most digits a number in a .map header or a .scen line may have (far beyond any real
+#: map; keeps ``int()`` clear of Python's digit limit and of huge values).
+_MAX_DIGITS = 9
+
+
 def _check_policy(what: str, value: str) -> None:
     if value not in POLICIES:
         raise GridbenchError(f"{what} must be one of {', '.join(POLICIES)}, got {value!r}")
@@ -165,6 +170,11 @@ def parse_map(data: bytes, name: str | Path = "<map>") -> MovingAIMap:
     sizes = {}
     for key in ("height", "width"):
         text = values[key]
+        if len(text) > _MAX_DIGITS:
+            raise MovingAIError(
+                f"{name}:{_HEADER.index(key) + 1}: {key} must be an integer >= 1 of at most "
+                f"{_MAX_DIGITS} digits, got {_show(text.encode())} ({len(text)} characters)"
+            )
         if not (text.isascii() and text.isdigit()) or int(text) < 1:
             raise MovingAIError(
                 f"{name}:{_HEADER.index(key) + 1}: {key} must be an integer >= 1, got {text!r}"
@@ -249,6 +259,11 @@ def write_map(path: str | Path, grid_or_map: np.ndarray | MovingAIMap) -> None:
 
 
 def _integer(text: str, name: str | Path, number: int, field: str) -> int:
+    if len(text) > _MAX_DIGITS:
+        raise MovingAIError(
+            f"{name}:{number}: {field} must be an integer >= 0 of at most {_MAX_DIGITS} digits, "
+            f"got {_show(text.encode(), 20)} ({len(text)} characters)"
+        )
     if not (text.isascii() and text.isdigit()):
         raise MovingAIError(f"{name}:{number}: {field} must be an integer >= 0, got {text!r}")
     return int(text)

@@ -17,6 +17,7 @@ is in the Lv et al. 2019 study's findings, research/lv2019/README.md.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -126,6 +127,11 @@ class DQNConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise GridbenchError(f"{name} must be an integer >= 1, got {value!r}")
+        for f in fields(self):
+            # nan or inf in a float setting (--set lr=nan) would train on silently: refuse it.
+            value = getattr(self, f.name)  # (an int is always finite)
+            if "float" in str(f.type) and isinstance(value, float) and not math.isfinite(value):
+                raise GridbenchError(f"{f.name} must be a finite number, got {value!r}")
 
     def budgets(self, height: int, width: int) -> tuple[int, int]:
         """(pre_train_steps, total_steps) for maps of this size."""
@@ -188,7 +194,10 @@ def parse_value(value: str, kind: Any) -> Any:
     if "int" in kind:
         return int(text.replace("_", ""))
     if "float" in kind:
-        return float(text)
+        number = float(text)
+        if not math.isfinite(number):
+            raise ValueError(f"not a finite number: {value!r}")
+        return number
     return text
 
 

@@ -1,0 +1,242 @@
+"""The one hardened way gridbench reads a YAML input (suite files, ROS map YAMLs).
+
+``load_yaml(path, what)`` reads a *regular* file only (a FIFO, a device such as ``/dev/zero`` or a
+folder is refused before anything is read, and opening never blocks), at most ``MAX_BYTES``,
+as UTF-8, and parses it with a ``SafeLoader`` that also
+
+- rejects duplicate mapping keys (naming the key and both lines),
+- bounds nesting (``MAX_DEPTH`` levels) while composing, before Python's recursion limit,
+- bounds the document's size *as expanded*: every node counts once per use, an alias counting
+  the whole node it refers to, so an "alias bomb" of a few hundred bytes fails at once instead
+  of growing to gigabytes when printed or dumped (``MAX_NODES``); an alias to a node that
+  contains it is refused too.
+
+Every problem is a ``GridbenchError`` with one line that names the file (and line, where known).
+``check_regular`` is the same file-kind check for readers of other formats.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gridbench.errors import GridbenchError
+
+#: The largest YAML input read, in bytes (1 MiB).
+MAX_BYTES = 1 << 20
+#: The deepest nesting of lists and mappings accepted.
+MAX_DEPTH = 64
+#: The most nodes a document may hold with every alias expanded.
+MAX_NODES = 100_000
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class _Refused(Exception):
+    """A limit or rule of the loader, with the 1-based line where it was found."""
+
+    def __init__(self, message: str, line: int | None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.line = line
+
+
+def _line(mark: Any) -> int | None:
+    return mark.line + 1 if mark is not None else None
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def check_regular(path: str | Path, what: str) -> None:
+    """``GridbenchError`` when ``path`` exists and is not a regular file (a folder, FIFO,
+    device, socket); a missing file is left to the caller's own message."""
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:  # a symlink loop: as missing, like Path.is_file
+            return
+        raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
+    except ValueError as exc:
+        raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
+    if not stat.S_ISREG(mode):
+        raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+
+
+def _reason(exc: BaseException) -> str:
+    text = str(getattr(exc, "strerror", None) or exc)
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def read_regular(path: str | Path, what: str, limit: int = MAX_BYTES) -> bytes:
+    """The bytes of the regular file ``path`` (at most ``limit``); ``GridbenchError`` otherwise.
+    Never blocks: a FIFO is refused before it is opened, and opened without blocking if it
+    appears in between."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise GridbenchError(f"{path}: {what} file not found") from None
+    except (OSError, ValueError) as exc:
+        raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
+    if not stat.S_ISREG(mode):
+        raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise GridbenchError(f"{path}: {what} file not found") from None
+    except OSError as exc:
+        raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):  # swapped for something else since the stat above
+            raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 16, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
+    finally:
+        os.close(fd)
+    if size > limit:
+        raise GridbenchError(
+            f"{path}: {what} file is larger than {_size_text(limit)}, the most gridbench reads"
+        )
+    return b"".join(chunks)
+
+
+def _size_text(limit: int) -> str:
+    if limit >= 1 << 20 and limit % (1 << 20) == 0:
+        return f"{limit >> 20} MiB"
+    return f"{limit} bytes"
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader with duplicate keys rejected and nesting and expanded size bounded."""
+
+    def __init__(self, stream: Any) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._total = 0
+        self._sizes: dict[int, int] = {}
+
+    def compose_document(self) -> Any:
+        self._depth, self._total, self._sizes = 0, 0, {}
+        return super().compose_document()
+
+    def _count(self, n: int, mark: Any) -> None:
+        self._total += n
+        if self._total > MAX_NODES:
+            raise _Refused(
+                f"YAML document too big: more than {MAX_NODES} values with its aliases "
+                "expanded (an alias bomb?)",
+                _line(mark),
+            )
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            node = self.anchors.get(event.anchor)
+            if node is not None:
+                size = self._sizes.get(id(node))
+                if size is None:
+                    raise _Refused(
+                        f"alias *{event.anchor} refers to a value that contains it",
+                        _line(event.start_mark),
+                    )
+                self._count(size, event.start_mark)
+            return super().compose_node(parent, index)
+        event = self.peek_event()
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise _Refused(
+                f"YAML nested more than {MAX_DEPTH} levels deep", _line(event.start_mark)
+            )
+        start = self._total
+        self._count(1, event.start_mark)
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        self._sizes[id(node)] = self._total - start
+        return node
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int | None] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == _MERGE_TAG:
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    marker = (type(key).__name__, key)
+                    hash(marker)
+                except TypeError:
+                    continue  # the base class refuses unhashable keys
+                line = _line(key_node.start_mark)
+                if marker in seen:
+                    first = seen[marker]
+                    raise _Refused(
+                        f"duplicate key {_show_key(key)}"
+                        + (f" (first on line {first})" if first is not None else ""),
+                        line,
+                    )
+                seen[marker] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _show_key(key: Any) -> str:
+    text = repr(key)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def load_yaml(path: str | Path, what: str = "suite") -> Any:
+    """The YAML document in the file ``path`` (``what`` names the kind of file in messages:
+    ``"suite"``, ``"map YAML"``); ``GridbenchError`` with one line naming the file otherwise."""
+    data = read_regular(path, what)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise GridbenchError(f"{path}:{line}: {what} file is not UTF-8 text") from None
+    try:
+        loader = _Loader(text)
+    except yaml.reader.ReaderError as exc:  # a control character the YAML reader refuses
+        line = text[: exc.position].count("\n") + 1
+        raise GridbenchError(
+            f"{path}:{line}: YAML syntax error: unacceptable character #x{exc.character:04x}"
+        ) from None
+    try:
+        return loader.get_single_data()
+    except _Refused as exc:
+        where = f"{exc.line}:" if exc.line is not None else ""
+        raise GridbenchError(f"{path}:{where} {exc.message}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{mark.line + 1}:" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or (str(exc).splitlines() or ["invalid"])[0]
+        raise GridbenchError(f"{path}:{where} YAML syntax error: {problem}") from None
+    except RecursionError:  # not expected with MAX_DEPTH; kept as a last guard
+        raise GridbenchError(f"{path}: YAML nested too deeply") from None
+    finally:
+        loader.dispose()
