@@ -201,10 +201,10 @@ class Prepared:
     error: str = ""
 
 
-def prepare(suite: Any, planners: Sequence[str]) -> list[Prepared]:
+def prepare(suite: Any, planners: Sequence[str], info: SuiteInfo | None = None) -> list[Prepared]:
     """Build each planner once for ``suite``. Raises GridbenchError, naming the suite, the
     planner and the setting, for a planner whose config is wrong (before any query runs)."""
-    info = suite_info(suite)
+    info = info or suite_info(suite)
     out = []
     for name in planners:
         config = suite.config_for(name)
@@ -275,11 +275,11 @@ def run_suite(
     """
     from tqdm import tqdm
 
-    prepared = prepare(suite, planners)
+    info = suite_info(suite)
+    prepared = prepare(suite, planners, info)
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
     prov = provenance()
-    info = suite_info(suite)
     outcomes = []
     pool: Executor | None = None
     try:

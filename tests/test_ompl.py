@@ -161,25 +161,32 @@ def test_compiled_kernels_match_the_python_reference():
         assert k.segment_is_free(*args) == adapter._segment_is_free(*args)
 
 
-def test_polyline_cells_is_the_4_connected_walk_the_polyline_traverses():
-    k = adapter._kernels()
-    rng = np.random.default_rng(2)
-    side = 12
-    checked = 0
-    while checked < 150:
+def _free_polylines(k, rng: np.random.Generator, side: int, count: int):
+    """``count`` random obstacle-free polylines on ``side`` x ``side`` maps of density 0.2,
+    half of them through cell corners and centres: (grid, xs, ys)."""
+    found = 0
+    while found < count:
         grid = rng.random((side, side)) < 0.2
         points = rng.uniform(0, side, (int(rng.integers(2, 6)), 2))
         if rng.integers(2):  # corners and centres
             points = np.round(points * 2) / 2
         xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
-        if not k.polyline_is_free(grid, xs, ys):
-            continue
-        checked += 1
+        if k.polyline_is_free(grid, xs, ys):
+            found += 1
+            yield grid, xs, ys
+
+
+def test_polyline_cells_is_the_4_connected_walk_the_polyline_traverses():
+    k = adapter._kernels()
+    rng = np.random.default_rng(2)
+    side = 12
+    for grid, xs, ys in _free_polylines(k, rng, side, 150):
         cells = k.polyline_cells(grid, xs, ys)
         assert (np.abs(np.diff(cells, axis=0)).sum(axis=1) == 1).all()
         assert tuple(cells[0]) == (min(int(ys[0]), side - 1), min(int(xs[0]), side - 1))
         assert tuple(cells[-1]) == (min(int(ys[-1]), side - 1), min(int(xs[-1]), side - 1))
         assert not grid[cells[:, 0], cells[:, 1]].any()
+        points = np.column_stack([xs, ys])
         segments = list(zip(points[:-1], points[1:], strict=True))
         for r, c in cells:  # every cell of the walk is one the polyline touches
             assert any(touches(tuple(a), tuple(b), (r, c)) for a, b in segments), (r, c)
@@ -264,16 +271,8 @@ def test_merged_walks_are_legal_touched_cheaper_and_compiled_like_python(moves):
     code = adapter.DIAGONAL_CODES[moves]
     rng = np.random.default_rng(7)
     side = 10
-    checked = merged = 0
-    while checked < 150:
-        grid = rng.random((side, side)) < 0.2
-        points = rng.uniform(0, side, (int(rng.integers(2, 6)), 2))
-        if rng.integers(2):  # corners and centres
-            points = np.round(points * 2) / 2
-        xs, ys = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
-        if not k.polyline_is_free(grid, xs, ys):
-            continue
-        checked += 1
+    merged = 0
+    for grid, xs, ys in _free_polylines(k, rng, side, 150):
         xy = np.concatenate([xs, ys])
         walk = [divmod(i, side) for i in k.path_cell_ids(grid, xy, False, 0).tolist()]
         ids = k.path_cell_ids(grid, xy, False, code).tolist()
