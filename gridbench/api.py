@@ -158,6 +158,10 @@ class Declaration:
       or changed weights make a new run. ``weights_path`` says where they came from.
     - ``train_steps``, ``train_time_s``: what training those weights cost (stored with the run,
       shown beside planning time).
+    - ``search_reference``: the planner is a plain search that others' expansions are measured
+      against: on suites where it ran, the leaderboard reports every planner's Opt, Exp, Hmean
+      and E / E_ref against it (the metrics of Neural A*; ``gridbench.stats.search_efficiency``).
+      Stored in the run's identity as ``"role": "search-reference"``.
 
     A planner's identity is its distribution's version (or ``version``, where set) plus
     ``weights``.
@@ -169,6 +173,11 @@ class Declaration:
     weights_path: str = ""
     train_steps: int | None = None
     train_time_s: float | None = None
+    search_reference: bool = False
+
+
+#: The identity's ``role`` of a planner that declares ``search_reference``.
+SEARCH_REFERENCE = "search-reference"
 
 
 @dataclass(frozen=True)

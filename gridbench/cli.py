@@ -1,4 +1,5 @@
-"""The ``gridbench`` command line: run | planners | suites | show | leaderboard | train | forget.
+"""The ``gridbench`` command line: run | planners | suites | show | leaderboard | train | forget |
+export.
 
 Every user error ends with one line on stderr (``gridbench: error: ...``) and exit code 2;
 ``--debug`` shows the traceback instead.
@@ -7,6 +8,7 @@ Every user error ends with one line on stderr (``gridbench: error: ...``) and ex
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -15,6 +17,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gridbench.errors import GridbenchError
+from gridbench.safe_text import printable
+
+#: The most characters of an error line shown (a message quoting a value says enough by then).
+ERROR_CHARS = 1000
 
 
 class _Parser(argparse.ArgumentParser):
@@ -107,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     board.add_argument("--out", default="leaderboard", help="output folder (default: leaderboard)")
     board.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default: 0)")
+    board.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out folder that holds files gridbench did not write: its own "
+        "files replace those of the same name, the others stay",
+    )
 
     train = sub.add_parser("train", help="train a learned planner (see `gridbench train --list`)")
     train.add_argument(
@@ -116,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--list", action="store_true", help="list the registered trainers")
     train.add_argument("--suite", help="suite (name or YAML file): its map distribution")
+    _add_maps_dir(train)
     train.add_argument("--steps", type=int, default=None, help="environment steps in all")
     train.add_argument("--seed", type=int, default=0, help="training seed (default: 0)")
     train.add_argument(
@@ -157,6 +170,19 @@ def build_parser() -> argparse.ArgumentParser:
     forget.add_argument(
         "--yes", action="store_true", help="remove without asking (needed without a terminal)"
     )
+
+    export = sub.add_parser(
+        "export", help="write stored results for other tools (OMPL benchmark logs: Planner Arena)"
+    )
+    export.add_argument(
+        "--format",
+        required=True,
+        help="ompl: one OMPL benchmark log per suite, for `ompl_benchmark_statistics`",
+    )
+    export.add_argument(
+        "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
+    )
+    export.add_argument("--out", required=True, help="output folder, new or empty")
     return parser
 
 
@@ -271,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GridbenchError as exc:
         if args.debug:
             raise
-        print(f"gridbench: error: {exc}", file=sys.stderr)
+        print(f"gridbench: error: {printable(exc, ERROR_CHARS)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
@@ -297,6 +323,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cmd_train(args)
     if args.command == "forget":
         return cmd_forget(args)
+    if args.command == "export":
+        return cmd_export(args)
     raise GridbenchError(f"unknown command {args.command!r}")
 
 
@@ -314,15 +342,21 @@ def cmd_run(args: argparse.Namespace) -> int:
         _check_workers("--workers", args.workers)
     _check_int("--seed", args.seed)
     if args.executor == "ray":
-        from gridbench.execution.ray_pool import import_ray
+        from gridbench.execution.ray_pool import check_address, import_ray
 
         import_ray()  # without Ray: one line that says how to install it
+        if args.ray_address:
+            check_address(args.ray_address)  # a cluster that does not answer: before the db
     elif args.ray_address:
         raise GridbenchError("--ray-address needs --executor ray")
-    if not args.grace >= 0:
-        raise GridbenchError(f"--grace must be >= 0, got {args.grace}")
-    if not args.memory_limit_mb >= 0:
-        raise GridbenchError(f"--memory-limit-mb must be >= 0, got {args.memory_limit_mb}")
+    # A finite limit: inf would never stop a hung planner, nan compares false with anything.
+    if not 0 <= args.grace < math.inf:
+        raise GridbenchError(f"--grace must be a finite number of seconds >= 0, got {args.grace}")
+    if not 0 <= args.memory_limit_mb < math.inf:
+        raise GridbenchError(
+            f"--memory-limit-mb must be a finite number >= 0 (0: no limit), got "
+            f"{args.memory_limit_mb}"
+        )
     suite = load_suite(args.suite, maps_dirs=args.maps_dir)
     if args.seed is not None:
         suite = suite.with_seed(args.seed)
@@ -335,7 +369,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if info.available:
             runnable.append(name)
         else:
-            print(f"gridbench: skipping {info.error}", file=sys.stderr)
+            print(f"gridbench: skipping {printable(info.error)}", file=sys.stderr)
     if not runnable:
         raise GridbenchError(f"no available planner among: {', '.join(names)}")
 
@@ -358,25 +392,33 @@ def cmd_run(args: argparse.Namespace) -> int:
     # The leaderboard's default bootstrap seed (0), so that both print the same intervals.
     summaries = [summarize(name, rows) for name, rows in results.items()]
     print(
-        f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
-        f"moves {suite.moves}, {suite.count} scenarios) -> {db}"
+        printable(
+            f"suite {suite.name} ({suite.path}, hash {suite.hash}, seed {suite.seed}, "
+            f"moves {suite.moves}, {suite.count} scenarios) -> {db}"
+        )
     )
     if suite.scenario_report() is not None:
-        print(f"  maps: {suite.scenario_report().describe()}")
+        print(f"  maps: {printable(suite.scenario_report().describe())}")
     for o in outcomes:
         if o.untrained:
-            print(f"  {o.planner}: not trained for this suite; {o.untrained}")
+            print(printable(f"  {o.planner}: not trained for this suite; {o.untrained}"))
         elif o.skipped:
             print(
-                f"  {o.planner}: {o.skipped} results already in the database, {o.new} new "
+                f"  {printable(o.planner)}: {o.skipped} results already in the database, "
+                f"{o.new} new "
                 "(--rerun plans them again)"
+            )
+        if o.retried:
+            print(
+                f"  {printable(o.planner)}: {o.retried} queries stopped by a limit (--grace, "
+                "--memory-limit-mb) under another value were planned again"
             )
     print(format_summary(summaries))
     for name, rows in results.items():
         reasons = Counter(r["reason"] for r in rows if not r["success"])
         if reasons:
             reason, n = reasons.most_common(1)[0]
-            print(f"  {name}: most common failure ({n} of {len(rows)}): {reason}")
+            print(printable(f"  {name}: most common failure ({n} of {len(rows)}): {reason}"))
     return 0
 
 
@@ -396,7 +438,7 @@ def format_summary(summaries: Sequence) -> str:
         ms = "{:.3f}"
         rows.append(
             [
-                s.planner,
+                printable(s.planner),
                 str(s.queries),
                 s.success.format(),
                 s.accuracy.format(),
@@ -432,9 +474,11 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
             "install them with: pip install 'gridbench[leaderboard]'"
         ) from None
     db = args.db or default_db()
-    board = generate(db, args.out, seed=args.seed)
+    board = generate(db, args.out, seed=args.seed, force=args.force)
     runs = sum(len(s.entries) for s in board.sections)
-    print(f"wrote {args.out}/ from {db}: {len(board.sections)} suites, {runs} planner runs")
+    print(
+        printable(f"wrote {args.out}/ from {db}: {len(board.sections)} suites, {runs} planner runs")
+    )
     return 0
 
 
@@ -449,7 +493,7 @@ def cmd_planners() -> int:
     for name in names:
         info = registry.check(name)
         state = "available" if info.available else f"unavailable ({info.error})"
-        print(f"{name.ljust(width)}  {state}  {info.description}")
+        print(printable(f"{name.ljust(width)}  {state}  {info.description}"))
     return 0
 
 
@@ -470,7 +514,7 @@ def cmd_suites(args: argparse.Namespace) -> int:
         try:
             s = load_suite(path)
         except GridbenchError as exc:
-            print(f"{label:{width}s}  invalid: {exc}")
+            print(printable(f"{label:{width}s}  invalid: {exc}"))
             continue
         if s.maps is not None:
             # Reads no map file: the maps may not be here (see --maps-dir).
@@ -479,7 +523,8 @@ def cmd_suites(args: argparse.Namespace) -> int:
             size = f"{n} map{'' if n == 1 else 's'}"
         else:
             kind, count, size = str(s.generator), str(s.count), f"{s.height}x{s.width}"
-        print(f"{label:{width}s}  {s.name:16s} {kind:8s} {size:>9s} {count:>9s}  {s.description}")
+        line = f"{label:{width}s}  {s.name:16s} {kind:8s} {size:>9s} {count:>9s}  {s.description}"
+        print(printable(line))
     return 0
 
 
@@ -490,13 +535,13 @@ def cmd_show(args: argparse.Namespace) -> int:
     scenarios = suite.scenarios()
     optima = [s.optimal for s in scenarios]
     blocked = [float(s.grid.mean()) for s in scenarios]
-    print(f"suite:       {suite.name} ({suite.path})")
-    print(f"description: {suite.description}")
+    print(printable(f"suite:       {suite.name} ({suite.path})"))
+    print(printable(f"description: {suite.description}"))
     print(f"hash:        {suite.hash}   seed: {suite.seed}")
     print(f"moves:       {suite.moves} ({_moves_text(suite.moves)})")
-    print(f"maps:        {suite.describe_maps()}")
+    print(printable(f"maps:        {suite.describe_maps()}"))
     if suite.scenario_report() is not None:
-        print(f"             {suite.scenario_report().describe()}")
+        print(printable(f"             {suite.scenario_report().describe()}"))
         shapes = sorted({m.grid.shape for m in suite.map_files()})
         sizes = ", ".join(f"{h}x{w}" for h, w in shapes[:6]) + (", ..." if len(shapes) > 6 else "")
         print(f"             sizes {sizes}")
@@ -554,9 +599,10 @@ def _pick_scenario(scenarios: Sequence, wanted: str):
 
 
 def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
-    from gridbench.render import tile, write_png
+    from gridbench.render import tile, titled, with_legend, write_png
 
     paths: list = [None] * len(scenarios)
+    titles = [[_scenario_title(suite, s)] for s in scenarios]
     if planner_name:
         from gridbench import registry
         from gridbench.api import Problem, Untrained
@@ -577,11 +623,40 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
                 query_rng(suite.seed, planner_name, s.index),
             )
             paths[i] = res.path
-    images = [_draw_scenario(s, p) for s, p in zip(scenarios, paths, strict=True)]
+            titles[i].append(_result_title(suite, s, planner_name, res))
+    images = [
+        titled(_draw_scenario(s, p), t) for s, p, t in zip(scenarios, paths, titles, strict=True)
+    ]
     parent = Path(out).parent
     if not parent.exists():
         raise GridbenchError(f"{out}: folder {parent} does not exist")
-    write_png(out, tile(images, columns=min(3, len(images))))
+    picture = tile(images, columns=min(3, len(images)))
+    write_png(out, with_legend(picture, path=bool(planner_name)))
+
+
+def _scenario_title(suite, scenario) -> str:
+    """A panel's first title line: which scenario, from where to where, its optimum."""
+    return (
+        f"#{scenario.index}: {scenario.start} to {scenario.goal}, "
+        f"optimum ({suite.moves}) {_number(scenario.optimal)}"
+    )
+
+
+def _result_title(suite, scenario, planner_name: str, res) -> str:
+    """A panel's second title line: what the planner found, graded as ``run`` grades it."""
+    from gridbench.metrics import path_cost, validate_path
+
+    if res.path is None:
+        return f"{planner_name}: no path" + (f" ({res.failure})" if res.failure else "")
+    cells, why = validate_path(
+        scenario.grid, scenario.start, scenario.goal, res.path, suite.budget.max_steps,
+        moves=suite.moves,
+    )  # fmt: skip
+    if cells is None:
+        return f"{planner_name}: invalid path ({why})"
+    steps = len(cells) - 1
+    cost = _number(path_cost(cells, suite.moves))
+    return f"{planner_name}: {steps} step{'s' * (steps != 1)}, cost {cost}"
 
 
 def _draw_scenario(scenario, path):
@@ -652,7 +727,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         _check_int("--jobs", args.jobs, low=1)
     else:
         _check_workers("--jobs", args.jobs)
-    suite = load_suite(args.suite)
+    if args.out:
+        _check_checkpoint_out(args.out)
+    suite = load_suite(args.suite, maps_dirs=args.maps_dir)
     settings = _pairs(args.set, "--set")
     trainers = {name: registry.trainer(name) for name in names}
     seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
@@ -666,11 +743,49 @@ def cmd_train(args: argparse.Namespace) -> int:
             restart=args.restart,
             progress=False if args.no_progress else None,
         )
-        print(line)
+        print(printable(line))
         return 0
     if args.out:
         raise GridbenchError("--out names one checkpoint; a sweep writes each to its default path")
     return _train_sweep(args, suite, trainers, seeds, settings)
+
+
+#: How every SQLite database file begins.
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _check_checkpoint_out(out: str) -> None:
+    """``train --out FILE``, checked before any training: an existing FILE must be a regular
+    file and not a SQLite database (a results database is never replaced by a checkpoint; the
+    trainer refuses other files that are not its checkpoints), and its folder, or the nearest
+    folder above it that exists, must take new files."""
+    import tempfile
+
+    from gridbench.safe_yaml import check_regular
+
+    path = Path(out)
+    check_regular(path, "--out checkpoint")
+    if path.is_file():
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(len(_SQLITE_MAGIC))
+        except OSError as exc:
+            raise GridbenchError(f"--out {out}: cannot read it: {exc.strerror}") from None
+        if head == _SQLITE_MAGIC:
+            raise GridbenchError(
+                f"--out {out}: is a SQLite database (a results database?), not a checkpoint; "
+                "it is not replaced: choose another --out"
+            )
+    folder = path.resolve().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise GridbenchError(f"--out {out}: {folder} is not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise GridbenchError(f"--out {out}: cannot write in {folder}: {exc.strerror}") from None
 
 
 def _seeds(text: str) -> list[int]:
@@ -723,10 +838,13 @@ def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) 
     ):
         name, seed = jobs[outcome.index]
         if outcome.ok:
-            print(f"{name} seed {seed}: {outcome.value} ({outcome.wall_s:.0f} s)", flush=True)
+            print(
+                printable(f"{name} seed {seed}: {outcome.value} ({outcome.wall_s:.0f} s)"),
+                flush=True,
+            )
         else:
             failed += 1
-            print(f"FAILED {name} seed {seed}: {outcome.error}", flush=True)
+            print(printable(f"FAILED {name} seed {seed}: {outcome.error}"), flush=True)
     print(f"{len(items) - failed} of {len(items)} trainings finished")
     return 1 if failed else 0
 
@@ -757,8 +875,10 @@ def cmd_forget(args: argparse.Namespace) -> int:
         print(f"{len(runs)} run(s) in {db} will be removed:")
         for r in runs:
             print(
-                f"  run {r['id']}: {r['planner']} {r['planner_config']} on {r['suite']} "
-                f"(hash {r['suite_hash']}, seed {r['seed']}), {r['results']} results"
+                printable(
+                    f"  run {r['id']}: {r['planner']} {r['planner_config']} on {r['suite']} "
+                    f"(hash {r['suite_hash']}, seed {r['seed']}), {r['results']} results"
+                )
             )
         if not args.yes:
             if not sys.stdin.isatty():
@@ -769,6 +889,22 @@ def cmd_forget(args: argparse.Namespace) -> int:
                 return 0
         removed = store.forget(r["id"] for r in runs)
     print(f"removed {removed} run(s)")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from gridbench.export import export
+    from gridbench.store import default_db
+
+    db = args.db or default_db()
+    logs = export(db, args.out, args.format)
+    results = sum(log.results for log in logs)
+    print(f"wrote {len(logs)} {args.format} logs to {args.out}/ from {db}: {results} results")
+    for log in logs:
+        note = "" if log.suite_found else " (suite file not found: no map parameters, time limit)"
+        print(f"  {log.name}: {log.suite}, {log.runs} runs, {log.results} results{note}")
+    if args.format == "ompl":
+        print(f"next: ompl_benchmark_statistics {args.out}/*.log -d arena.db (for Planner Arena)")
     return 0
 
 

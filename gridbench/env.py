@@ -15,6 +15,11 @@ plane (the agent is drawn over the goal, as in a picture), so the planes are exa
 paper gets from an RGB picture turned gray and split by pixel value. ``grid_to_image_planes``
 makes the image from the grid planes (numpy or torch, any batch shape); ``paper_rgb_image`` and
 ``image_to_planes`` are the paper's own pipeline, kept as the reference the tests compare with.
+
+Other libraries: ``dtype="uint8"`` gives the planes as ``uint8`` 0/255 in a ``Box(0, 255)``, which
+Stable-Baselines3 takes for an image (its ``check_env`` passes the ``image`` observation without a
+warning, and its ``CnnPolicy`` reads it as is); ``flatten=True`` gives one vector of
+``4 * H * W`` values (planes, then rows, then columns), which an MLP reads without a warning.
 """
 
 from __future__ import annotations
@@ -56,6 +61,13 @@ PLANES: tuple[str, ...] = ("background", "obstacle", "agent", "goal")
 
 #: Observation kinds.
 OBSERVATIONS: tuple[str, ...] = ("grid", "image")
+
+#: Observation dtypes: ``float32`` planes of 0 and 1 (the default, what gridbench's learners
+#: use), or ``uint8`` planes of 0 and 255 (what Stable-Baselines3 takes for an image).
+DTYPES: tuple[str, ...] = ("float32", "uint8")
+
+#: The value of a set plane cell, per observation dtype.
+PLANE_ON: dict[str, int] = {"float32": 1, "uint8": 255}
 
 #: Side of the paper's image observation, in pixels.
 IMAGE_SIZE = 80
@@ -208,16 +220,63 @@ def check_observation(observation: str) -> str:
     return observation
 
 
+def check_dtype(dtype: Any) -> str:
+    """``dtype`` (a name or a numpy dtype) as one of ``DTYPES``; GridbenchError otherwise."""
+    try:
+        name = np.dtype(dtype).name
+    except TypeError:
+        name = None
+    if name not in DTYPES:
+        raise GridbenchError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
+    return name
+
+
+def check_flatten(flatten: Any) -> bool:
+    if not isinstance(flatten, bool | np.bool_):
+        raise GridbenchError(f"flatten must be True or False, got {flatten!r}")
+    return bool(flatten)
+
+
 def observation_space(
-    observation: str, height: int, width: int, image_size: int = IMAGE_SIZE
+    observation: str,
+    height: int,
+    width: int,
+    image_size: int = IMAGE_SIZE,
+    dtype: str = "float32",
+    flatten: bool = False,
 ) -> spaces.Box:
-    """The Box of one observation: (4, H, W) for ``grid``, (4, size, size) for ``image``."""
+    """The Box of one observation: (4, H, W) for ``grid``, (4, size, size) for ``image``, or
+    the product of these as one axis with ``flatten``; ``float32`` in [0, 1] or ``uint8`` in
+    [0, 255] (``dtype``)."""
     if check_observation(observation) == "image":
         check_image_fits(height, width, image_size)
-        shape = (len(PLANES), image_size, image_size)
+        shape: tuple[int, ...] = (len(PLANES), image_size, image_size)
     else:
         shape = (len(PLANES), height, width)
-    return spaces.Box(0.0, 1.0, shape=shape, dtype=np.float32)
+    if check_flatten(flatten):
+        shape = (int(np.prod(shape)),)
+    dtype = check_dtype(dtype)
+    return spaces.Box(0, PLANE_ON[dtype], shape=shape, dtype=np.dtype(dtype))
+
+
+def encode_observation(
+    planes: np.ndarray,
+    observation: str,
+    image_size: int = IMAGE_SIZE,
+    dtype: str = "float32",
+    flatten: bool = False,
+) -> np.ndarray:
+    """The observation (of ``observation_space``) of grid planes (..., 4, H, W) of 0 and 1:
+    upscaled for ``image``, 0/255 for ``uint8``, one axis for the planes with ``flatten``.
+    A float32 ``grid`` observation may be ``planes`` itself (or a view of it)."""
+    if dtype == "uint8":  # on the cells, before upscaling: 4 x H x W values, not 4 x 80 x 80
+        planes = planes.astype(np.uint8)
+        planes *= PLANE_ON["uint8"]
+    if observation == "image":
+        planes = grid_to_image_planes(planes, image_size)
+    if flatten:
+        planes = planes.reshape(*planes.shape[:-3], -1)
+    return planes
 
 
 def check_action(action: Any, moves: str = "4") -> int:
@@ -261,13 +320,18 @@ class GridNavEnv(gymnasium.Env):
     is illegal: it is a crash. Under `"moore"` such a move is allowed.
 
     ## Observation Space
-    Four binary planes [background, obstacle, agent, goal] as `float32` in a `Box(0, 1)`; each
-    cell is in exactly one plane (the agent hides the goal once it stands on it).
+    Four binary planes [background, obstacle, agent, goal], by default as `float32` in a
+    `Box(0, 1)`; each cell is in exactly one plane (the agent hides the goal once it stands on
+    it).
 
     - `observation="grid"` (default): shape `(4, H, W)`, one value per cell.
     - `observation="image"`: shape `(4, 80, 80)`, the paper's input: the same planes upscaled
       nearest-neighbour (16 px cells on 5x5, 10 px on 8x8), equal pixel for pixel to the
       paper's picture turned gray and split by pixel value. Maps of at most 80 cells a side.
+    - `dtype="uint8"`: the same planes as `uint8` 0/255 in a `Box(0, 255)`: an image to
+      Stable-Baselines3 (`check_env` passes `image` without a warning; `CnnPolicy` takes it).
+    - `flatten=True`: one axis of `4 * H * W` values (planes, rows, columns): for an MLP
+      (Stable-Baselines3's `MlpPolicy` takes a flat `grid` observation without a warning).
 
     ## Starting State
     The agent at the scenario's start. Scenarios are drawn from the source in batches (of
@@ -310,6 +374,7 @@ class GridNavEnv(gymnasium.Env):
       source's), else "4". Given, it replaces a suite's (the same maps under another model);
       scenarios are then drawn, and their optimum taken, under it.
     - `observation`: "grid" or "image"; `image_size`: side of the image (80).
+    - `dtype`: "float32" (planes of 0 and 1) or "uint8" (0 and 255); `flatten`: one axis.
     - `max_steps`: step limit (default: the source's; the paper's for 5x5 and 8x8).
     - `rewards`: a `Rewards` or a mapping overriding some of reach, crash, step.
     - `render_mode`: None or "rgb_array": `render()` draws the map, start, goal, the trail so
@@ -328,6 +393,8 @@ class GridNavEnv(gymnasium.Env):
         max_steps: int | None = None,
         rewards: Rewards | Mapping[str, float] | None = None,
         image_size: int = IMAGE_SIZE,
+        dtype: str = "float32",
+        flatten: bool = False,
         render_mode: str | None = None,
         batch_size: int = 64,
         **distribution: Any,
@@ -337,12 +404,16 @@ class GridNavEnv(gymnasium.Env):
         self.max_steps = int(self.source.max_steps)
         self.observation = check_observation(observation)
         self.image_size = image_size
+        self.dtype = check_dtype(dtype)
+        self.flatten = check_flatten(flatten)
         self.rewards = Rewards.of(rewards)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise GridbenchError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.batch_size = batch_size
-        self.observation_space = observation_space(observation, self.height, self.width, image_size)
+        self.observation_space = observation_space(
+            observation, self.height, self.width, image_size, self.dtype, self.flatten
+        )
         self.action_space = spaces.Discrete(len(ACTION_NAMES[self.moves]))
         # One episode of the MDP; its scenarios are drawn batch_size at a time.
         self._episode = Episodes(
@@ -449,9 +520,9 @@ class GridNavEnv(gymnasium.Env):
     def _observe(self) -> np.ndarray:
         episode = self._episode
         planes = grid_planes_batch(episode.grids, episode.agents, episode.goals)[0]
-        if self.observation == "image":
-            return grid_to_image_planes(planes, self.image_size)
-        return planes
+        return encode_observation(
+            planes, self.observation, self.image_size, self.dtype, self.flatten
+        )
 
     def _info(self, reached: bool) -> dict[str, Any]:
         episode = self._episode

@@ -26,6 +26,7 @@ from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from gridbench.api import (
+    SEARCH_REFERENCE,
     ConfigError,
     Declaration,
     Declared,
@@ -67,6 +68,8 @@ class Built:
         ident = {"version": self.declaration.version or self.version}
         if self.declaration.weights:
             ident["weights"] = self.declaration.weights
+        if self.declaration.search_reference:
+            ident["role"] = SEARCH_REFERENCE
         return ident
 
 

@@ -4,7 +4,8 @@ Free cells are white, obstacles dark gray, the path blue (its cells tinted, and 
 centre of each cell to the next, so the diagonal steps of ``octile`` and ``moore`` paths are
 diagonal lines), the start green and the goal red.
 Images are H x W x 3 uint8 RGB arrays; ``write_png`` converts to OpenCV's BGR order only when
-writing.
+writing. ``titled`` puts a title over a panel and ``with_legend`` a legend under a picture
+(OpenCV's fonts draw ASCII only: other characters become ``?``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from gridbench.api import Cell
 from gridbench.errors import GridbenchError
+from gridbench.safe_text import printable
 
 FREE = (255, 255, 255)
 BLOCKED = (64, 64, 64)
@@ -26,6 +28,12 @@ PATH_LINE = (30, 90, 230)
 START = (30, 170, 60)
 GOAL = (220, 40, 40)
 BACKGROUND = (240, 240, 240)
+TEXT = (34, 34, 34)
+
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+FONT_SCALE = 0.5
+#: Pixels per line of a title or a legend.
+LINE_PX = 22
 
 #: The longer side of a picture is about this many pixels when ``cell_px`` is not given.
 TARGET_PX = 600
@@ -151,3 +159,83 @@ def tile(
         left = margin + (k % columns) * (slot_w + margin)
         out[top : top + array.shape[0], left : left + array.shape[1]] = array
     return out
+
+
+def _ascii(text: str) -> str:
+    return printable(text).encode("ascii", "replace").decode("ascii")
+
+
+def _text_width(text: str) -> int:
+    return cv2.getTextSize(text, FONT, FONT_SCALE, 1)[0][0]
+
+
+def _fit(text: str, width: int) -> str:
+    """``text`` in ASCII, cut (ending in ``...``) to at most ``width`` pixels."""
+    text = _ascii(text)
+    if _text_width(text) <= width:
+        return text
+    while text and _text_width(text + "...") > width:
+        text = text[:-1]
+    return text + "..."
+
+
+def _put(image: np.ndarray, text: str, x: int, row: int) -> None:
+    """``text`` on line ``row`` of a strip, from ``x`` pixels."""
+    cv2.putText(image, text, (x, row * LINE_PX + 16), FONT, FONT_SCALE, TEXT, 1, cv2.LINE_AA)
+
+
+def titled(
+    image: np.ndarray, lines: Sequence[str], background: tuple[int, int, int] = BACKGROUND
+) -> np.ndarray:
+    """``image`` with a title above it: one line of text per entry of ``lines``, each cut to
+    the image's width."""
+    image = np.asarray(image)
+    width = image.shape[1]
+    strip = np.empty((LINE_PX * len(lines) + 4, width, 3), dtype=np.uint8)
+    strip[:] = background
+    for row, line in enumerate(lines):
+        _put(strip, _fit(line, width - 8), 4, row)
+    return np.vstack([strip, image])
+
+
+def legend(
+    path: bool = True, width: int = 0, background: tuple[int, int, int] = BACKGROUND
+) -> np.ndarray:
+    """A one-line strip naming what the colours mean: start, goal, path (where ``path``) and
+    blocked cells; at least ``width`` pixels wide."""
+    items = [("start", "start"), ("goal", "goal")]
+    items += [("path", "path")] * path + [("blocked", "blocked cell")]
+    swatch, gap = 16, 18
+    natural = 8 + sum(swatch + 6 + _text_width(label) + gap for _, label in items)
+    strip = np.empty((LINE_PX + 6, max(width, natural), 3), dtype=np.uint8)
+    strip[:] = background
+    x, top = 8, 6
+    for kind, label in items:
+        box = (slice(top, top + swatch), slice(x, x + swatch))
+        centre = (x + swatch // 2, top + swatch // 2)
+        if kind in ("start", "goal"):
+            colour = START if kind == "start" else GOAL
+            cv2.circle(strip, centre, swatch // 2 - 1, colour, -1, cv2.LINE_AA)
+        elif kind == "path":
+            strip[box] = PATH_CELL
+            cv2.line(strip, (x, centre[1]), (x + swatch - 1, centre[1]), PATH_LINE, 3)
+        else:
+            strip[box] = BLOCKED
+        x += swatch + 6
+        _put(strip, label, x, 0)
+        x += _text_width(label) + gap
+    return strip
+
+
+def with_legend(
+    image: np.ndarray, path: bool = True, background: tuple[int, int, int] = BACKGROUND
+) -> np.ndarray:
+    """``image`` with :func:`legend` under it (the narrower of the two padded on the right)."""
+    image = np.asarray(image)
+    strip = legend(path, image.shape[1], background)
+    if strip.shape[1] > image.shape[1]:
+        padded = np.empty((image.shape[0], strip.shape[1], 3), dtype=np.uint8)
+        padded[:] = background
+        padded[:, : image.shape[1]] = image
+        image = padded
+    return np.vstack([image, strip])

@@ -9,6 +9,13 @@ tasks, or this process), which times ``plan()`` only. Here, never in a planner, 
 path is validated and graded. Results are written to the store as each batch arrives, and
 scenarios already in the store for the same run are skipped, so rerunning a killed command
 resumes it; ``rerun=True`` plans everything again into a new run.
+
+The worker limits (``--grace``, ``--memory-limit-mb``; ``execution.Limits``) are settings of a
+run, not part of its identity: they decide only whether a query is stopped, not what a planner
+computes. A result that a limit stopped (status ``timeout`` or ``memory``, recorded with the
+limit and its value) stays stored while that limit is the same; resumed under another value of
+it (or ``--in-process``, without limits), the query is planned again and its new result replaces
+the old. Every other result is kept as it is.
 """
 
 from __future__ import annotations
@@ -37,9 +44,11 @@ from gridbench.execution import (
     RawResult,
     make_executor,
 )
+from gridbench.execution.pool import LIMIT_KEY
 from gridbench.execution.worker import MAX_INFO_CHARS, first_line
 from gridbench.metrics import path_cost, validate_path
 from gridbench.registry import Built
+from gridbench.safe_text import printable
 from gridbench.store import RunKey, Store
 
 
@@ -99,6 +108,17 @@ def _row(raw: RawResult, scenario: Any) -> dict[str, Any]:
     }
 
 
+#: The most characters of a failure's reason stored.
+REASON_CHARS = 500
+
+
+def stored_reason(text: str) -> str:
+    """A failure's reason as stored: control and bidi characters as visible escapes
+    (``safe_text.printable``: a planner's text never reaches a terminal or page raw), at most
+    ``REASON_CHARS`` characters."""
+    return printable(text, REASON_CHARS)
+
+
 def grade(raw: RawResult, scenario: Any, budget: Budget, moves: str = "4") -> dict[str, Any]:
     """Turn a worker's raw result into a stored result: the runner's own verdict.
 
@@ -111,21 +131,22 @@ def grade(raw: RawResult, scenario: Any, budget: Budget, moves: str = "4") -> di
     """
     row = _row(raw, scenario)
     if raw.status:
-        row.update(status=raw.status, reason=raw.reason[:500])
+        row.update(status=raw.status, reason=stored_reason(raw.reason))
         return row
     if raw.path is None:
         reason = raw.failure or "the planner returned no path"
-        row.update(status="no-path", reason=reason[:500])
+        row.update(status="no-path", reason=stored_reason(reason))
         return row
     if isinstance(raw.path, str):
-        row.update(status="invalid-path", reason=f"path is not a list of cells: {raw.path}")
+        reason = stored_reason(f"path is not a list of cells: {raw.path}")
+        row.update(status="invalid-path", reason=reason)
         return row
     cells, reason = validate_path(
         scenario.grid, scenario.start, scenario.goal, raw.path, moves=moves
     )
     if cells is None:
         # Keep what the planner claimed, for auditing, where it is JSON-able.
-        row.update(status="invalid-path", reason=reason, path=_json_path(raw.path))
+        row.update(status="invalid-path", reason=stored_reason(reason), path=_json_path(raw.path))
         return row
     row["path"] = [list(c) for c in cells]
     length = len(cells) - 1
@@ -148,7 +169,7 @@ def grade(raw: RawResult, scenario: Any, budget: Budget, moves: str = "4") -> di
 def untrained_row(query: Query, scenario: Any, reason: str) -> dict[str, Any]:
     """The stored result of a query a learner has no weights for."""
     row = _row(RawResult(query.index, query.scenario_id), scenario)
-    row.update(status="untrained", reason=reason[:500])
+    row.update(status="untrained", reason=stored_reason(reason))
     return row
 
 
@@ -251,6 +272,19 @@ class PlannerOutcome:
     new: int = 0
     skipped: int = 0
     untrained: str = ""
+    #: Results a limit stopped under another value of it, planned again (see the module doc).
+    retried: int = 0
+
+
+def limit_failures(store: Store, run_id: int, applied: dict[str, Any]) -> list[str]:
+    """The scenario ids of ``run_id``'s results that a worker limit stopped under a value other
+    than ``applied``'s (``Limits.applied()``; all None without limits)."""
+    stale = []
+    for row in store.failed_results(run_id, ("timeout", "memory")):
+        cause = row["info"].get(LIMIT_KEY)
+        if isinstance(cause, dict) and any(applied.get(k) != v for k, v in cause.items()):
+            stale.append(row["scenario_id"])
+    return stale
 
 
 def run_suite(
@@ -280,24 +314,30 @@ def run_suite(
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
     prov = provenance()
+    applied = (limits or Limits()).applied() if isolate else dict.fromkeys(Limits().applied())
     outcomes = []
     pool: Executor | None = None
     try:
         for p in prepared:
             run_id = store.open_run(run_key(suite, p), prov, rerun=rerun)
+            retried = store.drop_results(run_id, limit_failures(store, run_id, applied))
             done = store.done_ids(run_id)
             todo = [
                 Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios if s.id not in done
             ]
             outcome = PlannerOutcome(
-                p.planner, run_id, skipped=len(scenarios) - len(todo), untrained=p.untrained
+                p.planner,
+                run_id,
+                skipped=len(scenarios) - len(todo),
+                untrained=p.untrained,
+                retried=retried,
             )
             if todo and pool is None and not (p.untrained or p.error):
                 pool = make_executor(executor, workers, limits, ray_address, isolate)
             bar = tqdm(
                 total=len(scenarios),
                 initial=outcome.skipped,
-                desc=p.planner,
+                desc=printable(p.planner),
                 unit="q",
                 disable=(not progress) if progress is not None else None,
                 file=sys.stderr,

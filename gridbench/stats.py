@@ -454,3 +454,107 @@ def overlap(a: Estimate, b: Estimate) -> bool:
     if a_nan or b_nan:
         return a_nan and b_nan
     return a.low <= b.high and b.low <= a.high
+
+
+def within(estimate: Estimate, reference: Estimate) -> bool:
+    """True when the value of ``estimate`` lies in the 95% interval of ``reference`` (the
+    leaderboard's tie with the best of a group); two undefined estimates count as within, one
+    undefined and one defined as not."""
+    e_nan = estimate.n == 0 or math.isnan(estimate.value)
+    r_nan = reference.n == 0 or math.isnan(reference.value)
+    if e_nan or r_nan:
+        return e_nan and r_nan
+    return reference.low <= estimate.value <= reference.high
+
+
+def _hmean(opt: np.ndarray | float, exp: np.ndarray | float) -> np.ndarray:
+    """Harmonic mean of Opt and Exp, 0 where either is 0 (NaN stays NaN)."""
+    opt, exp = np.asarray(opt, dtype=float), np.asarray(exp, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = 2.0 * opt * exp / (opt + exp)
+    return np.where((opt == 0) | (exp == 0), 0.0, out)
+
+
+def search_columns(
+    cost: np.ndarray,
+    expansions: np.ndarray,
+    success: np.ndarray,
+    ref_cost: np.ndarray,
+    ref_expansions: np.ndarray,
+    ref_success: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-query Opt, Exp and E / E_ref columns ``(n, 3)`` and the mask of the queries they are
+    defined on (the reference found a path and expanded something), for
+    :func:`search_efficiency`."""
+    cost = np.asarray(cost, dtype=float)
+    ref_cost = np.asarray(ref_cost, dtype=float)
+    e = np.asarray(expansions, dtype=float)
+    er = np.asarray(ref_expansions, dtype=float)
+    ok = np.asarray(success, dtype=bool)
+    defined = np.asarray(ref_success, dtype=bool) & (er > 0)
+    safe = np.where(defined, er, 1.0)
+    opt = ok & defined & (np.abs(np.nan_to_num(cost, nan=np.inf) - ref_cost) <= 1e-9)
+    exp = np.where(ok, np.maximum(0.0, (safe - e) / safe), 0.0)
+    ratio = e / safe
+    return np.stack([opt.astype(float), exp, ratio], axis=1), defined
+
+
+def search_efficiency(
+    cost: np.ndarray,
+    expansions: np.ndarray,
+    ref_cost: np.ndarray,
+    ref_expansions: np.ndarray,
+    success: np.ndarray | None = None,
+    ref_success: np.ndarray | None = None,
+) -> dict[str, float]:
+    """The metrics of Neural A* (Yonetani et al. 2021) of a search against a reference search
+    on the same queries: ``opt`` = share of queries whose path is as short as the reference's;
+    ``exp`` = mean of ``max(0, (E_ref - E) / E_ref)`` over queries (E = nodes expanded; 0 for a
+    query without a path); ``hmean`` = harmonic mean of the two; ``ratio`` = the unfloored mean
+    of ``E / E_ref`` (the floor of ``exp`` hides searches that expand more). Only queries where
+    the reference found a path count; ``n`` says how many. ``success`` defaults to "a cost was
+    given" (finite)."""
+    cost = np.asarray(cost, dtype=float)
+    ref_cost = np.asarray(ref_cost, dtype=float)
+    success = np.isfinite(cost) if success is None else success
+    ref_success = np.isfinite(ref_cost) if ref_success is None else ref_success
+    columns, defined = search_columns(
+        cost, expansions, success, ref_cost, ref_expansions, ref_success
+    )
+    n = int(defined.sum())
+    if n == 0:
+        return {"opt": _NAN, "exp": _NAN, "hmean": _NAN, "ratio": _NAN, "n": 0}
+    opt, exp, ratio = columns[defined].mean(axis=0)
+    return {
+        "opt": float(opt),
+        "exp": float(exp),
+        "hmean": float(_hmean(opt, exp)),
+        "ratio": float(ratio),
+        "n": n,
+    }
+
+
+def search_efficiency_estimates(
+    columns: np.ndarray, defined: np.ndarray, seed: int = 0, n_boot: int = N_BOOT
+) -> dict[str, Estimate]:
+    """:func:`search_efficiency` with bootstrap intervals (resampling queries), from
+    :func:`search_columns`: ``opt``, ``exp``, ``ratio`` and ``hmean`` (the harmonic mean of each
+    replicate's Opt and Exp)."""
+    n = int(np.asarray(defined).shape[0])
+    if not np.asarray(defined).any():
+        return {k: _NO_DATA for k in ("opt", "exp", "hmean", "ratio")}
+    counts = scenario_resample(n, n_boot, seed)
+    mask = np.repeat(np.asarray(defined, dtype=bool)[:, None], 3, axis=1)
+    point, reps = weighted_means(counts, columns, mask)
+    interval = percentile_interval(reps)
+    size = int(np.asarray(defined).sum())
+    out = {
+        name: Estimate(float(point[j]), float(interval[0, j]), float(interval[1, j]), size)
+        for j, name in enumerate(("opt", "exp", "ratio"))
+    }
+    h_reps = _hmean(reps[:, 0], reps[:, 1])
+    h_int = percentile_interval(h_reps[:, None])
+    out["hmean"] = Estimate(
+        float(_hmean(point[0], point[1])), float(h_int[0, 0]), float(h_int[1, 0]), size
+    )
+    return out

@@ -7,6 +7,11 @@ it loaded, so a retrained planner makes a new run. Running the same command agai
 run and skips the scenarios it already holds, so a killed run resumes where it stopped;
 ``--rerun`` opens the next attempt instead. Results are committed as they arrive;
 ``UNIQUE(run_id, scenario_id)`` guarantees each (planner, scenario) result is stored once.
+
+An existing file is checked read-only before anything is written to it (``check_database``): a
+SQLite file with tables of its own, a ``schema_version`` that is not an integer or is newer than
+this version's, a file that is not SQLite: refused with one line and left byte for byte as it
+was (not switched to WAL, no table added).
 """
 
 from __future__ import annotations
@@ -19,8 +24,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from gridbench.errors import GridbenchError
+from gridbench.safe_yaml import check_regular
 
 #: Where results go unless ``--db`` or ``GRIDBENCH_DB`` says otherwise.
 DEFAULT_DB = "results.sqlite"
@@ -136,9 +143,10 @@ class Store:
             raise GridbenchError(f"{self.path}: no such results database")
         if self.path.parent and not self.path.parent.exists():
             raise GridbenchError(f"{self.path}: the database's folder does not exist")
+        check_database(self.path, timeout_s)
         try:
             if readonly:
-                uri = f"file:{self.path.resolve()}?mode=ro"
+                uri = f"file:{quote(str(self.path.resolve()))}?mode=ro"
                 self.conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None)
             else:
                 self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
@@ -160,17 +168,7 @@ class Store:
             ).fetchone()[0]
         except (sqlite3.DatabaseError, TypeError) as exc:
             raise GridbenchError(f"{self.path}: not a usable gridbench database: {exc}") from None
-        try:
-            version = int(version)
-        except ValueError:
-            raise GridbenchError(
-                f"{self.path}: not a usable gridbench database: schema_version {version!r}"
-            ) from None
-        if version > SCHEMA_VERSION:
-            raise GridbenchError(
-                f"{self.path}: made by a newer gridbench (schema {version}, this one reads "
-                f"{SCHEMA_VERSION})"
-            )
+        version = _schema_version(self.path, version)
         if version < SCHEMA_VERSION and not readonly:
             self._migrate(version)
         if not readonly:
@@ -308,6 +306,41 @@ class Store:
             )
             return self.conn.total_changes - before
 
+    def failed_results(self, run_id: int, statuses: Sequence[str]) -> list[dict[str, Any]]:
+        """``scenario_id`` and ``info`` (parsed) of the run's results with one of ``statuses``."""
+        marks = ",".join("?" * len(statuses))
+        rows = self.conn.execute(
+            f"SELECT scenario_id, info FROM results WHERE run_id=? AND status IN ({marks})",
+            (run_id, *statuses),
+        )
+        out = []
+        for sid, info in rows:
+            try:
+                parsed = json.loads(info)
+            except (TypeError, ValueError):
+                parsed = {}
+            out.append({"scenario_id": sid, "info": parsed if isinstance(parsed, dict) else {}})
+        return out
+
+    def drop_results(self, run_id: int, scenario_ids: Iterable[str]) -> int:
+        """Remove these results of the run (to plan them again); the run is no longer
+        finished. Returns the number removed."""
+        ids = list(scenario_ids)
+        if not ids:
+            return 0
+        removed = 0
+        with self._transaction():
+            for i in range(0, len(ids), 500):
+                chunk = ids[i : i + 500]
+                cur = self.conn.execute(
+                    f"DELETE FROM results WHERE run_id=? AND scenario_id IN "
+                    f"({','.join('?' * len(chunk))})",
+                    (run_id, *chunk),
+                )
+                removed += cur.rowcount
+            self.conn.execute("UPDATE runs SET finished=NULL WHERE id=?", (run_id,))
+        return removed
+
     def finish_run(self, run_id: int, at: float | None = None) -> None:
         """Mark the run finished (at ``at``, default now)."""
         when = time.time() if at is None else at
@@ -392,6 +425,83 @@ class Store:
             self.conn.execute(f"DELETE FROM results WHERE run_id IN ({marks})", ids)
             cur = self.conn.execute(f"DELETE FROM runs WHERE id IN ({marks})", ids)
             return cur.rowcount
+
+
+#: The columns every gridbench database has had since schema 1, per table.
+_COLUMNS_V1 = {
+    "runs": {
+        "id", "suite", "suite_path", "suite_hash", "planner", "planner_config", "seed",
+        "scenarios", "versions", "git_commit", "machine", "started", "finished",
+    },
+    "results": {"run_id", *RESULT_FIELDS, "created"},
+}  # fmt: skip
+
+
+def _schema_version(path: Path, value: Any) -> int:
+    """The stored ``schema_version`` as an int this version reads (1 .. SCHEMA_VERSION), or
+    ``GridbenchError``."""
+    text = value if isinstance(value, str) else repr(value)
+    if not (isinstance(value, str) and value.isascii() and value.isdigit() and len(value) < 10):
+        raise GridbenchError(
+            f"{path}: not a usable gridbench database: schema_version {text[:20]!r}"
+        )
+    version = int(value)
+    if version > SCHEMA_VERSION:
+        raise GridbenchError(
+            f"{path}: made by a newer gridbench (schema {version}, this one reads {SCHEMA_VERSION})"
+        )
+    if version < 1:
+        raise GridbenchError(f"{path}: unknown schema version {version}")
+    return version
+
+
+def check_database(path: str | Path, timeout_s: float = 30.0) -> None:
+    """``GridbenchError`` (one line) unless ``path`` is missing, empty, or a gridbench results
+    database this version reads; checked read-only, before anything is written to it. A SQLite
+    file with tables of its own (no gridbench ``meta``, or ``runs`` and ``results`` without
+    gridbench's columns), a ``schema_version`` that is not an integer or is newer than this
+    version's, a file that is not SQLite or not a regular file: all refused, the file left
+    byte for byte as it was."""
+    path = Path(path)
+    check_regular(path, "results database")
+    try:
+        if path.stat().st_size == 0:
+            return  # a new database (SQLite treats an empty file as one)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise GridbenchError(f"{path}: cannot read the results database: {exc.strerror}") from None
+    uri = f"file:{quote(str(path.resolve()))}?mode=ro"
+    try:
+        conn = sqlite3.connect(uri, uri=True, timeout=timeout_s)
+    except sqlite3.Error as exc:
+        raise GridbenchError(f"{path}: not a usable gridbench database: {exc}") from None
+    try:
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if not tables:
+            return  # an empty database
+        if "meta" not in tables:
+            names = ", ".join(sorted(tables)[:3]) + (", ..." if len(tables) > 3 else "")
+            raise GridbenchError(
+                f"{path}: not a gridbench results database (it holds other tables: {names}); "
+                "choose another --db"
+            )
+        row = conn.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        if row is None:
+            raise GridbenchError(f"{path}: not a usable gridbench database: no schema_version")
+        _schema_version(path, row[0])
+        for table, wanted in _COLUMNS_V1.items():
+            have = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
+            missing = sorted(wanted - have)
+            if missing:
+                raise GridbenchError(
+                    f"{path}: not a usable gridbench database: table {table} lacks "
+                    f"{', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}"
+                )
+    except sqlite3.Error as exc:
+        raise GridbenchError(f"{path}: not a usable gridbench database: {exc}") from None
+    finally:
+        conn.close()
 
 
 class _Transaction:

@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -381,6 +382,33 @@ class _Reader:
         return value
 
 
+def _check_json(r: _Reader, value: Any, where: str) -> None:
+    """``value`` (a planner's config) holds JSON values only: mappings with string keys, lists,
+    strings, finite numbers, booleans and null. A config is part of a run's identity as its
+    canonical JSON, so a YAML set, date or binary (which JSON has not, and whose text may differ
+    from one run to the next) is refused instead of being turned into text."""
+    if value is None or isinstance(value, bool | int | str):
+        return
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise r.fail(f"{where} must be a finite number (JSON has no {value}), got {value}")
+        return
+    if isinstance(value, list):
+        for i, item in enumerate(value):
+            _check_json(r, item, f"{where}[{i}]")
+        return
+    if isinstance(value, dict):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise r.fail(f"{where}: keys must be strings, got {_type_name(key)} {key!r}")
+            _check_json(r, item, f"{where}.{key}")
+        return
+    raise r.fail(
+        f"{where}: a {_type_name(value)} is not a JSON value (planner settings are mappings, "
+        "lists, strings, numbers, booleans or null); write it as a list or a quoted string"
+    )
+
+
 def shipped_dir() -> Path:
     """The folder of the suites that ship with gridbench (package data ``gridbench/suites``)."""
     return (Path(__file__).resolve().parent / "suites").resolve()
@@ -525,6 +553,8 @@ def parse_suite(data: Any, path: Path) -> Suite:
     planner_config = {
         str(k): dict(r.mapping(v, f"planners.{k}", None)) for k, v in planners_section.items()
     }
+    for k, v in planner_config.items():
+        _check_json(r, v, f"planners.{k}")
     return Suite(
         path=path,
         name=name,

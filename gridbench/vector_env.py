@@ -34,9 +34,11 @@ from gridbench.env import (
     ACTION_NAMES,
     IMAGE_SIZE,
     PLANES,
+    check_dtype,
+    check_flatten,
     check_observation,
+    encode_observation,
     grid_planes_batch,
-    grid_to_image_planes,
     make_source,
     observation_space,
 )
@@ -49,7 +51,8 @@ class GridNavVectorEnv(VectorEnv):
     """``num_envs`` ``GridNavEnv`` episodes stepped together with numpy.
 
     Takes the arguments of ``GridNavEnv`` (``source``, ``moves``, ``observation``,
-    ``max_steps``, ``rewards``, ``image_size``, the distribution keywords) and:
+    ``max_steps``, ``rewards``, ``image_size``, ``dtype``, ``flatten``, the distribution
+    keywords) and:
 
     - ``num_envs``: number of environments (256 is the training default of gridbench's
       learners);
@@ -76,6 +79,8 @@ class GridNavVectorEnv(VectorEnv):
         max_steps: int | None = None,
         rewards: Rewards | Mapping[str, float] | None = None,
         image_size: int = IMAGE_SIZE,
+        dtype: str = "float32",
+        flatten: bool = False,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         batch_size: int | None = None,
         render_mode: str | None = None,
@@ -92,6 +97,8 @@ class GridNavVectorEnv(VectorEnv):
         self.max_steps = int(self.source.max_steps)
         self.observation = check_observation(observation)
         self.image_size = image_size
+        self.dtype = check_dtype(dtype)
+        self.flatten = check_flatten(flatten)
         self.rewards = Rewards.of(rewards)
         self.autoreset_mode = AutoresetMode(autoreset_mode)
         if self.autoreset_mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
@@ -102,7 +109,7 @@ class GridNavVectorEnv(VectorEnv):
         self.batch_size = max(1024, 4 * self.num_envs) if batch_size is None else batch_size
 
         self.single_observation_space = observation_space(
-            observation, self.height, self.width, image_size
+            observation, self.height, self.width, image_size, self.dtype, self.flatten
         )
         self.single_action_space = spaces.Discrete(len(self._action_names))
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -183,7 +190,8 @@ class GridNavVectorEnv(VectorEnv):
         if not ended.any():
             return self._observe(), rewards, terminated, truncated, self._info(reached)
         which = ended.nonzero()[0]
-        final_obs = np.zeros((self.num_envs, *self.single_observation_space.shape), np.float32)
+        space = self.single_observation_space
+        final_obs = np.zeros((self.num_envs, *space.shape), space.dtype)
         final_obs[which] = self._observe(which)
         final_info = self._info(reached)
         self._reset_envs(which)
@@ -261,9 +269,11 @@ class GridNavVectorEnv(VectorEnv):
     def _observe(self, which: np.ndarray | None = None) -> np.ndarray:
         planes = self._planes if which is None else self._planes[which]
         planes = planes.reshape(len(planes), len(PLANES), self.height, self.width)
-        if self.observation == "image":
-            return grid_to_image_planes(planes, self.image_size)
-        return planes.copy() if which is None else planes
+        obs = encode_observation(
+            planes, self.observation, self.image_size, self.dtype, self.flatten
+        )
+        # Fresh arrays on every call: never a view of the planes kept up to date in place.
+        return obs.copy() if np.may_share_memory(obs, self._planes) else obs
 
     def _info(self, reached: np.ndarray) -> dict[str, Any]:
         every = np.ones(self.num_envs, dtype=np.bool_)  # one mask: every key is set everywhere

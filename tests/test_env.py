@@ -847,3 +847,79 @@ def test_episodes_save_and_restore_exactly_under_octile() -> None:
         np.testing.assert_array_equal(episodes.optimal, again.optimal)
         episodes.reset(t.done)
         again.reset(t2.done)
+
+
+# -- observation dtype and flattening (for other RL libraries) --------------------------------
+
+
+@pytest.mark.parametrize("observation", ["grid", "image"])
+@pytest.mark.parametrize(
+    ("dtype", "flatten"), [("uint8", False), ("float32", True), ("uint8", True)]
+)
+def test_uint8_and_flat_observations_are_the_same_planes(
+    observation: str, dtype: str, flatten: bool
+) -> None:
+    plain = GridNavEnv(SUITE_8, observation=observation)
+    other = GridNavEnv(SUITE_8, observation=observation, dtype=dtype, flatten=flatten)
+    check_env(
+        gymnasium.make(ENV_ID, observation=observation, dtype=dtype, flatten=flatten).unwrapped
+    )
+    space = other.observation_space
+    assert space.dtype == np.dtype(dtype) and space.high.max() == (255 if dtype == "uint8" else 1)
+    assert space.shape == (
+        (int(np.prod(plain.observation_space.shape)),) if flatten else plain.observation_space.shape
+    )
+
+    def encoded(obs: np.ndarray) -> np.ndarray:
+        obs = obs * 255 if dtype == "uint8" else obs
+        return obs.astype(dtype).reshape(space.shape)
+
+    a, _ = plain.reset(seed=3)
+    b, _ = other.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        assert b in space
+        np.testing.assert_array_equal(b, encoded(a))
+        action = int(rng.integers(0, 4))
+        a, _, term, trunc, _ = plain.step(action)
+        b, *_ = other.step(action)
+        if term or trunc:
+            a, _ = plain.reset()
+            b, _ = other.reset()
+
+
+@pytest.mark.parametrize("observation", ["grid", "image"])
+def test_vector_env_takes_dtype_and_flatten(observation: str) -> None:
+    kwargs = {"max_steps": 3, "autoreset_mode": AutoresetMode.SAME_STEP}
+    plain = GridNavVectorEnv(4, SUITE_8, observation=observation, **kwargs)
+    other = GridNavVectorEnv(
+        4, SUITE_8, observation=observation, dtype="uint8", flatten=True, **kwargs
+    )
+    made = gymnasium.make_vec(ENV_ID, num_envs=4, observation=observation, dtype="uint8")
+    assert made.single_observation_space.dtype == np.uint8
+    width = int(np.prod(plain.single_observation_space.shape))
+    assert other.single_observation_space.shape == (width,)
+    a, _ = plain.reset(seed=2)
+    b, _ = other.reset(seed=2)
+    for step in range(8):
+        assert b in other.observation_space
+        np.testing.assert_array_equal(b, (a * 255).astype(np.uint8).reshape(4, width))
+        actions = np.full(4, step % 4)
+        a, _, _, _, info_a = plain.step(actions)
+        b, _, _, _, info_b = other.step(actions)
+        if "final_obs" in info_b:
+            assert info_b["final_obs"].dtype == np.uint8
+            final = (info_a["final_obs"] * 255).astype(np.uint8).reshape(4, width)
+            np.testing.assert_array_equal(info_b["final_obs"], final)
+    first, _ = other.reset(seed=0)
+    second, *_ = other.step(np.zeros(4, dtype=np.int64))
+    assert not np.shares_memory(first, second)
+
+
+def test_bad_dtype_or_flatten_is_a_clear_error() -> None:
+    with pytest.raises(GridbenchError, match="dtype must be one of float32, uint8, got 'int8'"):
+        GridNavEnv(dtype="int8")
+    with pytest.raises(GridbenchError, match="dtype must be one of"):
+        GridNavVectorEnv(2, dtype="bogus")
+    with pytest.raises(GridbenchError, match="flatten must be True or False, got 'yes'"):
+        GridNavEnv(flatten="yes")

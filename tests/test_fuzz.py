@@ -135,3 +135,125 @@ def test_grading_never_raises(path, time_s):
     assert row["success"] in (True, False)
     if row["success"]:
         assert 0 < row["accuracy"] <= 1.0
+
+
+# --- file-based suites and the MovingAI parsers (issue 23) ---------------------------------------
+
+file_map_sections = st.fixed_dictionaries(
+    {
+        "source": st.sampled_from(["movingai", "images", "ros", "planning-dataset", "nope"]),
+        "files": st.one_of(st.lists(st.text(max_size=8), max_size=3), values),
+    },
+    optional={
+        "scen": st.one_of(st.text(max_size=12), values),
+        "per_map": st.one_of(st.integers(-2, 200), values),
+        "water": st.one_of(st.sampled_from(["blocked", "free", "wet"]), values),
+        "swamp": values,
+        "threshold": st.one_of(st.floats(-1, 2), values),
+        "occupied_thresh": values,
+        "unknown": st.one_of(st.sampled_from(["blocked", "free", "maybe"]), values),
+        "downsample": st.one_of(st.integers(-1, 5), values),
+        "file": values,
+        "split": st.one_of(st.sampled_from(["train", "valid", "test", "x"]), values),
+    },
+)
+file_suites = st.fixed_dictionaries(
+    {"map": file_map_sections},
+    optional={
+        "count": st.one_of(st.integers(-2, 20), values),
+        "moves": st.one_of(st.sampled_from(["4", "octile", "moore", "6"]), values),
+        "planners": st.dictionaries(st.text(max_size=6), values, max_size=2),
+    },
+)
+
+
+@FUZZ
+@given(data=file_suites)
+def test_file_suite_schema_raises_only_gridbench_errors(data):
+    try:
+        parse_suite(data, Path("fuzz.yaml"))
+    except GridbenchError as exc:
+        assert str(exc).startswith("fuzz.yaml") and "\n" not in str(exc)
+
+
+def _map_text(header: list[bytes], rows: list[bytes]) -> bytes:
+    return b"\n".join([*header, *rows]) + b"\n"
+
+
+map_headers = st.lists(
+    st.one_of(
+        st.sampled_from([b"type octile", b"height 3", b"width 4", b"map", b"height 99999999999"]),
+        st.binary(max_size=20),
+    ),
+    min_size=0,
+    max_size=5,
+)
+map_rows = st.lists(
+    st.one_of(st.text(".@TSWGO", max_size=6).map(str.encode), st.binary(max_size=8)),
+    max_size=5,
+)
+
+
+@FUZZ
+@given(header=map_headers, rows=map_rows, tail=st.binary(max_size=40))
+def test_map_parser_raises_only_gridbench_errors(header, rows, tail):
+    from gridbench.maps.movingai import parse_map
+
+    data = _map_text(header, rows) + tail
+    try:
+        parsed = parse_map(data, "fuzz.map")
+    except GridbenchError as exc:
+        message = str(exc)
+        assert message.startswith("fuzz.map") and "\n" not in message and len(message) < 400
+        return
+    assert parsed.terrain.ndim == 2 and parsed.terrain.size >= 1
+
+
+scen_fields = st.one_of(
+    st.integers(-3, 12).map(str),
+    st.sampled_from(["m.map", "", "1e3", "nan", "inf", "-0", "9" * 30]),
+    st.text(max_size=6),
+)
+scen_lines = st.lists(st.lists(scen_fields, min_size=0, max_size=10), max_size=4)
+
+
+@FUZZ
+@given(
+    first=st.sampled_from(["version 1", "version 1.0", "version 2", "", "versio 1"]),
+    lines=scen_lines,
+    sep=st.sampled_from(["\t", " "]),
+    tail=st.binary(max_size=30),
+)
+def test_scen_parser_raises_only_gridbench_errors(first, lines, sep, tail):
+    from gridbench.maps.movingai import parse_scen
+
+    data = "\n".join([first, *(sep.join(fields) for fields in lines)]).encode() + tail
+    try:
+        entries = parse_scen(data, "fuzz.scen")
+    except GridbenchError as exc:
+        message = str(exc)
+        assert message.startswith("fuzz.scen") and "\n" not in message and len(message) < 400
+        return
+    for e in entries:
+        assert e.width >= 1 and e.height >= 1 and e.optimal >= 0
+
+
+@FUZZ
+@given(
+    data=st.one_of(
+        st.binary(max_size=64),
+        st.sampled_from(
+            [b"\x89PNG\r\n\x1a\n", b"\xff\xd8", b"P5", b"P1", b"BM", b"II*\x00", b"MM\x00*"]
+        ).flatmap(lambda head: st.binary(max_size=64).map(lambda rest: head + rest)),
+    )
+)
+def test_image_header_reader_raises_only_gridbench_errors(data):
+    from gridbench.maps.image import check_header, image_header
+
+    try:
+        header = image_header(data)
+        check_header(header)
+    except GridbenchError as exc:
+        assert "\n" not in str(exc)
+        return
+    assert header.width >= 1 and header.height >= 1

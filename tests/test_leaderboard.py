@@ -32,6 +32,8 @@ class Spec:
     detour: float = 0.5  # mean extra moves over the optimum (Poisson)
     time_ms: float = 1.0  # median planning time (log-normal, sigma 0.5)
     expansions: int = 100
+    samples: int = 0
+    steps: int = 0  # rollout steps
     info: dict[str, Any] = field(default_factory=dict)
     broken: bool = False  # every query fails before planning (no time), like an unbuildable one
     failure: str = "no-path"  # the status of a failed query
@@ -100,8 +102,8 @@ def write_synthetic_db(
                         "accuracy": optimal[i] / length if solved[i] else None,
                         "time_s": None if spec.broken else float(times[i]),
                         "expansions": spec.expansions,
-                        "samples": 0,
-                        "steps": 0,
+                        "samples": spec.samples,
+                        "steps": spec.steps,
                         "path": None,
                         "info": dict(spec.info),
                     }
@@ -197,12 +199,13 @@ def _entry(label: str, success: float, accuracy: float, time_ms: float, width: f
     )
 
 
-def test_ranking_breaks_overlapping_success_by_accuracy_then_time():
+def test_ranking_breaks_ties_on_success_by_accuracy_then_time():
     entries = [
         _entry("fast", 0.90, 0.95, 1.0, 0.02),
-        _entry("accurate", 0.91, 0.99, 5.0, 0.01),  # success overlaps: accuracy decides
-        _entry("slow", 0.905, 0.95, 3.0, 0.02),  # overlaps fast on all but time
-        _entry("twin", 0.895, 0.95, 1.01, 0.02),  # overlaps fast on everything: a tie
+        _entry("accurate", 0.91, 0.99, 5.0, 0.01),  # the best on success: its interval groups
+        _entry("slow", 0.905, 0.95, 3.0, 0.02),  # within accurate's success: accuracy decides
+        _entry("twin", 0.90, 0.95, 1.01, 0.02),  # within fast's accuracy and time: a tie
+        _entry("lower", 0.895, 0.99, 0.5, 0.02),  # overlaps accurate, yet outside its interval
         _entry("failing", 0.50, 1.00, 0.1, 0.02),  # success separates it, whatever else
         _entry("none", math.nan, math.nan, math.nan, 0.0),
     ]
@@ -212,9 +215,108 @@ def test_ranking_breaks_overlapping_success_by_accuracy_then_time():
         ("fast", 2),  # ties are listed by point estimates
         ("twin", 2),
         ("slow", 4),
-        ("failing", 5),
-        ("none", 6),
+        ("lower", 5),
+        ("failing", 6),
+        ("none", 7),
     ]
+    # One order whatever the order of the input.
+    for shuffled in (entries[::-1], entries[3:] + entries[:3]):
+        assert [e.label for e in leaderboard.rank(shuffled)] == [e.label for e in ranked]
+
+
+def _estimates(label: str, success: tuple, accuracy: tuple, time_ms: tuple) -> Any:
+    """An entry with the given (value, low, high) of success, accuracy and median time."""
+    e = _entry(label, 0.0, 0.0, 0.0, 0.0)
+    e.success, e.accuracy, e.time_median = (Estimate(*v, 40) for v in (success, accuracy, time_ms))
+    return e
+
+
+def _overlap_verdict(a: Any, b: Any) -> int:
+    """The old pairwise rule: the first criterion whose intervals do not overlap decides
+    (+1: a is better, -1: b is, 0: a tie)."""
+    from gridbench import stats
+
+    for attr, higher in leaderboard.CRITERIA:
+        x, y = getattr(a, attr), getattr(b, attr)
+        if not stats.overlap(x, y):
+            return 1 if (x.value > y.value) == higher else -1
+    return 0
+
+
+def test_ranking_has_no_cycle_on_the_issue_example():
+    """A 40-scenario suite: dqn solves 38 of 40 (its interval reaches 1.00), pn-dqn all of them
+    optimally, ompl:RRTConnect all of them, ~19x faster than dqn but with longer paths. Overlap
+    read pair by pair is a cycle (RRTConnect > dqn on time, dqn > pn-dqn on time, pn-dqn >
+    RRTConnect on accuracy), and the old ranking put dqn above both; now success comes first."""
+    astar = _estimates("astar", (1, 1, 1), (1, 1, 1), (0.01, 0.009, 0.011))
+    pn_dqn = _estimates("pn-dqn", (1, 1, 1), (1, 1, 1), (4.0, 3.7, 4.4))
+    rrt = _estimates("ompl:RRTConnect", (1, 1, 1), (0.975, 0.96, 0.99), (0.08, 0.07, 0.09))
+    dqn = _estimates("dqn", (0.95, 0.875, 1.0), (0.995, 0.985, 1.0), (1.5, 1.4, 1.6))
+    assert _overlap_verdict(rrt, dqn) == 1
+    assert _overlap_verdict(dqn, pn_dqn) == 1
+    assert _overlap_verdict(pn_dqn, rrt) == 1
+    ranked = leaderboard.rank([dqn, rrt, pn_dqn, astar])
+    assert [(e.label, e.rank) for e in ranked] == [
+        ("astar", 1),
+        ("pn-dqn", 2),  # tied with astar on success and accuracy, slower
+        ("ompl:RRTConnect", 3),  # tied on success, outside astar's accuracy interval
+        ("dqn", 4),  # 0.95 lies outside the best's success interval [1.00, 1.00]
+    ]
+    assert _lexicographic_violations(ranked) == []
+    # The old order: dqn above pn-dqn and ompl:RRTConnect, which beat it on success.
+    old = [astar, dqn, pn_dqn, rrt]
+    assert _lexicographic_violations(old) == [
+        ("dqn", "pn-dqn", "success"),
+        ("dqn", "ompl:RRTConnect", "success"),
+    ]
+
+
+def _lexicographic_violations(ranked: list) -> list[tuple[str, str, str]]:
+    """Pairs (a above b) where b beats a on the first criterion whose estimates differ yet does
+    not share a group with it there: no entry at least as good as both there holds both within
+    its interval."""
+    from gridbench import stats
+
+    out = []
+    for i, a in enumerate(ranked):
+        for b in ranked[i + 1 :]:
+            for attr, higher in leaderboard.CRITERIA:
+                x, y = getattr(a, attr), getattr(b, attr)
+                if x.value == y.value:
+                    continue
+                if (x.value > y.value) != higher and not any(
+                    stats.within(x, getattr(g, attr))
+                    and stats.within(y, getattr(g, attr))
+                    and (
+                        getattr(g, attr).value >= y.value
+                        if higher
+                        else getattr(g, attr).value <= y.value
+                    )
+                    for g in ranked
+                ):
+                    out.append((a.label, b.label, attr))
+                break
+    return out
+
+
+def test_ranking_is_lexicographic_on_random_entries():
+    """On random entries: one order whatever the input order, and an entry ranked below one
+    that it beats on the first criterion where their estimates differ shares a group with it
+    there."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        entries = []
+        for k in range(8):
+            values = [rng.choice([1.0, 0.98, 0.95, 0.9]), rng.uniform(0.9, 1.0), rng.uniform(1, 3)]
+            widths = rng.uniform(0.0, 0.05, 3) * [1, 1, 10]
+            entries.append(
+                _estimates(
+                    f"p{k}", *((v, v - w, v + w) for v, w in zip(values, widths, strict=True))
+                )
+            )
+        ranked = leaderboard.rank(entries)
+        assert [e.label for e in leaderboard.rank(entries[::-1])] == [e.label for e in ranked]
+        assert _lexicographic_violations(ranked) == []
 
 
 def test_files_escaping_and_provenance(tmp_path: Path):
@@ -231,7 +333,7 @@ def test_files_escaping_and_provenance(tmp_path: Path):
     assert {"README.md", "index.html", "runs.jsonl", "failures.csv", "summary.csv"} <= names
     assert {"comparisons.csv", "plots"} <= names
     plots = sorted(p.name for p in (out / "plots").iterdir())
-    assert plots == ["synthetic-intervals.svg", "synthetic-time-ecdf.svg"]
+    assert plots == ["overview.svg", "synthetic-intervals.svg", "synthetic-time-ecdf.svg"]
 
     page = (out / "index.html").read_text()
     readme = (out / "README.md").read_text()
@@ -241,10 +343,11 @@ def test_files_escaping_and_provenance(tmp_path: Path):
     assert page.count("<script>") == 1  # ours
     assert "http://" not in page and "https://" not in page  # nothing to fetch
     assert "pipe\\|and\\*stars\\_\\[x\\](y)" in readme
-    # One Markdown table row per planner in the ranking.
-    ranking = readme.split("### Ranking")[1].split("###")[0]
-    rows = [ln for ln in ranking.splitlines() if ln.startswith("| ")]
-    assert len(rows) == 2 + len(planners)  # header, separator, one per planner
+    # One Markdown table row per planner in the ranking, and in its folded intervals.
+    ranking, intervals = readme.split("### Ranking")[1].split("###")[0].split("<details>")
+    for table in (ranking, intervals):
+        rows = [ln for ln in table.splitlines() if ln.startswith("| ")]
+        assert len(rows) == 2 + len(planners)  # header, separator, one per planner
 
     runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     assert {r["planner"] for r in runs} == set(planners)
@@ -308,7 +411,8 @@ def test_training_columns_only_when_present(tmp_path: Path):
     (section,) = _board(db).sections
     headers = leaderboard.ranking_table(section).headers
     assert not any("training" in h for h in headers)
-    assert "expansions [95% CI]" in headers and "samples [95% CI]" not in headers
+    assert "expansions" in headers and "samples" not in headers
+    assert "expansions [95% CI]" in leaderboard.intervals_table(section).headers
 
     db = write_synthetic_db(
         tmp_path / "learn.sqlite",
@@ -331,8 +435,8 @@ def test_training_columns_only_when_present(tmp_path: Path):
     table = leaderboard.ranking_table(section)
     # The run's training record beside planning time; per-query training of learners that
     # train on the query's map in columns of their own.
-    assert table.headers.index("training") == table.headers.index("time p95 ms [95% CI]") + 1
-    assert "training steps / query [95% CI]" in table.headers
+    assert table.headers.index("training") == table.headers.index("time p95 ms") + 1
+    assert "training steps / query" in table.headers
     cells = {row[1].text: row[table.headers.index("training")].text for row in table.rows}
     assert cells == {"astar": "-", "pn-dqn": "2.0 M steps, 45 min", "qlearning": "-"}
     dqn = next(e for e in section.entries if e.planner == "pn-dqn")
@@ -396,6 +500,7 @@ def test_untrained_runs_are_listed_apart_not_ranked_or_compared(tmp_path: Path):
     assert maze.entries == [] and maze.comparisons == [] and maze.plots == {}
     assert [u.planner for u in maze.untrained] == ["pn-dqn"]
     assert sorted(p.name for p in (out / "plots").iterdir()) == [
+        "overview.svg",
         "synthetic-intervals.svg",
         "synthetic-time-ecdf.svg",
     ]
@@ -547,3 +652,73 @@ def test_many_planners_and_a_broken_one(tmp_path: Path):
     assert len([ln for ln in pairs.splitlines() if ln.startswith("| ")]) == 2 + 3 * 11
     page = (out / "index.html").read_text()
     assert page.split('id="pairs-0"')[1].split("</table>")[0].count("<tr>") == 1 + 3 * 66
+
+
+def test_numbers_have_three_significant_figures():
+    from gridbench.leaderboard.tables import figures, rate
+
+    cases = {1.0: "1.00", 0.0188745: "0.0189", 18.19: "18.2", 904.7: "905", 32187: "32,200"}
+    cases |= {0.99999: "1.00", 9.9951: "10.0", 0.0: "0.00", math.nan: "n/a"}
+    assert {x: figures(x) for x in cases} == cases
+    # A rate below 1 never reads 1.00: one failure in 2 000 stays visible.
+    assert [rate(x) for x in (1.0, 0.9995, 0.976, 0.9949)] == ["1.00", "0.9995", "0.976", "0.995"]
+
+
+def test_overview_headline_and_compact_tables(tmp_path: Path):
+    db = tmp_path / "r.sqlite"
+    planners = {
+        "astar": Spec(success=1.0, time_ms=0.02),
+        "rrt": Spec(success=0.8, time_ms=3.0, expansions=0, samples=500),
+        "pn-dqn": Spec(untrained=UNTRAINED),
+    }
+    write_synthetic_db(db, planners)
+    other = {"astar": Spec(success=1.0), "pn-dqn": Spec(success=0.9, steps=7)}
+    write_synthetic_db(db, other, suite="warehouse", suite_hash="77aa", scenarios=50)
+    out = tmp_path / "board"
+    board = leaderboard.generate(db, out, n_boot=300)
+    synthetic, warehouse = board.sections
+
+    overview = leaderboard.overview_table(board)
+    assert overview.headers == ["planner", "synthetic", "warehouse"]
+    cells = {row[0].text: row[1:] for row in overview.rows}
+    assert list(cells) == ["astar", "pn-dqn", "rrt"]  # by mean rank (rank / ranked), then name
+    assert [c.text for c in cells["pn-dqn"]][0] == "—"  # not trained for synthetic
+    assert cells["rrt"][1].text == ""  # not run on warehouse
+    astar = synthetic.entries[0]
+    time_ms = leaderboard.tables.figures(astar.time_median.value * 1e3)
+    assert cells["astar"][0].text == f"1.00 · {time_ms} ms" and cells["astar"][0].best
+    assert not cells["rrt"][0].best and cells["pn-dqn"][1].text.endswith(" ms")
+
+    # Only columns that say something; n/a, not zeros, for a counter a planner does not have.
+    table = leaderboard.ranking_table(synthetic)
+    assert table.headers == [
+        "rank", "planner", "success", "accuracy", "time median ms", "time p95 ms",
+        "expansions", "samples", "failures",
+    ]  # fmt: skip
+    rows = {row[1].text: [c.text for c in row] for row in table.rows}
+    assert rows["astar"][2] == "1.00" and rows["astar"][7] == "n/a"
+    assert rows["rrt"][6] == "n/a" and rows["rrt"][7] == "500"
+    for text in rows["rrt"][2:6]:
+        digits = text.replace(".", "").lstrip("0")
+        assert len(digits) == 3, text
+    intervals = leaderboard.intervals_table(synthetic)
+    assert intervals.headers[1] == "success [95% CI]" and len(intervals.rows) == 2
+
+    failed = synthetic.entries[1].failures["no-path"]
+    assert leaderboard.tables.headline(synthetic, str) == (
+        f"Best on success (1.00): astar · fastest of them: astar, {time_ms} ms median · "
+        f"most failures: rrt {failed} of 200 (no-path)."
+    )
+    assert leaderboard.tables.headline(warehouse, str).endswith(" 50 (no-path).")
+
+    # README.md and index.html open with the overview and its plot; methods folded away.
+    readme = (out / "README.md").read_text()
+    top = readme.split("## synthetic")[0]
+    assert "## Overview" in top and "| planner | synthetic | warehouse |" in top
+    assert "| **1.00 · " in top and "![" in top and "(plots/overview.svg)" in top
+    assert "<details><summary>Methods" in top and "Ranking, one criterion" in top
+    assert readme.split("## synthetic")[1].lstrip().startswith("Best on success (1.00): astar")
+    page = (out / "index.html").read_text()
+    assert page.index('id="overview"') < page.index('id="ranking-0"')
+    assert page.index("<details><summary>Methods") < page.index('id="s0"')
+    assert b"success rate" in (out / "plots" / "overview.svg").read_bytes()

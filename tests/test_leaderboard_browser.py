@@ -167,14 +167,31 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 PLANNERS = {
-    # Success rates far apart: the ranking follows them. Times in another order.
+    # Success rates far apart: the ranking follows them. Times in another order. Between them
+    # every column a ranking can have: samples, rollout steps, training, training per query.
     "astar": Spec(success=1.00, time_ms=5.0),
     "bfs": Spec(success=0.90, time_ms=0.5),
-    XSS: Spec(success=0.70, time_ms=2.0),
-    "rrt": Spec(success=0.45, time_ms=20.0),
+    XSS: Spec(success=0.80, time_ms=2.0),
+    "ompl:InformedRRTstar": Spec(success=0.65, time_ms=20.0, expansions=0, samples=1500),
+    "qlearning": Spec(
+        success=0.50, time_ms=3.0, steps=20, info={"train_steps": 32187, "train_time_s": 0.02}
+    ),
+    "dqn": Spec(
+        success=0.35,
+        time_ms=1.5,
+        expansions=0,
+        steps=4,
+        failure="too-long",
+        reason="over the step limit",
+        train_steps=300_000,
+        train_time_s=300.0,
+    ),  # fmt: skip
     "random-walk": Spec(success=0.15, time_ms=1.0),
 }
+#: A second suite: a learner trained for it (and not for the first), and two of the planners.
+OTHER = {"astar": Spec(success=1.0), "bfs": Spec(success=0.9), "pn-dqn": Spec(success=0.8)}
 ROWS = "#ranking-0 tbody tr"
+WIDTH = 1400
 
 
 def _column(devtools: DevTools, index: int) -> list[str]:
@@ -184,30 +201,99 @@ def _column(devtools: DevTools, index: int) -> list[str]:
     )
 
 
+def _cells(devtools: DevTools, selector: str) -> list[list[str]]:
+    return devtools.evaluate(
+        f"Array.from(document.querySelectorAll({json.dumps(selector)}))"
+        ".map(r => Array.from(r.cells).map(c => c.textContent))"
+    )
+
+
 def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     db = write_synthetic_db(tmp_path / "r.sqlite", PLANNERS, scenarios=300)
     # A learner without weights for the suite: listed apart, with its command.
     write_synthetic_db(db, {"pn-dqn": Spec(untrained=f"gridbench train {XSS}")}, scenarios=300)
+    write_synthetic_db(db, OTHER, scenarios=100, suite="warehouse", suite_hash="77aa")
     board = leaderboard.generate(db, tmp_path / "board", n_boot=500)
+    assert [s.suite for s in board.sections] == ["synthetic", "warehouse"]
     entries = board.sections[0].entries
     assert [e.planner for e in entries] == list(PLANNERS)
 
     browser.call("Page.enable")
     browser.call("Runtime.enable")
     browser.call("Log.enable")  # CSP violations and failed loads are reported here
+    # A 1 400-pixel window, as the issue read the page in.
+    browser.call(
+        "Emulation.setDeviceMetricsOverride",
+        width=WIDTH,
+        height=900,
+        deviceScaleFactor=1,
+        mobile=False,
+    )
     browser.call("Page.navigate", url=(tmp_path / "board" / "index.html").as_uri())
     browser.wait_for("Page.loadEventFired")
+    assert browser.evaluate("document.documentElement.clientWidth") <= WIDTH
+
+    # The overview comes first: one row per planner, one column per suite.
+    first_table = browser.evaluate("document.querySelector('table').id")
+    assert first_table == "overview"
+    headers = browser.evaluate(
+        "Array.from(document.querySelectorAll('#overview thead th')).map(h => h.textContent)"
+    )
+    assert headers == ["planner", "synthetic", "warehouse"]
+    overview = {row[0]: row[1:] for row in _cells(browser, "#overview tbody tr")}
+    assert len(_cells(browser, "#overview tbody tr")) == len(overview)
+    assert set(overview) == set(PLANNERS) | {"pn-dqn"}
+    assert overview["pn-dqn"][0] == "—"  # not trained for synthetic, ranked on warehouse
+    assert overview["pn-dqn"][1].endswith(" ms") and overview["random-walk"][1] == ""
+    assert overview["astar"][0].startswith("1.00 · ")
+    best = browser.evaluate(
+        "Array.from(document.querySelectorAll('#overview td.best'))"
+        ".map(c => [c.parentElement.cells[0].textContent, c.cellIndex])"
+    )
+    assert sorted(map(tuple, best)) == [("astar", 1), ("astar", 2)]
+
+    # Each suite opens with its headline; methods and intervals are folded away.
+    assert browser.evaluate("document.querySelector('#s0 p.headline').textContent").startswith(
+        "Best on success (1.00): astar · fastest of them: astar, "
+    )
+    for folded in ("#intervals-0", "details p.note"):
+        hidden = (
+            "(e => !!e.closest('details:not([open])') && !e.checkVisibility())"
+            f"(document.querySelector({json.dumps(folded)}))"
+        )
+        assert browser.evaluate(hidden), folded
+
+    # No column of any ranking (nor of the overview) is off screen: the failures column last.
+    tables = "#overview, table.ranking"
+    off_screen = browser.evaluate(
+        f"Array.from(document.querySelectorAll({json.dumps(tables)})).flatMap(t =>"
+        " Array.from(t.tHead.rows[0].cells)"
+        "  .filter(h => h.getBoundingClientRect().right > document.documentElement.clientWidth)"
+        "  .map(h => t.id + ': ' + h.textContent))"
+    )
+    assert off_screen == []
+    scrolled = browser.evaluate(
+        "Array.from(document.querySelectorAll('div.scroll'))"
+        ".filter(d => d.querySelector('#overview, table.ranking'))"
+        ".filter(d => d.scrollWidth > d.clientWidth).length"
+    )
+    assert scrolled == 0
 
     # One row per planner, in rank order.
-    assert browser.evaluate(f"document.querySelectorAll({json.dumps(ROWS)}).length") == 5
+    assert browser.evaluate(f"document.querySelectorAll({json.dumps(ROWS)}).length") == len(
+        PLANNERS
+    )
     headers = browser.evaluate(
         "Array.from(document.querySelectorAll('#ranking-0 thead th')).map(h => h.textContent)"
     )
+    assert headers[-1] == "failures"
+    for column in ("samples", "rollout steps", "training", "training steps / query"):
+        assert column in headers
     planner_col = headers.index("planner")
     assert _column(browser, planner_col) == list(PLANNERS)
 
     # A click on a header sorts by it (ascending), a second click reverses.
-    time_col = headers.index("time median ms [95% CI]")
+    time_col = headers.index("time median ms")
     header = f"#ranking-0 thead th:nth-child({time_col + 1})"
     by_time = [e.planner for e in sorted(entries, key=lambda e: e.time_median.value)]
     assert by_time != list(PLANNERS)
@@ -221,16 +307,13 @@ def test_index_html_in_chromium(tmp_path: Path, browser: DevTools):
     browser.click(f"#ranking-0 thead th:nth-child({planner_col + 1})")
     assert _column(browser, planner_col) == sorted(PLANNERS, key=str.lower)
 
-    untrained = browser.evaluate(
-        "Array.from(document.querySelectorAll('#untrained-0 tbody tr'))"
-        ".map(r => Array.from(r.cells).map(c => c.textContent))"
-    )
+    untrained = _cells(browser, "#untrained-0 tbody tr")
     assert untrained == [["pn-dqn", "{}", "300", f"gridbench train {XSS}"]]
 
     # The planner named <script>alert(1)</script> is text in its cell, not a script.
     assert XSS in _column(browser, planner_col)
     assert browser.evaluate("document.scripts.length") == 1
-    assert browser.evaluate("document.querySelectorAll('img').length") >= 2
+    assert browser.evaluate("document.querySelectorAll('img').length") >= 3  # overview too
     dialogs = [e for e in browser.events if e.get("method") == "Page.javascriptDialogOpening"]
     assert dialogs == []
     errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"]

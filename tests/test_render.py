@@ -128,3 +128,33 @@ def test_diagonal_steps_are_drawn_between_cell_centres() -> None:
     # Off the line, the blocked cell (0, 1) and the free cell (1, 0) keep their colours.
     assert pixel(image, (0, 1), px) == render.BLOCKED
     assert pixel(image, (1, 0), px) == render.FREE
+
+
+def test_a_title_goes_above_a_panel_cut_to_its_width() -> None:
+    image = draw_map(sample_grid(), start=(0, 0), goal=(4, 5), cell_px=20)
+    out = render.titled(image, ["#3: (0, 0) to (4, 5)", "astar: 9 steps, cost 9 " + "x" * 200])
+    strip = 2 * render.LINE_PX + 4
+    assert out.shape == (strip + image.shape[0], image.shape[1], 3)
+    np.testing.assert_array_equal(out[strip:], image)
+    for line in range(2):  # each line has dark text, and stays inside the panel
+        rows = out[line * render.LINE_PX : (line + 1) * render.LINE_PX]
+        dark = (rows.max(axis=2) < 120).any(axis=0)
+        assert dark.any() and not dark[-3:].any()
+    # Only ASCII can be drawn: the rest is replaced, control characters escaped first.
+    assert render._fit("\u202eévil", 1000) == "\\u202e?vil"
+
+
+def test_the_legend_names_start_goal_path_and_blocked_cells() -> None:
+    picture = np.full((40, 700, 3), 255, np.uint8)
+    out = render.with_legend(picture)
+    assert out.shape[1] == 700 and out.shape[0] > 40
+    np.testing.assert_array_equal(out[:40], picture)
+    strip = out[40:]
+    colours = {tuple(int(v) for v in px) for px in strip.reshape(-1, 3)}
+    for colour in (render.START, render.GOAL, render.PATH_LINE, render.BLOCKED):
+        assert colour in colours, colour
+    # Without a path there is no path entry; a narrow picture is padded to the legend's width.
+    narrow = render.with_legend(np.zeros((10, 20, 3), np.uint8), path=False)
+    assert narrow.shape[1] > 20 and tuple(narrow[0, -1]) == render.BACKGROUND
+    strip = narrow[10:].reshape(-1, 3)
+    assert not (strip == render.PATH_LINE).all(axis=1).any()

@@ -319,3 +319,19 @@ def test_excludes_and_overlap():
     assert not stats.overlap(a, Estimate(0.75, 0.7, 0.8, 10))
     assert stats.overlap(nan, nan)
     assert not stats.overlap(a, nan)
+
+
+def test_within_is_the_value_in_the_reference_interval():
+    nan = Estimate(math.nan, math.nan, math.nan, 0)
+    best = Estimate(0.5, 0.4, 0.6, 10)
+    assert stats.within(Estimate(0.45, 0.3, 0.5, 10), best)
+    assert stats.within(Estimate(0.4, 0.39, 0.41, 10), best)  # the bound itself is within
+    # Overlapping intervals are not enough: the value must lie in the reference's interval.
+    assert not stats.within(Estimate(0.35, 0.2, 0.5, 10), best)
+    assert stats.overlap(Estimate(0.35, 0.2, 0.5, 10), best)
+    # A degenerate reference (every query solved) holds its own value only.
+    perfect = Estimate(1.0, 1.0, 1.0, 40)
+    assert stats.within(Estimate(1.0, 1.0, 1.0, 40), perfect)
+    assert not stats.within(Estimate(0.95, 0.875, 1.0, 40), perfect)
+    assert stats.within(nan, nan)
+    assert not stats.within(best, nan) and not stats.within(nan, best)

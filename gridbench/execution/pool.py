@@ -11,16 +11,27 @@ what a planner cannot be trusted to respect:
 - a worker that dies (segfault, ``os.abort``, killed by the OS) is replaced and the query it was
   running recorded as ``crash`` with the signal or exit code.
 
+A result the time or memory limit stopped records which limit did, with its value (``info``
+key ``LIMIT_KEY``): those limits are settings of the run, not of the benchmark, and a rerun under
+other values plans such queries again (see ``gridbench.runner``).
+
 The rest of a batch a dead worker held goes back to the queue, so nothing is lost or run twice.
 Workers come from a ``forkserver`` whose server has imported gridbench once, so replacing one
-is cheap and no worker inherits the driver's threads.
+is cheap and no worker inherits the driver's threads. Workers die with the driver, however it
+ends (``kill -9`` included): on Linux the kernel kills the forkserver when the driver dies and
+each worker when the forkserver dies (``PR_SET_PDEATHSIG``, see ``forkserver_init``); elsewhere
+a thread in each worker watches the driver. A worker whose driver is gone ends without a
+traceback.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
 import signal
+import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -44,6 +55,8 @@ BUILD_TIMEOUT_S = 300.0
 POLL_S = 0.02
 
 _READY = "ready"
+#: The key of a result's ``info`` that names the limit that stopped it, with its value.
+LIMIT_KEY = "stopped_by_limit"
 
 
 @dataclass
@@ -57,24 +70,82 @@ class Limits:
     def deadline_s(self, budget: Budget) -> float:
         return budget.time_s + self.grace_s
 
+    def applied(self) -> dict[str, float | None]:
+        """The limits by the names ``WorkerPool`` records with a result they stopped."""
+        return {
+            "grace_s": self.grace_s,
+            "memory_mb": self.memory_mb or None,
+            "build_timeout_s": self.build_timeout_s,
+        }
+
 
 def _context() -> mp.context.BaseContext:
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["gridbench.execution.worker"])
+    ctx.set_forkserver_preload(
+        ["gridbench.execution.forkserver_init", "gridbench.execution.worker"]
+    )
     return ctx
 
 
-def _worker_main(conn: Connection) -> None:
-    """A worker's loop: receive (job, queries), stream one result per query."""
+#: Linux prctl option: the signal this process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+#: How often a worker without prctl checks that the driver is alive.
+_PARENT_POLL_S = 0.5
 
+
+def die_with_parent() -> bool:
+    """Ask Linux to SIGKILL this process when its parent dies (``PR_SET_PDEATHSIG``); ends it
+    at once if the parent is already gone. False where the system has no such request."""
+    if not sys.platform.startswith("linux"):
+        return False
+    parent = os.getppid()
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+        armed = prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+    if armed and os.getppid() != parent:  # the parent died before the request was made
+        os._exit(1)
+    return armed
+
+
+def _die_with_driver(driver: int) -> None:
+    """End this worker when the driver (pid ``driver``) ends. On Linux the kernel sends
+    SIGKILL when the forkserver, the worker's parent, dies, and the forkserver dies with the
+    driver (``forkserver_init``), so a planner busy in ``plan()``, even in compiled code, stops
+    too; elsewhere a thread checks every ``_PARENT_POLL_S`` that the driver is alive."""
+    if die_with_parent():
+        return
+
+    def watch() -> None:
+        while True:
+            time.sleep(_PARENT_POLL_S)
+            try:
+                os.kill(driver, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # alive (as another user's pid, after reuse: rare)
+                continue
+
+    threading.Thread(target=watch, name="gridbench-driver-watch", daemon=True).start()
+
+
+def _worker_main(conn: Connection, driver: int) -> None:
+    """A worker's loop: receive (job, queries), stream one result per query. A driver that is
+    gone ends the worker (``_die_with_driver``), quietly, without a traceback."""
+    _die_with_driver(driver)
     # The driver decides how a run stops; Ctrl-C in the terminal must not kill a worker
     # halfway through sending a result.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        _serve(conn)
+    except (EOFError, OSError):  # BrokenPipeError, ConnectionResetError: the driver is gone
+        return
+
+
+def _serve(conn: Connection) -> None:
     while True:
-        try:
-            msg = conn.recv()
-        except EOFError:
-            return
+        msg = conn.recv()
         if msg is None:
             return
         job, queries = msg
@@ -145,7 +216,7 @@ class WorkerPool:
 
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe(duplex=True)
-        process = self._ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        process = self._ctx.Process(target=_worker_main, args=(child, os.getpid()), daemon=True)
         process.start()
         child.close()
         worker = _Worker(process, parent)
@@ -221,11 +292,21 @@ class WorkerPool:
                     arrived.extend(self._fail(worker, todo, "crash", _death(worker.process)))
                 elif self.limits.memory_mb and _rss_mb(worker.process.pid) > self.limits.memory_mb:
                     reason = f"the worker exceeded {self.limits.memory_mb:.0f} MB and was killed"
-                    arrived.extend(self._fail(worker, todo, "memory", reason, elapsed, kill=True))
+                    cause = {"memory_mb": self.limits.memory_mb}
+                    arrived.extend(
+                        self._fail(worker, todo, "memory", reason, elapsed, kill=True, limit=cause)
+                    )
                 elif elapsed > limit:
                     what = "plan()" if worker.ready else "building the planner"
                     reason = f"{what} did not return within {limit:.1f} s; the worker was killed"
-                    arrived.extend(self._fail(worker, todo, "timeout", reason, elapsed, kill=True))
+                    cause = (
+                        {"grace_s": self.limits.grace_s}
+                        if worker.ready
+                        else {"build_timeout_s": self.limits.build_timeout_s}
+                    )
+                    arrived.extend(
+                        self._fail(worker, todo, "timeout", reason, elapsed, kill=True, limit=cause)
+                    )
             if arrived:
                 outstanding -= len(arrived)
                 yield arrived
@@ -238,8 +319,12 @@ class WorkerPool:
         reason: str,
         elapsed: float | None = None,
         kill: bool = False,
+        limit: dict[str, Any] | None = None,
     ) -> list[Any]:
-        """Record the query ``worker`` was running as failed, requeue the rest, replace it."""
+        """Record the query ``worker`` was running as failed, requeue the rest, replace it.
+        ``limit`` names the limit that stopped it, with its value (``{"memory_mb": 1.0}``):
+        kept in the result's ``info`` under ``LIMIT_KEY``, so that a rerun under another
+        value of that limit plans the query again (``gridbench.runner``)."""
         query = worker.batch.popleft()
         failed = [query]
         if worker.batch and not worker.ready:
@@ -250,7 +335,10 @@ class WorkerPool:
         worker.batch.clear()
         self._retire(worker, kill=kill or worker.process.is_alive())
         self._spawn()
+        info = {LIMIT_KEY: limit} if limit else {}
         return [
-            RawResult(q.index, q.scenario_id, time_s=elapsed, status=status, reason=reason)
+            RawResult(
+                q.index, q.scenario_id, time_s=elapsed, status=status, reason=reason, info=info
+            )
             for q in failed
         ]

@@ -73,13 +73,42 @@ def import_ray() -> Any:
     return ray
 
 
+#: Seconds to wait for a cluster's address to accept a connection before giving up on it.
+CONNECT_TIMEOUT_S = 3.0
+
+
+def check_address(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """``GridbenchError`` (one line) unless ``host:port`` (or ``ray://host:port``) accepts a TCP
+    connection within ``timeout_s``: Ray itself retries an address that does not answer for
+    minutes. ``auto`` and addresses without a port are left to Ray."""
+    import socket
+
+    where = address.split("://", 1)[1] if "://" in address else address
+    host, sep, port = where.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    host = host.strip("[]")  # [::1]:6379
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except (OSError, ValueError, OverflowError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        raise GridbenchError(
+            f"cannot reach Ray at {address}: {reason} (is a cluster started there with "
+            "`ray start --head`?)"
+        ) from None
+
+
 def start_ray(address: str | None, cpus: int | None = None) -> bool:
-    """Connect to the cluster at ``address``, or start a local instance of ``cpus`` CPUs
-    (default: all); quietly. True if this call started it (the caller then shuts it down);
-    False if Ray was already initialised in this process."""
+    """Connect to the cluster at ``address`` (which must answer within ``CONNECT_TIMEOUT_S``:
+    ``check_address``), or start a local instance of ``cpus`` CPUs (default: all); quietly.
+    True if this call started it (the caller then shuts it down); False if Ray was already
+    initialised in this process."""
     ray = import_ray()
     if ray.is_initialized():
         return False
+    if address:
+        check_address(address)
     quiet = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.ERROR}
     try:
         if address:

@@ -5,6 +5,7 @@ one self-contained HTML page, all read from the results database.
 
     README.md        the tables in Markdown, with the plots linked from plots/
     index.html       one static page (nothing fetched from a network): sortable tables, plots inline
+    plots/overview.svg   success rate against median planning time, one panel per suite
     plots/*.svg      per suite: success and accuracy with intervals, ECDF of planning time, and
                      learners' training curves where the database holds them
     runs.jsonl       one line per run: its provenance (versions, commit, machine, suite hash, seed,
@@ -14,10 +15,16 @@ one self-contained HTML page, all read from the results database.
     failures.csv     per run, each failure status and reason with its count
     summary.csv      one row per (suite, run): every statistic with its interval
     comparisons.csv  one row per (suite, pair of planners, metric)
+    .gridbench-leaderboard.json   the files above: what gridbench may replace on the next write
+
+The folder is written whole or not at all (:mod:`.output`): into a staging folder beside it,
+then moved into place, so an interrupted write leaves the old leaderboard as it was; a folder
+holding files gridbench did not write is refused unless ``force`` (``--force``), and gridbench
+never deletes a file it did not write.
 
 The package, by job: :mod:`.load` reads the database through :mod:`gridbench.store`;
 :mod:`.model` makes sections, entries, the ranking and the comparisons; :mod:`.tables` (Markdown),
-:mod:`.html`, :mod:`.plots` and :mod:`.csv` write them.
+:mod:`.html`, :mod:`.plots` and :mod:`.csv` write them; :mod:`.output` puts them in place.
 
 What a table row is:
 
@@ -44,10 +51,17 @@ page. Comparisons are paired on ``scenario_id``: success by McNemar's exact test
 difference of success rates), accuracy by a paired bootstrap of the mean difference on scenarios
 both solved, planning time by a paired bootstrap of the geometric mean of per-scenario time ratios.
 
-Ranking, per section: by success; entries whose success intervals overlap the best one's of their
-group form a tie group, ordered in turn by accuracy, then by median planning time, the same way.
-Entries still tied after planning time share a rank. Overlapping intervals are a conservative test;
-the paired comparisons say more precisely which differences are significant.
+Both pages open with an overview (planners as rows, suites as columns: success rate and median
+planning time, the planners ranked first in bold, ``—`` where a learner is not trained for the
+suite) and its plot; the methods and every interval are folded away (``<details>``). Each suite
+opens with a headline: the best on success, the fastest of them, the most failures.
+
+Ranking, per section, lexicographic (:func:`.model.rank`): by success; the best entry and every
+entry whose success rate lies within the best's 95% interval form a group, the best of the rest
+and those within its interval the next, and so on; each group is ordered by accuracy the same
+way, then by median planning time. Entries still together after planning time share a rank. A
+tie is judged against the best of its group, never passed on from entry to entry, so the ranking
+is one order without cycles; the paired comparisons say which differences are significant.
 
 Training (learners): a run's training steps and wall time (stored with the run) are shown beside
 planning time ("training" column; ``train_steps``, ``train_time_s`` in summary.csv). Learners
@@ -60,11 +74,9 @@ step) are drawn per section.
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 from gridbench import stats
-from gridbench.errors import GridbenchError
 from gridbench.leaderboard.csv import (
     comparisons_frame,
     failures_frame,
@@ -87,13 +99,23 @@ from gridbench.leaderboard.model import (
     provenance,
     rank,
 )
-from gridbench.leaderboard.plots import PLOT_NAMES, make_plots, plot_file
+from gridbench.leaderboard.output import MARKER, staged
+from gridbench.leaderboard.output import check as check_output
+from gridbench.leaderboard.plots import (
+    OVERVIEW_PLOT,
+    PLOT_NAMES,
+    make_overview,
+    make_plots,
+    plot_file,
+)
 from gridbench.leaderboard.tables import (
     Cell,
     Table,
     comparison_table,
+    intervals_table,
     markdown_table,
     md_escape,
+    overview_table,
     provenance_table,
     ranking_table,
     render_markdown,
@@ -104,6 +126,7 @@ from gridbench.leaderboard.tables import (
 __all__ = [
     "COUNTERS",
     "CRITERIA",
+    "MARKER",
     "PLOT_NAMES",
     "Cell",
     "Comparison",
@@ -113,15 +136,18 @@ __all__ = [
     "Table",
     "Untrained",
     "build",
+    "check_output",
     "comparison_table",
     "comparisons_frame",
     "failures_frame",
     "generate",
     "html_table",
+    "intervals_table",
     "load",
     "make_plots",
     "markdown_table",
     "md_escape",
+    "overview_table",
     "plot_file",
     "provenance",
     "provenance_table",
@@ -139,44 +165,50 @@ __all__ = [
 ]
 
 
-def write(board: Leaderboard, out: str | Path) -> list[Path]:
-    """Write the leaderboard's files into ``out``; returns their paths."""
+def write(board: Leaderboard, out: str | Path, force: bool = False) -> list[Path]:
+    """Write the leaderboard's files into ``out``, whole or not at all (:mod:`.output`: staged
+    beside it, then moved into place; a folder holding files gridbench did not write is
+    refused unless ``force``); returns their paths."""
     out = Path(out)
-    plots_dir = out / "plots"
-    try:
-        plots_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise GridbenchError(f"{out}: cannot create the output folder: {exc}") from None
-    written: list[Path] = []
-    for s in board.sections:
-        s.plots = make_plots(s)
-        for name, svg in s.plots.items():
-            path = out / plot_file(s, name)
-            path.write_bytes(svg)
-            written.append(path)
-    # Plots of sections that are gone (ours only: <slug>-<plot>.svg).
-    pattern = re.compile(rf".+-({'|'.join(PLOT_NAMES)})\.svg")
-    for old in plots_dir.iterdir():
-        if pattern.fullmatch(old.name) and old not in written:
-            old.unlink()
-    texts = {
-        "README.md": render_markdown(board),
-        "index.html": render_html(board),
-        "runs.jsonl": "".join(
-            json.dumps(provenance(run), sort_keys=True) + "\n" for _, run in board.runs.iterrows()
-        ),
-    }
-    for name, text in texts.items():
-        (out / name).write_text(text, encoding="utf-8")
-        written.append(out / name)
-    return written + write_frames(board, out)
+    with staged(out, force) as folder:
+        (folder / "plots").mkdir()
+        written: list[Path] = []
+        for s in board.sections:
+            s.plots = make_plots(s)
+            for name, svg in s.plots.items():
+                path = folder / plot_file(s, name)
+                path.write_bytes(svg)
+                written.append(path)
+        board.overview_plot = make_overview(board)
+        if board.overview_plot is not None:
+            (folder / OVERVIEW_PLOT).write_bytes(board.overview_plot)
+            written.append(folder / OVERVIEW_PLOT)
+        texts = {
+            "README.md": render_markdown(board),
+            "index.html": render_html(board),
+            "runs.jsonl": "".join(
+                json.dumps(provenance(run), sort_keys=True) + "\n"
+                for _, run in board.runs.iterrows()
+            ),
+        }
+        for name, text in texts.items():
+            (folder / name).write_text(text, encoding="utf-8")
+            written.append(folder / name)
+        written += write_frames(board, folder)
+    return [out / path.relative_to(folder) for path in written]
 
 
 def generate(
-    db: str | Path, out: str | Path, seed: int = 0, n_boot: int = stats.N_BOOT
+    db: str | Path,
+    out: str | Path,
+    seed: int = 0,
+    n_boot: int = stats.N_BOOT,
+    force: bool = False,
 ) -> Leaderboard:
-    """Read ``db``, compute the leaderboard and write it into ``out``."""
+    """Read ``db``, compute the leaderboard and write it into ``out`` (see :func:`write`); an
+    ``out`` that may not be written is refused before ``db`` is read."""
+    check_output(out, force)
     runs, results, training = load(db)
     board = build(runs, results, training, seed=seed, n_boot=n_boot, db_name=Path(db).name)
-    write(board, out)
+    write(board, out, force)
     return board

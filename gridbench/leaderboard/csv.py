@@ -130,15 +130,11 @@ def section_results(results: pd.DataFrame, section: Section) -> pd.DataFrame:
 
 
 def write_frames(board: Leaderboard, out: Path) -> list[Path]:
-    """Write the CSV files into ``out`` (removing results files of sections that are gone);
-    returns their paths."""
+    """Write the CSV files into ``out`` (a fresh folder: see :mod:`.output`); returns their
+    paths."""
     results = results_frame(board)
-    results_dir = out / "results"
-    results_dir.mkdir(exist_ok=True)
+    (out / "results").mkdir(exist_ok=True)
     frames = {f"results/{s.slug}.csv": section_results(results, s) for s in board.sections}
-    for old in results_dir.glob("*.csv"):
-        if f"results/{old.name}" not in frames:
-            old.unlink()
     frames.update(
         {
             "failures.csv": failures_frame(results, board),

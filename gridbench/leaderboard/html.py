@@ -1,7 +1,9 @@
 """index.html: one static, self-contained page (nothing fetched from a network; a Content
 Security Policy allows only its own script): the tables of :mod:`gridbench.leaderboard.tables`,
-sortable by a click on a header, and the plots inline. Every text from a suite or a plugin is
-escaped."""
+sortable by a click on a header, and the plots inline. Every text from a suite, a plugin or the
+database is escaped, its control and bidi characters shown as visible escapes
+(``safe_text.printable``), and isolated in ``<bdi>`` so that a right-to-left name never turns
+the text around it."""
 
 from __future__ import annotations
 
@@ -11,26 +13,39 @@ import html
 
 from gridbench.leaderboard.model import Leaderboard
 from gridbench.leaderboard.tables import (
+    INTERVALS_SUMMARY,
     INTRO,
+    METHODS_SUMMARY,
     NO_ENTRIES,
+    OVERVIEW_ALT,
+    OVERVIEW_NOTE,
+    SEARCH_NOTE,
     UNTRAINED_NOTE,
     Table,
     comparison_table,
+    headline,
+    intervals_table,
     moves_text,
+    overview_table,
     planners_text,
     provenance_table,
     ranking_table,
     scenarios_text,
+    search_table,
     untrained_table,
 )
+from gridbench.safe_text import printable
 
 _CSS = """
 body{font-family:system-ui,sans-serif;margin:1.5rem;color:#222;max-width:110rem}
 table{border-collapse:collapse;margin:.5rem 0 1.5rem;font-size:.85rem}
 th,td{border:1px solid #ccc;padding:.25rem .5rem;text-align:left;vertical-align:top}
-th{background:#f3f3f3;cursor:pointer;user-select:none;white-space:nowrap}
+th{background:#f3f3f3;cursor:pointer;user-select:none}
+td.best{font-weight:600;background:#e8f4e8}
+p.headline{font-weight:600;max-width:80rem}
+summary{cursor:pointer;margin:.25rem 0}
 th[aria-sort=ascending]::after{content:" \\25B2"}th[aria-sort=descending]::after{content:" \\25BC"}
-td[data-value]{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 div.scroll{overflow-x:auto}
 img{max-width:100%;display:block;margin:.5rem 0}p.note{max-width:60rem}
 """
@@ -76,6 +91,16 @@ _JS = """
 """
 
 
+def _attr(text: object) -> str:
+    """Text from an input, in an attribute value."""
+    return html.escape(printable(text))
+
+
+def _text(text: object) -> str:
+    """Text from an input, in an element: escaped and isolated."""
+    return f"<bdi>{html.escape(printable(text))}</bdi>"
+
+
 def render_html(board: Leaderboard) -> str:
     """index.html: every section's tables and plots."""
     h = html.escape
@@ -93,32 +118,60 @@ def render_html(board: Leaderboard) -> str:
         f"<style>{_CSS}</style></head><body>",
         "<h1>gridbench leaderboard</h1>",
         f'<p class="note">Written by <code>gridbench leaderboard</code> from '
-        f"<code>{h(board.db_name)}</code>. Click a column header to sort by it.</p>",
-        f'<p class="note">{h(INTRO.format(n_boot=board.n_boot, seed=board.seed))}</p>',
+        f"<code>{_text(board.db_name)}</code>. Click a column header to sort by it.</p>",
+    ]
+    if board.sections:
+        parts += [
+            "<h2>Overview</h2>",
+            f'<p class="note">{h(OVERVIEW_NOTE)}</p>',
+            html_table(overview_table(board), "overview"),
+        ]
+        if board.overview_plot is not None:
+            parts.append(_img(board.overview_plot, OVERVIEW_ALT))
+    parts += [
+        f"<details><summary>{h(METHODS_SUMMARY)}</summary>",
+        f'<p class="note">{h(INTRO.format(n_boot=board.n_boot, seed=board.seed))}</p></details>',
     ]
     if not board.sections:
         parts.append("<p>The database holds no results yet.</p>")
     else:
         links = "".join(
-            f'<li><a href="#s{k}">{h(s.title)}</a></li>' for k, s in enumerate(board.sections)
+            f'<li><a href="#s{k}">{_text(s.title)}</a></li>' for k, s in enumerate(board.sections)
         )
         parts.append(f"<nav><ul>{links}</ul></nav>")
     for k, s in enumerate(board.sections):
         parts += [
-            f'<section id="s{k}" data-suite="{h(s.suite)}">',
-            f"<h2>{h(s.title)}</h2>",
-            f"<p><code>{h(s.suite_path)}</code> · hash {h(s.suite_hash)} · seed {s.seed} · "
+            f'<section id="s{k}" data-suite="{_attr(s.suite)}">',
+            f"<h2>{_text(s.title)}</h2>",
+        ]
+        if s.entries:
+            parts.append(f'<p class="headline">{headline(s, _text)}</p>')
+        parts += [
+            f"<p><code>{_text(s.suite_path)}</code> · hash {_text(s.suite_hash)} · seed {s.seed} · "
             f"{h(moves_text(s))} · {h(scenarios_text(s))} · {h(planners_text(s))}</p>",
             "<h3>Ranking</h3>",
-            html_table(ranking_table(s), f"ranking-{k}")
-            if s.entries
-            else f"<p>{h(NO_ENTRIES)}</p>",
         ]
+        if s.entries:
+            parts += [
+                html_table(ranking_table(s), f"ranking-{k}"),
+                f"<details><summary>{h(INTERVALS_SUMMARY)}</summary>",
+                html_table(intervals_table(s), f"intervals-{k}"),
+                "</details>",
+            ]
+        else:
+            parts.append(f"<p>{h(NO_ENTRIES)}</p>")
         if s.untrained:
             parts += [
                 "<h3>Not trained for this suite</h3>",
                 f'<p class="note">{h(UNTRAINED_NOTE)}</p>',
                 html_table(untrained_table(s), f"untrained-{k}"),
+            ]
+        if s.search is not None:
+            note = SEARCH_NOTE.format(reference=s.search.reference)
+            parts += [
+                "<h3>Search efficiency</h3>",
+                f'<p class="note">{_text(note)}</p>',
+                html_table(search_table(s), f"search-{k}"),
             ]
         if s.comparisons:
             pairs = len(s.comparisons) // 3
@@ -133,9 +186,7 @@ def render_html(board: Leaderboard) -> str:
         if s.plots:
             parts.append("<h3>Plots</h3>")
         for name, svg in s.plots.items():
-            data = base64.b64encode(svg).decode()
-            alt = f"{s.title}: {name}"
-            parts.append(f'<img alt="{h(alt)}" src="data:image/svg+xml;base64,{data}">')
+            parts.append(_img(svg, f"{s.title}: {name}"))
         parts += [
             "<details><summary>Provenance</summary>",
             html_table(provenance_table(s), f"provenance-{k}"),
@@ -145,11 +196,18 @@ def render_html(board: Leaderboard) -> str:
     return "\n".join(parts)
 
 
+def _img(svg: bytes, alt: str) -> str:
+    """A plot inline (the page fetches nothing)."""
+    data = base64.b64encode(svg).decode()
+    return f'<img alt="{_attr(alt)}" src="data:image/svg+xml;base64,{data}">'
+
+
 def html_table(table: Table, table_id: str) -> str:
     """A sortable table; numeric cells carry the value they sort by."""
     h = html.escape
+    # A header may name a suite (the overview's columns): escaped as input text is.
     head = "".join(
-        f'<th scope="col" data-type="{"num" if n else "text"}" tabindex="0">{h(t)}</th>'
+        f'<th scope="col" data-type="{"num" if n else "text"}" tabindex="0">{_attr(t)}</th>'
         for t, n in zip(table.headers, table.numeric, strict=True)
     )
     body = []
@@ -157,7 +215,9 @@ def html_table(table: Table, table_id: str) -> str:
         cells = []
         for c, n in zip(row, table.numeric, strict=True):
             value = "" if not n or c.value is None else f' data-value="{h(repr(float(c.value)))}"'
-            cells.append(f"<td{value}>{h(c.text)}</td>")
+            kind = " ".join(k for k, on in (("num", n), ("best", c.best)) if on)
+            kind = f' class="{kind}"' if kind else ""
+            cells.append(f"<td{value}{kind}>{_text(c.text) if c.escape else h(c.text)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return (
         f'<div class="scroll"><table class="sortable {h(table.name)}" id="{h(table_id)}">'

@@ -100,6 +100,29 @@ class Comparison:
 
 
 @dataclass
+class SearchRow:
+    """One planner's search efficiency against the section's reference search, on the
+    scenarios both planned (``paired``): the metrics of Neural A* (``stats.search_efficiency``)."""
+
+    label: str
+    planner: str
+    paired: int
+    opt: Estimate
+    exp: Estimate
+    hmean: Estimate
+    ratio: Estimate
+
+
+@dataclass
+class SearchEfficiency:
+    """The search-efficiency table of a section: every planner that counts expansions against
+    the run that declared itself the reference search (``Declaration.search_reference``)."""
+
+    reference: str
+    rows: list[SearchRow]
+
+
+@dataclass
 class Section:
     """The leaderboard of one set of scenarios (a suite name and hash)."""
 
@@ -120,6 +143,8 @@ class Section:
     untrained: list[Untrained] = field(default_factory=list)
     #: The suite's movement model (``gridbench.moves``), stored with its runs.
     moves: str = "4"
+    #: Expansions and path lengths against a reference search, where one ran on the suite.
+    search: SearchEfficiency | None = None
 
 
 @dataclass
@@ -130,6 +155,8 @@ class Leaderboard:
     n_boot: int
     runs: pd.DataFrame
     results: pd.DataFrame
+    #: The overview plot (SVG), once :func:`gridbench.leaderboard.write` has drawn it.
+    overview_plot: bytes | None = None
 
 
 def build(
@@ -159,6 +186,23 @@ def build(
         several = hashes_per_suite[suite] > 1
         sections.append(_section(section_runs, frames, training, several, seed, n_boot, slugs))
     return Leaderboard(db_name, sections, seed, n_boot, runs, results)
+
+
+def overview_order(board: Leaderboard) -> list[str]:
+    """The labels of a board's entries and untrained runs, in order of mean rank position
+    (rank / entries ranked, over the sections where each is ranked); untrained-only last."""
+    position: dict[str, list[float]] = {}
+    for s in board.sections:
+        for e in s.entries:
+            position.setdefault(e.label, []).append(e.rank / len(s.entries))
+        for u in s.untrained:
+            position.setdefault(u.label, [])
+
+    def key(label: str) -> tuple:
+        ranks = position[label]
+        return (not ranks, sum(ranks) / len(ranks) if ranks else 0.0, label)
+
+    return sorted(position, key=key)
 
 
 def _slug(text: str, taken: set[str]) -> str:
@@ -312,7 +356,57 @@ def _section(
         curves=_curves(ranked, training),
         untrained=untrained,
         moves=str(first["moves"]),
+        search=None if res is None else _search_efficiency(ranked, ranked_runs, res, seed, n_boot),
     )
+
+
+def _search_efficiency(
+    entries: list[Entry], runs: pd.DataFrame, res: pd.DataFrame, seed: int, n_boot: int
+) -> SearchEfficiency | None:
+    """Every entry that counts expansions against the section's reference search (the first
+    run whose identity has ``role: search-reference``), paired on the scenarios both planned."""
+    from gridbench.api import SEARCH_REFERENCE
+
+    roles = {
+        int(r["run_id"]): _json_dict(r["planner_identity"]).get("role") for _, r in runs.iterrows()
+    }
+    reference = next((e for e in entries if roles.get(e.run_id) == SEARCH_REFERENCE), None)
+    if reference is None:
+        return None
+
+    def frame(run_id: int) -> pd.DataFrame:
+        rows = res[res["run_id"] == run_id]
+        return rows.set_index("scenario_id")[["success", "path_length", "expansions"]]
+
+    ref = frame(reference.run_id)
+    rows = []
+    for e in entries:
+        if e.run_id == reference.run_id:
+            continue
+        mine = frame(e.run_id)
+        if not (mine["expansions"].to_numpy(dtype=float) > 0).any():
+            continue
+        both = mine.join(ref, how="inner", lsuffix="", rsuffix="_ref")
+        if both.empty:
+            continue
+        ok = both["success"].to_numpy(dtype=float) > 0.5
+        ref_ok = both["success_ref"].to_numpy(dtype=float) > 0.5
+        columns, defined = stats.search_columns(
+            np.where(ok, both["path_length"].to_numpy(dtype=float), np.nan),
+            both["expansions"].to_numpy(dtype=float),
+            ok,
+            np.where(ref_ok, both["path_length_ref"].to_numpy(dtype=float), np.nan),
+            both["expansions_ref"].to_numpy(dtype=float),
+            ref_ok,
+        )
+        est = stats.search_efficiency_estimates(columns, defined, seed=seed, n_boot=n_boot)
+        rows.append(
+            SearchRow(e.label, e.planner, int(defined.sum()), est["opt"], est["exp"],
+                      est["hmean"], est["ratio"])
+        )
+    if not rows:
+        return None
+    return SearchEfficiency(reference.label, rows)
 
 
 def _labels(section_runs: pd.DataFrame) -> dict[int, str]:
@@ -410,31 +504,21 @@ CRITERIA = (("success", True), ("accuracy", True), ("time_median", False))
 def rank(entries: Sequence[Entry]) -> list[Entry]:
     """Entries in rank order, with ``rank`` set (ties share a rank: 1, 1, 3, ...).
 
-    By success; the entries whose interval overlaps the best remaining one's form a tie group,
-    ordered in turn by accuracy, then median planning time, the same way.
+    Lexicographic, one criterion at a time (:data:`CRITERIA`): the entries are sorted by success
+    rate; the best of them and every entry whose rate lies within the best's 95% interval
+    (:func:`gridbench.stats.within`) form the first group, the best of the rest and the entries
+    within its interval the next, and so on. Accuracy orders each group in the same way, then
+    median planning time; entries still together after time share a rank. A tie is always
+    judged against the best of its group, never passed on from one entry to the next, so the
+    groups of a step are contiguous in its order and the ranking is one order without cycles: an
+    entry ranked above another has the better estimate on the first criterion whose groups
+    separate them.
     """
-
-    def key(e: Entry, level: int) -> tuple:
-        keys = []
-        for attr, higher in CRITERIA[level:]:
-            v = getattr(e, attr).value
-            keys.append(math.inf if math.isnan(v) else (-v if higher else v))
-        return (*keys, e.label, e.config)
 
     def groups(members: list[Entry], level: int) -> list[list[Entry]]:
         if level == len(CRITERIA) or len(members) <= 1:
-            return [sorted(members, key=lambda e: key(e, 0))]
-        attr = CRITERIA[level][0]
-        ordered = sorted(members, key=lambda e: key(e, level))
-        out: list[list[Entry]] = []
-        current = [ordered[0]]
-        for e in ordered[1:]:
-            if stats.overlap(getattr(current[0], attr), getattr(e, attr)):
-                current.append(e)
-            else:
-                out += groups(current, level + 1)
-                current = [e]
-        return out + groups(current, level + 1)
+            return [sorted(members, key=lambda e: _rank_key(e, 0))]
+        return [g for group in _split(members, level) for g in groups(group, level + 1)]
 
     ranked: list[Entry] = []
     for group in groups(list(entries), 0):
@@ -442,6 +526,39 @@ def rank(entries: Sequence[Entry]) -> list[Entry]:
             e.rank = len(ranked) + 1
         ranked += group
     return ranked
+
+
+def best_on_success(entries: Sequence[Entry]) -> list[Entry]:
+    """The ranking's first group on success: the best entry and those within its interval."""
+    return _split(list(entries), 0)[0] if entries else []
+
+
+def _rank_key(e: Entry, level: int) -> tuple:
+    """Point estimates from criterion ``level`` on, best first (undefined last), then names."""
+    keys = []
+    for attr, higher in CRITERIA[level:]:
+        v = getattr(e, attr).value
+        keys.append(math.inf if math.isnan(v) else (-v if higher else v))
+    return (*keys, e.label, e.config)
+
+
+def _split(members: list[Entry], level: int) -> list[list[Entry]]:
+    """``members`` in order of criterion ``level``, cut into its groups: the best remaining
+    entry and the entries within its interval, again and again."""
+    attr = CRITERIA[level][0]
+    ordered = sorted(members, key=lambda e: _rank_key(e, level))
+    out = []
+    while ordered:
+        best = getattr(ordered[0], attr)
+        # Sorted by this criterion, the entries within the best's interval come first (the
+        # best always leads its group, even where its interval misses its own value).
+        outside = (
+            k for k, e in enumerate(ordered) if k and not stats.within(getattr(e, attr), best)
+        )
+        n = next(outside, len(ordered))
+        out.append(ordered[:n])
+        ordered = ordered[n:]
+    return out
 
 
 def compare(

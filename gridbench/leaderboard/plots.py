@@ -4,25 +4,32 @@ learners' training curves where the database holds them. Untrained runs are not 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from gridbench.leaderboard.model import Section
+from gridbench.leaderboard.model import Leaderboard, Section, overview_order
+from gridbench.safe_text import printable
 
 #: Points per ECDF curve; longer curves are drawn through this many of their quantiles.
 ECDF_POINTS = 500
 
 PLOT_NAMES = ("intervals", "time-ecdf", "training")
+#: The overview plot of the whole board, relative to the output folder.
+OVERVIEW_PLOT = "plots/overview.svg"
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
 def _plain(label: str) -> str:
-    """A label that matplotlib draws as typed (``$`` would start mathtext)."""
-    return label.replace("$", r"\$")
+    """A label that matplotlib draws as typed (``$`` would start mathtext), its control and
+    bidi characters as visible escapes."""
+    return printable(label).replace("$", r"\$")
 
 
 def _style(k: int) -> dict[str, Any]:
@@ -131,20 +138,76 @@ def plot_training(section: Section) -> bytes | None:
     return _svg(fig)
 
 
+def plot_overview(board: Leaderboard) -> bytes | None:
+    """Success rate against median planning time (log scale), one panel per section with
+    entries, one colour and marker per planner across panels; None without entries."""
+    sections = [s for s in board.sections if s.entries]
+    if not sections:
+        return None
+    from matplotlib.figure import Figure
+
+    styles = {label: k for k, label in enumerate(overview_order(board))}
+    columns = min(3, len(sections))
+    rows = -(-len(sections) // columns)
+    fig = Figure(figsize=(4.2 * columns + 2.5, 3.2 * rows + 0.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False)).ravel()
+    handles: dict[str, Any] = {}
+    for ax, section in zip(axes, sections, strict=False):
+        for e in section.entries:
+            t = e.time_median.value * 1e3
+            if not (math.isfinite(t) and t > 0 and math.isfinite(e.success.value)):
+                continue
+            k = styles[e.label]
+            (point,) = ax.plot(
+                [t], [e.success.value], linestyle="none", color=f"C{k % 10}",
+                marker=_MARKERS[(k // 10) % len(_MARKERS)], markersize=6, alpha=0.85,
+            )  # fmt: skip
+            handles.setdefault(e.label, point)
+        ax.set_xscale("log")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(_plain(section.title), fontsize="medium")
+        ax.set_xlabel("median planning time (ms, log scale)")
+        ax.set_ylabel("success rate")
+    for ax in axes[len(sections) :]:
+        ax.set_visible(False)
+    ordered = sorted(handles, key=styles.__getitem__)
+    fig.legend(
+        [handles[label] for label in ordered],
+        [_plain(label) for label in ordered],
+        loc="outside right upper",
+        fontsize="small",
+    )
+    fig.suptitle("success rate against median planning time, per suite")
+    return _svg(fig)
+
+
 def make_plots(section: Section) -> dict[str, bytes]:
     """Every plot of ``section`` by name (none for a section of untrained runs only)."""
     if not section.entries:
         return {}
-    with warnings.catch_warnings():
-        # A planner name with characters DejaVu Sans lacks is drawn with boxes, not an error.
-        warnings.filterwarnings(
-            "ignore", message=r"Glyph \d+ .* missing from", category=UserWarning
-        )
+    with _missing_glyphs_drawn_as_boxes():
         plots = {"intervals": plot_intervals(section), "time-ecdf": plot_time_ecdf(section)}
         training = plot_training(section)
     if training is not None:
         plots["training"] = training
     return plots
+
+
+def make_overview(board: Leaderboard) -> bytes | None:
+    """:func:`plot_overview`, as :func:`make_plots` draws a section's plots."""
+    with _missing_glyphs_drawn_as_boxes():
+        return plot_overview(board)
+
+
+@contextlib.contextmanager
+def _missing_glyphs_drawn_as_boxes() -> Iterator[None]:
+    """A planner name with characters DejaVu Sans lacks is drawn with boxes, not an error."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message=r"Glyph \d+ .* missing from", category=UserWarning
+        )
+        yield
 
 
 def plot_file(section: Section, name: str) -> str:

@@ -8,23 +8,37 @@ import html
 import itertools
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from gridbench.leaderboard.model import COUNTERS, Comparison, Entry, Leaderboard, Section
-from gridbench.leaderboard.plots import plot_file
+from gridbench.leaderboard.model import (
+    COUNTERS,
+    Comparison,
+    Entry,
+    Leaderboard,
+    Section,
+    best_on_success,
+    overview_order,
+)
+from gridbench.leaderboard.plots import OVERVIEW_PLOT, plot_file
+from gridbench.safe_text import printable
 from gridbench.stats import Estimate
 
 INTRO = """\
 Every interval is a 95% percentile-bootstrap interval over the suite's scenarios ({n_boot} \
 resamples, seed {seed}). Accuracy is BFS optimum / path length over successful queries; planning \
-time is over all queries. Ranking: by success, then accuracy, then median planning time; entries \
-whose intervals overlap on all three share a rank. Comparisons are paired on the same scenarios: \
-success by McNemar's exact test, accuracy and time by a paired bootstrap; "significant" means at \
-the 5% level for that one comparison (no correction for the number of comparisons, so about one in \
-twenty true ties may read as significant). Effects: success and accuracy as A − B, time as B's \
-time ÷ A's time (above 1: A is faster)."""
+time is over all queries. Ranking, one criterion at a time: by success rate first; the best entry \
+and every entry whose rate lies within the best's 95% interval form a group, the best of the rest \
+and those within its interval the next, and so on. Accuracy orders each group the same way, then \
+median planning time; entries still together after time share a rank. Each tie is judged against \
+the best of its group, never passed from one entry to the next, so the ranking is one order \
+without cycles: an entry ranked above another is ahead on the first criterion whose groups \
+separate them. Comparisons are paired on the same scenarios: success by McNemar's exact test, \
+accuracy and time by a paired bootstrap; "significant" means at the 5% level for that one \
+comparison (no correction for the number of comparisons, so about one in twenty true ties may \
+read as significant). Effects: success and accuracy as A − B, time as B's time ÷ A's time (above \
+1: A is faster)."""
 
 UNTRAINED_NOTE = (
     "These learned planners have no weights for this suite's map distribution: their queries are "
@@ -41,6 +55,8 @@ class Cell:
     value: float | None = None
     #: False for text gridbench formats itself (numbers): Markdown shows it as it is.
     escape: bool = True
+    #: The best of its column (the overview marks the planners ranked first).
+    best: bool = False
 
 
 @dataclass(frozen=True)
@@ -49,6 +65,8 @@ class Table:
     numeric: list[bool]
     rows: list[list[Cell]]
     name: str = ""
+    #: Headers from an input (suite titles): Markdown escapes them as it escapes cells.
+    escape_headers: bool = False
 
 
 def _num(x: float, fmt: str) -> str:
@@ -62,8 +80,55 @@ def _interval(est: Estimate, fmt: str, scale: float = 1.0) -> Cell:
     return Cell(f"{fmt.format(v)} [{_num(lo, fmt)}, {_num(hi, fmt)}]", v, escape=False)
 
 
-def _count_fmt(est: Estimate) -> str:
-    return "{:.2f}" if abs(est.high if not math.isnan(est.high) else 0) < 100 else "{:,.0f}"
+def figures(x: float | None, digits: int = 3) -> str:
+    """``x`` to ``digits`` significant figures, trailing zeros kept and thousands separated:
+    ``1.00``, ``0.0189``, ``32,200``; ``n/a`` where it is undefined."""
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return f"{0:.{digits - 1}f}"
+    rounded = round(x, digits - 1 - math.floor(math.log10(abs(x))))
+    decimals = max(0, digits - 1 - math.floor(math.log10(abs(rounded))))
+    return f"{rounded:,.{decimals}f}"
+
+
+def rate(x: float | None) -> str:
+    """A rate in [0, 1] to three significant figures, with more where a rate below 1 would
+    read 1.00 (0.9995 is ``0.9995``: one failure in 2 000 stays visible)."""
+    for digits in range(3, 8):
+        text = figures(x, digits)
+        if x is None or not math.isfinite(x) or x >= 1 or float(text) < 1:
+            return text
+    return text
+
+
+def _absent(est: Estimate) -> bool:
+    """No value, or a counter that is zero on every query: one the planner does not have."""
+    return est.n == 0 or math.isnan(est.value) or (est.value == 0 and est.high == 0)
+
+
+def _value(est: Estimate, scale: float = 1.0, fmt: Callable[[float], str] = figures) -> Cell:
+    """A statistic to three significant figures (its interval is in the intervals table)."""
+    if est.n == 0 or math.isnan(est.value):
+        return Cell("n/a", None)
+    return Cell(fmt(est.value * scale), est.value * scale, escape=False)
+
+
+def _with_interval(
+    est: Estimate, scale: float = 1.0, fmt: Callable[[float], str] = figures
+) -> Cell:
+    """A statistic and its 95% interval, each to three significant figures."""
+    if est.n == 0 or math.isnan(est.value):
+        return Cell("n/a", None)
+    v, lo, hi = (est.value * scale, est.low * scale, est.high * scale)
+    return Cell(f"{fmt(v)} [{fmt(lo)}, {fmt(hi)}]", v, escape=False)
+
+
+def _counter(est: Estimate, interval: bool = False) -> Cell:
+    """A counter's mean per query; n/a where the planner does not count it (zero everywhere)."""
+    if _absent(est):
+        return Cell("n/a", None)
+    return _with_interval(est) if interval else _value(est)
 
 
 def training_text(steps: int | None, time_s: float | None) -> str:
@@ -91,37 +156,179 @@ def _trained(e: Entry) -> bool:
     return e.train_steps is not None or e.train_time_s is not None
 
 
+def _shows_config(section: Section) -> bool:
+    """Whether the config column says anything: some entry has a configuration of its own."""
+    return any(e.config != "{}" for e in section.entries)
+
+
+def _shows_queries(section: Section) -> bool:
+    """Whether the queries column says anything: some run has not planned every scenario
+    (the section's header line gives the count)."""
+    return any(not e.complete or e.queries != section.distinct for e in section.entries)
+
+
+def _name_cells(section: Section, e: Entry) -> list[Cell]:
+    """The planner (and its config, where configs differ from the defaults): the entry's label
+    where the config column is left out, so that two runs of one planner stay apart."""
+    if _shows_config(section):
+        return [Cell(e.planner), Cell(e.config)]
+    return [Cell(e.label)]
+
+
 def ranking_table(section: Section) -> Table:
-    """The ranking of one section: one row per entry."""
+    """The ranking of one section: one row per entry, each statistic to three significant
+    figures, only the columns that carry information (intervals: :func:`intervals_table`)."""
     training = any(_trained(e) for e in section.entries)
-    headers = ["rank", "planner", "config", "queries", "success [95% CI]", "accuracy [95% CI]"]
-    headers += ["time median ms [95% CI]", "time p95 ms [95% CI]"]
-    headers += ["training"] if training else []
-    headers += [f"{COUNTERS[c]} [95% CI]" for c in section.counters]
-    headers += ["failures"]
-    numeric = [True, False, False, True, True, True, True, True] + [True] * training
-    numeric += [True] * len(section.counters) + [False]
+    config, queries = _shows_config(section), _shows_queries(section)
+    headers = ["rank", "planner"] + ["config"] * config + ["queries"] * queries
+    headers += ["success", "accuracy", "time median ms", "time p95 ms"]
+    headers += ["training"] * training
+    headers += [COUNTERS[c] for c in section.counters] + ["failures"]
+    numeric = [True, False] + [False] * config + [True] * queries + [True] * 4
+    numeric += [True] * training + [True] * len(section.counters) + [False]
     rows = []
     for e in section.entries:
-        queries = e.queries_text()
-        row = [
-            Cell(str(e.rank), e.rank),
-            Cell(e.planner),
-            Cell(e.config),
-            Cell(queries, e.queries),
-            _interval(e.success, "{:.4f}"),
-            _interval(e.accuracy, "{:.4f}"),
-            _interval(e.time_median, "{:.4g}", 1e3),
-            _interval(e.time_p95, "{:.4g}", 1e3),
-        ]
+        row = [Cell(str(e.rank), e.rank), *_name_cells(section, e)]
+        row += [Cell(e.queries_text(), e.queries)] * queries
+        row += [_value(e.success, fmt=rate), _value(e.accuracy, fmt=rate)]
+        row += [_value(e.time_median, 1e3), _value(e.time_p95, 1e3)]
         if training:
             # Sorted by training time, or steps where a run logged no time.
             value = e.train_time_s if e.train_time_s is not None else e.train_steps
             row.append(Cell(training_text(e.train_steps, e.train_time_s), value, escape=False))
-        row += [_interval(e.counters[c], _count_fmt(e.counters[c])) for c in section.counters]
+        row += [_counter(e.counters[c]) for c in section.counters]
         failures = ", ".join(f"{k}: {v}" for k, v in e.failures.items()) or "-"
         rows.append([*row, Cell(failures)])
     return Table(headers, numeric, rows, "ranking")
+
+
+def intervals_table(section: Section) -> Table:
+    """Every statistic of the ranking with its 95% interval (folded away under the ranking)."""
+    config = _shows_config(section)
+    headers = ["planner"] + ["config"] * config
+    headers += ["success [95% CI]", "accuracy [95% CI]"]
+    headers += ["time median ms [95% CI]", "time p95 ms [95% CI]"]
+    headers += [f"{COUNTERS[c]} [95% CI]" for c in section.counters]
+    numeric = [False] + [False] * config + [True] * (4 + len(section.counters))
+    rows = [
+        [
+            *_name_cells(section, e),
+            _with_interval(e.success, fmt=rate),
+            _with_interval(e.accuracy, fmt=rate),
+            _with_interval(e.time_median, 1e3),
+            _with_interval(e.time_p95, 1e3),
+            *(_counter(e.counters[c], interval=True) for c in section.counters),
+        ]
+        for e in section.entries
+    ]
+    return Table(headers, numeric, rows, "intervals")
+
+
+OVERVIEW_NOTE = (
+    "Each cell: success rate · median planning time of the planner on that suite (intervals, "
+    "accuracy and the rest in the suite's section); bold: ranked first there; —: not trained "
+    "for that suite; blank: not run there. Rows in order of mean rank (rank ÷ planners ranked, "
+    "over the suites a planner is ranked on)."
+)
+#: What stands in the overview for a learned planner that is not trained for the suite.
+UNTRAINED_CELL = "—"
+
+
+def overview_table(board: Leaderboard) -> Table:
+    """Planners as rows, sections as columns: each cell the success rate and median planning
+    time of the planner's entry there (bold where it is ranked first), ``—`` where it is not
+    trained for the section's suite, blank where it did not run."""
+    rows = []
+    for label in overview_order(board):
+        row = [Cell(label)]
+        for s in board.sections:
+            entry = next((e for e in s.entries if e.label == label), None)
+            if entry is not None:
+                text = f"{rate(entry.success.value)} · {_ms(entry.time_median.value)}"
+                row.append(Cell(text, entry.success.value, escape=False, best=entry.rank == 1))
+            elif any(u.label == label for u in s.untrained):
+                row.append(Cell(UNTRAINED_CELL, None, escape=False))
+            else:
+                row.append(Cell("", None))
+        rows.append(row)
+    headers = ["planner"] + [s.title for s in board.sections]
+    numeric = [False] + [True] * len(board.sections)
+    return Table(headers, numeric, rows, "overview", escape_headers=True)
+
+
+#: Names a headline lists before "and N more".
+HEADLINE_NAMES = 3
+
+
+def _ms(seconds: float) -> str:
+    """A time in seconds as milliseconds, three significant figures."""
+    return f"{figures(seconds * 1e3)} ms" if math.isfinite(seconds) else "no time"
+
+
+def _undefined_last(x: float) -> float:
+    return math.inf if math.isnan(x) else x
+
+
+def _names(labels: list[str], esc: Callable[[str], str]) -> str:
+    shown = ", ".join(esc(label) for label in labels[:HEADLINE_NAMES])
+    more = len(labels) - HEADLINE_NAMES
+    return f"{shown} and {more} more" if more > 0 else shown
+
+
+def headline(section: Section, esc: Callable[[str], str]) -> str:
+    """One line on a section: who is best on success (the ranking's first group), the fastest
+    of them, and the entries that fail most often; names through ``esc``. Only for a section
+    with entries."""
+    entries = section.entries
+    best = sorted(best_on_success(entries), key=lambda e: e.rank)
+    low, high = (rate(f(e.success.value for e in best)) for f in (min, max))
+    shown = low if low == high else f"{low}–{high}"
+    fastest = min(best, key=lambda e: (_undefined_last(e.time_median.value), e.rank))
+    parts = [
+        f"Best on success ({shown}): {_names([e.label for e in best], esc)}",
+        f"fastest of them: {esc(fastest.label)}, {_ms(fastest.time_median.value)} median",
+    ]
+    failing = sorted(
+        (e for e in entries if e.failures), key=lambda e: (-sum(e.failures.values()), e.rank)
+    )
+    if failing:
+        worst = [
+            f"{esc(e.label)} {sum(e.failures.values())} of {e.queries} "
+            f"({max(e.failures, key=e.failures.__getitem__)})"
+            for e in failing[:HEADLINE_NAMES]
+        ]
+        parts.append("most failures: " + ", ".join(worst))
+    else:
+        parts.append("no failures")
+    return " · ".join(parts) + "."
+
+
+SEARCH_NOTE = (
+    "Search efficiency against {reference} (the metrics of Neural A*, Yonetani et al. 2021), "
+    "on the scenarios both planned: Opt = share of queries with a path as short as the "
+    "reference's; Exp = mean of max(0, 1 − E / E_ref) over queries (E = nodes expanded; 0 without "
+    "a path); Hmean = their harmonic mean; E / E_ref = the unfloored mean ratio (above 1: more "
+    "expansions than the reference). Expansions are each planner's own count (see its docs)."
+)
+
+
+def search_table(section: Section) -> Table:
+    """The search-efficiency table of a section (``Section.search``)."""
+    assert section.search is not None
+    headers = ["planner", "paired", "Opt [95% CI]", "Exp [95% CI]", "Hmean [95% CI]"]
+    headers += ["E / E_ref [95% CI]"]
+    rows = [
+        [
+            Cell(r.label),
+            Cell(str(r.paired), r.paired),
+            _interval(r.opt, "{:.3f}"),
+            _interval(r.exp, "{:.3f}"),
+            _interval(r.hmean, "{:.3f}"),
+            _interval(r.ratio, "{:.3f}"),
+        ]
+        for r in section.search.rows
+    ]
+    return Table(headers, [False] + [True] * 5, rows, "search")
 
 
 def untrained_table(section: Section) -> Table:
@@ -234,50 +441,78 @@ _MD_SPECIAL = re.compile(r"([\\`*_\[\]|~])")
 
 
 def md_escape(text: Any) -> str:
-    """Text from a suite or a plugin, safe in a Markdown table cell."""
-    escaped = html.escape(str(text), quote=False)
-    return _MD_SPECIAL.sub(r"\\\1", escaped).replace("\r", " ").replace("\n", " ")
+    """Text from a suite or a plugin, safe in a Markdown table cell: one line, its control and
+    bidi characters as visible escapes (``safe_text.printable``), markup escaped."""
+    line = printable(str(text).replace("\r", " ").replace("\n", " "))
+    return _MD_SPECIAL.sub(r"\\\1", html.escape(line, quote=False))
 
 
 def markdown_table(table: Table) -> str:
-    lines = ["| " + " | ".join(table.headers) + " |"]
+    headers = [md_escape(h) for h in table.headers] if table.escape_headers else table.headers
+    lines = ["| " + " | ".join(headers) + " |"]
     lines.append("| " + " | ".join("---:" if n else "---" for n in table.numeric) + " |")
     for row in table.rows:
-        lines.append(
-            "| " + " | ".join(md_escape(c.text) if c.escape else c.text for c in row) + " |"
-        )
+        lines.append("| " + " | ".join(_markdown_cell(c) for c in row) + " |")
     return "\n".join(lines)
 
 
+def _markdown_cell(cell: Cell) -> str:
+    text = md_escape(cell.text) if cell.escape else cell.text
+    return f"**{text}**" if cell.best and text else text
+
+
+def _markdown_details(summary: str, body: list[str]) -> list[str]:
+    """A folded block (GitHub renders ``<details>``; the blank lines keep Markdown inside)."""
+    return [f"<details><summary>{summary}</summary>", "", *body, "", "</details>", ""]
+
+
+METHODS_SUMMARY = "Methods: intervals, ranking, comparisons"
+INTERVALS_SUMMARY = "95% intervals"
+OVERVIEW_ALT = "success rate against median planning time, one panel per suite"
+
+
 def render_markdown(board: Leaderboard) -> str:
-    """README.md: every section's ranking, comparisons, plots and provenance."""
+    """README.md: the overview, then every section's headline, ranking, comparisons, plots and
+    provenance."""
     lines = [
         "# gridbench leaderboard",
         "",
         f"Written by `gridbench leaderboard` from {md_escape(board.db_name)}. "
         "`make leaderboard` regenerates the reference one.",
         "",
-        INTRO.format(n_boot=board.n_boot, seed=board.seed),
-        "",
     ]
+    if board.sections:
+        lines += ["## Overview", "", OVERVIEW_NOTE, "", markdown_table(overview_table(board)), ""]
+        if board.overview_plot is not None:
+            lines += [f"![{OVERVIEW_ALT}]({OVERVIEW_PLOT})", ""]
+    methods = INTRO.format(n_boot=board.n_boot, seed=board.seed)
+    lines += _markdown_details(METHODS_SUMMARY, [methods])
     if not board.sections:
         lines.append("The database holds no results yet.")
     for s in board.sections:
         lines += [
             f"## {md_escape(s.title)}",
             "",
+            *([headline(s, md_escape), ""] if s.entries else []),
             f"suite file {md_escape(s.suite_path)} · hash {md_escape(s.suite_hash)} · "
             f"seed {s.seed} · {md_escape(moves_text(s))} · {scenarios_text(s)} · "
             f"{planners_text(s)}",
             "",
             "### Ranking",
             "",
-            markdown_table(ranking_table(s)) if s.entries else NO_ENTRIES,
-            "",
         ]
+        if s.entries:
+            lines += [markdown_table(ranking_table(s)), ""]
+            lines += _markdown_details(INTERVALS_SUMMARY, [markdown_table(intervals_table(s))])
+        else:
+            lines += [NO_ENTRIES, ""]
         if s.untrained:
             lines += ["### Not trained for this suite", "", UNTRAINED_NOTE, ""]
             lines += [markdown_table(untrained_table(s)), ""]
+        if s.search is not None:
+            note = SEARCH_NOTE.format(reference=f"`{md_escape(s.search.reference)}`")
+            lines += ["### Search efficiency", "", note, ""]
+            lines += [markdown_table(search_table(s)), ""]
         if s.comparisons:
             shown, note = _markdown_comparisons(s)
             lines += ["### Paired comparisons", ""] + ([note, ""] if note else [])

@@ -26,6 +26,11 @@ pointing up, so grid row ``r`` lies at ``y = origin_y + (H - 1 - r + 0.5) * reso
 ``downsample=k`` makes each cell a k x k block of pixels, blocked when any of its pixels is
 blocked; the blocks of the last row and column may be smaller.
 
+Image files are read as regular files of at most ``MAX_FILE_BYTES``, and their header (PNG's
+IHDR, JPEG's frame header, the PNM, BMP or TIFF header: ``image_header``) is checked for size
+and bit depth before OpenCV decodes a pixel (``check_header``: at most ``MAX_PIXELS``), so a
+small file that claims a huge image is refused at once. Other formats are refused.
+
 Bad input raises ``ImageMapError`` (a ``GridbenchError``), one line naming the file.
 """
 
@@ -41,7 +46,7 @@ import numpy as np
 import yaml
 
 from gridbench.errors import GridbenchError, close_matches
-from gridbench.safe_yaml import check_regular, load_yaml
+from gridbench.safe_yaml import check_regular, load_yaml, read_regular
 
 #: File name endings read as images when a suite names a folder.
 IMAGE_SUFFIXES = (".png", ".pgm", ".ppm", ".pbm", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -57,8 +62,14 @@ ROS_DEFAULTS: dict[str, Any] = {
     "free_thresh": 0.196,
     "mode": "trinary",
 }
-#: Largest image accepted, in pixels (OpenCV's own default limit is 2**30).
-MAX_PIXELS = 1 << 28
+#: Largest image accepted, in pixels (e.g. 5792 x 5792; OpenCV's own default limit is 2**30),
+#: checked from the file's header before any pixel is decoded: reading one takes some 30 bytes
+#: a pixel at its peak (the pixels as floats, occupancies, masks), about 1 GB at this size.
+MAX_PIXELS = 1 << 25
+#: Largest image accepted once decoded, in bytes (pixels x channels x bytes per sample).
+MAX_DECODED_BYTES = 1 << 28
+#: Largest image file read, in bytes.
+MAX_FILE_BYTES = 256 << 20
 
 
 class ImageMapError(GridbenchError):
@@ -111,18 +122,202 @@ def check_options(
         raise GridbenchError(f"downsample must be an integer >= 1, got {downsample!r}")
 
 
-def _decode(path: Path) -> np.ndarray:
-    """The pixels of ``path`` as uint8 or uint16, H x W or H x W x C (C = 3 or 4), BGR(A)."""
+@dataclass(frozen=True)
+class ImageHeader:
+    """What an image file's header says, read before decoding: its format, size in pixels,
+    channels and bits per sample."""
+
+    format: str
+    width: int
+    height: int
+    channels: int
+    bits: int
+
+    @property
+    def decoded_bytes(self) -> int:
+        return self.width * self.height * self.channels * max(1, -(-self.bits // 8))
+
+
+class _BadHeader(Exception):
+    """A header that cannot be read; the message says what is wrong."""
+
+
+def _u16(data: bytes, at: int, big: bool = True) -> int:
+    if at + 2 > len(data):
+        raise _BadHeader("truncated header")
+    return int.from_bytes(data[at : at + 2], "big" if big else "little")
+
+
+def _u32(data: bytes, at: int, big: bool = True, signed: bool = False) -> int:
+    if at + 4 > len(data):
+        raise _BadHeader("truncated header")
+    return int.from_bytes(data[at : at + 4], "big" if big else "little", signed=signed)
+
+
+#: PNG colour types: their channels and the bit depths each allows.
+_PNG_TYPES = {0: (1, (1, 2, 4, 8, 16)), 2: (3, (8, 16)), 3: (3, (1, 2, 4, 8)),
+              4: (2, (8, 16)), 6: (4, (8, 16))}  # fmt: skip
+
+
+def _png(data: bytes) -> ImageHeader:
+    if data[12:16] != b"IHDR":
+        raise _BadHeader("PNG without an IHDR chunk first")
+    width, height = _u32(data, 16), _u32(data, 20)
+    if len(data) < 26:
+        raise _BadHeader("truncated header")
+    bits, colour = data[24], data[25]
+    if colour not in _PNG_TYPES or bits not in _PNG_TYPES[colour][1]:
+        raise _BadHeader(f"PNG of colour type {colour} with bit depth {bits}")
+    # Palette images decode to 3 channels of 8 bits.
+    return ImageHeader("PNG", width, height, _PNG_TYPES[colour][0], 8 if colour == 3 else bits)
+
+
+def _jpeg(data: bytes) -> ImageHeader:
+    at = 2
+    while at + 4 <= len(data):
+        if data[at] != 0xFF:
+            raise _BadHeader("JPEG marker expected")
+        marker = data[at + 1]
+        if marker == 0xFF:  # fill byte
+            at += 1
+            continue
+        if marker in (0xD8, 0x01) or 0xD0 <= marker <= 0xD7:  # no length
+            at += 2
+            continue
+        length = _u16(data, at + 2)
+        if length < 2:
+            raise _BadHeader("JPEG segment of length < 2")
+        if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF):
+            if at + 10 > len(data):
+                raise _BadHeader("truncated header")
+            bits, height, width, channels = (
+                data[at + 4], _u16(data, at + 5), _u16(data, at + 7), data[at + 9]
+            )  # fmt: skip
+            return ImageHeader("JPEG", width, height, channels, bits)
+        if marker == 0xDA:  # scan data before any frame header
+            break
+        at += 2 + length
+    raise _BadHeader("JPEG without a frame header")
+
+
+_PNM_CHANNELS = {b"P1": 1, b"P2": 1, b"P3": 3, b"P4": 1, b"P5": 1, b"P6": 3}
+
+
+def _pnm(data: bytes) -> ImageHeader:
+    kind = data[:2]
+    wanted = 2 if kind in (b"P1", b"P4") else 3
+    values: list[int] = []
+    at = 2
+    head = data[:4096]  # width, height and maxval come in the first few bytes
+    while len(values) < wanted:
+        while at < len(head) and head[at : at + 1].isspace():
+            at += 1
+        if head[at : at + 1] == b"#":
+            end = head.find(b"\n", at)
+            if end < 0:
+                raise _BadHeader("truncated header")
+            at = end + 1
+            continue
+        start = at
+        while at < len(head) and head[at : at + 1].isdigit():
+            at += 1
+        if at == start or at - start > 9:
+            raise _BadHeader("PNM header without its width, height and maximum value")
+        values.append(int(head[start:at]))
+    maxval = values[2] if wanted == 3 else 1
+    if not 1 <= maxval <= 65535:
+        raise _BadHeader(f"PNM maximum value {maxval}")
+    bits = 1 if maxval == 1 else 8 if maxval < 256 else 16
+    return ImageHeader("PNM", values[0], values[1], _PNM_CHANNELS[kind], bits)
+
+
+def _bmp(data: bytes) -> ImageHeader:
+    size = _u32(data, 14, big=False)
+    if size == 12:  # BITMAPCOREHEADER
+        width, height, bits = _u16(data, 18, False), _u16(data, 20, False), _u16(data, 24, False)
+    elif size >= 40:
+        width = _u32(data, 18, big=False, signed=True)
+        height = abs(_u32(data, 22, big=False, signed=True))
+        bits = _u16(data, 28, False)
+    else:
+        raise _BadHeader(f"BMP with a {size}-byte info header")
+    if bits not in (1, 2, 4, 8, 16, 24, 32):
+        raise _BadHeader(f"BMP of {bits} bits per pixel")
+    return ImageHeader("BMP", width, height, 4 if bits == 32 else 3, 8)
+
+
+def _tiff(data: bytes) -> ImageHeader:
+    big = data[:2] == b"MM"
+    if _u16(data, 2, big) != 42:
+        raise _BadHeader("TIFF of an unsupported kind (BigTIFF?)")
+    ifd = _u32(data, 4, big)
+    count = _u16(data, ifd, big)
+    tags: dict[int, tuple[int, int, int]] = {}
+    for k in range(min(count, 512)):
+        at = ifd + 2 + 12 * k
+        kind = _u16(data, at + 2, big)
+        value = _u16(data, at + 8, big) if kind == 3 else _u32(data, at + 8, big)
+        tags[_u16(data, at, big)] = (kind, _u32(data, at + 4, big), value)
+    if 256 not in tags or 257 not in tags:
+        raise _BadHeader("TIFF without its width and height")
+    channels = tags.get(277, (3, 1, 1))[2]
+    bits_tag = tags.get(258, (3, 1, 1))
+    # Several samples: the tag holds an offset to their bit counts; the first speaks for all.
+    bits = bits_tag[2] if bits_tag[1] == 1 else _u16(data, bits_tag[2], big)
+    return ImageHeader("TIFF", tags[256][2], tags[257][2], channels, bits)
+
+
+def image_header(data: bytes) -> ImageHeader:
+    """The header of an image file's bytes (PNG, JPEG, PBM/PGM/PPM, BMP or TIFF), read without
+    decoding a pixel; ``ImageMapError`` without the file name (the caller adds it) for any
+    other format or a header that cannot be read."""
     try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except FileNotFoundError:
-        raise ImageMapError(f"{path}: image file not found") from None
-    except IsADirectoryError:
-        raise ImageMapError(f"{path}: is a folder, not an image file") from None
-    except OSError as exc:
-        raise ImageMapError(f"{path}: cannot read image: {exc.strerror or exc}") from None
-    if data.size == 0:
+        if data[:8] == b"\x89PNG\r\n\x1a\n":
+            return _png(data)
+        if data[:2] == b"\xff\xd8":
+            return _jpeg(data)
+        if data[:2] in _PNM_CHANNELS:
+            return _pnm(data)
+        if data[:2] == b"BM":
+            return _bmp(data)
+        if data[:4] in (b"II*\x00", b"MM\x00*"):
+            return _tiff(data)
+    except _BadHeader as exc:
+        raise ImageMapError(f"damaged header ({exc})") from None
+    raise ImageMapError("not an image format gridbench reads (PNG, JPEG, PBM/PGM/PPM, BMP, TIFF)")
+
+
+def check_header(header: ImageHeader) -> None:
+    """``ImageMapError`` (without the file name) for an image too big or of a kind that is not
+    decoded: checked before decoding, so that a small file cannot claim gigabytes of pixels."""
+    if header.width < 1 or header.height < 1:
+        raise ImageMapError(f"empty image ({header.width}x{header.height} pixels)")
+    if header.bits not in (1, 2, 4, 8, 12, 16) or header.channels not in (1, 2, 3, 4):
+        raise ImageMapError(
+            f"unsupported {header.format} of {header.channels} channels of {header.bits} bits"
+        )
+    pixels = header.width * header.height
+    if pixels > MAX_PIXELS or header.decoded_bytes > MAX_DECODED_BYTES:
+        raise ImageMapError(
+            f"image of {header.width}x{header.height} pixels is too big (at most {MAX_PIXELS} "
+            f"pixels, {MAX_DECODED_BYTES >> 20} MiB decoded)"
+        )
+
+
+def _decode(path: Path) -> np.ndarray:
+    """The pixels of ``path`` as uint8 or uint16, H x W or H x W x C (C = 3 or 4), BGR(A); the
+    file's header is checked (``image_header``, ``check_header``) before OpenCV decodes it."""
+    try:
+        raw = read_regular(path, "image", MAX_FILE_BYTES)
+    except GridbenchError as exc:
+        raise ImageMapError(str(exc)) from None
+    if not raw:
         raise ImageMapError(f"{path}: cannot read image: the file is empty")
+    try:
+        check_header(image_header(raw))
+    except ImageMapError as exc:
+        raise ImageMapError(f"{path}: cannot read image: {exc}") from None
+    data = np.frombuffer(raw, dtype=np.uint8)
     # OpenCV logs decoder complaints to stderr; the error below says it in one line instead.
     level = cv2.utils.logging.getLogLevel()
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)

@@ -43,6 +43,8 @@ import numpy as np
 
 from gridbench.api import Cell
 from gridbench.errors import GridbenchError
+from gridbench.safe_text import EXCERPT_CHARS, excerpt
+from gridbench.safe_yaml import read_regular
 
 #: Terrain characters of the format, by category.
 FREE_CHARS = b".G"
@@ -119,18 +121,21 @@ def _check_policy(what: str, value: str) -> None:
         raise GridbenchError(f"{what} must be one of {', '.join(POLICIES)}, got {value!r}")
 
 
+#: The largest .map or .scen file read (the largest MovingAI maps are some MB).
+MAX_FILE_BYTES = 64 << 20
+
+
 def _read_bytes(path: str | Path, kind: str) -> bytes:
+    """The bytes of a regular file of at most ``MAX_FILE_BYTES``, or ``MovingAIError``."""
     try:
-        return Path(path).read_bytes()
-    except FileNotFoundError:
-        raise MovingAIError(f"{path}: {kind} file not found") from None
-    except OSError as exc:
-        raise MovingAIError(f"{path}: cannot read {kind} file: {exc.strerror or exc}") from None
+        return read_regular(path, kind, MAX_FILE_BYTES)
+    except GridbenchError as exc:
+        raise MovingAIError(str(exc)) from None
 
 
-def _show(raw: bytes, limit: int = 40) -> str:
-    text = raw.decode("ascii", errors="backslashreplace")
-    return repr(text if len(text) <= limit else text[:limit] + "...")
+def _show(raw: bytes, limit: int = EXCERPT_CHARS) -> str:
+    """A short, escaped excerpt of a bad line (``safe_text.excerpt``)."""
+    return excerpt(raw[: limit + 1].decode("ascii", errors="backslashreplace"), limit)
 
 
 def parse_map(data: bytes, name: str | Path = "<map>") -> MovingAIMap:
@@ -177,7 +182,8 @@ def parse_map(data: bytes, name: str | Path = "<map>") -> MovingAIMap:
             )
         if not (text.isascii() and text.isdigit()) or int(text) < 1:
             raise MovingAIError(
-                f"{name}:{_HEADER.index(key) + 1}: {key} must be an integer >= 1, got {text!r}"
+                f"{name}:{_HEADER.index(key) + 1}: {key} must be an integer >= 1, got "
+                f"{excerpt(text)}"
             )
         sizes[key] = int(text)
     height, width = sizes["height"], sizes["width"]
@@ -262,10 +268,12 @@ def _integer(text: str, name: str | Path, number: int, field: str) -> int:
     if len(text) > _MAX_DIGITS:
         raise MovingAIError(
             f"{name}:{number}: {field} must be an integer >= 0 of at most {_MAX_DIGITS} digits, "
-            f"got {_show(text.encode(), 20)} ({len(text)} characters)"
+            f"got {excerpt(text, 20)} ({len(text)} characters)"
         )
     if not (text.isascii() and text.isdigit()):
-        raise MovingAIError(f"{name}:{number}: {field} must be an integer >= 0, got {text!r}")
+        raise MovingAIError(
+            f"{name}:{number}: {field} must be an integer >= 0, got {excerpt(text)}"
+        )
     return int(text)
 
 
@@ -279,13 +287,15 @@ def parse_scen(data: bytes, name: str | Path = "<scen>") -> list[ScenEntry]:
     lines = text.split("\n")
     first = lines[0].strip().split()
     if len(first) != 2 or first[0] != "version":
-        raise MovingAIError(f"{name}:1: expected 'version 1', got {lines[0][:40]!r}")
+        raise MovingAIError(f"{name}:1: expected 'version 1', got {excerpt(lines[0])}")
     try:
         version = float(first[1])
     except ValueError:
         version = -1.0
     if version != 1.0:
-        raise MovingAIError(f"{name}:1: unsupported version {first[1]!r} (this reads version 1)")
+        raise MovingAIError(
+            f"{name}:1: unsupported version {excerpt(first[1])} (this reads version 1)"
+        )
     entries = []
     for number, raw in enumerate(lines[1:], start=2):
         line = raw.rstrip("\r")
@@ -326,7 +336,7 @@ def parse_scen(data: bytes, name: str | Path = "<scen>") -> list[ScenEntry]:
             optimal = math.nan
         if not (math.isfinite(optimal) and optimal >= 0.0):
             raise MovingAIError(
-                f"{name}:{number}: optimal_length must be a number >= 0, got {fields[8]!r}"
+                f"{name}:{number}: optimal_length must be a number >= 0, got {excerpt(fields[8])}"
             )
         entries.append(
             ScenEntry(

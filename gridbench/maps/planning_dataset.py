@@ -10,8 +10,10 @@ array                   shape                  meaning
 ======================  =====================  ================================================
 ``arr_{4k}``            (N, H, W)              maps: 1 = free, 0 = blocked
 ``arr_{4k+1}``          (N, 1, H, W)           one-hot goal maps (one goal per map)
-``arr_{4k+2}``          (N, A, 1, H, W)        optimal-direction maps (not read: gridbench
-                                               grades paths itself)
+``arr_{4k+2}``          (N, A, 1, H, W)        optimal-direction maps, one-hot over the
+                                               moves ``DIRECTION_MOVES`` (read only by
+                                               ``read_directions``, for demonstrations:
+                                               gridbench grades paths itself)
 ``arr_{4k+3}``          (N, 1, H, W)           negated shortest distances to the goal;
                                                ``-1024`` where blocked or unreachable
 ======================  =====================  ================================================
@@ -47,6 +49,14 @@ SPLITS: tuple[str, ...] = ("train", "valid", "test")
 UNREACHABLE = -1024.0
 #: Arrays per split: maps, goal maps, optimal-direction maps, negated distances.
 ARRAYS_PER_SPLIT = 4
+
+
+#: The move of each direction channel of a moore dataset (8 channels): up, right, left, down,
+#: up-right, up-left, down-right, down-left, as ``(d_row, d_col)`` (checked on the shared maze
+#: dataset: following them descends the distances by one per step).
+DIRECTION_MOVES: tuple[tuple[int, int], ...] = (
+    (-1, 0), (0, 1), (0, -1), (1, 0), (-1, 1), (-1, -1), (1, 1), (1, -1),
+)
 
 
 class PlanningDatasetError(GridbenchError):
@@ -261,3 +271,31 @@ def dataset_maps(path: Path, split: str, name: str) -> list[DatasetMap]:
         )
         for i in range(len(data))
     ]
+
+
+def read_directions(path: str | Path, split: str) -> np.ndarray:
+    """The optimal-direction maps of ``split`` as (N, H, W) int8: the index into
+    ``DIRECTION_MOVES`` of each cell's one-hot channel (the first, where several are set;
+    -1 where none is). ``PlanningDatasetError`` if the array is not (N, 8, [1,] H, W)."""
+    path = Path(path)
+    with _open(path) as data:
+        held = _held_splits(set(data.files))
+        if split not in held:
+            raise PlanningDatasetError(
+                f"{path}: split {split!r} is not in this file (it holds {', '.join(held)})"
+            )
+        maps_name, _, dir_name, _ = _array_names(SPLITS.index(split))
+        shape = _load(data, maps_name, path).shape
+        directions = _load(data, dir_name, path)
+    if directions.ndim == 5 and directions.shape[2] == 1:
+        directions = directions[:, :, 0]
+    expected = (shape[0], len(DIRECTION_MOVES), *shape[1:])
+    if directions.shape != expected or not np.issubdtype(directions.dtype, np.number):
+        raise PlanningDatasetError(
+            f"{path}: {dir_name} (the {split} optimal directions) has shape "
+            f"{directions.shape}, expected {expected} one-hot moore directions"
+        )
+    on = directions > 0.5
+    index = on.argmax(axis=1).astype(np.int8)
+    index[~on.any(axis=1)] = -1
+    return index

@@ -26,14 +26,10 @@ from pathlib import Path
 from typing import Any
 
 from gridbench.errors import GridbenchError
+from gridbench.training import CHECKPOINTS_ENV, checkpoint_dir  # noqa: F401 (re-exported)
 
 FORMAT = "gridbench-dqn-v1"
-ENV_VAR = "GRIDBENCH_CHECKPOINTS"
-
-
-def checkpoint_dir() -> Path:
-    """``$GRIDBENCH_CHECKPOINTS``, or ``checkpoints`` in the current folder."""
-    return Path(os.environ.get(ENV_VAR) or "checkpoints")
+ENV_VAR = CHECKPOINTS_ENV
 
 
 def distribution_hash(distribution: dict[str, Any]) -> str:

@@ -20,7 +20,6 @@ The four models are the paper's 4-action models: on a suite whose movement model
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +37,7 @@ from gridbench.api import (
     suite_aware,
 )
 from gridbench.errors import GridbenchError
+from gridbench.training import file_digest
 from planners.dqn import checkpoint
 
 #: Why a rollout returned no path (``info["outcome"]`` -> ``PlanResult.failure``).
@@ -131,11 +131,7 @@ class DQNPlannerConfig:
 
 def weights_digest(path: Path) -> str:
     """The first 16 hex digits of the checkpoint file's SHA-256."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()[:16]
+    return file_digest(path)
 
 
 def train_command(model: str, observation: str, suite: SuiteInfo) -> str:

@@ -302,6 +302,7 @@ def train(
     done.
     """
     run = _Training(config, suite, observation, seed, device, out)
+    run.check_target()
     if not restart:
         done = run.finished_checkpoint()
         if done is not None:
@@ -417,6 +418,20 @@ class _Training:
 
     # -- setup: an earlier run of the same settings ---------------------------------------------
 
+    def check_target(self) -> None:
+        """Refuse (``GridbenchError``) a file at the target path that is not a checkpoint of
+        these models, before any training: a results database or a file of the user's given as
+        ``--out`` is never replaced."""
+        if not self.path.exists():
+            return
+        try:
+            checkpoint.load(self.path)
+        except GridbenchError:
+            raise GridbenchError(
+                f"{self.path}: exists and is not a gridbench DQN checkpoint, so it is not "
+                "replaced: remove it, or choose another --out"
+            ) from None
+
     def finished_checkpoint(self) -> TrainResult | None:
         """The checkpoint at the target path if it was trained with these settings to this
         budget (the loop would end at the step it records), else None."""
@@ -450,16 +465,35 @@ class _Training:
         return _with_new_defaults(saved, self.cfg) == json.loads(json.dumps(self.identity))
 
     def resume(self) -> None:
-        """Load the saved training state next to the checkpoint, if there is one."""
+        """Load the saved training state next to the checkpoint, if there is one; one that is
+        damaged (or not a training state) is a ``GridbenchError`` that says to ``--restart``."""
         if not self.state_file.is_file():
             return
-        saved = torch.load(self.state_file, map_location="cpu", weights_only=True)
-        meta = json.loads(saved["meta"])
-        if not self._same_identity(meta["identity"]):
+        try:
+            saved = torch.load(self.state_file, map_location="cpu", weights_only=True)
+            meta = json.loads(saved["meta"])
+            same = self._same_identity(meta["identity"])
+        except Exception as exc:  # damaged, truncated or not ours: say so in one line
+            raise self._damaged(exc) from None
+        if not same:
             raise GridbenchError(
                 f"{self.state_file}: a training state with other settings is there; rerun with "
                 f"--restart to start over, or --out to train elsewhere"
             )
+        try:
+            self._restore(saved, meta)
+        except Exception as exc:  # parts missing or of the wrong shape
+            raise self._damaged(exc) from None
+
+    def _damaged(self, exc: BaseException) -> GridbenchError:
+        text = str(exc).splitlines()[0][:200] if str(exc) else ""
+        return GridbenchError(
+            f"{self.state_file}: damaged training state ({type(exc).__name__}: {text}); rerun "
+            "with --restart to start over"
+        )
+
+    def _restore(self, saved: dict[str, Any], meta: dict[str, Any]) -> None:
+        """Every part of the training from a loaded state (``resume``)."""
         self.q_net.load_state_dict(saved["q"])
         self.target_net.load_state_dict(saved["target"])
         self.opt.load_state_dict(saved["opt"])

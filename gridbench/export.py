@@ -1,0 +1,444 @@
+"""Stored results in the formats of other tools: ``gridbench export --format ompl``.
+
+``ompl``: one OMPL benchmark log per (suite, suite hash), the text format that OMPL's
+``ompl_benchmark_statistics`` (``ompl.tools.readBenchmarkLog``, in the ``ompl`` wheel) reads
+into the SQLite database Planner Arena shows::
+
+    gridbench export --format ompl --db results.sqlite --out logs/
+    ompl_benchmark_statistics logs/*.log -d arena.db
+
+How gridbench's results map onto OMPL's benchmark:
+
+- experiment: a suite and its hash (the experiment's name is the suite's name; several hashes
+  of one suite are one Planner Arena problem, told apart by the ``suite_hash`` parameter). Its
+  properties, which Planner Arena offers as problem parameters: ``suite_hash``, ``moves``,
+  ``scenarios`` and, where the suite file is still at its stored path with the same hash, the
+  map parameters (``map_*``), distance limits and budget; then the time limit is the
+  experiment's "seconds per run" (else ``nan``, unknown; so is the memory limit, which the
+  database does not record). Its random seed is the suite's; its date the first run's start
+  (UTC); its setup text lists the runs with their provenance.
+- planner: one gridbench run (a planner, its config, identity and attempt). The name is the
+  planner's, with ``(run N)`` added where a suite has several runs of one planner; its common
+  properties (Planner Arena's planner configuration) are the config, the run id, attempt and
+  identity, so each run is one ``plannerConfigs`` row.
+- run: one stored result (one scenario), with the properties of ``RUN_PROPERTIES``: ``time``
+  (planning time, s), ``solved``, ``status`` (an enum of ``STATUSES``), ``solution length``
+  (the path's cost under ``moves``: its steps for ``4`` and ``moore``), ``solution steps``,
+  ``optimal length``, ``accuracy``, ``expanded nodes``, ``graph states`` (OMPL's sampled
+  states), ``rollout steps``; for OMPL planners also ``ompl solution length`` and ``simplified
+  ompl solution length`` (the polyline before and after OMPL's simplifier, which Planner Arena
+  shows as a before/after pair). Missing values are empty, which the parser stores as NULL.
+
+What the parser needs (read in ``ompl/_benchmark_statistics.py`` of ompl 2.0.1, and checked by
+the tests, which run it): the preamble lines in order (``<lib> version <v>``, ``Experiment
+<name>`` of which only the last word is kept, ``N experiment properties`` and ``name TYPE =
+value`` lines whose name becomes a column, ``Running on <host>``, ``Starting at <date>``, the
+setup between ``<<<|`` and ``|>>>``, an optional cpuinfo block, ``<seed> is the random seed``,
+``<s> seconds per run``, ``<mb> MB per run``, optionally ``<n> runs per planner``, ``<s> seconds
+spent to collect the data``, ``1 enum type`` and ``status|...``, ``<k> planners``), then per
+planner its name line, ``n common properties`` and ``key = value`` lines, ``m properties for
+each run`` and ``name TYPE`` lines, ``r runs``, one line per run of values each followed by
+``"; "``, and a ``.`` line. REAL values are written with 17 significant digits: SQLite's text
+to float conversion then gives back the stored number exactly.
+
+Parser details this module works around: an experiment property needs a value (None is left
+out) and its name loses its spaces (names here use underscores); the enum is stored once per
+name, by the first log read (every log carries the same ``status`` enum); planner configurations
+are shared by equal (name, settings) (the run id in the settings keeps runs apart); and a
+``simplification time`` column would be added to ``time`` in the script's views, while
+gridbench's planning time already holds OMPL's simplification, so none is written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gridbench.errors import GridbenchError, close_matches
+from gridbench.moves import path_cost
+from gridbench.store import Store
+
+#: The formats ``gridbench export`` writes.
+FORMATS: tuple[str, ...] = ("ompl",)
+
+#: The statuses of stored results (``gridbench.runner.grade``), in the order of the ``status``
+#: enum; a status found in a database but not listed here is added after them.
+STATUSES: tuple[str, ...] = (
+    "ok",
+    "no-path",
+    "invalid-path",
+    "too-long",
+    "timeout",
+    "error",
+    "crash",
+    "memory",
+    "untrained",
+)
+
+#: The properties of every run (one stored result), with their OMPL types.
+RUN_PROPERTIES: tuple[tuple[str, str], ...] = (
+    ("time", "REAL"),
+    ("solved", "BOOLEAN"),
+    ("status", "ENUM"),
+    ("solution length", "REAL"),
+    ("solution steps", "INTEGER"),
+    ("optimal length", "REAL"),
+    ("accuracy", "REAL"),
+    ("expanded nodes", "INTEGER"),
+    ("graph states", "INTEGER"),
+    ("rollout steps", "INTEGER"),
+)
+
+#: Properties of runs of planners that record them in a result's ``info`` (the OMPL adapter):
+#: property, type, ``info`` key. "simplified X" is Planner Arena's name for X after
+#: simplification.
+INFO_PROPERTIES: tuple[tuple[str, str, str], ...] = (
+    ("ompl solution length", "REAL", "length"),
+    ("simplified ompl solution length", "REAL", "simplified_length"),
+)
+
+#: The result columns an export reads.
+_RESULT_COLUMNS = (
+    "scenario_index",
+    "success",
+    "status",
+    "optimal",
+    "path_length",
+    "accuracy",
+    "time_s",
+    "expansions",
+    "samples",
+    "steps",
+    "path",
+    "info",
+    "created",
+)
+
+
+@dataclass(frozen=True)
+class Log:
+    """One OMPL benchmark log: its file name and text, the suite (and hash) it holds, its runs
+    and results, and whether the suite file was found (its map parameters and time limit are in
+    the log only then)."""
+
+    name: str
+    text: str
+    suite: str
+    suite_hash: str
+    runs: int
+    results: int
+    suite_found: bool
+
+
+def export(db: str | Path, out: str | Path, fmt: str = "ompl") -> list[Log]:
+    """Write the results database ``db`` in format ``fmt`` into the folder ``out``, which must
+    be empty or not exist yet (it is created); returns what was written there (``out / name``
+    each). Bad input is a ``GridbenchError``."""
+    if fmt not in FORMATS:
+        raise GridbenchError(
+            f"--format: unknown format {fmt!r} (known: {', '.join(FORMATS)})"
+            + close_matches(fmt, FORMATS)
+        )
+    out = Path(out)
+    _check_out(out)
+    with Store(db, readonly=True) as store:
+        runs = store.runs()
+        results = store.all_results(_RESULT_COLUMNS)
+    if not runs:
+        raise GridbenchError(f"{db}: the database holds no runs; nothing to export")
+    logs = ompl_logs(runs, results)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for log in logs:
+            (out / log.name).write_text(log.text, encoding="utf-8", newline="\n")
+    except OSError as exc:
+        raise GridbenchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
+    return logs
+
+
+def _check_out(out: Path) -> None:
+    """``out`` must be a new or empty folder in a place this process may write."""
+    if out.exists():
+        if not out.is_dir():
+            raise GridbenchError(f"--out {out}: not a folder")
+        try:
+            holds = any(out.iterdir())
+        except OSError as exc:
+            raise GridbenchError(f"--out {out}: cannot read the folder: {exc.strerror}") from None
+        if holds:
+            raise GridbenchError(
+                f"--out {out}: the folder already holds files; export into a new or empty one"
+            )
+        place = out
+    else:
+        place = out.parent
+        while not place.exists() and place != place.parent:
+            place = place.parent
+        if not place.is_dir():
+            raise GridbenchError(f"--out {out}: cannot create the folder: {place} is not a folder")
+    if not os.access(place, os.W_OK | os.X_OK):
+        raise GridbenchError(f"--out {out}: cannot write there: {place} is not writable")
+
+
+def ompl_logs(runs: Sequence[dict[str, Any]], results: Iterable[dict[str, Any]]) -> list[Log]:
+    """One OMPL benchmark log per (suite, suite hash) of ``runs`` (``Store.runs()`` rows) and
+    ``results`` (``Store.all_results`` rows, with the columns of ``_RESULT_COLUMNS``)."""
+    by_run: dict[int, list[dict[str, Any]]] = {int(r["id"]): [] for r in runs}
+    for row in results:
+        by_run.setdefault(int(row["run_id"]), []).append(row)
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for run in runs:
+        groups.setdefault((str(run["suite"]), str(run["suite_hash"])), []).append(run)
+    statuses = list(STATUSES)
+    statuses += sorted({r["status"] for rows in by_run.values() for r in rows} - set(STATUSES))
+    logs, names = [], set()
+    for (suite, suite_hash), group in groups.items():
+        name = _file_name(suite, suite_hash, names)
+        text, found = _experiment(group, by_run, statuses)
+        count = sum(len(by_run[int(r["id"])]) for r in group)
+        logs.append(Log(name, text, suite, suite_hash, len(group), count, found))
+    return logs
+
+
+def _file_name(suite: str, suite_hash: str, taken: set[str]) -> str:
+    stem = re.sub(r"[^0-9A-Za-z._-]+", "_", f"{suite}-{suite_hash}").strip("._") or "suite"
+    name, n = f"{stem}.log", 1
+    while name in taken:
+        n += 1
+        name = f"{stem}-{n}.log"
+    taken.add(name)
+    return name
+
+
+def _experiment(
+    group: list[dict[str, Any]], by_run: dict[int, list[dict[str, Any]]], statuses: list[str]
+) -> tuple[str, bool]:
+    """The log of one suite's runs, and whether its suite file was found."""
+    first = group[0]
+    moves = str(first.get("moves") or "4")
+    suite = _suite_of(first, moves)
+    versions = _json(first.get("versions"))
+    machine = _json(first.get("machine"))
+    rows = [r for run in group for r in by_run[int(run["id"])]]
+    started = min(float(run["started"]) for run in group)
+    ends = [float(run["finished"]) for run in group if run.get("finished") is not None]
+    ends += [float(r["created"]) for r in rows if r.get("created") is not None]
+    counts = {len(by_run[int(run["id"])]) for run in group}
+
+    lines = [
+        f"gridbench version {_word(versions.get('gridbench', '0.0.0'))}",
+        f"Experiment {_word(first['suite'])}",
+    ]
+    props = _experiment_properties(first, moves, suite)
+    lines.append(f"{len(props)} experiment properties")
+    lines += [f"{name} {kind} = {value}" for name, kind, value in props]
+    lines += [
+        f"Running on {_word(machine.get('node') or 'unknown')}",
+        "Starting at " + time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(started)),
+        "<<<|",
+        *_block(_setup(group, by_run, suite)),
+        "|>>>",
+        "<<<|",
+        *_block([json.dumps(machine, sort_keys=True)]),
+        "|>>>",
+        f"{int(first['seed'])} is the random seed",
+        f"{_real(suite.budget.time_s) if suite else 'nan'} seconds per run",
+        "nan MB per run",
+    ]
+    if len(counts) == 1:
+        lines.append(f"{counts.pop()} runs per planner")
+    lines += [
+        f"{_real(max([started, *ends]) - started)} seconds spent to collect the data",
+        "1 enum type",
+        "|".join(["status", *statuses]),
+        f"{len(group)} planners",
+    ]
+    labels = _labels(group)
+    for run in group:
+        lines += _planner(run, labels[int(run["id"])], by_run[int(run["id"])], moves, statuses)
+    return "\n".join(lines) + "\n", suite is not None
+
+
+def _suite_of(run: dict[str, Any], moves: str) -> Any:
+    """The suite the run was made from, if its file is still at the stored path and gives the
+    stored hash (same seed and movement model); else None."""
+    from gridbench.suite import load_suite
+
+    try:
+        suite = load_suite(str(run["suite_path"])).with_seed(int(run["seed"]))
+        if suite.moves != moves:
+            suite = suite.with_moves(moves)
+        return suite if suite.hash == run["suite_hash"] else None
+    except (GridbenchError, OSError, ValueError):
+        return None
+
+
+def _experiment_properties(run: dict[str, Any], moves: str, suite: Any) -> list[tuple]:
+    """``(name, SQL type, value)`` of the experiment: names are column names, so words of
+    letters, digits and underscores; None values are left out (the parser needs a value)."""
+    props: list[tuple[str, Any]] = [
+        ("suite_hash", str(run["suite_hash"])),
+        ("moves", moves),
+        ("scenarios", int(run["scenarios"])),
+    ]
+    if suite is not None:
+        if suite.maps is None:
+            props += [
+                ("map_generator", suite.generator),
+                ("map_height", suite.height),
+                ("map_width", suite.width),
+            ]
+            props += [(f"map_{key}", value) for key, value in sorted(suite.params.items())]
+        else:
+            props += [("map_source", suite.source), ("maps", suite.describe_maps())]
+        props += [
+            ("min_distance", suite.min_distance),
+            ("max_distance", suite.max_distance),
+            ("max_steps", suite.budget.max_steps),
+            ("train_episodes", suite.budget.train_episodes),
+        ]
+    out = []
+    for name, value in props:
+        if value is None:
+            continue
+        name = re.sub(r"\W", "_", name)
+        if isinstance(value, bool):
+            out.append((name, "BOOLEAN", int(value)))
+        elif isinstance(value, int):
+            out.append((name, "INTEGER", value))
+        elif isinstance(value, float):
+            out.append((name, "REAL", _real(value)))
+        else:
+            text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+            out.append((name, "TEXT", _line(text).replace(" = ", "=")))
+    return out
+
+
+def _setup(group: list[dict[str, Any]], by_run: dict[int, list], suite: Any) -> list[str]:
+    """The experiment's setup text: where the results come from, one line per run."""
+    first = group[0]
+    found = "found" if suite is not None else "not found or changed: map parameters left out"
+    lines = [
+        f"gridbench results of suite {first['suite']} (hash {first['suite_hash']}, seed "
+        f"{first['seed']}, moves {first.get('moves') or '4'}, {first['scenarios']} scenarios)",
+        f"suite file: {first['suite_path']} ({found})",
+    ]
+    if suite is not None and suite.description:
+        lines.append(f"description: {_line(suite.description)}")
+    for run in group:
+        lines.append(
+            f"run {run['id']}: {run['planner']} {run['planner_config']}, identity "
+            f"{run.get('planner_identity') or '{}'}, attempt {run.get('attempt') or 0}, "
+            f"{len(by_run[int(run['id'])])} results, git commit {run['git_commit'] or '?'}, "
+            f"versions {run['versions']}"
+        )
+    return lines
+
+
+def _labels(group: list[dict[str, Any]]) -> dict[int, str]:
+    """Planner names, unique in the experiment: Planner Arena groups runs by name."""
+    counts: dict[str, int] = {}
+    for run in group:
+        counts[run["planner"]] = counts.get(run["planner"], 0) + 1
+    return {
+        int(run["id"]): _line(run["planner"])
+        + (f" (run {run['id']})" if counts[run["planner"]] > 1 else "")
+        for run in group
+    }
+
+
+def _planner(
+    run: dict[str, Any], label: str, rows: list[dict[str, Any]], moves: str, statuses: list[str]
+) -> list[str]:
+    """The lines of one run: name, common properties, run properties, one line per result."""
+    common = [
+        f"{key} = {_setting(value)}" for key, value in sorted(_json(run["planner_config"]).items())
+    ]
+    common += [f"gridbench.run = {run['id']}", f"gridbench.attempt = {run.get('attempt') or 0}"]
+    identity = _json(run.get("planner_identity"))
+    common += [f"gridbench.{key} = {_setting(value)}" for key, value in sorted(identity.items())]
+    for key in ("train_steps", "train_time_s", "weights_path"):
+        if run.get(key) not in (None, ""):
+            common.append(f"gridbench.{key} = {_setting(run[key])}")
+    infos = [_json(r["info"]) for r in rows]
+    extra = [p for p in INFO_PROPERTIES if any(p[2] in info for info in infos)]
+    properties = [*RUN_PROPERTIES, *((name, kind) for name, kind, _ in extra)]
+    lines = [label, f"{len(common)} common properties", *common]
+    lines.append(f"{len(properties)} properties for each run")
+    lines += [f"{name} {kind}" for name, kind in properties]
+    lines.append(f"{len(rows)} runs")
+    for row, info in zip(rows, infos, strict=True):
+        values = [
+            _real(row["time_s"]),
+            "1" if row["success"] else "0",
+            str(statuses.index(row["status"])),
+            _real(_solution_length(row, moves)),
+            _int(row["path_length"]),
+            _real(row["optimal"]),
+            _real(row["accuracy"]),
+            _int(row["expansions"]),
+            _int(row["samples"]),
+            _int(row["steps"]),
+            *(_real(info.get(key)) for _, _, key in extra),
+        ]
+        lines.append("".join(f"{value}; " for value in values))
+    lines.append(".")
+    return lines
+
+
+def _solution_length(row: dict[str, Any], moves: str) -> float | None:
+    """The path's cost under ``moves``: its steps, except under ``octile``."""
+    if row["path_length"] is None:
+        return None
+    if moves != "octile":
+        return float(row["path_length"])
+    path = json.loads(row["path"]) if isinstance(row["path"], str) else row["path"]
+    return path_cost(path, moves) if path else None
+
+
+def _real(value: Any) -> str:
+    """A REAL value: 17 significant digits (exact through SQLite), empty for None (NULL)."""
+    if value is None:
+        return ""
+    value = float(value)
+    return "nan" if math.isnan(value) else f"{value:.17g}"
+
+
+def _int(value: Any) -> str:
+    return "" if value is None else str(int(value))
+
+
+def _setting(value: Any) -> str:
+    return _line(value if isinstance(value, str) else json.dumps(value, sort_keys=True))
+
+
+def _json(text: Any) -> dict[str, Any]:
+    if isinstance(text, dict):
+        return text
+    try:
+        value = json.loads(text) if isinstance(text, str) else {}
+    except ValueError:
+        return {}
+    return value if isinstance(value, dict) else {}
+
+
+def _line(text: Any) -> str:
+    """``text`` on one line, without the ``"; "`` that separates a run's values."""
+    return re.sub(r"\s+", " ", str(text)).replace("; ", ";").strip()
+
+
+def _word(text: Any) -> str:
+    """``text`` as one word: the parser keeps only the last word of a name."""
+    return re.sub(r"\s+", "_", str(text).strip()) or "unknown"
+
+
+def _block(lines: list[str]) -> list[str]:
+    """Lines of a ``<<<| ... |>>>`` block: none may start with the end marker."""
+    return [" " + line if line.startswith("|>>>") else line for line in lines]

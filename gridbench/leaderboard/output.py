@@ -1,0 +1,267 @@
+"""The leaderboard's output folder: written whole or not at all, and never at the cost of a file
+gridbench did not write.
+
+``staged(out, force)`` hands out an empty staging folder beside ``out`` (``.<name>.<random>.tmp``
+in the same parent, so on the same file system); the leaderboard's files are written there, a
+marker file (``MARKER``) listing them is added, and only then does the staging folder take
+``out``'s place:
+
+- ``out`` missing: one ``rename``;
+- ``out`` holding gridbench's files only (those its marker lists): on Linux one
+  ``renameat2(RENAME_EXCHANGE)`` swaps the two folders at once, elsewhere two renames; the old
+  files, now in the staging folder, are then removed one by one (only the listed ones);
+- ``out`` holding other files too: refused (``GridbenchError``, one line naming a few of them)
+  unless ``force``; with ``force`` each of gridbench's files replaces its namesake in ``out``
+  (each file whole, ``os.replace``), gridbench's files that the new leaderboard no longer has go,
+  and every other file stays. The marker lists old and new files while this happens.
+
+So an interrupted write (an error, Ctrl-C, even ``kill -9``) leaves ``out`` as it was: at most a
+hidden staging folder is left beside it. A folder written by a gridbench from before the marker
+(its README.md a gridbench leaderboard's, and nothing but the files gridbench writes) counts as
+gridbench's own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import json
+import os
+import re
+import shutil
+import stat
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from gridbench.errors import GridbenchError
+
+#: The marker file in an output folder: the files gridbench wrote there (JSON).
+MARKER = ".gridbench-leaderboard.json"
+#: The largest marker read (bytes); a bigger one is not gridbench's.
+MAX_MARKER_BYTES = 1 << 20
+#: The files a gridbench from before the marker wrote (paths relative to the folder): a folder
+#: without a marker that holds only these, its README.md a leaderboard's, is gridbench's.
+LEGACY_FILES = re.compile(
+    r"README\.md|index\.html|runs\.jsonl|failures\.csv|summary\.csv|comparisons\.csv"
+    r"|plots/[^/]+-(intervals|time-ecdf|training)\.svg|results/[^/]+\.csv"
+)
+_LEGACY_README = "# gridbench leaderboard\n"
+#: Foreign files named in the refusal, at most.
+_SHOWN = 3
+
+
+def _marker_files(folder: Path) -> set[str] | None:
+    """The files ``folder``'s marker lists, or None without a (readable, well-formed) marker."""
+    path = folder / MARKER
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            return None
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_MARKER_BYTES + 1)
+        marker = json.loads(data.decode("utf-8"))
+    except (OSError, ValueError):
+        return None
+    if len(data) > MAX_MARKER_BYTES or not isinstance(marker, dict):
+        return None
+    files = marker.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return set(files)
+
+
+def _contents(folder: Path) -> tuple[set[str], set[str]]:
+    """(regular files, everything else: folders, links, FIFOs...) under ``folder``, as paths
+    relative to it with ``/``; links are not followed."""
+    files, others = set(), set()
+    for root, dirs, names in os.walk(folder, followlinks=False):
+        rel = Path(root).relative_to(folder)
+        for name in dirs:
+            others.add((rel / name).as_posix())
+        for name in names:
+            path = (rel / name).as_posix()
+            try:
+                regular = stat.S_ISREG(os.lstat(Path(root) / name).st_mode)
+            except OSError:
+                regular = False
+            (files if regular else others).add(path)
+    return files, others
+
+
+def _looks_legacy(folder: Path, files: set[str]) -> bool:
+    """Whether ``folder`` is a leaderboard written before the marker existed."""
+    if not files or not all(LEGACY_FILES.fullmatch(f) for f in files) or "README.md" not in files:
+        return False
+    try:
+        with open(folder / "README.md", encoding="utf-8") as fh:
+            return fh.read(len(_LEGACY_README)) == _LEGACY_README
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _parents(files: set[str]) -> set[str]:
+    dirs = set()
+    for f in files:
+        parent = Path(f).parent
+        while parent != Path("."):
+            dirs.add(parent.as_posix())
+            parent = parent.parent
+    return dirs
+
+
+def inspect(out: Path) -> tuple[set[str], list[str]]:
+    """(gridbench's files in ``out``, everything else in it, sorted); both empty if ``out`` is
+    missing. Raises ``GridbenchError`` if ``out`` is not a folder."""
+    if not out.exists() and not out.is_symlink():
+        return set(), []
+    if not out.is_dir():
+        raise GridbenchError(f"{out}: exists and is not a folder; choose another --out")
+    files, others = _contents(out)
+    listed = _marker_files(out)
+    if listed is None:
+        listed = files if _looks_legacy(out, files) else set()
+    ours = files & listed
+    foreign = (files - ours - {MARKER}) | (others - _parents(ours))
+    return ours, sorted(foreign)
+
+
+def check(out: str | Path, force: bool = False) -> None:
+    """``GridbenchError`` (one line) unless ``out`` may be written: missing, empty, or holding
+    gridbench's files only; with ``force``, any folder."""
+    out = Path(out)
+    _, foreign = inspect(out)
+    if foreign and not force:
+        shown = ", ".join(foreign[:_SHOWN]) + (", ..." if len(foreign) > _SHOWN else "")
+        raise GridbenchError(
+            f"{out}: holds {len(foreign)} file(s) gridbench did not write ({shown}); choose a "
+            "new or empty folder for --out, or add --force to write beside them (gridbench's "
+            "files replace those of the same name, the others stay)"
+        )
+
+
+@contextlib.contextmanager
+def staged(out: str | Path, force: bool = False) -> Iterator[Path]:
+    """An empty folder to write the leaderboard into; on leaving the ``with`` block without an
+    error its files replace ``out``'s (see the module docstring). On an error nothing in ``out``
+    changes and the staging folder is removed."""
+    shown = Path(out)
+    check(shown, force)
+    target = Path(os.path.realpath(shown))
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(
+            tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        )
+    except OSError as exc:
+        raise GridbenchError(f"{shown}: cannot create the output folder: {_reason(exc)}") from None
+    try:
+        yield staging
+        files, _ = _contents(staging)
+        _write_marker(staging, files)
+        check(shown, force)  # again: the folder may have changed while the files were written
+        ours, foreign = inspect(target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)  # only what was written here
+        raise
+    try:
+        _publish(staging, target, files, ours, bool(foreign))
+    finally:
+        # What is left there now is the old output's remainder: removed only if empty.
+        with contextlib.suppress(OSError):
+            staging.rmdir()
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def _write_marker(folder: Path, files: set[str]) -> None:
+    """The marker in ``folder``, written atomically (a temporary file, then ``os.replace``)."""
+    text = json.dumps(
+        {"written_by": "gridbench leaderboard", "files": sorted(files - {MARKER})}, indent=1
+    )
+    tmp = folder / f"{MARKER}.tmp"
+    tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(tmp, folder / MARKER)
+
+
+def _publish(staging: Path, target: Path, files: set[str], ours: set[str], mixed: bool) -> None:
+    """Put the staged leaderboard (``files``) in ``target``'s place, where ``ours`` are
+    gridbench's files and ``mixed`` says whether others are there too (see the module
+    docstring)."""
+    try:
+        if not target.exists():
+            os.rename(staging, target)
+        elif not mixed:
+            if not _exchange(staging, target):
+                old = Path(
+                    tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
+                )
+                os.rename(target, old / target.name)
+                os.rename(staging, target)
+                os.rename(old / target.name, staging)
+                old.rmdir()
+            _remove(staging, ours)  # the old output, now in the staging folder
+        else:
+            _merge(staging, target, files, ours)
+    except OSError as exc:
+        raise GridbenchError(f"{target}: cannot write the output folder: {_reason(exc)}") from None
+
+
+#: renameat2's "relative to the current folder" and its flag that swaps two paths.
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the folders ``a`` and ``b`` in one step (Linux ``renameat2``); False where the
+    system or file system cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_uint,
+    ]
+    renameat2.restype = ctypes.c_int
+    result = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if result == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+def _remove(folder: Path, files: set[str]) -> None:
+    """Remove ``files`` (gridbench's, relative to ``folder``), then the folders they leave
+    empty; anything else stays."""
+    for f in files | {MARKER}:
+        with contextlib.suppress(FileNotFoundError):
+            (folder / f).unlink()
+    for d in sorted(_parents(files), key=lambda p: -p.count("/")):
+        with contextlib.suppress(OSError):
+            (folder / d).rmdir()
+
+
+def _merge(staging: Path, target: Path, files: set[str], ours: set[str]) -> None:
+    """``--force`` into a folder with other files: gridbench's files in place one by one."""
+    _write_marker(target, ours | files)  # every file that may be ours while this runs
+    for f in sorted(files - {MARKER}):
+        (target / f).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(staging / f, target / f)
+    for f in sorted(ours - files):
+        with contextlib.suppress(FileNotFoundError):
+            (target / f).unlink()
+    for d in sorted(_parents(ours - files) - _parents(files), key=lambda p: -p.count("/")):
+        with contextlib.suppress(OSError):
+            (target / d).rmdir()
+    _write_marker(target, files)

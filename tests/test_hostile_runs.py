@@ -1,0 +1,311 @@
+"""Hostile runs (issue 23, classes 4 and 6): stored outcomes a rerun can fix, canonical configs,
+finite limits, and processes that end with the driver.
+
+- A result a worker limit stopped (``--memory-limit-mb``, ``--grace``) is stored with the limit's
+  value; a rerun under another value plans it again, one under the same value keeps it.
+- A planner config must be JSON (a YAML ``!!set`` would give a new run key on every run).
+- ``--grace`` and ``--memory-limit-mb`` must be finite.
+- After ``kill -9`` of ``gridbench run`` its workers end within seconds, without a traceback.
+- A Ray address that does not answer fails within seconds with one line.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, cli_command, cli_env, run_cli, write_plugin, write_suite
+
+PLUGIN = """
+import os
+import time
+from pathlib import Path
+
+
+class Hungry:
+    '''Holds some 300 MB for a moment, then answers as A* does.'''
+
+    def __init__(self):
+        from planners.astar import make
+
+        self.inner = make()
+
+    def plan(self, problem, budget, rng):
+        hoard = b"x" * (300 << 20)
+        time.sleep(0.3)
+        del hoard
+        return self.inner.plan(problem, budget, rng)
+
+
+class Slow:
+    '''Takes 0.3 s a query.'''
+
+    def __init__(self):
+        from planners.astar import make
+
+        self.inner = make()
+
+    def plan(self, problem, budget, rng):
+        time.sleep(0.3)
+        return self.inner.plan(problem, budget, rng)
+
+
+class Spin:
+    '''Writes its pid where $PIDDIR says, then spins at 100% CPU, forever.'''
+
+    def plan(self, problem, budget, rng):
+        Path(os.environ["PIDDIR"], str(os.getpid())).touch()
+        while True:
+            pass
+
+
+def hungry(**config):
+    return Hungry()
+
+
+def slow(**config):
+    return Slow()
+
+
+def spin(**config):
+    return Spin()
+"""
+
+
+@pytest.fixture
+def env(tmp_path: Path) -> dict[str, str]:
+    site = write_plugin(
+        tmp_path / "site",
+        "runplug",
+        {"hungry-x": "runplug:hungry", "slow-x": "runplug:slow", "spin-x": "runplug:spin"},
+        PLUGIN,
+    )
+    return cli_env(site)
+
+
+def _suite(tmp_path: Path, count: int, time_s: float) -> Path:
+    return write_suite(
+        tmp_path / f"s{count}.yaml",
+        f"""
+        name: limits
+        seed: 2
+        count: {count}
+        map: {{generator: random, size: 6, density: 0.2}}
+        budget: {{time_s: {time_s}}}
+        """,
+    )
+
+
+def _rows(db: Path) -> list[tuple]:
+    with sqlite3.connect(db) as conn:
+        return conn.execute(
+            "SELECT runs.id, status, info FROM results JOIN runs ON runs.id = run_id "
+            "ORDER BY runs.id, scenario_index"
+        ).fetchall()
+
+
+def _run(env, suite, db, *flags):
+    proc = run_cli(
+        "run", str(suite), "--db", str(db), "--no-progress", *flags, env=env, timeout=180
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_memory_limit_failures_are_retried_under_another_limit(tmp_path, env):
+    suite, db = _suite(tmp_path, 3, 5.0), tmp_path / "r.sqlite"
+    _run(env, suite, db, "--planners", "hungry-x", "--memory-limit-mb", "150")
+    rows = _rows(db)
+    assert [r[1] for r in rows] == ["memory"] * 3
+    assert all(json.loads(r[2]) == {"stopped_by_limit": {"memory_mb": 150.0}} for r in rows)
+    # The same limit: the same outcome, kept ("already stored" is right).
+    proc = _run(env, suite, db, "--planners", "hungry-x", "--memory-limit-mb", "150")
+    assert "3 results already in the database, 0 new" in proc.stdout
+    assert "planned again" not in proc.stdout
+    # Another limit: planned again into the same run, and now they succeed.
+    proc = _run(env, suite, db, "--planners", "hungry-x", "--memory-limit-mb", "2000")
+    assert "3 queries stopped by a limit" in proc.stdout and "planned again" in proc.stdout
+    rows = _rows(db)
+    assert [r[1] for r in rows] == ["ok"] * 3 and len({r[0] for r in rows}) == 1
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT COUNT(*), MIN(finished) FROM runs").fetchone()[1] is not None
+
+
+def test_grace_failures_are_retried_and_other_failures_are_not(tmp_path, env):
+    suite, db = _suite(tmp_path, 3, 0.1), tmp_path / "r.sqlite"
+    _run(env, suite, db, "--planners", "slow-x", "--grace", "0.05")
+    rows = _rows(db)
+    assert [r[1] for r in rows] == ["timeout"] * 3
+    assert json.loads(rows[0][2]) == {"stopped_by_limit": {"grace_s": 0.05}}
+    # A longer grace lets plan() return: over the suite's budget, still a timeout, now the
+    # suite's verdict (no limit recorded) ...
+    _run(env, suite, db, "--planners", "slow-x", "--grace", "2")
+    rows = _rows(db)
+    assert [r[1] for r in rows] == ["timeout"] * 3 and all(r[2] == "{}" for r in rows)
+    # ... which no other limit changes: kept.
+    proc = _run(env, suite, db, "--planners", "slow-x", "--grace", "3")
+    assert "3 results already in the database, 0 new" in proc.stdout
+
+
+def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    "value, needle",
+    [
+        ("!!set {a, b}", "a set is not a JSON value"),  # the issue's example
+        ("{1: one}", "keys must be strings"),
+        ("2024-01-01", "a date is not a JSON value"),
+        ("[1, !!binary aGk=]", "weights[1]: a bytes is not a JSON value"),
+        (".nan", "finite number"),
+    ],
+)
+def test_planner_configs_hold_json_values_only(tmp_path, value, needle):
+    suite = write_suite(
+        tmp_path / "s.yaml",
+        f"""
+        name: configs
+        count: 5
+        map: {{generator: random, size: 6, density: 0.2}}
+        planners:
+          astar: {{weights: {value}}}
+        """,
+    )
+    db = tmp_path / "r.sqlite"
+    proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), timeout=60)
+    _one_line_error(proc, str(suite), "planners.astar.weights", needle)
+    assert not db.exists()
+
+
+@pytest.mark.parametrize(
+    "flag, value",
+    [
+        ("--grace", "inf"),
+        ("--grace", "nan"),
+        ("--grace=-inf", None),
+        ("--memory-limit-mb", "inf"),
+        ("--memory-limit-mb", "nan"),
+        ("--memory-limit-mb", "1e999"),
+    ],
+)
+def test_limits_must_be_finite(tmp_path, flag, value):
+    suite, db = _suite(tmp_path, 3, 1.0), tmp_path / "r.sqlite"
+    values = [flag] if value is None else [flag, value]
+    proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), *values)
+    _one_line_error(proc, flag.split("=")[0], "finite")
+    assert not db.exists()
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by init, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.parametrize("workers", [1, 2])
+def test_workers_die_with_a_killed_driver(tmp_path, env, workers):
+    suite, db = _suite(tmp_path, 6, 60.0), tmp_path / "r.sqlite"
+    piddir = tmp_path / "pids"
+    piddir.mkdir()
+    args = cli_command(
+        "run", str(suite), "--planners", "spin-x,astar", "--workers", str(workers),
+        "--db", str(db), "--no-progress",
+    )  # fmt: skip
+    child = subprocess.Popen(
+        args,
+        env={**env, "PIDDIR": str(piddir)},
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(piddir.iterdir())) < workers and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pids = [int(p.name) for p in piddir.iterdir()]
+        assert len(pids) == workers and all(_alive(p) for p in pids)
+        child.send_signal(signal.SIGKILL)
+        # The pipes close only when every process holding them (the workers too) has ended.
+        out, err = child.communicate(timeout=10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    deadline = time.monotonic() + 5
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(p) for p in pids)
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+
+
+def test_a_worker_whose_driver_is_gone_ends_quietly(tmp_path):
+    """The pipe to the driver closed while the worker sends: no traceback, exit 0."""
+    code = (
+        "import multiprocessing as mp, os\n"
+        "from gridbench.execution.pool import _worker_main\n"
+        "if __name__ == '__main__':\n"
+        "    ours, theirs = mp.Pipe()\n"
+        "    ours.close()\n"
+        "    _worker_main(theirs, os.getpid())\n"
+        "    print('ended')\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
+    assert proc.returncode == 0 and proc.stdout.strip() == "ended", proc.stderr
+    assert proc.stderr == ""
+
+
+needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs ray")
+
+
+@needs_ray
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "SUITE", "--planners", "astar", "--executor", "ray", "--ray-address",
+         "127.0.0.1:1"],
+        ["run", "SUITE", "--planners", "astar", "--executor", "ray", "--ray-address",
+         "ray://127.0.0.1:1"],
+        ["train", "dqn,pn-dqn", "--suite", "SUITE", "--steps", "100", "--executor", "ray",
+         "--ray-address", "127.0.0.1:1"],
+    ],
+)  # fmt: skip
+def test_a_ray_address_that_does_not_answer_fails_within_seconds(tmp_path, args):
+    suite, db = _suite(tmp_path, 3, 1.0), tmp_path / "r.sqlite"
+    argv = [str(suite) if a == "SUITE" else a for a in args]
+    extra = ["--db", str(db)] if args[0] == "run" else []
+    t0 = time.monotonic()
+    proc = run_cli(*argv, *extra, timeout=60)
+    assert time.monotonic() - t0 < 15
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("gridbench: error: ")]
+    assert len(errors) == 1 and "cannot reach Ray at" in errors[0] and "127.0.0.1:1" in errors[0]
+    assert not db.exists()
+
+
+def test_check_address_leaves_auto_and_bare_hosts_to_ray():
+    from gridbench.execution.ray_pool import check_address
+
+    for address in ("auto", "local", "headnode", "ray://headnode"):
+        check_address(address)  # nothing to probe: no error, no wait
