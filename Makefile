@@ -28,6 +28,8 @@ bench: $(STAMP)
 # Serial by default so that planning times are not disturbed; `make leaderboard WORKERS=4` for more.
 WORKERS ?= 1
 LEADERBOARD_DB := build/leaderboard.sqlite
+# The Neural A* maze dataset (not in this repository); its suite is left out where it is missing.
+PLANNING_DATA ?= ../shared/data/planning-datasets
 
 leaderboard: $(STAMP)
 	mkdir -p build
@@ -36,6 +38,11 @@ leaderboard: $(STAMP)
 		$(BIN)/gridbench run $$suite --planners all --workers $(WORKERS) --no-progress \
 			--db $(LEADERBOARD_DB) || exit 1; \
 	done
+	if [ -f $(PLANNING_DATA)/mazes_032_moore_c8.trainval.npz ]; then \
+		$(BIN)/gridbench run suites/planning/mazes_032_moore.yaml --planners all \
+			--workers $(WORKERS) --no-progress --maps-dir $(PLANNING_DATA) \
+			--db $(LEADERBOARD_DB) || exit 1; \
+	fi
 	$(BIN)/gridbench leaderboard --db $(LEADERBOARD_DB) --out leaderboard
 
 # The Lv et al. 2019 reproduction's Table 3 (research/lv2019/paper-table3.md and its plots); the

@@ -30,6 +30,8 @@ What differs from a literal transcription, and why:
   It is ~1000x faster than the torch search on these CPUs.
 - ``precision: bfloat16`` (default) runs the encoder under bfloat16 autocast (batch norm in
   float32); ``float32`` is the paper's arithmetic.
+- ``lr_schedule: cosine`` decays the learning rate from ``lr`` to 0 over the run (a half
+  cosine); ``constant`` (default) is the paper's.
 
 Everything a run draws comes from ``SeedSequence(seed, spawn_key=(epoch,))``, so an interrupted
 training (Ctrl-C, SIGTERM) saves its state after the current batch and resumes exactly there.
@@ -72,6 +74,7 @@ class TrainConfig:
     threads: int = 2
     valid_starts: int = 5
     demonstration: Literal["dataset", "descend"] = "dataset"
+    lr_schedule: Literal["constant", "cosine"] = "constant"
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "starts_per_map", "threads", "valid_starts"):
@@ -189,6 +192,14 @@ def demonstrations(
         _descend(np.ascontiguousarray(distances[todo]), starts[todo], part)
         out[todo] = part
     return out
+
+
+def learning_rate(cfg: TrainConfig, step: int, total: int) -> float:
+    """The learning rate of batch ``step`` (0-based) of ``total``: ``cfg.lr`` throughout
+    (``constant``, the paper's), or decayed from it to 0 along a half cosine (``cosine``)."""
+    if cfg.lr_schedule == "constant":
+        return cfg.lr
+    return 0.5 * cfg.lr * (1.0 + np.cos(np.pi * step / max(1, total)))
 
 
 def dihedral(a: np.ndarray, k: int) -> np.ndarray:
@@ -473,6 +484,8 @@ def train(
                 loss = (histories - target.reshape(len(maps), -1)).abs().mean()
                 opt.zero_grad()
                 loss.backward()
+                for group in opt.param_groups:
+                    group["lr"] = learning_rate(cfg, step, total)
                 opt.step()
                 losses.append(float(loss.detach()))
                 step += 1
