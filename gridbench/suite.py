@@ -99,6 +99,9 @@ SCENARIO_KEYS = {"min_distance", "max_distance"}
 BUDGET_KEYS = {"time_s", "max_steps", "train_episodes"}
 MAX_SIDE = 4096
 MAX_COUNT = 10_000_000
+#: The most memory the maps of a generator suite's scenarios may take (each scenario holds its
+#: own ``height x width`` grid of one byte a cell): checked before any is generated.
+MAX_SCENARIO_BYTES = 2 * 1024**3
 
 
 class SuiteError(GridbenchError):
@@ -500,6 +503,13 @@ def parse_suite(data: Any, path: Path) -> Suite:
         if "size" not in map_section:
             raise r.fail("missing key 'map.size'")
         height, width = _size(r, map_section["size"])
+        needed = count * height * width
+        if needed > MAX_SCENARIO_BYTES:
+            raise r.fail(
+                f"count {count} x map.size {height}x{width}: the scenarios' maps would take "
+                f"{needed / 1024**3:.1f} GiB (at most {MAX_SCENARIO_BYTES / 1024**3:.0f} GiB); "
+                "lower count or map.size"
+            )
         params = {k: v for k, v in map_section.items() if k not in MAP_KEYS}
         _check_generator(r, generator, params, height, width)
     else:

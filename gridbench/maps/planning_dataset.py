@@ -49,6 +49,8 @@ SPLITS: tuple[str, ...] = ("train", "valid", "test")
 UNREACHABLE = -1024.0
 #: Arrays per split: maps, goal maps, optimal-direction maps, negated distances.
 ARRAYS_PER_SPLIT = 4
+#: The most a dataset file's arrays may take unpacked (a small .npz can hold a zip bomb).
+MAX_UNPACKED_BYTES = 2 * 1024**3
 
 
 #: The move of each direction channel of a moore dataset (8 channels): up, right, left, down,
@@ -131,6 +133,17 @@ def _open(path: Path):  # -> np.lib.npyio.NpzFile
         raise PlanningDatasetError(f"{path}: cannot read: {exc.strerror or exc}") from None
     if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # a zip file, or an empty one
         raise PlanningDatasetError(f"{path} {_NOT_A_DATASET}: not an .npz (zip) archive")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            unpacked = sum(info.file_size for info in archive.infolist())
+    except (OSError, zipfile.BadZipFile, ValueError) as exc:
+        reason = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
+        raise PlanningDatasetError(f"{path} {_NOT_A_DATASET}: {reason}") from None
+    if unpacked > MAX_UNPACKED_BYTES:
+        raise PlanningDatasetError(
+            f"{path}: its arrays would take {unpacked / 1024**3:.1f} GiB unpacked (at most "
+            f"{MAX_UNPACKED_BYTES / 1024**3:.0f} GiB); not read"
+        )
     try:
         data = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, pickle.UnpicklingError) as exc:
