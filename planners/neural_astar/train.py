@@ -432,9 +432,9 @@ def train(
         tmp.replace(state_file)
 
     losses: list[float] = []
-    interrupted = False
+    interrupted = max_steps is not None and step >= max_steps and step < total
     with _StopFlag() as stop:
-        while step < total:
+        while step < total and not interrupted:
             epoch, batch_index = divmod(step, per_epoch)
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(epoch,)))
             order = np.concatenate(
