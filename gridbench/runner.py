@@ -10,6 +10,11 @@ path is validated and graded. Results are written to the store as each batch arr
 scenarios already in the store for the same run are skipped, so rerunning a killed command
 resumes it; ``rerun=True`` plans everything again into a new run.
 
+Locally the planners run one after another, each to the end. On Ray (``execution.PAIRED``) they
+run together: every planner's run is opened first, then the executor plans batches of scenarios
+with every planner's queries for them, so each scenario's planning times come from one node
+(``ray_pool``). Each result is stored with the node that timed it (``RawResult.node``).
+
 The worker limits (``--grace``, ``--memory-limit-mb``; ``execution.Limits``) are settings of a
 run, not part of its identity: they decide only whether a query is stopped, not what a planner
 computes. A result that a limit stopped (status ``timeout`` or ``memory``, recorded with the
@@ -36,6 +41,7 @@ from gridbench import registry
 from gridbench.api import Budget, ConfigError, SuiteInfo, Untrained
 from gridbench.errors import GridbenchError
 from gridbench.execution import (
+    PAIRED,
     Executor,
     InProcess,
     Limits,
@@ -105,6 +111,7 @@ def _row(raw: RawResult, scenario: Any) -> dict[str, Any]:
         "steps": raw.steps,
         "path": None,
         "info": raw.info,
+        "node": raw.node or None,
     }
 
 
@@ -287,6 +294,23 @@ def limit_failures(store: Store, run_id: int, applied: dict[str, Any]) -> list[s
     return stale
 
 
+@dataclass
+class _Part:
+    """One planner's part of a ``run_suite`` call: its run, what is left to plan, its
+    progress bar."""
+
+    prepared: Prepared
+    outcome: PlannerOutcome
+    done: set[str]
+    todo: list[Query]
+    bar: Any = None
+
+    @property
+    def plans(self) -> bool:
+        """Whether it needs the executor: queries left, and a planner that was built."""
+        return bool(self.todo) and not (self.prepared.untrained or self.prepared.error)
+
+
 def run_suite(
     suite: Any,
     planners: Sequence[str],
@@ -304,81 +328,114 @@ def run_suite(
     ``executor`` and ``workers`` choose where (``gridbench.execution.make_executor``): isolated
     local worker processes by default, under the hard limits of ``limits``; ``isolate=False``
     runs in this process (or in the Ray workers themselves); ``executor="ray"`` sends batches to
-    Ray tasks (a cluster at ``ray_address``, or a local instance for this run). Results come back
-    here and only here are they stored. ``rerun`` plans every query again into a new run.
+    Ray tasks (a cluster at ``ray_address``, or a local instance for this run), every planner's
+    queries for a scenario in one task. Results come back here and only here are they stored.
+    ``rerun`` plans every query again into a new run.
     """
-    from tqdm import tqdm
-
     info = suite_info(suite)
     prepared = prepare(suite, planners, info)
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
+    distinct = len({s.id for s in scenarios})
     prov = provenance()
     applied = (limits or Limits()).applied() if isolate else dict.fromkeys(Limits().applied())
+    # On Ray every planner plans together, scenario by scenario; locally one after another.
+    groups = [prepared] if executor in PAIRED else [[p] for p in prepared]
     outcomes = []
     pool: Executor | None = None
     try:
-        for p in prepared:
-            run_id = store.open_run(run_key(suite, p), prov, rerun=rerun)
-            retried = store.drop_results(run_id, limit_failures(store, run_id, applied))
-            done = store.done_ids(run_id)
-            todo = [
-                Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios if s.id not in done
-            ]
-            outcome = PlannerOutcome(
-                p.planner,
-                run_id,
-                skipped=len(scenarios) - len(todo),
-                untrained=p.untrained,
-                retried=retried,
-            )
-            if todo and pool is None and not (p.untrained or p.error):
+        for group in groups:
+            parts = [_open(store, suite, p, scenarios, prov, applied, rerun) for p in group]
+            if pool is None and any(part.plans for part in parts):
                 pool = make_executor(executor, workers, limits, ray_address, isolate)
-            bar = tqdm(
-                total=len(scenarios),
-                initial=outcome.skipped,
-                desc=printable(p.planner),
-                unit="q",
-                disable=(not progress) if progress is not None else None,
-                file=sys.stderr,
-                leave=True,
-            )
             try:
-                for rows in _graded(p, todo, by_index, suite, info, pool):
-                    outcome.new += store.add_results(run_id, rows)
-                    bar.update(len(rows))
+                for part in parts:
+                    part.bar = _bar(part, len(scenarios), progress)
+                for part, rows in _graded(parts, by_index, suite, info, pool):
+                    part.outcome.new += store.add_results(part.outcome.run_id, rows)
+                    part.bar.update(len(rows))
             finally:
-                bar.close()
-            # Identical scenarios (same content hash) share one stored result.
-            if len(done) + outcome.new >= len({s.id for s in scenarios}):
-                store.finish_run(run_id)
-            outcomes.append(outcome)
+                for part in parts:
+                    if part.bar is not None:
+                        part.bar.close()
+            for part in parts:
+                # Identical scenarios (same content hash) share one stored result.
+                if len(part.done) + part.outcome.new >= distinct:
+                    store.finish_run(part.outcome.run_id)
+                outcomes.append(part.outcome)
     finally:
         if pool is not None:
             pool.close()
     return outcomes
 
 
-def _graded(
+def _open(
+    store: Store,
+    suite: Any,
     p: Prepared,
-    todo: list[Query],
+    scenarios: Sequence[Any],
+    prov: dict[str, Any],
+    applied: dict[str, Any],
+    rerun: bool,
+) -> _Part:
+    """Open ``p``'s run (or find it, to resume) and list the queries it still needs."""
+    run_id = store.open_run(run_key(suite, p), prov, rerun=rerun)
+    retried = store.drop_results(run_id, limit_failures(store, run_id, applied))
+    done = store.done_ids(run_id)
+    todo = [Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios if s.id not in done]
+    outcome = PlannerOutcome(
+        p.planner,
+        run_id,
+        skipped=len(scenarios) - len(todo),
+        untrained=p.untrained,
+        retried=retried,
+    )
+    return _Part(p, outcome, done, todo)
+
+
+def _bar(part: _Part, total: int, progress: bool | None) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        initial=part.outcome.skipped,
+        desc=printable(part.prepared.planner),
+        unit="q",
+        disable=(not progress) if progress is not None else None,
+        file=sys.stderr,
+        leave=True,
+    )
+
+
+def _graded(
+    parts: list[_Part],
     by_index: dict[int, Any],
     suite: Any,
     info: SuiteInfo,
     pool: Executor | None,
-) -> Iterator[list[dict[str, Any]]]:
-    """The stored rows of ``todo`` for planner ``p``, batch by batch as they are graded."""
-    if not todo:
-        return
-    if p.untrained:
-        yield [untrained_row(q, by_index[q.index], p.untrained) for q in todo]
-        return
-    if p.error:
-        raws = [RawResult(q.index, q.scenario_id, status="error", reason=p.error) for q in todo]
-        yield [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
+) -> Iterator[tuple[_Part, list[dict[str, Any]]]]:
+    """The stored rows of each part's queries, batch by batch as they are graded."""
+    planned = []
+    for part in parts:
+        p, todo = part.prepared, part.todo
+        if not todo:
+            continue
+        if p.untrained:
+            yield part, [untrained_row(q, by_index[q.index], p.untrained) for q in todo]
+        elif p.error:
+            raws = [RawResult(q.index, q.scenario_id, status="error", reason=p.error) for q in todo]
+            yield part, [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
+        else:
+            planned.append(part)
+    if not planned:
         return
     assert pool is not None
-    job = PlanJob(p.planner, p.config, suite.budget, suite.seed, info, suite.moves)
-    size = IN_PROCESS_BATCH if isinstance(pool, InProcess) else batch_size(len(todo), pool.size)
-    for raws in pool.run(job, todo, size):
-        yield [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
+
+    def job(p: Prepared) -> PlanJob:
+        return PlanJob(p.planner, p.config, suite.budget, suite.seed, info, suite.moves)
+
+    work = [(job(part.prepared), part.todo) for part in planned]
+    queries = sum(len(part.todo) for part in planned)
+    size = IN_PROCESS_BATCH if isinstance(pool, InProcess) else batch_size(queries, pool.size)
+    for k, raws in pool.run_jobs(work, size):
+        yield planned[k], [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]

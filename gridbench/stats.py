@@ -411,9 +411,12 @@ def compare_pairs(
     success: np.ndarray,
     accuracy: np.ndarray,
     time_s: np.ndarray,
+    timed_on: np.ndarray | None = None,
 ) -> list[Paired]:
     """Paired comparisons of columns ``(i, j)`` of the ``(scenario, run)`` arrays (``present``:
-    the run has a result for the scenario), all under the resample ``counts``."""
+    the run has a result for the scenario), all under the resample ``counts``. ``timed_on``
+    (same shape: where each result was timed, e.g. its node) pairs planning times only on the
+    scenarios whose two results were timed in the same place."""
     if not pairs:
         return []
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -421,12 +424,13 @@ def compare_pairs(
     diffs, masks = [], []
     for i, j in pairs:
         both = present[:, i] & present[:, j]
+        timed = both if timed_on is None else both & (timed_on[:, i] == timed_on[:, j])
         diffs += [
             success[:, i].astype(float) - success[:, j],
             accuracy[:, i] - accuracy[:, j],
             log_t[:, j] - log_t[:, i],
         ]
-        masks += [both, both & success[:, i] & success[:, j], both]
+        masks += [both, both & success[:, i] & success[:, j], timed]
     est = mean_estimates(counts, np.column_stack(diffs), np.column_stack(masks))
     out = []
     for k, (i, j) in enumerate(pairs):

@@ -8,6 +8,15 @@ run and skips the scenarios it already holds, so a killed run resumes where it s
 ``--rerun`` opens the next attempt instead. Results are committed as they arrive;
 ``UNIQUE(run_id, scenario_id)`` guarantees each (planner, scenario) result is stored once.
 
+Each result records the node that timed it (schema 3): ``node_id`` into ``nodes`` (the node's
+name, CPU model and logical CPUs, stored once per distinct node) and the worker's
+``calibration_s`` (``gridbench.execution.worker.node_record``). Results stored before schema 3,
+and queries no worker answered for (a Ray task lost with its node), have none.
+
+Older databases are migrated when opened for writing, one schema step at a time (1 -> 2: the
+run's identity and training record; 2 -> 3: the results' node records, empty for the results
+already there); read-only, they are read as they are.
+
 An existing file is checked read-only before anything is written to it (``check_database``): a
 SQLite file with tables of its own, a ``schema_version`` that is not an integer or is newer than
 this version's, a file that is not SQLite: refused with one line and left byte for byte as it
@@ -17,6 +26,7 @@ was (not switched to WAL, no table added).
 from __future__ import annotations
 
 import json
+import math
 import os
 import sqlite3
 import time
@@ -32,11 +42,18 @@ from gridbench.safe_yaml import check_regular
 #: Where results go unless ``--db`` or ``GRIDBENCH_DB`` says otherwise.
 DEFAULT_DB = "results.sqlite"
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS nodes (
+    id INTEGER PRIMARY KEY,
+    name TEXT NOT NULL,
+    cpu TEXT NOT NULL,
+    cores INTEGER NOT NULL,
+    UNIQUE (name, cpu, cores)
+);
 CREATE TABLE IF NOT EXISTS runs (
     id INTEGER PRIMARY KEY,
     suite TEXT NOT NULL,
@@ -76,6 +93,8 @@ CREATE TABLE IF NOT EXISTS results (
     path TEXT,
     info TEXT NOT NULL,
     created REAL NOT NULL,
+    node_id INTEGER REFERENCES nodes(id),
+    calibration_s REAL,
     UNIQUE (run_id, scenario_id)
 );
 CREATE INDEX IF NOT EXISTS results_run ON results(run_id);
@@ -97,6 +116,16 @@ RESULT_FIELDS = (
     "path",
     "info",
 )
+#: What ``all_results`` gives of each result's node record (schema 3): the node's name, CPU
+#: model and logical CPUs, and the worker's calibration figure; None where it has none.
+NODE_FIELDS = ("node", "cpu", "cores", "calibration_s")
+#: Where each of ``NODE_FIELDS`` is read from.
+_NODE_SQL = {
+    "node": "nodes.name",
+    "cpu": "nodes.cpu",
+    "cores": "nodes.cores",
+    "calibration_s": "results.calibration_s",
+}
 
 
 @dataclass(frozen=True)
@@ -176,11 +205,23 @@ class Store:
         self.version = version if readonly else SCHEMA_VERSION
 
     def _migrate(self, version: int) -> None:
+        """Bring a database of schema ``version`` up to ``SCHEMA_VERSION``, one step at a time,
+        each in its own transaction."""
+        if version == 1:
+            self._migrate_1_to_2()
+        self._migrate_2_to_3()
+
+    def _set_version(self, version: int) -> None:
+        self.conn.execute("UPDATE meta SET value=? WHERE key='schema_version'", (str(version),))
+
+    def _migrate_1_to_2(self) -> None:
         """Schema 1 -> 2: runs gain the planner identity, an attempt number and the training
         record, and the identity joins the run key. Old runs keep an empty identity, so the
-        next run of the same planner plans again (what made the old results is unknown)."""
-        if version != 1:
-            raise GridbenchError(f"{self.path}: unknown schema version {version}")
+        next run of the same planner plans again (what made the old results is unknown).
+
+        The new table is made beside the old one and renamed into its place, SQLite's own
+        recipe: renaming the old table away instead would make SQLite (3.26 and later) point
+        ``results.run_id``'s foreign key at the renamed table, gone once dropped."""
         old = (
             "id, suite, suite_path, suite_hash, planner, planner_config, seed, scenarios, "
             "versions, git_commit, machine, started, finished"
@@ -188,28 +229,41 @@ class Store:
         self.conn.execute("PRAGMA foreign_keys=OFF")
         try:
             with self._transaction():
-                self.conn.execute("ALTER TABLE runs RENAME TO runs_v1")
                 create = _SCHEMA.split("CREATE TABLE IF NOT EXISTS runs")[1].split(";")[0]
-                self.conn.execute("CREATE TABLE runs" + create)
-                self.conn.execute(f"INSERT INTO runs ({old}) SELECT {old} FROM runs_v1")
-                self.conn.execute("DROP TABLE runs_v1")
-                self.conn.execute(
-                    "UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),)
-                )
+                self.conn.execute("CREATE TABLE runs_v2" + create)
+                self.conn.execute(f"INSERT INTO runs_v2 ({old}) SELECT {old} FROM runs")
+                self.conn.execute("DROP TABLE runs")
+                self.conn.execute("ALTER TABLE runs_v2 RENAME TO runs")
+                self._set_version(2)
         finally:
             self.conn.execute("PRAGMA foreign_keys=ON")
+
+    def _migrate_2_to_3(self) -> None:
+        """Schema 2 -> 3: results gain their node record (``node_id``, ``calibration_s``),
+        empty for the results already stored (which node timed them was not recorded); the
+        ``nodes`` table itself is created with the schema. Checked again inside the transaction:
+        another process may have migrated meanwhile."""
+        with self._transaction():
+            have = self._columns("results")
+            if "node_id" not in have:
+                self.conn.execute(
+                    "ALTER TABLE results ADD COLUMN node_id INTEGER REFERENCES nodes(id)"
+                )
+            if "calibration_s" not in have:
+                self.conn.execute("ALTER TABLE results ADD COLUMN calibration_s REAL")
+            self._set_version(3)
 
     def _add_moves_column(self) -> None:
         """Schema 2 gained ``runs.moves`` with movement models; a database written before
         gets the column, every run in it ``'4'`` (the only model there was)."""
-        if "moves" in self._run_columns():
+        if "moves" in self._columns("runs"):
             return
         with self._transaction():  # checked again inside: another process may have added it
-            if "moves" not in self._run_columns():
+            if "moves" not in self._columns("runs"):
                 self.conn.execute("ALTER TABLE runs ADD COLUMN moves TEXT NOT NULL DEFAULT '4'")
 
-    def _run_columns(self) -> set[str]:
-        return {row[1] for row in self.conn.execute("PRAGMA table_info(runs)")}
+    def _columns(self, table: str) -> set[str]:
+        return {row[1] for row in self.conn.execute(f"PRAGMA table_info({table})")}
 
     def _transaction(self):
         return _Transaction(self.conn)
@@ -278,33 +332,58 @@ class Store:
 
     def add_results(self, run_id: int, results: Iterable[dict[str, Any]]) -> int:
         """Insert results in one transaction; a result already stored is ignored. Returns the
-        number of new rows."""
-        rows = []
-        now = time.time()
-        for res in results:
-            rows.append(
-                (
-                    run_id,
-                    *(
-                        json.dumps(res[f])
-                        if f in ("path", "info") and res[f] is not None
-                        else res[f]
-                        for f in RESULT_FIELDS
-                    ),
-                    now,
-                )
-            )
-        if not rows:
+        number of new rows. A result's optional ``node`` (``{"node", "cpu", "cores",
+        "calibration_s"}``: ``worker.node_record``) is its node record."""
+        results = list(results)
+        if not results:
             return 0
-        placeholders = ",".join("?" * (len(RESULT_FIELDS) + 2))
+        now = time.time()
+        columns = ("run_id", *RESULT_FIELDS, "created", "node_id", "calibration_s")
+        placeholders = ",".join("?" * len(columns))
         with self._transaction():
+            nodes: dict[tuple, int | None] = {}
+            rows = []
+            for res in results:
+                record = res.get("node") or {}
+                rows.append(
+                    (
+                        run_id,
+                        *(
+                            json.dumps(res[f])
+                            if f in ("path", "info") and res[f] is not None
+                            else res[f]
+                            for f in RESULT_FIELDS
+                        ),
+                        now,
+                        self._node_id(record, nodes),
+                        _finite(record.get("calibration_s")),
+                    )
+                )
             before = self.conn.total_changes
             self.conn.executemany(
-                f"INSERT OR IGNORE INTO results (run_id, {', '.join(RESULT_FIELDS)}, created) "
-                f"VALUES ({placeholders})",
+                f"INSERT OR IGNORE INTO results ({', '.join(columns)}) VALUES ({placeholders})",
                 rows,
             )
             return self.conn.total_changes - before
+
+    def _node_id(self, record: dict[str, Any], known: dict[tuple, int | None]) -> int | None:
+        """The ``nodes`` row of a node record (added if new; inside a transaction), None for
+        a record without a node name. ``known`` caches the ids of this transaction."""
+        name = record.get("node")
+        if not name:
+            return None
+        cores = record.get("cores")
+        key = (
+            str(name)[:200],
+            str(record.get("cpu") or "")[:200],
+            int(cores) if isinstance(cores, int) and 0 <= cores < 2**31 else 0,
+        )
+        if key not in known:
+            self.conn.execute("INSERT OR IGNORE INTO nodes (name, cpu, cores) VALUES (?,?,?)", key)
+            known[key] = self.conn.execute(
+                "SELECT id FROM nodes WHERE name=? AND cpu=? AND cores=?", key
+            ).fetchone()[0]
+        return known[key]
 
     def failed_results(self, run_id: int, statuses: Sequence[str]) -> list[dict[str, Any]]:
         """``scenario_id`` and ``info`` (parsed) of the run's results with one of ``statuses``."""
@@ -363,15 +442,25 @@ class Store:
 
     def all_results(self, columns: Sequence[str] | None = None) -> list[dict[str, Any]]:
         """Every stored result as stored (``path`` and ``info`` as JSON text, ``success`` 0/1),
-        ``columns`` only where given (plus ``run_id``)."""
-        known = ("run_id", *RESULT_FIELDS, "created")
+        ``columns`` only where given (plus ``run_id``); the node record's fields
+        (``NODE_FIELDS``) are None where a result has none (every result of a database from
+        before schema 3, opened read-only)."""
+        known = ("run_id", *RESULT_FIELDS, "created", *NODE_FIELDS)
         wanted = list(known) if columns is None else ["run_id", *columns]
         unknown = [c for c in wanted if c not in known]
         if unknown:
             raise ValueError(f"unknown result columns {unknown}")
+        recorded = "node_id" in self._columns("results")
+        select = [
+            (f"{_NODE_SQL[c]} AS {c}" if recorded else f"NULL AS {c}")
+            if c in NODE_FIELDS
+            else f"results.{c}"
+            for c in dict.fromkeys(wanted)
+        ]
+        join = " LEFT JOIN nodes ON nodes.id = results.node_id" if recorded else ""
         rows = self.conn.execute(
-            f"SELECT {', '.join(dict.fromkeys(wanted))} FROM results ORDER BY run_id, "
-            "scenario_index"
+            f"SELECT {', '.join(select)} FROM results{join} ORDER BY results.run_id, "
+            "results.scenario_index"
         )
         return [dict(r) for r in rows]
 
@@ -521,6 +610,13 @@ class _Transaction:
             self.conn.execute("COMMIT")
         else:
             self.conn.execute("ROLLBACK")
+
+
+def _finite(value: Any) -> float | None:
+    """``value`` as a finite float, else None."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    return float(value) if math.isfinite(value) else None
 
 
 def default_db() -> str:

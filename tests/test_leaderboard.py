@@ -722,3 +722,116 @@ def test_overview_headline_and_compact_tables(tmp_path: Path):
     assert page.index('id="overview"') < page.index('id="ranking-0"')
     assert page.index("<details><summary>Methods") < page.index('id="s0"')
     assert b"success rate" in (out / "plots" / "overview.svg").read_bytes()
+
+
+#: Two synthetic nodes of different hardware; on "old" every query takes SLOW times longer.
+NODES = {
+    "new": {"node": "new", "cpu": "Fast CPU", "cores": 8, "calibration_s": 0.0005},
+    "old": {"node": "old", "cpu": "Slow CPU", "cores": 4, "calibration_s": 0.0025},
+}
+SLOW = 5.0
+
+
+def _timed_db(path: Path, placement: dict[str, Any], scenarios: int = 200) -> Path:
+    """Planners "a" (1 ms) and "b" (2 ms, so b / a = 2) on every scenario, each query timed on
+    the node ``placement[planner](scenario index)`` names."""
+    rng = np.random.default_rng(3)
+    with Store(path) as store:
+        for name, base_ms in (("a", 1.0), ("b", 2.0)):
+            key = RunKey("timed", "suites/timed.yaml", "71e3d", name, {}, 0, scenarios)
+            run_id = store.open_run(key, {"machine": {"node": "driver", "cpus": 2}})
+            rows = []
+            for i in range(scenarios):
+                node = NODES[placement[name](i)]
+                slow = SLOW if node["node"] == "old" else 1.0
+                rows.append(
+                    {
+                        "scenario_id": f"sc{i:05d}",
+                        "scenario_index": i,
+                        "success": True,
+                        "status": "ok",
+                        "reason": "",
+                        "optimal": 10,
+                        "path_length": 10,
+                        "accuracy": 1.0,
+                        "time_s": base_ms * slow / 1e3 * rng.lognormal(0.0, 0.1),
+                        "expansions": 10,
+                        "samples": 0,
+                        "steps": 0,
+                        "path": None,
+                        "info": {},
+                        "node": node,
+                    }
+                )
+            store.add_results(run_id, rows)
+            store.finish_run(run_id)
+    return path
+
+
+def test_time_comparisons_pair_only_scenarios_timed_on_the_same_node(tmp_path: Path):
+    # Every scenario's planners on one node (what --executor ray does): nothing to flag.
+    half = {p: (lambda i: "old" if i % 2 else "new") for p in ("a", "b")}
+    (section,) = _board(_timed_db(tmp_path / "paired.sqlite", half)).sections
+    time = _comparison(section, "a", "b", "time")
+    assert 1.8 < time.effect.value < 2.2 and time.paired == 200 and time.cross_node == 0
+    t = section.timing
+    assert (t.node_count, t.classes, t.pairs, t.same_node, t.unpaired) == (2, 2, 200, 200, False)
+    assert [(n.node, n.hardware, n.results) for n in t.nodes] == [
+        ("new", "Fast CPU, 8 CPUs", 200),
+        ("old", "Slow CPU, 4 CPUs", 200),
+    ]
+    assert t.nodes[1].calibration_s == pytest.approx(0.0025)
+    assert "time median ms" in leaderboard.ranking_table(section).headers
+    assert "every scenario's planners were timed on the same node" in leaderboard.render_markdown(
+        _board(tmp_path / "paired.sqlite")
+    )
+
+    # b timed apart, half of it on the old node: only the other half pairs with a.
+    apart = {"a": lambda i: "new", "b": lambda i: "old" if i % 2 else "new"}
+    db = _timed_db(tmp_path / "apart.sqlite", apart)
+    out = tmp_path / "board"
+    board = leaderboard.generate(db, out, n_boot=300)
+    (section,) = board.sections
+    time = _comparison(section, "a", "b", "time")
+    assert 1.8 < time.effect.value < 2.2 and time.paired == 100 and time.cross_node == 100
+    t = section.timing
+    assert (t.pairs, t.same_node, t.cross_class, t.unpaired) == (200, 100, 100, True)
+    # Ignoring the nodes, the old node's share would double the ratio: sqrt(SLOW) ~ 2.2 times.
+    with sqlite3.connect(db) as conn:
+        times = conn.execute("SELECT run_id, time_s FROM results ORDER BY run_id, scenario_index")
+        a, b = np.log([t for _, t in times]).reshape(2, 200)
+    assert math.exp(np.mean(b - a)) > 1.8 * time.effect.value
+
+    headers = leaderboard.ranking_table(section).headers
+    assert "time median ms †" in headers and "time p95 ms †" in headers
+    assert "time median ms [95% CI] †" in leaderboard.intervals_table(section).headers
+    cells = {row[0].text: row[1] for row in leaderboard.overview_table(board).rows}
+    assert cells["a"].text.endswith(" ms †")
+    readme, page = (out / "README.md").read_text(), (out / "index.html").read_text()
+    for text in (readme, page):
+        assert "timed on 2 nodes (2 hardware classes)" in text
+        assert "100 of 200 scenario pairs crossed nodes, 100 of them on different hardware" in text
+        assert "the time comparisons use only the 100 pairs timed on the same node" in text
+        assert "100 (100 timed on different nodes: left out)" in text
+        assert "Slow CPU, 4 CPUs" in text
+    comparisons = pd.read_csv(out / "comparisons.csv").set_index("metric")
+    assert comparisons.loc["time", "cross_node"] == 100 and comparisons.loc["time", "paired"] == 100
+    results = pd.read_csv(out / "results" / "timed.csv")
+    b = results[results["planner"] == "b"].set_index("scenario_index")
+    assert list(b.loc[[0, 1], "node"]) == ["new", "old"]
+    assert list(b.loc[[0, 1], "cpu"]) == ["Fast CPU", "Slow CPU"]
+    assert list(b.loc[[0, 1], "cores"]) == [8, 4]
+    assert b.loc[1, "calibration_s"] == pytest.approx(0.0025)
+
+
+def test_results_without_a_node_record_count_on_their_runs_machine(tmp_path: Path):
+    db = write_synthetic_db(tmp_path / "r.sqlite", {"a": Spec(), "b": Spec()}, scenarios=50)
+    (section,) = _board(db).sections
+    t = section.timing
+    assert [(n.node, n.hardware, n.results) for n in t.nodes] == [
+        ("test-host", "unknown CPU, 2 CPUs", 100)
+    ]
+    assert math.isnan(t.nodes[0].calibration_s)
+    assert not t.unpaired and _comparison(section, "a", "b", "time").paired == 50
+    readme = leaderboard.render_markdown(_board(db))
+    assert "· timed on 1 node" in readme and "†" not in readme.split("## synthetic")[1]

@@ -341,3 +341,74 @@ def test_a_database_from_before_movement_models_gains_the_moves_column(tmp_path)
         assert store.runs()[-1]["moves"] == "moore" and run_id == 2
     with Store(db) as again:  # opening it twice adds nothing twice
         assert [r["moves"] for r in again.runs()] == ["4", "moore"]
+
+
+def _schema_before_nodes(version: int) -> str:
+    """The store's schema as it was at ``version`` (1 or 2): no node records, and at 1 no run
+    identity, attempt or training record either."""
+    from gridbench.store import _SCHEMA
+
+    runs = "CREATE TABLE IF NOT EXISTS runs"
+    schema = _SCHEMA.split("CREATE TABLE IF NOT EXISTS nodes")[0] + runs + _SCHEMA.split(runs)[1]
+    schema = schema.replace("    node_id INTEGER REFERENCES nodes(id),\n", "")
+    schema = schema.replace("    calibration_s REAL,\n", "")
+    if version == 1:
+        added = [
+            "planner_identity TEXT NOT NULL DEFAULT '{}'",
+            "attempt INTEGER NOT NULL DEFAULT 0",
+            "train_steps INTEGER",
+            "train_time_s REAL",
+            "weights_path TEXT NOT NULL DEFAULT ''",
+            "moves TEXT NOT NULL DEFAULT '4'",
+        ]
+        for column in added:
+            schema = schema.replace(f"    {column},\n", "")
+        schema = schema.replace("planner_identity, seed, attempt)", "seed)")
+    assert "node_id" not in schema and "nodes" not in schema
+    return schema
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_an_older_database_gains_node_records_and_keeps_its_results(tmp_path, version):
+    from gridbench.leaderboard.load import load
+    from gridbench.store import NODE_FIELDS, RunKey
+
+    db = tmp_path / f"v{version}.sqlite"
+    with sqlite3.connect(db) as conn:
+        conn.executescript(_schema_before_nodes(version))
+        conn.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(version),))
+        conn.execute(
+            "INSERT INTO runs (suite, suite_path, suite_hash, planner, planner_config, seed, "
+            "scenarios, versions, git_commit, machine, started) VALUES ('s', 's.yaml', 'h', "
+            """'astar', '{}', 0, 2, '{}', '', '{"node": "old-host", "cpus": 4}', 0)"""
+        )
+        conn.execute(
+            "INSERT INTO results VALUES (1, 'id0', 0, 1, 'ok', '', 3, 3, 1.0, 0.001, 3, 0, 0, "
+            "NULL, '{}', 0)"
+        )
+    # Read-only (the leaderboard), as it is: no node records; counted on the run's machine.
+    with Store(db, readonly=True) as store:
+        assert store.version == version
+        (row,) = store.all_results(["scenario_id", *NODE_FIELDS])
+        assert [row[f] for f in NODE_FIELDS] == [None] * 4
+    results = load(db)[1]
+    assert list(results["node"]) == ["old-host"] and list(results["cores"]) == [4]
+
+    # Opened for writing: migrated to schema 3, the old result kept without a node record.
+    record = {"node": "n1", "cpu": "Some CPU", "cores": 8, "calibration_s": 0.001}
+    new = {
+        "scenario_id": "id1", "scenario_index": 1, "success": True, "status": "ok",
+        "reason": "", "optimal": 2, "path_length": 2, "accuracy": 1.0, "time_s": 0.002,
+        "expansions": 2, "samples": 0, "steps": 0, "path": None, "info": {}, "node": record,
+    }  # fmt: skip
+    with Store(db) as store:
+        assert store.version == 3
+        run_id = store.open_run(RunKey("s", "s.yaml", "h", "astar", {}, 0, 2), {})
+        assert store.add_results(run_id, [new, {**new, "scenario_id": "id2", "node": record}]) == 2
+    with Store(db) as again:  # opening it twice migrates nothing twice
+        rows = {r["scenario_id"]: r for r in again.all_results(["scenario_id", *NODE_FIELDS])}
+    assert [rows["id0"][f] for f in NODE_FIELDS] == [None] * 4
+    assert [rows["id1"][f] for f in NODE_FIELDS] == ["n1", "Some CPU", 8, 0.001]
+    with sqlite3.connect(db) as conn:
+        assert conn.execute("SELECT value FROM meta").fetchone() == ("3",)
+        assert conn.execute("SELECT COUNT(*) FROM nodes").fetchone() == (1,)

@@ -15,6 +15,10 @@ A result the time or memory limit stopped records which limit did, with its valu
 key ``LIMIT_KEY``): those limits are settings of the run, not of the benchmark, and a rerun under
 other values plans such queries again (see ``gridbench.runner``).
 
+Each result carries its worker's node record (``worker.node_record``: host, CPU, a calibration
+figure measured once per worker before its first query); the failures the driver records carry
+this machine's, without a calibration.
+
 The rest of a batch a dead worker held goes back to the queue, so nothing is lost or run twice.
 Workers come from a ``forkserver`` whose server has imported gridbench once, so replacing one
 is cheap and no worker inherits the driver's threads. Workers die with the driver, however it
@@ -34,7 +38,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -46,6 +50,8 @@ from gridbench.execution.worker import (
     RawResult,
     build_planner,
     failed_batch,
+    hardware,
+    node_record,
     plan_one,
 )
 
@@ -156,9 +162,12 @@ def _serve(conn: Connection) -> None:
             for raw in failed_batch(queries, exc):
                 conn.send(raw)
             continue
+        node = node_record()  # measured once per worker, before its first timed query
         conn.send(_READY)
         for q in queries:
-            conn.send(plan_one(planner, job.planner, q, job.budget, job.seed, job.moves))
+            raw = plan_one(planner, job.planner, q, job.budget, job.seed, job.moves)
+            raw.node = node
+            conn.send(raw)
 
 
 @dataclass
@@ -197,6 +206,23 @@ def _death(process: Any) -> str:
         hint = " (possibly out of memory)" if -code == signal.SIGKILL else ""
         return f"the worker died from {name}{hint}"
     return f"the worker exited with code {code}"
+
+
+#: Several planners' parts of a run: (job, its queries) each (``Executor.run_jobs``).
+Work = Sequence[tuple[PlanJob, Sequence[Query]]]
+
+
+def one_job_at_a_time(
+    run: Callable[[PlanJob, Sequence[Query], int], Iterator[list[RawResult]]],
+    work: Work,
+    batch_size: int,
+) -> Iterator[tuple[int, list[RawResult]]]:
+    """``run`` on each job of ``work`` in turn: ``(job index, results)`` as they arrive. How the
+    local executors plan several jobs: every query on this machine, so there is nothing to
+    pair."""
+    for k, (job, queries) in enumerate(work):
+        for raws in run(job, queries, batch_size):
+            yield k, raws
 
 
 class WorkerPool:
@@ -240,6 +266,10 @@ class WorkerPool:
         for worker in list(self._workers):
             worker.process.join(timeout=max(0.0, deadline - time.monotonic()))
             self._retire(worker, kill=True)
+
+    def run_jobs(self, work: Work, batch_size: int) -> Iterator[tuple[int, list[RawResult]]]:
+        """Plan several jobs one after another (:func:`one_job_at_a_time`)."""
+        return one_job_at_a_time(self.run, work, batch_size)
 
     def run(
         self, job: PlanJob, queries: Sequence[Query], batch_size: int
@@ -336,9 +366,16 @@ class WorkerPool:
         self._retire(worker, kill=kill or worker.process.is_alive())
         self._spawn()
         info = {LIMIT_KEY: limit} if limit else {}
+        node = hardware()  # the worker's machine: this one (its calibration died with it)
         return [
             RawResult(
-                q.index, q.scenario_id, time_s=elapsed, status=status, reason=reason, info=info
+                q.index,
+                q.scenario_id,
+                time_s=elapsed,
+                status=status,
+                reason=reason,
+                info=info,
+                node=node,
             )
             for q in failed
         ]

@@ -4,12 +4,18 @@
 arrive, ``close``, a context manager), so ``run_suite`` drives either one and the driver alone
 writes the database: resume and durability are those of the local executor.
 
-A job is one batch of (planner, scenarios), sent as one Ray task (``plan_task``). Inside the task
-the batch runs in that Ray worker's own ``WorkerPool`` of one process, kept for the life of the
-Ray worker, so every query gets exactly the local executor's hard limits and failure records:
-per-query time limit (``timeout``), memory limit (``memory``), a planner that segfaults or aborts
-(``crash``). The planner is built there by name from the registry, so plugins installed on the
-cluster's nodes work.
+A task (``plan_task``) is one batch of *scenarios* with every planner's queries for them
+(``run_jobs``: batches keyed by scenario, not by planner): the task plans them planner after
+planner in one Ray worker, so every planner's query for a scenario is timed on the same node
+and the leaderboard's paired time comparisons compare planners, never nodes. (A resumed run plans
+only what is missing: a scenario whose other planners were stored before may then be timed on
+another node, which the leaderboard sees in the results' node records and leaves out of its
+time comparisons.) ``run`` is ``run_jobs`` of one job. Inside the task the batch runs in that Ray
+worker's own ``WorkerPool`` of one process, kept for the life of the Ray worker, so every query
+gets exactly the local executor's hard limits and failure records: per-query time limit
+(``timeout``), memory limit (``memory``), a planner that segfaults or aborts (``crash``). The
+planners are built there by name from the registry, so plugins installed on the cluster's nodes
+work.
 
 With ``isolate=False`` (``--executor ray --in-process``) the batch runs in the Ray worker process
 itself (``worker.plan_batch``): no relay through a second process, so throughput is that of the
@@ -20,13 +26,15 @@ only by the watchdog below (its batch recorded as ``timeout``).
 What Ray itself can lose is handled here, in the driver:
 
 - a Ray worker or node that dies mid-task (``WorkerCrashedError``, ``NodeDiedError``, lost
-  objects, Ray's out-of-memory killer): the whole batch is submitted once more; if that fails
-  too, its queries are recorded as ``crash`` (``memory`` for Ray's OOM killer). A task returns
-  its batch's results all at once, so a failed task has delivered nothing and a retried query
-  is never stored twice;
+  objects, Ray's out-of-memory killer): the whole batch is submitted once more (every planner's
+  part of it, so they stay together on one node); if that fails too, each planner's part is
+  submitted once more on its own (so that a planner that kills its Ray worker loses only its own
+  queries), and a part that fails again has its queries recorded as ``crash`` (``memory`` for
+  Ray's OOM killer). A task returns its batch's results all at once, so a failed task has
+  delivered nothing and a retried query is never stored twice;
 - a task that outlives every limit the inner pool enforces (a stuck node): after ``WATCHDOG``
-  times its worst case it is cancelled with ``ray.cancel(force=True)``, retried once, then
-  recorded as ``timeout``;
+  times its worst case it is cancelled with ``ray.cancel(force=True)``, retried as a dead
+  task is, then recorded as ``timeout``;
 - an exception in the task itself (say gridbench cannot be imported on a node): its queries are
   recorded as ``error`` with the message, without retrying what would fail the same way.
 
@@ -45,7 +53,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gridbench.errors import GridbenchError
-from gridbench.execution.pool import Limits, WorkerPool
+from gridbench.execution.pool import Limits, Work, WorkerPool
 from gridbench.execution.worker import PlanJob, Query, RawResult, plan_batch
 
 #: How to get Ray, said wherever it is missing.
@@ -124,36 +132,70 @@ def start_ray(address: str | None, cpus: int | None = None) -> bool:
 # In a Ray worker process: its one isolated planner process, reused by every task it runs.
 _INNER: dict[str, Any] = {}
 
+#: What a task plans: per job, the job and its queries for the task's scenarios.
+Parts = Sequence[tuple[PlanJob, Sequence[Query]]]
 
-def plan_task(job: PlanJob, queries: Sequence[Query], limits: Limits) -> list[RawResult]:
-    """The body of one Ray task: plan ``queries`` under ``limits``; one RawResult per query."""
+
+def plan_task(parts: Parts, limits: Limits) -> list[list[RawResult]]:
+    """The body of one Ray task: plan each part's queries under ``limits``, one part (planner)
+    after another in this Ray worker's isolated process; one list of RawResult per part."""
     pool = _INNER.get("pool")
     if pool is None or _INNER.get("limits") != limits:
         if pool is not None:
             pool.close()
         pool = _INNER["pool"] = WorkerPool(1, limits)
         _INNER["limits"] = limits
-    results: list[Any] = []
-    for raws in pool.run(job, queries, len(queries)):
-        results.extend(raws)
-    return results
+    out = []
+    for job, queries in parts:
+        results: list[Any] = []
+        for raws in pool.run(job, queries, len(queries)):
+            results.extend(raws)
+        out.append(results)
+    return out
 
 
-def plan_batch_task(job: PlanJob, queries: Sequence[Query]) -> list[RawResult]:
-    """The body of one Ray task without isolation: ``worker.plan_batch`` in the Ray worker."""
-    return plan_batch(job, queries)
+def plan_batch_task(parts: Parts) -> list[list[RawResult]]:
+    """The body of one Ray task without isolation: ``worker.plan_batch`` of each part in the
+    Ray worker."""
+    return [plan_batch(job, queries) for job, queries in parts]
 
 
 @dataclass
 class _Batch:
-    queries: list[Any]
+    """One task's work: ``(job index, queries)`` per job, all for the same scenarios."""
+
+    parts: list[tuple[int, list[Any]]]
     attempts: int = 0
     since: float = 0.0
     failures: list[str] = field(default_factory=list)
 
 
+def scenario_batches(work: Work, batch_size: int) -> list[_Batch]:
+    """``work`` cut into batches of whole scenarios (every job's query for a scenario in the
+    same batch), each of about ``batch_size`` queries (at least one scenario), in scenario
+    order."""
+    by_scenario: dict[int, list[tuple[int, Any]]] = {}
+    for k, (_, queries) in enumerate(work):
+        for q in queries:
+            by_scenario.setdefault(q.index, []).append((k, q))
+    batches: list[_Batch] = []
+    current: dict[int, list[Any]] = {}
+    size = 0
+    for _, queries in sorted(by_scenario.items()):
+        if current and size + len(queries) > batch_size:
+            batches.append(_Batch(sorted(current.items())))
+            current, size = {}, 0
+        for k, q in queries:
+            current.setdefault(k, []).append(q)
+        size += len(queries)
+    if current:
+        batches.append(_Batch(sorted(current.items())))
+    return batches
+
+
 class RayPool:
-    """Ray tasks that plan batches of queries, ``workers`` of them running at a time.
+    """Ray tasks that plan batches of scenarios (every job's queries for them: ``run_jobs``),
+    ``workers`` of them running at a time.
 
     ``address`` is a running cluster's (``ray start --head`` prints it; ``"auto"`` finds one
     started on this machine); without it a local instance with ``workers`` CPUs (default: all)
@@ -203,16 +245,22 @@ class RayPool:
         self, job: PlanJob, queries: Sequence[Query], batch_size: int
     ) -> Iterator[list[RawResult]]:
         """Plan every query; yields lists of RawResult as tasks finish (completion order)."""
+        for _, raws in self.run_jobs([(job, queries)], batch_size):
+            yield raws
+
+    def run_jobs(self, work: Work, batch_size: int) -> Iterator[tuple[int, list[RawResult]]]:
+        """Plan every job's queries in tasks of whole scenarios (:func:`scenario_batches`, about
+        ``batch_size`` queries each), so that every job's query for one scenario is timed on
+        the same node; yields ``(job index, results)`` as tasks finish (completion order)."""
         ray = self._ray
-        budget = job.budget
-        todo: deque[_Batch] = deque(
-            _Batch(list(queries[i : i + batch_size])) for i in range(0, len(queries), batch_size)
-        )
+        jobs = [job for job, _ in work]
+        todo: deque[_Batch] = deque(scenario_batches(work, batch_size))
         rest = (self.limits,) if self.isolate else ()
 
         def allowance(batch: _Batch) -> float:
-            worst = self.limits.build_timeout_s + len(batch.queries) * self.limits.deadline_s(
-                budget
+            worst = sum(
+                self.limits.build_timeout_s + len(queries) * self.limits.deadline_s(jobs[k].budget)
+                for k, queries in batch.parts
             )
             return WATCHDOG * IN_FLIGHT * worst
 
@@ -222,28 +270,30 @@ class RayPool:
                     batch = todo.popleft()
                     batch.attempts += 1
                     batch.since = time.monotonic()
-                    self._inflight[self._task.remote(job, batch.queries, *rest)] = batch
+                    parts = [(jobs[k], queries) for k, queries in batch.parts]
+                    self._inflight[self._task.remote(parts, *rest)] = batch
                 ready, _ = ray.wait(list(self._inflight), num_returns=1, timeout=POLL_S)
-                arrived: list[Any] = []
+                arrived: list[tuple[int, list[Any]]] = []
                 for ref in ready:
                     batch = self._inflight.pop(ref)
                     try:
-                        arrived.extend(ray.get(ref))
+                        results = ray.get(ref)
+                        jobs_of = [k for k, _ in batch.parts]
+                        arrived += list(zip(jobs_of, results, strict=True))
                     except ray.exceptions.RayTaskError as exc:
-                        arrived.extend(self._failed(batch, "error", _task_error(exc), retry=False))
+                        arrived += self._failed(batch, "error", _task_error(exc), retry=False)
                     except ray.exceptions.OutOfMemoryError as exc:
-                        arrived.extend(self._failed(batch, "memory", ray_error(exc), todo=todo))
+                        arrived += self._failed(batch, "memory", ray_error(exc), todo=todo)
                     except ray.exceptions.RayError as exc:
-                        arrived.extend(self._failed(batch, "crash", ray_error(exc), todo=todo))
+                        arrived += self._failed(batch, "crash", ray_error(exc), todo=todo)
                 now = time.monotonic()
                 for ref, batch in list(self._inflight.items()):
                     if now - batch.since > allowance(batch):
                         ray.cancel(ref, force=True)
                         del self._inflight[ref]
                         reason = f"the Ray task did not finish within {allowance(batch):.0f} s"
-                        arrived.extend(self._failed(batch, "timeout", reason, todo=todo))
-                if arrived:
-                    yield arrived
+                        arrived += self._failed(batch, "timeout", reason, todo=todo)
+                yield from arrived
         finally:
             # Stopped early (Ctrl-C, an error in the driver): nothing may keep running.
             self._cancel_all()
@@ -255,17 +305,24 @@ class RayPool:
         reason: str,
         todo: deque[_Batch] | None = None,
         retry: bool = True,
-    ) -> list[Any]:
-        """Requeue ``batch`` if it may be retried (returns nothing), else its failed results."""
+    ) -> list[tuple[int, list[Any]]]:
+        """Requeue ``batch`` if it may be retried (returns nothing), else its failed results,
+        per job. A batch of several jobs that failed on every attempt is split instead, each
+        job's part planned once more alone: a planner that takes its Ray worker down then loses
+        only its own queries, not the other planners' of the same scenarios."""
         batch.failures.append(reason)
         if retry and todo is not None and batch.attempts <= RETRIES:
             todo.appendleft(batch)
             return []
+        if retry and todo is not None and len(batch.parts) > 1:
+            for part in reversed(batch.parts):
+                todo.appendleft(_Batch([part], attempts=RETRIES, failures=list(batch.failures)))
+            return []
         if len(batch.failures) > 1:
             reason = f"{reason} (attempt {len(batch.failures)}; first: {batch.failures[0]})"
         return [
-            RawResult(q.index, q.scenario_id, status=status, reason=reason[:500])
-            for q in batch.queries
+            (k, [RawResult(q.index, q.scenario_id, status=status, reason=reason[:500]) for q in qs])
+            for k, qs in batch.parts
         ]
 
 

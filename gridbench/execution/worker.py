@@ -1,13 +1,23 @@
 """Worker-side code: what runs where a planner runs (a worker process, a Ray task, or the driver
 with ``--in-process``). It builds planners by name through the registry, plans queries and times
 ``plan()``; it never grades a path (the driver does, in ``gridbench.runner``).
+
+Every result says where it was timed (``RawResult.node``, :func:`node_record`): the node's name
+(its hostname, or ``$GRIDBENCH_NODE``), its hardware (CPU model and logical CPUs: the hardware
+class) and a calibration figure, the median time of a fixed pure-Python search, measured once
+per worker process before its first query and never inside a timed ``plan()``. The leaderboard
+pairs planning times only where both were timed on the same node.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import platform
+import statistics
 import time
 import zlib
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -64,6 +74,82 @@ class RawResult:
     status: str = ""
     reason: str = ""
     failure: str = ""
+    #: Where it was timed (:func:`node_record`); empty where nothing reported it (a Ray task
+    #: lost with its node).
+    node: dict[str, Any] = field(default_factory=dict)
+
+
+#: Names this machine's node in the records of the queries it plans, instead of its hostname:
+#: for hosts whose name changes between starts (containers) or several Ray nodes on one host.
+NODE_ENV = "GRIDBENCH_NODE"
+#: Timed rounds of the calibration search (and one untimed round before them).
+CALIBRATION_ROUNDS = 5
+#: The calibration search's grid side: about 1 ms a round on a 2020s server core.
+_CALIBRATION_SIDE = 40
+
+
+def hardware() -> dict[str, Any]:
+    """This machine's node name (``$GRIDBENCH_NODE`` or the hostname), CPU model and logical
+    CPUs: what a result's node record holds besides the calibration."""
+    return {
+        "node": os.environ.get(NODE_ENV) or platform.node() or "unknown",
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count() or 0,
+    }
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                if key.strip() in ("model name", "Model", "Hardware") and value.strip():
+                    return value.strip()[:200]
+    except OSError:  # not Linux
+        pass
+    return (platform.processor() or platform.machine() or "unknown")[:200]
+
+
+def _calibration_search(side: int = _CALIBRATION_SIDE) -> int:
+    """A breadth-first search over a fixed ``side`` x ``side`` grid in pure Python (the
+    interpreter work of a simple planner); returns the cells it reached."""
+    blocked = [[(r * 7 + c * 13) % 11 == 0 for c in range(side)] for r in range(side)]
+    dist = [[-1] * side for _ in range(side)]
+    dist[0][0] = 0
+    todo = deque([(0, 0)])
+    while todo:
+        r, c = todo.popleft()
+        d = dist[r][c] + 1
+        for rr, cc in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+            if 0 <= rr < side and 0 <= cc < side and not blocked[rr][cc] and dist[rr][cc] < 0:
+                dist[rr][cc] = d
+                todo.append((rr, cc))
+    return sum(x >= 0 for row in dist for x in row)
+
+
+def calibrate(rounds: int = CALIBRATION_ROUNDS) -> float:
+    """The median wall time in seconds of :func:`_calibration_search` over ``rounds`` rounds
+    (after one untimed round): a figure of how fast this process runs, about 6 ms in all."""
+    _calibration_search()
+    times = []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        _calibration_search()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+_NODE: dict[str, Any] = {}
+
+
+def node_record() -> dict[str, Any]:
+    """Where this process plans: :func:`hardware` and ``calibration_s`` (:func:`calibrate`),
+    measured on the first call in each process (so a forked worker measures itself; again if
+    ``$GRIDBENCH_NODE`` changed) and then reused; call it before timing anything."""
+    key = (os.getpid(), os.environ.get(NODE_ENV))
+    if _NODE.get("key") != key:
+        _NODE.update(record={**hardware(), "calibration_s": calibrate()}, key=key)
+    return _NODE["record"]
 
 
 def query_rng(seed: int, planner: str, index: int) -> np.random.Generator:
@@ -180,10 +266,19 @@ def plan_batch(job: PlanJob, queries: Sequence[Query]) -> list[RawResult]:
         planner = build_planner(job)
     except Exception as exc:  # a planner that cannot be built fails its queries, not the run
         return failed_batch(queries, exc)
-    return [plan_one(planner, job.planner, q, job.budget, job.seed, job.moves) for q in queries]
+    node = node_record()
+    results = []
+    for q in queries:
+        raw = plan_one(planner, job.planner, q, job.budget, job.seed, job.moves)
+        raw.node = node
+        results.append(raw)
+    return results
 
 
 def failed_batch(queries: Sequence[Query], exc: BaseException) -> list[RawResult]:
     """The results of a batch whose planner could not be built."""
     reason = f"cannot build planner: {first_line(exc)}"
-    return [RawResult(q.index, q.scenario_id, status="error", reason=reason) for q in queries]
+    node = hardware()
+    return [
+        RawResult(q.index, q.scenario_id, status="error", reason=reason, node=node) for q in queries
+    ]

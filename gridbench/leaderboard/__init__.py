@@ -10,8 +10,9 @@ one self-contained HTML page, all read from the results database.
                      learners' training curves where the database holds them
     runs.jsonl       one line per run: its provenance (versions, commit, machine, suite hash, seed,
                      planner identity, training record)
-    results/*.csv    per section, one row per (run, scenario): the results behind every number
-                     (paths stay in the database; each file small enough to diff)
+    results/*.csv    per section, one row per (run, scenario): the results behind every number,
+                     each with the node that timed it (paths stay in the database; each file
+                     small enough to diff)
     failures.csv     per run, each failure status and reason with its count
     summary.csv      one row per (suite, run): every statistic with its interval
     comparisons.csv  one row per (suite, pair of planners, metric)
@@ -50,6 +51,17 @@ intervals. The bootstrap is seeded from ``--seed``, so the same database always 
 page. Comparisons are paired on ``scenario_id``: success by McNemar's exact test (effect:
 difference of success rates), accuracy by a paired bootstrap of the mean difference on scenarios
 both solved, planning time by a paired bootstrap of the geometric mean of per-scenario time ratios.
+
+Nodes: every result records the node that timed it (host name or ``$GRIDBENCH_NODE``, CPU model,
+logical CPUs, and its worker's calibration figure; see :mod:`gridbench.execution.worker`). Each
+section's header line says how many nodes and hardware classes (CPU model and logical CPUs)
+timed it, and its provenance lists them. Time comparisons pair only the scenarios both entries
+were timed on on the same node (the table gives, per comparison, how many it left out); where
+some scenario's entries were timed on different nodes, the time columns (and the overview's
+cell) carry a † and a note under the ranking says how many scenario pairs crossed nodes and
+hardware classes, since medians then compare the nodes as well as the planners.
+``--executor ray`` plans every planner's query for a scenario on one node, so a sweep run there
+in one go crosses none.
 
 Both pages open with an overview (planners as rows, suites as columns: success rate and median
 planning time, the planners ranked first in bold, ``—`` where a learner is not trained for the
@@ -94,6 +106,7 @@ from gridbench.leaderboard.model import (
     Entry,
     Leaderboard,
     Section,
+    Timing,
     Untrained,
     build,
     provenance,
@@ -115,6 +128,7 @@ from gridbench.leaderboard.tables import (
     intervals_table,
     markdown_table,
     md_escape,
+    nodes_table,
     overview_table,
     provenance_table,
     ranking_table,
@@ -134,6 +148,7 @@ __all__ = [
     "Leaderboard",
     "Section",
     "Table",
+    "Timing",
     "Untrained",
     "build",
     "check_output",
@@ -147,6 +162,7 @@ __all__ = [
     "make_plots",
     "markdown_table",
     "md_escape",
+    "nodes_table",
     "overview_table",
     "plot_file",
     "provenance",

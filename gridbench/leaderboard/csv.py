@@ -1,6 +1,8 @@
 """The leaderboard's numbers as CSV frames and files: summary.csv (one row per run), comparisons.csv
-(one row per pair and metric), failures.csv (each failure reason of a run with its count) and
-results/<section>.csv (one row per run and scenario: the results behind every number)."""
+(one row per pair and metric; ``cross_node``: for time, the scenarios both timed on different
+nodes, left out), failures.csv (each failure reason of a run with its count) and
+results/<section>.csv (one row per run and scenario: the results behind every number, each with
+the node that timed it: ``node``, ``cpu``, ``cores``, ``calibration_s``)."""
 
 from __future__ import annotations
 
@@ -93,6 +95,7 @@ def comparisons_frame(board: Leaderboard) -> pd.DataFrame:
             "p_value": c.p_value,
             "verdict": c.verdict,
             "test": c.test,
+            "cross_node": c.cross_node,
         }
         for s in board.sections
         for c in s.comparisons

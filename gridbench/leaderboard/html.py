@@ -17,6 +17,7 @@ from gridbench.leaderboard.tables import (
     INTRO,
     METHODS_SUMMARY,
     NO_ENTRIES,
+    NODES_NOTE,
     OVERVIEW_ALT,
     OVERVIEW_NOTE,
     SEARCH_NOTE,
@@ -26,12 +27,15 @@ from gridbench.leaderboard.tables import (
     headline,
     intervals_table,
     moves_text,
+    nodes_table,
     overview_table,
     planners_text,
     provenance_table,
     ranking_table,
     scenarios_text,
     search_table,
+    timing_note,
+    timing_text,
     untrained_table,
 )
 from gridbench.safe_text import printable
@@ -148,12 +152,15 @@ def render_html(board: Leaderboard) -> str:
             parts.append(f'<p class="headline">{headline(s, _text)}</p>')
         parts += [
             f"<p><code>{_text(s.suite_path)}</code> · hash {_text(s.suite_hash)} · seed {s.seed} · "
-            f"{h(moves_text(s))} · {h(scenarios_text(s))} · {h(planners_text(s))}</p>",
+            f"{h(moves_text(s))} · {h(scenarios_text(s))} · {h(planners_text(s))} · "
+            f"{h(timing_text(s))}</p>",
             "<h3>Ranking</h3>",
         ]
         if s.entries:
+            note = timing_note(s)
             parts += [
                 html_table(ranking_table(s), f"ranking-{k}"),
+                *([f'<p class="note timing">{h(note)}</p>'] if note else []),
                 f"<details><summary>{h(INTERVALS_SUMMARY)}</summary>",
                 html_table(intervals_table(s), f"intervals-{k}"),
                 "</details>",
@@ -190,8 +197,13 @@ def render_html(board: Leaderboard) -> str:
         parts += [
             "<details><summary>Provenance</summary>",
             html_table(provenance_table(s), f"provenance-{k}"),
-            "</details></section>",
         ]
+        if s.timing is not None and s.timing.nodes:
+            parts += [
+                f'<p class="note">{h(NODES_NOTE)}</p>',
+                html_table(nodes_table(s), f"nodes-{k}"),
+            ]
+        parts.append("</details></section>")
     parts += [f"<script>{_JS}</script>", "</body></html>", ""]
     return "\n".join(parts)
 

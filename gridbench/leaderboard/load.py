@@ -1,5 +1,11 @@
 """The leaderboard's input: runs, results and learning curves, read through :mod:`gridbench.store`
-(opened read-only) into pandas frames."""
+(opened read-only) into pandas frames.
+
+Each result comes with the node that timed it (``node``, ``cpu``, ``cores``, ``calibration_s``:
+:data:`gridbench.store.NODE_FIELDS`). A result stored without a node record (before the store
+recorded nodes, or a query no worker answered for) is taken as timed on its run's machine (the
+driver's, where a local run plans), with that machine's CPU count and an unknown CPU model.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from gridbench.errors import GridbenchError
-from gridbench.store import RESULT_FIELDS, Store
+from gridbench.store import NODE_FIELDS, RESULT_FIELDS, Store
 
 #: The runs columns the leaderboard reads, with the value a database from before a column
 #: existed stands for (schema 1 has no identity, attempt or training record; databases from
@@ -50,9 +56,10 @@ def load(db: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | Non
         raise GridbenchError(f"{db}: no such results database")
     with Store(path, readonly=True) as store:
         runs = store.runs()
-        results = store.all_results([*RESULT_COLUMNS, "info"])
+        results = store.all_results([*RESULT_COLUMNS, *NODE_FIELDS, "info"])
         curves = store.training_curves()
-    return _runs(runs), _results(results), _curves(db, curves)
+    runs_frame = _runs(runs)
+    return runs_frame, _with_nodes(_results(results), runs_frame), _curves(db, curves)
 
 
 def _runs(rows: list[dict]) -> pd.DataFrame:
@@ -72,12 +79,32 @@ def _runs(rows: list[dict]) -> pd.DataFrame:
 
 
 def _results(rows: list[dict]) -> pd.DataFrame:
-    df = pd.DataFrame.from_records(rows, columns=["run_id", *RESULT_COLUMNS, "info"])
+    df = pd.DataFrame.from_records(rows, columns=["run_id", *RESULT_COLUMNS, *NODE_FIELDS, "info"])
     infos = [_json_dict(text) for text in df.pop("info")]
     for k in INFO_KEYS:
         df[k] = pd.to_numeric(pd.Series([i.get(k) for i in infos], dtype=object), errors="coerce")
     df["success"] = df["success"].astype(bool)
     return df
+
+
+def _with_nodes(results: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """``results`` with every node record filled: where a result has none, its run's machine
+    (``runs.machine``: name and CPUs; the CPU model unknown, an empty string)."""
+    machines = {int(r): _json_dict(m) for r, m in zip(runs["run_id"], runs["machine"], strict=True)}
+    missing = results["node"].isna()
+    if missing.any():
+        own = [machines.get(int(r), {}) for r in results.loc[missing, "run_id"]]
+        results.loc[missing, "node"] = [str(m.get("node") or "unknown") for m in own]
+        results.loc[missing, "cores"] = [_int(m.get("cpus")) for m in own]
+    results["cpu"] = results["cpu"].fillna("").astype(str)
+    results["cores"] = pd.to_numeric(results["cores"], errors="coerce").fillna(0).astype(int)
+    results["node"] = results["node"].astype(str)
+    results["calibration_s"] = pd.to_numeric(results["calibration_s"], errors="coerce")
+    return results
+
+
+def _int(value: object) -> int:
+    return value if isinstance(value, int) and not isinstance(value, bool) else 0
 
 
 def _json_dict(text: object) -> dict:

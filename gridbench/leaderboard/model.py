@@ -4,6 +4,13 @@ The numbers come from :mod:`gridbench.stats`: an entry's statistics are the ``gr
 summary of its results (:func:`~gridbench.stats.summarize_arrays`: same seed, same numbers);
 the comparisons of a section share one resample of its scenarios
 (:func:`~gridbench.stats.compare_pairs`).
+
+Planning times are compared only where they were measured on the same node: a time comparison
+of two entries pairs the scenarios both were timed on *on one node* (each result's node record,
+:mod:`.load`), and :class:`Timing` says how many nodes and hardware classes (CPU model and
+logical CPUs) timed a section and how many scenario pairs crossed nodes. ``--executor ray``
+plans every planner's query for a scenario on one node, so a fresh sweep crosses none; results
+of separate sweeps on different machines do, and the tables flag their time columns.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ COUNTERS = {
     "train_time_s": "training time / query s",
 }
 _PLANNER_COUNTERS = ("expansions", "samples", "steps")
+_NAN = float("nan")
 
 
 @dataclass
@@ -97,6 +105,8 @@ class Comparison:
     verdict: str
     test: str
     p_value: float | None = None
+    #: Time only: scenarios both timed, but on different nodes, left out of the comparison.
+    cross_node: int = 0
 
 
 @dataclass
@@ -123,6 +133,39 @@ class SearchEfficiency:
 
 
 @dataclass
+class NodeRow:
+    """A node that timed some of a section's queries, with one of its hardware classes."""
+
+    node: str
+    hardware: str  # CPU model and logical CPUs
+    results: int  # the section's results with a planning time from it
+    calibration_s: float  # median of those results' calibration figures (NaN: none recorded)
+
+
+@dataclass
+class Timing:
+    """Where a section's planning times come from: its nodes and hardware classes, and how
+    many (scenario, pair of entries) both timed were timed on one node (what the time
+    comparisons use) or on different ones, and of those on different hardware classes."""
+
+    nodes: list[NodeRow]
+    classes: int
+    pairs: int
+    same_node: int
+    cross_class: int
+
+    @property
+    def unpaired(self) -> bool:
+        """Some scenario's entries were timed on different nodes: medians and p95 then compare
+        the nodes as well as the planners (flagged beside the time columns)."""
+        return self.same_node < self.pairs
+
+    @property
+    def node_count(self) -> int:
+        return len({n.node for n in self.nodes})
+
+
+@dataclass
 class Section:
     """The leaderboard of one set of scenarios (a suite name and hash)."""
 
@@ -145,6 +188,8 @@ class Section:
     moves: str = "4"
     #: Expansions and path lengths against a reference search, where one ran on the suite.
     search: SearchEfficiency | None = None
+    #: Where its planning times come from (None without ranked entries).
+    timing: Timing | None = None
 
 
 @dataclass
@@ -217,13 +262,16 @@ def _slug(text: str, taken: set[str]) -> str:
 @dataclass(frozen=True)
 class _Matrices:
     """A section's results as (scenario x run) arrays: one row per scenario (the union over its
-    runs, in suite order), one column per run, NaN where a run has no result."""
+    runs, in suite order), one column per run, NaN where a run has no result (``""`` in
+    ``node`` and ``hardware``: the node that timed it and that node's hardware class)."""
 
     ids: np.ndarray
     present: np.ndarray
     success: np.ndarray
     accuracy: np.ndarray
     time_s: np.ndarray
+    node: np.ndarray
+    hardware: np.ndarray
 
     @classmethod
     def of(cls, res: pd.DataFrame, run_ids: list[int]) -> _Matrices:
@@ -231,9 +279,16 @@ class _Matrices:
         ids = scen.sort_values(["scenario_index", "scenario_id"], kind="mergesort")["scenario_id"]
         ids = ids.to_numpy()
 
+        def table(column: str, values: pd.Series | None = None) -> pd.DataFrame:
+            frame = res if values is None else res.assign(**{column: values})
+            wide = frame.pivot(index="scenario_id", columns="run_id", values=column)
+            return wide.reindex(index=ids, columns=run_ids)
+
         def wide(column: str) -> np.ndarray:
-            table = res.pivot(index="scenario_id", columns="run_id", values=column)
-            return table.reindex(index=ids, columns=run_ids).to_numpy(dtype=float)
+            return table(column).to_numpy(dtype=float)
+
+        def labels(column: str, values: pd.Series) -> np.ndarray:
+            return table(column, values).fillna("").to_numpy(dtype=str)
 
         return cls(
             ids=ids,
@@ -241,7 +296,45 @@ class _Matrices:
             success=np.nan_to_num(wide("success")) > 0.5,
             accuracy=wide("accuracy"),
             time_s=wide("time_s"),
+            node=labels("node", res["node"]),
+            hardware=labels("hardware", hardware_class(res)),
         )
+
+    @property
+    def timed(self) -> np.ndarray:
+        """Where a result has a planning time the time comparisons can use (finite, > 0)."""
+        with np.errstate(invalid="ignore"):
+            return self.present & np.isfinite(self.time_s) & (self.time_s > 0)
+
+
+def hardware_class(res: pd.DataFrame) -> pd.Series:
+    """Each result's hardware class: its node's CPU model and logical CPUs."""
+    cpu = res["cpu"].where(res["cpu"] != "", "unknown CPU")
+    return cpu + ", " + res["cores"].astype(str) + " CPUs"
+
+
+def _timing(res: pd.DataFrame, mx: _Matrices, pairs: list[tuple[int, int]]) -> Timing:
+    """Where ``res`` (a section's ranked results; ``mx`` its matrices) was timed, and how the
+    columns ``pairs`` of ``mx`` pair on nodes."""
+    timed = res[np.isfinite(res["time_s"].to_numpy(dtype=float))]
+    timed = timed.assign(hardware=hardware_class(timed))
+    nodes = [
+        NodeRow(
+            str(node),
+            str(hardware),
+            len(rows),
+            float(rows["calibration_s"].median()) if rows["calibration_s"].notna().any() else _NAN,
+        )
+        for (node, hardware), rows in timed.groupby(["node", "hardware"], sort=True)
+    ]
+    ok = mx.timed
+    both = same = cross_class = 0
+    for i, j in pairs:
+        b = ok[:, i] & ok[:, j]
+        both += int(b.sum())
+        same += int((b & (mx.node[:, i] == mx.node[:, j])).sum())
+        cross_class += int((b & (mx.hardware[:, i] != mx.hardware[:, j])).sum())
+    return Timing(nodes, len({n.hardware for n in nodes}), both, same, cross_class)
 
 
 def _shown_counters(res: pd.DataFrame) -> list[str]:
@@ -333,6 +426,7 @@ def _section(
     ranked = rank(entries)
     comparisons: list[Comparison] = []
     times: dict[str, np.ndarray] = {}
+    timing = None
     if res is not None:
         mx = _Matrices.of(res, run_ids)
         column = {r: k for k, r in enumerate(run_ids)}
@@ -340,6 +434,8 @@ def _section(
         times = {
             e.label: mx.time_s[mx.present[:, column[e.run_id]], column[e.run_id]] for e in ranked
         }
+        pairs = [(column[a.run_id], column[b.run_id]) for a, b in _pairs(ranked)]
+        timing = _timing(res, mx, pairs)
     return Section(
         suite=suite,
         suite_hash=suite_hash,
@@ -357,6 +453,7 @@ def _section(
         untrained=untrained,
         moves=str(first["moves"]),
         search=None if res is None else _search_efficiency(ranked, ranked_runs, res, seed, n_boot),
+        timing=timing,
     )
 
 
@@ -561,25 +658,32 @@ def _split(members: list[Entry], level: int) -> list[list[Entry]]:
     return out
 
 
+def _pairs(ranked: list[Entry]) -> list[tuple[Entry, Entry]]:
+    """Every pair of entries, a above b in rank order."""
+    return [(a, b) for i, a in enumerate(ranked) for b in ranked[i + 1 :]]
+
+
 def compare(
     ranked: list[Entry], column: dict[int, int], mx: _Matrices, seed: int, n_boot: int
 ) -> list[Comparison]:
-    """Every pair (a above b in rank order), on success, accuracy and planning time."""
-    pairs = [(a, b) for i, a in enumerate(ranked) for b in ranked[i + 1 :]]
+    """Every pair (a above b in rank order), on success, accuracy and planning time; time on
+    the scenarios both were timed on on the same node (``mx.node``) only."""
+    pairs = _pairs(ranked)
     if not pairs:
         return []
+    columns = [(column[a.run_id], column[b.run_id]) for a, b in pairs]
     # Every pair of the section shares one resample of its scenarios: the bootstrap is paired.
     counts = stats.scenario_resample(len(mx.ids), n_boot, seed)
     tests = stats.compare_pairs(
-        counts,
-        [(column[a.run_id], column[b.run_id]) for a, b in pairs],
-        mx.present,
-        mx.success,
-        mx.accuracy,
-        mx.time_s,
+        counts, columns, mx.present, mx.success, mx.accuracy, mx.time_s, timed_on=mx.node
     )
+    timed = mx.timed
+    cross = [
+        int((timed[:, i] & timed[:, j] & (mx.node[:, i] != mx.node[:, j])).sum())
+        for i, j in columns
+    ]
     out = []
-    for (a, b), t in zip(pairs, tests, strict=True):
+    for (a, b), t, crossed in zip(pairs, tests, cross, strict=True):
         significant = t.significant
         mcnemar = (
             f"McNemar exact p {_p_text(t.mcnemar.p_value)} "
@@ -604,6 +708,7 @@ def compare(
                     verdict,
                     how,
                     p_value,
+                    cross_node=crossed if metric == "time" else 0,
                 )
             )
     return out
@@ -611,7 +716,7 @@ def compare(
 
 _HOW = {
     "accuracy": "paired bootstrap of the mean difference (both solved)",
-    "time": "paired bootstrap of the geometric mean time ratio",
+    "time": "paired bootstrap of the geometric mean time ratio (timed on the same node)",
 }
 
 

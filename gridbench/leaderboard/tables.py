@@ -175,13 +175,67 @@ def _name_cells(section: Section, e: Entry) -> list[Cell]:
     return [Cell(e.label)]
 
 
+#: The mark beside the time columns of a section whose scenarios' planners were not all timed
+#: on the same node (:attr:`.model.Timing.unpaired`); :func:`timing_note` explains it.
+UNPAIRED_MARK = "†"
+
+
+def _unpaired(section: Section) -> bool:
+    return section.timing is not None and section.timing.unpaired
+
+
+def _time_headers(section: Section, suffix: str = "") -> list[str]:
+    mark = f" {UNPAIRED_MARK}" if _unpaired(section) else ""
+    return [f"time median ms{suffix}{mark}", f"time p95 ms{suffix}{mark}"]
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n:,} {word}{'' if n == 1 else 'es' if word.endswith('s') else 's'}"
+
+
+def timing_text(section: Section) -> str:
+    """Where the section's planning times come from, for its header line: ``timed on 1 node``,
+    ``timed on 2 nodes (1 hardware class)``."""
+    t = section.timing
+    if t is None or not t.nodes:
+        return "no planning times"
+    text = f"timed on {_plural(t.node_count, 'node')}"
+    return text if t.node_count == 1 else f"{text} ({_plural(t.classes, 'hardware class')})"
+
+
+def timing_note(section: Section) -> str:
+    """What the time columns and comparisons of a section timed on several nodes rest on
+    ("" for one node): every scenario's planners on one node, or the mark's explanation."""
+    t = section.timing
+    if t is None or t.node_count <= 1:
+        return ""
+    where = f"{_plural(t.node_count, 'node')} of {_plural(t.classes, 'hardware class')}"
+    if not t.pairs:
+        return f"Planning times come from {where} (see Provenance)."
+    if not t.unpaired:
+        return (
+            f"Planning times come from {where} (see Provenance); every scenario's planners were "
+            f"timed on the same node, so all {t.pairs:,} scenario pairs of the time comparisons "
+            "are paired on one node."
+        )
+    crossed = t.pairs - t.same_node
+    classes = f", {t.cross_class:,} of them on different hardware classes" if t.cross_class else ""
+    return (
+        f"{UNPAIRED_MARK} Planning times come from {where} and not every scenario's planners "
+        f"were timed on the same node: {crossed:,} of {t.pairs:,} scenario pairs crossed "
+        f"nodes{classes}. Medians and p95 (and the ranking's time criterion) compare those "
+        "nodes as well as the planners; the time comparisons use only the "
+        f"{t.same_node:,} pairs timed on the same node."
+    )
+
+
 def ranking_table(section: Section) -> Table:
     """The ranking of one section: one row per entry, each statistic to three significant
     figures, only the columns that carry information (intervals: :func:`intervals_table`)."""
     training = any(_trained(e) for e in section.entries)
     config, queries = _shows_config(section), _shows_queries(section)
     headers = ["rank", "planner"] + ["config"] * config + ["queries"] * queries
-    headers += ["success", "accuracy", "time median ms", "time p95 ms"]
+    headers += ["success", "accuracy", *_time_headers(section)]
     headers += ["training"] * training
     headers += [COUNTERS[c] for c in section.counters] + ["failures"]
     numeric = [True, False] + [False] * config + [True] * queries + [True] * 4
@@ -207,7 +261,7 @@ def intervals_table(section: Section) -> Table:
     config = _shows_config(section)
     headers = ["planner"] + ["config"] * config
     headers += ["success [95% CI]", "accuracy [95% CI]"]
-    headers += ["time median ms [95% CI]", "time p95 ms [95% CI]"]
+    headers += _time_headers(section, " [95% CI]")
     headers += [f"{COUNTERS[c]} [95% CI]" for c in section.counters]
     numeric = [False] + [False] * config + [True] * (4 + len(section.counters))
     rows = [
@@ -227,8 +281,9 @@ def intervals_table(section: Section) -> Table:
 OVERVIEW_NOTE = (
     "Each cell: success rate · median planning time of the planner on that suite (intervals, "
     "accuracy and the rest in the suite's section); bold: ranked first there; —: not trained "
-    "for that suite; blank: not run there. Rows in order of mean rank (rank ÷ planners ranked, "
-    "over the suites a planner is ranked on)."
+    "for that suite; blank: not run there; †: the suite's planners were not all timed on the "
+    "same nodes (see its section). Rows in order of mean rank (rank ÷ planners ranked, over "
+    "the suites a planner is ranked on)."
 )
 #: What stands in the overview for a learned planner that is not trained for the suite.
 UNTRAINED_CELL = "—"
@@ -245,6 +300,7 @@ def overview_table(board: Leaderboard) -> Table:
             entry = next((e for e in s.entries if e.label == label), None)
             if entry is not None:
                 text = f"{rate(entry.success.value)} · {_ms(entry.time_median.value)}"
+                text += f" {UNPAIRED_MARK}" if _unpaired(s) else ""
                 row.append(Cell(text, entry.success.value, escape=False, best=entry.rank == 1))
             elif any(u.label == label for u in s.untrained):
                 row.append(Cell(UNTRAINED_CELL, None, escape=False))
@@ -356,6 +412,15 @@ def _effect(c: Comparison) -> Cell:
     return Cell(f"{e.value:#.3g}× [{e.low:#.3g}, {e.high:#.3g}]", e.value, False)
 
 
+def _paired(c: Comparison) -> Cell:
+    """How many scenarios a comparison pairs, and for time those left out as timed on
+    different nodes."""
+    text = str(c.paired)
+    if c.cross_node:
+        text += f" ({c.cross_node} timed on different nodes: left out)"
+    return Cell(text, c.paired, escape=False)
+
+
 def comparison_table(comparisons: Sequence[Comparison]) -> Table:
     """Paired comparisons: one row per (pair, metric)."""
     headers = ["A", "B", "metric", "verdict", "effect [95% CI]", "test", "paired scenarios"]
@@ -367,7 +432,7 @@ def comparison_table(comparisons: Sequence[Comparison]) -> Table:
             Cell(c.verdict),
             _effect(c),
             Cell(c.test, escape=False),  # gridbench's own words and numbers
-            Cell(str(c.paired), c.paired),
+            _paired(c),
         ]
         for c in comparisons
     ]
@@ -416,6 +481,34 @@ def provenance_table(section: Section) -> Table:
             ]
         )
     return Table(headers, [False, True, True] + [False] * 5, rows, "provenance")
+
+
+def nodes_table(section: Section) -> Table:
+    """The nodes that timed the section's queries: each with its hardware class, how many
+    results it timed and the median of their workers' calibration figures."""
+    assert section.timing is not None
+    headers = ["node", "hardware", "timed results", "calibration ms"]
+    rows = [
+        [
+            Cell(n.node),
+            Cell(n.hardware),
+            Cell(f"{n.results:,}", n.results, escape=False),
+            Cell(figures(n.calibration_s * 1e3), n.calibration_s * 1e3, escape=False)
+            if math.isfinite(n.calibration_s)
+            else Cell("n/a", None),
+        ]
+        for n in section.timing.nodes
+    ]
+    return Table(headers, [False, False, True, True], rows, "nodes")
+
+
+#: What the nodes table says under Provenance.
+NODES_NOTE = (
+    "The nodes that timed these queries: a node is a host name (or $GRIDBENCH_NODE), its "
+    "hardware class its CPU model and logical CPUs; calibration: the median time of a fixed "
+    "pure-Python search, measured once per worker process before its first query. Results "
+    "stored before gridbench recorded nodes count on their run's machine, CPU unknown."
+)
 
 
 def scenarios_text(s: Section) -> str:
@@ -496,13 +589,15 @@ def render_markdown(board: Leaderboard) -> str:
             *([headline(s, md_escape), ""] if s.entries else []),
             f"suite file {md_escape(s.suite_path)} · hash {md_escape(s.suite_hash)} · "
             f"seed {s.seed} · {md_escape(moves_text(s))} · {scenarios_text(s)} · "
-            f"{planners_text(s)}",
+            f"{planners_text(s)} · {md_escape(timing_text(s))}",
             "",
             "### Ranking",
             "",
         ]
         if s.entries:
             lines += [markdown_table(ranking_table(s)), ""]
+            note = timing_note(s)
+            lines += [md_escape(note), ""] if note else []
             lines += _markdown_details(INTERVALS_SUMMARY, [markdown_table(intervals_table(s))])
         else:
             lines += [NO_ENTRIES, ""]
@@ -522,4 +617,6 @@ def render_markdown(board: Leaderboard) -> str:
             lines += [f"![{name}]({plot_file(s, name)})" for name in s.plots]
             lines += [""]
         lines += ["### Provenance", "", markdown_table(provenance_table(s)), ""]
+        if s.timing is not None and s.timing.nodes:
+            lines += [NODES_NOTE, "", markdown_table(nodes_table(s)), ""]
     return "\n".join(lines)
