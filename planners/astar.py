@@ -20,10 +20,15 @@ re-entrant and thread-safe (the compiled kernels release the GIL). ``expansions`
 taken off the open list (A*, Dijkstra) or queue (BFS) whose neighbours were generated; the goal
 itself is not expanded, so ``start == goal`` costs zero expansions.
 
-A* under ``octile`` is jump point search (Harabor & Grastien 2011, without corner cutting): only
-jump points enter its open list, so its ``expansions`` count the jump points taken off it, and
-its path is expanded back into unit steps. It finds an optimal path like plain A*, expanding
-far fewer nodes; Dijkstra (``bfs`` under ``octile``) stays a cell-by-cell search.
+A* under ``octile`` is jump point search (Harabor & Grastien 2011, without corner cutting), with
+the two improvements of Harabor & Grastien 2014 that need no preprocessing: straight runs scan
+the grid as 64-cell words of bits, and the cells of a diagonal run never enter the open list
+(the jump points its straight runs find are successors of the node it started from). Only jump
+points enter its open list, so its ``expansions`` count the jump points taken off it (the start
+included, the goal not), and its path is expanded back into unit steps. It finds an optimal path
+like plain A*, expanding far fewer nodes; its open list is a radix heap on exact f, where ties
+on f go to the entry pushed last. Dijkstra (``bfs`` under ``octile``) stays a cell-by-cell
+search. Every per-map structure (the bit lines) is built inside the call, and timed with it.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numba.cpython.unsafe.numbers import leading_zeros, trailing_zeros
 
 from gridbench import moves as movement
 from gridbench.api import Budget, PlanResult, Problem, parse_config
@@ -564,53 +570,146 @@ def _octile_search(
     return np.empty((0, 2), dtype=np.int64), expansions
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _jump_straight(free: np.ndarray, cell: int, step: int, side: int, goal: int) -> tuple[int, int]:
-    """The first jump point after ``cell`` moving by ``step`` (an axis step of the padded grid),
-    or -1 if the run ends at a blocked cell first, and the steps taken. ``side`` is the
-    perpendicular unit offset.
-    Under the no-corner-cutting rule a cell ``y`` of the run is a jump point when it is the goal
-    or when a side neighbour of ``y`` is free but the same-side neighbour of the previous cell is
-    blocked: that side cell (and the diagonal beyond it) can then only be reached optimally
-    through ``y``."""
-    prev = cell
-    nxt = cell + step
-    run = 1
-    while free[nxt]:
-        if (
-            nxt == goal
-            or ((free[nxt + side] & ~free[prev + side]) | (free[nxt - side] & ~free[prev - side]))
-            & 1
-        ):
-            return nxt, run
-        prev = nxt
-        nxt += step
-        run += 1
-    return -1, run
+# Jump point search under octile (AStar under "octile"). The grid is kept twice, padded with
+# blocked cells: a byte per cell for the diagonal steps, and bit lines for the straight runs,
+# which a scan crosses 64 cells at a time (the block-based JPS of Harabor & Grastien 2014).
+#
+# Padded grid: height + 2 rows and width + 2 columns, each rounded up to a multiple of 8, so that
+# 8 cells of a row are one int64 and 8 rows of a column one byte of it; grid cell (r, c) is the
+# padded cell (r + 1, c + 1), index (r + 1) * stride + c + 1, and every cell outside the grid is
+# blocked. Bit lines: for each axis direction d, each padded row (W, E) or column (N, S) is a
+# line of 64-cell words in which positions grow in direction d: a line read westward (northward)
+# holds column (row) x at position len - 1 - x. A line is its data words and at least one zero
+# word; the lines of one direction follow one another, after a zero word, so the lines beside a
+# line are one line length away and the word before a line's first is zero (a scan reads it).
+
+# Multiplying eight bytes of 0 or 1 by these gathers them into the top byte, in order (the first
+# byte in the lowest bit) or reversed.
+_GATHER8 = 0x0102040810204080
+_GATHER8_REVERSED = 0x8040201008040201 - (1 << 64)
+# Mirrored lines (N, W) run against the grid's indices; the directions are those of _DROW/_DCOL.
+_NORTH, _SOUTH, _WEST, _EAST = range(4)
+# Fields of a node (int64 per padded cell): axis steps << 34 | diagonal steps << 4 | closed bit |
+# 1 + the direction it was reached in (0 = not reached, 5 = the start).
+_CLOSED = 8
+_START = 5
+_STEPS_MASK = (1 << 30) - 1
+# The radix heap's buckets: 0 (entries equal to the last popped key) and 1..64 (the bit at which
+# an entry's key first differs from it, plus one).
+_RADIX_BUCKETS = 65
+
+
+@numba.njit(cache=True, nogil=True)
+def _bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int, np.ndarray]:
+    """The padded grid of ``blocked``: (free cells as a uint8 array with 1 = free, its bit lines,
+    its row stride, its number of rows, and per direction (start of its lines, words per line))."""
+    height, width = blocked.shape
+    stride = (width + 2 + 7) & ~7
+    rows = (height + 2 + 7) & ~7
+    free = np.zeros(rows * stride, dtype=np.uint8)
+    cells = blocked.ravel().view(np.uint8)
+    for r in range(height):
+        dst = (r + 1) * stride + 1
+        src = r * width
+        for c in range(width):
+            free[dst + c] = cells[src + c] ^ 1
+    eights = free.view(np.int64)  # eight cells of a row each
+    groups = stride >> 3
+    row_words = (stride >> 6) + 2  # the data words, then at least one zero word
+    col_words = (rows >> 6) + 2
+    lines = np.empty((4, 2), dtype=np.int64)
+    lines[_NORTH, 0] = 1
+    lines[_SOUTH, 0] = lines[_NORTH, 0] + stride * col_words
+    lines[_WEST, 0] = lines[_SOUTH, 0] + stride * col_words
+    lines[_EAST, 0] = lines[_WEST, 0] + rows * row_words
+    lines[_NORTH, 1] = col_words
+    lines[_SOUTH, 1] = col_words
+    lines[_WEST, 1] = row_words
+    lines[_EAST, 1] = row_words
+    bits = np.zeros(lines[_EAST, 0] + rows * row_words, dtype=np.int64)
+    octets = bits.view(np.uint8)  # bits as bytes: byte j of a line holds its positions 8j..8j+7
+    west = lines[_WEST, 0] * 8
+    east = lines[_EAST, 0] * 8
+    for r in range(rows):
+        row = r * row_words * 8
+        for j in range(groups):
+            x = eights[r * groups + j]
+            octets[east + row + j] = ((x * _GATHER8) >> 56) & 0xFF
+            octets[west + row + groups - 1 - j] = ((x * _GATHER8_REVERSED) >> 56) & 0xFF
+    north = lines[_NORTH, 0] * 8
+    south = lines[_SOUTH, 0] * 8
+    bands = rows >> 3
+    for i in range(bands):
+        for j in range(groups):
+            # Byte u of `down` (`up`) holds column 8j + u of rows 8i..8i + 7 in order (reversed).
+            down = np.int64(0)
+            up = np.int64(0)
+            for t in range(8):
+                x = eights[(8 * i + t) * groups + j]
+                down |= x << t
+                up |= x << (7 - t)
+            for u in range(8):
+                column = (8 * j + u) * col_words * 8
+                octets[south + column + i] = (down >> (8 * u)) & 0xFF
+                octets[north + column + bands - 1 - i] = (up >> (8 * u)) & 0xFF
+    return free, bits, stride, rows, lines
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _jump_diagonal(
-    free: np.ndarray, cell: int, vstep: int, hstep: int, goal: int
-) -> tuple[int, int]:
-    """The first jump point after ``cell`` moving by the diagonal ``vstep + hstep``, or -1, and
-    the steps taken.
-    A diagonal step needs both side cells free; a diagonal run has no forced neighbours under
-    that rule, so a cell of it is a jump point when it is the goal or when a straight run from
-    it along ``vstep`` or ``hstep`` reaches a jump point."""
-    width = vstep if vstep > 0 else -vstep
-    step = vstep + hstep
-    run = 0
-    while free[cell + vstep] & free[cell + hstep] & free[cell + step]:
-        cell += step
-        run += 1
-        if cell == goal:
-            return cell, run
-        if _jump_straight(free, cell, vstep, 1, goal)[0] >= 0:
-            return cell, run
-        if _jump_straight(free, cell, hstep, width, goal)[0] >= 0:
-            return cell, run
-    return -1, run
+def _run(bits: np.ndarray, line: int, words: int, p: int, target: int) -> int:
+    """Steps from position ``p`` of the bit line starting at ``bits[line]`` (``words`` long) to
+    the first jump point after it, or 0 if the run reaches a blocked cell first.
+
+    Moving along a line without corner cutting, a cell is a jump point when it is ``target`` (a
+    position, or -1) or when a cell beside it, in the line before or after, is free while the one
+    beside its predecessor is blocked: that cell (and the diagonal beyond it) is then reached
+    optimally only through it. Each word yields the stops (blocked cells and jump points) of 64
+    cells at once; the first stop past ``p`` ends the run."""
+    before = line - words
+    after = line + words
+    k = p >> 6
+    ahead = ~((2 << (p & 63)) - 1)  # positions past p in word k
+    while True:
+        here = bits[line + k]
+        side_a = bits[before + k]
+        side_b = bits[after + k]
+        behind_a = (side_a << 1) | ((bits[before + k - 1] >> 63) & 1)
+        behind_b = (side_b << 1) | ((bits[after + k - 1] >> 63) & 1)
+        stops = (~here | (side_a & ~behind_a) | (side_b & ~behind_b)) & ahead
+        if (target >> 6) == k:
+            stops |= (1 << (target & 63)) & ahead
+        if stops != 0:
+            t = trailing_zeros(stops)
+            return ((k << 6) + t - p) * ((here >> t) & 1)
+        k += 1
+        ahead = -1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _scan(bits: np.ndarray, scans: np.ndarray, d: int, r: int, c: int) -> int:
+    """Steps from padded cell (r, c) in axis direction ``d`` to the next jump point, or 0 (see
+    ``_run``). ``scans[d]``: start of the lines, words per line, 1 for rows (0 for columns), the
+    sign and offset turning a grid index into a position, and the goal's line and position."""
+    along_rows = scans[d, 2]
+    line = c + (r - c) * along_rows
+    position = scans[d, 4] + (r + (c - r) * along_rows) * scans[d, 3]
+    target = scans[d, 6] if line == scans[d, 5] else -1
+    return _run(bits, scans[d, 0] + line * scans[d, 1], scans[d, 1], position, target)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _radix_insert(
+    keys: np.ndarray, nexts: np.ndarray, heads: np.ndarray, entry: int, last: int, occupied: int
+) -> int:
+    """Link ``entry`` into the radix-heap bucket of its key relative to ``last``, the key popped
+    last; the bit set of non-empty buckets 1..64, updated."""
+    differ = keys[entry] ^ last
+    bucket = 64 - leading_zeros(differ) if differ != 0 else 0
+    nexts[entry] = heads[bucket]
+    heads[bucket] = entry
+    if bucket:
+        occupied |= 1 << (bucket - 1)
+    return occupied
 
 
 @numba.njit(cache=True, nogil=True)
@@ -618,229 +717,258 @@ def _octile_jps(
     blocked: np.ndarray, start: int, goal: int, max_expansions: int, capacity: int
 ) -> tuple[np.ndarray, int]:
     """A* with jump point search under ``octile`` (Harabor & Grastien 2011, in its variant
-    without corner cutting: runs go along axes and diagonals only, and forced neighbours are
-    those of the no-corner-cutting rule); same return value as ``_astar``, the path expanded
-    back into unit steps.
+    without corner cutting: runs go along axes and diagonals, and forced neighbours are those of
+    the no-corner-cutting rule); same return value as ``_astar``, the path expanded back into unit
+    steps.
 
-    Only jump points enter the open list, and ``expansions`` counts the jump points taken off
-    it whose successors were generated (the goal is not expanded). Costs between jump points
-    are runs of one kind of step, so g stays the exact pair (axis, diag) of ``_octile_search``
-    and f is compared as there, popped in (f, larger g) order. A jump point is pruned to the
-    successors of the direction it was reached in: all eight at the start; along a diagonal,
-    the two axis directions and the diagonal; along an axis, straight on plus, for each side
-    whose cell is free while the side cell behind is blocked, that side and the diagonal
-    towards it.
+    Successors: all eight directions from the start; from a node reached along an axis, that
+    axis, plus, for each side whose cell is free while the side cell behind is blocked, that side
+    and the diagonal towards it. A straight run ends at its first jump point (``_run``). A
+    diagonal run takes steps while both side cells are free and, from every cell of it, runs
+    straight along its two axes, each jump point found becoming a successor of the node itself
+    (reached by the diagonal steps, then the straight ones): the cells of the diagonal never enter
+    the open list (intermediate jump points pruned, Harabor & Grastien 2014). So every node but
+    the start and the goal is reached along an axis, and the path from a node's parent to it is
+    its diagonal steps first.
 
-    The grid is copied into an array of free cells (1) with a blocked border one cell wide, so
-    runs need no bounds checks. The open list is the ring of buckets of ``_octile_search``, wide
-    enough for the longest edge (a run of at most max(height, width) steps raises f by at most
-    twice its cost), with the same ``capacity`` and -1 return when it is short (each expansion
-    pushes at most eight successors: 8n + 1 always suffice).
+    Only jump points enter the open list, and ``expansions`` counts those taken off it whose
+    successors were generated (the goal is not expanded). g is the exact pair (axis, diag) of
+    ``_octile_search``, f is summed from pairs, and nodes are taken off in exact f order.
+
+    The open list is a radix heap (Ahuja, Mehlhorn, Orlin & Tarjan 1990) on the IEEE-754 bits of
+    f: those of a non-negative double order as the double does, and A* with a consistent
+    heuristic takes f off in non-decreasing order, as a radix heap needs. Ties on f go to the
+    entry pushed last. It holds ``capacity`` entries; a search that needs more returns
+    expansions = -1.
     """
     height, width = blocked.shape
-    pw = width + 2
-    free = np.zeros((height + 2) * pw, dtype=np.uint8)
-    for r in range(height):
-        base = (r + 1) * pw + 1
-        for c in range(width):
-            free[base + c] = 0 if blocked[r, c] else 1
-    sr = start // width
-    sc = start - sr * width
-    gr = goal // width
-    gc = goal - gr * width
-    pstart = (sr + 1) * pw + sc + 1
-    pgoal = (gr + 1) * pw + gc + 1
+    free, bits, stride, rows, lines = _bit_lines(blocked)
+    sr = start // width + 1
+    sc = start - (sr - 1) * width + 1
+    gr = goal // width + 1
+    gc = goal - (gr - 1) * width + 1
+    pstart = sr * stride + sc
+    pgoal = gr * stride + gc
     expansions = 0
     if not free[pstart] or not free[pgoal]:
         return np.empty((0, 2), dtype=np.int64), expansions
-    m = free.size
-    axis = np.full(m, -1, dtype=np.int32)
-    diag = np.empty(m, dtype=np.int32)
-    parent = np.empty(m, dtype=np.int32)
-    closed = np.zeros(m, dtype=np.bool_)
-    # The direction each node was reached in, as (d_row, d_col) signs; (0, 0) at the start.
-    came_r = np.empty(m, dtype=np.int8)
-    came_c = np.empty(m, dtype=np.int8)
-    heap_f = np.empty(capacity, dtype=np.float64)
-    heap_h = np.empty(capacity, dtype=np.float64)
-    heap_cell = np.empty(capacity, dtype=np.int32)
-    # The ring of buckets, a power of two long so that a slot is a mask away.
-    ring = 1
-    while ring < int(2.0 * _SQRT2 * max(height, width) * _OCTILE_BUCKETS) + 3:
-        ring *= 2
-    mask = ring - 1
-    bucket_head = np.full(ring, -1, dtype=np.int32)
-    wait_f = np.empty(capacity, dtype=np.float64)
-    wait_h = np.empty(capacity, dtype=np.float64)
-    wait_cell = np.empty(capacity, dtype=np.int32)
-    wait_next = np.empty(capacity, dtype=np.int32)
-    free_entry = -1
-    used = 0
-    waiting = 0
-    dirs_r = np.empty(8, dtype=np.int64)
-    dirs_c = np.empty(8, dtype=np.int64)
-    axis[pstart] = 0
-    diag[pstart] = 0
+    node = np.zeros(rows * stride, dtype=np.int64)
+    parent = np.empty(rows * stride, dtype=np.int32)
+    # Open-list entries: f (read as int64 through `keys`), cell, next entry of its bucket.
+    entry_f = np.empty(capacity, dtype=np.float64)
+    keys = entry_f.view(np.int64)
+    entry_cell = np.empty(capacity, dtype=np.int32)
+    nexts = np.empty(capacity, dtype=np.int32)
+    heads = np.full(_RADIX_BUCKETS, -1, dtype=np.int32)
+    scans = np.empty((4, 7), dtype=np.int64)
+    step = np.empty(4, dtype=np.int64)
+    for d in range(4):
+        along_rows = 1 if d >= _WEST else 0
+        mirrored = d == _NORTH or d == _WEST
+        scans[d, 0] = lines[d, 0]
+        scans[d, 1] = lines[d, 1]
+        scans[d, 2] = along_rows
+        scans[d, 3] = -1 if mirrored else 1
+        scans[d, 4] = ((stride if along_rows else rows) - 1) if mirrored else 0
+        scans[d, 5] = gr if along_rows else gc
+        scans[d, 6] = scans[d, 4] + (gc if along_rows else gr) * scans[d, 3]
+        step[d] = _DROW[d] * stride + _DCOL[d]
+    # The successors of one expansion: cell, row, column, axis steps, diagonal steps, direction.
+    # At most 4 straight runs and 4 diagonals of 2 per cell (the start), or 3 straight and 2
+    # diagonals (a node reached along an axis).
+    successors = np.empty((8 * (rows + stride) + 8, 6), dtype=np.int64)
+    node[pstart] = _START
     parent[pstart] = pstart
-    came_r[pstart] = 0
-    came_c[pstart] = 0
     dr0 = abs(sr - gr)
     dc0 = abs(sc - gc)
     lo0 = min(dr0, dc0)
-    h0 = (max(dr0, dc0) - lo0) + lo0 * _SQRT2
-    bucket = np.int64(h0 * _OCTILE_BUCKETS)
-    size = _heap2_push(heap_f, heap_h, heap_cell, 0, h0, h0, pstart)
+    entry_f[0] = (max(dr0, dc0) - lo0) + lo0 * _SQRT2
+    entry_cell[0] = pstart
+    nexts[0] = -1
+    heads[0] = 0
+    last = keys[0]
+    occupied = 0
+    recycled = -1  # popped entries, linked through `nexts`
+    used = 1
+    waiting = 1
     found = False
-    while True:
-        while size == 0 and waiting > 0:
-            bucket += 1
-            slot = bucket & mask
-            entry = bucket_head[slot]
-            bucket_head[slot] = -1
+    while waiting > 0:
+        if heads[0] < 0:
+            # Refill bucket 0 from the lowest non-empty bucket, around its smallest key.
+            bucket = trailing_zeros(occupied) + 1
+            entry = heads[bucket]
+            last = keys[entry]
             while entry >= 0:
-                if size == capacity:
-                    return np.empty((0, 2), dtype=np.int64), -1
-                size = _heap2_push(
-                    heap_f, heap_h, heap_cell, size, wait_f[entry], wait_h[entry], wait_cell[entry]
-                )
-                waiting -= 1
-                after = wait_next[entry]
-                wait_next[entry] = free_entry
-                free_entry = entry
+                last = min(last, keys[entry])
+                entry = nexts[entry]
+            entry = heads[bucket]
+            heads[bucket] = -1
+            occupied &= ~(1 << (bucket - 1))
+            while entry >= 0:
+                after = nexts[entry]
+                occupied = _radix_insert(keys, nexts, heads, entry, last, occupied)
                 entry = after
-        if size == 0:
-            break
-        cell, size = _heap2_pop(heap_f, heap_h, heap_cell, size)
-        if closed[cell]:
+        entry = heads[0]
+        heads[0] = nexts[entry]
+        cell = entry_cell[entry]
+        nexts[entry] = recycled
+        recycled = entry
+        waiting -= 1
+        state = node[cell]
+        if state & _CLOSED:
             continue
         if cell == pgoal:
             found = True
             break
         if expansions >= max_expansions:
             return np.empty((0, 2), dtype=np.int64), expansions
-        closed[cell] = True
+        node[cell] = state | _CLOSED
         expansions += 1
-        a = axis[cell]
-        d = diag[cell]
-        r = cell // pw
-        c = cell - r * pw
-        vr = came_r[cell]
-        vc = came_c[cell]
-        # The pruned neighbour directions.
-        k = 0
-        if vr == 0 and vc == 0:
-            for s in range(8):
-                dirs_r[s] = _DROW8[s]
-                dirs_c[s] = _DCOL8[s]
-            k = 8
-        elif vr != 0 and vc != 0:
-            dirs_r[0] = vr
-            dirs_c[0] = 0
-            dirs_r[1] = 0
-            dirs_c[1] = vc
-            dirs_r[2] = vr
-            dirs_c[2] = vc
-            k = 3
-        elif vr == 0:
-            dirs_r[0] = 0
-            dirs_c[0] = vc
-            k = 1
-            for s in (-1, 1):
-                if free[cell + s * pw] and not free[cell + s * pw - vc]:
-                    dirs_r[k] = s
-                    dirs_c[k] = 0
-                    dirs_r[k + 1] = s
-                    dirs_c[k + 1] = vc
-                    k += 2
-        else:
-            dirs_r[0] = vr
-            dirs_c[0] = 0
-            k = 1
-            for s in (-1, 1):
-                if free[cell + s] and not free[cell + s - vr * pw]:
-                    dirs_r[k] = 0
-                    dirs_c[k] = s
-                    dirs_r[k + 1] = vr
-                    dirs_c[k + 1] = s
-                    k += 2
-        for i in range(k):
-            er = dirs_r[i]
-            ec = dirs_c[i]
-            if er == 0:
-                jp, run = _jump_straight(free, cell, ec, pw, pgoal)
-            elif ec == 0:
-                jp, run = _jump_straight(free, cell, er * pw, 1, pgoal)
+        r = cell // stride
+        c = cell - r * stride
+        came = (state & 7) - 1
+        n = 0
+        for i in range(4 if came == _START - 1 else 1):
+            d = i if came == _START - 1 else came
+            run = _scan(bits, scans, d, r, c) if free[cell + step[d]] else 0
+            if run:
+                successors[n, 0] = cell + run * step[d]
+                successors[n, 1] = r + run * _DROW[d]
+                successors[n, 2] = c + run * _DCOL[d]
+                successors[n, 3] = run
+                successors[n, 4] = 0
+                successors[n, 5] = d
+                n += 1
+        for j in range(4 if came == _START - 1 else 2):
+            if came == _START - 1:
+                vertical = j >> 1
+                horizontal = _WEST + (j & 1)
             else:
-                jp, run = _jump_diagonal(free, cell, er * pw, ec, pgoal)
-            if jp < 0 or closed[jp]:
+                # The side j of the axis the node was reached along, if its cell is forced.
+                if came >= _WEST:
+                    vertical = j
+                    horizontal = came
+                    side = vertical
+                    behind = step[came]
+                else:
+                    vertical = came
+                    horizontal = _WEST + j
+                    side = horizontal
+                    behind = step[came]
+                if not free[cell + step[side]] or free[cell + step[side] - behind]:
+                    continue
+                run = _scan(bits, scans, side, r, c)
+                if run:
+                    successors[n, 0] = cell + run * step[side]
+                    successors[n, 1] = r + run * _DROW[side]
+                    successors[n, 2] = c + run * _DCOL[side]
+                    successors[n, 3] = run
+                    successors[n, 4] = 0
+                    successors[n, 5] = side
+                    n += 1
+            sv = step[vertical]
+            sh = step[horizontal]
+            y = cell
+            yr = r
+            yc = c
+            k = 0
+            open_v = free[y + sv]
+            open_h = free[y + sh]
+            while open_v & open_h & free[y + sv + sh]:
+                y += sv + sh
+                yr += _DROW[vertical]
+                yc += _DCOL[horizontal]
+                k += 1
+                if y == pgoal:
+                    successors[n, 0] = y
+                    successors[n, 1] = yr
+                    successors[n, 2] = yc
+                    successors[n, 3] = 0
+                    successors[n, 4] = k
+                    successors[n, 5] = horizontal
+                    n += 1
+                    break
+                # A run whose first cell is blocked finds nothing (and ends the diagonal too).
+                open_v = free[y + sv]
+                open_h = free[y + sh]
+                run = _scan(bits, scans, horizontal, yr, yc) if open_h else 0
+                if run:
+                    successors[n, 0] = y + run * sh
+                    successors[n, 1] = yr
+                    successors[n, 2] = yc + run * _DCOL[horizontal]
+                    successors[n, 3] = run
+                    successors[n, 4] = k
+                    successors[n, 5] = horizontal
+                    n += 1
+                run = _scan(bits, scans, vertical, yr, yc) if open_v else 0
+                if run:
+                    successors[n, 0] = y + run * sv
+                    successors[n, 1] = yr + run * _DROW[vertical]
+                    successors[n, 2] = yc
+                    successors[n, 3] = run
+                    successors[n, 4] = k
+                    successors[n, 5] = vertical
+                    n += 1
+        a = state >> 34
+        dg = (state >> 4) & _STEPS_MASK
+        for i in range(n):
+            jp = successors[i, 0]
+            known = node[jp]
+            if known & _CLOSED:
                 continue
-            jr = r + er * run
-            jc = c + ec * run
-            if er != 0 and ec != 0:
-                na = a
-                nd = d + run
-            else:
-                na = a + run
-                nd = d
-            if axis[jp] >= 0 and not (na + nd * _SQRT2 < axis[jp] + diag[jp] * _SQRT2):
+            na = a + successors[i, 3]
+            nd = dg + successors[i, 4]
+            if known and not (
+                na + nd * _SQRT2 < (known >> 34) + ((known >> 4) & _STEPS_MASK) * _SQRT2
+            ):
                 continue
-            axis[jp] = na
-            diag[jp] = nd
+            node[jp] = (na << 34) | (nd << 4) | (successors[i, 5] + 1)
             parent[jp] = cell
-            came_r[jp] = er
-            came_c[jp] = ec
-            hr = abs(jr - gr - 1)
-            hc = abs(jc - gc - 1)
+            hr = abs(successors[i, 1] - gr)
+            hc = abs(successors[i, 2] - gc)
             lo = min(hr, hc)
-            h = (max(hr, hc) - lo) + lo * _SQRT2
-            # f summed as one pair, so that equal f are equal floats.
-            f = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2
-            to = np.int64(f * _OCTILE_BUCKETS)
-            if to == bucket:
-                if size == capacity:
-                    return np.empty((0, 2), dtype=np.int64), -1
-                size = _heap2_push(heap_f, heap_h, heap_cell, size, f, h, jp)
-                continue
-            if free_entry >= 0:
-                entry = free_entry
-                free_entry = wait_next[entry]
+            if recycled >= 0:
+                entry = recycled
+                recycled = nexts[entry]
             else:
                 if used == capacity:
                     return np.empty((0, 2), dtype=np.int64), -1
                 entry = used
                 used += 1
-            wait_f[entry] = f
-            wait_h[entry] = h
-            wait_cell[entry] = jp
-            slot = to & mask
-            wait_next[entry] = bucket_head[slot]
-            bucket_head[slot] = entry
+            # f summed as one pair, so that equal f are equal floats.
+            entry_f[entry] = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2
+            entry_cell[entry] = jp
+            occupied = _radix_insert(keys, nexts, heads, entry, last, occupied)
             waiting += 1
     if not found:
         return np.empty((0, 2), dtype=np.int64), expansions
-    return _jps_path(parent, axis[pgoal] + diag[pgoal] + 1, pw, pstart, pgoal), expansions
+    steps = (node[pgoal] >> 34) + ((node[pgoal] >> 4) & _STEPS_MASK)
+    return _jps_path(parent, steps + 1, stride, pstart, pgoal), expansions
 
 
 @numba.njit(cache=True, nogil=True)
-def _jps_path(parent: np.ndarray, length: int, pw: int, pstart: int, pgoal: int) -> np.ndarray:
+def _jps_path(parent: np.ndarray, length: int, stride: int, pstart: int, pgoal: int) -> np.ndarray:
     """The ``length`` unit steps' cells from the start to ``pgoal`` (padded indices, rows of
-    ``pw``), filling in the straight and diagonal run between each jump point and its parent."""
+    ``stride``), filling in each jump point's steps from its parent: diagonal ones first, so,
+    walking back from the jump point, the straight ones first."""
     path = np.empty((length, 2), dtype=np.int64)
     i = length - 1
     cell = pgoal
-    r = cell // pw
-    c = cell - r * pw
+    r = cell // stride
+    c = cell - r * stride
     path[i, 0] = r - 1
     path[i, 1] = c - 1
     while cell != pstart:
         up = parent[cell]
-        ur = up // pw
-        uc = up - ur * pw
-        sr = 1 if ur > r else (-1 if ur < r else 0)
-        sc = 1 if uc > c else (-1 if uc < c else 0)
+        ur = up // stride
+        uc = up - ur * stride
         while r != ur or c != uc:
-            r += sr
-            c += sc
+            left_r = abs(ur - r)
+            left_c = abs(uc - c)
+            if left_r >= left_c:
+                r += 1 if ur > r else -1
+            if left_c >= left_r:
+                c += 1 if uc > c else -1
             i -= 1
             path[i, 0] = r - 1
             path[i, 1] = c - 1
@@ -849,13 +977,18 @@ def _jps_path(parent: np.ndarray, length: int, pw: int, pstart: int, pgoal: int)
 
 
 def _jps(grid: np.ndarray, start: int, goal: int, max_expansions: int) -> tuple[np.ndarray, int]:
-    """``_octile_jps`` with room for n + 1024 open-list entries, and again with the 8n + 1 that
-    always suffice if that was short (as ``_octile``)."""
-    n = grid.size
-    path, expansions = _octile_jps(grid, start, goal, max_expansions, n + 1024)
-    if expansions < 0:
-        path, expansions = _octile_jps(grid, start, goal, max_expansions, 8 * n + 1)
-    return path, expansions
+    """``_octile_jps`` with room for n // 8 + 1024 open-list entries, then four times as many
+    each time that was short (searches keep a few hundred entries open on a 128x128 random map).
+    A node's fields hold paths of fewer than 2**29 steps, so the padded grid must have fewer
+    cells than that."""
+    if (grid.shape[0] + 9) * (grid.shape[1] + 9) >= 1 << 29:
+        raise ValueError(f"a {grid.shape[0]}x{grid.shape[1]} grid is too large for jump points")
+    capacity = grid.size // 8 + 1024
+    while True:
+        path, expansions = _octile_jps(grid, start, goal, max_expansions, capacity)
+        if expansions >= 0:
+            return path, expansions
+        capacity *= 4
 
 
 def _octile(
@@ -885,7 +1018,9 @@ def _flat_query(problem: Problem) -> tuple[np.ndarray, int, int]:
 
 def _result(path: np.ndarray, expansions: int, limit: int | None) -> PlanResult:
     if len(path):
-        return PlanResult(path=[(r, c) for r, c in path.tolist()], expansions=int(expansions))
+        # Zipping the two columns' lists builds the tuples several times faster than a loop.
+        cells = list(zip(path[:, 0].tolist(), path[:, 1].tolist(), strict=True))
+        return PlanResult(path=cells, expansions=int(expansions))
     if limit is not None and expansions >= limit:
         failure = f"gave up after max_expansions={limit}"
     else:
@@ -896,7 +1031,8 @@ def _result(path: np.ndarray, expansions: int, limit: int | None) -> PlanResult:
 class AStar:
     """Optimal A* under ``Problem.moves``, with the model's heuristic (Manhattan, octile
     distance, Chebyshev); ties on f broken toward larger g. Under ``octile`` it is jump point
-    search, and ``expansions`` counts the jump points expanded."""
+    search (ties on f to the entry pushed last), and ``expansions`` counts the jump points
+    expanded."""
 
     def __init__(self, config: SearchConfig | None = None) -> None:
         self.config = config or SearchConfig()

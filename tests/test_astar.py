@@ -12,6 +12,7 @@ import planners.astar as astar_module
 from gridbench.api import Budget, Cell, Planner, PlanResult, Problem
 from gridbench.errors import GridbenchError
 from gridbench.moves import MODELS, SQRT2, illegal_step, path_cost, reference_distances
+from gridbench.oracle import distances
 from gridbench.scenarios import generate_scenarios
 from planners.astar import BFS, AStar, SearchConfig, make, make_bfs
 
@@ -197,11 +198,12 @@ def test_grid_views_and_grid_left_unchanged(planner: Planner, moves: str) -> Non
     np.testing.assert_array_equal(view, before)
 
 
-@pytest.mark.parametrize(("moves", "expansions"), [("4", 44 + 55), ("octile", 2), ("moore", 55)])
+@pytest.mark.parametrize(("moves", "expansions"), [("4", 44 + 55), ("octile", 1), ("moore", 55)])
 def test_astar_tie_break_walks_straight_on_open_maps(moves: str, expansions: int) -> None:
     # Preferring larger g on equal f expands only the cells of one shortest path. Under octile
-    # A* is jump point search, which expands jump points only: the start and the end of its
-    # diagonal run, (47, 49), from where the straight run along row 47 reaches the goal.
+    # A* is jump point search, which expands jump points only: just the start, whose diagonal
+    # run reaches (47, 49), from where the straight run along row 47 finds the goal (the cells
+    # of a diagonal run never enter the open list).
     grid = np.zeros((50, 70), dtype=bool)
     problem = Problem(grid, (3, 5), (47, 60), moves)
     result = make().plan(problem, BUDGET, np.random.default_rng(0))
@@ -230,6 +232,67 @@ def test_octile_open_list_that_outgrows_its_room_is_retried() -> None:
         assert expansions == -1 and len(path) == 0
         path, expansions = astar_module._octile(grid, 0, 399, 10**9, informed)
         assert len(path) == 20 and expansions > 0
+
+
+def test_jump_point_open_list_that_outgrows_its_room_is_retried() -> None:
+    # Jump point search starts with n // 8 + 1024 open-list entries and reruns with four times
+    # as many while that is short; the answer is the same.
+    grid = np.random.default_rng(2).random((40, 40)) < 0.2
+    grid[0, 0] = grid[39, 39] = False
+    path, expansions = astar_module._octile_jps(grid, 0, 1599, 10**9, 2)
+    assert expansions == -1 and len(path) == 0
+    path, expansions = astar_module._octile_jps(grid, 0, 1599, 10**9, 10_000)
+    retried = astar_module._jps(grid, 0, 1599, 10**9)
+    assert expansions > 0 and retried[1] == expansions
+    np.testing.assert_array_equal(retried[0], path)
+
+
+def test_bit_lines_hold_the_free_cells_in_each_direction() -> None:
+    # Sides above 64 so that lines span several words; rows and columns of each direction hold
+    # the padded grid's free cells, those read westward and northward mirrored.
+    blocked = np.random.default_rng(4).random((70, 131)) < 0.3
+    free, bits, stride, rows, lines = astar_module._bit_lines(blocked)
+    padded = np.zeros((rows, stride), dtype=bool)
+    padded[1:71, 1:132] = ~blocked
+    np.testing.assert_array_equal(free.reshape(rows, stride).astype(bool), padded)
+
+    def line(d: int, index: int, length: int) -> np.ndarray:
+        start, words = lines[d]
+        data = bits[start + index * words : start + (index + 1) * words].view(np.uint8)
+        return np.unpackbits(data, bitorder="little")[:length].astype(bool)
+
+    for r in range(rows):
+        np.testing.assert_array_equal(line(3, r, stride), padded[r])  # east
+        np.testing.assert_array_equal(line(2, r, stride), padded[r, ::-1])  # west
+    for c in range(stride):
+        np.testing.assert_array_equal(line(1, c, rows), padded[:, c])  # south
+        np.testing.assert_array_equal(line(0, c, rows), padded[::-1, c])  # north
+    # A scan may read the word before a line's first: it is zero, the end of the line before.
+    for d, count in enumerate((stride, stride, rows, rows)):
+        start, words = lines[d]
+        assert not bits[start - 1 + words * np.arange(count)].any()
+
+
+def test_octile_jump_points_on_large_maps_match_the_oracle() -> None:
+    # The reference scenarios have sides up to 40, inside one 64-cell word; here runs cross
+    # words in every direction, and start and goal lie anywhere, word boundaries included.
+    rng = np.random.default_rng(9)
+    astar = make()
+    checked = unreachable = 0
+    while checked < 400:
+        height, width = (int(x) for x in rng.integers(60, 200, size=2))
+        grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
+        goal = (int(rng.integers(height)), int(rng.integers(width)))
+        grid[goal] = False
+        dist = distances(grid, goal, "octile")
+        rows, cols = np.nonzero(~grid)
+        for i in rng.integers(len(rows), size=4):
+            problem = Problem(grid, (int(rows[i]), int(cols[i])), goal, "octile")
+            optimum = float(dist[problem.start])
+            assert_optimal(problem, astar.plan(problem, BUDGET, rng), optimum)
+            unreachable += np.isinf(optimum)
+            checked += 1
+    assert unreachable > 10
 
 
 def test_interleaved_problems_are_independent(planner: Planner) -> None:

@@ -309,3 +309,36 @@ def test_check_address_leaves_auto_and_bare_hosts_to_ray():
 
     for address in ("auto", "local", "headnode", "ray://headnode"):
         check_address(address)  # nothing to probe: no error, no wait
+
+
+@pytest.mark.parametrize("reply", [b"", b"HTTP/1.1 400 Bad Request\r\n\r\n"])
+def test_an_address_that_accepts_but_is_not_ray_fails_within_seconds(reply):
+    """A listener that is not a Ray cluster (a proxy, another service): the HTTP/2 probe sees no
+    SETTINGS frame and says so, instead of Ray's minutes of retries."""
+    import socket
+    import threading
+    import time
+
+    from gridbench.errors import GridbenchError
+    from gridbench.execution.ray_pool import check_address
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def serve() -> None:
+        conn, _ = server.accept()
+        with conn:
+            conn.recv(64)
+            if reply:
+                conn.sendall(reply)
+            time.sleep(2.5)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    started = time.monotonic()
+    with pytest.raises(GridbenchError, match="does not answer as a Ray cluster"):
+        check_address(f"127.0.0.1:{port}", timeout_s=1.0)
+    assert time.monotonic() - started < 5
+    server.close()

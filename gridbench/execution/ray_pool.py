@@ -97,14 +97,36 @@ def check_address(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
         return
     host = host.strip("[]")  # [::1]:6379
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
-            pass
+        with socket.create_connection((host, int(port)), timeout=timeout_s) as conn:
+            answer = b""
+            if not os.environ.get("RAY_USE_TLS"):
+                # Ray's GCS and client server speak gRPC, i.e. HTTP/2: a server answers the
+                # connection preface with a SETTINGS frame (type 4). Something else listening
+                # there (a proxy, another service) does not, and Ray would retry it for minutes.
+                conn.settimeout(timeout_s)
+                conn.sendall(_HTTP2_PREFACE)
+                while len(answer) < 9:
+                    chunk = conn.recv(9 - len(answer))
+                    if not chunk:
+                        break
+                    answer += chunk
+    except TimeoutError:
+        answer = b""
     except (OSError, ValueError, OverflowError) as exc:
         reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
         raise GridbenchError(
             f"cannot reach Ray at {address}: {reason} (is a cluster started there with "
             "`ray start --head`?)"
         ) from None
+    if not os.environ.get("RAY_USE_TLS") and (len(answer) < 9 or answer[3] != 0x04):
+        raise GridbenchError(
+            f"{address} accepts connections but does not answer as a Ray cluster (no gRPC "
+            f"reply within {timeout_s:g} s); is that the head node's address and port?"
+        )
+
+
+#: The HTTP/2 client connection preface and an empty SETTINGS frame (RFC 9113, 3.4 and 6.5).
+_HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
 
 
 def start_ray(address: str | None, cpus: int | None = None) -> bool:

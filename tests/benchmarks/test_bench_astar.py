@@ -12,6 +12,13 @@ All maps have 20% random obstacles; start and goal lie in one component (under t
 model) at opposite corners. Every path is checked: gridbench's against the optimum under the
 group's model, pyastar2d's against the ``moore`` optimum in the 8-connected groups.
 ``extra_info`` carries expansions and expansions/s where a planner reports them.
+
+The corner-to-corner query is one query, and the hardest kind for jump point search (the
+longest path, the widest band of nodes with f below the optimum). The groups
+``astar-moore-128x128-20-queries`` and ``astar-octile-128x128-20-queries`` time gridbench's A*
+and pyastar2d on the same twenty queries instead: twenty maps, each with a start and goal drawn
+at random, at least 100 apart (Manhattan) and connected under the model; round i plans query
+i mod 20, so the mean is the mean time per query over the set.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ import pytest
 
 from gridbench.api import Budget, Cell, PlanResult, Problem
 from gridbench.moves import illegal_step, path_cost, reference_distances
-from gridbench.oracle import bfs_distances
+from gridbench.oracle import bfs_distances, distances
 from planners.astar import make, make_bfs
 
 DENSITY = 0.2
@@ -33,6 +40,10 @@ BUDGET = Budget(time_s=60.0)
 ROUNDS = {32: (500, 50), 128: (200, 15)}
 DIAGONAL_SIZE = 128
 DIAGONAL_ROUNDS = 200
+# The query sets: how many queries, how far apart their ends at least, rounds over the set.
+QUERY_SET_SIZE = 20
+QUERY_SET_APART = 100
+QUERY_SET_ROUNDS = 10 * QUERY_SET_SIZE
 
 
 @dataclass(frozen=True)
@@ -207,3 +218,95 @@ def test_gridbench_bfs_diagonal(benchmark: Any, diagonal_query: Query) -> None:
 
 def test_pyastar2d_diagonal(benchmark: Any, diagonal_query: Query) -> None:
     _bench_pyastar2d(benchmark, diagonal_query, DIAGONAL_ROUNDS)
+
+
+@dataclass(frozen=True)
+class QuerySet:
+    """Benchmark queries under one model and their optimal costs (by ``gridbench.oracle``)."""
+
+    moves: str
+    problems: tuple[Problem, ...]
+    optima: tuple[float, ...]
+
+    @property
+    def group(self) -> str:
+        return f"astar-{self.moves}-{DIAGONAL_SIZE}x{DIAGONAL_SIZE}-{len(self.problems)}-queries"
+
+
+def _query_set(moves: str) -> QuerySet:
+    """``QUERY_SET_SIZE`` maps with 20% obstacles (seeds 1000, 1001, ...), each with a start and
+    goal drawn at random among the free cells until they are ``QUERY_SET_APART`` apart and
+    connected under ``moves``."""
+    problems, optima = [], []
+    size = DIAGONAL_SIZE
+    for seed in range(1000, 1000 + QUERY_SET_SIZE):
+        rng = np.random.default_rng(seed)
+        grid = rng.random((size, size)) < DENSITY
+        rows, cols = np.nonzero(~grid)
+        while True:
+            i, j = (int(x) for x in rng.integers(len(rows), size=2))
+            start, goal = (int(rows[i]), int(cols[i])), (int(rows[j]), int(cols[j]))
+            if abs(start[0] - goal[0]) + abs(start[1] - goal[1]) < QUERY_SET_APART:
+                continue
+            optimum = float(distances(grid, goal, moves)[start])
+            if np.isfinite(optimum):
+                break
+        problems.append(Problem(grid, start, goal, moves))
+        optima.append(optimum)
+    return QuerySet(moves, tuple(problems), tuple(optima))
+
+
+@pytest.fixture(scope="module", params=["moore", "octile"])
+def query_set(request: pytest.FixtureRequest) -> QuerySet:
+    return _query_set(request.param)
+
+
+def _bench_query_set(
+    benchmark: Any, queries: QuerySet, plan: Any, arguments: list[tuple[Any, ...]], name: str
+) -> list[Any]:
+    """Time ``plan(*arguments[i])``, query i in round i (mod the set's size); the answers, one
+    per query (untimed)."""
+    turn = iter(range(QUERY_SET_ROUNDS + 2))
+
+    def setup() -> tuple[tuple[Any, ...], dict[str, Any]]:
+        return arguments[next(turn) % len(arguments)], {}
+
+    benchmark.group = queries.group
+    benchmark.pedantic(plan, setup=setup, rounds=QUERY_SET_ROUNDS, warmup_rounds=2, iterations=1)
+    benchmark.extra_info.update(
+        planner=name, moves=queries.moves, map_size=DIAGONAL_SIZE, queries=len(arguments)
+    )
+    return [plan(*args) for args in arguments]
+
+
+def test_gridbench_astar_query_set(benchmark: Any, query_set: QuerySet) -> None:
+    planner = make()
+    rng = np.random.default_rng(0)
+
+    def plan(problem: Problem) -> PlanResult:
+        return planner.plan(problem, BUDGET, rng)
+
+    arguments = [(problem,) for problem in query_set.problems]
+    results = _bench_query_set(benchmark, query_set, plan, arguments, "gridbench astar (numba)")
+    for problem, optimum, result in zip(query_set.problems, query_set.optima, results, strict=True):
+        _check_path(Query(DIAGONAL_SIZE, problem, optimum), result.path)
+    benchmark.extra_info["expansions"] = sum(result.expansions for result in results)
+
+
+def test_pyastar2d_query_set(benchmark: Any, query_set: QuerySet) -> None:
+    pyastar2d = pytest.importorskip("pyastar2d")
+
+    def plan(weights: np.ndarray, start: Cell, goal: Cell) -> Any:
+        return pyastar2d.astar_path(weights, start, goal, allow_diagonal=True)
+
+    # Weights built once per map, as in _bench_pyastar2d.
+    arguments = [
+        (np.where(problem.grid, np.inf, 1.0).astype(np.float32), problem.start, problem.goal)
+        for problem in query_set.problems
+    ]
+    name = "pyastar2d (allow_diagonal=True)"
+    results = _bench_query_set(benchmark, query_set, plan, arguments, name)
+    for problem, optimum, path in zip(query_set.problems, query_set.optima, results, strict=True):
+        assert path is not None
+        # Its diagonal mode is moore, whatever the set's model.
+        _check_path(Query(DIAGONAL_SIZE, problem, optimum), path, "moore")
