@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from gridbench.errors import GridbenchError
-from gridbench.safe_text import printable
+from gridbench.safe_text import install_warning_filter, printable
 
 #: The most characters of an error line shown (a message quoting a value says enough by then).
 ERROR_CHARS = 1000
@@ -292,6 +292,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, _interrupt)
+    # Warnings from libraries (torch, numba, ...) can carry text from inputs and their own
+    # terminal escapes: shown escaped, like every other line this command prints.
+    install_warning_filter()
     try:
         return _dispatch(args)
     except GridbenchError as exc:

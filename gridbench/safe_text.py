@@ -50,3 +50,26 @@ def excerpt(text: str, limit: int = EXCERPT_CHARS) -> str:
     shows it (every character ``str.isprintable`` refuses, controls and bidi controls
     included, escaped)."""
     return repr(text[:limit] + ("..." if len(text) > limit else ""))
+
+
+def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A ``warnings.showwarning`` that prints each line of the warning through
+    :func:`printable`: libraries' warnings (torch's coloured ones, text from inputs) reach the
+    terminal escaped. Installed by the CLI and by every worker process."""
+    import sys
+    import warnings
+
+    text = warnings.formatwarning(message, category, filename, lineno, line)
+    try:
+        out = file or sys.stderr
+        out.write("\n".join(printable(part, 1000) for part in text.rstrip("\n").split("\n")))
+        out.write("\n")
+    except (OSError, ValueError, AttributeError):
+        pass  # stderr gone: a warning is not worth a traceback
+
+
+def install_warning_filter() -> None:
+    """Make :func:`show_warning` this process's ``warnings.showwarning``."""
+    import warnings
+
+    warnings.showwarning = show_warning

@@ -297,3 +297,30 @@ def test_escape_sequences_in_a_checkpoints_metadata_reach_no_terminal(tmp_path):
     )  # fmt: skip
     line = _one_line_error(proc, "evil.pt", "checkpoint")
     assert _raw_controls(line) == [] and "\\x1b[2J" in line
+
+
+WARNER = """
+import warnings
+
+from planners.astar import make
+
+
+def warner(**config):
+    # A library warning carrying its own terminal escapes (as torch's coloured messages do).
+    warnings.warn("\\x1b[31mcoloured\\x1b[0m \\x1b]0;title\\x07 from a library", UserWarning)
+    return make()
+"""
+
+
+def test_library_warnings_reach_the_terminal_escaped(tmp_path):
+    site = write_plugin(tmp_path / "site", "warnplug", {"warner-x": "warnplug:warner"}, WARNER)
+    suite = write_suite(
+        tmp_path / "s.yaml", "count: 3\nmap: {generator: random, size: 6, density: 0.2}\n"
+    )
+    proc = run_cli(
+        "run", str(suite), "--planners", "warner-x", "--db", str(tmp_path / "r.sqlite"),
+        "--no-progress", env=cli_env(site), timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "coloured" in proc.stderr and "\\x1b[31m" in proc.stderr
+    assert _raw_controls(proc.stderr) == [] and _raw_controls(proc.stdout) == []

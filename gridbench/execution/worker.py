@@ -26,6 +26,7 @@ import numpy as np
 
 from gridbench import registry
 from gridbench.api import Budget, PlanResult, Problem, SuiteInfo
+from gridbench.safe_text import install_warning_filter
 
 #: Most characters of a planner's ``info`` kept with a result.
 MAX_INFO_CHARS = 10_000
@@ -174,6 +175,7 @@ def build_planner(job: PlanJob) -> Any:
         default=str,
     )
     if key not in _PLANNERS:
+        install_warning_filter()  # a plugin's or library's warnings reach the terminal escaped
         _PLANNERS[key] = registry.build(job.planner, job.config, job.suite).planner
     return _PLANNERS[key]
 
