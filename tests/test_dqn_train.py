@@ -58,8 +58,11 @@ def _tiny(**extra):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("model", ["dqn", "p-dqn", "n-dqn", "pn-dqn"])
+@pytest.mark.parametrize("model", ["dqn", "pn-dqn"])
 def test_each_model_learns_on_5x5(model, tmp_path):
+    """The four models are two switches (dense network, the three policy changes); dqn has
+    neither and pn-dqn both, so these two learn through every part (p-dqn and n-dqn, one switch
+    each, are trained in the other tests here and shipped with their figures)."""
     suite = load_suite(SUITE_5)
     cfg = config_from(model, {**SMOKE, "total_steps": 6000})
     height, width = suite.height, suite.width

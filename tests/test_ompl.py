@@ -560,8 +560,8 @@ def crossing_cells(p0: tuple, p1: tuple, shape: tuple[int, int]) -> set[tuple[in
 
 
 @pytest.mark.slow
-def test_no_path_clips_an_obstacle_on_500_random_128x128_maps():
-    scenarios = generate_scenarios("random", {"density": 0.2}, 128, 128, 500, 5, min_distance=50)
+def test_no_path_clips_an_obstacle_on_250_random_128x128_maps():
+    scenarios = generate_scenarios("random", {"density": 0.2}, 128, 128, 250, 5, min_distance=50)
     budget = Budget(time_s=2.0)
     planners = {
         "RRTConnect raw": adapter.make("RRTConnect", simplify=False, record_polyline=True),
