@@ -79,6 +79,19 @@ def run_cli(
     )
 
 
+def one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    """Assert the bad-input promise on a finished CLI process: exit 2, no traceback, one line on
+    stderr (``gridbench: error: ...``) holding every needle; returns that line."""
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("gridbench: error: "), lines[0]
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
 def write_suite(path: Path, text: str) -> Path:
     path.write_text(textwrap.dedent(text))
     return path

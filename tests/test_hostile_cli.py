@@ -14,6 +14,7 @@ from conftest import (
     ROOT,
     cli_command,
     cli_env,
+    one_line_error,
     run_cli,
     wait_for_results,
     write_plugin,
@@ -56,17 +57,6 @@ def suite(tmp_path: Path) -> Path:
     )
 
 
-def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("gridbench: error: "), lines[0]
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
-
-
 @pytest.mark.parametrize(
     "args, needles",
     [
@@ -99,7 +89,7 @@ def test_hostile_flags_end_with_one_line_naming_the_flag(tmp_path, suite, args, 
     argv = [str(suite) if a == "SUITE" else str(db) if a == "DB" else a for a in args]
     extra = ["--out", str(tmp_path / "board")] if args[0] == "leaderboard" else ["--no-progress"]
     proc = run_cli(*argv, *extra, timeout=60)
-    _one_line_error(proc, *needles)
+    one_line_error(proc, *needles)
     assert not db.exists()  # refused before anything was stored
     assert not (tmp_path / "board").exists()
 
@@ -179,7 +169,7 @@ def test_a_suite_whose_scenarios_would_not_fit_in_memory_is_refused_first(tmp_pa
          *cli_command("run", str(suite), "--planners", "astar", "--db", str(db))],
         capture_output=True, text=True, env=cli_env(), cwd=ROOT, timeout=60,
     )  # fmt: skip
-    _one_line_error(proc, "count", "map.size", "GiB", str(suite.name))
+    one_line_error(proc, "count", "map.size", "GiB", str(suite.name))
     assert not db.exists()
 
 
@@ -202,4 +192,4 @@ def test_a_planning_dataset_that_unpacks_to_gigabytes_is_refused_unread(tmp_path
     )
     proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(tmp_path / "r.sqlite"),
                    timeout=60)
-    _one_line_error(proc, "bomb.npz", "GiB unpacked")
+    one_line_error(proc, "bomb.npz", "GiB unpacked")

@@ -19,23 +19,12 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, cli_env, run_cli, write_suite
+from conftest import ROOT, cli_env, one_line_error, run_cli, write_suite
 from test_leaderboard import Spec, write_synthetic_db
 
 from gridbench import leaderboard
 from gridbench.errors import GridbenchError
 from gridbench.leaderboard.output import LEGACY_FILES, MARKER
-
-
-def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("gridbench: error: "), lines[0]
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:
@@ -79,7 +68,7 @@ def test_leaderboard_refuses_a_folder_with_the_users_files(tmp_path, dbs):
     before = _user_project(proj)
     t0 = time.monotonic()
     proc = run_cli("leaderboard", "--db", str(dbs[0]), "--out", str(proj), timeout=120)
-    line = _one_line_error(proc, str(proj), "did not write", "--force")
+    line = one_line_error(proc, str(proj), "did not write", "--force")
     assert "README.md" in line
     assert time.monotonic() - t0 < 60
     assert _snapshot(proj) == before
@@ -118,7 +107,7 @@ def test_force_writes_beside_the_users_files_and_deletes_none(tmp_path, dbs):
     assert "results/other.csv" in again
     # Without --force the folder is still refused: the user's files are still there.
     proc = run_cli("leaderboard", "--db", str(dbs[0]), "--out", str(proj), timeout=120)
-    _one_line_error(proc, "3 file(s) gridbench did not write")
+    one_line_error(proc, "3 file(s) gridbench did not write")
 
 
 def test_rewriting_its_own_folder_replaces_it_whole(tmp_path, dbs):
@@ -155,7 +144,7 @@ def test_an_out_that_is_a_file_is_one_line(tmp_path, dbs):
     out = tmp_path / "board.txt"
     out.write_text("not a folder")
     proc = run_cli("leaderboard", "--db", str(dbs[0]), "--out", str(out), timeout=120)
-    _one_line_error(proc, "not a folder")
+    one_line_error(proc, "not a folder")
     assert out.read_text() == "not a folder"
 
 
@@ -269,7 +258,7 @@ def test_train_out_refuses_a_results_database(tmp_path, suite):
     args = ["train", "dqn", "--suite", str(suite), "--steps", "100", "--no-progress"]
     t0 = time.monotonic()
     proc = run_cli(*args, "--out", str(db), timeout=120)
-    _one_line_error(proc, str(db), "SQLite database", "not a checkpoint")
+    one_line_error(proc, str(db), "SQLite database", "not a checkpoint")
     assert time.monotonic() - t0 < 60
     assert db.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.sqlite", "tiny.yaml"]
@@ -289,7 +278,7 @@ def test_train_out_checks_the_place_before_training(tmp_path, suite, where, need
     out = where.replace("FILE", str(tmp_path / "file")).replace("DIR", str(tmp_path / "dir"))
     args = ["train", "dqn", "--suite", str(suite), "--steps", "100", "--no-progress"]
     proc = run_cli(*args, "--out", out, timeout=120)
-    _one_line_error(proc, needle)
+    one_line_error(proc, needle)
     assert (tmp_path / "file").read_text() == "x" and not any((tmp_path / "dir").iterdir())
 
 
@@ -299,7 +288,7 @@ def test_train_out_refuses_a_file_that_is_not_a_checkpoint(tmp_path, suite):
     notes.write_text("my notes, not a checkpoint\n")
     args = ["train", "dqn", "--suite", str(suite), "--steps", "100", "--no-progress"]
     proc = run_cli(*args, "--out", str(notes), timeout=180)
-    _one_line_error(proc, str(notes), "not a gridbench DQN checkpoint")
+    one_line_error(proc, str(notes), "not a gridbench DQN checkpoint")
     assert notes.read_text() == "my notes, not a checkpoint\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.pt", "tiny.yaml"]
 
@@ -311,7 +300,7 @@ def test_a_damaged_training_state_beside_out_is_one_line(tmp_path, suite):
     state.write_bytes(b"PK\x03\x04 truncated zip")
     args = ["train", "dqn", "--suite", str(suite), "--steps", "100", "--no-progress"]
     proc = run_cli(*args, "--out", str(out), timeout=180)
-    _one_line_error(proc, str(state), "damaged training state", "--restart")
+    one_line_error(proc, str(state), "damaged training state", "--restart")
     assert state.read_bytes() == b"PK\x03\x04 truncated zip" and not out.exists()
 
 
@@ -355,7 +344,7 @@ def test_a_foreign_database_is_refused_before_anything_is_written(tmp_path, suit
     ]
     for argv in commands:
         proc = run_cli(*argv, timeout=120)
-        _one_line_error(proc, str(db), NEEDLES[kind])
+        one_line_error(proc, str(db), NEEDLES[kind])
         assert db.read_bytes() == before, argv
     # Nothing beside it either: no WAL or shared-memory files, no leaderboard.
     assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.sqlite", "tiny.yaml"]

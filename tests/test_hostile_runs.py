@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, cli_command, cli_env, run_cli, write_plugin, write_suite
+from conftest import ROOT, cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
 
 PLUGIN = """
 import os
@@ -154,16 +154,6 @@ def test_grace_failures_are_retried_and_other_failures_are_not(tmp_path, env):
     assert "3 results already in the database, 0 new" in proc.stdout
 
 
-def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.splitlines()
-    assert len(lines) == 1, proc.stderr
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
-
-
 @pytest.mark.parametrize(
     "value, needle",
     [
@@ -187,7 +177,7 @@ def test_planner_configs_hold_json_values_only(tmp_path, value, needle):
     )
     db = tmp_path / "r.sqlite"
     proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), timeout=60)
-    _one_line_error(proc, str(suite), "planners.astar.weights", needle)
+    one_line_error(proc, str(suite), "planners.astar.weights", needle)
     assert not db.exists()
 
 
@@ -206,7 +196,7 @@ def test_limits_must_be_finite(tmp_path, flag, value):
     suite, db = _suite(tmp_path, 3, 1.0), tmp_path / "r.sqlite"
     values = [flag] if value is None else [flag, value]
     proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), *values)
-    _one_line_error(proc, flag.split("=")[0], "finite")
+    one_line_error(proc, flag.split("=")[0], "finite")
     assert not db.exists()
 
 

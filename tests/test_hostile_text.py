@@ -18,7 +18,7 @@ import zlib
 from pathlib import Path
 
 import pytest
-from conftest import cli_command, cli_env, run_cli, write_plugin, write_suite
+from conftest import cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
 
 from gridbench.safe_text import excerpt, printable
 
@@ -26,17 +26,6 @@ RLO = "\u202e"  # right-to-left override
 ESC_CLEAR = "\x1b[2J\x1b]0;pwned\x07"  # clear the screen, set the window title
 #: The same, as escapes in a double-quoted YAML string (YAML refuses them raw).
 YAML_RLO, YAML_ESC_CLEAR = r"\u202e", r"\x1b[2J\x1b]0;pwned\x07"
-
-
-def _one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("gridbench: error: "), lines[0]
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def _raw_controls(text: str) -> list[str]:
@@ -130,7 +119,7 @@ def test_control_characters_in_an_error_line_are_escaped(tmp_path):
         """,
     )
     proc = run_cli("show", str(suite), timeout=60)
-    line = _one_line_error(proc, "unknown key")
+    line = one_line_error(proc, "unknown key")
     assert _raw_controls(line) == [] and "\\x1b[2J" in line
 
 
@@ -142,7 +131,7 @@ def test_an_error_line_is_bounded(tmp_path):
         + "1]\n",
     )
     proc = run_cli("show", str(suite), timeout=60)
-    line = _one_line_error(proc, "name")
+    line = one_line_error(proc, "name")
     assert len(line) <= 1100
 
 
@@ -165,7 +154,7 @@ def test_proc_self_environ_as_a_map_is_quoted_in_a_short_excerpt_only(tmp_path, 
     # First in the environment, so first in /proc/self/environ.
     env = {"ZZ_A_RATHER_LONG_VARIABLE_NAME": SECRET, **cli_env()}
     proc = run_cli("show", str(suite), env=env, timeout=60)
-    line = _one_line_error(proc, "/proc/self/environ")
+    line = one_line_error(proc, "/proc/self/environ")
     assert SECRET not in line and "hunter2" not in line
     assert _raw_controls(line) == [] and len(line) < 300
 
@@ -179,7 +168,7 @@ def test_a_bad_map_line_with_escape_sequences_is_quoted_short_and_escaped(tmp_pa
         "name: bad\ncount: 5\nmap: {source: movingai, files: [bad.map]}\n",
     )
     proc = run_cli("show", str(suite), timeout=60)
-    line = _one_line_error(proc, "bad.map:7", "extra line")
+    line = one_line_error(proc, "bad.map:7", "extra line")
     assert _raw_controls(line) == [] and "\\x1b[2J" in line and "A" * 30 not in line
 
 
@@ -243,7 +232,7 @@ def test_an_image_bomb_is_refused_before_decoding(tmp_path, kind):
         preexec_fn=_limit_memory,
     )
     assert time.monotonic() - t0 < 60
-    _one_line_error(proc, f"bomb{suffix}: cannot read image")
+    one_line_error(proc, f"bomb{suffix}: cannot read image")
 
 
 def test_image_headers_of_every_format_gridbench_writes_are_read():
@@ -295,7 +284,7 @@ def test_escape_sequences_in_a_checkpoints_metadata_reach_no_terminal(tmp_path):
         "run", str(suite), "--planners", "pn-dqn", "--checkpoint", f"pn-dqn={bad}",
         "--db", str(db), "--no-progress", timeout=180,
     )  # fmt: skip
-    line = _one_line_error(proc, "evil.pt", "checkpoint")
+    line = one_line_error(proc, "evil.pt", "checkpoint")
     assert _raw_controls(line) == [] and "\\x1b[2J" in line
 
 

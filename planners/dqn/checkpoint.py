@@ -25,8 +25,15 @@ import os
 from pathlib import Path
 from typing import Any
 
+from gridbench import training
 from gridbench.errors import GridbenchError
-from gridbench.training import CHECKPOINTS_ENV, checkpoint_dir  # noqa: F401 (re-exported)
+from gridbench.training import (  # noqa: F401 (re-exported)
+    CHECKPOINTS_ENV,
+    SHIPPED_ENV_VAR,
+    checkpoint_dir,
+    curves_path,
+    state_path,
+)
 
 FORMAT = "gridbench-dqn-v1"
 ENV_VAR = CHECKPOINTS_ENV
@@ -53,15 +60,10 @@ def default_path(model: str, observation: str, distribution: dict[str, Any], see
 
 #: Checkpoints shipped with the package (``python research/lv2019/report.py ship``).
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
-#: Set to another folder, or to nothing to ignore the shipped checkpoints.
-SHIPPED_ENV_VAR = "GRIDBENCH_SHIPPED_CHECKPOINTS"
 
 
 def shipped_dir() -> Path | None:
-    value = os.environ.get(SHIPPED_ENV_VAR)
-    if value is None:
-        return SHIPPED_DIR
-    return Path(value) if value else None
+    return training.shipped_dir(SHIPPED_DIR)
 
 
 def find(model: str, observation: str, distribution: dict[str, Any]) -> Path | None:
@@ -74,17 +76,6 @@ def find(model: str, observation: str, distribution: dict[str, Any]) -> Path | N
         if path.is_file():
             return path
     return None
-
-
-def state_path(path: str | Path) -> Path:
-    """The resumable training state that goes with checkpoint ``path``."""
-    path = Path(path)
-    return path.with_name(path.stem + ".state")
-
-
-def curves_path(path: str | Path) -> Path:
-    path = Path(path)
-    return path.with_suffix(".csv")
 
 
 def suite_for(distribution: dict[str, Any], folder: str | Path = "suites") -> Path | None:

@@ -37,9 +37,7 @@ from __future__ import annotations
 
 import csv
 import json
-import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -51,6 +49,7 @@ import torch.nn.functional as F
 
 from gridbench.errors import GridbenchError
 from gridbench.mdp import Episodes, Transition
+from gridbench.training import StopFlag
 from planners.dqn import checkpoint
 from planners.dqn.config import DQNConfig, as_dict
 from planners.dqn.networks import ENetwork, e_input, q_input, q_network
@@ -261,27 +260,6 @@ def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float
     return {"success": success, "accuracy": accuracy, "crash": float(crashed.mean())}
 
 
-class _StopFlag:
-    """Ctrl-C / SIGTERM during training: finish the vector step, save, then stop."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _StopFlag:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        self.requested = True
-
-    def __exit__(self, *exc: Any) -> None:
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-
-
 def train(
     config: DQNConfig,
     suite: Any,
@@ -309,7 +287,7 @@ def train(
             return done
         run.resume()
     interrupted = False
-    with _StopFlag() as stop:
+    with StopFlag() as stop:
         run.start_clock(progress)
         while run.step < run.total:
             learning = run.step >= run.pre

@@ -25,14 +25,17 @@ from pathlib import Path
 from typing import Any
 
 from gridbench.errors import GridbenchError
-from gridbench.training import checkpoint_dir
+from gridbench.training import (  # noqa: F401 (state_path, curves_path re-exported)
+    checkpoint_dir,
+    curves_path,
+    shipped_dir,
+    state_path,
+)
 
 FORMAT = "gridbench-neural-astar-v1"
 #: The file name of the user's own weights (seed 0) in ``checkpoint_dir()``.
 NAME = "neural-astar-cnn.pt"
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
-#: Set to another folder, or to nothing to ignore the shipped weights.
-SHIPPED_ENV_VAR = "GRIDBENCH_SHIPPED_CHECKPOINTS"
 #: The key prefix of the encoder in the original implementation's Lightning checkpoints.
 ORIGINAL_PREFIX = "planner.encoder."
 
@@ -44,8 +47,7 @@ def default_path(seed: int = 0) -> Path:
 
 
 def shipped_path() -> Path | None:
-    value = os.environ.get(SHIPPED_ENV_VAR)
-    folder = SHIPPED_DIR if value is None else (Path(value) if value else None)
+    folder = shipped_dir(SHIPPED_DIR)
     return None if folder is None else folder / NAME
 
 
@@ -55,17 +57,6 @@ def find() -> Path | None:
         if path is not None and path.is_file():
             return path
     return None
-
-
-def state_path(path: str | Path) -> Path:
-    """The resumable training state that goes with checkpoint ``path``."""
-    path = Path(path)
-    return path.with_name(path.stem + ".state")
-
-
-def curves_path(path: str | Path) -> Path:
-    """The per-epoch training log (CSV) that goes with checkpoint ``path``."""
-    return Path(path).with_suffix(".csv")
 
 
 def save(path: str | Path, encoder: dict, meta: dict[str, Any]) -> None:

@@ -167,38 +167,19 @@ def _search(
             _softmax_grad(members, count, f, grad_in, grad_out, temperature, coef, 1.0)
         selected += 1
         history[top_c] = 1
-        if top_c == goal:
-            if grad and extra > 0:
-                ur = top_c // width
-                uc = top_c - ur * width
-                offer = g[top_c] + phi.flat[top_c]
-                for k in range(8):
-                    vr = ur + _DR[k]
-                    vc = uc + _DC[k]
-                    if vr < 0 or vr >= height or vc < 0 or vc >= width:
-                        continue
-                    v = vr * width + vc
-                    if not free.flat[v] or state[v] == 2:
-                        continue
-                    if state[v] == 1 and not (g[v] > offer):
-                        continue
-                    g[v] = offer
-                    f[v] = g_ratio * offer + (1.0 - g_ratio) * h[v]
-                    if state[v] == 0:
-                        members[count] = v
-                        where[v] = count
-                        count += 1
-                    state[v] = 1
-                _softmax_grad(members, count, f, grad_in, grad_out, temperature, coef,
-                              float(extra))
+        # The goal ends the search; with post-solve selections it is expanded first (it stays
+        # open) and then selected ``extra`` more times over the final open list.
+        finishing = top_c == goal
+        if finishing and not (grad and extra > 0):
             return selected
-        state[top_c] = 2
-        if grad:
-            j = where[top_c]
-            count -= 1
-            last = members[count]
-            members[j] = last
-            where[last] = j
+        if not finishing:
+            state[top_c] = 2
+            if grad:
+                j = where[top_c]
+                count -= 1
+                last = members[count]
+                members[j] = last
+                where[last] = j
         ur = top_c // width
         uc = top_c - ur * width
         offer = g[top_c] + phi.flat[top_c]
@@ -220,6 +201,8 @@ def _search(
                 count += 1
             state[v] = 1
             parent[v] = top_c
+            if finishing:
+                continue  # nothing is selected after the goal: no heap entry needed
             # Sift the new entry up.
             i = size
             size += 1
@@ -233,6 +216,9 @@ def _search(
                     break
             heap_f[i] = f[v]
             heap_c[i] = v
+        if finishing:
+            _softmax_grad(members, count, f, grad_in, grad_out, temperature, coef, float(extra))
+            return selected
     return -selected
 
 

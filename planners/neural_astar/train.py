@@ -41,9 +41,7 @@ from __future__ import annotations
 
 import csv
 import json
-import signal
 import sys
-import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -54,6 +52,7 @@ import numpy as np
 import torch
 
 from gridbench.errors import GridbenchError
+from gridbench.training import StopFlag
 from planners.neural_astar import checkpoint
 from planners.neural_astar.encoder import CNNEncoder, batch_inputs
 from planners.neural_astar.search import post_solve_steps, search_batch
@@ -307,27 +306,6 @@ class TrainResult:
     resumed_from: int = 0
 
 
-class _StopFlag:
-    """Ctrl-C / SIGTERM: finish the batch, save, stop."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._old: dict[int, Any] = {}
-
-    def __enter__(self) -> _StopFlag:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum: int, frame: Any) -> None:
-        self.requested = True
-
-    def __exit__(self, *exc: Any) -> None:
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-
-
 def _versions() -> dict[str, str]:
     from importlib import metadata
 
@@ -433,7 +411,7 @@ def train(
 
     losses: list[float] = []
     interrupted = max_steps is not None and step >= max_steps and step < total
-    with _StopFlag() as stop:
+    with StopFlag() as stop:
         while step < total and not interrupted:
             epoch, batch_index = divmod(step, per_epoch)
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(epoch,)))
