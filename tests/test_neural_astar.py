@@ -280,6 +280,35 @@ def test_training_writes_a_checkpoint_the_planner_loads_and_resumes_exactly(tmp_
     assert built.declaration.train_steps == 6 and built.declaration.weights
 
 
+def test_holdout_selection_keeps_the_best_epoch_on_held_out_train_maps(tmp_path):
+    import csv
+
+    from planners.neural_astar.train import TrainConfig, train
+
+    suite = load_suite(_tiny_suite(tmp_path))
+    cfg = TrainConfig(epochs=3, batch_size=8, threads=1, valid_starts=1, holdout_maps=4,
+                      select="holdout")
+    done = train(cfg, suite, out=tmp_path / "h.pt", progress=False)
+    _, meta = checkpoint.load(tmp_path / "h.pt")
+    text = checkpoint.curves_path(tmp_path / "h.pt").read_text()
+    rows = list(csv.DictReader(text.splitlines()))
+    assert len(rows) == 3 and all(r["holdout_hmean"] for r in rows)
+    best = max(rows, key=lambda r: float(r["holdout_hmean"]))  # the first of equal bests
+    assert meta["selected_epoch"] == int(best["epoch"])
+    assert done.metrics["hmean"] == pytest.approx(float(best["hmean"]))
+    assert meta["dataset"]["holdout_maps"] == 4
+    # Stopped after the first epoch and resumed: the same selection, the same weights.
+    train(cfg, suite, out=tmp_path / "s.pt", progress=False, max_steps=done.steps // 3)
+    train(cfg, suite, out=tmp_path / "s.pt", progress=False)
+    a, _ = checkpoint.load(tmp_path / "h.pt")
+    b, meta_b = checkpoint.load(tmp_path / "s.pt")
+    assert meta_b["selected_epoch"] == meta["selected_epoch"]
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="select=holdout needs holdout_maps"):
+        TrainConfig(select="holdout")
+
+
 def test_train_cli_and_run_cli_on_a_moore_suite(tmp_path):
     suite = _tiny_suite(tmp_path)
     out = tmp_path / "w.pt"

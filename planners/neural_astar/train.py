@@ -13,7 +13,10 @@ at most ``tmax`` of the cells) and the demonstration map; RMSprop, lr 1e-3, batc
 After every epoch the weights are validated on the valid split (5 starts per map, drawn from the
 training suite's seed as a suite draws them) with the paper's metrics against vanilla A*:
 Opt, Exp, Hmean, and the unfloored mean of E / E_A*. The weights written are those after the
-last epoch (no selection on the validation split).
+last epoch (no selection on the validation split), or, with ``holdout_maps: K`` and
+``select: holdout``, those of the epoch with the best Hmean on the last K train maps, which are
+then held out of training (5 starts each, from a stream no epoch draws from); the valid split
+is never used to choose.
 
 What differs from a literal transcription, and why:
 
@@ -74,6 +77,8 @@ class TrainConfig:
     valid_starts: int = 5
     demonstration: Literal["dataset", "descend"] = "dataset"
     lr_schedule: Literal["constant", "cosine"] = "constant"
+    holdout_maps: int = 0
+    select: Literal["last", "holdout"] = "last"
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "starts_per_map", "threads", "valid_starts"):
@@ -85,9 +90,14 @@ class TrainConfig:
             raise ValueError(f"setting tmax must be in (0, 1], got {self.tmax}")
         if not 0.0 <= self.g_ratio <= 1.0:
             raise ValueError(f"setting g_ratio must be in [0, 1], got {self.g_ratio}")
+        if self.holdout_maps < 0:
+            raise ValueError(f"setting holdout_maps must be at least 0, got {self.holdout_maps}")
+        if self.select == "holdout" and self.holdout_maps == 0:
+            raise ValueError("setting select=holdout needs holdout_maps of at least 1")
 
 
-CURVE_FIELDS = ("epoch", "step", "loss", "opt", "exp", "hmean", "ratio", "wall_s")
+CURVE_FIELDS = ("epoch", "step", "loss", "opt", "exp", "hmean", "ratio", "wall_s",
+                "holdout_opt", "holdout_exp", "holdout_hmean")
 
 
 class CompiledSearch(torch.autograd.Function):
@@ -249,6 +259,26 @@ def validation_problems(path: Path, seed: int, per_map: int) -> Problems:
     )
 
 
+def holdout_problems(split: Any, maps: np.ndarray, seed: int, per_map: int) -> Problems:
+    """Train maps held out of training (``holdout_maps``) as problems to select weights on:
+    ``per_map`` starts per map, drawn as the papers draw them from a stream of ``seed`` no
+    training epoch uses."""
+    from gridbench.scenarios.planning import draw_start
+
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**32 - 1,)))
+    width = split.grids.shape[2]
+    order = np.repeat(maps, per_map)
+    starts = np.empty(order.size, dtype=np.int64)
+    goals = np.empty(order.size, dtype=np.int64)
+    for j, m in enumerate(order):
+        cell = draw_start(split.distances[m], split.goal(m), rng)
+        assert cell is not None
+        starts[j] = cell[0] * width + cell[1]
+        g = split.goal(m)
+        goals[j] = g[0] * width + g[1]
+    return Problems(free=np.ascontiguousarray(~split.grids[order]), starts=starts, goals=goals)
+
+
 def path_lengths(
     free: np.ndarray, phi: np.ndarray, starts: np.ndarray, goals: np.ndarray, g_ratio: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -368,11 +398,23 @@ def train(
                             .sum(axis=1) > 1)
     if usable.size == 0:
         raise GridbenchError(f"{data_path}: no train map has a cell that reaches its goal")
+    holdout = None
+    if cfg.holdout_maps:
+        if cfg.holdout_maps >= usable.size:
+            raise GridbenchError(
+                f"setting holdout_maps={cfg.holdout_maps} leaves no train map to learn from "
+                f"({usable.size} usable)"
+            )
+        usable, held = usable[: -cfg.holdout_maps], usable[-cfg.holdout_maps :]
+        holdout = holdout_problems(train_split, held, seed, cfg.valid_starts)
+        hold_ref = path_lengths(holdout.free, holdout.free.astype(np.float64), holdout.starts,
+                                holdout.goals, cfg.g_ratio)
     n_maps = int(usable.size)
     per_epoch = -(-n_maps * cfg.starts_per_map // cfg.batch_size)
     total = per_epoch * cfg.epochs
     step, rows, wall_before = 0, [], 0.0
     resumed_from = 0
+    best: dict[str, Any] = {"hmean": -1.0, "epoch": 0, "state": None}
     if not restart and state_file.is_file():
         try:
             saved = torch.load(state_file, map_location="cpu", weights_only=True)
@@ -384,6 +426,9 @@ def train(
                 )
             encoder.load_state_dict(saved["encoder"])
             opt.load_state_dict(saved["opt"])
+            if "best" in saved:
+                best = {"hmean": float(meta["best_hmean"]), "epoch": int(meta["best_epoch"]),
+                        "state": saved["best"]}
         except GridbenchError:
             raise
         except Exception as exc:
@@ -402,11 +447,15 @@ def train(
         return wall_before + time.perf_counter() - t0
 
     def save_state() -> None:
-        meta = {"identity": identity, "step": step, "rows": rows, "wall_s": wall()}
+        meta = {"identity": identity, "step": step, "rows": rows, "wall_s": wall(),
+                "best_hmean": best["hmean"], "best_epoch": best["epoch"]}
         state_file.parent.mkdir(parents=True, exist_ok=True)
         tmp = state_file.with_name(state_file.name + ".tmp")
-        torch.save({"encoder": encoder.state_dict(), "opt": opt.state_dict(),
-                    "meta": json.dumps(meta)}, tmp)
+        saved = {"encoder": encoder.state_dict(), "opt": opt.state_dict(),
+                 "meta": json.dumps(meta)}
+        if best["state"] is not None:
+            saved["best"] = best["state"]
+        torch.save(saved, tmp)
         tmp.replace(state_file)
 
     losses: list[float] = []
@@ -473,10 +522,20 @@ def train(
                     lengths, expansions = path_lengths(valid.free, phi_v, valid.starts,
                                                        valid.goals, cfg.g_ratio)
                     m = search_metrics(lengths, expansions, ref_lengths, ref_expansions)
-                    rows.append({"epoch": step // per_epoch, "step": step,
-                                 "loss": float(np.mean(losses)) if losses else float("nan"),
-                                 **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")},
-                                 "wall_s": round(wall(), 2)})
+                    row = {"epoch": step // per_epoch, "step": step,
+                           "loss": float(np.mean(losses)) if losses else float("nan"),
+                           **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")},
+                           "wall_s": round(wall(), 2)}
+                    if holdout is not None:
+                        phi_h = encode(encoder, holdout, cfg.precision)
+                        h = search_metrics(*path_lengths(holdout.free, phi_h, holdout.starts,
+                                                         holdout.goals, cfg.g_ratio), *hold_ref)
+                        row.update({f"holdout_{k}": h[k] for k in ("opt", "exp", "hmean")})
+                        if cfg.select == "holdout" and h["hmean"] > best["hmean"]:
+                            best = {"hmean": float(h["hmean"]), "epoch": row["epoch"],
+                                    "state": {k: v.clone() for k, v in
+                                              encoder.state_dict().items()}}
+                    rows.append(row)
                     losses = []
                     bar.set_postfix(opt=f"{m['opt']:.3f}", exp=f"{m['exp']:.3f}",
                                     hmean=f"{m['hmean']:.3f}")
@@ -497,6 +556,10 @@ def train(
         return TrainResult(path, step, step // per_epoch, dict(last), wall(),
                            resumed_from=resumed_from)
     final = rows[-1] if rows else {}
+    weights = encoder.state_dict()
+    if best["state"] is not None:
+        weights = best["state"]
+        final = next(r for r in rows if r["epoch"] == best["epoch"])
     meta = {
         "model": "neural-astar",
         "encoder": "cnn",
@@ -510,9 +573,12 @@ def train(
         "dataset": {"file": data_path.name, "train": n_maps, "valid_problems": len(valid)},
         "suite": suite.name,
         "metrics": {k: final.get(k) for k in ("opt", "exp", "hmean", "ratio")},
+        "selected_epoch": final.get("epoch"),
         "versions": _versions(),
     }
-    checkpoint.save(path, encoder.state_dict(), meta)
+    if holdout is not None:
+        meta["dataset"]["holdout_maps"] = cfg.holdout_maps
+    checkpoint.save(path, weights, meta)
     _write_curves(checkpoint.curves_path(path), rows)
     state_file.unlink(missing_ok=True)
     return TrainResult(path, step, cfg.epochs, dict(meta["metrics"]), meta["wall_s"],

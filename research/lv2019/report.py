@@ -7,6 +7,7 @@ checkpoint paths are relative to it; ``make -C research/lv2019 ...`` does that):
     python research/lv2019/report.py budget CHECKPOINT... # one run kept at several budgets
     python research/lv2019/report.py runs CHECKPOINT...   # runs with different settings
     python research/lv2019/report.py select CHECKPOINT... # select=best runs, last weights
+    python research/lv2019/report.py paper-budget CKPT... # the runs at the paper's budgets
     python research/lv2019/report.py table                # paper-table3.md + plots
     python research/lv2019/report.py image-cost           # measure image observations' cost
 
@@ -343,6 +344,12 @@ def select_study(paths: list[str], out: Path) -> Path:
     )
 
 
+def paper_budget_study(paths: list[str], out: Path) -> Path:
+    """Evaluate the runs at the paper's budgets (issue 21) into ``out`` (JSON), keyed by
+    model, map and seed."""
+    return _study(paths, out, lambda path, row: f"{row['model']} {row['map']} seed {row['seed']}")
+
+
 def mean_ci(values: list[float]) -> tuple[float, float, float]:
     """Mean and 95% t interval across seeds (nan interval for one value)."""
     x = np.asarray(values, dtype=float)
@@ -409,6 +416,7 @@ def table(
     between_file: Path = RESULTS / "dqn-between.json",
     second_seed_file: Path = RESULTS / "dqn-fast-seed1.json",
     image_note: Path | None = RESULTS / "dqn-image-cost.md",
+    paper_budget_file: Path = RESULTS / "dqn-paper-budget.json",
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
     shipped = {(m["height"], m["model"]): m for m in shipped_meta() if m["observation"] == "grid"}
@@ -462,6 +470,7 @@ def table(
             if meta is not None:
                 prov = meta["provenance"]
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
+    lines += _paper_budget_section(paper_budget_file)
     lines += _orderings(shipped, _rows(budget_file))
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
@@ -493,6 +502,95 @@ def table(
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return out
+
+
+#: How close to the paper's success a run must come to count as reproducing it (issue 21).
+PAPER_TOLERANCE = 0.01
+#: The paper's budgets: environment steps in all, per map side.
+PAPER_STEPS = {5: 1_500_000, 8: 2_000_000}
+
+
+def _paper_budget_section(study_file: Path) -> list[str]:
+    """Every run at the paper's budget, each seed scored on the never-used second set beside
+    the paper's success, and the paper's orderings judged on every seed."""
+    lines = ["", "## At the paper's budgets: every model, every seed", ""]
+    if not study_file.is_file():
+        return lines + ["No run at the paper's budgets evaluated yet "
+                        "(`python research/lv2019/report.py paper-budget ...`)."]
+    rows = [r for r in json.loads(study_file.read_text(encoding="utf-8")).values()
+            if r["steps"] == PAPER_STEPS.get(int(r["map"].split("x")[0]))]
+    lines += [
+        "Runs of the default loop at the paper's budgets (1.5 M steps on 5×5, 2.0 M on 8×8), "
+        "last weights. Held-out: the suite's 2 000 scenarios (the periodic evaluation during "
+        "training used the first 500 of them; nothing was selected on them). Second set: 2 000 "
+        f"scenarios drawn with the suite's seed + {SECOND_SEED_OFFSET}, a seed no training, "
+        "selection or test uses; the gap to the paper is measured there, with the 95% "
+        "bootstrap interval of our success (the paper reports one figure without an interval, "
+        f"over its last 50 000 training steps). Within {PAPER_TOLERANCE}: the gap's interval "
+        f"lies inside ±{PAPER_TOLERANCE}; below: its upper end is under −{PAPER_TOLERANCE}.",
+        "",
+        "| map | model | seed | held-out success | held-out accuracy | second-set success "
+        "| paper success | gap (second set − paper) | verdict | wall time |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    order = {m: i for i, m in enumerate(MODELS)}
+    rows.sort(key=lambda r: (r["map"], order.get(r["model"], 99), r["seed"]))
+    for row in rows:
+        side = int(row["map"].split("x")[0])
+        paper = PAPER_TABLE3[(side, row["model"])][0]
+        ev = row["evaluation"]
+        second = ev["second_set"]["success"]
+        gap, low, high = second["value"] - paper, second["low"] - paper, second["high"] - paper
+        if high < -PAPER_TOLERANCE:
+            verdict = "below"
+        elif low > PAPER_TOLERANCE:
+            verdict = "above"
+        elif low >= -PAPER_TOLERANCE and high <= PAPER_TOLERANCE:
+            verdict = f"within {PAPER_TOLERANCE}"
+        else:
+            verdict = f"not resolved at ±{PAPER_TOLERANCE}"
+        lines.append(
+            f"| {side}×{side} | {row['model']} | {row['seed']} | {_scores(ev)} | {paper:.4f} "
+            f"| {gap:+.4f} [{low:+.4f}, {high:+.4f}] | {verdict} | {_minutes(row['wall_s'])} |"
+        )
+    lines += [
+        "",
+        "The paper's orderings, per seed: paired bootstrap of the difference in held-out "
+        "success on the same 2 000 scenarios, for runs of the same seed; across seeds, an "
+        "ordering is supported (contradicted) when every seed supports (contradicts) it.",
+    ]
+    for side in (5, 8):
+        by = {(r["model"], r["seed"]): r for r in rows if r["map"] == f"{side}x{side}"}
+        seeds = sorted({seed for _, seed in by})
+        if not by:
+            continue
+        lines += ["", f"{side}×{side}:", ""]
+        for better, worse in (("pn-dqn", "dqn"), *PAPER_ORDER):
+            per_seed, verdicts = [], []
+            for seed in seeds:
+                a, b = by.get((better, seed)), by.get((worse, seed))
+                if a is None or b is None:
+                    continue
+                d, lo, hi = paired_difference(
+                    _outcomes(a["evaluation"]["held_out"]["outcomes"]),
+                    _outcomes(b["evaluation"]["held_out"]["outcomes"]),
+                )
+                v = _verdict(lo, hi).split(" (")[0]
+                verdicts.append(v)
+                per_seed.append(f"seed {seed} {d:+.4f} [{lo:+.4f}, {hi:+.4f}] {v}")
+            if not verdicts:
+                lines.append(f"- {better} > {worse}: no seed has both runs yet")
+                continue
+            if len(verdicts) < 2:
+                overall = f"one seed only: {verdicts[0]}"
+            elif all(v == "supported" for v in verdicts):
+                overall = "supported on every seed"
+            elif all(v == "contradicted" for v in verdicts):
+                overall = "contradicted on every seed"
+            else:
+                overall = "cannot be resolved across seeds"
+            lines.append(f"- {better} > {worse}: {overall} ({'; '.join(per_seed)})")
+    return lines
 
 
 #: The paper's ordering, as adjacent pairs (better, worse).
@@ -1141,6 +1239,9 @@ def main(argv: list[str] | None = None) -> int:
     p_select = sub.add_parser("select", help="evaluate select=best runs and their last weights")
     p_select.add_argument("checkpoints", nargs="+")
     p_select.add_argument("--out", default=str(RESULTS / "dqn-select.json"))
+    p_paper = sub.add_parser("paper-budget", help="evaluate the runs at the paper's budgets")
+    p_paper.add_argument("checkpoints", nargs="+")
+    p_paper.add_argument("--out", default=str(RESULTS / "dqn-paper-budget.json"))
     sub.add_parser("table", help="write research/lv2019/paper-table3.md and its plots")
     sub.add_parser("image-cost", help="measure the image observation's cost (a few minutes)")
     args = parser.parse_args(argv)
@@ -1156,6 +1257,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {budget_study(args.checkpoints, Path(args.out))}")
         elif args.command == "runs":
             print(f"wrote {runs_study(args.checkpoints, Path(args.out))}")
+        elif args.command == "paper-budget":
+            print(f"wrote {paper_budget_study(args.checkpoints, Path(args.out))}")
         elif args.command == "select":
             print(f"wrote {select_study(args.checkpoints, Path(args.out))}")
         elif args.command == "image-cost":

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import itertools
+import json
 import shlex
 from pathlib import Path
 
@@ -110,6 +111,48 @@ def test_paired_difference():
     assert lo < d < hi < 0
 
 
+def _budget_row(model, seed, held, second):
+    """A study row at the paper's 5x5 budget: held-out outcomes ``held`` (booleans), and a
+    second-set success estimate (value, low, high)."""
+    value, low, high = second
+    est = {"value": float(held.mean()), "low": 0.0, "high": 1.0}
+    return {
+        "model": model, "map": "5x5", "seed": seed, "steps": 1_500_000, "wall_s": 60.0,
+        "evaluation": {
+            "held_out": {"outcomes": "".join("R" if x else "L" for x in held),
+                         "success": est, "accuracy": est},
+            "second_set": {"success": {"value": value, "low": low, "high": high}},
+        },
+    }
+
+
+def test_paper_budget_verdicts(tmp_path):
+    """The gap to the paper is judged on the second set's interval, and an ordering is
+    supported across seeds only when every seed supports it."""
+    rng = np.random.default_rng(3)
+    good = rng.random(2000) < 0.99
+    worse = good & (rng.random(2000) < 0.9)
+    paper_pn, paper_n = report.PAPER_TABLE3[(5, "pn-dqn")][0], report.PAPER_TABLE3[(5, "n-dqn")][0]
+    rows = {
+        "a": _budget_row("pn-dqn", 0, good, (paper_pn, paper_pn - 0.004, paper_pn + 0.003)),
+        "b": _budget_row("n-dqn", 0, worse, (0.90, 0.88, 0.92)),
+        "c": _budget_row("pn-dqn", 1, good, (paper_pn, paper_pn - 0.02, paper_pn + 0.003)),
+        "d": _budget_row("n-dqn", 1, worse, (0.90, 0.88, 0.92)),
+    }
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps(rows))
+    text = "\n".join(report._paper_budget_section(study))
+    assert "| 5×5 | pn-dqn | 0 |" in text and "within 0.01 |" in text
+    assert "not resolved at ±0.01" in text  # seed 1's interval reaches below -0.01
+    assert f"{0.90 - paper_n:+.4f}" in text and "| below |" in text
+    assert "- pn-dqn > n-dqn: supported on every seed" in text
+    rows["d"] = _budget_row("n-dqn", 1, good, (0.99, 0.98, 1.0))
+    study.write_text(json.dumps(rows))
+    text = "\n".join(report._paper_budget_section(study))
+    assert "- pn-dqn > n-dqn: cannot be resolved across seeds" in text
+    assert "- p-dqn > dqn: no seed has both runs yet" in text
+
+
 def test_committed_table_is_what_the_command_writes(tmp_path):
     if not list(checkpoint.SHIPPED_DIR.glob("*.pt")):
         pytest.skip("no shipped checkpoints")
@@ -128,6 +171,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         between_file=results / "dqn-between.json",
         second_seed_file=results / "dqn-fast-seed1.json",
         image_note=results / "dqn-image-cost.md",
+        paper_budget_file=results / "dqn-paper-budget.json",
     )
     assert out.read_text() == (STUDY / "paper-table3.md").read_text()
     plots = sorted(p.name for p in (tmp_path / "plots").iterdir())
