@@ -470,7 +470,7 @@ def table(
             if meta is not None:
                 prov = meta["provenance"]
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
-    lines += _paper_budget_section(paper_budget_file)
+    lines += _paper_budget_section(paper_budget_file, budget_file)
     lines += _orderings(shipped, _rows(budget_file))
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
@@ -510,15 +510,26 @@ PAPER_TOLERANCE = 0.01
 PAPER_STEPS = {5: 1_500_000, 8: 2_000_000}
 
 
-def _paper_budget_section(study_file: Path) -> list[str]:
+def _paper_budget_section(study_file: Path, budget_file: Path | None = None) -> list[str]:
     """Every run at the paper's budget, each seed scored on the never-used second set beside
-    the paper's success, and the paper's orderings judged on every seed."""
+    the paper's success, and the paper's orderings judged on every seed. A run of the budget
+    study kept at the paper's budget stands in for a seed the paper-budget runs lack."""
     lines = ["", "## At the paper's budgets: every model, every seed", ""]
-    if not study_file.is_file():
+
+    def at_budget(rows: list[dict]) -> list[dict]:
+        return [r for r in rows if r["steps"] == PAPER_STEPS.get(int(r["map"].split("x")[0]))]
+
+    rows = at_budget(_rows(study_file))
+    have = {(r["map"], r["model"], r["seed"]) for r in rows}
+    stand_ins = [
+        r | {"stand_in": True}
+        for r in at_budget(_rows(budget_file) if budget_file is not None else [])
+        if (r["map"], r["model"], r["seed"]) not in have
+    ]
+    rows += stand_ins
+    if not rows:
         return lines + ["No run at the paper's budgets evaluated yet "
                         "(`python research/lv2019/report.py paper-budget ...`)."]
-    rows = [r for r in json.loads(study_file.read_text(encoding="utf-8")).values()
-            if r["steps"] == PAPER_STEPS.get(int(r["map"].split("x")[0]))]
     lines += [
         "Runs of the default loop at the paper's budgets (1.5 M steps on 5×5, 2.0 M on 8×8), "
         "last weights. Held-out: the suite's 2 000 scenarios (the periodic evaluation during "
@@ -527,7 +538,9 @@ def _paper_budget_section(study_file: Path) -> list[str]:
         "selection or test uses; the gap to the paper is measured there, with the 95% "
         "bootstrap interval of our success (the paper reports one figure without an interval, "
         f"over its last 50 000 training steps). Within {PAPER_TOLERANCE}: the gap's interval "
-        f"lies inside ±{PAPER_TOLERANCE}; below: its upper end is under −{PAPER_TOLERANCE}.",
+        f"lies inside ±{PAPER_TOLERANCE}; below: its upper end is under −{PAPER_TOLERANCE}. "
+        "A seed marked (budget study) is that study's run kept at the paper's budget (the same "
+        "command; a finished run continued further is bit-identical to one stopped there).",
         "",
         "| map | model | seed | held-out success | held-out accuracy | second-set success "
         "| paper success | gap (second set − paper) | verdict | wall time |",
@@ -549,8 +562,9 @@ def _paper_budget_section(study_file: Path) -> list[str]:
             verdict = f"within {PAPER_TOLERANCE}"
         else:
             verdict = f"not resolved at ±{PAPER_TOLERANCE}"
+        seed = f"{row['seed']} (budget study)" if row.get("stand_in") else str(row["seed"])
         lines.append(
-            f"| {side}×{side} | {row['model']} | {row['seed']} | {_scores(ev)} | {paper:.4f} "
+            f"| {side}×{side} | {row['model']} | {seed} | {_scores(ev)} | {paper:.4f} "
             f"| {gap:+.4f} [{low:+.4f}, {high:+.4f}] | {verdict} | {_minutes(row['wall_s'])} |"
         )
     lines += [
