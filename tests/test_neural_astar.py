@@ -309,6 +309,26 @@ def test_holdout_selection_keeps_the_best_epoch_on_held_out_train_maps(tmp_path)
         TrainConfig(select="holdout")
 
 
+def test_average_writes_the_mean_of_the_last_epochs_weights(tmp_path):
+    from planners.neural_astar.train import TrainConfig, train
+
+    suite = load_suite(_tiny_suite(tmp_path))
+    plain = TrainConfig(epochs=3, batch_size=8, threads=1, valid_starts=1)
+    last = train(plain, suite, out=tmp_path / "last.pt", progress=False)
+    train(plain, suite, out=tmp_path / "two.pt", progress=False, max_steps=2 * last.steps // 3)
+    second = torch.load(checkpoint.state_path(tmp_path / "two.pt"), weights_only=True)["encoder"]
+    third, _ = checkpoint.load(tmp_path / "last.pt")
+    avg = TrainConfig(epochs=3, batch_size=8, threads=1, valid_starts=1, average=2)
+    done = train(avg, suite, out=tmp_path / "avg.pt", progress=False)
+    mean, meta = checkpoint.load(tmp_path / "avg.pt")
+    assert meta["averaged_epochs"] == 2 and set(done.metrics) == {"opt", "exp", "hmean", "ratio"}
+    for key, value in mean.items():
+        if value.is_floating_point():
+            torch.testing.assert_close(value, (second[key] + third[key]) / 2)
+    with pytest.raises(ValueError, match="average must be in"):
+        TrainConfig(epochs=3, average=4)
+
+
 def test_train_cli_and_run_cli_on_a_moore_suite(tmp_path):
     suite = _tiny_suite(tmp_path)
     out = tmp_path / "w.pt"

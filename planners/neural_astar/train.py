@@ -16,7 +16,8 @@ Opt, Exp, Hmean, and the unfloored mean of E / E_A*. The weights written are tho
 last epoch (no selection on the validation split), or, with ``holdout_maps: K`` and
 ``select: holdout``, those of the epoch with the best Hmean on the last K train maps, which are
 then held out of training (5 starts each, from a stream no epoch draws from); the valid split
-is never used to choose.
+is never used to choose. ``average: K`` writes instead the mean of the weights after each of the
+last K epochs (batch norm's running statistics averaged too), validated once more at the end.
 
 What differs from a literal transcription, and why:
 
@@ -79,6 +80,7 @@ class TrainConfig:
     lr_schedule: Literal["constant", "cosine"] = "constant"
     holdout_maps: int = 0
     select: Literal["last", "holdout"] = "last"
+    average: int = 0
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "starts_per_map", "threads", "valid_starts"):
@@ -90,6 +92,10 @@ class TrainConfig:
             raise ValueError(f"setting tmax must be in (0, 1], got {self.tmax}")
         if not 0.0 <= self.g_ratio <= 1.0:
             raise ValueError(f"setting g_ratio must be in [0, 1], got {self.g_ratio}")
+        if not 0 <= self.average <= self.epochs:
+            raise ValueError(f"setting average must be in [0, epochs], got {self.average}")
+        if self.average and self.select != "last":
+            raise ValueError("setting average needs select=last")
         if self.holdout_maps < 0:
             raise ValueError(f"setting holdout_maps must be at least 0, got {self.holdout_maps}")
         if self.select == "holdout" and self.holdout_maps == 0:
@@ -415,6 +421,8 @@ def train(
     step, rows, wall_before = 0, [], 0.0
     resumed_from = 0
     best: dict[str, Any] = {"hmean": -1.0, "epoch": 0, "state": None}
+    # Sum of the weights after each of the last `average` epochs (float64; counters kept).
+    averaged: dict[str, torch.Tensor] | None = None
     if not restart and state_file.is_file():
         try:
             saved = torch.load(state_file, map_location="cpu", weights_only=True)
@@ -426,6 +434,8 @@ def train(
                 )
             encoder.load_state_dict(saved["encoder"])
             opt.load_state_dict(saved["opt"])
+            if "averaged" in saved:
+                averaged = saved["averaged"]
             if "best" in saved:
                 best = {"hmean": float(meta["best_hmean"]), "epoch": int(meta["best_epoch"]),
                         "state": saved["best"]}
@@ -455,6 +465,8 @@ def train(
                  "meta": json.dumps(meta)}
         if best["state"] is not None:
             saved["best"] = best["state"]
+        if averaged is not None:
+            saved["averaged"] = averaged
         torch.save(saved, tmp)
         tmp.replace(state_file)
 
@@ -536,6 +548,8 @@ def train(
                                     "state": {k: v.clone() for k, v in
                                               encoder.state_dict().items()}}
                     rows.append(row)
+                    if cfg.average and row["epoch"] > cfg.epochs - cfg.average:
+                        averaged = _accumulate(averaged, encoder.state_dict())
                     losses = []
                     bar.set_postfix(opt=f"{m['opt']:.3f}", exp=f"{m['exp']:.3f}",
                                     hmean=f"{m['hmean']:.3f}")
@@ -560,6 +574,14 @@ def train(
     if best["state"] is not None:
         weights = best["state"]
         final = next(r for r in rows if r["epoch"] == best["epoch"])
+    if averaged is not None:
+        weights = {k: (v / cfg.average).to(weights[k].dtype) if v.is_floating_point() else v
+                   for k, v in averaged.items()}
+        encoder.load_state_dict(weights)
+        phi_v = encode(encoder, valid, cfg.precision)
+        m = search_metrics(*path_lengths(valid.free, phi_v, valid.starts, valid.goals,
+                                         cfg.g_ratio), ref_lengths, ref_expansions)
+        final = {"epoch": cfg.epochs, **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")}}
     meta = {
         "model": "neural-astar",
         "encoder": "cnn",
@@ -574,6 +596,7 @@ def train(
         "suite": suite.name,
         "metrics": {k: final.get(k) for k in ("opt", "exp", "hmean", "ratio")},
         "selected_epoch": final.get("epoch"),
+        "averaged_epochs": cfg.average,
         "versions": _versions(),
     }
     if holdout is not None:
@@ -583,6 +606,21 @@ def train(
     state_file.unlink(missing_ok=True)
     return TrainResult(path, step, cfg.epochs, dict(meta["metrics"]), meta["wall_s"],
                        resumed_from=resumed_from)
+
+
+def _accumulate(
+    total: dict[str, torch.Tensor] | None, state: dict[str, torch.Tensor]
+) -> dict[str, torch.Tensor]:
+    """``total`` + ``state``, floating tensors summed in float64; others (batch norm's batch
+    counters) are the latest."""
+    out = {}
+    for k, v in state.items():
+        if v.is_floating_point():
+            v = v.detach().double()
+            out[k] = v.clone() if total is None else total[k] + v
+        else:
+            out[k] = v.clone()
+    return out
 
 
 def _write_curves(path: Path, rows: list[dict[str, Any]]) -> None:

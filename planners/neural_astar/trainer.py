@@ -3,8 +3,8 @@
 A thin layer over ``planners.neural_astar.train.train``: ``--set FIELD=VALUE`` settings become a
 ``TrainConfig`` (``epochs``, ``batch_size``, ``lr``, ``tmax``, ``g_ratio``, ``augment``,
 ``starts_per_map``, ``precision``, ``threads``, ``valid_starts``, ``demonstration``,
-``lr_schedule``, ``holdout_maps``, ``select``); ``--steps N`` stops after N batches (state
-saved, resumable). Importing this module imports no torch.
+``lr_schedule``, ``holdout_maps``, ``select``, ``average``); ``--steps N`` stops after N
+batches (state saved, resumable). Importing this module imports no torch.
 """
 
 from __future__ import annotations
