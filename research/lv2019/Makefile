@@ -12,7 +12,7 @@ RESULTS := research/lv2019/results
 AT_ROOT := cd $(ROOT) &&
 SUB_MAKE := $(MAKE) -f $(THIS)
 
-.PHONY: table paper-table3 train-paper rejected-switches paper-loop fast-loop pn-dqn-seed1-2000k \
+.PHONY: table paper-table3 paper-budget train-paper rejected-switches paper-loop fast-loop pn-dqn-seed1-2000k \
 	fast-30 precision-bf16 precision-bf16-1200k ratio-2 ratio-2-lr ratio-2-lr35 envs-48-bf16 \
 	fast-48 fast-48-seed1
 
@@ -73,6 +73,28 @@ train-paper: $(STAMP)
 	$(AT_ROOT) $(REPORT) runs checkpoints/fast-48/*-$(HASH_8).pt --out $(RESULTS)/dqn-fast-30.json
 	$(AT_ROOT) $(REPORT) runs checkpoints/fast-48/*-seed1.pt --out $(RESULTS)/dqn-fast-seed1.json
 	$(SUB_MAKE) table
+
+# Issue 21: every model at the paper's budgets (1.5 M steps on 5x5, 2.0 M on 8x8), seed 0, and
+# a second seed of DQN, P-DQN and N-DQN on 8x8 (PN-DQN's second seed is the budget study's), in
+# checkpoints/paper/; two trainings at a time, one thread each. Resumable: run it again after an
+# interruption and each run goes on from its last saved state (a finished one is skipped).
+PAPER_RUNS := $(foreach m,pn-dqn n-dqn p-dqn dqn,paper_5_$(m)_0) \
+	$(foreach m,dqn p-dqn n-dqn,paper_8_$(m)_0 paper_8_$(m)_1) paper_8_pn-dqn_0
+paper-budget: $(STAMP)
+	$(SUB_MAKE) -j2 $(PAPER_RUNS)
+	$(AT_ROOT) $(REPORT) paper-budget checkpoints/paper/*/*.pt
+	$(AT_ROOT) $(REPORT) ship checkpoints/paper/5x5/*-grid-$(HASH_5).pt \
+		checkpoints/paper/8x8/*-grid-$(HASH_8).pt
+	$(SUB_MAKE) table
+
+# paper_<side>_<model>_<seed>: one of those runs.
+paper_%: $(STAMP)
+	@set -- $(subst _, ,$*); side=$$1; model=$$2; seed=$$3; \
+	if [ $$side = 5 ]; then hash=$(HASH_5); steps=1500000; else hash=$(HASH_8); steps=2000000; fi; \
+	if [ $$seed = 0 ]; then suffix=; else suffix=-seed$$seed; fi; \
+	cd $(ROOT) && $(GRIDBENCH) train $$model --suite suites/random_$${side}x$${side}.yaml \
+		--seed $$seed --steps $$steps $(TRAIN_SET) \
+		--out checkpoints/paper/$${side}x$${side}/$$model-grid-$$hash$$suffix.pt
 
 stages-%: $(STAMP)
 	$(AT_ROOT) for steps in $(or $(STAGES_$*),$(STAGES)); do \
