@@ -211,7 +211,8 @@ def test_changed_weights_plan_again(tmp_path):
     assert "already in the database" not in changed.stdout
     runs = _db_rows(db, "SELECT planner_identity, weights_path, train_steps FROM runs")
     assert len(runs) == 2 and runs[0][0] != runs[1][0]
-    assert all('"weights": "' in r[0] and r[1] == str(copy) and r[2] == 300_000 for r in runs)
+    steps = meta["steps"]
+    assert all('"weights": "' in r[0] and r[1] == str(copy) and r[2] == steps for r in runs)
 
 
 def test_problem_rejects_cells_outside_or_blocked():
