@@ -277,11 +277,11 @@ def holdout_problems(split: Any, maps: np.ndarray, seed: int, per_map: int) -> P
     starts = np.empty(order.size, dtype=np.int64)
     goals = np.empty(order.size, dtype=np.int64)
     for j, m in enumerate(order):
-        cell = draw_start(split.distances[m], split.goal(m), rng)
+        goal = split.goal(m)
+        cell = draw_start(split.distances[m], goal, rng)
         assert cell is not None
         starts[j] = cell[0] * width + cell[1]
-        g = split.goal(m)
-        goals[j] = g[0] * width + g[1]
+        goals[j] = goal[0] * width + goal[1]
     return Problems(free=np.ascontiguousarray(~split.grids[order]), starts=starts, goals=goals)
 
 
@@ -301,6 +301,15 @@ def path_lengths(
         lengths[i] = len(path) if path is not None else 0
         expansions[i] = e
     return lengths, expansions
+
+
+def score(encoder: CNNEncoder, problems: Problems, reference: tuple[np.ndarray, np.ndarray],
+          precision: str, g_ratio: float) -> dict[str, float]:
+    """The paper's metrics of ``encoder``'s planning-time search on ``problems`` against the
+    reference search's (path lengths, expansions) there."""
+    phi = encode(encoder, problems, precision)
+    lengths, expansions = path_lengths(problems.free, phi, problems.starts, problems.goals, g_ratio)
+    return search_metrics(lengths, expansions, *reference)
 
 
 def search_metrics(
@@ -394,8 +403,7 @@ def train(
         directions = read_directions(data_path, "train")
     valid = validation_problems(data_path, suite.seed, cfg.valid_starts)
     ones = valid.free.astype(np.float64)
-    ref_lengths, ref_expansions = path_lengths(valid.free, ones, valid.starts, valid.goals,
-                                               cfg.g_ratio)
+    valid_ref = path_lengths(valid.free, ones, valid.starts, valid.goals, cfg.g_ratio)
     encoder = CNNEncoder()
     opt = torch.optim.RMSprop(encoder.parameters(), lr=cfg.lr)
     _, height, width = train_split.grids.shape
@@ -530,18 +538,13 @@ def train(
                 step += 1
                 bar.update(1)
                 if step % per_epoch == 0:
-                    phi_v = encode(encoder, valid, cfg.precision)
-                    lengths, expansions = path_lengths(valid.free, phi_v, valid.starts,
-                                                       valid.goals, cfg.g_ratio)
-                    m = search_metrics(lengths, expansions, ref_lengths, ref_expansions)
+                    m = score(encoder, valid, valid_ref, cfg.precision, cfg.g_ratio)
                     row = {"epoch": step // per_epoch, "step": step,
                            "loss": float(np.mean(losses)) if losses else float("nan"),
                            **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")},
                            "wall_s": round(wall(), 2)}
                     if holdout is not None:
-                        phi_h = encode(encoder, holdout, cfg.precision)
-                        h = search_metrics(*path_lengths(holdout.free, phi_h, holdout.starts,
-                                                         holdout.goals, cfg.g_ratio), *hold_ref)
+                        h = score(encoder, holdout, hold_ref, cfg.precision, cfg.g_ratio)
                         row.update({f"holdout_{k}": h[k] for k in ("opt", "exp", "hmean")})
                         if cfg.select == "holdout" and h["hmean"] > best["hmean"]:
                             best = {"hmean": float(h["hmean"]), "epoch": row["epoch"],
@@ -578,9 +581,7 @@ def train(
         weights = {k: (v / cfg.average).to(weights[k].dtype) if v.is_floating_point() else v
                    for k, v in averaged.items()}
         encoder.load_state_dict(weights)
-        phi_v = encode(encoder, valid, cfg.precision)
-        m = search_metrics(*path_lengths(valid.free, phi_v, valid.starts, valid.goals,
-                                         cfg.g_ratio), ref_lengths, ref_expansions)
+        m = score(encoder, valid, valid_ref, cfg.precision, cfg.g_ratio)
         final = {"epoch": cfg.epochs, **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")}}
     meta = {
         "model": "neural-astar",
