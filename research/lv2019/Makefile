@@ -12,7 +12,7 @@ RESULTS := research/lv2019/results
 AT_ROOT := cd $(ROOT) &&
 SUB_MAKE := $(MAKE) -f $(THIS)
 
-.PHONY: table paper-table3 paper-budget train-paper rejected-switches paper-loop fast-loop pn-dqn-seed1-2000k \
+.PHONY: table paper-table3 paper-budget paper-image paper-image-grid train-paper rejected-switches paper-loop fast-loop pn-dqn-seed1-2000k \
 	fast-30 precision-bf16 precision-bf16-1200k ratio-2 ratio-2-lr ratio-2-lr35 envs-48-bf16 \
 	fast-48 fast-48-seed1
 
@@ -86,6 +86,27 @@ paper-budget: $(STAMP)
 	$(AT_ROOT) $(REPORT) ship checkpoints/paper/5x5/*-grid-$(HASH_5).pt \
 		checkpoints/paper/8x8/*-grid-$(HASH_8).pt
 	$(SUB_MAKE) table
+
+# Issue 21: the paper's 80x80 image observation (Table 1's networks) trained once: PN-DQN on 5x5
+# at 300 000 steps (about the two hours this machine gives it), seed 0, one thread; scored like
+# the others and set beside the grid run of the same budget (the 300 000-step 5x5 checkpoint
+# shipped before the paper-budget runs, taken from git at 0fab7db: `paper-image-grid`). Resumable.
+IMAGE_STEPS := 300000
+GRID_300K_COMMIT := 0fab7db
+paper-image: $(STAMP)
+	$(AT_ROOT) $(GRIDBENCH) train pn-dqn --suite suites/random_5x5.yaml --seed 0 \
+		--steps $(IMAGE_STEPS) $(TRAIN_SET) --set eval_every=50000 --set obs=image \
+		--out checkpoints/image/pn-dqn-image-$(HASH_5).pt
+	$(SUB_MAKE) paper-image-grid
+	$(AT_ROOT) $(REPORT) runs checkpoints/image/pn-dqn-image-$(HASH_5).pt \
+		checkpoints/image/grid-300k/pn-dqn-grid-$(HASH_5).pt --out $(RESULTS)/dqn-image.json
+	$(SUB_MAKE) table
+
+paper-image-grid: $(STAMP)
+	$(AT_ROOT) mkdir -p checkpoints/image/grid-300k
+	$(AT_ROOT) for ext in pt csv; do git show \
+		$(GRID_300K_COMMIT):planners/dqn/shipped/pn-dqn-grid-$(HASH_5).$$ext \
+		> checkpoints/image/grid-300k/pn-dqn-grid-$(HASH_5).$$ext || exit 1; done
 
 # paper_<side>_<model>_<seed>: one of those runs.
 paper_%: $(STAMP)

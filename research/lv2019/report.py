@@ -283,6 +283,7 @@ def _study_row(path: str | Path) -> dict[str, Any]:
                 curve.append([int(r["step"]), float(r["eval_success"])])
     row = {
         "model": meta["model"],
+        "observation": meta["observation"],
         "map": f"{meta['height']}x{meta['width']}",
         "seed": meta["seed"],
         "steps": meta["steps"],
@@ -417,6 +418,7 @@ def table(
     second_seed_file: Path = RESULTS / "dqn-fast-seed1.json",
     image_note: Path | None = RESULTS / "dqn-image-cost.md",
     paper_budget_file: Path = RESULTS / "dqn-paper-budget.json",
+    image_file: Path = RESULTS / "dqn-image.json",
 ) -> Path:
     """Write the paper's Table 3 beside ours, the seed study and the training-curve plots."""
     shipped = {(m["height"], m["model"]): m for m in shipped_meta() if m["observation"] == "grid"}
@@ -497,6 +499,7 @@ def table(
         "seed and budget. Paired differences on the 2 000 held-out scenarios.",
     )
     lines += _plots(shipped, out.parent / "plots")
+    lines += _image_section(image_file)
     if image_note is not None and image_note.is_file():
         lines += ["", image_note.read_text(encoding="utf-8").strip()]
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -1061,6 +1064,70 @@ def _paper_loop_section(loop_file: Path) -> list[str]:
         )
     lines += ["", "Commands:", ""]
     lines += [f"- `{r['command']}`" for r in rows]
+    return lines
+
+
+def _image_section(image_file: Path) -> list[str]:
+    """The image observation (the paper's 80x80 input and Table 1's networks) beside the grid
+    observation at the same model, map, seed and budget: held-out and second-set figures,
+    paired differences from the grid run on both sets, and both evaluation curves."""
+    rows = _rows(image_file)
+    grid = [r for r in rows if r.get("observation", "grid") == "grid"]
+    image = [r for r in rows if r.get("observation") == "image"]
+    if not grid or not image:
+        return []
+    base = grid[0]
+
+    def versus(run: dict, which: str) -> str:
+        d, lo, hi = paired_difference(
+            _outcomes(run["evaluation"][which]["outcomes"]),
+            _outcomes(base["evaluation"][which]["outcomes"]),
+        )
+        word = "below" if hi < 0 else "above" if lo > 0 else "not distinguishable"
+        return f"{d:+.4f} [{lo:+.4f}, {hi:+.4f}]: {word}"
+
+    lines = [
+        "",
+        "## The 80×80 image observation, trained once",
+        "",
+        f"{base['model']} on {base['map'].replace('x', '×')}, seed {base['seed']}: the paper's "
+        "input (an 80×80 image of the map, agent and goal; Table 1's network) against the "
+        "`grid` observation, at the same number of environment steps with the default loop, "
+        "one torch thread each. Wall times are as measured, with other trainings sharing the "
+        "two cores. Last two columns: paired differences from the grid run on the same 2 000 "
+        "held-out and 2 000 second-set scenarios.",
+        "",
+        "| observation | steps | wall time | held-out success | held-out accuracy "
+        "| second-set success | against grid, held-out | against grid, second set |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in [base, *image]:
+        ev = row["evaluation"]
+        if row is base:
+            cells = "(grid) | (grid)"
+        else:
+            cells = f"{versus(row, 'held_out')} | {versus(row, 'second_set')}"
+        lines.append(
+            f"| {row.get('observation', 'grid')} | {row['steps']:,} | "
+            f"{_minutes(row['wall_s'])} | {_scores(ev)} | {cells} |"
+        )
+    curves = {r.get("observation", "grid"): dict(r["eval_curve"]) for r in [base, *image]}
+    steps = sorted(set().union(*curves.values()))
+    if steps:
+        names = list(curves)
+        lines += [
+            "",
+            "Training curves: success on the training run's evaluation scenarios every "
+            "`eval_every` steps.",
+            "",
+            "| steps | " + " | ".join(names) + " |",
+            "| --- | " + " | ".join("---" for _ in names) + " |",
+        ]
+        for step in steps:
+            cells = [_fmt(curves[n].get(step), 3) for n in names]
+            lines.append(f"| {step:,} | " + " | ".join(cells) + " |")
+    lines += ["", "Commands:", ""]
+    lines += [f"- `{r['command']}`" for r in [base, *image]]
     return lines
 
 

@@ -153,6 +153,32 @@ def test_paper_budget_verdicts(tmp_path):
     assert "- p-dqn > dqn: no seed has both runs yet" in text
 
 
+def test_image_section_sets_the_image_run_beside_the_grid_run(tmp_path):
+    """The image run is compared with the grid run on the same scenarios (paired), and both
+    evaluation curves are listed by step; without an image row there is no section."""
+    rng = np.random.default_rng(5)
+    grid = rng.random(2000) < 0.95
+    image = grid & (rng.random(2000) < 0.8)
+    rows = {}
+    for name, outcomes, curve in (
+        ("grid", grid, [[50000, 0.5], [100000, 0.9]]),
+        ("image", image, [[50000, 0.25]]),
+    ):
+        row = _budget_row("pn-dqn", 0, outcomes, (0.9, 0.88, 0.92))
+        row["evaluation"]["second_set"]["outcomes"] = row["evaluation"]["held_out"]["outcomes"]
+        row.update(observation=name, steps=300_000, eval_curve=curve, command=f"train {name}")
+        rows[name] = row
+    study = tmp_path / "image.json"
+    study.write_text(json.dumps({"grid": rows["grid"]}))
+    assert report._image_section(study) == []
+    study.write_text(json.dumps(rows))
+    text = "\n".join(report._image_section(study))
+    d = image.mean() - grid.mean()
+    assert "| image | 300,000 |" in text and f"{d:+.4f}" in text and ": below |" in text
+    assert "| 50,000 | 0.500 | 0.250 |" in text and "| 100,000 | 0.900 | – |" in text
+    assert "- `train image`" in text
+
+
 def test_committed_table_is_what_the_command_writes(tmp_path):
     if not list(checkpoint.SHIPPED_DIR.glob("*.pt")):
         pytest.skip("no shipped checkpoints")
@@ -172,6 +198,7 @@ def test_committed_table_is_what_the_command_writes(tmp_path):
         second_seed_file=results / "dqn-fast-seed1.json",
         image_note=results / "dqn-image-cost.md",
         paper_budget_file=results / "dqn-paper-budget.json",
+        image_file=results / "dqn-image.json",
     )
     assert out.read_text() == (STUDY / "paper-table3.md").read_text()
     plots = sorted(p.name for p in (tmp_path / "plots").iterdir())
