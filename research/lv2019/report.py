@@ -472,7 +472,7 @@ def table(
             if meta is not None:
                 prov = meta["provenance"]
                 lines.append(f"- `{prov['command']}` (commit {prov['commit']})")
-    lines += _paper_budget_section(paper_budget_file, budget_file)
+    lines += _paper_budget_section(paper_budget_file, budget_file, out.parent / "plots")
     lines += _orderings(shipped, _rows(budget_file))
     lines += _seed_section(seeds_file)
     lines += _budget_section(budget_file, out.parent / "plots")
@@ -513,10 +513,13 @@ PAPER_TOLERANCE = 0.01
 PAPER_STEPS = {5: 1_500_000, 8: 2_000_000}
 
 
-def _paper_budget_section(study_file: Path, budget_file: Path | None = None) -> list[str]:
+def _paper_budget_section(
+    study_file: Path, budget_file: Path | None = None, plots: Path | None = None
+) -> list[str]:
     """Every run at the paper's budget, each seed scored on the never-used second set beside
     the paper's success, and the paper's orderings judged on every seed. A run of the budget
-    study kept at the paper's budget stands in for a seed the paper-budget runs lack."""
+    study kept at the paper's budget stands in for a seed the paper-budget runs lack. With
+    ``plots``, each map's training curves are drawn there (one SVG per map)."""
     lines = ["", "## At the paper's budgets: every model, every seed", ""]
 
     def at_budget(rows: list[dict]) -> list[dict]:
@@ -570,6 +573,8 @@ def _paper_budget_section(study_file: Path, budget_file: Path | None = None) -> 
             f"| {side}×{side} | {row['model']} | {seed} | {_scores(ev)} | {paper:.4f} "
             f"| {gap:+.4f} [{low:+.4f}, {high:+.4f}] | {verdict} | {_minutes(row['wall_s'])} |"
         )
+    if plots is not None:
+        lines += _paper_budget_plots(rows, plots)
     lines += [
         "",
         "The paper's orderings, per seed: paired bootstrap of the difference in held-out "
@@ -608,6 +613,43 @@ def _paper_budget_section(study_file: Path, budget_file: Path | None = None) -> 
                 overall = "cannot be resolved across seeds"
             lines.append(f"- {better} > {worse}: {overall} ({'; '.join(per_seed)})")
     return lines
+
+
+def _paper_budget_plots(rows: list[dict], folder: Path) -> list[str]:
+    """Per map, every paper-budget run's success on the held-out set's first 500 scenarios
+    during training, with each model's paper figure as a dotted line of the same colour."""
+    plt = _pyplot(folder)
+    if plt is None:
+        return []
+    out = [""]
+    for side in (5, 8):
+        runs = [r for r in rows if r["map"] == f"{side}x{side}" and r["eval_curve"]]
+        if not runs:
+            continue
+        f, ax = plt.subplots(figsize=(6.4, 3.6))
+        colours = {m: f"C{i}" for i, m in enumerate(MODELS)}
+        for row in runs:
+            ax.plot(
+                *zip(*row["eval_curve"], strict=True),
+                color=colours[row["model"]],
+                linestyle="-" if row["seed"] == 0 else "--",
+                marker="o",
+                markersize=2,
+                linewidth=1,
+                label=f"{row['model']} seed {row['seed']}",
+            )
+        for model in sorted({r["model"] for r in runs}, key=MODELS.index):
+            ax.axhline(PAPER_TABLE3[(side, model)][0], color=colours[model], linestyle=":",
+                       linewidth=1)
+        ax.set_ylim(0.8, 1.0)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("held-out success (first 500)")
+        ax.set_title(f"{side}×{side} at the paper's budget (dotted: the paper's success)")
+        ax.legend(fontsize=7, ncol=2)
+        name = f"dqn-paper-budget-{side}x{side}.svg"
+        _save(plt, f, folder, name)
+        out.append(f"![{side}×{side} training curves at the paper's budget](plots/{name})")
+    return out if len(out) > 1 else []
 
 
 #: The paper's ordering, as adjacent pairs (better, worse).
