@@ -5,10 +5,15 @@
 Reads ``LEADERBOARD_DIR/runs.jsonl`` (each run's provenance) and ``results/<suite>.csv`` (its
 results) and writes, through ``gridbench.store.Store``, one run per (suite hash, planner,
 config) whose planner matches ``--planners`` (a glob; default every planner), with its recorded
-provenance, start and end times. The export holds no paths; a result's ``reason`` is rebuilt
-from its status (what gridbench recorded for it: the planner returned no path, or the time over
-the limit). Statuses are re-graded under today's rules where the export allows it: a successful
-path with more steps than the suite's ``max_steps`` becomes ``too-long``.
+provenance, training record, start and end times, and, into a fresh database, its recorded id.
+The export holds no paths; a failure's ``reason`` is taken from ``failures.csv`` where that
+lists one reason for its run and status, an untrained run's from the planner (asked again), and
+otherwise rebuilt from its status (the planner returned no path, or the time over the limit).
+Statuses are re-graded under today's rules where the export allows it: a successful path with
+more steps than the suite's ``max_steps`` becomes ``too-long``. Each result keeps its node
+record and a learner's per-query training figures. Times come back with the export's six
+significant digits, so intervals and plots written from an import can differ from the exported
+ones in their last digit; the per-scenario results files come back identical.
 
 Used to rebuild the reference leaderboard without re-running its 10-hour OMPL part.
 """
@@ -24,6 +29,7 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
+from gridbench import runner
 from gridbench.store import RunKey, Store
 from gridbench.suite import load_suite
 
@@ -46,6 +52,17 @@ def _reason(status: str, time_s: float | None, limit: float, max_steps: int | No
     return ""
 
 
+def _untrained(suite, planner: str, known: dict[tuple, str]) -> str:
+    """Why ``planner`` is untrained for ``suite``, as the run recorded it. That reason is in no
+    export, so the planner is asked again, as the run asked it (its answer depends only on the
+    weights shipped or trained for the suite)."""
+    key = (planner, suite.hash)
+    if key not in known:
+        text = runner.prepare(suite, [planner])[0].untrained
+        known[key] = runner.stored_reason(text or f"{planner} has no weights for this suite")
+    return known[key]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("board", type=Path)
@@ -53,6 +70,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--planners", default="*")
     args = parser.parse_args(argv)
     runs = [json.loads(line) for line in (args.board / "runs.jsonl").read_text().splitlines()]
+    # A failure's recorded reason, where failures.csv gives one reason for its run and status.
+    reasons: dict[tuple, set[str]] = {}
+    failures = args.board / "failures.csv"
+    if failures.is_file():
+        with open(failures, newline="") as fh:
+            for r in csv.DictReader(fh):
+                key = (r["suite_hash"], r["planner"], r["planner_config"], r["status"])
+                reasons.setdefault(key, set()).add(r["reason"])
+    untrained_reasons: dict[tuple, str] = {}
+    ids: dict[int, int] = {}  # the id each imported run got -> the id it had (run_id)
     with Store(args.db) as store:
         for run in runs:
             if not fnmatch.fnmatchcase(run["planner"], args.planners):
@@ -72,9 +99,15 @@ def main(argv: list[str] | None = None) -> int:
                 planner_config=run["planner_config"],
                 seed=run["seed"],
                 scenarios=run["scenarios"],
-                planner_identity={"version": run["versions"].get("gridbench", "")},
+                planner_identity=run.get("planner_identity")
+                or {"version": run["versions"].get("gridbench", "")},
+                train_steps=run.get("train_steps"),
+                train_time_s=run.get("train_time_s"),
+                weights_path=run.get("weights_path", ""),
+                moves=run.get("moves") or suite.moves,
             )
             run_id = store.open_run(key, run, started=_time(run["started"]))
+            ids[run_id] = int(run["run_id"])
             rows = []
             with open(args.board / "results" / f"{run['suite']}.csv", newline="") as fh:
                 for r in csv.DictReader(fh):
@@ -92,9 +125,13 @@ def main(argv: list[str] | None = None) -> int:
                             "scenario_index": int(r["scenario_index"]),
                             "success": success,
                             "status": status,
-                            "reason": _reason(
-                                status, time_s, budget.time_s, budget.max_steps, length
-                            ),
+                            "reason": _untrained(suite, run["planner"], untrained_reasons)
+                            if status == "untrained"
+                            else next(iter(recorded))
+                            if len(recorded := reasons.get(
+                                (run["suite_hash"], run["planner"], config, status), set()
+                            )) == 1
+                            else _reason(status, time_s, budget.time_s, budget.max_steps, length),
                             "optimal": int(r["optimal"]),
                             "path_length": length,
                             "accuracy": None
@@ -105,14 +142,51 @@ def main(argv: list[str] | None = None) -> int:
                             "samples": int(r["samples"]),
                             "steps": int(r["steps"]),
                             "path": None,
-                            "info": {},
+                            # A learner's per-query training record, as the leaderboard reads
+                            # it back (INFO_KEYS), and the node that timed the result.
+                            "info": {
+                                k: _number(r[k], int if k == "train_steps" else float)
+                                for k in ("train_steps", "train_time_s")
+                                if r.get(k, "") != ""
+                            },
+                            "node": None
+                            if r.get("node", "") == ""
+                            else {
+                                "node": r["node"],
+                                "cpu": r["cpu"],
+                                "cores": _number(r["cores"], int),
+                                "calibration_s": _number(r["calibration_s"]),
+                            },
                         }
                     )
             added = store.add_results(run_id, rows)
             if run.get("finished"):
                 store.finish_run(run_id, at=_time(run["finished"]))
             print(f"{run['suite']} {run['planner']}: {added} results")
+        _restore_ids(store, ids)
     return 0
+
+
+def _restore_ids(store: Store, ids: dict[int, int]) -> None:
+    """Give each imported run the id it had, so that a leaderboard written from the import is
+    the exported one (ids are part of it). Only into a fresh database, and only while the
+    recorded ids keep the import's order (each at least the new one): then moving them from the
+    largest down never lands on an id still in use."""
+    pairs = sorted(ids.items(), reverse=True)
+    count = store.conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+    if count != len(ids) or any(new > old for new, old in pairs):
+        return
+    store.conn.execute("PRAGMA foreign_keys=OFF")  # results follow their run right after
+    try:
+        with store.conn:
+            for new, old in pairs:
+                if new != old:
+                    store.conn.execute("UPDATE runs SET id = ? WHERE id = ?", (old, new))
+                    store.conn.execute(
+                        "UPDATE results SET run_id = ? WHERE run_id = ?", (old, new)
+                    )
+    finally:
+        store.conn.execute("PRAGMA foreign_keys=ON")
 
 
 if __name__ == "__main__":
