@@ -12,7 +12,7 @@ RESULTS := research/lv2019/results
 AT_ROOT := cd $(ROOT) &&
 SUB_MAKE := $(MAKE) -f $(THIS)
 
-.PHONY: table paper-table3 paper-budget paper-image paper-image-grid train-paper rejected-switches paper-loop fast-loop pn-dqn-seed1-2000k \
+.PHONY: table paper-table3 paper-budget paper-image paper-image-grid save-states train-paper rejected-switches paper-loop fast-loop pn-dqn-seed1-2000k \
 	fast-30 precision-bf16 precision-bf16-1200k ratio-2 ratio-2-lr ratio-2-lr35 envs-48-bf16 \
 	fast-48 fast-48-seed1
 
@@ -94,7 +94,7 @@ paper-budget: $(STAMP)
 IMAGE_STEPS := 300000
 GRID_300K_COMMIT := 0fab7db
 paper-image: $(STAMP)
-	$(AT_ROOT) $(GRIDBENCH) train pn-dqn --suite suites/random_5x5.yaml --seed 0 \
+	$(AT_ROOT) $(RESTORE) image/pn-dqn-image-$(HASH_5).state && $(GRIDBENCH) train pn-dqn --suite suites/random_5x5.yaml --seed 0 \
 		--steps $(IMAGE_STEPS) $(TRAIN_SET) --set eval_every=50000 --set obs=image \
 		--out checkpoints/image/pn-dqn-image-$(HASH_5).pt
 	$(SUB_MAKE) paper-image-grid
@@ -113,9 +113,25 @@ paper_%: $(STAMP)
 	@set -- $(subst _, ,$*); side=$$1; model=$$2; seed=$$3; \
 	if [ $$side = 5 ]; then hash=$(HASH_5); steps=1500000; else hash=$(HASH_8); steps=2000000; fi; \
 	if [ $$seed = 0 ]; then suffix=; else suffix=-seed$$seed; fi; \
-	cd $(ROOT) && $(GRIDBENCH) train $$model --suite suites/random_$${side}x$${side}.yaml \
+	cd $(ROOT) && $(RESTORE) paper/$${side}x$${side}/$$model-grid-$$hash$$suffix.state && \
+	$(GRIDBENCH) train $$model --suite suites/random_$${side}x$${side}.yaml \
 		--seed $$seed --steps $$steps $(TRAIN_SET) \
 		--out checkpoints/paper/$${side}x$${side}/$$model-grid-$$hash$$suffix.pt
+
+# An unfinished run's training state outlives the machine it ran on: `save-states` gzips the
+# state of every unfinished paper-budget and image run into research/lv2019/states/ (mirroring
+# checkpoints/), to be committed, and drops those of finished runs; each run's recipe unpacks
+# its saved state when checkpoints/ has none, and resumes from it exactly.
+STATES := research/lv2019/states
+RESTORE := restore() { g=$(STATES)/$$1.gz; s=checkpoints/$$1; \
+	if [ ! -f $$s ] && [ -f $$g ]; then mkdir -p $$(dirname $$s) && gunzip -c $$g > $$s && \
+	echo "resuming from $$g"; fi; }; restore
+save-states:
+	$(AT_ROOT) for s in checkpoints/paper/*/*.state checkpoints/image/*.state; do \
+		[ -f "$$s" ] || continue; g=$(STATES)/$${s#checkpoints/}.gz; \
+		if [ -f "$${s%.state}.pt" ]; then rm -f "$$g"; \
+		else mkdir -p "$$(dirname $$g)" && gzip -c -n "$$s" > "$$g" && echo "saved $$g"; fi; \
+	done
 
 stages-%: $(STAMP)
 	$(AT_ROOT) for steps in $(or $(STAGES_$*),$(STAGES)); do \
