@@ -309,6 +309,35 @@ def test_holdout_selection_keeps_the_best_epoch_on_held_out_train_maps(tmp_path)
         TrainConfig(select="holdout")
 
 
+def test_valid_selection_keeps_the_best_epoch_on_another_draw_of_the_valid_split(tmp_path):
+    import csv
+
+    from planners.neural_astar.train import (
+        SELECT_SEED_OFFSET,
+        TrainConfig,
+        _dataset_path,
+        train,
+        validation_problems,
+    )
+
+    suite = load_suite(_tiny_suite(tmp_path))
+    cfg = TrainConfig(epochs=2, batch_size=8, threads=1, valid_starts=1, select="valid")
+    done = train(cfg, suite, out=tmp_path / "v.pt", progress=False)
+    _, meta = checkpoint.load(tmp_path / "v.pt")
+    rows = list(csv.DictReader(checkpoint.curves_path(tmp_path / "v.pt").read_text()
+                               .splitlines()))
+    assert len(rows) == 2 and all(r["select_hmean"] and not r["holdout_hmean"] for r in rows)
+    best = max(rows, key=lambda r: float(r["select_hmean"]))  # the first of equal bests
+    assert meta["selected_epoch"] == int(best["epoch"])
+    assert done.metrics["hmean"] == pytest.approx(float(best["hmean"]))
+    assert meta["dataset"]["select_seed"] == suite.seed + SELECT_SEED_OFFSET
+    # The selection draw is not the validation draw: same maps, other starts.
+    data = _dataset_path(suite)
+    chosen = validation_problems(data, suite.seed + SELECT_SEED_OFFSET, 1)
+    valid = validation_problems(data, suite.seed, 1)
+    assert (chosen.goals == valid.goals).all() and (chosen.starts != valid.starts).any()
+
+
 def test_average_writes_the_mean_of_the_last_epochs_weights(tmp_path):
     from planners.neural_astar.train import TrainConfig, train
 

@@ -16,8 +16,13 @@ Opt, Exp, Hmean, and the unfloored mean of E / E_A*. The weights written are tho
 last epoch (no selection on the validation split), or, with ``holdout_maps: K`` and
 ``select: holdout``, those of the epoch with the best Hmean on the last K train maps, which are
 then held out of training (5 starts each, from a stream no epoch draws from); the valid split
-is never used to choose. ``average: K`` writes instead the mean of the weights after each of the
-last K epochs (batch norm's running statistics averaged too), validated once more at the end.
+is never used to choose. ``select: valid`` is the original implementation's protocol: the
+epoch with the best Hmean on the valid split, here on another draw of its starts (the suite's
+seed + ``SELECT_SEED_OFFSET``, 5 per map) than the one validated and reported; its maps are the
+evaluation's maps, so that choice is not independent of the figures reported on them (as the
+original checkpoint's was not). ``average: K`` writes instead the mean of the weights after
+each of the last K epochs (batch norm's running statistics averaged too), validated once more
+at the end.
 
 What differs from a literal transcription, and why:
 
@@ -79,7 +84,7 @@ class TrainConfig:
     demonstration: Literal["dataset", "descend"] = "dataset"
     lr_schedule: Literal["constant", "cosine"] = "constant"
     holdout_maps: int = 0
-    select: Literal["last", "holdout"] = "last"
+    select: Literal["last", "holdout", "valid"] = "last"
     average: int = 0
 
     def __post_init__(self) -> None:
@@ -103,7 +108,10 @@ class TrainConfig:
 
 
 CURVE_FIELDS = ("epoch", "step", "loss", "opt", "exp", "hmean", "ratio", "wall_s",
-                "holdout_opt", "holdout_exp", "holdout_hmean")
+                "holdout_opt", "holdout_exp", "holdout_hmean",
+                "select_opt", "select_exp", "select_hmean")
+#: ``select: valid`` draws the valid split's starts with the suite's seed plus this.
+SELECT_SEED_OFFSET = 1
 
 
 class CompiledSearch(torch.autograd.Function):
@@ -423,6 +431,11 @@ def train(
         holdout = holdout_problems(train_split, held, seed, cfg.valid_starts)
         hold_ref = path_lengths(holdout.free, holdout.free.astype(np.float64), holdout.starts,
                                 holdout.goals, cfg.g_ratio)
+    chooser = None
+    if cfg.select == "valid":
+        chooser = validation_problems(data_path, suite.seed + SELECT_SEED_OFFSET, cfg.valid_starts)
+        choose_ref = path_lengths(chooser.free, chooser.free.astype(np.float64), chooser.starts,
+                                  chooser.goals, cfg.g_ratio)
     n_maps = int(usable.size)
     per_epoch = -(-n_maps * cfg.starts_per_map // cfg.batch_size)
     total = per_epoch * cfg.epochs
@@ -547,9 +560,12 @@ def train(
                         h = score(encoder, holdout, hold_ref, cfg.precision, cfg.g_ratio)
                         row.update({f"holdout_{k}": h[k] for k in ("opt", "exp", "hmean")})
                         if cfg.select == "holdout" and h["hmean"] > best["hmean"]:
-                            best = {"hmean": float(h["hmean"]), "epoch": row["epoch"],
-                                    "state": {k: v.clone() for k, v in
-                                              encoder.state_dict().items()}}
+                            best = _best(h, row, encoder)
+                    if chooser is not None:
+                        h = score(encoder, chooser, choose_ref, cfg.precision, cfg.g_ratio)
+                        row.update({f"select_{k}": h[k] for k in ("opt", "exp", "hmean")})
+                        if h["hmean"] > best["hmean"]:
+                            best = _best(h, row, encoder)
                     rows.append(row)
                     if cfg.average and row["epoch"] > cfg.epochs - cfg.average:
                         averaged = _accumulate(averaged, encoder.state_dict())
@@ -602,11 +618,19 @@ def train(
     }
     if holdout is not None:
         meta["dataset"]["holdout_maps"] = cfg.holdout_maps
+    if chooser is not None:
+        meta["dataset"]["select_seed"] = suite.seed + SELECT_SEED_OFFSET
     checkpoint.save(path, weights, meta)
     _write_curves(checkpoint.curves_path(path), rows)
     state_file.unlink(missing_ok=True)
     return TrainResult(path, step, cfg.epochs, dict(meta["metrics"]), meta["wall_s"],
                        resumed_from=resumed_from)
+
+
+def _best(scores: dict[str, Any], row: dict[str, Any], encoder: torch.nn.Module) -> dict[str, Any]:
+    """The epoch of ``row`` as the best so far: its selection Hmean and a copy of the weights."""
+    return {"hmean": float(scores["hmean"]), "epoch": row["epoch"],
+            "state": {k: v.clone() for k, v in encoder.state_dict().items()}}
 
 
 def _accumulate(
