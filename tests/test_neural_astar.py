@@ -274,6 +274,10 @@ def test_training_writes_a_checkpoint_the_planner_loads_and_resumes_exactly(tmp_
     for key in a:
         torch.testing.assert_close(a[key], b[key], rtol=1e-5, atol=1e-6)
     assert meta["steps"] == 6 and meta["config"]["epochs"] == 2
+    # precision=auto (the default) is recorded as what ran on this CPU.
+    from planners.neural_astar.planner import resolve_precision
+
+    assert meta["config"]["precision"] == resolve_precision("auto") != "auto"
     again = train(cfg, suite, out=tmp_path / "a.pt", progress=False)
     assert again.already
     built = make(MOORE, checkpoint=str(tmp_path / "a.pt"))

@@ -37,8 +37,10 @@ What differs from a literal transcription, and why:
   solved before the batch's last keeps selecting its goal, and those selections add gradient
   (``search.post_solve_steps``); left out, training was measured worse (research/neural_astar).
   It is ~1000x faster than the torch search on these CPUs.
-- ``precision: bfloat16`` (default) runs the encoder under bfloat16 autocast (batch norm in
-  float32); ``float32`` is the paper's arithmetic.
+- ``precision: bfloat16`` runs the encoder under bfloat16 autocast (batch norm in float32);
+  ``float32`` is the paper's arithmetic; ``auto`` (default) is ``bfloat16`` where oneDNN has
+  native bfloat16 on this CPU and ``float32`` elsewhere (emulated bfloat16 was measured ~50x
+  slower than float32 on an AMD EPYC without AVX-512). The checkpoint records which ran.
 - ``lr_schedule: cosine`` decays the learning rate from ``lr`` to 0 over the run (a half
   cosine); ``constant`` (default) is the paper's.
 
@@ -52,7 +54,7 @@ import csv
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -78,7 +80,7 @@ class TrainConfig:
     g_ratio: float = 0.5
     augment: Literal["none", "dihedral"] = "none"
     starts_per_map: int = 1
-    precision: Literal["float32", "bfloat16"] = "bfloat16"
+    precision: Literal["auto", "float32", "bfloat16"] = "auto"
     threads: int = 2
     valid_starts: int = 5
     demonstration: Literal["dataset", "descend"] = "dataset"
@@ -387,7 +389,9 @@ def train(
 
     from gridbench.maps.planning_dataset import read_planning_dataset
     from gridbench.scenarios.planning import draw_start
+    from planners.neural_astar.planner import resolve_precision
 
+    cfg = replace(cfg, precision=resolve_precision(cfg.precision))
     data_path = _dataset_path(suite)
     path = Path(out) if out is not None else checkpoint.default_path(seed)
     state_file = checkpoint.state_path(path)
