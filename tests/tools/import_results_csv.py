@@ -52,6 +52,11 @@ def _reason(status: str, time_s: float | None, limit: float, max_steps: int | No
     return ""
 
 
+def _only(recorded: set[str]) -> str:
+    """The one reason ``failures.csv`` lists for a run and status, or "" if not exactly one."""
+    return next(iter(recorded)) if len(recorded) == 1 else ""
+
+
 def _untrained(suite, planner: str, known: dict[tuple, str]) -> str:
     """Why ``planner`` is untrained for ``suite``, as the run recorded it. That reason is in no
     export, so the planner is asked again, as the run asked it (its answer depends only on the
@@ -80,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
                 reasons.setdefault(key, set()).add(r["reason"])
     untrained_reasons: dict[tuple, str] = {}
     ids: dict[int, int] = {}  # the id each imported run got -> the id it had (run_id)
+    exported: dict[str, list[dict[str, str]]] = {}  # each suite's results file, read once
     with Store(args.db) as store:
         for run in runs:
             if not fnmatch.fnmatchcase(run["planner"], args.planners):
@@ -109,56 +115,56 @@ def main(argv: list[str] | None = None) -> int:
             run_id = store.open_run(key, run, started=_time(run["started"]))
             ids[run_id] = int(run["run_id"])
             rows = []
-            with open(args.board / "results" / f"{run['suite']}.csv", newline="") as fh:
-                for r in csv.DictReader(fh):
-                    if r["planner"] != run["planner"] or r["planner_config"] != config:
-                        continue
-                    length = _number(r["path_length"], int)
-                    time_s = _number(r["time_s"])
-                    status, success = r["status"], r["success"] == "1"
-                    if success and budget.max_steps is not None and length > budget.max_steps:
-                        status, success = "too-long", False
-                    accuracy = _number(r["accuracy"]) if success else None
-                    rows.append(
-                        {
-                            "scenario_id": r["scenario_id"],
-                            "scenario_index": int(r["scenario_index"]),
-                            "success": success,
-                            "status": status,
-                            "reason": _untrained(suite, run["planner"], untrained_reasons)
-                            if status == "untrained"
-                            else next(iter(recorded))
-                            if len(recorded := reasons.get(
-                                (run["suite_hash"], run["planner"], config, status), set()
-                            )) == 1
-                            else _reason(status, time_s, budget.time_s, budget.max_steps, length),
-                            "optimal": int(r["optimal"]),
-                            "path_length": length,
-                            "accuracy": None
-                            if accuracy is None or math.isnan(accuracy)
-                            else accuracy,
-                            "time_s": time_s,
-                            "expansions": int(r["expansions"]),
-                            "samples": int(r["samples"]),
-                            "steps": int(r["steps"]),
-                            "path": None,
-                            # A learner's per-query training record, as the leaderboard reads
-                            # it back (INFO_KEYS), and the node that timed the result.
-                            "info": {
-                                k: _number(r[k], int if k == "train_steps" else float)
-                                for k in ("train_steps", "train_time_s")
-                                if r.get(k, "") != ""
-                            },
-                            "node": None
-                            if r.get("node", "") == ""
-                            else {
-                                "node": r["node"],
-                                "cpu": r["cpu"],
-                                "cores": _number(r["cores"], int),
-                                "calibration_s": _number(r["calibration_s"]),
-                            },
-                        }
-                    )
+            if run["suite"] not in exported:
+                with open(args.board / "results" / f"{run['suite']}.csv", newline="") as fh:
+                    exported[run["suite"]] = list(csv.DictReader(fh))
+            for r in exported[run["suite"]]:
+                if r["planner"] != run["planner"] or r["planner_config"] != config:
+                    continue
+                length = _number(r["path_length"], int)
+                time_s = _number(r["time_s"])
+                status, success = r["status"], r["success"] == "1"
+                if success and budget.max_steps is not None and length > budget.max_steps:
+                    status, success = "too-long", False
+                accuracy = _number(r["accuracy"]) if success else None
+                rows.append(
+                    {
+                        "scenario_id": r["scenario_id"],
+                        "scenario_index": int(r["scenario_index"]),
+                        "success": success,
+                        "status": status,
+                        "reason": _untrained(suite, run["planner"], untrained_reasons)
+                        if status == "untrained"
+                        else _only(reasons.get((run["suite_hash"], run["planner"], config,
+                                                status), set()))
+                        or _reason(status, time_s, budget.time_s, budget.max_steps, length),
+                        "optimal": int(r["optimal"]),
+                        "path_length": length,
+                        "accuracy": None
+                        if accuracy is None or math.isnan(accuracy)
+                        else accuracy,
+                        "time_s": time_s,
+                        "expansions": int(r["expansions"]),
+                        "samples": int(r["samples"]),
+                        "steps": int(r["steps"]),
+                        "path": None,
+                        # A learner's per-query training record, as the leaderboard reads
+                        # it back (INFO_KEYS), and the node that timed the result.
+                        "info": {
+                            k: _number(r[k], int if k == "train_steps" else float)
+                            for k in ("train_steps", "train_time_s")
+                            if r.get(k, "") != ""
+                        },
+                        "node": None
+                        if r.get("node", "") == ""
+                        else {
+                            "node": r["node"],
+                            "cpu": r["cpu"],
+                            "cores": _number(r["cores"], int),
+                            "calibration_s": _number(r["calibration_s"]),
+                        },
+                    }
+                )
             added = store.add_results(run_id, rows)
             if run.get("finished"):
                 store.finish_run(run_id, at=_time(run["finished"]))
