@@ -31,6 +31,9 @@ from gridbench.store import Store
 from gridbench.suite import load_suite
 
 ray = pytest.importorskip("ray")
+# Ray under load from other tests times out and mis-times: `make test` runs these after the
+# others, alone (see the `alone` marker).
+pytestmark = pytest.mark.alone
 
 #: How many times longer the test planners wait on the slow node.
 SLOWDOWN = 4

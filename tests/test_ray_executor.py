@@ -24,6 +24,9 @@ from gridbench.store import Store
 from gridbench.suite import load_suite
 
 ray = pytest.importorskip("ray")
+# Ray under load from other tests times out and mis-times: `make test` runs these after the
+# others, alone (see the `alone` marker).
+pytestmark = pytest.mark.alone
 
 # A planner that kills the Ray worker running its task: its forkserver's parent. Every attempt of
 # its batch dies the same way, so its queries end as recorded crashes after one retry.

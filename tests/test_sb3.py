@@ -4,6 +4,7 @@ and PPO trained through ``make_vec_env`` with the documented options (``dtype="u
 
 from __future__ import annotations
 
+import tempfile
 import warnings
 
 import gymnasium
@@ -70,9 +71,11 @@ def test_check_env_warns_only_as_documented(kwargs: dict, expected: list[str]) -
 
 
 @pytest.fixture
-def one_torch_thread():
+def one_torch_thread(tmp_path, monkeypatch):
     """These networks are tiny: one thread trains them as fast, and far faster on busy shared
-    cores (measured here under load: 4 s against 19 s with two threads, for the MLP run)."""
+    cores (measured here under load: 4 s against 19 s with two threads, for the MLP run). SB3's
+    logger makes a folder in the temporary directory for every model: this test's, not /tmp."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     before = torch.get_num_threads()
     torch.set_num_threads(1)
     yield

@@ -113,6 +113,7 @@ def test_a_sweep_runs_each_trainer_and_seed_in_worker_processes(tmp_path, small_
 
 
 @pytest.mark.slow
+@pytest.mark.alone
 def test_a_sweep_runs_on_ray(tmp_path, small_suite):
     pytest.importorskip("ray")
     env = _env(tmp_path)
