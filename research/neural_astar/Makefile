@@ -7,7 +7,7 @@ STAMP := $(ROOT)/.venv/.installed
 DATA ?= $(ROOT)/../shared/data/planning-datasets
 AT_ROOT := cd $(ROOT) &&
 
-.PHONY: train report ship
+.PHONY: train report ship select-valid
 
 $(STAMP): $(ROOT)/pyproject.toml
 	$(MAKE) -C $(ROOT) install
@@ -15,6 +15,20 @@ $(STAMP): $(ROOT)/pyproject.toml
 train: $(STAMP)
 	$(AT_ROOT) .venv/bin/gridbench train neural-astar --suite planning/mazes_032_moore \
 		--maps-dir $(DATA)
+
+# The original implementation's protocol: the weights of the epoch with the best Hmean on the
+# valid split, scored there on another draw of its starts (the suite's seed + 1); one thread, so
+# that it can run beside another training. Resumable (the same command goes on).
+select-valid: $(STAMP)
+	$(AT_ROOT) .venv/bin/gridbench train neural-astar --suite planning/mazes_032_moore \
+		--maps-dir $(DATA) --set select=valid --set threads=1 --no-progress \
+		--out checkpoints/na-select-valid/neural-astar-cnn.pt
+	mkdir -p $(ROOT)/research/neural_astar/results/select-valid
+	$(AT_ROOT) .venv/bin/python research/neural_astar/report.py --maps-dir $(DATA) \
+		--ours checkpoints/na-select-valid/neural-astar-cnn.pt --precisions float32 \
+		--out research/neural_astar/results/select-valid/results.json
+	cp $(ROOT)/checkpoints/na-select-valid/neural-astar-cnn.csv \
+		$(ROOT)/research/neural_astar/results/select-valid/
 
 ship: $(STAMP)
 	mkdir -p $(ROOT)/planners/neural_astar/shipped

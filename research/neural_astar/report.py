@@ -76,7 +76,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ours", default=None, help="our checkpoint (default: the shipped one)")
     parser.add_argument("--original", default=str(ORIGINAL))
     parser.add_argument("--out", default=str(HERE / "results.json"))
+    parser.add_argument(
+        "--precisions", default="float32,bfloat16",
+        help="the encoder precisions to plan in, comma-separated (bfloat16 is ~50x slower where "
+             "the CPU emulates it)",
+    )
     args = parser.parse_args(argv)
+    precisions = [p.strip() for p in args.precisions.split(",") if p.strip()]
+    if not precisions or set(precisions) - {"float32", "bfloat16"}:
+        parser.error(f"--precisions: float32 and/or bfloat16, got {args.precisions!r}")
     suite = load_suite(SUITE, [args.maps_dir])
     scenarios = suite.scenarios()
     ours = Path(args.ours) if args.ours else checkpoint.shipped_path()
@@ -94,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     columns = {}
     for name, path in (("original", Path(args.original)), ("ours", ours)):
         encoder, meta = checkpoint.build_encoder(path)
-        for precision in ("float32", "bfloat16"):
+        for precision in precisions:
             cost, exp = plan_all(NeuralAstar(encoder, precision=precision), scenarios)
             ok = np.isfinite(cost)
             cols, defined = stats.search_columns(cost, exp, ok, vanilla_cost, vanilla_exp, ok_ref)
@@ -108,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                 k: meta.get(k) for k in ("command", "steps", "epochs", "wall_s", "config",
                                          "metrics")
             }
-    for precision in ("float32", "bfloat16"):
+    for precision in precisions:
         result[f"hmean_difference-{precision}"] = hmean_difference(
             columns[("ours", precision)], columns[("original", precision)], ok_ref
         )
