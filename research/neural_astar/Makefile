@@ -1,7 +1,8 @@
 # The Neural A* reproduction (README.md here says what it found). From the repository root:
-#   make -C research/neural_astar train    # the shipped checkpoint (gridbench train neural-astar)
-#   make -C research/neural_astar report   # results.json: conformance and our checkpoint
-#   make -C research/neural_astar ship     # copy checkpoints/neural-astar-cnn.pt into the package
+#   make -C research/neural_astar train    # the paper recipe (gridbench train neural-astar)
+#   make -C research/neural_astar select-valid  # the shipped checkpoint: the original's selection
+#   make -C research/neural_astar report   # results.json: conformance and the shipped checkpoint
+#   make -C research/neural_astar ship     # copy checkpoints/neural-astar-cnn.pt (or SHIP=) into the package
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST)))../..)
 STAMP := $(ROOT)/.venv/.installed
 DATA ?= $(ROOT)/../shared/data/planning-datasets
@@ -30,10 +31,11 @@ select-valid: $(STAMP)
 	cp $(ROOT)/checkpoints/na-select-valid/neural-astar-cnn.csv \
 		$(ROOT)/research/neural_astar/results/select-valid/
 
+# The shipped checkpoint is the select-valid one: make ship SHIP=checkpoints/na-select-valid/neural-astar-cnn.pt
+SHIP ?= checkpoints/neural-astar-cnn.pt
 ship: $(STAMP)
 	mkdir -p $(ROOT)/planners/neural_astar/shipped
-	cp $(ROOT)/checkpoints/neural-astar-cnn.pt $(ROOT)/checkpoints/neural-astar-cnn.csv \
-		$(ROOT)/planners/neural_astar/shipped/
+	cp $(ROOT)/$(SHIP) $(ROOT)/$(SHIP:.pt=.csv) $(ROOT)/planners/neural_astar/shipped/
 
 report: $(STAMP)
 	$(AT_ROOT) .venv/bin/python research/neural_astar/report.py --maps-dir $(DATA)

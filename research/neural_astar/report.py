@@ -81,11 +81,18 @@ def main(argv: list[str] | None = None) -> int:
         help="the encoder precisions to plan in, comma-separated (bfloat16 is ~50x slower where "
              "the CPU emulates it)",
     )
+    parser.add_argument(
+        "--seed", type=int, default=None,
+        help="draw the valid split's starts with this seed instead of the suite's (a draw that "
+             "no selection saw)",
+    )
     args = parser.parse_args(argv)
     precisions = [p.strip() for p in args.precisions.split(",") if p.strip()]
     if not precisions or set(precisions) - {"float32", "bfloat16"}:
         parser.error(f"--precisions: float32 and/or bfloat16, got {args.precisions!r}")
     suite = load_suite(SUITE, [args.maps_dir])
+    if args.seed is not None:
+        suite = suite.with_seed(args.seed)
     scenarios = suite.scenarios()
     ours = Path(args.ours) if args.ours else checkpoint.shipped_path()
     vanilla_cost, vanilla_exp = plan_all(NeuralAstar(None), scenarios)
@@ -93,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     result: dict = {
         "suite": str(SUITE.relative_to(ROOT)),
         "problems": len(scenarios),
+        "seed": suite.seed,
         "published_original": PUBLISHED,
         "vanilla_expansions": round(float(vanilla_exp.mean()), 2),
         "vanilla_optimal": bool(
