@@ -340,12 +340,16 @@ def test_an_untrained_learner_is_listed_apart_and_a_trained_one_shows_its_traini
     ranked = summary[(summary.suite == "maze_31x31") & (summary.planner == "astar")]
     assert ranked["rank"].tolist() == [1]
     trained = summary[(summary.suite == "random_8x8") & (summary.planner == "pn-dqn")]
-    assert trained["train_steps"].tolist() == [4_000_000]
-    assert trained["train_time_s"].tolist() == [pytest.approx(10033.2)]
+    # The training the shipped 8x8 checkpoint records, as the board shows it.
+    from planners.dqn import checkpoint
+
+    _, meta = checkpoint.load(ROOT / "planners" / "dqn" / "shipped" / "pn-dqn-grid-f26119edf982.pt")
+    assert trained["train_steps"].tolist() == [meta["steps"]]
+    assert trained["train_time_s"].tolist() == [pytest.approx(meta["wall_s"])]
     page = (out / "README.md").read_text().replace("\\_", "_")  # Markdown escapes _
     assert "not trained for this suite" in page
     assert f"gridbench train pn-dqn --suite {maze}" in page
-    assert "4.0 M steps" in page
+    assert f"{meta['steps'] / 1e6:.1f} M steps" in page
     comparisons = (out / "comparisons.csv").read_text()
     assert "pn-dqn" not in "\n".join(
         line for line in comparisons.splitlines() if "maze_31x31" in line
