@@ -728,6 +728,8 @@ def test_overview_headline_and_compact_tables(tmp_path: Path):
 NODES = {
     "new": {"node": "new", "cpu": "Fast CPU", "cores": 8, "calibration_s": 0.0005},
     "old": {"node": "old", "cpu": "Slow CPU", "cores": 4, "calibration_s": 0.0025},
+    # The old machine under the new one's name (a host replaced, its name kept).
+    "renamed": {"node": "new", "cpu": "Slow CPU", "cores": 4, "calibration_s": 0.0025},
 }
 SLOW = 5.0
 
@@ -743,7 +745,7 @@ def _timed_db(path: Path, placement: dict[str, Any], scenarios: int = 200) -> Pa
             rows = []
             for i in range(scenarios):
                 node = NODES[placement[name](i)]
-                slow = SLOW if node["node"] == "old" else 1.0
+                slow = SLOW if node["cpu"] == "Slow CPU" else 1.0
                 rows.append(
                     {
                         "scenario_id": f"sc{i:05d}",
@@ -822,6 +824,17 @@ def test_time_comparisons_pair_only_scenarios_timed_on_the_same_node(tmp_path: P
     assert list(b.loc[[0, 1], "cpu"]) == ["Fast CPU", "Slow CPU"]
     assert list(b.loc[[0, 1], "cores"]) == [8, 4]
     assert b.loc[1, "calibration_s"] == pytest.approx(0.0025)
+
+
+def test_one_node_name_on_two_cpus_is_two_nodes(tmp_path: Path):
+    # b timed apart, half of it on a slower machine that kept the hostname: those pairs cross.
+    apart = {"a": lambda i: "new", "b": lambda i: "renamed" if i % 2 else "new"}
+    (section,) = _board(_timed_db(tmp_path / "renamed.sqlite", apart)).sections
+    time = _comparison(section, "a", "b", "time")
+    assert 1.8 < time.effect.value < 2.2 and time.paired == 100 and time.cross_node == 100
+    t = section.timing
+    assert (t.node_count, t.pairs, t.same_node, t.unpaired) == (2, 200, 100, True)
+    assert "timed on 2 nodes" in leaderboard.render_markdown(_board(tmp_path / "renamed.sqlite"))
 
 
 def test_results_without_a_node_record_count_on_their_runs_machine(tmp_path: Path):

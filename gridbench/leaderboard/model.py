@@ -162,7 +162,7 @@ class Timing:
 
     @property
     def node_count(self) -> int:
-        return len({n.node for n in self.nodes})
+        return len({(n.node, n.hardware) for n in self.nodes})
 
 
 @dataclass
@@ -296,7 +296,9 @@ class _Matrices:
             success=np.nan_to_num(wide("success")) > 0.5,
             accuracy=wide("accuracy"),
             time_s=wide("time_s"),
-            node=labels("node", res["node"]),
+            # A node is its name and its hardware: one hostname with another CPU (a machine
+            # replaced under the same name) is another node.
+            node=labels("node", res["node"] + "\x1f" + hardware_class(res)),
             hardware=labels("hardware", hardware_class(res)),
         )
 
