@@ -126,11 +126,17 @@ STATES := research/lv2019/states
 RESTORE := restore() { g=$(STATES)/$$1.gz; s=checkpoints/$$1; \
 	if [ ! -f $$s ] && [ -f $$g ]; then mkdir -p $$(dirname $$s) && gunzip -c $$g > $$s && \
 	echo "resuming from $$g"; fi; }; restore
+# The repository keeps no file over 5 MiB: a state bigger than that gzipped (the 8x8 DQN and
+# P-DQN replay buffers, ~26-32 MB) stays in checkpoints/ on the machine that ran it.
+STATE_MAX_BYTES := 5242880
 save-states:
 	$(AT_ROOT) for s in checkpoints/paper/*/*.state checkpoints/image/*.state; do \
 		[ -f "$$s" ] || continue; g=$(STATES)/$${s#checkpoints/}.gz; \
 		if [ -f "$${s%.state}.pt" ]; then rm -f "$$g"; \
-		else mkdir -p "$$(dirname $$g)" && gzip -c -n "$$s" > "$$g" && echo "saved $$g"; fi; \
+		else mkdir -p "$$(dirname $$g)" && gzip -c -n "$$s" > "$$g" && \
+			if [ $$(stat -c %s "$$g") -gt $(STATE_MAX_BYTES) ]; then rm -f "$$g"; \
+				echo "not saved: $$s is over 5 MiB gzipped (kept in checkpoints/ only)"; \
+			else echo "saved $$g"; fi; fi; \
 	done
 
 stages-%: $(STAMP)
