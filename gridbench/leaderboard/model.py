@@ -162,7 +162,8 @@ class Timing:
 
     @property
     def node_count(self) -> int:
-        return len({(n.node, n.hardware) for n in self.nodes})
+        """Nodes are (name, hardware class), one row each in ``nodes``."""
+        return len(self.nodes)
 
 
 @dataclass
@@ -290,6 +291,7 @@ class _Matrices:
         def labels(column: str, values: pd.Series) -> np.ndarray:
             return table(column, values).fillna("").to_numpy(dtype=str)
 
+        hardware = hardware_class(res)
         return cls(
             ids=ids,
             present=~np.isnan(wide("scenario_index")),
@@ -298,8 +300,8 @@ class _Matrices:
             time_s=wide("time_s"),
             # A node is its name and its hardware: one hostname with another CPU (a machine
             # replaced under the same name) is another node.
-            node=labels("node", res["node"] + "\x1f" + hardware_class(res)),
-            hardware=labels("hardware", hardware_class(res)),
+            node=labels("node", res["node"] + "\x1f" + hardware),
+            hardware=labels("hardware", hardware),
         )
 
     @property
