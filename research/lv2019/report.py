@@ -1327,7 +1327,7 @@ def image_cost(
     hours = [budget / image / 3600 for _, _, image in rows]
     lines += [
         "",
-        "No image row is trained: at these speeds one 8×8 run at our budget would take "
+        "At these speeds one 8×8 image run at our budget would take "
         f"{min(hours):.1f}–{max(hours):.1f} h per model on one CPU core (the plain network "
         "shrinks 80×80 quickly, so DQN and P-DQN cost little more than with `grid`; the dense "
         "network of Table 1 keeps 20×20 maps through its first block), against 10–13 minutes "
