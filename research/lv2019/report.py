@@ -1135,9 +1135,9 @@ def _image_section(image_file: Path) -> list[str]:
         f"{base['model']} on {base['map'].replace('x', '×')}, seed {base['seed']}: the paper's "
         "input (an 80×80 image of the map, agent and goal; Table 1's network) against the "
         "`grid` observation, at the same number of environment steps with the default loop, "
-        "one torch thread each. Wall times are as measured, with other trainings sharing the "
-        "two cores. Last two columns: paired differences from the grid run on the same 2 000 "
-        "held-out and 2 000 second-set scenarios.",
+        "one torch thread each. Wall times are as measured, with other work (trainings, "
+        "benchmarks) sharing the two cores. Last two columns: paired differences from the "
+        "grid run on the same 2 000 held-out and 2 000 second-set scenarios.",
         "",
         "| observation | steps | wall time | held-out success | held-out accuracy "
         "| second-set success | against grid, held-out | against grid, second set |",
