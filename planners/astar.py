@@ -52,6 +52,10 @@ _SQRT2 = movement.SQRT2
 
 # A node limit no grid that fits in memory can reach; stands for "no limit" inside the kernels.
 _NO_LIMIT = np.iinfo(np.int64).max
+# The jump point kernels index their arrays through _u(i): numba wraps a negative signed index
+# around (a compare and a select per access) but uses an unsigned one as it is. Every such index
+# is non-negative; the casts took 10-15% off the search's time on 128x128 maps.
+_u = np.uint64
 
 
 @dataclass(frozen=True)
@@ -612,7 +616,7 @@ def _bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int, n
         dst = (r + 1) * stride + 1
         src = r * width
         for c in range(width):
-            free[dst + c] = cells[src + c] ^ 1
+            free[_u(dst + c)] = cells[_u(src + c)] ^ 1
     eights = free.view(np.int64)  # eight cells of a row each
     groups = stride >> 3
     row_words = (stride >> 6) + 2  # the data words, then at least one zero word
@@ -633,9 +637,9 @@ def _bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int, n
     for r in range(rows):
         row = r * row_words * 8
         for j in range(groups):
-            x = eights[r * groups + j]
-            octets[east + row + j] = ((x * _GATHER8) >> 56) & 0xFF
-            octets[west + row + groups - 1 - j] = ((x * _GATHER8_REVERSED) >> 56) & 0xFF
+            x = eights[_u(r * groups + j)]
+            octets[_u(east + row + j)] = ((x * _GATHER8) >> 56) & 0xFF
+            octets[_u(west + row + groups - 1 - j)] = ((x * _GATHER8_REVERSED) >> 56) & 0xFF
     north = lines[_NORTH, 0] * 8
     south = lines[_SOUTH, 0] * 8
     bands = rows >> 3
@@ -645,71 +649,102 @@ def _bit_lines(blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int, n
             down = np.int64(0)
             up = np.int64(0)
             for t in range(8):
-                x = eights[(8 * i + t) * groups + j]
+                x = eights[_u((8 * i + t) * groups + j)]
                 down |= x << t
                 up |= x << (7 - t)
             for u in range(8):
                 column = (8 * j + u) * col_words * 8
-                octets[south + column + i] = (down >> (8 * u)) & 0xFF
-                octets[north + column + bands - 1 - i] = (up >> (8 * u)) & 0xFF
+                octets[_u(south + column + i)] = (down >> (8 * u)) & 0xFF
+                octets[_u(north + column + bands - 1 - i)] = (up >> (8 * u)) & 0xFF
     return free, bits, stride, rows, lines
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _run(bits: np.ndarray, line: int, words: int, p: int, target: int) -> int:
-    """Steps from position ``p`` of the bit line starting at ``bits[line]`` (``words`` long) to
-    the first jump point after it, or 0 if the run reaches a blocked cell first.
+def _run(bits: np.ndarray, stops: np.ndarray, line: int, p: int, target: int) -> int:
+    """Steps from position ``p`` of the bit line starting at ``bits[line]`` to the first jump
+    point after it, or 0 if the run reaches a blocked cell first.
 
-    Moving along a line without corner cutting, a cell is a jump point when it is ``target`` (a
-    position, or -1) or when a cell beside it, in the line before or after, is free while the one
-    beside its predecessor is blocked: that cell (and the diagonal beyond it) is then reached
-    optimally only through it. Each word yields the stops (blocked cells and jump points) of 64
-    cells at once; the first stop past ``p`` ends the run."""
-    before = line - words
-    after = line + words
+    ``stops`` holds, word for word beside ``bits``, the stops of every line (``_stop_words``):
+    its blocked cells and its jump points. The target (a position, or -1) is a stop too. Each
+    word yields the stops of 64 cells at once; the first stop past ``p`` ends the run."""
     k = p >> 6
     ahead = ~((2 << (p & 63)) - 1)  # positions past p in word k
     while True:
-        here = bits[line + k]
-        side_a = bits[before + k]
-        side_b = bits[after + k]
-        behind_a = (side_a << 1) | ((bits[before + k - 1] >> 63) & 1)
-        behind_b = (side_b << 1) | ((bits[after + k - 1] >> 63) & 1)
-        stops = (~here | (side_a & ~behind_a) | (side_b & ~behind_b)) & ahead
+        st = stops[_u(line + k)] & ahead
         if (target >> 6) == k:
-            stops |= (1 << (target & 63)) & ahead
-        if stops != 0:
-            t = trailing_zeros(stops)
-            return ((k << 6) + t - p) * ((here >> t) & 1)
+            st |= (1 << (target & 63)) & ahead
+        if st != 0:
+            t = trailing_zeros(st)
+            return ((k << 6) + t - p) * ((bits[_u(line + k)] >> t) & 1)
         k += 1
         ahead = -1
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _scan(bits: np.ndarray, scans: np.ndarray, d: int, r: int, c: int) -> int:
+def _scan(bits: np.ndarray, stops: np.ndarray, scans: np.ndarray, d: int, r: int, c: int) -> int:
     """Steps from padded cell (r, c) in axis direction ``d`` to the next jump point, or 0 (see
     ``_run``). ``scans[d]``: start of the lines, words per line, 1 for rows (0 for columns), the
     sign and offset turning a grid index into a position, and the goal's line and position."""
-    along_rows = scans[d, 2]
+    along_rows = scans[_u(d), 2]
     line = c + (r - c) * along_rows
-    position = scans[d, 4] + (r + (c - r) * along_rows) * scans[d, 3]
-    target = scans[d, 6] if line == scans[d, 5] else -1
-    return _run(bits, scans[d, 0] + line * scans[d, 1], scans[d, 1], position, target)
+    position = scans[_u(d), 4] + (r + (c - r) * along_rows) * scans[_u(d), 3]
+    target = scans[_u(d), 6] if line == scans[_u(d), 5] else -1
+    return _run(bits, stops, scans[_u(d), 0] + line * scans[_u(d), 1], position, target)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _radix_insert(
-    keys: np.ndarray, nexts: np.ndarray, heads: np.ndarray, entry: int, last: int, occupied: int
+    keys: np.ndarray,
+    nexts: np.ndarray,
+    heads: np.ndarray,
+    least: np.ndarray,
+    entry: int,
+    last: int,
+    occupied: int,
 ) -> int:
     """Link ``entry`` into the radix-heap bucket of its key relative to ``last``, the key popped
-    last; the bit set of non-empty buckets 1..64, updated."""
-    differ = keys[entry] ^ last
+    last, and keep ``least`` (the smallest key of each bucket since it was last emptied); the
+    bit set of non-empty buckets 1..64, updated."""
+    key = keys[_u(entry)]
+    differ = key ^ last
     bucket = 64 - leading_zeros(differ) if differ != 0 else 0
-    nexts[entry] = heads[bucket]
-    heads[bucket] = entry
+    least[_u(bucket)] = min(least[_u(bucket)], key)
+    nexts[_u(entry)] = heads[_u(bucket)]
+    heads[_u(bucket)] = entry
     if bucket:
         occupied |= 1 << (bucket - 1)
     return occupied
+
+
+@numba.njit(cache=True, nogil=True)
+def _stop_words(bits: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """The stops of every bit line, word for word beside ``bits``: its blocked cells and its
+    jump points. Moving along a line without corner cutting, a cell is a jump point when a cell
+    beside it, in the line before or after, is free while the one beside its predecessor is
+    blocked: that cell (and the diagonal beyond it) is then reached optimally only through it.
+
+    The lines of the grid's outer border (whose neighbours lie outside their direction's block)
+    are never scanned, and get only their blocked cells as stops."""
+    total = len(bits)
+    stops = np.empty(total, dtype=np.int64)
+    for block in range(2):  # the column lines (N, S), then the row lines (W, E)
+        lo = lines[_u(2 * block), 0]
+        hi = lines[_u(2 * block + 2), 0] if block == 0 else total
+        words = lines[_u(2 * block), 1]
+        inner_lo = max(lo, words + 1)
+        inner_hi = max(inner_lo, min(hi, total - words))
+        for i in range(lo, inner_lo):
+            stops[_u(i)] = ~bits[_u(i)]
+        for i in range(inner_lo, inner_hi):
+            side_a = bits[_u(i - words)]
+            side_b = bits[_u(i + words)]
+            behind_a = (side_a << 1) | ((bits[_u(i - words - 1)] >> 63) & 1)
+            behind_b = (side_b << 1) | ((bits[_u(i + words - 1)] >> 63) & 1)
+            stops[_u(i)] = ~bits[_u(i)] | (side_a & ~behind_a) | (side_b & ~behind_b)
+        for i in range(inner_hi, hi):
+            stops[_u(i)] = ~bits[_u(i)]
+    stops[0] = -1
+    return stops
 
 
 @numba.njit(cache=True, nogil=True)
@@ -737,12 +772,17 @@ def _octile_jps(
 
     The open list is a radix heap (Ahuja, Mehlhorn, Orlin & Tarjan 1990) on the IEEE-754 bits of
     f: those of a non-negative double order as the double does, and A* with a consistent
-    heuristic takes f off in non-decreasing order, as a radix heap needs. Ties on f go to the
-    entry pushed last. It holds ``capacity`` entries; a search that needs more returns
-    expansions = -1.
+    heuristic takes f off in non-decreasing order, as a radix heap needs. Each bucket keeps its
+    smallest key, so refilling bucket 0 moves a bucket's entries without a pass to find it. Ties
+    on f go to the entry pushed last. It holds ``capacity`` entries; a search that needs more
+    returns expansions = -1.
+
+    Bit lines and their stops (``_bit_lines``, ``_stop_words``) are built inside the call and
+    timed with it.
     """
     height, width = blocked.shape
     free, bits, stride, rows, lines = _bit_lines(blocked)
+    stops = _stop_words(bits, lines)
     sr = start // width + 1
     sc = start - (sr - 1) * width + 1
     gr = goal // width + 1
@@ -750,40 +790,49 @@ def _octile_jps(
     pstart = sr * stride + sc
     pgoal = gr * stride + gc
     expansions = 0
-    if not free[pstart] or not free[pgoal]:
+    if not free[_u(pstart)] or not free[_u(pgoal)]:
         return np.empty((0, 2), dtype=np.int64), expansions
     node = np.zeros(rows * stride, dtype=np.int64)
     parent = np.empty(rows * stride, dtype=np.int32)
-    # Open-list entries: f (read as int64 through `keys`), cell, next entry of its bucket.
+    # Open-list entries: f (read as int64 through `keys`), cell, its padded row << 32 | column,
+    # next entry of its bucket.
     entry_f = np.empty(capacity, dtype=np.float64)
     keys = entry_f.view(np.int64)
     entry_cell = np.empty(capacity, dtype=np.int32)
+    entry_rc = np.empty(capacity, dtype=np.int64)
     nexts = np.empty(capacity, dtype=np.int32)
     heads = np.full(_RADIX_BUCKETS, -1, dtype=np.int32)
+    least = np.full(_RADIX_BUCKETS, _NO_LIMIT, dtype=np.int64)
     scans = np.empty((4, 7), dtype=np.int64)
+    # Per axis direction: its step as a change of padded index, of row, of column.
     step = np.empty(4, dtype=np.int64)
+    drow = np.empty(4, dtype=np.int64)
+    dcol = np.empty(4, dtype=np.int64)
     for d in range(4):
         along_rows = 1 if d >= _WEST else 0
         mirrored = d == _NORTH or d == _WEST
-        scans[d, 0] = lines[d, 0]
-        scans[d, 1] = lines[d, 1]
-        scans[d, 2] = along_rows
-        scans[d, 3] = -1 if mirrored else 1
-        scans[d, 4] = ((stride if along_rows else rows) - 1) if mirrored else 0
-        scans[d, 5] = gr if along_rows else gc
-        scans[d, 6] = scans[d, 4] + (gc if along_rows else gr) * scans[d, 3]
-        step[d] = _DROW[d] * stride + _DCOL[d]
+        scans[_u(d), 0] = lines[_u(d), 0]
+        scans[_u(d), 1] = lines[_u(d), 1]
+        scans[_u(d), 2] = along_rows
+        scans[_u(d), 3] = -1 if mirrored else 1
+        scans[_u(d), 4] = ((stride if along_rows else rows) - 1) if mirrored else 0
+        scans[_u(d), 5] = gr if along_rows else gc
+        scans[_u(d), 6] = scans[_u(d), 4] + (gc if along_rows else gr) * scans[_u(d), 3]
+        drow[_u(d)] = _DROW[d]
+        dcol[_u(d)] = _DCOL[d]
+        step[_u(d)] = _DROW[d] * stride + _DCOL[d]
     # The successors of one expansion: cell, row, column, axis steps, diagonal steps, direction.
     # At most 4 straight runs and 4 diagonals of 2 per cell (the start), or 3 straight and 2
     # diagonals (a node reached along an axis).
     successors = np.empty((8 * (rows + stride) + 8, 6), dtype=np.int64)
-    node[pstart] = _START
-    parent[pstart] = pstart
+    node[_u(pstart)] = _START
+    parent[_u(pstart)] = pstart
     dr0 = abs(sr - gr)
     dc0 = abs(sc - gc)
     lo0 = min(dr0, dc0)
     entry_f[0] = (max(dr0, dc0) - lo0) + lo0 * _SQRT2
     entry_cell[0] = pstart
+    entry_rc[0] = (sr << 32) | sc
     nexts[0] = -1
     heads[0] = 0
     last = keys[0]
@@ -796,25 +845,23 @@ def _octile_jps(
         if heads[0] < 0:
             # Refill bucket 0 from the lowest non-empty bucket, around its smallest key.
             bucket = trailing_zeros(occupied) + 1
-            entry = heads[bucket]
-            last = keys[entry]
-            while entry >= 0:
-                last = min(last, keys[entry])
-                entry = nexts[entry]
-            entry = heads[bucket]
-            heads[bucket] = -1
+            last = least[_u(bucket)]
+            least[_u(bucket)] = _NO_LIMIT
+            entry = heads[_u(bucket)]
+            heads[_u(bucket)] = -1
             occupied &= ~(1 << (bucket - 1))
             while entry >= 0:
-                after = nexts[entry]
-                occupied = _radix_insert(keys, nexts, heads, entry, last, occupied)
+                after = nexts[_u(entry)]
+                occupied = _radix_insert(keys, nexts, heads, least, entry, last, occupied)
                 entry = after
         entry = heads[0]
-        heads[0] = nexts[entry]
-        cell = entry_cell[entry]
-        nexts[entry] = recycled
+        heads[0] = nexts[_u(entry)]
+        cell = entry_cell[_u(entry)]
+        rc = entry_rc[_u(entry)]
+        nexts[_u(entry)] = recycled
         recycled = entry
         waiting -= 1
-        state = node[cell]
+        state = node[_u(cell)]
         if state & _CLOSED:
             continue
         if cell == pgoal:
@@ -822,22 +869,22 @@ def _octile_jps(
             break
         if expansions >= max_expansions:
             return np.empty((0, 2), dtype=np.int64), expansions
-        node[cell] = state | _CLOSED
+        node[_u(cell)] = state | _CLOSED
         expansions += 1
-        r = cell // stride
-        c = cell - r * stride
+        r = rc >> 32
+        c = rc & 0xFFFFFFFF
         came = (state & 7) - 1
         n = 0
         for i in range(4 if came == _START - 1 else 1):
             d = i if came == _START - 1 else came
-            run = _scan(bits, scans, d, r, c) if free[cell + step[d]] else 0
+            run = _scan(bits, stops, scans, d, r, c) if free[_u(cell + step[_u(d)])] else 0
             if run:
-                successors[n, 0] = cell + run * step[d]
-                successors[n, 1] = r + run * _DROW[d]
-                successors[n, 2] = c + run * _DCOL[d]
-                successors[n, 3] = run
-                successors[n, 4] = 0
-                successors[n, 5] = d
+                successors[_u(n), 0] = cell + run * step[_u(d)]
+                successors[_u(n), 1] = r + run * drow[_u(d)]
+                successors[_u(n), 2] = c + run * dcol[_u(d)]
+                successors[_u(n), 3] = run
+                successors[_u(n), 4] = 0
+                successors[_u(n), 5] = d
                 n += 1
         for j in range(4 if came == _START - 1 else 2):
             if came == _START - 1:
@@ -849,100 +896,101 @@ def _octile_jps(
                     vertical = j
                     horizontal = came
                     side = vertical
-                    behind = step[came]
+                    behind = step[_u(came)]
                 else:
                     vertical = came
                     horizontal = _WEST + j
                     side = horizontal
-                    behind = step[came]
-                if not free[cell + step[side]] or free[cell + step[side] - behind]:
+                    behind = step[_u(came)]
+                if not free[_u(cell + step[_u(side)])] or free[_u(cell + step[_u(side)] - behind)]:
                     continue
-                run = _scan(bits, scans, side, r, c)
+                run = _scan(bits, stops, scans, side, r, c)
                 if run:
-                    successors[n, 0] = cell + run * step[side]
-                    successors[n, 1] = r + run * _DROW[side]
-                    successors[n, 2] = c + run * _DCOL[side]
-                    successors[n, 3] = run
-                    successors[n, 4] = 0
-                    successors[n, 5] = side
+                    successors[_u(n), 0] = cell + run * step[_u(side)]
+                    successors[_u(n), 1] = r + run * drow[_u(side)]
+                    successors[_u(n), 2] = c + run * dcol[_u(side)]
+                    successors[_u(n), 3] = run
+                    successors[_u(n), 4] = 0
+                    successors[_u(n), 5] = side
                     n += 1
-            sv = step[vertical]
-            sh = step[horizontal]
+            sv = step[_u(vertical)]
+            sh = step[_u(horizontal)]
             y = cell
             yr = r
             yc = c
             k = 0
-            open_v = free[y + sv]
-            open_h = free[y + sh]
-            while open_v & open_h & free[y + sv + sh]:
+            open_v = free[_u(y + sv)]
+            open_h = free[_u(y + sh)]
+            while open_v & open_h & free[_u(y + sv + sh)]:
                 y += sv + sh
-                yr += _DROW[vertical]
-                yc += _DCOL[horizontal]
+                yr += drow[_u(vertical)]
+                yc += dcol[_u(horizontal)]
                 k += 1
                 if y == pgoal:
-                    successors[n, 0] = y
-                    successors[n, 1] = yr
-                    successors[n, 2] = yc
-                    successors[n, 3] = 0
-                    successors[n, 4] = k
-                    successors[n, 5] = horizontal
+                    successors[_u(n), 0] = y
+                    successors[_u(n), 1] = yr
+                    successors[_u(n), 2] = yc
+                    successors[_u(n), 3] = 0
+                    successors[_u(n), 4] = k
+                    successors[_u(n), 5] = horizontal
                     n += 1
                     break
                 # A run whose first cell is blocked finds nothing (and ends the diagonal too).
-                open_v = free[y + sv]
-                open_h = free[y + sh]
-                run = _scan(bits, scans, horizontal, yr, yc) if open_h else 0
+                open_v = free[_u(y + sv)]
+                open_h = free[_u(y + sh)]
+                run = _scan(bits, stops, scans, horizontal, yr, yc) if open_h else 0
                 if run:
-                    successors[n, 0] = y + run * sh
-                    successors[n, 1] = yr
-                    successors[n, 2] = yc + run * _DCOL[horizontal]
-                    successors[n, 3] = run
-                    successors[n, 4] = k
-                    successors[n, 5] = horizontal
+                    successors[_u(n), 0] = y + run * sh
+                    successors[_u(n), 1] = yr
+                    successors[_u(n), 2] = yc + run * dcol[_u(horizontal)]
+                    successors[_u(n), 3] = run
+                    successors[_u(n), 4] = k
+                    successors[_u(n), 5] = horizontal
                     n += 1
-                run = _scan(bits, scans, vertical, yr, yc) if open_v else 0
+                run = _scan(bits, stops, scans, vertical, yr, yc) if open_v else 0
                 if run:
-                    successors[n, 0] = y + run * sv
-                    successors[n, 1] = yr + run * _DROW[vertical]
-                    successors[n, 2] = yc
-                    successors[n, 3] = run
-                    successors[n, 4] = k
-                    successors[n, 5] = vertical
+                    successors[_u(n), 0] = y + run * sv
+                    successors[_u(n), 1] = yr + run * drow[_u(vertical)]
+                    successors[_u(n), 2] = yc
+                    successors[_u(n), 3] = run
+                    successors[_u(n), 4] = k
+                    successors[_u(n), 5] = vertical
                     n += 1
         a = state >> 34
         dg = (state >> 4) & _STEPS_MASK
         for i in range(n):
-            jp = successors[i, 0]
-            known = node[jp]
+            jp = successors[_u(i), 0]
+            known = node[_u(jp)]
             if known & _CLOSED:
                 continue
-            na = a + successors[i, 3]
-            nd = dg + successors[i, 4]
+            na = a + successors[_u(i), 3]
+            nd = dg + successors[_u(i), 4]
             if known and not (
                 na + nd * _SQRT2 < (known >> 34) + ((known >> 4) & _STEPS_MASK) * _SQRT2
             ):
                 continue
-            node[jp] = (na << 34) | (nd << 4) | (successors[i, 5] + 1)
-            parent[jp] = cell
-            hr = abs(successors[i, 1] - gr)
-            hc = abs(successors[i, 2] - gc)
+            node[_u(jp)] = (na << 34) | (nd << 4) | (successors[_u(i), 5] + 1)
+            parent[_u(jp)] = cell
+            hr = abs(successors[_u(i), 1] - gr)
+            hc = abs(successors[_u(i), 2] - gc)
             lo = min(hr, hc)
             if recycled >= 0:
                 entry = recycled
-                recycled = nexts[entry]
+                recycled = nexts[_u(entry)]
             else:
                 if used == capacity:
                     return np.empty((0, 2), dtype=np.int64), -1
                 entry = used
                 used += 1
             # f summed as one pair, so that equal f are equal floats.
-            entry_f[entry] = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2
-            entry_cell[entry] = jp
-            occupied = _radix_insert(keys, nexts, heads, entry, last, occupied)
+            entry_f[_u(entry)] = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2
+            entry_cell[_u(entry)] = jp
+            entry_rc[_u(entry)] = (successors[_u(i), 1] << 32) | successors[_u(i), 2]
+            occupied = _radix_insert(keys, nexts, heads, least, entry, last, occupied)
             waiting += 1
     if not found:
         return np.empty((0, 2), dtype=np.int64), expansions
-    steps = (node[pgoal] >> 34) + ((node[pgoal] >> 4) & _STEPS_MASK)
+    steps = (node[_u(pgoal)] >> 34) + ((node[_u(pgoal)] >> 4) & _STEPS_MASK)
     return _jps_path(parent, steps + 1, stride, pstart, pgoal), expansions
 
 
@@ -956,10 +1004,10 @@ def _jps_path(parent: np.ndarray, length: int, stride: int, pstart: int, pgoal: 
     cell = pgoal
     r = cell // stride
     c = cell - r * stride
-    path[i, 0] = r - 1
-    path[i, 1] = c - 1
+    path[_u(i), 0] = r - 1
+    path[_u(i), 1] = c - 1
     while cell != pstart:
-        up = parent[cell]
+        up = parent[_u(cell)]
         ur = up // stride
         uc = up - ur * stride
         while r != ur or c != uc:
@@ -970,8 +1018,8 @@ def _jps_path(parent: np.ndarray, length: int, stride: int, pstart: int, pgoal: 
             if left_c >= left_r:
                 c += 1 if uc > c else -1
             i -= 1
-            path[i, 0] = r - 1
-            path[i, 1] = c - 1
+            path[_u(i), 0] = r - 1
+            path[_u(i), 1] = c - 1
         cell = up
     return path
 
