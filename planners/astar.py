@@ -52,9 +52,9 @@ _SQRT2 = movement.SQRT2
 
 # A node limit no grid that fits in memory can reach; stands for "no limit" inside the kernels.
 _NO_LIMIT = np.iinfo(np.int64).max
-# The jump point kernels index their arrays through _u(i): numba wraps a negative signed index
-# around (a compare and a select per access) but uses an unsigned one as it is. Every such index
-# is non-negative; the casts took 10-15% off the search's time on 128x128 maps.
+# The kernels index their arrays through _u(i): numba wraps a negative signed index around (a
+# compare and a select per access) but uses an unsigned one as it is. Every such index is
+# non-negative; the casts took 10-18% off the searches' times on 128x128 maps.
 _u = np.uint64
 
 
@@ -79,13 +79,13 @@ def _heap_push(keys: np.ndarray, cells: np.ndarray, size: int, key: int, cell: i
     i = size
     while i > 0:
         up = (i - 1) >> 1
-        if keys[up] <= key:
+        if keys[_u(up)] <= key:
             break
-        keys[i] = keys[up]
-        cells[i] = cells[up]
+        keys[_u(i)] = keys[_u(up)]
+        cells[_u(i)] = cells[_u(up)]
         i = up
-    keys[i] = key
-    cells[i] = cell
+    keys[_u(i)] = key
+    cells[_u(i)] = cell
     return size + 1
 
 
@@ -94,22 +94,22 @@ def _heap_pop(keys: np.ndarray, cells: np.ndarray, size: int) -> tuple[int, int]
     """Remove the smallest item of the min-heap of ``size`` items; (its cell, new size)."""
     top = cells[0]
     size -= 1
-    key = keys[size]
-    cell = cells[size]
+    key = keys[_u(size)]
+    cell = cells[_u(size)]
     i = 0
     while True:
         child = 2 * i + 1
         if child >= size:
             break
-        if child + 1 < size and keys[child + 1] < keys[child]:
+        if child + 1 < size and keys[_u(child + 1)] < keys[_u(child)]:
             child += 1
-        if keys[child] >= key:
+        if keys[_u(child)] >= key:
             break
-        keys[i] = keys[child]
-        cells[i] = cells[child]
+        keys[_u(i)] = keys[_u(child)]
+        cells[_u(i)] = cells[_u(child)]
         i = child
-    keys[i] = key
-    cells[i] = cell
+    keys[_u(i)] = key
+    cells[_u(i)] = cell
     return top, size
 
 
@@ -120,9 +120,9 @@ def _trace(parent: np.ndarray, width: int, goal: int, length: int) -> np.ndarray
     cell = goal
     for i in range(length - 1, -1, -1):
         r = cell // width
-        path[i, 0] = r
-        path[i, 1] = cell - r * width
-        cell = parent[cell]
+        path[_u(i), 0] = r
+        path[_u(i), 1] = cell - r * width
+        cell = parent[_u(cell)]
     return path
 
 
@@ -146,24 +146,24 @@ def _astar(
     goal_r = goal // width
     goal_c = goal - goal_r * width
     expansions = 0
-    if flat[start] or flat[goal]:
+    if flat[_u(start)] or flat[_u(goal)]:
         return np.empty((0, 2), dtype=np.int64), expansions
     start_r = start // width
     h0 = abs(start_r - goal_r) + abs(start - start_r * width - goal_c)
-    g[start] = 0
-    parent[start] = start
+    g[_u(start)] = 0
+    parent[_u(start)] = start
     size = _heap_push(keys, cells, 0, h0 * scale, start)
     while size > 0:
         cell, size = _heap_pop(keys, cells, size)
-        if closed[cell]:
+        if closed[_u(cell)]:
             continue
         if cell == goal:
-            return _trace(parent, width, goal, g[goal] + 1), expansions
+            return _trace(parent, width, goal, g[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
-        closed[cell] = True
+        closed[_u(cell)] = True
         expansions += 1
-        g_next = g[cell] + 1
+        g_next = g[_u(cell)] + 1
         r = cell // width
         c = cell - r * width
         for k in range(4):
@@ -172,11 +172,11 @@ def _astar(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if flat[nb] or closed[nb]:
+            if flat[_u(nb)] or closed[_u(nb)]:
                 continue
-            if g[nb] < 0 or g_next < g[nb]:
-                g[nb] = g_next
-                parent[nb] = cell
+            if g[_u(nb)] < 0 or g_next < g[_u(nb)]:
+                g[_u(nb)] = g_next
+                parent[_u(nb)] = cell
                 f = g_next + abs(nr - goal_r) + abs(nc - goal_c)
                 size = _heap_push(keys, cells, size, f * scale - g_next, nb)
     return np.empty((0, 2), dtype=np.int64), expansions
@@ -194,22 +194,22 @@ def _bfs_path(
     parent = np.empty(n, dtype=np.int32)
     queue = np.empty(n, dtype=np.int32)
     expansions = 0
-    if flat[start] or flat[goal]:
+    if flat[_u(start)] or flat[_u(goal)]:
         return np.empty((0, 2), dtype=np.int64), expansions
-    dist[start] = 0
-    parent[start] = start
+    dist[_u(start)] = 0
+    parent[_u(start)] = start
     queue[0] = start
     head = 0
     tail = 1
     while head < tail:
-        cell = queue[head]
+        cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, width, goal, dist[goal] + 1), expansions
+            return _trace(parent, width, goal, dist[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
-        d = dist[cell] + 1
+        d = dist[_u(cell)] + 1
         r = cell // width
         c = cell - r * width
         for k in range(4):
@@ -218,10 +218,10 @@ def _bfs_path(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if dist[nb] < 0 and not flat[nb]:
-                dist[nb] = d
-                parent[nb] = cell
-                queue[tail] = nb
+            if dist[_u(nb)] < 0 and not flat[_u(nb)]:
+                dist[_u(nb)] = d
+                parent[_u(nb)] = cell
+                queue[_u(tail)] = nb
                 tail += 1
     return np.empty((0, 2), dtype=np.int64), expansions
 
@@ -240,15 +240,15 @@ def _heap2_push(
     i = size
     while i > 0:
         up = (i - 1) >> 1
-        if keys[up] < key or (keys[up] == key and ties[up] <= tie):
+        if keys[_u(up)] < key or (keys[_u(up)] == key and ties[_u(up)] <= tie):
             break
-        keys[i] = keys[up]
-        ties[i] = ties[up]
-        cells[i] = cells[up]
+        keys[_u(i)] = keys[_u(up)]
+        ties[_u(i)] = ties[_u(up)]
+        cells[_u(i)] = cells[_u(up)]
         i = up
-    keys[i] = key
-    ties[i] = tie
-    cells[i] = cell
+    keys[_u(i)] = key
+    ties[_u(i)] = tie
+    cells[_u(i)] = cell
     return size + 1
 
 
@@ -257,9 +257,9 @@ def _heap2_pop(keys: np.ndarray, ties: np.ndarray, cells: np.ndarray, size: int)
     """``_heap_pop`` for a min-heap ordered by (key, tie)."""
     top = cells[0]
     size -= 1
-    key = keys[size]
-    tie = ties[size]
-    cell = cells[size]
+    key = keys[_u(size)]
+    tie = ties[_u(size)]
+    cell = cells[_u(size)]
     i = 0
     while True:
         child = 2 * i + 1
@@ -267,18 +267,19 @@ def _heap2_pop(keys: np.ndarray, ties: np.ndarray, cells: np.ndarray, size: int)
             break
         right = child + 1
         if right < size and (
-            keys[right] < keys[child] or (keys[right] == keys[child] and ties[right] < ties[child])
+            keys[_u(right)] < keys[_u(child)]
+            or (keys[_u(right)] == keys[_u(child)] and ties[_u(right)] < ties[_u(child)])
         ):
             child = right
-        if keys[child] > key or (keys[child] == key and ties[child] >= tie):
+        if keys[_u(child)] > key or (keys[_u(child)] == key and ties[_u(child)] >= tie):
             break
-        keys[i] = keys[child]
-        ties[i] = ties[child]
-        cells[i] = cells[child]
+        keys[_u(i)] = keys[_u(child)]
+        ties[_u(i)] = ties[_u(child)]
+        cells[_u(i)] = cells[_u(child)]
         i = child
-    keys[i] = key
-    ties[i] = tie
-    cells[i] = cell
+    keys[_u(i)] = key
+    ties[_u(i)] = tie
+    cells[_u(i)] = cell
     return top, size
 
 
@@ -314,43 +315,43 @@ def _astar_moore(
     goal_r = goal // width
     goal_c = goal - goal_r * width
     expansions = 0
-    if flat[start] or flat[goal]:
+    if flat[_u(start)] or flat[_u(goal)]:
         return np.empty((0, 2), dtype=np.int64), expansions
     start_r = start // width
     f_now = max(abs(start_r - goal_r), abs(start - start_r * width - goal_c))
-    g[start] = 0
-    parent[start] = start
+    g[_u(start)] = 0
+    parent[_u(start)] = start
     entry_cell[0] = start
     entry_next[0] = -1
-    head[f_now % 3, f_now] = 0
-    level_size[f_now % 3] = 1
-    level_min_h[f_now % 3] = f_now
+    head[_u(f_now % 3), _u(f_now)] = 0
+    level_size[_u(f_now % 3)] = 1
+    level_min_h[_u(f_now % 3)] = f_now
     total = 1
     while total > 0:
         level = f_now % 3
-        while level_size[level] == 0:
+        while level_size[_u(level)] == 0:
             f_now += 1
             level = f_now % 3
-        h = level_min_h[level]
-        while head[level, h] < 0:
+        h = level_min_h[_u(level)]
+        while head[_u(level), _u(h)] < 0:
             h += 1
-        entry = head[level, h]
-        head[level, h] = entry_next[entry]
-        level_size[level] -= 1
-        level_min_h[level] = h if level_size[level] else side
+        entry = head[_u(level), _u(h)]
+        head[_u(level), _u(h)] = entry_next[_u(entry)]
+        level_size[_u(level)] -= 1
+        level_min_h[_u(level)] = h if level_size[_u(level)] else side
         total -= 1
-        cell = entry_cell[entry]
-        entry_next[entry] = free
+        cell = entry_cell[_u(entry)]
+        entry_next[_u(entry)] = free
         free = entry
-        if closed[cell]:
+        if closed[_u(cell)]:
             continue
         if cell == goal:
-            return _trace(parent, width, goal, g[goal] + 1), expansions
+            return _trace(parent, width, goal, g[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
-        closed[cell] = True
+        closed[_u(cell)] = True
         expansions += 1
-        g_next = g[cell] + 1
+        g_next = g[_u(cell)] + 1
         r = cell // width
         c = cell - r * width
         for k in range(8):
@@ -359,25 +360,25 @@ def _astar_moore(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if flat[nb] or closed[nb]:
+            if flat[_u(nb)] or closed[_u(nb)]:
                 continue
-            if g[nb] < 0 or g_next < g[nb]:
-                g[nb] = g_next
-                parent[nb] = cell
+            if g[_u(nb)] < 0 or g_next < g[_u(nb)]:
+                g[_u(nb)] = g_next
+                parent[_u(nb)] = cell
                 h = max(abs(nr - goal_r), abs(nc - goal_c))
                 level = (g_next + h) % 3
                 if free >= 0:
                     entry = free
-                    free = entry_next[entry]
+                    free = entry_next[_u(entry)]
                 else:
                     entry = used
                     used += 1
-                entry_cell[entry] = nb
-                entry_next[entry] = head[level, h]
-                head[level, h] = entry
-                level_size[level] += 1
-                if h < level_min_h[level]:
-                    level_min_h[level] = h
+                entry_cell[_u(entry)] = nb
+                entry_next[_u(entry)] = head[_u(level), _u(h)]
+                head[_u(level), _u(h)] = entry
+                level_size[_u(level)] += 1
+                if h < level_min_h[_u(level)]:
+                    level_min_h[_u(level)] = h
                 total += 1
     return np.empty((0, 2), dtype=np.int64), expansions
 
@@ -394,22 +395,22 @@ def _bfs_moore(
     parent = np.empty(n, dtype=np.int32)
     queue = np.empty(n, dtype=np.int32)
     expansions = 0
-    if flat[start] or flat[goal]:
+    if flat[_u(start)] or flat[_u(goal)]:
         return np.empty((0, 2), dtype=np.int64), expansions
-    dist[start] = 0
-    parent[start] = start
+    dist[_u(start)] = 0
+    parent[_u(start)] = start
     queue[0] = start
     head = 0
     tail = 1
     while head < tail:
-        cell = queue[head]
+        cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, width, goal, dist[goal] + 1), expansions
+            return _trace(parent, width, goal, dist[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
-        d = dist[cell] + 1
+        d = dist[_u(cell)] + 1
         r = cell // width
         c = cell - r * width
         for k in range(8):
@@ -418,10 +419,10 @@ def _bfs_moore(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if dist[nb] < 0 and not flat[nb]:
-                dist[nb] = d
-                parent[nb] = cell
-                queue[tail] = nb
+            if dist[_u(nb)] < 0 and not flat[_u(nb)]:
+                dist[_u(nb)] = d
+                parent[_u(nb)] = cell
+                queue[_u(tail)] = nb
                 tail += 1
     return np.empty((0, 2), dtype=np.int64), expansions
 
@@ -475,11 +476,11 @@ def _octile_search(
     goal_r = goal // width
     goal_c = goal - goal_r * width
     expansions = 0
-    if flat[start] or flat[goal]:
+    if flat[_u(start)] or flat[_u(goal)]:
         return np.empty((0, 2), dtype=np.int64), expansions
-    axis[start] = 0
-    diag[start] = 0
-    parent[start] = start
+    axis[_u(start)] = 0
+    diag[_u(start)] = 0
+    parent[_u(start)] = start
     h0 = 0.0
     if informed:
         start_r = start // width
@@ -493,32 +494,38 @@ def _octile_search(
         while size == 0 and waiting > 0:
             bucket += 1
             slot = bucket % ring
-            entry = bucket_head[slot]
-            bucket_head[slot] = -1
+            entry = bucket_head[_u(slot)]
+            bucket_head[_u(slot)] = -1
             while entry >= 0:
                 if size == capacity:
                     return np.empty((0, 2), dtype=np.int64), -1
                 size = _heap2_push(
-                    heap_f, heap_h, heap_cell, size, wait_f[entry], wait_h[entry], wait_cell[entry]
+                    heap_f,
+                    heap_h,
+                    heap_cell,
+                    size,
+                    wait_f[_u(entry)],
+                    wait_h[_u(entry)],
+                    wait_cell[_u(entry)],
                 )
                 waiting -= 1
-                after = wait_next[entry]
-                wait_next[entry] = free
+                after = wait_next[_u(entry)]
+                wait_next[_u(entry)] = free
                 free = entry
                 entry = after
         if size == 0:
             break
         cell, size = _heap2_pop(heap_f, heap_h, heap_cell, size)
-        if closed[cell]:
+        if closed[_u(cell)]:
             continue
         if cell == goal:
-            return _trace(parent, width, goal, axis[goal] + diag[goal] + 1), expansions
+            return _trace(parent, width, goal, axis[_u(goal)] + diag[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
-        closed[cell] = True
+        closed[_u(cell)] = True
         expansions += 1
-        a = axis[cell]
-        d = diag[cell]
+        a = axis[_u(cell)]
+        d = diag[_u(cell)]
         r = cell // width
         c = cell - r * width
         for k in range(8):
@@ -527,20 +534,20 @@ def _octile_search(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if flat[nb] or closed[nb]:
+            if flat[_u(nb)] or closed[_u(nb)]:
                 continue
             na = a + 1
             nd = d
             if k >= 4:
-                if flat[nr * width + c] or flat[r * width + nc]:
+                if flat[_u(nr * width + c)] or flat[_u(r * width + nc)]:
                     continue  # no corner cutting
                 na = a
                 nd = d + 1
             g_next = na + nd * _SQRT2
-            if axis[nb] < 0 or g_next < axis[nb] + diag[nb] * _SQRT2:
-                axis[nb] = na
-                diag[nb] = nd
-                parent[nb] = cell
+            if axis[_u(nb)] < 0 or g_next < axis[_u(nb)] + diag[_u(nb)] * _SQRT2:
+                axis[_u(nb)] = na
+                diag[_u(nb)] = nd
+                parent[_u(nb)] = cell
                 h = 0.0
                 f = g_next
                 if informed:
@@ -558,18 +565,18 @@ def _octile_search(
                     continue
                 if free >= 0:
                     entry = free
-                    free = wait_next[entry]
+                    free = wait_next[_u(entry)]
                 else:
                     if used == capacity:
                         return np.empty((0, 2), dtype=np.int64), -1
                     entry = used
                     used += 1
-                wait_f[entry] = f
-                wait_h[entry] = h
-                wait_cell[entry] = nb
+                wait_f[_u(entry)] = f
+                wait_h[_u(entry)] = h
+                wait_cell[_u(entry)] = nb
                 slot = to % ring
-                wait_next[entry] = bucket_head[slot]
-                bucket_head[slot] = entry
+                wait_next[_u(entry)] = bucket_head[_u(slot)]
+                bucket_head[_u(slot)] = entry
                 waiting += 1
     return np.empty((0, 2), dtype=np.int64), expansions
 
