@@ -730,8 +730,9 @@ def _stop_words(bits: np.ndarray, lines: np.ndarray) -> np.ndarray:
     beside it, in the line before or after, is free while the one beside its predecessor is
     blocked: that cell (and the diagonal beyond it) is then reached optimally only through it.
 
-    The lines of the grid's outer border (whose neighbours lie outside their direction's block)
-    are never scanned, and get only their blocked cells as stops."""
+    The outermost line of each direction is the padding's and is never scanned: its stops may
+    be read from the lines of the next direction (or, at either end of ``bits``, be its blocked
+    cells only), and are never used."""
     total = len(bits)
     stops = np.empty(total, dtype=np.int64)
     for block in range(2):  # the column lines (N, S), then the row lines (W, E)
