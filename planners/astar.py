@@ -723,6 +723,31 @@ def _radix_insert(
     return occupied
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _successor(
+    successors: np.ndarray,
+    n: int,
+    step: np.ndarray,
+    drow: np.ndarray,
+    dcol: np.ndarray,
+    cell: int,
+    r: int,
+    c: int,
+    run: int,
+    diag: int,
+    d: int,
+) -> int:
+    """Record as successor ``n`` the cell ``run`` steps in axis direction ``d`` from padded
+    ``cell`` at (``r``, ``c``), itself ``diag`` diagonal steps from the node expanded; n + 1."""
+    successors[_u(n), 0] = cell + run * step[_u(d)]
+    successors[_u(n), 1] = r + run * drow[_u(d)]
+    successors[_u(n), 2] = c + run * dcol[_u(d)]
+    successors[_u(n), 3] = run
+    successors[_u(n), 4] = diag
+    successors[_u(n), 5] = d
+    return n + 1
+
+
 @numba.njit(cache=True, nogil=True)
 def _stop_words(bits: np.ndarray, lines: np.ndarray) -> np.ndarray:
     """The stops of every bit line, word for word beside ``bits``: its blocked cells and its
@@ -887,13 +912,7 @@ def _octile_jps(
             d = i if came == _START - 1 else came
             run = _scan(bits, stops, scans, d, r, c) if free[_u(cell + step[_u(d)])] else 0
             if run:
-                successors[_u(n), 0] = cell + run * step[_u(d)]
-                successors[_u(n), 1] = r + run * drow[_u(d)]
-                successors[_u(n), 2] = c + run * dcol[_u(d)]
-                successors[_u(n), 3] = run
-                successors[_u(n), 4] = 0
-                successors[_u(n), 5] = d
-                n += 1
+                n = _successor(successors, n, step, drow, dcol, cell, r, c, run, 0, d)
         for j in range(4 if came == _START - 1 else 2):
             if came == _START - 1:
                 vertical = j >> 1
@@ -904,23 +923,16 @@ def _octile_jps(
                     vertical = j
                     horizontal = came
                     side = vertical
-                    behind = step[_u(came)]
                 else:
                     vertical = came
                     horizontal = _WEST + j
                     side = horizontal
-                    behind = step[_u(came)]
-                if not free[_u(cell + step[_u(side)])] or free[_u(cell + step[_u(side)] - behind)]:
+                beside = cell + step[_u(side)]
+                if not free[_u(beside)] or free[_u(beside - step[_u(came)])]:
                     continue
                 run = _scan(bits, stops, scans, side, r, c)
                 if run:
-                    successors[_u(n), 0] = cell + run * step[_u(side)]
-                    successors[_u(n), 1] = r + run * drow[_u(side)]
-                    successors[_u(n), 2] = c + run * dcol[_u(side)]
-                    successors[_u(n), 3] = run
-                    successors[_u(n), 4] = 0
-                    successors[_u(n), 5] = side
-                    n += 1
+                    n = _successor(successors, n, step, drow, dcol, cell, r, c, run, 0, side)
             sv = step[_u(vertical)]
             sh = step[_u(horizontal)]
             y = cell
@@ -935,35 +947,17 @@ def _octile_jps(
                 yc += dcol[_u(horizontal)]
                 k += 1
                 if y == pgoal:
-                    successors[_u(n), 0] = y
-                    successors[_u(n), 1] = yr
-                    successors[_u(n), 2] = yc
-                    successors[_u(n), 3] = 0
-                    successors[_u(n), 4] = k
-                    successors[_u(n), 5] = horizontal
-                    n += 1
+                    n = _successor(successors, n, step, drow, dcol, y, yr, yc, 0, k, horizontal)
                     break
                 # A run whose first cell is blocked finds nothing (and ends the diagonal too).
                 open_v = free[_u(y + sv)]
                 open_h = free[_u(y + sh)]
                 run = _scan(bits, stops, scans, horizontal, yr, yc) if open_h else 0
                 if run:
-                    successors[_u(n), 0] = y + run * sh
-                    successors[_u(n), 1] = yr
-                    successors[_u(n), 2] = yc + run * dcol[_u(horizontal)]
-                    successors[_u(n), 3] = run
-                    successors[_u(n), 4] = k
-                    successors[_u(n), 5] = horizontal
-                    n += 1
+                    n = _successor(successors, n, step, drow, dcol, y, yr, yc, run, k, horizontal)
                 run = _scan(bits, stops, scans, vertical, yr, yc) if open_v else 0
                 if run:
-                    successors[_u(n), 0] = y + run * sv
-                    successors[_u(n), 1] = yr + run * drow[_u(vertical)]
-                    successors[_u(n), 2] = yc
-                    successors[_u(n), 3] = run
-                    successors[_u(n), 4] = k
-                    successors[_u(n), 5] = vertical
-                    n += 1
+                    n = _successor(successors, n, step, drow, dcol, y, yr, yc, run, k, vertical)
         a = state >> 34
         dg = (state >> 4) & _STEPS_MASK
         for i in range(n):
