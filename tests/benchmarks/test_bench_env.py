@@ -18,10 +18,10 @@ import pytest
 
 from gridbench.api import Budget
 from gridbench.env import GridNavEnv, grid_planes_batch, grid_to_image_planes
+from gridbench.registry import make
 from gridbench.scenarios import DistributionSource
 from gridbench.suite import load_suite
 from gridbench.vector_env import GridNavVectorEnv
-from planners.qlearning import make as make_qlearning
 
 SUITE_8 = Path(__file__).resolve().parents[2] / "suites" / "random_8x8.yaml"
 NUM_ENVS = 256
@@ -118,7 +118,7 @@ def test_image_planes_of_a_replay_batch(benchmark: Any, backend: str) -> None:
 def test_qlearning_plan(benchmark: Any) -> None:
     suite = load_suite(SUITE_8)
     scenarios = suite.scenarios()[:50]
-    planner = make_qlearning()
+    planner = make("qlearning")  # its factory returns the planner inside a Declared
     budget: Budget = suite.budget
     rng = np.random.default_rng(0)
 
