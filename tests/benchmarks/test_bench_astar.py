@@ -11,7 +11,13 @@ under the easier model, so compare time per query there, not paths.
 All maps have 20% random obstacles; start and goal lie in one component (under the group's
 model) at opposite corners. Every path is checked: gridbench's against the optimum under the
 group's model, pyastar2d's against the ``moore`` optimum in the 8-connected groups.
-``extra_info`` carries expansions and expansions/s where a planner reports them.
+``extra_info`` carries expansions and expansions/s where a planner reports them, and
+``cells_below_optimum``: the free cells whose f = g + h (the heuristic of the model the planner
+solved, ``solved_moves``) lies below that model's optimum. Every A* with a consistent heuristic
+expands all of them, whatever its tie-breaking, so it is the least work the query asks of an
+A* under that model. In the octile groups pyastar2d solves ``moore``, a far smaller count: 909
+cells on the corner query against 4477 under ``octile``, and 1495 against 29657 over the
+twenty-query set.
 
 The corner-to-corner query is one query, and the hardest kind for jump point search (the
 longest path, the widest band of nodes with f below the optimum). The groups
@@ -30,7 +36,7 @@ import numpy as np
 import pytest
 
 from gridbench.api import Budget, Cell, PlanResult, Problem
-from gridbench.moves import illegal_step, path_cost, reference_distances
+from gridbench.moves import heuristic, illegal_step, path_cost, reference_distances
 from gridbench.oracle import bfs_distances, distances
 from planners.astar import make, make_bfs
 
@@ -115,12 +121,29 @@ def _check_path(query: Query, path: Any, moves: str | None = None) -> None:
     assert abs(path_cost(cells, moves) - optimum) <= 1e-9
 
 
-def _record(benchmark: Any, query: Query, planner: str, expansions: int | None) -> None:
+def _below_optimum(problem: Problem, moves: str) -> int:
+    """The free cells whose g + h under ``moves`` (h: ``gridbench.moves.heuristic`` to the
+    goal) is below the optimal cost under ``moves``."""
+    g = distances(problem.grid, problem.start, moves)
+    rows, cols = np.indices(problem.grid.shape)
+    to_goal = np.frompyfunc(lambda r, c: heuristic((r, c), problem.goal, moves), 2, 1)
+    f = g + to_goal(rows, cols).astype(float)
+    return int(np.count_nonzero(f < g[problem.goal] - 1e-9))
+
+
+def _record(
+    benchmark: Any, query: Query, planner: str, expansions: int | None, solved: str | None = None
+) -> None:
+    """Record the query and what the planner did; ``solved``: the model it solved, if not the
+    query's."""
+    solved = solved or query.problem.moves
     benchmark.extra_info.update(
         planner=planner,
         moves=query.problem.moves,
+        solved_moves=solved,
         optimum=query.optimum,
         map_size=query.size,
+        cells_below_optimum=_below_optimum(query.problem, solved),
     )
     if expansions is not None:
         benchmark.extra_info["expansions"] = expansions
@@ -143,6 +166,9 @@ def _bench_ours(benchmark: Any, query: Query, factory: Any, name: str, rounds: i
     assert result.path is not None
     _check_path(query, result.path)
     _record(benchmark, query, name, result.expansions)
+    if factory is make_bfs or query.problem.moves != "octile":
+        # A search cell by cell (A* under octile counts jump points) expands at least those.
+        assert result.expansions >= benchmark.extra_info["cells_below_optimum"]
 
 
 def _bench_pyastar2d(benchmark: Any, query: Query, rounds: int) -> None:
@@ -163,8 +189,9 @@ def _bench_pyastar2d(benchmark: Any, query: Query, rounds: int) -> None:
     path = benchmark.pedantic(plan, setup=setup, rounds=rounds, warmup_rounds=2, iterations=1)
     assert path is not None
     # Its diagonal mode is moore, whatever the group's model.
-    _check_path(query, path, "moore" if diagonal else "4")
-    _record(benchmark, query, f"pyastar2d (allow_diagonal={diagonal})", None)
+    solved = "moore" if diagonal else "4"
+    _check_path(query, path, solved)
+    _record(benchmark, query, f"pyastar2d (allow_diagonal={diagonal})", None, solved)
 
 
 def test_gridbench_astar(benchmark: Any, query: Query) -> None:
@@ -279,6 +306,14 @@ def _bench_query_set(
     return [plan(*args) for args in arguments]
 
 
+def _set_below_optimum(benchmark: Any, queries: QuerySet, solved: str) -> None:
+    """``cells_below_optimum`` summed over the set, under the model the planner solved."""
+    benchmark.extra_info["solved_moves"] = solved
+    benchmark.extra_info["cells_below_optimum"] = sum(
+        _below_optimum(problem, solved) for problem in queries.problems
+    )
+
+
 def test_gridbench_astar_query_set(benchmark: Any, query_set: QuerySet) -> None:
     planner = make()
     rng = np.random.default_rng(0)
@@ -291,6 +326,7 @@ def test_gridbench_astar_query_set(benchmark: Any, query_set: QuerySet) -> None:
     for problem, optimum, result in zip(query_set.problems, query_set.optima, results, strict=True):
         _check_path(Query(DIAGONAL_SIZE, problem, optimum), result.path)
     benchmark.extra_info["expansions"] = sum(result.expansions for result in results)
+    _set_below_optimum(benchmark, query_set, query_set.moves)
 
 
 def test_pyastar2d_query_set(benchmark: Any, query_set: QuerySet) -> None:
@@ -310,3 +346,4 @@ def test_pyastar2d_query_set(benchmark: Any, query_set: QuerySet) -> None:
         assert path is not None
         # Its diagonal mode is moore, whatever the set's model.
         _check_path(Query(DIAGONAL_SIZE, problem, optimum), path, "moore")
+    _set_below_optimum(benchmark, query_set, "moore")
