@@ -90,12 +90,14 @@ class Budget:
     ``time_s`` is the wall-clock limit the runner enforces. ``max_steps`` is the suite's step
     limit: a path with more steps than this is a failure (``too-long``) whoever returned it, and
     rollout planners stop there. ``train_episodes`` bounds learners that train on the query map
-    itself.
+    itself. ``prepare_s`` bounds :meth:`Planner.prepare` on one map (the suite's
+    ``budget.prepare_s``): over it, that map's queries are failures with the reason.
     """
 
     time_s: float = 1.0
     max_steps: int | None = None
     train_episodes: int | None = None
+    prepare_s: float = 300.0
 
 
 @dataclass
@@ -120,14 +122,41 @@ class PlanResult:
 
 @runtime_checkable
 class Planner(Protocol):
-    """A planner: re-entrant, silent, no global state, all randomness from ``rng``.
+    """A planner: silent, no global state, all randomness from ``rng``; it keeps only the state
+    of the map it prepared last (see :func:`prepare`).
 
     The runner builds one planner object per worker process and reuses it for every query of a
     batch, so whatever a factory does once (loading weights, JIT compilation, warming up) is not
-    timed; only ``plan()`` is.
+    timed; only ``plan()`` is, and ``prepare()`` apart from it.
     """
 
     def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult: ...
+
+
+def prepare(planner: Any, grid: np.ndarray, moves: str) -> int | None:
+    """Call ``planner.prepare(grid, moves)``, the contract's optional per-map step, where the
+    planner has one (None otherwise); what it returns must be a size in bytes or None.
+
+    ``prepare(grid, moves) -> int | None`` is GPPC's PreprocessMap and PrepareForSearch: the
+    work that depends on the map and not on the query (bit lines, scratch arrays, an index of
+    jump points or subgoals). The runner calls it once per map in each worker, before that
+    map's queries, timed apart from ``plan()`` (stored as ``prepare_s``, with the worker's peak
+    memory growth during it) and bounded by ``Budget.prepare_s``. Afterwards ``plan()`` sees
+    only problems on that map under ``moves``, and ``problem.grid`` is the very object that was
+    prepared, so a planner may keep that one map's state (and check ``problem.grid is`` the
+    grid it prepared; a planner used outside the runner should prepare lazily when it is not).
+    The return value is the size in bytes of what the planner keeps for the map (its index and
+    scratch space; ``index_bytes`` in the results), or None where it does not say.
+    """
+    method = getattr(type(planner), "prepare", None)
+    if method is None:
+        return None
+    size = planner.prepare(grid, moves)
+    if size is None:
+        return None
+    if isinstance(size, bool) or not isinstance(size, int | np.integer) or not 0 <= size < 2**63:
+        raise TypeError(f"prepare() returned {size!r:.80}, not a size in bytes or None")
+    return int(size)
 
 
 @dataclass(frozen=True)

@@ -281,6 +281,8 @@ class PlannerOutcome:
     untrained: str = ""
     #: Results a limit stopped under another value of it, planned again (see the module doc).
     retried: int = 0
+    #: Maps prepared (``Planner.prepare``) and stored for the first time on their node.
+    prepared: int = 0
 
 
 def limit_failures(store: Store, run_id: int, applied: dict[str, Any]) -> list[str]:
@@ -337,6 +339,7 @@ def run_suite(
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
     distinct = len({s.id for s in scenarios})
+    maps = map_ids(scenarios)
     prov = provenance()
     applied = (limits or Limits()).applied() if isolate else dict.fromkeys(Limits().applied())
     # On Ray every planner plans together, scenario by scenario; locally one after another.
@@ -345,13 +348,14 @@ def run_suite(
     pool: Executor | None = None
     try:
         for group in groups:
-            parts = [_open(store, suite, p, scenarios, prov, applied, rerun) for p in group]
+            parts = [_open(store, suite, p, scenarios, prov, applied, rerun, maps) for p in group]
             if pool is None and any(part.plans for part in parts):
                 pool = make_executor(executor, workers, limits, ray_address, isolate)
             try:
                 for part in parts:
                     part.bar = _bar(part, len(scenarios), progress)
-                for part, rows in _graded(parts, by_index, suite, info, pool):
+                for part, rows, preps in _graded(parts, by_index, suite, info, pool):
+                    part.outcome.prepared += store.add_preparations(part.outcome.run_id, preps)
                     part.outcome.new += store.add_results(part.outcome.run_id, rows)
                     part.bar.update(len(rows))
             finally:
@@ -369,6 +373,30 @@ def run_suite(
     return outcomes
 
 
+def map_ids(scenarios: Sequence[Any]) -> dict[int, str]:
+    """Each scenario's map digest (``gridbench.scenarios.map_digest``), by scenario index;
+    computed once per grid object."""
+    from gridbench.scenarios.scenario import map_digest
+
+    by_grid: dict[int, str] = {}
+    out = {}
+    for s in scenarios:
+        key = id(s.grid)
+        if key not in by_grid:
+            by_grid[key] = map_digest(s.grid)
+        out[s.index] = by_grid[key]
+    return out
+
+
+def map_by_map(queries: list[Query]) -> list[Query]:
+    """``queries`` with each map's together, maps in the order they first appear and queries
+    in scenario order within a map: each worker then prepares a map once before its queries."""
+    first: dict[str, int] = {}
+    for q in queries:
+        first.setdefault(q.map_id, q.index)
+    return sorted(queries, key=lambda q: (first[q.map_id], q.index))
+
+
 def _open(
     store: Store,
     suite: Any,
@@ -377,12 +405,19 @@ def _open(
     prov: dict[str, Any],
     applied: dict[str, Any],
     rerun: bool,
+    maps: dict[int, str],
 ) -> _Part:
     """Open ``p``'s run (or find it, to resume) and list the queries it still needs."""
     run_id = store.open_run(run_key(suite, p), prov, rerun=rerun)
     retried = store.drop_results(run_id, limit_failures(store, run_id, applied))
     done = store.done_ids(run_id)
-    todo = [Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios if s.id not in done]
+    todo = map_by_map(
+        [
+            Query(s.index, s.id, s.grid, s.start, s.goal, maps[s.index])
+            for s in scenarios
+            if s.id not in done
+        ]
+    )
     outcome = PlannerOutcome(
         p.planner,
         run_id,
@@ -413,18 +448,19 @@ def _graded(
     suite: Any,
     info: SuiteInfo,
     pool: Executor | None,
-) -> Iterator[tuple[_Part, list[dict[str, Any]]]]:
-    """The stored rows of each part's queries, batch by batch as they are graded."""
+) -> Iterator[tuple[_Part, list[dict[str, Any]], list[dict[str, Any]]]]:
+    """The stored rows of each part's queries, batch by batch as they are graded, with the
+    records of the maps prepared for them."""
     planned = []
     for part in parts:
         p, todo = part.prepared, part.todo
         if not todo:
             continue
         if p.untrained:
-            yield part, [untrained_row(q, by_index[q.index], p.untrained) for q in todo]
+            yield part, [untrained_row(q, by_index[q.index], p.untrained) for q in todo], []
         elif p.error:
             raws = [RawResult(q.index, q.scenario_id, status="error", reason=p.error) for q in todo]
-            yield part, [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
+            yield part, [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws], []
         else:
             planned.append(part)
     if not planned:
@@ -438,4 +474,6 @@ def _graded(
     queries = sum(len(part.todo) for part in planned)
     size = IN_PROCESS_BATCH if isinstance(pool, InProcess) else batch_size(queries, pool.size)
     for k, raws in pool.run_jobs(work, size):
-        yield planned[k], [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
+        rows = [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws]
+        preps = [{**r.prepared, "node": r.node} for r in raws if r.prepared]
+        yield planned[k], rows, preps

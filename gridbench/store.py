@@ -13,6 +13,13 @@ name, CPU model and logical CPUs, stored once per distinct node) and the worker'
 ``calibration_s`` (``gridbench.execution.worker.node_record``). Results stored before schema 3,
 and queries no worker answered for (a Ray task lost with its node), have none.
 
+Each map a planner prepared (``Planner.prepare``, ``gridbench.api.prepare``) is a row of
+``preparations`` per (run, map, node): ``prepare_s``, ``index_bytes`` (what ``prepare()``
+returned), ``peak_bytes`` (the worker's peak memory growth during it), and a ``status`` and
+``reason`` where it failed; the first preparation of a map on a node is kept (a worker that
+prepares the map again, say after a resume, adds nothing). A database written before the table
+existed gets it, empty, when opened for writing; read-only it has none.
+
 Older databases are migrated when opened for writing, one schema step at a time (1 -> 2: the
 run's identity and training record; 2 -> 3: the results' node records, empty for the results
 already there); read-only, they are read as they are.
@@ -98,7 +105,33 @@ CREATE TABLE IF NOT EXISTS results (
     UNIQUE (run_id, scenario_id)
 );
 CREATE INDEX IF NOT EXISTS results_run ON results(run_id);
+CREATE TABLE IF NOT EXISTS preparations (
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    map_id TEXT NOT NULL,
+    node_id INTEGER REFERENCES nodes(id),
+    prepare_s REAL,
+    index_bytes INTEGER,
+    peak_bytes INTEGER,
+    status TEXT NOT NULL,
+    reason TEXT NOT NULL,
+    created REAL NOT NULL,
+    UNIQUE (run_id, map_id, node_id)
+);
 """
+
+#: What ``preparations`` gives of each stored preparation.
+PREPARATION_FIELDS = (
+    "run_id",
+    "map_id",
+    "node",
+    "cpu",
+    "cores",
+    "prepare_s",
+    "index_bytes",
+    "peak_bytes",
+    "status",
+    "reason",
+)
 
 RESULT_FIELDS = (
     "scenario_id",
@@ -385,6 +418,54 @@ class Store:
             ).fetchone()[0]
         return known[key]
 
+    def add_preparations(self, run_id: int, records: Iterable[dict[str, Any]]) -> int:
+        """Store what preparing maps cost (``worker.prepare_map``'s records: ``map_id``,
+        ``prepare_s``, ``index_bytes``, ``peak_bytes``, ``status``, ``reason``, and the
+        ``node`` record where it was done); a (map, node) already stored for the run is kept.
+        Returns the number of new rows."""
+        records = list(records)
+        if not records:
+            return 0
+        now = time.time()
+        with self._transaction():
+            nodes: dict[tuple, int | None] = {}
+            rows = [
+                (
+                    run_id,
+                    str(rec.get("map_id") or "")[:64],
+                    self._node_id(rec.get("node") or {}, nodes),
+                    _finite(rec.get("prepare_s")),
+                    _bytes(rec.get("index_bytes")),
+                    _bytes(rec.get("peak_bytes")),
+                    str(rec.get("status") or "")[:32],
+                    str(rec.get("reason") or "")[:500],
+                    now,
+                )
+                for rec in records
+            ]
+            before = self.conn.total_changes
+            self.conn.executemany(
+                "INSERT OR IGNORE INTO preparations (run_id, map_id, node_id, prepare_s, "
+                "index_bytes, peak_bytes, status, reason, created) VALUES (?,?,?,?,?,?,?,?,?)",
+                rows,
+            )
+            return self.conn.total_changes - before
+
+    def preparations(self) -> list[dict[str, Any]]:
+        """Every stored preparation (``PREPARATION_FIELDS``), by run and map; [] for a
+        database without the table (read-only, from before it existed)."""
+        found = self.conn.execute(
+            "SELECT 1 FROM sqlite_master WHERE type='table' AND name='preparations'"
+        ).fetchone()
+        if found is None:
+            return []
+        rows = self.conn.execute(
+            "SELECT p.run_id, p.map_id, nodes.name AS node, nodes.cpu, nodes.cores, "
+            "p.prepare_s, p.index_bytes, p.peak_bytes, p.status, p.reason FROM preparations p "
+            "LEFT JOIN nodes ON nodes.id = p.node_id ORDER BY p.run_id, p.map_id, p.rowid"
+        )
+        return [dict(r) for r in rows]
+
     def failed_results(self, run_id: int, statuses: Sequence[str]) -> list[dict[str, Any]]:
         """``scenario_id`` and ``info`` (parsed) of the run's results with one of ``statuses``."""
         marks = ",".join("?" * len(statuses))
@@ -512,6 +593,7 @@ class Store:
         marks = ",".join("?" * len(ids))
         with self._transaction():
             self.conn.execute(f"DELETE FROM results WHERE run_id IN ({marks})", ids)
+            self.conn.execute(f"DELETE FROM preparations WHERE run_id IN ({marks})", ids)
             cur = self.conn.execute(f"DELETE FROM runs WHERE id IN ({marks})", ids)
             return cur.rowcount
 
@@ -610,6 +692,13 @@ class _Transaction:
             self.conn.execute("COMMIT")
         else:
             self.conn.execute("ROLLBACK")
+
+
+def _bytes(value: Any) -> int | None:
+    """A size in bytes as stored: a non-negative int SQLite holds, else None."""
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2**63:
+        return value
+    return None
 
 
 def _finite(value: Any) -> float | None:

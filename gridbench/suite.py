@@ -24,6 +24,8 @@ A suite file looks like this (every key but ``map.generator`` and ``map.size`` h
       time_s: 1.0                 # per-query wall-clock limit
       max_steps: 25               # rollout step limit for learned planners (the paper's max_step)
       train_episodes: 2000        # per-query training episodes for learners that train on the map
+      prepare_s: 300              # limit on a planner's per-map prepare() (default 300 s); over
+                                  # it, that map's queries fail with the reason
     planners:                     # optional per-planner configuration
       astar: {}
 
@@ -96,7 +98,7 @@ TOP_KEYS = {
 MAP_KEYS = {"generator", "size"}
 FILE_MAP_KEYS = {"source", "files", "scen", "per_map"}
 SCENARIO_KEYS = {"min_distance", "max_distance"}
-BUDGET_KEYS = {"time_s", "max_steps", "train_episodes"}
+BUDGET_KEYS = {"time_s", "max_steps", "train_episodes", "prepare_s"}
 MAX_SIDE = 4096
 MAX_COUNT = 10_000_000
 #: The most memory the maps of a generator suite's scenarios may take (each scenario holds its
@@ -164,11 +166,7 @@ class Suite:
                 "content": self._content_digest,
                 "min_distance": self.min_distance,
                 "max_distance": self.max_distance,
-                "budget": {
-                    "time_s": self.budget.time_s,
-                    "max_steps": self.budget.max_steps,
-                    "train_episodes": self.budget.train_episodes,
-                },
+                "budget": self._budget_canonical(),
             }
         return {
             "seed": self.seed,
@@ -179,12 +177,20 @@ class Suite:
             "params": self.params,
             "min_distance": self.min_distance,
             "max_distance": self.max_distance,
-            "budget": {
-                "time_s": self.budget.time_s,
-                "max_steps": self.budget.max_steps,
-                "train_episodes": self.budget.train_episodes,
-            },
+            "budget": self._budget_canonical(),
         }
+
+    def _budget_canonical(self) -> dict[str, Any]:
+        """The budget in the hash; ``prepare_s`` only where it is not the default (so suites
+        keep the hashes they had before per-map preparation existed)."""
+        out: dict[str, Any] = {
+            "time_s": self.budget.time_s,
+            "max_steps": self.budget.max_steps,
+            "train_episodes": self.budget.train_episodes,
+        }
+        if self.budget.prepare_s != Budget().prepare_s:
+            out["prepare_s"] = self.budget.prepare_s
+        return out
 
     @cached_property
     def hash(self) -> str:
@@ -553,6 +559,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
     train_episodes = bud.get("train_episodes")
     if train_episodes is not None:
         train_episodes = r.integer(train_episodes, "budget.train_episodes", 1, 100_000_000)
+    prepare_s = r.number(bud.get("prepare_s", Budget().prepare_s), "budget.prepare_s", 0.0, 86400.0)
 
     try:
         moves = check_moves(top.get("moves", "4"), "moves")
@@ -577,7 +584,12 @@ def parse_suite(data: Any, path: Path) -> Suite:
         params=params,
         min_distance=min_distance,
         max_distance=max_distance,
-        budget=Budget(time_s=time_s, max_steps=max_steps, train_episodes=train_episodes),
+        budget=Budget(
+            time_s=time_s,
+            max_steps=max_steps,
+            train_episodes=train_episodes,
+            prepare_s=prepare_s,
+        ),
         planner_config=planner_config,
         source=source,
         maps=file_source,

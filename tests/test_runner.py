@@ -350,6 +350,7 @@ def _schema_before_nodes(version: int) -> str:
 
     runs = "CREATE TABLE IF NOT EXISTS runs"
     schema = _SCHEMA.split("CREATE TABLE IF NOT EXISTS nodes")[0] + runs + _SCHEMA.split(runs)[1]
+    schema = schema.split("CREATE TABLE IF NOT EXISTS preparations")[0]  # added with prepare()
     schema = schema.replace("    node_id INTEGER REFERENCES nodes(id),\n", "")
     schema = schema.replace("    calibration_s REAL,\n", "")
     if version == 1:

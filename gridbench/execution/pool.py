@@ -31,6 +31,7 @@ traceback.
 from __future__ import annotations
 
 import ctypes
+import functools
 import multiprocessing as mp
 import os
 import signal
@@ -45,6 +46,7 @@ from typing import Any
 
 from gridbench.api import Budget
 from gridbench.execution.worker import (
+    MAPS,
     PlanJob,
     Query,
     RawResult,
@@ -52,7 +54,7 @@ from gridbench.execution.worker import (
     failed_batch,
     hardware,
     node_record,
-    plan_one,
+    plan_prepared,
 )
 
 #: Seconds a worker may take to import and build a planner before its first query.
@@ -61,6 +63,10 @@ BUILD_TIMEOUT_S = 300.0
 POLL_S = 0.02
 
 _READY = "ready"
+#: A worker's messages around a ``prepare()``, whose time limit is the suite's
+#: ``budget.prepare_s`` plus the grace.
+_PREPARING = "preparing"
+_PREPARED = "prepared"
 #: The key of a result's ``info`` that names the limit that stopped it, with its value.
 LIMIT_KEY = "stopped_by_limit"
 
@@ -165,9 +171,12 @@ def _serve(conn: Connection) -> None:
         node = node_record()  # measured once per worker, before its first timed query
         conn.send(_READY)
         for q in queries:
-            raw = plan_one(planner, job.planner, q, job.budget, job.seed, job.moves)
-            raw.node = node
-            conn.send(raw)
+            if MAPS.needs(planner, q):
+                # The driver holds prepare() to the suite's budget.prepare_s, not the query's.
+                conn.send(_PREPARING)
+                MAPS.prepare(planner, q, job.moves, job.budget)
+                conn.send(_PREPARED)
+            conn.send(plan_prepared(planner, job, q, node))
 
 
 @dataclass
@@ -177,6 +186,8 @@ class _Worker:
     batch: deque = field(default_factory=deque)
     job: tuple | None = None
     ready: bool = False
+    #: Inside ``prepare()`` (between ``_PREPARING`` and ``_PREPARED``).
+    preparing: bool = False
     since: float = 0.0
 
     @property
@@ -289,6 +300,7 @@ class WorkerPool:
                     batch = todo.popleft()
                     worker.batch = deque(batch)
                     worker.ready = False
+                    worker.preparing = False
                     worker.since = time.monotonic()
                     try:
                         worker.conn.send((job, batch))
@@ -309,6 +321,9 @@ class WorkerPool:
                             if msg == _READY:
                                 worker.ready = True
                                 continue
+                            if msg in (_PREPARING, _PREPARED):
+                                worker.preparing = msg == _PREPARING
+                                continue
                             worker.batch.popleft()
                             arrived.append(msg)
                     except (EOFError, OSError):
@@ -317,26 +332,39 @@ class WorkerPool:
                 if not worker.busy:
                     continue
                 elapsed = time.monotonic() - worker.since
-                limit = deadline_s if worker.ready else self.limits.build_timeout_s
+                preparing = worker.ready and worker.preparing
+                if not worker.ready:
+                    limit = self.limits.build_timeout_s
+                elif preparing:
+                    limit = budget.prepare_s + self.limits.grace_s
+                else:
+                    limit = deadline_s
+                # A failed prepare() fails every query of its map, not only the one waiting.
+                during = " in prepare()" if preparing else ""
+                fail = functools.partial(self._fail, worker, todo, whole_map=preparing)
                 if not worker.process.is_alive() and not worker.conn.poll():
-                    arrived.extend(self._fail(worker, todo, "crash", _death(worker.process)))
+                    arrived.extend(fail("crash", f"{_death(worker.process)}{during}"))
                 elif self.limits.memory_mb and _rss_mb(worker.process.pid) > self.limits.memory_mb:
-                    reason = f"the worker exceeded {self.limits.memory_mb:.0f} MB and was killed"
-                    cause = {"memory_mb": self.limits.memory_mb}
-                    arrived.extend(
-                        self._fail(worker, todo, "memory", reason, elapsed, kill=True, limit=cause)
+                    reason = (
+                        f"the worker exceeded {self.limits.memory_mb:.0f} MB{during} and was killed"
                     )
+                    cause = {"memory_mb": self.limits.memory_mb}
+                    arrived.extend(fail("memory", reason, elapsed, kill=True, limit=cause))
                 elif elapsed > limit:
-                    what = "plan()" if worker.ready else "building the planner"
+                    what = (
+                        "prepare()"
+                        if preparing
+                        else "plan()"
+                        if worker.ready
+                        else "building the planner"
+                    )
                     reason = f"{what} did not return within {limit:.1f} s; the worker was killed"
                     cause = (
                         {"grace_s": self.limits.grace_s}
                         if worker.ready
                         else {"build_timeout_s": self.limits.build_timeout_s}
                     )
-                    arrived.extend(
-                        self._fail(worker, todo, "timeout", reason, elapsed, kill=True, limit=cause)
-                    )
+                    arrived.extend(fail("timeout", reason, elapsed, kill=True, limit=cause))
             if arrived:
                 outstanding -= len(arrived)
                 yield arrived
@@ -350,28 +378,41 @@ class WorkerPool:
         elapsed: float | None = None,
         kill: bool = False,
         limit: dict[str, Any] | None = None,
+        whole_map: bool = False,
     ) -> list[Any]:
         """Record the query ``worker`` was running as failed, requeue the rest, replace it.
         ``limit`` names the limit that stopped it, with its value (``{"memory_mb": 1.0}``):
         kept in the result's ``info`` under ``LIMIT_KEY``, so that a rerun under another
-        value of that limit plans the query again (``gridbench.runner``)."""
+        value of that limit plans the query again (``gridbench.runner``). ``whole_map``: it
+        failed in its map's ``prepare()``, so every query of that map still to plan fails with
+        it (the first carries the failed preparation's record)."""
         query = worker.batch.popleft()
         failed = [query]
         if worker.batch and not worker.ready:
             # It died while building the planner: the rest of the batch would fail the same way.
             failed += list(worker.batch)
-        elif worker.batch:
+            worker.batch.clear()
+        if whole_map:
+            same = query.map_id or query.scenario_id
+            for queue in (worker.batch, *todo):
+                failed += [q for q in queue if (q.map_id or q.scenario_id) == same]
+                kept = [q for q in queue if (q.map_id or q.scenario_id) != same]
+                queue.clear()
+                queue.extend(kept)
+            while [] in todo:
+                todo.remove([])
+        if worker.batch:
             todo.appendleft(list(worker.batch))
         worker.batch.clear()
         self._retire(worker, kill=kill or worker.process.is_alive())
         self._spawn()
         info = {LIMIT_KEY: limit} if limit else {}
         node = hardware()  # the worker's machine: this one (its calibration died with it)
-        return [
+        out = [
             RawResult(
                 q.index,
                 q.scenario_id,
-                time_s=elapsed,
+                time_s=None if whole_map else elapsed,
                 status=status,
                 reason=reason,
                 info=info,
@@ -379,3 +420,13 @@ class WorkerPool:
             )
             for q in failed
         ]
+        if whole_map:
+            out[0].prepared = {
+                "map_id": query.map_id or query.scenario_id,
+                "prepare_s": elapsed,
+                "index_bytes": None,
+                "peak_bytes": None,
+                "status": status,
+                "reason": reason,
+            }
+        return out

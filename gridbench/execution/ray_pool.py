@@ -194,16 +194,24 @@ class _Batch:
 
 def scenario_batches(work: Work, batch_size: int) -> list[_Batch]:
     """``work`` cut into batches of whole scenarios (every job's query for a scenario in the
-    same batch), each of about ``batch_size`` queries (at least one scenario), in scenario
-    order."""
+    same batch), each of about ``batch_size`` queries (at least one scenario), map by map (a
+    map's scenarios together, so a Ray worker prepares each map once: the runner's order), in
+    scenario order within a map."""
     by_scenario: dict[int, list[tuple[int, Any]]] = {}
+    map_order: dict[str, int] = {}
     for k, (_, queries) in enumerate(work):
         for q in queries:
             by_scenario.setdefault(q.index, []).append((k, q))
+    for index in sorted(by_scenario):
+        map_order.setdefault(by_scenario[index][0][1].map_id, index)
+
+    def order(item: tuple[int, list[tuple[int, Any]]]) -> tuple[int, int]:
+        return map_order[item[1][0][1].map_id], item[0]
+
     batches: list[_Batch] = []
     current: dict[int, list[Any]] = {}
     size = 0
-    for _, queries in sorted(by_scenario.items()):
+    for _, queries in sorted(by_scenario.items(), key=order):
         if current and size + len(queries) > batch_size:
             batches.append(_Batch(sorted(current.items())))
             current, size = {}, 0
@@ -281,7 +289,10 @@ class RayPool:
 
         def allowance(batch: _Batch) -> float:
             worst = sum(
-                self.limits.build_timeout_s + len(queries) * self.limits.deadline_s(jobs[k].budget)
+                self.limits.build_timeout_s
+                + len(queries) * self.limits.deadline_s(jobs[k].budget)
+                + len({q.map_id for q in queries})
+                * (jobs[k].budget.prepare_s + self.limits.grace_s)
                 for k, queries in batch.parts
             )
             return WATCHDOG * IN_FLIGHT * worst

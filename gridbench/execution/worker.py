@@ -26,6 +26,7 @@ import numpy as np
 
 from gridbench import registry
 from gridbench.api import Budget, PlanResult, Problem, SuiteInfo
+from gridbench.api import prepare as api_prepare
 from gridbench.safe_text import install_warning_filter
 
 #: Most characters of a planner's ``info`` kept with a result.
@@ -41,6 +42,9 @@ class Query:
     grid: np.ndarray
     start: tuple[int, int]
     goal: tuple[int, int]
+    #: The map's digest (``gridbench.scenarios.map_digest``): queries with the same one are
+    #: planned after one ``prepare()`` of their map; empty: the query's own map.
+    map_id: str = ""
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,10 @@ class RawResult:
     #: Where it was timed (:func:`node_record`); empty where nothing reported it (a Ray task
     #: lost with its node).
     node: dict[str, Any] = field(default_factory=dict)
+    #: The first result after a ``prepare()`` of its map carries what that cost
+    #: (:func:`prepare_map`: ``map_id``, ``prepare_s``, ``index_bytes``, ``peak_bytes``,
+    #: ``status``, ``reason``); None on the others.
+    prepared: dict[str, Any] | None = None
 
 
 #: Names this machine's node in the records of the queries it plans, instead of its hostname:
@@ -206,11 +214,125 @@ def first_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {first}"[:500]
 
 
+def _status_kib(field_name: str) -> int | None:
+    """A ``VmRSS``/``VmHWM`` figure of this process in bytes (Linux), else None."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith(field_name + ":"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _reset_peak() -> bool:
+    """Reset this process's peak resident set size (``VmHWM``; Linux 4.0+)."""
+    try:
+        with open("/proc/self/clear_refs", "w", encoding="ascii") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss() -> int:
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux, bytes on macOS
+    return int(peak) * (1 if platform.system() == "Darwin" else 1024)
+
+
+class PreparedMaps:
+    """Which map each planner of this process prepared last, and what happened.
+
+    The contract (``gridbench.api.prepare``): ``prepare(grid, moves)`` once per map in each
+    worker before that map's queries, and then ``plan()`` sees only that map, as the very grid
+    object prepared. A failed preparation is remembered, so that map's other queries in this
+    process fail with the same reason without preparing again.
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[int, tuple[str, np.ndarray, str, str]] = {}
+        self._pending: dict[int, dict[str, Any]] = {}
+
+    def needs(self, planner: Any, q: Query) -> bool:
+        """Whether ``planner`` has a ``prepare()`` and ``q``'s map is not the one it prepared
+        last in this process."""
+        if getattr(type(planner), "prepare", None) is None:
+            return False
+        last = self._last.get(id(planner))
+        return last is None or last[0] != (q.map_id or q.scenario_id)
+
+    def prepare(self, planner: Any, q: Query, moves: str, budget: Budget) -> None:
+        """Prepare ``q``'s map (:func:`prepare_map`); its record goes with the next result."""
+        key = q.map_id or q.scenario_id
+        record = prepare_map(planner, q.grid, moves, budget)
+        record["map_id"] = key
+        self._last[id(planner)] = (key, q.grid, record["status"], record["reason"])
+        self._pending[id(planner)] = record
+
+    def grid_for(
+        self, planner: Any, q: Query, moves: str, budget: Budget
+    ) -> tuple[np.ndarray, dict[str, Any] | None, tuple[str, str] | None]:
+        """The grid to plan ``q`` on (its map as prepared, which is done here if it was not),
+        what preparing it cost (None where that was told before) and, where the preparation
+        failed, ``(status, reason)``."""
+        if self.needs(planner, q):
+            self.prepare(planner, q, moves, budget)
+        elif getattr(type(planner), "prepare", None) is None:
+            return q.grid, None, None
+        _, grid, status, reason = self._last[id(planner)]
+        record = self._pending.pop(id(planner), None)
+        return grid, record, (status, reason) if status else None
+
+
+def prepare_map(planner: Any, grid: np.ndarray, moves: str, budget: Budget) -> dict[str, Any]:
+    """Run and time ``planner.prepare(grid, moves)`` (``gridbench.api.prepare``), measuring the
+    process's peak memory growth during it; whatever the planner does, return its record:
+    ``prepare_s``, ``index_bytes`` (what it returned), ``peak_bytes`` (None where the system
+    cannot tell), ``status`` (empty, or ``error``, ``memory``, ``timeout``) and ``reason``."""
+    rss = _status_kib("VmRSS")
+    exact = rss is not None and _reset_peak()
+    before = rss if exact else _peak_rss()
+    status = reason = ""
+    size = None
+    t0 = time.perf_counter()
+    try:
+        size = api_prepare(planner, grid, moves)
+    except MemoryError as exc:
+        status, reason = "memory", f"prepare() failed: {first_line(exc)}"
+    except Exception as exc:  # a planner's exception fails that map's queries, not the run
+        status, reason = "error", f"prepare() failed: {first_line(exc)}"
+    elapsed = time.perf_counter() - t0
+    after = _status_kib("VmHWM") if exact else _peak_rss()
+    peak = max(0, after - before) if after is not None and before is not None else None
+    if not status and elapsed > budget.prepare_s:
+        status = "timeout"
+        reason = (
+            f"prepare() took {elapsed:.3f} s > the suite's budget.prepare_s {budget.prepare_s} s"
+        )
+    return {
+        "prepare_s": elapsed,
+        "index_bytes": size,
+        "peak_bytes": peak,
+        "status": status,
+        "reason": reason,
+    }
+
+
 def plan_one(
-    planner: Any, name: str, q: Query, budget: Budget, seed: int, moves: str = "4"
+    planner: Any,
+    name: str,
+    q: Query,
+    budget: Budget,
+    seed: int,
+    moves: str = "4",
+    grid: np.ndarray | None = None,
 ) -> RawResult:
-    """Run and time one ``plan()`` call; whatever the planner does, return a RawResult."""
-    problem = Problem(q.grid, q.start, q.goal, moves)
+    """Run and time one ``plan()`` call on ``grid`` (the prepared map; ``q.grid`` by default);
+    whatever the planner does, return a RawResult."""
+    problem = Problem(q.grid if grid is None else grid, q.start, q.goal, moves)
     rng = query_rng(seed, name, q.index)
     t0 = time.perf_counter()
     try:
@@ -269,12 +391,25 @@ def plan_batch(job: PlanJob, queries: Sequence[Query]) -> list[RawResult]:
     except Exception as exc:  # a planner that cannot be built fails its queries, not the run
         return failed_batch(queries, exc)
     node = node_record()
-    results = []
-    for q in queries:
-        raw = plan_one(planner, job.planner, q, job.budget, job.seed, job.moves)
-        raw.node = node
-        results.append(raw)
-    return results
+    return [plan_prepared(planner, job, q, node) for q in queries]
+
+
+#: This process's prepared maps (one per planner).
+MAPS = PreparedMaps()
+
+
+def plan_prepared(planner: Any, job: PlanJob, q: Query, node: dict[str, Any]) -> RawResult:
+    """``q`` planned after its map's ``prepare()`` (done here when this process has not
+    prepared that map last): the result carries the preparation's record where there was
+    one, and a failed preparation is the query's failure, with its reason."""
+    grid, record, failed = MAPS.grid_for(planner, q, job.moves, job.budget)
+    if failed is not None:
+        raw = RawResult(q.index, q.scenario_id, status=failed[0], reason=failed[1])
+    else:
+        raw = plan_one(planner, job.planner, q, job.budget, job.seed, job.moves, grid)
+    raw.node = node
+    raw.prepared = record
+    return raw
 
 
 def failed_batch(queries: Sequence[Query], exc: BaseException) -> list[RawResult]:

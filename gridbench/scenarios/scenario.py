@@ -62,6 +62,20 @@ class Scenario:
         return hash(self._key())
 
 
+_MAP_PREFIX = b"gridbench-map-v1\0"
+
+
+def map_digest(grid: np.ndarray) -> str:
+    """Stable content hash (16 hex digits) of a map alone: its shape and bit-packed cells, as
+    in :func:`scenario_id`. Scenarios with the same digest are planned after one
+    ``prepare()`` of their map; the preparations are stored under it."""
+    grid = np.asarray(grid, dtype=np.bool_)
+    digest = hashlib.sha256(_MAP_PREFIX)
+    digest.update(np.array(grid.shape, dtype="<i8").tobytes())
+    digest.update(np.packbits(grid, axis=None, bitorder="big").tobytes())
+    return digest.hexdigest()[:16]
+
+
 def scenario_id(grid: np.ndarray, start: Cell, goal: Cell) -> str:
     """Stable content hash (16 hex digits) of a map, start and goal.
 
