@@ -12,7 +12,8 @@ What a plugin registers under the ``gridbench.planners`` entry-point group is on
   learned planner can find the weights trained on the suite's map distribution;
 - a :class:`PlannerFamily` (entry-point name ending in ``:*``): one object, many planners.
 
-A factory that has no weights for the suite raises :class:`Untrained`; one whose ``config`` is
+A factory that has no weights for the suite raises :class:`Untrained`; one whose planner does not
+apply to the suite (its movement model) raises :class:`NotApplicable`; one whose ``config`` is
 wrong raises :class:`ConfigError` (:func:`parse_config` does both the checking and the message).
 Trainers are registered under ``gridbench.trainers`` (see :class:`Trainer`).
 """
@@ -222,6 +223,14 @@ class Untrained(Exception):
     """Raised by a factory that has no weights for the suite's distribution. The message is the
     command that trains them (``gridbench train pn-dqn --suite maze_31x31``); the runner records
     every query as ``untrained`` with it, and the leaderboard lists the planner apart."""
+
+
+class NotApplicable(Exception):
+    """Raised by a :func:`suite_aware` factory whose planner does not apply to the suite (its
+    movement model, its kind of map): the message says why (``jps-plus plans under octile
+    only, not moves '4'``). The runner records every query as ``not-applicable`` with it, and
+    the leaderboard lists the planner apart, as it does untrained ones, with no train command
+    (training would not help)."""
 
 
 class ConfigError(GridbenchError, ValueError):

@@ -403,7 +403,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if suite.scenario_report() is not None:
         print(f"  maps: {printable(suite.scenario_report().describe())}")
     for o in outcomes:
-        if o.untrained:
+        if o.untrained and o.idle_status == "not-applicable":
+            print(printable(f"  {o.planner}: does not apply to this suite: {o.untrained}"))
+        elif o.untrained:
             print(printable(f"  {o.planner}: not trained for this suite; {o.untrained}"))
         elif o.skipped:
             print(

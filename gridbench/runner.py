@@ -2,7 +2,8 @@
 
 Before any query, every planner is built once here in the driver (``registry.build``): a bad
 config stops the run with one line naming the suite, planner and key; a learner without weights
-for the suite (``api.Untrained``) has its queries recorded as ``untrained``; and what the planner
+for the suite (``api.Untrained``) has its queries recorded as ``untrained``, one that does not
+apply to it (``api.NotApplicable``) as ``not-applicable``; and what the planner
 declared (its identity, its training record) becomes part of the run. Then the queries go in
 batches to an executor (``gridbench.execution``: isolated worker processes by default, Ray
 tasks, or this process), which times ``plan()`` only. Here, never in a planner, each returned
@@ -38,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from gridbench import registry
-from gridbench.api import Budget, ConfigError, SuiteInfo, Untrained
+from gridbench.api import Budget, ConfigError, NotApplicable, SuiteInfo, Untrained
 from gridbench.errors import GridbenchError
 from gridbench.execution import (
     PAIRED,
@@ -173,10 +174,17 @@ def grade(raw: RawResult, scenario: Any, budget: Budget, moves: str = "4") -> di
     return row
 
 
-def untrained_row(query: Query, scenario: Any, reason: str) -> dict[str, Any]:
-    """The stored result of a query a learner has no weights for."""
+#: The status of every query of a planner that does not apply to the suite.
+NOT_APPLICABLE = "not-applicable"
+
+
+def untrained_row(
+    query: Query, scenario: Any, reason: str, status: str = "untrained"
+) -> dict[str, Any]:
+    """The stored result of a query a learner has no weights for (or, with ``status``
+    ``not-applicable``, that the planner does not apply to)."""
     row = _row(RawResult(query.index, query.scenario_id), scenario)
-    row.update(status="untrained", reason=stored_reason(reason))
+    row.update(status=status, reason=stored_reason(reason))
     return row
 
 
@@ -220,13 +228,15 @@ def batch_size(queries: int, workers: int) -> int:
 @dataclass
 class Prepared:
     """One planner, built in the driver before any query: its run's key, or why it is
-    untrained, or the error that stops it being built."""
+    untrained (or does not apply to the suite), or the error that stops it being built."""
 
     planner: str
     config: dict[str, Any]
     built: Built | None = None
     untrained: str = ""
     error: str = ""
+    #: The status of its queries when ``untrained`` is set: ``untrained`` or ``not-applicable``.
+    idle_status: str = "untrained"
 
 
 def prepare(suite: Any, planners: Sequence[str], info: SuiteInfo | None = None) -> list[Prepared]:
@@ -239,6 +249,9 @@ def prepare(suite: Any, planners: Sequence[str], info: SuiteInfo | None = None) 
         prepared = Prepared(name, config)
         try:
             prepared.built = registry.build(name, config, info)
+        except NotApplicable as exc:
+            prepared.untrained = str(exc) or f"{name} does not apply to this suite"
+            prepared.idle_status = NOT_APPLICABLE
         except Untrained as exc:
             prepared.untrained = str(exc) or f"{name} has no weights for this suite"
         except (ConfigError, GridbenchError) as exc:
@@ -279,6 +292,8 @@ class PlannerOutcome:
     new: int = 0
     skipped: int = 0
     untrained: str = ""
+    #: ``untrained`` or ``not-applicable``, where ``untrained`` (the reason) is set.
+    idle_status: str = "untrained"
     #: Results a limit stopped under another value of it, planned again (see the module doc).
     retried: int = 0
     #: Maps prepared (``Planner.prepare``) and stored for the first time on their node.
@@ -423,6 +438,7 @@ def _open(
         run_id,
         skipped=len(scenarios) - len(todo),
         untrained=p.untrained,
+        idle_status=p.idle_status,
         retried=retried,
     )
     return _Part(p, outcome, done, todo)
@@ -457,7 +473,8 @@ def _graded(
         if not todo:
             continue
         if p.untrained:
-            yield part, [untrained_row(q, by_index[q.index], p.untrained) for q in todo], []
+            rows = [untrained_row(q, by_index[q.index], p.untrained, p.idle_status) for q in todo]
+            yield part, rows, []
         elif p.error:
             raws = [RawResult(q.index, q.scenario_id, status="error", reason=p.error) for q in todo]
             yield part, [grade(r, by_index[r.index], suite.budget, suite.moves) for r in raws], []

@@ -49,7 +49,15 @@ import numba
 import numpy as np
 
 from gridbench import moves as movement
-from gridbench.api import Budget, PlanResult, Problem, parse_config
+from gridbench.api import (
+    Budget,
+    NotApplicable,
+    PlanResult,
+    Problem,
+    SuiteInfo,
+    parse_config,
+    suite_aware,
+)
 from planners.astar import SearchConfig
 
 # The eight steps of octile, in gridbench.moves.STEPS order: N, S, W, E, NW, NE, SW, SE.
@@ -428,9 +436,12 @@ class JPSPlus:
         return PlanResult(path=None, expansions=int(expansions), failure=failure)
 
 
-def make(**config: object) -> JPSPlus:
+@suite_aware
+def make(suite: SuiteInfo | None = None, **config: object) -> JPSPlus:
     """JPS+ (optimal under octile, compiled; jump distances per map); config: max_expansions."""
     planner = JPSPlus(parse_config(SearchConfig, config, "jps-plus"))
+    if suite is not None and suite.moves != "octile":
+        raise NotApplicable(f"jps-plus plans under octile only, not moves {suite.moves!r}")
     # Load the compiled kernels now (on a throwaway planner), so that no timed call pays for it.
     warm = JPSPlus()
     grid = np.zeros((3, 4), dtype=bool)
