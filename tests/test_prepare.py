@@ -255,3 +255,23 @@ def test_map_digest_is_the_map_alone():
     assert map_digest(grid) == map_digest(grid.copy())
     assert map_digest(grid) != map_digest(other)
     assert map_digest(grid) != map_digest(np.zeros((5, 4), dtype=bool))
+
+
+@pytest.mark.alone
+@pytest.mark.parametrize("isolation", [(), ("--in-process",)])
+def test_on_ray_each_worker_prepares_a_map_before_its_queries(tmp_path, isolation):
+    pytest.importorskip("ray")
+    suite = _suite(tmp_path, count=45)
+    proc = _run(tmp_path, suite, "--executor", "ray", "--workers", "2", *isolation)
+    assert proc.returncode == 0, proc.stderr
+    events = _events(tmp_path)
+    prepared: dict[int, str] = {}
+    for e in events:
+        if e["event"] == "prepare":
+            prepared[e["pid"]] = e["map"]
+        else:
+            assert prepared.get(e["pid"]) == e["map"] and e["same"], e
+    assert sum(e["event"] == "plan" for e in events) == 45
+    db = tmp_path / "r.sqlite"
+    assert _rows(db, "SELECT DISTINCT status FROM results") == [("ok",)]
+    assert _rows(db, "SELECT COUNT(DISTINCT map_id) FROM preparations")[0][0] == 3
