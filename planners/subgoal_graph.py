@@ -27,11 +27,16 @@ then j steps c) is one of them, free.
    directions, each bounded by the clearance of the previous one in that direction (a ray that
    stops earlier, at an obstacle or a subgoal, cuts every later ray short there, since every
    cell beyond that point has the stopping cell in its parallelogram). Every subgoal found
-   this way lies at the end of a free diagonal-first path from the scanned cell, and every
-   subgoal direct-h-reachable from it is found.
+   this way lies at the end of a free diagonal-first path from the scanned cell, with a
+   parallelogram free of obstacles and other subgoals, and every subgoal direct-h-reachable
+   from it is found: the edges are exactly the direct-h-reachable pairs (the tests compare them
+   with the definition, by the oracle's distances, on random grids).
 
-Edges are kept in CSR arrays (``offsets``, then the target subgoal and the cost as the exact
-pair (axis steps, diagonal steps) of the octile distance), one per direction of a pair.
+Edges are kept in CSR arrays (``offsets``, then one int32 row per edge: the target subgoal and
+the cost as the exact pair (axis steps, diagonal steps) of the octile distance), one per
+direction of a pair. The clearances (8 per cell, uint16 while the sides fit) are most of the
+index: about 20 bytes a cell with the subgoal numbers; each node has a 32-byte record of
+scratch.
 
 A query from s to g (``_query``): s and g join the graph as two more nodes unless they are
 subgoals. The start's edges are the scan from s, with g as one more place where rays stop (so
@@ -43,9 +48,10 @@ subgoals, and each of its straight-and-diagonal pieces splits at the nodes it pa
 direct-h-reachable pairs; edges between h-reachable pairs that are not direct, such as a
 subgoal edge passing through s or g, cost a real path and change nothing). A* over the graph
 uses the octile heuristic (consistent on it: every edge costs its octile distance); ties on f go
-to the larger g. Each edge of the answer becomes cells by its diagonal-first path, checked step
-by step, or, where that one is not free, the axis-first path (the diagonal-first path from the
-other end, which its scan checked); every path returned is checked as it is written.
+to the larger g. Each edge of the answer becomes cells by its diagonal-first path from the
+end nearer the start (free: the parallelogram of a direct-h-reachable pair is free, and so are
+the side cells of its diagonal steps, or a subgoal would lie on a shortest path), checked step
+by step as it is written (a failed check would be a bug, and raises RuntimeError).
 
 Costs stay exact as in ``planners/astar.py``: a cost is the pair (axis, diag), compared
 through the float ``axis + diag * sqrt(2)``, which orders the real costs exactly at these sizes.
@@ -78,10 +84,14 @@ _SQRT2 = movement.SQRT2
 
 # A node limit no graph can reach; stands for "no limit" inside the kernel.
 _NO_LIMIT = np.iinfo(np.int64).max
+# Hot indices go through _u(i): numba wraps a negative signed index around (a compare and a
+# select per access) but uses an unsigned one as it is (as in planners/astar.py).
+_u = np.uint64
 
-# Rows of the per-node scratch arrays (valid where the node's stamp row equals the query id).
-_SEEN, _CLOSED, _LINKED = 0, 1, 2  # stamps: g/parent valid; expanded; has an edge to the goal
-_GA, _GD, _PARENT, _LINK_A, _LINK_D, _CELL = 0, 1, 2, 3, 4, 5  # int32 rows
+# The columns of a node's record (uint32; one 32-byte record per node). Three stamps, each
+# valid where it equals the query's number: g and parent are set; expanded; linked to the goal.
+_SEEN, _CLOSED, _LINKED = 0, 1, 2
+_GA, _GD, _PARENT, _LINK_A, _LINK_D = 3, 4, 5, 6, 7  # g, parent, the edge to the goal (if linked)
 
 # Query outcomes of _query.
 _FOUND, _NO_PATH, _LIMIT, _BROKEN = 0, 1, 2, 3
@@ -105,7 +115,8 @@ class SearchConfig:
 @numba.njit(cache=True, nogil=True)
 def _find_subgoals(blocked: np.ndarray, sub_id: np.ndarray) -> np.ndarray:
     """Number the subgoals of the (height, width) grid ``blocked`` in row-major order into
-    ``sub_id`` (flat, -1 elsewhere); their flat indices."""
+    ``sub_id`` (flat, -1 elsewhere); the graph's node table: the (row, col) of each subgoal,
+    then two rows for a query's start and goal."""
     height, width = blocked.shape
     count = 0
     for r in range(height):
@@ -121,16 +132,17 @@ def _find_subgoals(blocked: np.ndarray, sub_id: np.ndarray) -> np.ndarray:
                         sub_id[r * width + c] = count
                         count += 1
                         break
-    cells = np.empty(count, dtype=np.int32)
+    nodes = np.zeros((count + 2, 2), dtype=np.int32)
     for p in range(height * width):
         if sub_id[p] >= 0:
-            cells[sub_id[p]] = p
-    return cells
+            nodes[sub_id[p], 0] = p // width
+            nodes[sub_id[p], 1] = p % width
+    return nodes
 
 
 @numba.njit(cache=True, nogil=True)
 def _fill_clearances(blocked: np.ndarray, sub_id: np.ndarray, clear: np.ndarray) -> None:
-    """``clear[k, p]``: how many steps ``k`` (``_DR``, ``_DC``) lead from free cell ``p`` through
+    """``clear[p, k]``: how many steps ``k`` (``_DR``, ``_DC``) lead from free cell ``p`` through
     free cells that are not subgoals, each step legal under ``octile``; 0 on blocked cells."""
     height, width = blocked.shape
     for k in range(8):
@@ -142,7 +154,7 @@ def _fill_clearances(blocked: np.ndarray, sub_id: np.ndarray, clear: np.ndarray)
         for r in range(r0, r1, rs):
             for c in range(c0, c1, cs):
                 p = r * width + c
-                clear[k, p] = 0
+                clear[p, k] = 0
                 if blocked[r, c]:
                     continue
                 qr = r + dr
@@ -154,7 +166,7 @@ def _fill_clearances(blocked: np.ndarray, sub_id: np.ndarray, clear: np.ndarray)
                     continue
                 if dr != 0 and dc != 0 and (blocked[qr, c] or blocked[r, qc]):
                     continue
-                clear[k, p] = clear[k, q] + 1
+                clear[p, k] = clear[q, k] + 1
 
 
 @numba.njit(cache=True, nogil=True)
@@ -196,13 +208,13 @@ def _scan(
     """GetDirectHReachable from cell (r0, c0): the subgoals direct-h-reachable from it, each at
     the end of a free diagonal-first path. The cell (sr, sc) (none when sr < 0) stops rays as a
     subgoal would and is reported as node ``stop_node``. When ``write``, the i-th node found,
-    its axis and its diagonal steps go to ``out[0..2, at + i]``; the number found."""
+    its axis and its diagonal steps go to ``out[at + i, 0..2]``; the number found."""
     n = 0
     p = r0 * width + c0
     for k in range(4):
         dr = _DR[k]
         dc = _DC[k]
-        j = np.int64(clear[k, p])
+        j = np.int64(clear[p, k])
         t = _stop_distance(r0, c0, dr, dc, sr, sc, j)
         node = -1
         if t:
@@ -215,9 +227,9 @@ def _scan(
                 node = sub_id[qr * width + qc]
         if node >= 0:
             if write:
-                out[0, at + n] = node
-                out[1, at + n] = j + 1
-                out[2, at + n] = 0
+                out[at + n, 0] = node
+                out[at + n, 1] = j + 1
+                out[at + n, 2] = 0
             n += 1
     for k in range(4, 8):
         dr = _DR[k]
@@ -225,15 +237,15 @@ def _scan(
         kv = 0 if dr < 0 else 1  # d's axis steps: vertical, horizontal
         kh = 2 if dc < 0 else 3
         # The bounds of the axis rays, from those of the scanned cell itself.
-        mv = np.int64(clear[kv, p])
+        mv = np.int64(clear[p, kv])
         t = _stop_distance(r0, c0, dr, 0, sr, sc, mv)
         if t:
             mv = t - 1
-        mh = np.int64(clear[kh, p])
+        mh = np.int64(clear[p, kh])
         t = _stop_distance(r0, c0, 0, dc, sr, sc, mh)
         if t:
             mh = t - 1
-        reach = np.int64(clear[k, p])
+        reach = np.int64(clear[p, k])
         t = _stop_distance(r0, c0, dr, dc, sr, sc, reach)
         node = -1
         if t:
@@ -249,9 +261,9 @@ def _scan(
                     node = sub_id[qr * width + qc]
         if node >= 0:
             if write:
-                out[0, at + n] = node
-                out[1, at + n] = 0
-                out[2, at + n] = reach + 1
+                out[at + n, 0] = node
+                out[at + n, 1] = 0
+                out[at + n, 2] = reach + 1
             n += 1
         for i in range(1, reach + 1):
             if mv == 0 and mh == 0:
@@ -260,7 +272,7 @@ def _scan(
             c = c0 + i * dc
             q = r * width + c
             if mv > 0:
-                j = np.int64(clear[kv, q])
+                j = np.int64(clear[q, kv])
                 t = _stop_distance(r, c, dr, 0, sr, sc, j)
                 if t:
                     j = t - 1
@@ -272,13 +284,13 @@ def _scan(
                         node = sub_id[q + (j + 1) * dr * width]
                     if node >= 0:
                         if write:
-                            out[0, at + n] = node
-                            out[1, at + n] = j + 1
-                            out[2, at + n] = i
+                            out[at + n, 0] = node
+                            out[at + n, 1] = j + 1
+                            out[at + n, 2] = i
                         n += 1
                     mv = j
             if mh > 0:
-                j = np.int64(clear[kh, q])
+                j = np.int64(clear[q, kh])
                 t = _stop_distance(r, c, 0, dc, sr, sc, j)
                 if t:
                     j = t - 1
@@ -290,9 +302,9 @@ def _scan(
                         node = sub_id[q + (j + 1) * dc]
                     if node >= 0:
                         if write:
-                            out[0, at + n] = node
-                            out[1, at + n] = j + 1
-                            out[2, at + n] = i
+                            out[at + n, 0] = node
+                            out[at + n, 1] = j + 1
+                            out[at + n, 2] = i
                         n += 1
                     mh = j
     return n
@@ -300,53 +312,25 @@ def _scan(
 
 @numba.njit(cache=True, nogil=True)
 def _build_edges(
-    blocked: np.ndarray, sub_id: np.ndarray, clear: np.ndarray, cells: np.ndarray
+    blocked: np.ndarray, sub_id: np.ndarray, clear: np.ndarray, nodes: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The subgoal graph in CSR form: ``offsets`` (int64, one more than the subgoals) and
-    ``edges`` (int32 rows: target subgoal, axis steps, diagonal steps), by one counting and one
-    writing scan from each subgoal."""
+    ``edges`` (int32, one row per edge: target subgoal, axis steps, diagonal steps), by one
+    counting and one writing scan from each subgoal (the first ``len(nodes) - 2`` nodes)."""
     height, width = blocked.shape
-    count = cells.shape[0]
+    count = nodes.shape[0] - 2
     offsets = np.empty(count + 1, dtype=np.int64)
-    none = np.empty((3, 0), dtype=np.int32)
+    none = np.empty((0, 3), dtype=np.int32)
     total = 0
     for s in range(count):
         offsets[s] = total
-        r = cells[s] // width
-        total += _scan(
-            r,
-            cells[s] - r * width,
-            height,
-            width,
-            blocked,
-            sub_id,
-            clear,
-            -1,
-            -1,
-            -1,
-            none,
-            0,
-            False,
-        )
+        r, c = nodes[s, 0], nodes[s, 1]
+        total += _scan(r, c, height, width, blocked, sub_id, clear, -1, -1, -1, none, 0, False)
     offsets[count] = total
-    edges = np.empty((3, total), dtype=np.int32)
+    edges = np.empty((total, 3), dtype=np.int32)
     for s in range(count):
-        r = cells[s] // width
-        _scan(
-            r,
-            cells[s] - r * width,
-            height,
-            width,
-            blocked,
-            sub_id,
-            clear,
-            -1,
-            -1,
-            -1,
-            edges,
-            offsets[s],
-            True,
-        )
+        r, c = nodes[s, 0], nodes[s, 1]
+        _scan(r, c, height, width, blocked, sub_id, clear, -1, -1, -1, edges, offsets[s], True)
     return offsets, edges
 
 
@@ -354,18 +338,18 @@ def _build_edges(
 def _heap_push(
     keys: np.ndarray, nodes: np.ndarray, size: int, key: float, tie: float, node: int
 ) -> int:
-    """Push ``node`` onto the min-heap ordered by (``keys[0]``, ``keys[1]``); the new size."""
-    i = size
+    """Push ``node`` onto the min-heap ordered by (``keys[:, 0]``, ``keys[:, 1]``); the new size."""
+    i = _u(size)
     while i > 0:
-        up = (i - 1) >> 1
-        if keys[0, up] < key or (keys[0, up] == key and keys[1, up] <= tie):
+        up = (i - _u(1)) >> _u(1)
+        if keys[up, 0] < key or (keys[up, 0] == key and keys[up, 1] <= tie):
             break
-        keys[0, i] = keys[0, up]
-        keys[1, i] = keys[1, up]
+        keys[i, 0] = keys[up, 0]
+        keys[i, 1] = keys[up, 1]
         nodes[i] = nodes[up]
         i = up
-    keys[0, i] = key
-    keys[1, i] = tie
+    keys[i, 0] = key
+    keys[i, 1] = tie
     nodes[i] = node
     return size + 1
 
@@ -375,38 +359,37 @@ def _heap_pop(keys: np.ndarray, nodes: np.ndarray, size: int) -> tuple[int, int]
     """Remove the least item of the heap of ``size`` items; (its node, the new size)."""
     top = nodes[0]
     size -= 1
-    key = keys[0, size]
-    tie = keys[1, size]
-    node = nodes[size]
-    i = 0
+    last = _u(size)
+    key = keys[last, 0]
+    tie = keys[last, 1]
+    node = nodes[last]
+    i = _u(0)
     while True:
-        child = 2 * i + 1
-        if child >= size:
+        child = _u(2) * i + _u(1)
+        if child >= last:
             break
-        right = child + 1
-        if right < size and (
-            keys[0, right] < keys[0, child]
-            or (keys[0, right] == keys[0, child] and keys[1, right] < keys[1, child])
+        right = child + _u(1)
+        if right < last and (
+            keys[right, 0] < keys[child, 0]
+            or (keys[right, 0] == keys[child, 0] and keys[right, 1] < keys[child, 1])
         ):
             child = right
-        if keys[0, child] > key or (keys[0, child] == key and keys[1, child] >= tie):
+        if keys[child, 0] > key or (keys[child, 0] == key and keys[child, 1] >= tie):
             break
-        keys[0, i] = keys[0, child]
-        keys[1, i] = keys[1, child]
+        keys[i, 0] = keys[child, 0]
+        keys[i, 1] = keys[child, 1]
         nodes[i] = nodes[child]
         i = child
-    keys[0, i] = key
-    keys[1, i] = tie
+    keys[i, 0] = key
+    keys[i, 1] = tie
     nodes[i] = node
     return top, size
 
 
 @numba.njit(cache=True, nogil=True)
-def _segment(
-    path: np.ndarray, at: int, br: int, bc: int, blocked: np.ndarray, diagonal_first: bool
-) -> bool:
-    """Write the octile path from ``path[at]`` to (br, bc) into ``path[at + 1 ...]``: its
-    diagonal steps first, or its axis steps first; whether every step is legal."""
+def _segment(path: np.ndarray, at: int, br: int, bc: int, blocked: np.ndarray) -> bool:
+    """Write the diagonal-first octile path from ``path[at]`` to (br, bc) into
+    ``path[at + 1 ...]``; whether every step is legal."""
     r = path[at, 0]
     c = path[at, 1]
     dr = 1 if br > r else (-1 if br < r else 0)
@@ -414,26 +397,24 @@ def _segment(
     rows = abs(br - r)
     cols = abs(bc - c)
     diagonals = min(rows, cols)
-    axis = max(rows, cols) - diagonals
+    for _ in range(diagonals):
+        if blocked[r + dr, c] or blocked[r, c + dc] or blocked[r + dr, c + dc]:
+            return False
+        r += dr
+        c += dc
+        at += 1
+        path[at, 0] = r
+        path[at, 1] = c
     ar = dr if rows > cols else 0  # the axis step
     ac = 0 if rows > cols else dc
-    for phase in range(2):
-        diagonal = (phase == 0) == diagonal_first
-        steps = diagonals if diagonal else axis
-        for _ in range(steps):
-            if diagonal:
-                if blocked[r + dr, c] or blocked[r, c + dc]:
-                    return False
-                r += dr
-                c += dc
-            else:
-                r += ar
-                c += ac
-            if blocked[r, c]:
-                return False
-            at += 1
-            path[at, 0] = r
-            path[at, 1] = c
+    for _ in range(max(rows, cols) - diagonals):
+        r += ar
+        c += ac
+        if blocked[r, c]:
+            return False
+        at += 1
+        path[at, 0] = r
+        path[at, 1] = c
     return True
 
 
@@ -442,11 +423,10 @@ def _query(
     blocked: np.ndarray,
     sub_id: np.ndarray,
     clear: np.ndarray,
-    cells: np.ndarray,
     offsets: np.ndarray,
     edges: np.ndarray,
-    stamps: np.ndarray,
-    scratch: np.ndarray,
+    nodes: np.ndarray,
+    state: np.ndarray,
     found: np.ndarray,
     heap_keys: np.ndarray,
     heap_nodes: np.ndarray,
@@ -460,12 +440,13 @@ def _query(
     """A shortest path from (sr, sc) to (gr, gc) through the subgoal graph; (its cells as a
     (k, 2) array, empty if none, the expansions, the outcome ``_FOUND`` ... ``_BROKEN``).
 
-    Nodes: the subgoals 0..S-1, the start S and the goal S + 1 where they are not subgoals.
-    ``stamps``/``scratch`` are the per-node rows ``_SEEN``... and ``_GA``..., valid where the
-    stamp is ``stamp``; ``found`` holds the scans' results (rows 0-2 the start's, 3-5 the
-    goal's); the heap has room for every push (one per edge and goal link, plus the start)."""
+    Nodes: the subgoals 0..S-1, the start S and the goal S + 1 where they are not subgoals;
+    ``nodes`` holds their (row, col) (the last two rows written here). ``state`` holds each
+    node's record (columns ``_SEEN`` ... ``_LINK_D``), valid where its stamps equal ``stamp``;
+    ``found`` the scans' results (rows 0..S+1 the start's, the rest the goal's); the heap has
+    room for every push (one per edge and goal link of each expanded node, plus the start)."""
     height, width = blocked.shape
-    count = cells.shape[0]
+    count = nodes.shape[0] - 2
     expansions = 0
     if sr == gr and sc == gc:
         path = np.empty((1, 2), dtype=np.int64)
@@ -475,11 +456,13 @@ def _query(
     source = sub_id[sr * width + sc]
     if source < 0:
         source = count
-        scratch[_CELL, count] = sr * width + sc
+        nodes[count, 0] = sr
+        nodes[count, 1] = sc
     target = sub_id[gr * width + gc]
     if target < 0:
         target = count + 1
-        scratch[_CELL, count + 1] = gr * width + gc
+        nodes[count + 1, 0] = gr
+        nodes[count + 1, 1] = gc
     start_edges = 0
     if source == count:
         if target == count + 1:
@@ -491,16 +474,17 @@ def _query(
                 sr, sc, height, width, blocked, sub_id, clear, -1, -1, -1, found, 0, True
             )
     if target == count + 1:
-        links = _scan(gr, gc, height, width, blocked, sub_id, clear, -1, -1, -1, found[3:], 0, True)
-        for i in range(links):
-            node = found[3, i]
-            stamps[_LINKED, node] = stamp
-            scratch[_LINK_A, node] = found[4, i]
-            scratch[_LINK_D, node] = found[5, i]
-    stamps[_SEEN, source] = stamp
-    scratch[_GA, source] = 0
-    scratch[_GD, source] = 0
-    scratch[_PARENT, source] = -1
+        links = found[count + 2 :]
+        n = _scan(gr, gc, height, width, blocked, sub_id, clear, -1, -1, -1, links, 0, True)
+        for i in range(n):
+            rec = state[_u(links[i, 0])]
+            rec[_LINKED] = stamp
+            rec[_LINK_A] = links[i, 1]
+            rec[_LINK_D] = links[i, 2]
+    rec = state[_u(source)]
+    rec[_SEEN] = stamp
+    rec[_GA] = 0
+    rec[_GD] = 0
     hr = abs(sr - gr)
     hc = abs(sc - gc)
     lo = min(hr, hc)
@@ -509,7 +493,8 @@ def _query(
     gave_up = False
     while size > 0:
         node, size = _heap_pop(heap_keys, heap_nodes, size)
-        if stamps[_CLOSED, node] == stamp:
+        rec = state[_u(node)]
+        if rec[_CLOSED] == stamp:
             continue
         if node == target:
             reached = True
@@ -517,45 +502,42 @@ def _query(
         if expansions >= max_expansions:
             gave_up = True
             break
-        stamps[_CLOSED, node] = stamp
+        rec[_CLOSED] = stamp
         expansions += 1
-        ga = scratch[_GA, node]
-        gd = scratch[_GD, node]
+        ga = np.int64(rec[_GA])
+        gd = np.int64(rec[_GD])
         if node == count:
             first = 0
             last = start_edges
+            out = found
         else:
-            first = offsets[node]
-            last = offsets[node + 1]
-        extra = 1 if (target == count + 1 and stamps[_LINKED, node] == stamp) else 0
-        for e in range(first, last + extra):
-            if e == last:
+            first = offsets[_u(node)]
+            last = offsets[_u(node) + _u(1)]
+            out = edges
+        linked = target == count + 1 and rec[_LINKED] == stamp
+        for e in range(first, last + 1):
+            if e < last:
+                nxt = out[_u(e), 0]
+                na = ga + out[_u(e), 1]
+                nd = gd + out[_u(e), 2]
+            elif linked:
                 nxt = count + 1
-                na = ga + scratch[_LINK_A, node]
-                nd = gd + scratch[_LINK_D, node]
-            elif node == count:
-                nxt = found[0, e]
-                na = ga + found[1, e]
-                nd = gd + found[2, e]
+                na = ga + rec[_LINK_A]
+                nd = gd + rec[_LINK_D]
             else:
-                nxt = edges[0, e]
-                na = ga + edges[1, e]
-                nd = gd + edges[2, e]
-            if stamps[_CLOSED, nxt] == stamp:
+                break
+            to = state[_u(nxt)]
+            if to[_CLOSED] == stamp:
                 continue
             g_new = na + nd * _SQRT2
-            if stamps[_SEEN, nxt] == stamp and not (
-                g_new < scratch[_GA, nxt] + scratch[_GD, nxt] * _SQRT2
-            ):
+            if to[_SEEN] == stamp and not (g_new < to[_GA] + to[_GD] * _SQRT2):
                 continue
-            stamps[_SEEN, nxt] = stamp
-            scratch[_GA, nxt] = na
-            scratch[_GD, nxt] = nd
-            scratch[_PARENT, nxt] = node
-            cell = cells[nxt] if nxt < count else scratch[_CELL, nxt]
-            r = cell // width
-            hr = abs(r - gr)
-            hc = abs(cell - r * width - gc)
+            to[_SEEN] = stamp
+            to[_GA] = na
+            to[_GD] = nd
+            to[_PARENT] = node
+            hr = abs(nodes[_u(nxt), 0] - gr)
+            hc = abs(nodes[_u(nxt), 1] - gc)
             lo = min(hr, hc)
             f = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2  # summed as one pair
             size = _heap_push(heap_keys, heap_nodes, size, f, -g_new, nxt)
@@ -566,25 +548,24 @@ def _query(
     hops = 0
     node = target
     while node != source:
-        node = scratch[_PARENT, node]
+        node = state[node, _PARENT]
         hops += 1
     chain = np.empty(hops + 1, dtype=np.int64)
     node = target
     for i in range(hops, -1, -1):
-        chain[i] = cells[node] if node < count else scratch[_CELL, node]
-        node = scratch[_PARENT, node]
-    length = scratch[_GA, target] + scratch[_GD, target] + 1
+        chain[i] = node
+        node = state[node, _PARENT]
+    length = state[target, _GA] + state[target, _GD] + 1
     path = np.empty((length, 2), dtype=np.int64)
     path[0, 0] = sr
     path[0, 1] = sc
     at = 0
     for i in range(1, hops + 1):
-        br = chain[i] // width
-        bc = chain[i] - br * width
+        br = nodes[chain[i], 0]
+        bc = nodes[chain[i], 1]
         steps = max(abs(br - path[at, 0]), abs(bc - path[at, 1]))
-        if not _segment(path, at, br, bc, blocked, True):
-            if not _segment(path, at, br, bc, blocked, False):
-                return np.empty((0, 2), dtype=np.int64), expansions, _BROKEN
+        if not _segment(path, at, br, bc, blocked):
+            return np.empty((0, 2), dtype=np.int64), expansions, _BROKEN
         at += steps
     if at != length - 1 or path[at, 0] != gr or path[at, 1] != gc:
         return np.empty((0, 2), dtype=np.int64), expansions, _BROKEN
@@ -630,31 +611,29 @@ class SubgoalGraph:
         # Clearances are at most max(height, width) - 1.
         dtype = np.uint16 if max(height, width) <= np.iinfo(np.uint16).max else np.int32
         sub_id = np.empty(height * width, dtype=np.int32)
-        cells = _find_subgoals(blocked, sub_id)
-        clear = np.empty((8, height * width), dtype=dtype)
+        nodes = _find_subgoals(blocked, sub_id)
+        clear = np.empty((height * width, 8), dtype=dtype)
         _fill_clearances(blocked, sub_id, clear)
-        offsets, edges = _build_edges(blocked, sub_id, clear, cells)
-        count = cells.shape[0]
-        nodes = count + 2
+        offsets, edges = _build_edges(blocked, sub_id, clear, nodes)
+        count = nodes.shape[0] - 2
         self._blocked = blocked
         self._sub_id = sub_id
         self._clear = clear
-        self._cells = cells
+        self._nodes = nodes
         self._offsets = offsets
         self._edges = edges
-        self._stamps = np.zeros((3, nodes), dtype=np.uint32)
-        self._scratch = np.zeros((6, nodes), dtype=np.int32)
-        self._found = np.empty((6, nodes), dtype=np.int32)
+        self._state = np.zeros((count + 2, 8), dtype=np.uint32)
+        self._found = np.empty((2 * (count + 2), 3), dtype=np.int32)
         # Pushes: the start, then at most one per edge and goal link of each expanded node.
-        capacity = edges.shape[1] + 2 * nodes + 1
-        self._heap_keys = np.empty((2, capacity), dtype=np.float64)
+        capacity = edges.shape[0] + 2 * (count + 2) + 1
+        self._heap_keys = np.empty((capacity, 2), dtype=np.float64)
         self._heap_nodes = np.empty(capacity, dtype=np.int32)
         self._stamp = 0
         self._grid = grid
         self._moves = moves
         self.subgoals = count
-        self.edges = int(edges.shape[1])
-        kept = [sub_id, clear, cells, offsets, edges, self._stamps, self._scratch, self._found]
+        self.edges = int(edges.shape[0])
+        kept = [sub_id, clear, nodes, offsets, edges, self._state, self._found]
         kept += [self._heap_keys, self._heap_nodes]
         if not np.may_share_memory(blocked, grid):
             kept.append(blocked)
@@ -677,18 +656,17 @@ class SubgoalGraph:
             if self._blocked[sr, sc] or self._blocked[gr, gc]:
                 return PlanResult(path=None, failure="the start or the goal is a blocked cell")
             if self._stamp == np.iinfo(np.uint32).max:
-                self._stamps[:] = 0
+                self._state[:, :_GA] = 0
                 self._stamp = 0
             self._stamp += 1
             path, expansions, outcome = _query(
                 self._blocked,
                 self._sub_id,
                 self._clear,
-                self._cells,
                 self._offsets,
                 self._edges,
-                self._stamps,
-                self._scratch,
+                self._nodes,
+                self._state,
                 self._found,
                 self._heap_keys,
                 self._heap_nodes,

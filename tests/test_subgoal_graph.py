@@ -53,6 +53,11 @@ def _cells(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(r), int(c)) for r, c in np.argwhere(mask)]
 
 
+def _nodes(planner: SubgoalGraph) -> list[tuple[int, int]]:
+    """The planner's subgoals, in its order."""
+    return [(int(r), int(c)) for r, c in planner._nodes[: planner.subgoals]]
+
+
 def _pick(cells: list[tuple[int, int]], rng: np.random.Generator) -> tuple[int, int]:
     return cells[int(rng.integers(len(cells)))]
 
@@ -109,7 +114,7 @@ def test_subgoals_and_edges_follow_the_papers_definitions() -> None:
         grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
         planner.prepare(grid, "octile")
         subgoals = _cells(_reference_subgoals(grid))
-        assert [divmod(int(p), width) for p in planner._cells] == subgoals
+        assert _nodes(planner) == subgoals
         count = len(subgoals)
         totals["grids"] += 1
         if not count:
@@ -132,7 +137,7 @@ def test_subgoals_and_edges_follow_the_papers_definitions() -> None:
         offsets, targets = planner._offsets, planner._edges
         for u in range(count):
             for e in range(offsets[u], offsets[u + 1]):
-                v, axis, diag = (int(x) for x in targets[:, e])
+                v, axis, diag = (int(x) for x in targets[e])
                 assert not edges[u, v], (grid.shape, subgoals[u], subgoals[v])
                 edges[u, v] = True
                 assert axis + diag * SQRT2 == pytest.approx(octile[u, v], abs=TOLERANCE)
@@ -295,7 +300,7 @@ def test_known_map_goes_round_the_obstacle_corners(planner: SubgoalGraph) -> Non
     )
     planner.prepare(grid, "octile")
     # The convex corners: the four diagonal cells around the 3x1 and 1x3 parts of the obstacle.
-    assert [divmod(int(p), 5) for p in planner._cells] == _cells(_reference_subgoals(grid))
+    assert _nodes(planner) == _cells(_reference_subgoals(grid))
     result = planner.plan(Problem(grid, (2, 1), (2, 4), "octile"), BUDGET, RNG)
     cells, why = validate_path(grid, (2, 1), (2, 4), result.path, moves="octile")
     assert cells is not None, why
@@ -369,3 +374,20 @@ def test_grid_is_left_unchanged(planner: SubgoalGraph) -> None:
     for _ in range(20):
         planner.plan(Problem(grid, _pick(free, rng), _pick(free, rng), "octile"), BUDGET, RNG)
     assert np.array_equal(grid, before)
+
+
+def test_sides_beyond_uint16_clearances() -> None:
+    # A side of 70 000 cells: clearances no longer fit uint16 and are kept as int32.
+    rng = np.random.default_rng(29)
+    grid = rng.random((3, 70_000)) < 0.05
+    grid[:, :3] = False
+    grid[:, -3:] = False
+    grid[1, 3:-3] = False  # a corridor from end to end
+    planner = SubgoalGraph()
+    planner.prepare(grid, "octile")
+    assert planner._clear.dtype == np.int32
+    free = _cells(~grid)
+    for goal in ((0, 0), (2, 69_999)):
+        dist = distances(grid, goal, "octile")
+        for start in [(1, 0), (1, 69_999), *(_pick(free, rng) for _ in range(5))]:
+            assert _check(planner, grid, start, goal, float(dist[start]))
