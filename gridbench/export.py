@@ -80,6 +80,7 @@ STATUSES: tuple[str, ...] = (
     "crash",
     "memory",
     "untrained",
+    "not-applicable",
 )
 
 #: The properties of every run (one stored result), with their OMPL types.

@@ -48,6 +48,11 @@ ALPHA = 0.05
 COUNTERS = ("expansions", "samples", "steps", "train_steps", "train_time_s")
 #: The status of the results of a learned planner that has no weights for the suite.
 UNTRAINED = "untrained"
+#: The status of the results of a planner that does not apply to the suite (its movement model,
+#: its kind of map): ``gridbench.runner.NOT_APPLICABLE``.
+NOT_APPLICABLE = "not-applicable"
+#: Statuses of runs that did not plan at all (not failures): listed apart, never ranked.
+IDLE = (UNTRAINED, NOT_APPLICABLE)
 
 _NAN = float("nan")
 # Streams of one bootstrap seed: the scenario resample and the order-statistic draws.
@@ -265,6 +270,17 @@ class Summary:
     def untrained(self) -> bool:
         """Every query is ``untrained``: a learned planner without weights for the suite."""
         return self.queries > 0 and self.failures.get(UNTRAINED, 0) == self.queries
+
+    @property
+    def not_applicable(self) -> bool:
+        """Every query is ``not-applicable``: a planner that does not apply to the suite."""
+        return self.queries > 0 and self.failures.get(NOT_APPLICABLE, 0) == self.queries
+
+    @property
+    def idle(self) -> bool:
+        """Every query is untrained or not applicable (:data:`IDLE`): the run did not plan, and
+        is listed apart rather than summarised as failures."""
+        return self.queries > 0 and sum(self.failures.get(s, 0) for s in IDLE) == self.queries
 
 
 def summarize_arrays(

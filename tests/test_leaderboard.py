@@ -693,11 +693,11 @@ def test_overview_headline_and_compact_tables(tmp_path: Path):
     table = leaderboard.ranking_table(synthetic)
     assert table.headers == [
         "rank", "planner", "success", "accuracy", "time median ms", "time p95 ms",
-        "expansions", "samples", "failures",
+        "undominated", "expansions", "samples", "failures",
     ]  # fmt: skip
     rows = {row[1].text: [c.text for c in row] for row in table.rows}
-    assert rows["astar"][2] == "1.00" and rows["astar"][7] == "n/a"
-    assert rows["rrt"][6] == "n/a" and rows["rrt"][7] == "500"
+    assert rows["astar"][2] == "1.00" and rows["astar"][8] == "n/a"
+    assert rows["rrt"][7] == "n/a" and rows["rrt"][8] == "500"
     for text in rows["rrt"][2:6]:
         digits = text.replace(".", "").lstrip("0")
         assert len(digits) == 3, text

@@ -6,8 +6,10 @@ one self-contained HTML page, all read from the results database.
     README.md        the tables in Markdown, with the plots linked from plots/
     index.html       one static page (nothing fetched from a network): sortable tables, plots inline
     plots/overview.svg   success rate against median planning time, one panel per suite
-    plots/*.svg      per suite: success and accuracy with intervals, ECDF of planning time, and
-                     learners' training curves where the database holds them
+    plots/*.svg      per suite: success and accuracy with intervals, ECDF of planning time,
+                     planning time against preparation time and index size per map (where
+                     some planner prepares maps: ``*-preparation.svg``), and learners' training
+                     curves where the database holds them
     runs.jsonl       one line per run: its provenance (versions, commit, machine, suite hash, seed,
                      planner identity, training record)
     results/*.csv    per section, one row per (run, scenario): the results behind every number,
@@ -42,6 +44,9 @@ What a table row is:
   map distribution) did not fail: it is listed under its suite as not trained, with the
   ``gridbench train`` command its results give, and is neither ranked nor compared nor drawn;
   its summary.csv row has an empty rank.
+- A run whose results are all ``not-applicable`` (a planner that does not apply to the suite,
+  say ``jps-plus`` on a 4-connected one) is listed the same way under "Does not apply to this
+  suite", with the reason and no train command.
 
 Statistics (see :mod:`gridbench.stats`): an entry's numbers are exactly what ``gridbench run``
 prints for the same results and seed (:func:`gridbench.stats.summarize`): success rate, accuracy
@@ -75,6 +80,15 @@ way, then by median planning time. Entries still together after planning time sh
 tie is judged against the best of its group, never passed on from entry to entry, so the ranking
 is one order without cycles; the paired comparisons say which differences are significant.
 
+Preparation: where a planner prepares each map before its queries (``Planner.prepare``), the
+ranking and summary.csv show ``prepare_s`` and ``index_bytes``: per map the median over the
+nodes that prepared it, then the median over the maps (failed preparations left out; empty for
+a planner that prepares nothing). An entry is *undominated* (★ in the ranking, ``undominated``
+in summary.csv) when no other entry of its section is at least as good on success, accuracy,
+median planning time, ``prepare_s``, ``index_bytes`` and ``train_time_s`` and better on one
+(a missing figure counts as 0; an undefined accuracy or time as the worst); per section a plot
+draws planning time against preparation time and index size with them highlighted.
+
 Training (learners): a run's training steps and wall time (stored with the run) are shown beside
 planning time ("training" column; ``train_steps``, ``train_time_s`` in summary.csv). Learners
 that train on each query's own map (tabular Q-learning) report ``train_steps`` and
@@ -98,7 +112,7 @@ from gridbench.leaderboard.csv import (
     write_frames,
 )
 from gridbench.leaderboard.html import html_table, render_html
-from gridbench.leaderboard.load import load
+from gridbench.leaderboard.load import load, load_preparations
 from gridbench.leaderboard.model import (
     COUNTERS,
     CRITERIA,
@@ -109,6 +123,9 @@ from gridbench.leaderboard.model import (
     Timing,
     Untrained,
     build,
+    dominates,
+    mark_undominated,
+    preparation_costs,
     provenance,
     rank,
 )
@@ -129,6 +146,7 @@ from gridbench.leaderboard.tables import (
     markdown_table,
     md_escape,
     nodes_table,
+    not_applicable_table,
     overview_table,
     provenance_table,
     ranking_table,
@@ -158,13 +176,18 @@ __all__ = [
     "generate",
     "html_table",
     "intervals_table",
+    "dominates",
     "load",
+    "load_preparations",
     "make_plots",
+    "mark_undominated",
     "markdown_table",
     "md_escape",
     "nodes_table",
+    "not_applicable_table",
     "overview_table",
     "plot_file",
+    "preparation_costs",
     "provenance",
     "provenance_table",
     "rank",
@@ -225,6 +248,14 @@ def generate(
     ``out`` that may not be written is refused before ``db`` is read."""
     check_output(out, force)
     runs, results, training = load(db)
-    board = build(runs, results, training, seed=seed, n_boot=n_boot, db_name=Path(db).name)
+    board = build(
+        runs,
+        results,
+        training,
+        seed=seed,
+        n_boot=n_boot,
+        db_name=Path(db).name,
+        preparations=load_preparations(db),
+    )
     write(board, out, force)
     return board

@@ -1,4 +1,8 @@
-"""The leaderboard's numbers as CSV frames and files: summary.csv (one row per run), comparisons.csv
+"""The leaderboard's numbers as CSV frames and files: summary.csv (one row per run: every statistic
+with its interval, ``prepare_s`` and ``index_bytes`` per map (:func:`.model.preparation_costs`,
+raw seconds and bytes, empty where the run prepares nothing) with ``prepared_maps`` and
+``prepare_failures``, and ``undominated``, True or False (:func:`.model.mark_undominated`), empty
+for runs that did not plan), comparisons.csv
 (one row per pair and metric; ``cross_node``: for time, the scenarios both timed on different
 nodes, left out), failures.csv (each failure reason of a run with its count) and
 results/<section>.csv (one row per run and scenario: the results behind every number, each with
@@ -30,8 +34,9 @@ def _estimate_columns(prefix: str, est: Estimate, scale: float = 1.0) -> dict[st
 
 
 def summary_frame(board: Leaderboard) -> pd.DataFrame:
-    """One row per run: every statistic with its interval; ``rank`` is empty for runs that are
-    not trained for their suite (they have no statistics either)."""
+    """One row per run: every statistic with its interval; ``rank`` and ``undominated`` are
+    empty for runs that are not trained for their suite or that it does not apply to (they have
+    no statistics either)."""
     rows = []
     for s in board.sections:
         for e in s.entries:
@@ -50,12 +55,19 @@ def summary_frame(board: Leaderboard) -> pd.DataFrame:
             row |= _estimate_columns("accuracy", e.accuracy)
             row |= _estimate_columns("time_median_s", e.time_median)
             row |= _estimate_columns("time_p95_s", e.time_p95)
+            row |= {
+                "prepare_s": e.prepare_s,
+                "index_bytes": e.index_bytes,
+                "prepared_maps": e.prepared_maps,
+                "prepare_failures": e.prepare_failures,
+            }
             row |= {"train_steps": e.train_steps, "train_time_s": e.train_time_s}
+            row["undominated"] = e.undominated
             for c, est in e.counters.items():
                 row |= _estimate_columns(_PER_QUERY.get(c, c), est)
             row["failures"] = json.dumps(e.failures, sort_keys=True)
             rows.append(row)
-        for u in s.untrained:
+        for u in [*s.untrained, *s.not_applicable]:
             rows.append(
                 {
                     "suite": s.suite,
@@ -69,13 +81,16 @@ def summary_frame(board: Leaderboard) -> pd.DataFrame:
                     "finished": bool(u.provenance["finished"]),
                     "train_steps": u.provenance["train_steps"],
                     "train_time_s": u.provenance["train_time_s"],
-                    "failures": json.dumps({"untrained": u.queries}),
+                    "undominated": None,
+                    "failures": json.dumps({u.status: u.queries}),
                 }
             )
     frame = pd.DataFrame(rows)
-    for column in ("rank", "train_steps"):
+    for column in ("rank", "train_steps", "prepared_maps", "prepare_failures"):
         if column in frame:
             frame[column] = frame[column].astype("Int64")  # empty, not NaN, where missing
+    if "undominated" in frame:
+        frame["undominated"] = frame["undominated"].astype("boolean")
     return frame
 
 
@@ -115,8 +130,9 @@ def results_frame(board: Leaderboard) -> pd.DataFrame:
 
 def failures_frame(results: pd.DataFrame, board: Leaderboard) -> pd.DataFrame:
     """Failure reasons counted per run: a reason repeated on thousands of rows, said once. Runs
-    that are not trained for their suite did not fail and are left out."""
-    untrained = {u.run_id for s in board.sections for u in s.untrained}
+    that are not trained for their suite, or that it does not apply to, did not fail and are
+    left out."""
+    untrained = {u.run_id for s in board.sections for u in [*s.untrained, *s.not_applicable]}
     failed = results[(results["success"] == 0) & ~results["run_id"].isin(untrained)]
     keys = ["suite", "suite_hash", "planner", "planner_config", "status", "reason"]
     counts = failed.groupby(keys, sort=True).size().reset_index(name="count")

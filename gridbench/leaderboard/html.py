@@ -18,6 +18,8 @@ from gridbench.leaderboard.tables import (
     METHODS_SUMMARY,
     NO_ENTRIES,
     NODES_NOTE,
+    NOT_APPLICABLE_HEADING,
+    NOT_APPLICABLE_NOTE,
     OVERVIEW_ALT,
     OVERVIEW_NOTE,
     SEARCH_NOTE,
@@ -28,9 +30,11 @@ from gridbench.leaderboard.tables import (
     intervals_table,
     moves_text,
     nodes_table,
+    not_applicable_table,
     overview_table,
     planners_text,
     provenance_table,
+    ranking_notes,
     ranking_table,
     scenarios_text,
     search_table,
@@ -161,6 +165,7 @@ def render_html(board: Leaderboard) -> str:
             parts += [
                 html_table(ranking_table(s), f"ranking-{k}"),
                 *([f'<p class="note timing">{h(note)}</p>'] if note else []),
+                *(f'<p class="note">{h(note)}</p>' for note in ranking_notes(s)),
                 f"<details><summary>{h(INTERVALS_SUMMARY)}</summary>",
                 html_table(intervals_table(s), f"intervals-{k}"),
                 "</details>",
@@ -172,6 +177,12 @@ def render_html(board: Leaderboard) -> str:
                 "<h3>Not trained for this suite</h3>",
                 f'<p class="note">{h(UNTRAINED_NOTE)}</p>',
                 html_table(untrained_table(s), f"untrained-{k}"),
+            ]
+        if s.not_applicable:
+            parts += [
+                f"<h3>{h(NOT_APPLICABLE_HEADING)}</h3>",
+                f'<p class="note">{h(NOT_APPLICABLE_NOTE)}</p>',
+                html_table(not_applicable_table(s), f"not-applicable-{k}"),
             ]
         if s.search is not None:
             note = SEARCH_NOTE.format(reference=s.search.reference)

@@ -1,5 +1,6 @@
-"""The leaderboard's input: runs, results and learning curves, read through :mod:`gridbench.store`
-(opened read-only) into pandas frames.
+"""The leaderboard's input: runs, results and learning curves (:func:`load`), and what preparing
+maps cost (:func:`load_preparations`), read through :mod:`gridbench.store` (opened read-only)
+into pandas frames.
 
 Each result comes with the node that timed it (``node``, ``cpu``, ``cores``, ``calibration_s``:
 :data:`gridbench.store.NODE_FIELDS`). A result stored without a node record (before the store
@@ -15,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from gridbench.errors import GridbenchError
-from gridbench.store import NODE_FIELDS, RESULT_FIELDS, Store
+from gridbench.store import NODE_FIELDS, PREPARATION_FIELDS, RESULT_FIELDS, Store
 
 #: The runs columns the leaderboard reads, with the value a database from before a column
 #: existed stands for (schema 1 has no identity, attempt or training record; databases from
@@ -60,6 +61,31 @@ def load(db: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | Non
         curves = store.training_curves()
     runs_frame = _runs(runs)
     return runs_frame, _with_nodes(_results(results), runs_frame), _curves(db, curves)
+
+
+def load_preparations(db: str | Path) -> pd.DataFrame:
+    """Every stored preparation (``Planner.prepare``), one row per (run, map, node) with
+    :data:`gridbench.store.PREPARATION_FIELDS` (``prepare_s`` and ``index_bytes`` as floats, NaN
+    where not recorded; ``status`` empty where it succeeded); no rows for a database from before
+    the table or whose planners prepare nothing."""
+    path = Path(db)
+    if not path.is_file():
+        raise GridbenchError(f"{db}: no such results database")
+    with Store(path, readonly=True) as store:
+        rows = store.preparations()
+    return preparations_frame(rows)
+
+
+def preparations_frame(rows: list[dict]) -> pd.DataFrame:
+    """``Store.preparations`` rows as the frame :func:`load_preparations` returns."""
+    frame = pd.DataFrame.from_records(rows, columns=list(PREPARATION_FIELDS))
+    for column in ("prepare_s", "index_bytes", "peak_bytes"):
+        frame[column] = pd.to_numeric(frame[column], errors="coerce").astype(float)
+    frame["status"] = frame["status"].fillna("").astype(str)
+    frame["reason"] = frame["reason"].fillna("").astype(str)
+    frame["map_id"] = frame["map_id"].astype(str)
+    frame["run_id"] = pd.to_numeric(frame["run_id"]).astype(int) if len(frame) else frame["run_id"]
+    return frame
 
 
 def _runs(rows: list[dict]) -> pd.DataFrame:

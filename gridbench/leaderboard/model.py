@@ -11,6 +11,17 @@ of two entries pairs the scenarios both were timed on *on one node* (each result
 logical CPUs) timed a section and how many scenario pairs crossed nodes. ``--executor ray``
 plans every planner's query for a scenario on one node, so a fresh sweep crosses none; results
 of separate sweeps on different machines do, and the tables flag their time columns.
+
+What an entry costs beside planning: its preparation (``Planner.prepare``, stored per run, map
+and node: :func:`.load.load_preparations`) as ``prepare_s`` and ``index_bytes``, each the median
+over the maps of each map's median over the nodes that prepared it, failed preparations left
+out (:func:`preparation_costs`; None where the run has no successful preparation), and its
+training record. :func:`mark_undominated` then marks the entries of a section that no other
+entry beats on every one of :data:`DOMINANCE` (GPPC's *undominated* entries).
+
+A run whose results are all ``untrained`` or all ``not-applicable`` (:data:`gridbench.stats.IDLE`)
+is listed apart (:class:`Untrained`; :attr:`Section.untrained` and
+:attr:`Section.not_applicable`), never ranked, compared, drawn or weighed for dominance.
 """
 
 from __future__ import annotations
@@ -18,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
@@ -64,10 +75,25 @@ class Entry:
     train_steps: int | None = None
     train_time_s: float | None = None
     rank: int = 0
+    #: Per-map preparation (:func:`preparation_costs`): the median over maps of each map's
+    #: median over its nodes, in seconds and bytes; None where the run prepared no map.
+    prepare_s: float | None = None
+    index_bytes: float | None = None
+    #: Maps with a successful preparation, and preparations (map, node) that failed.
+    prepared_maps: int = 0
+    prepare_failures: int = 0
+    #: No other entry of the section is at least as good on every one of :data:`DOMINANCE` and
+    #: better on one (:func:`mark_undominated`).
+    undominated: bool = True
 
     @property
     def complete(self) -> bool:
         return self.finished and self.queries >= self.expected
+
+    @property
+    def prepares(self) -> bool:
+        """The run prepared some map successfully (its preparation columns have values)."""
+        return self.prepare_s is not None or self.index_bytes is not None
 
     def queries_text(self) -> str:
         if self.complete:
@@ -80,16 +106,24 @@ class Entry:
 
 @dataclass
 class Untrained:
-    """A run of a learned planner that has no weights for the section's suite: every result is
-    ``untrained``. Listed apart from the ranking, with the command that trains it."""
+    """A run that did not plan on the section's suite: a learned planner with no weights for it
+    (every result ``untrained``; listed apart from the ranking, with the command that trains
+    it), or, with ``status`` ``not-applicable``, a planner that does not apply to it (listed
+    apart under its own heading, with the reason)."""
 
     run_id: int
     planner: str
     config: str
     label: str
     queries: int
-    command: str  # the results' reason: the ``gridbench train ...`` command
+    #: The results' reason: the ``gridbench train ...`` command, or why it does not apply.
+    command: str
     provenance: dict[str, Any]
+    status: str = stats.UNTRAINED
+
+    @property
+    def reason(self) -> str:
+        return self.command
 
 
 @dataclass
@@ -185,6 +219,8 @@ class Section:
     curves: pd.DataFrame | None = None
     plots: dict[str, bytes] = field(default_factory=dict)
     untrained: list[Untrained] = field(default_factory=list)
+    #: Runs of planners that do not apply to the suite (``not-applicable``), listed apart.
+    not_applicable: list[Untrained] = field(default_factory=list)
     #: The suite's movement model (``gridbench.moves``), stored with its runs.
     moves: str = "4"
     #: Expansions and path lengths against a reference search, where one ran on the suite.
@@ -212,9 +248,11 @@ def build(
     seed: int = 0,
     n_boot: int = stats.N_BOOT,
     db_name: str = "",
+    preparations: pd.DataFrame | None = None,
 ) -> Leaderboard:
     """Every section's entries, ranking and comparisons from :func:`load`'s frames (no plots
-    yet; see :func:`gridbench.leaderboard.write`)."""
+    yet; see :func:`gridbench.leaderboard.write`); ``preparations``
+    (:func:`.load.load_preparations`) gives the entries' preparation costs (none without it)."""
     counts = results.groupby("run_id").size()
     runs = runs[runs["run_id"].isin(counts.index)]
     if runs.empty:
@@ -223,6 +261,9 @@ def build(
     first_start = runs.groupby(["suite", "suite_hash"])["started"].min()
     order = sorted(first_start.index, key=lambda k: (k[0], first_start[k], k[1]))
     by_run = dict(tuple(results.groupby("run_id", sort=False)))
+    prepared: dict[int, pd.DataFrame] = {}
+    if preparations is not None and len(preparations):
+        prepared = {int(r): rows for r, rows in preparations.groupby("run_id", sort=False)}
     sections = []
     slugs: set[str] = set()
     for suite, suite_hash in order:
@@ -230,7 +271,9 @@ def build(
         section_runs = section_runs.sort_values(["planner", "planner_config", "run_id"])
         frames = {int(r): by_run[r] for r in section_runs["run_id"]}
         several = hashes_per_suite[suite] > 1
-        sections.append(_section(section_runs, frames, training, several, seed, n_boot, slugs))
+        sections.append(
+            _section(section_runs, frames, training, several, seed, n_boot, slugs, prepared)
+        )
     return Leaderboard(db_name, sections, seed, n_boot, runs, results)
 
 
@@ -241,7 +284,7 @@ def overview_order(board: Leaderboard) -> list[str]:
     for s in board.sections:
         for e in s.entries:
             position.setdefault(e.label, []).append(e.rank / len(s.entries))
-        for u in s.untrained:
+        for u in [*s.untrained, *s.not_applicable]:
             position.setdefault(u.label, [])
 
     def key(label: str) -> tuple:
@@ -371,6 +414,35 @@ def _is_untrained(rows: pd.DataFrame) -> bool:
     return bool((rows["status"] == stats.UNTRAINED).all())
 
 
+def _idle_status(rows: pd.DataFrame) -> str:
+    """``untrained`` or ``not-applicable`` where every result of a run is one of
+    :data:`gridbench.stats.IDLE` (``not-applicable`` only where all are), else ``""``."""
+    status = rows["status"]
+    if not status.isin(stats.IDLE).all():
+        return ""
+    return stats.NOT_APPLICABLE if (status == stats.NOT_APPLICABLE).all() else stats.UNTRAINED
+
+
+def preparation_costs(rows: pd.DataFrame | None) -> tuple[float | None, float | None, int, int]:
+    """``(prepare_s, index_bytes, maps, failures)`` of one run's preparations (rows of
+    :func:`.load.load_preparations`): each figure the median over maps of each map's median
+    over the nodes that prepared it, over successful preparations (``status`` empty) with the
+    figure recorded (None where there is none); ``maps`` the maps with a successful
+    preparation, ``failures`` the failed (map, node) preparations."""
+    if rows is None or rows.empty:
+        return None, None, 0, 0
+    ok = rows[rows["status"] == ""]
+    failures = len(rows) - len(ok)
+
+    def median(column: str) -> float | None:
+        values = ok[["map_id", column]].dropna()
+        if values.empty:
+            return None
+        return float(values.groupby("map_id")[column].median().median())
+
+    return median("prepare_s"), median("index_bytes"), int(ok["map_id"].nunique()), failures
+
+
 def _section(
     section_runs: pd.DataFrame,
     frames: dict[int, pd.DataFrame],
@@ -379,12 +451,14 @@ def _section(
     seed: int,
     n_boot: int,
     slugs: set[str],
+    prepared: dict[int, pd.DataFrame] | None = None,
 ) -> Section:
     first = section_runs.iloc[0]
     suite, suite_hash = str(first["suite"]), str(first["suite_hash"])
-    untrained_ids = {r for r, rows in frames.items() if _is_untrained(rows)}
-    ranked_runs = section_runs[~section_runs["run_id"].isin(untrained_ids)]
-    idle_runs = section_runs[section_runs["run_id"].isin(untrained_ids)]
+    prepared = prepared or {}
+    idle = {r: status for r, rows in frames.items() if (status := _idle_status(rows))}
+    ranked_runs = section_runs[~section_runs["run_id"].isin(idle)]
+    idle_runs = section_runs[section_runs["run_id"].isin(idle)]
     run_ids = [int(r) for r in ranked_runs["run_id"]]
     distinct = pd.concat(frames.values())["scenario_id"].nunique()
     labels = _labels(ranked_runs) | _labels(idle_runs)
@@ -395,6 +469,7 @@ def _section(
     for _, run in ranked_runs.iterrows():
         run_id, planner = int(run["run_id"]), str(run["planner"])
         summary = _summary(planner, frames[run_id], seed, n_boot)
+        prepare_s, index_bytes, maps, prepare_failures = preparation_costs(prepared.get(run_id))
         entries.append(
             Entry(
                 run_id=run_id,
@@ -413,9 +488,13 @@ def _section(
                 provenance=provenance(run),
                 train_steps=_optional(run["train_steps"], int),
                 train_time_s=_optional(run["train_time_s"], float),
+                prepare_s=prepare_s,
+                index_bytes=index_bytes,
+                prepared_maps=maps,
+                prepare_failures=prepare_failures,
             )
         )
-    untrained = [
+    listed = [
         Untrained(
             run_id=int(run["run_id"]),
             planner=str(run["planner"]),
@@ -424,10 +503,12 @@ def _section(
             queries=len(frames[int(run["run_id"])]),
             command=_command(frames[int(run["run_id"])]),
             provenance=provenance(run),
+            status=idle[int(run["run_id"])],
         )
         for _, run in idle_runs.iterrows()
     ]
     ranked = rank(entries)
+    mark_undominated(ranked)
     comparisons: list[Comparison] = []
     times: dict[str, np.ndarray] = {}
     timing = None
@@ -454,7 +535,8 @@ def _section(
         counters=shown,
         times=times,
         curves=_curves(ranked, training),
-        untrained=untrained,
+        untrained=[u for u in listed if u.status == stats.UNTRAINED],
+        not_applicable=[u for u in listed if u.status == stats.NOT_APPLICABLE],
         moves=str(first["moves"]),
         search=None if res is None else _search_efficiency(ranked, ranked_runs, res, seed, n_boot),
         timing=timing,
@@ -502,8 +584,15 @@ def _search_efficiency(
         )
         est = stats.search_efficiency_estimates(columns, defined, seed=seed, n_boot=n_boot)
         rows.append(
-            SearchRow(e.label, e.planner, int(defined.sum()), est["opt"], est["exp"],
-                      est["hmean"], est["ratio"])
+            SearchRow(
+                e.label,
+                e.planner,
+                int(defined.sum()),
+                est["opt"],
+                est["exp"],
+                est["hmean"],
+                est["ratio"],
+            )
         )
     if not rows:
         return None
@@ -627,6 +716,41 @@ def rank(entries: Sequence[Entry]) -> list[Entry]:
             e.rank = len(ranked) + 1
         ranked += group
     return ranked
+
+
+#: What dominance weighs (:func:`mark_undominated`): (name, how an entry gives it, higher is
+#: better). A missing preparation or training figure counts as 0; an undefined success,
+#: accuracy or planning time as the worst.
+DOMINANCE: tuple[tuple[str, Callable[[Entry], float], bool], ...] = (
+    ("success", lambda e: e.success.value, True),
+    ("accuracy", lambda e: e.accuracy.value, True),
+    ("time_median_s", lambda e: e.time_median.value, False),
+    ("prepare_s", lambda e: e.prepare_s or 0.0, False),
+    ("index_bytes", lambda e: e.index_bytes or 0.0, False),
+    ("train_time_s", lambda e: e.train_time_s or 0.0, False),
+)
+
+
+def dominance_costs(e: Entry) -> tuple[float, ...]:
+    """``e``'s figures of :data:`DOMINANCE` as costs (lower is better; undefined: ``inf``)."""
+    out = []
+    for _, value, higher in DOMINANCE:
+        v = float(value(e))
+        out.append(math.inf if math.isnan(v) else -v if higher else v)
+    return tuple(out)
+
+
+def dominates(a: Entry, b: Entry) -> bool:
+    """``a`` is at least as good as ``b`` on every one of :data:`DOMINANCE` and better on one."""
+    ca, cb = dominance_costs(a), dominance_costs(b)
+    return all(x <= y for x, y in zip(ca, cb, strict=True)) and ca != cb
+
+
+def mark_undominated(entries: Sequence[Entry]) -> None:
+    """Set ``undominated`` on each of ``entries`` (one section's ranked entries): True where no
+    other entry :func:`dominates` it. Point estimates, no intervals: GPPC's rule."""
+    for e in entries:
+        e.undominated = not any(dominates(o, e) for o in entries if o is not e)
 
 
 def best_on_success(entries: Sequence[Entry]) -> list[Entry]:

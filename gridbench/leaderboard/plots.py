@@ -1,6 +1,8 @@
 """The leaderboard's plots, as SVG bytes (matplotlib without pyplot: no global state, no
-display): per section, success and accuracy with their intervals, the ECDF of planning time, and
-learners' training curves where the database holds them. Untrained runs are not drawn."""
+display): per section, success and accuracy with their intervals, the ECDF of planning time,
+planning time against what preparing each map cost (where some entry prepares maps), and
+learners' training curves where the database holds them. Untrained runs (and runs that do not
+apply to the suite) are not drawn."""
 
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from gridbench.safe_text import printable
 #: Points per ECDF curve; longer curves are drawn through this many of their quantiles.
 ECDF_POINTS = 500
 
-PLOT_NAMES = ("intervals", "time-ecdf", "training")
+PLOT_NAMES = ("intervals", "time-ecdf", "preparation", "training")
 #: The overview plot of the whole board, relative to the output folder.
 OVERVIEW_PLOT = "plots/overview.svg"
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -106,6 +108,58 @@ def plot_time_ecdf(section: Section) -> bytes:
     return _svg(fig)
 
 
+def _symlog_axis(ax: Any, axis: str, values: list[float]) -> None:
+    """A log axis that also shows 0 (entries without the figure): symmetric log, linear below
+    the smallest positive value's decade."""
+    positive = [v for v in values if v > 0]
+    if not positive:
+        getattr(ax, f"set_{axis}lim")(-1.0, 1.0)
+        return
+    linthresh = 10.0 ** math.floor(math.log10(min(positive)))
+    getattr(ax, f"set_{axis}scale")("symlog", linthresh=linthresh, linscale=0.5)
+    getattr(ax, f"set_{axis}lim")(-0.2 * linthresh, max(positive) * 3)
+
+
+def plot_preparation(section: Section) -> bytes | None:
+    """Median planning time against preparation time per map and against index size per map
+    (both medians per map, :func:`.model.preparation_costs`; 0 for an entry that prepares
+    nothing, on a symmetric log axis), undominated entries highlighted and labelled; None where
+    no entry of the section prepares a map."""
+    entries = [e for e in section.entries if math.isfinite(e.time_median.value)]
+    if not any(e.prepares for e in entries):
+        return None
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 5), layout="constrained")
+    axes = fig.subplots(1, 2, sharey=True)
+    panels = (
+        (lambda e: e.prepare_s or 0.0, "preparation per map (s, median; 0: none)"),
+        (lambda e: e.index_bytes or 0.0, "index per map (bytes, median; 0: none)"),
+    )
+    times = [e.time_median.value * 1e3 for e in entries]
+    for ax, (value, xlabel) in zip(axes, panels, strict=True):
+        xs = [float(value(e)) for e in entries]
+        for e, x, t in zip(entries, xs, times, strict=True):
+            if e.undominated:
+                style = {"marker": "*", "markersize": 14, "color": "C3", "zorder": 3}
+                text = {"color": "black", "fontweight": "bold", "fontsize": "small"}
+            else:
+                style = {"marker": "o", "markersize": 6, "color": "0.6", "zorder": 2}
+                text = {"color": "0.45", "fontsize": "x-small"}
+            ax.plot([x], [t], linestyle="none", markeredgecolor="black", **style)
+            ax.annotate(_plain(e.label), (x, t), xytext=(6, 4), textcoords="offset points", **text)
+        _symlog_axis(ax, "x", xs)
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3, which="both")
+    positive = [t for t in times if t > 0]
+    if positive and len(positive) == len(times):
+        axes[0].set_yscale("log")
+    axes[0].margins(y=0.12)
+    axes[0].set_ylabel("median planning time (ms, log scale)")
+    fig.suptitle(_plain(f"{section.title}: planning time against preparation (★ undominated)"))
+    return _svg(fig)
+
+
 def plot_training(section: Section) -> bytes | None:
     """Learners' training curves (the ``training`` table), one panel per logged metric."""
     curves = section.curves
@@ -188,7 +242,10 @@ def make_plots(section: Section) -> dict[str, bytes]:
         return {}
     with _missing_glyphs_drawn_as_boxes():
         plots = {"intervals": plot_intervals(section), "time-ecdf": plot_time_ecdf(section)}
+        preparation = plot_preparation(section)
         training = plot_training(section)
+    if preparation is not None:
+        plots["preparation"] = preparation
     if training is not None:
         plots["training"] = training
     return plots

@@ -45,6 +45,29 @@ UNTRAINED_NOTE = (
     "recorded as untrained, not as failures, and they are not ranked or compared. The command "
     "beside each trains them."
 )
+NOT_APPLICABLE_HEADING = "Does not apply to this suite"
+NOT_APPLICABLE_NOTE = (
+    "These planners do not apply to this suite (its movement model or its kind of map), for the "
+    "reason beside each: their queries are recorded as not applicable, not as failures, and they "
+    "are not ranked or compared. Training would not change that."
+)
+#: The mark of an undominated entry in the ranking's "undominated" column.
+UNDOMINATED_MARK = "★"
+UNDOMINATED_NOTE = (
+    f"{UNDOMINATED_MARK} undominated: no other entry of this suite is at least as good on "
+    "success rate, accuracy, median planning time, preparation per map, index per map and "
+    "training time, and better on one of them (point estimates; higher success and accuracy "
+    "are better, lower times and sizes; a missing preparation, index or training figure counts "
+    "as 0, an undefined accuracy or planning time as the worst). summary.csv's undominated "
+    "column says the same."
+)
+PREPARATION_NOTE = (
+    "Preparation and index: what a planner's per-map prepare() cost before its queries (its "
+    "time, and the index size it reports), per map the median over the nodes that prepared it, "
+    "then the median over the suite's maps; failed preparations are left out (their queries "
+    "count as failures); empty where the planner prepares nothing. Planning time does not "
+    "include it."
+)
 
 
 @dataclass(frozen=True)
@@ -152,6 +175,37 @@ def training_text(steps: int | None, time_s: float | None) -> str:
     return ", ".join(parts) or "-"
 
 
+def duration_text(seconds: float | None) -> str:
+    """A duration to three significant figures in a readable unit: ``48.2 µs``, ``3.10 ms``,
+    ``12.0 s``, ``4.5 min``; ``-`` where there is none."""
+    if seconds is None or not math.isfinite(seconds):
+        return "-"
+    if seconds >= 3600:
+        return f"{figures(seconds / 3600)} h"
+    if seconds >= 60:
+        return f"{figures(seconds / 60)} min"
+    for scale, unit in ((1e-6, "µs"), (1e-3, "ms")):
+        text = figures(seconds / scale)
+        if float(text.replace(",", "")) < 1000:
+            return f"{text} {unit}"
+    return f"{figures(seconds)} s"
+
+
+def size_text(size: float | None) -> str:
+    """A size in bytes, readably (decimal units, two or three significant figures): ``512 B``,
+    ``77.0 kB``, ``3.3 MB``; ``-`` where there is none."""
+    if size is None or not math.isfinite(size):
+        return "-"
+    if size < 1000:
+        return f"{size:.0f} B"
+    for unit in ("kB", "MB", "GB", "TB", "PB"):
+        size /= 1000
+        text = f"{size:.2g}" if size < 10 else f"{size:.3g}"
+        if float(text) < 1000 or unit == "PB":
+            return f"{text} {unit}"
+    return f"{size:.3g} PB"  # not reached
+
+
 def _trained(e: Entry) -> bool:
     return e.train_steps is not None or e.train_time_s is not None
 
@@ -229,27 +283,59 @@ def timing_note(section: Section) -> str:
     )
 
 
+#: The ranking's preparation columns (:func:`shows_preparation`).
+PREPARATION_HEADERS = ("preparation / map", "index / map")
+UNDOMINATED_HEADER = "undominated"
+
+
+def shows_preparation(section: Section) -> bool:
+    """Whether the ranking has preparation columns: some entry prepared a map."""
+    return any(e.prepares for e in section.entries)
+
+
+def _preparation_cells(e: Entry) -> list[Cell]:
+    """An entry's preparation time and index size per map (``-`` where it has none)."""
+    return [
+        Cell(duration_text(e.prepare_s), e.prepare_s, escape=False),
+        Cell(size_text(e.index_bytes), e.index_bytes, escape=False),
+    ]
+
+
+def _undominated_cell(e: Entry) -> Cell:
+    if e.undominated:
+        return Cell(UNDOMINATED_MARK, 1.0, escape=False, best=True)
+    return Cell("", 0.0)
+
+
 def ranking_table(section: Section) -> Table:
     """The ranking of one section: one row per entry, each statistic to three significant
-    figures, only the columns that carry information (intervals: :func:`intervals_table`)."""
+    figures, only the columns that carry information (intervals: :func:`intervals_table`);
+    the costs beside planning time (preparation and index per map where some entry prepares,
+    training where some entry trained), then the undominated mark (:data:`UNDOMINATED_NOTE`)."""
     training = any(_trained(e) for e in section.entries)
+    preparation = shows_preparation(section)
     config, queries = _shows_config(section), _shows_queries(section)
     headers = ["rank", "planner"] + ["config"] * config + ["queries"] * queries
     headers += ["success", "accuracy", *_time_headers(section)]
-    headers += ["training"] * training
+    headers += list(PREPARATION_HEADERS) * preparation
+    headers += ["training"] * training + [UNDOMINATED_HEADER]
     headers += [COUNTERS[c] for c in section.counters] + ["failures"]
     numeric = [True, False] + [False] * config + [True] * queries + [True] * 4
-    numeric += [True] * training + [True] * len(section.counters) + [False]
+    numeric += [True] * (2 * preparation + training + 1)
+    numeric += [True] * len(section.counters) + [False]
     rows = []
     for e in section.entries:
         row = [Cell(str(e.rank), e.rank), *_name_cells(section, e)]
         row += [Cell(e.queries_text(), e.queries)] * queries
         row += [_value(e.success, fmt=rate), _value(e.accuracy, fmt=rate)]
         row += [_value(e.time_median, 1e3), _value(e.time_p95, 1e3)]
+        if preparation:
+            row += _preparation_cells(e)
         if training:
             # Sorted by training time, or steps where a run logged no time.
             value = e.train_time_s if e.train_time_s is not None else e.train_steps
             row.append(Cell(training_text(e.train_steps, e.train_time_s), value, escape=False))
+        row.append(_undominated_cell(e))
         row += [_counter(e.counters[c]) for c in section.counters]
         failures = ", ".join(f"{k}: {v}" for k, v in e.failures.items()) or "-"
         rows.append([*row, Cell(failures)])
@@ -281,12 +367,14 @@ def intervals_table(section: Section) -> Table:
 OVERVIEW_NOTE = (
     "Each cell: success rate · median planning time of the planner on that suite (intervals, "
     "accuracy and the rest in the suite's section); bold: ranked first there; —: not trained "
-    "for that suite; blank: not run there; †: the suite's planners were not all timed on the "
-    "same nodes (see its section). Rows in order of mean rank (rank ÷ planners ranked, over "
-    "the suites a planner is ranked on)."
+    "for that suite; ∅: does not apply to that suite; blank: not run there; †: the suite's "
+    "planners were not all timed on the same nodes (see its section). Rows in order of mean "
+    "rank (rank ÷ planners ranked, over the suites a planner is ranked on)."
 )
 #: What stands in the overview for a learned planner that is not trained for the suite.
 UNTRAINED_CELL = "—"
+#: What stands in the overview for a planner that does not apply to the suite.
+NOT_APPLICABLE_CELL = "∅"
 
 
 def overview_table(board: Leaderboard) -> Table:
@@ -304,6 +392,8 @@ def overview_table(board: Leaderboard) -> Table:
                 row.append(Cell(text, entry.success.value, escape=False, best=entry.rank == 1))
             elif any(u.label == label for u in s.untrained):
                 row.append(Cell(UNTRAINED_CELL, None, escape=False))
+            elif any(u.label == label for u in s.not_applicable):
+                row.append(Cell(NOT_APPLICABLE_CELL, None, escape=False))
             else:
                 row.append(Cell("", None))
         rows.append(row)
@@ -397,6 +487,16 @@ def untrained_table(section: Section) -> Table:
     return Table(headers, [False, False, True, False], rows, "untrained")
 
 
+def not_applicable_table(section: Section) -> Table:
+    """The runs of a section whose planner does not apply to its suite, with the reason."""
+    rows = [
+        [Cell(u.planner), Cell(u.config), Cell(str(u.queries), u.queries), Cell(u.reason or "-")]
+        for u in section.not_applicable
+    ]
+    headers = ["planner", "config", "queries", "why it does not apply"]
+    return Table(headers, [False, False, True, False], rows, "not-applicable")
+
+
 def _effect(c: Comparison) -> Cell:
     e = c.effect
     if e.n == 0 or math.isnan(e.value):
@@ -457,11 +557,12 @@ def _markdown_comparisons(section: Section) -> tuple[list[Comparison], str]:
 
 
 def provenance_table(section: Section) -> Table:
-    """Where each run of the section comes from (ranked entries, then untrained runs)."""
+    """Where each run of the section comes from (ranked entries, then untrained runs, then
+    those that do not apply)."""
     headers = ["planner", "run", "seed", "commit", "versions", "machine", "started", "finished"]
     rows = []
     for label, p in [(e.label, e.provenance) for e in section.entries] + [
-        (u.label, u.provenance) for u in section.untrained
+        (u.label, u.provenance) for u in [*section.untrained, *section.not_applicable]
     ]:
         versions = ", ".join(f"{k} {v}" for k, v in sorted(p["versions"].items()))
         m = p["machine"]
@@ -523,9 +624,18 @@ def moves_text(s: Section) -> str:
 
 
 def planners_text(s: Section) -> str:
-    if s.untrained:
-        return f"{len(s.entries)} planners ranked, {len(s.untrained)} not trained for this suite"
+    if s.untrained or s.not_applicable:
+        parts = [f"{len(s.entries)} planners ranked"]
+        parts += [f"{len(s.untrained)} not trained for this suite"] * bool(s.untrained)
+        parts += [f"{len(s.not_applicable)} not applicable to it"] * bool(s.not_applicable)
+        return ", ".join(parts)
     return f"{len(s.entries)} planners"
+
+
+def ranking_notes(s: Section) -> list[str]:
+    """The notes under a section's ranking table: the undominated rule, and what the
+    preparation columns hold where the table has them."""
+    return [UNDOMINATED_NOTE] + [PREPARATION_NOTE] * shows_preparation(s)
 
 
 NO_ENTRIES = "No trained planner has results on this suite yet."
@@ -598,12 +708,17 @@ def render_markdown(board: Leaderboard) -> str:
             lines += [markdown_table(ranking_table(s)), ""]
             note = timing_note(s)
             lines += [md_escape(note), ""] if note else []
+            for note in ranking_notes(s):
+                lines += [md_escape(note), ""]
             lines += _markdown_details(INTERVALS_SUMMARY, [markdown_table(intervals_table(s))])
         else:
             lines += [NO_ENTRIES, ""]
         if s.untrained:
             lines += ["### Not trained for this suite", "", UNTRAINED_NOTE, ""]
             lines += [markdown_table(untrained_table(s)), ""]
+        if s.not_applicable:
+            lines += [f"### {NOT_APPLICABLE_HEADING}", "", NOT_APPLICABLE_NOTE, ""]
+            lines += [markdown_table(not_applicable_table(s)), ""]
         if s.search is not None:
             note = SEARCH_NOTE.format(reference=f"`{md_escape(s.search.reference)}`")
             lines += ["### Search efficiency", "", note, ""]
