@@ -15,10 +15,9 @@ least 1 / (2F), far more than the rounding error of a few ulp(F) for every F bel
 million steps, beyond any path on a benchmark map). So every comparison (open list, improvement,
 tie on f) is the exact comparison of the real costs.
 
-Both searches keep every piece of state in arrays allocated inside one call, so ``plan()`` is
-re-entrant and thread-safe (the compiled kernels release the GIL). ``expansions`` counts nodes
-taken off the open list (A*, Dijkstra) or queue (BFS) whose neighbours were generated; the goal
-itself is not expanded, so ``start == goal`` costs zero expansions.
+``expansions`` counts nodes taken off the open list (A*, Dijkstra) or queue (BFS) whose
+neighbours were generated; the goal itself is not expanded, so ``start == goal`` costs zero
+expansions.
 
 A* under ``octile`` is jump point search (Harabor & Grastien 2011, without corner cutting), with
 the two improvements of Harabor & Grastien 2014 that need no preprocessing: straight runs scan
@@ -28,16 +27,38 @@ points enter its open list, so its ``expansions`` count the jump points taken of
 included, the goal not), and its path is expanded back into unit steps. It finds an optimal path
 like plain A*, expanding far fewer nodes; its open list is a radix heap on exact f, where ties
 on f go to the entry pushed last. Dijkstra (``bfs`` under ``octile``) stays a cell-by-cell
-search. Every per-map structure (the bit lines) is built inside the call, and timed with it.
+search.
+
+Per-map work is done once, in ``prepare(grid, moves)`` (the contract's optional per-map step, timed
+apart from ``plan()``): a copy of the grid (and, for jump points, its bit lines and their stop
+words), every per-cell array of the search (g, parent, closed state), the open list's storage, a
+buffer for the path, and, on maps of at most ``_CELL_TABLE_CELLS`` cells, the cells as (row, col)
+tuples, from which a path's list is picked. Each movement model's state is one int64 array
+(``_pack``: a header, then its segments), so a kernel call unboxes one array, and the kernel reads
+its segments through unowned views of it (``_part``). ``plan()`` reuses it without clearing
+anything: each search takes a new search id, and a cell's g, parent and closed state are valid only
+where its uint32 stamp holds a mark of the current id (ids start again from 1, after one clearing
+of the stamps, when they would overflow); the open-list heads that outlive a search are reset from
+the range it used. So a query costs what its search touches, not the size of the map. ``plan()`` on
+a problem whose grid is not the object prepared last (``is``), or under another model, prepares
+that grid first (the grid must not be changed in place between queries: the same object is the same
+map). The prepared state is kept per thread (``threading.local``), so concurrent ``plan()`` calls
+from several threads stay correct (the compiled kernels release the GIL), each thread preparing its
+own copy.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
+from operator import itemgetter
 
 import numba
 import numpy as np
+from numba.core import cgutils
 from numba.cpython.unsafe.numbers import leading_zeros, trailing_zeros
+from numba.extending import intrinsic
 
 from gridbench import moves as movement
 from gridbench.api import Budget, PlanResult, Problem, parse_config
@@ -57,6 +78,22 @@ _NO_LIMIT = np.iinfo(np.int64).max
 # non-negative; the casts took 10-18% off the searches' times on 128x128 maps.
 _u = np.uint64
 
+# A map's state (``_pack``): one int64 array, a header, then its segments. The header holds the
+# current search id, the grid's height and width, the open list's capacity (in entries), two
+# words of the model's own, the number of segments (the last is the path), then per segment its
+# offset in int64 words and its length in elements of its dtype. One array argument instead of
+# a dozen makes a kernel call about 0.7 us cheaper (numba unboxes each array argument).
+_SID, _HEIGHT, _WIDTH, _CAPACITY, _EXTRA, _EXTRA2, _COUNT = range(7)
+_SEGMENTS = 8
+_MAX_STAMP = np.iinfo(np.uint32).max
+# What a kernel returns as the path's length instead of one: the open list was short of room
+# (the caller grows it and searches again), start or goal outside the grid.
+_SHORT = -1
+_OUTSIDE = -2
+# Maps up to this many cells keep their cells as (row, col) tuples (64 bytes a cell), from which
+# a path's list is picked: 1.6x faster than building its tuples per query.
+_CELL_TABLE_CELLS = 1 << 18
+
 
 @dataclass(frozen=True)
 class SearchConfig:
@@ -71,6 +108,86 @@ class SearchConfig:
                 f"config key 'max_expansions' must be a non-negative integer or null, "
                 f"got {self.max_expansions!r}"
             )
+
+
+def _pack(height: int, width: int, segments: list[tuple[int, type]]) -> np.ndarray:
+    """A zeroed state for a ``height`` x ``width`` grid with room for ``segments`` (each a count
+    and a numpy dtype), each starting on an int64 word; ``_view`` reads one back."""
+    at = _SEGMENTS + 2 * len(segments)
+    words = [(count * np.dtype(dtype).itemsize + 7) >> 3 for count, dtype in segments]
+    mem = np.zeros(at + sum(words), dtype=np.int64)
+    mem[_HEIGHT] = height
+    mem[_WIDTH] = width
+    mem[_COUNT] = len(segments)
+    for i, ((count, _), size) in enumerate(zip(segments, words, strict=True)):
+        mem[_SEGMENTS + 2 * i] = at
+        mem[_SEGMENTS + 2 * i + 1] = count
+        at += size
+    return mem
+
+
+def _view(mem: np.ndarray, i: int, dtype: type) -> np.ndarray:
+    """Segment ``i`` of the state ``mem`` as an array of ``dtype`` (Python side)."""
+    at = int(mem[_SEGMENTS + 2 * i]) * (8 // np.dtype(dtype).itemsize)
+    return mem.view(dtype)[at : at + int(mem[_SEGMENTS + 2 * i + 1])]
+
+
+@intrinsic
+def _unowned(typingctx, array):  # noqa: ANN001, ANN202 (numba's intrinsic signature)
+    """``array`` without its reference: the same data, shape and strides, and no meminfo, so
+    numba's reference counting skips it (an atomic increment and decrement per array and exit
+    otherwise, about 8 ns each). Only for views of a kernel's argument, which outlives them."""
+
+    def codegen(context, builder, signature, args):  # noqa: ANN001, ANN202
+        source = context.make_array(array)(context, builder, args[0])
+        view = context.make_array(array)(context, builder)
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        view.nitems = source.nitems
+        view.itemsize = source.itemsize
+        view.data = source.data
+        view.shape = source.shape
+        view.strides = source.strides
+        return view._getvalue()
+
+    return array(array), codegen
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _as(mem: np.ndarray, dtype: type) -> np.ndarray:
+    """The whole state ``mem`` as an array of ``dtype``, unowned (see ``_part``)."""
+    return _unowned(mem.view(dtype))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _part(base: np.ndarray, mem: np.ndarray, i: int) -> np.ndarray:
+    """Segment ``i`` of the state ``mem``, read through ``base``: ``mem`` itself or the whole of
+    it as another dtype (``_as``). A kernel makes one view per dtype and slices them, unowned:
+    in numba a view (``.view``, ``.reshape``) costs about 20-50 ns, a slice a few, and each
+    owned array an atomic reference count at every exit."""
+    at = mem[_u(_SEGMENTS + 2 * i)] * (8 // base.itemsize)
+    return _unowned(base[at : at + mem[_u(_SEGMENTS + 2 * i + 1)]])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _outside(mem: np.ndarray, sr: int, sc: int, gr: int, gc: int) -> bool:
+    """Whether start (sr, sc) or goal (gr, gc) lies outside the state's grid."""
+    height = mem[_HEIGHT]
+    width = mem[_WIDTH]
+    return not (0 <= sr < height and 0 <= sc < width and 0 <= gr < height and 0 <= gc < width)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _new_search(mem: np.ndarray, stamp: np.ndarray, marks: int) -> int:
+    """The id of a new search that stamps cells with ``marks`` values (mark m of search s is
+    s * marks + m); when the largest would not fit a uint32, the stamps are cleared once and ids
+    start again from 1, so no stamp left by an earlier search equals a mark of this one."""
+    sid = mem[_SID] + 1
+    if sid * marks + marks - 1 > _MAX_STAMP:
+        stamp[:] = 0
+        sid = 1
+    mem[_SID] = sid
+    return sid
 
 
 @numba.njit(cache=True, nogil=True)
@@ -114,54 +231,79 @@ def _heap_pop(keys: np.ndarray, cells: np.ndarray, size: int) -> tuple[int, int]
 
 
 @numba.njit(cache=True, nogil=True)
-def _trace(parent: np.ndarray, width: int, goal: int, length: int) -> np.ndarray:
-    """The ``length`` cells ending at ``goal``, following ``parent``, as a (length, 2) array."""
-    path = np.empty((length, 2), dtype=np.int64)
+def _trace(parent: np.ndarray, path: np.ndarray, goal: int, length: int) -> int:
+    """Write the ``length`` cells ending at ``goal``, following ``parent``, into ``path`` (flat
+    indices, start first); ``length``."""
     cell = goal
     for i in range(length - 1, -1, -1):
-        r = cell // width
-        path[_u(i), 0] = r
-        path[_u(i), 1] = cell - r * width
+        path[_u(i)] = cell
         cell = parent[_u(cell)]
-    return path
+    return length
+
+
+def _state_4(grid: np.ndarray, heap: int) -> np.ndarray:
+    """The state of ``_astar`` (``heap`` > 0: heap slots per cell) or ``_bfs_path`` (``heap``
+    = 0: a queue instead): the grid, stamps, g (distance), parent, open list, path."""
+    n = grid.size
+    segments = [(n, np.uint8), (n, np.uint32), (n, np.int32), (n, np.int32)]
+    if heap:
+        # Lazy deletion: a node is pushed again when its g improves. Every push comes from
+        # expanding one of its neighbours, and each node is expanded once, so heap * n + 1 slots
+        # suffice (heap: the neighbours a cell has).
+        segments += [(heap * n + 1, np.int64), (heap * n + 1, np.int32)]
+    else:
+        segments += [(n, np.int32), (0, np.int32)]
+    mem = _pack(*grid.shape, [*segments, (n, np.int64)])
+    _view(mem, 0, np.uint8)[:n] = grid.ravel()
+    return mem
 
 
 @numba.njit(cache=True, nogil=True)
 def _astar(
-    blocked: np.ndarray, start: int, goal: int, max_expansions: int
-) -> tuple[np.ndarray, int]:
-    """A* from flat index ``start`` to ``goal``; (path as (k, 2) rows/cols or empty, expansions)."""
-    height, width = blocked.shape
-    n = height * width
-    flat = blocked.ravel()
-    g = np.full(n, -1, dtype=np.int32)
-    parent = np.empty(n, dtype=np.int32)
-    closed = np.zeros(n, dtype=np.bool_)
-    # Lazy deletion: a node is pushed again when its g improves. Every push comes from expanding
-    # one of its at most four neighbours, and each node is expanded once, so 4n + 1 slots suffice.
-    keys = np.empty(4 * n + 1, dtype=np.int64)
-    cells = np.empty(4 * n + 1, dtype=np.int32)
-    # key = f * scale - g with scale > any g: orders by f, then by larger g.
-    scale = n + 1
-    goal_r = goal // width
-    goal_c = goal - goal_r * width
+    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+) -> tuple[int, int]:
+    """A* from (sr, sc) to (gr, gc) on the state ``mem`` (``_state_4``); (length of the path
+    written into its path segment, 0 if none or ``_OUTSIDE``; expansions)."""
+    if _outside(mem, sr, sc, gr, gc):
+        return _OUTSIDE, 0
+    height = mem[_HEIGHT]
+    width = mem[_WIDTH]
+    # The state as each dtype its segments have (see _part).
+    u8 = _as(mem, np.uint8)
+    u32 = _as(mem, np.uint32)
+    i32 = _as(mem, np.int32)
+    flat = _part(u8, mem, 0)
+    stamp = _part(u32, mem, 1)
+    g = _part(i32, mem, 2)
+    parent = _part(i32, mem, 3)
+    keys = _part(mem, mem, 4)
+    cells = _part(i32, mem, 5)
+    path = _part(mem, mem, 6)
+    start = sr * width + sc
+    goal = gr * width + gc
     expansions = 0
     if flat[_u(start)] or flat[_u(goal)]:
-        return np.empty((0, 2), dtype=np.int64), expansions
-    start_r = start // width
-    h0 = abs(start_r - goal_r) + abs(start - start_r * width - goal_c)
+        return 0, expansions
+    # A cell's g and parent are this search's where its stamp is `seen` or `shut` (closed).
+    sid = _new_search(mem, stamp, 2)
+    seen = 2 * sid
+    shut = seen + 1
+    # key = f * scale - g with scale > any g: orders by f, then by larger g.
+    scale = height * width + 1
+    h0 = abs(sr - gr) + abs(sc - gc)
+    stamp[_u(start)] = seen
     g[_u(start)] = 0
     parent[_u(start)] = start
     size = _heap_push(keys, cells, 0, h0 * scale, start)
     while size > 0:
         cell, size = _heap_pop(keys, cells, size)
-        if closed[_u(cell)]:
+        if stamp[_u(cell)] == shut:
             continue
         if cell == goal:
-            return _trace(parent, width, goal, g[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, g[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
-        closed[_u(cell)] = True
+        stamp[_u(cell)] = shut
         expansions += 1
         g_next = g[_u(cell)] + 1
         r = cell // width
@@ -172,30 +314,47 @@ def _astar(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if flat[_u(nb)] or closed[_u(nb)]:
+            if flat[_u(nb)]:
                 continue
-            if g[_u(nb)] < 0 or g_next < g[_u(nb)]:
+            mark = stamp[_u(nb)]
+            if mark == shut:
+                continue
+            if mark != seen or g_next < g[_u(nb)]:
+                stamp[_u(nb)] = seen
                 g[_u(nb)] = g_next
                 parent[_u(nb)] = cell
-                f = g_next + abs(nr - goal_r) + abs(nc - goal_c)
+                f = g_next + abs(nr - gr) + abs(nc - gc)
                 size = _heap_push(keys, cells, size, f * scale - g_next, nb)
-    return np.empty((0, 2), dtype=np.int64), expansions
+    return 0, expansions
 
 
 @numba.njit(cache=True, nogil=True)
 def _bfs_path(
-    blocked: np.ndarray, start: int, goal: int, max_expansions: int
-) -> tuple[np.ndarray, int]:
-    """Breadth-first search from ``start`` to ``goal``; same return value as ``_astar``."""
-    height, width = blocked.shape
-    n = height * width
-    flat = blocked.ravel()
-    dist = np.full(n, -1, dtype=np.int32)
-    parent = np.empty(n, dtype=np.int32)
-    queue = np.empty(n, dtype=np.int32)
+    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+) -> tuple[int, int]:
+    """Breadth-first search on the state ``mem`` (``_state_4`` with a queue); same return
+    value as ``_astar``."""
+    if _outside(mem, sr, sc, gr, gc):
+        return _OUTSIDE, 0
+    height = mem[_HEIGHT]
+    width = mem[_WIDTH]
+    # The state as each dtype its segments have (see _part).
+    u8 = _as(mem, np.uint8)
+    u32 = _as(mem, np.uint32)
+    i32 = _as(mem, np.int32)
+    flat = _part(u8, mem, 0)
+    stamp = _part(u32, mem, 1)
+    dist = _part(i32, mem, 2)
+    parent = _part(i32, mem, 3)
+    queue = _part(i32, mem, 4)
+    path = _part(mem, mem, 6)
+    start = sr * width + sc
+    goal = gr * width + gc
     expansions = 0
     if flat[_u(start)] or flat[_u(goal)]:
-        return np.empty((0, 2), dtype=np.int64), expansions
+        return 0, expansions
+    seen = _new_search(mem, stamp, 1)  # a cell's dist and parent are valid where stamped
+    stamp[_u(start)] = seen
     dist[_u(start)] = 0
     parent[_u(start)] = start
     queue[0] = start
@@ -205,7 +364,7 @@ def _bfs_path(
         cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, width, goal, dist[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, dist[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
@@ -218,12 +377,13 @@ def _bfs_path(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if dist[_u(nb)] < 0 and not flat[_u(nb)]:
+            if stamp[_u(nb)] != seen and not flat[_u(nb)]:
+                stamp[_u(nb)] = seen
                 dist[_u(nb)] = d
                 parent[_u(nb)] = cell
                 queue[_u(tail)] = nb
                 tail += 1
-    return np.empty((0, 2), dtype=np.int64), expansions
+    return 0, expansions
 
 
 @numba.njit(cache=True, nogil=True)
@@ -283,73 +443,118 @@ def _heap2_pop(keys: np.ndarray, ties: np.ndarray, cells: np.ndarray, size: int)
     return top, size
 
 
+def _state_moore(grid: np.ndarray) -> np.ndarray:
+    """The state of ``_astar_moore``: the grid, stamps, g, parent, the bucket queue's stack
+    heads (3 levels x max(height, width) values of h, all empty), its entries, its level sizes
+    and smallest h, the path."""
+    n = grid.size
+    side = max(grid.shape)
+    # At most eight pushes per expansion plus the start: 8n + 1 entries suffice (see _astar).
+    mem = _pack(
+        *grid.shape,
+        [
+            (n, np.uint8),
+            (n, np.uint32),
+            (n, np.int32),
+            (n, np.int32),
+            (3 * side, np.int32),
+            (8 * n + 1, np.int32),
+            (8 * n + 1, np.int32),
+            (6, np.int64),
+            (n, np.int64),
+        ],
+    )
+    _view(mem, 0, np.uint8)[:n] = grid.ravel()
+    _view(mem, 4, np.int32)[:] = -1
+    return mem
+
+
 @numba.njit(cache=True, nogil=True)
 def _astar_moore(
-    blocked: np.ndarray, start: int, goal: int, max_expansions: int
-) -> tuple[np.ndarray, int]:
-    """A* under ``moore`` (eight unit steps, corners may be cut) with the Chebyshev heuristic;
-    same return value as ``_astar``.
+    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+) -> tuple[int, int]:
+    """A* under ``moore`` (eight unit steps, corners may be cut) with the Chebyshev heuristic,
+    on the state ``mem`` (``_state_moore``); same return value as ``_astar``.
 
     The open list is a bucket queue, exact and O(1) per operation. A step costs 1 and changes
     the Chebyshev distance by at most 1, so f rises by 0, 1 or 2 along it: every entry's f lies
     in [F, F + 2], F being the f of the node under expansion, and three f-levels (f mod 3)
     suffice. Each level holds one LIFO stack per h, popped smallest h first: ties on f go to the
-    larger g = f - h.
+    larger g = f - h. The stacks left non-empty when the search stops are emptied from the range
+    of h it pushed, which is at most its expansions + 2 wide (the h of neighbours differ by at
+    most 1).
     """
-    height, width = blocked.shape
-    n = height * width
-    flat = blocked.ravel()
-    g = np.full(n, -1, dtype=np.int32)
-    parent = np.empty(n, dtype=np.int32)
-    closed = np.zeros(n, dtype=np.bool_)
+    if _outside(mem, sr, sc, gr, gc):
+        return _OUTSIDE, 0
+    height = mem[_HEIGHT]
+    width = mem[_WIDTH]
+    # The state as each dtype its segments have (see _part).
+    u8 = _as(mem, np.uint8)
+    u32 = _as(mem, np.uint32)
+    i32 = _as(mem, np.int32)
+    flat = _part(u8, mem, 0)
+    stamp = _part(u32, mem, 1)
+    g = _part(i32, mem, 2)
+    parent = _part(i32, mem, 3)
     side = max(height, width)  # every h is below it
-    head = np.full((3, side), -1, dtype=np.int32)  # top entry of each (level, h) stack
-    level_size = np.zeros(3, dtype=np.int64)
-    level_min_h = np.full(3, side, dtype=np.int64)  # no stack of the level below it is non-empty
-    # The entries: a cell and the entry below it on its stack; popped entries are reused. As in
-    # _astar, at most eight pushes per expansion plus the start: 8n + 1 entries suffice.
-    entry_cell = np.empty(8 * n + 1, dtype=np.int32)
-    entry_next = np.empty(8 * n + 1, dtype=np.int32)
-    free = -1
-    used = 1
-    goal_r = goal // width
-    goal_c = goal - goal_r * width
+    head = _part(i32, mem, 4)  # top entry of stack (level, h), at level * side + h
+    entry_cell = _part(i32, mem, 5)
+    entry_next = _part(i32, mem, 6)
+    levels = _part(mem, mem, 7)
+    level_size = levels[0:3]
+    level_min_h = levels[3:6]  # no stack of the level below it is non-empty
+    path = _part(mem, mem, 8)
+    start = sr * width + sc
+    goal = gr * width + gc
     expansions = 0
     if flat[_u(start)] or flat[_u(goal)]:
-        return np.empty((0, 2), dtype=np.int64), expansions
-    start_r = start // width
-    f_now = max(abs(start_r - goal_r), abs(start - start_r * width - goal_c))
+        return 0, expansions
+    sid = _new_search(mem, stamp, 2)
+    seen = 2 * sid
+    shut = seen + 1
+    for level in range(3):
+        level_size[_u(level)] = 0
+        level_min_h[_u(level)] = side
+    # The entries: a cell and the entry below it on its stack; popped entries are reused.
+    free = -1
+    used = 1
+    f_now = max(abs(sr - gr), abs(sc - gc))
+    h_low = f_now  # the range of h pushed
+    h_high = f_now
+    stamp[_u(start)] = seen
     g[_u(start)] = 0
     parent[_u(start)] = start
     entry_cell[0] = start
     entry_next[0] = -1
-    head[_u(f_now % 3), _u(f_now)] = 0
+    head[_u((f_now % 3) * side + f_now)] = 0
     level_size[_u(f_now % 3)] = 1
     level_min_h[_u(f_now % 3)] = f_now
     total = 1
+    length = 0
     while total > 0:
         level = f_now % 3
         while level_size[_u(level)] == 0:
             f_now += 1
             level = f_now % 3
         h = level_min_h[_u(level)]
-        while head[_u(level), _u(h)] < 0:
+        while head[_u(level * side + h)] < 0:
             h += 1
-        entry = head[_u(level), _u(h)]
-        head[_u(level), _u(h)] = entry_next[_u(entry)]
+        entry = head[_u(level * side + h)]
+        head[_u(level * side + h)] = entry_next[_u(entry)]
         level_size[_u(level)] -= 1
         level_min_h[_u(level)] = h if level_size[_u(level)] else side
         total -= 1
         cell = entry_cell[_u(entry)]
         entry_next[_u(entry)] = free
         free = entry
-        if closed[_u(cell)]:
+        if stamp[_u(cell)] == shut:
             continue
         if cell == goal:
-            return _trace(parent, width, goal, g[_u(goal)] + 1), expansions
+            length = _trace(parent, path, goal, g[_u(goal)] + 1)
+            break
         if expansions >= max_expansions:
             break
-        closed[_u(cell)] = True
+        stamp[_u(cell)] = shut
         expansions += 1
         g_next = g[_u(cell)] + 1
         r = cell // width
@@ -360,12 +565,18 @@ def _astar_moore(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if flat[_u(nb)] or closed[_u(nb)]:
+            if flat[_u(nb)]:
                 continue
-            if g[_u(nb)] < 0 or g_next < g[_u(nb)]:
+            mark = stamp[_u(nb)]
+            if mark == shut:
+                continue
+            if mark != seen or g_next < g[_u(nb)]:
+                stamp[_u(nb)] = seen
                 g[_u(nb)] = g_next
                 parent[_u(nb)] = cell
-                h = max(abs(nr - goal_r), abs(nc - goal_c))
+                h = max(abs(nr - gr), abs(nc - gc))
+                h_low = min(h_low, h)
+                h_high = max(h_high, h)
                 level = (g_next + h) % 3
                 if free >= 0:
                     entry = free
@@ -374,29 +585,46 @@ def _astar_moore(
                     entry = used
                     used += 1
                 entry_cell[_u(entry)] = nb
-                entry_next[_u(entry)] = head[_u(level), _u(h)]
-                head[_u(level), _u(h)] = entry
+                entry_next[_u(entry)] = head[_u(level * side + h)]
+                head[_u(level * side + h)] = entry
                 level_size[_u(level)] += 1
                 if h < level_min_h[_u(level)]:
                     level_min_h[_u(level)] = h
                 total += 1
-    return np.empty((0, 2), dtype=np.int64), expansions
+    if total > 0:
+        for level in range(3):
+            for h in range(h_low, h_high + 1):
+                head[_u(level * side + h)] = -1
+    return length, expansions
 
 
 @numba.njit(cache=True, nogil=True)
 def _bfs_moore(
-    blocked: np.ndarray, start: int, goal: int, max_expansions: int
-) -> tuple[np.ndarray, int]:
-    """Breadth-first search under ``moore``; same return value as ``_astar``."""
-    height, width = blocked.shape
-    n = height * width
-    flat = blocked.ravel()
-    dist = np.full(n, -1, dtype=np.int32)
-    parent = np.empty(n, dtype=np.int32)
-    queue = np.empty(n, dtype=np.int32)
+    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+) -> tuple[int, int]:
+    """Breadth-first search under ``moore`` on the state ``mem`` (``_state_4`` with a queue);
+    same return value as ``_astar``."""
+    if _outside(mem, sr, sc, gr, gc):
+        return _OUTSIDE, 0
+    height = mem[_HEIGHT]
+    width = mem[_WIDTH]
+    # The state as each dtype its segments have (see _part).
+    u8 = _as(mem, np.uint8)
+    u32 = _as(mem, np.uint32)
+    i32 = _as(mem, np.int32)
+    flat = _part(u8, mem, 0)
+    stamp = _part(u32, mem, 1)
+    dist = _part(i32, mem, 2)
+    parent = _part(i32, mem, 3)
+    queue = _part(i32, mem, 4)
+    path = _part(mem, mem, 6)
+    start = sr * width + sc
+    goal = gr * width + gc
     expansions = 0
     if flat[_u(start)] or flat[_u(goal)]:
-        return np.empty((0, 2), dtype=np.int64), expansions
+        return 0, expansions
+    seen = _new_search(mem, stamp, 1)
+    stamp[_u(start)] = seen
     dist[_u(start)] = 0
     parent[_u(start)] = start
     queue[0] = start
@@ -406,7 +634,7 @@ def _bfs_moore(
         cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, width, goal, dist[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, dist[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
@@ -419,25 +647,62 @@ def _bfs_moore(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if dist[_u(nb)] < 0 and not flat[_u(nb)]:
+            if stamp[_u(nb)] != seen and not flat[_u(nb)]:
+                stamp[_u(nb)] = seen
                 dist[_u(nb)] = d
                 parent[_u(nb)] = cell
                 queue[_u(tail)] = nb
                 tail += 1
-    return np.empty((0, 2), dtype=np.int64), expansions
+    return 0, expansions
 
 
 # Buckets per unit of cost in the octile open list (a power of two: f * it is exact).
 _OCTILE_BUCKETS = 16.0
 
 
+# The ring of buckets of the octile open list: every entry's f lies within 2 sqrt(2) of the f
+# under expansion (see _octile_search).
+_OCTILE_RING = int(2.0 * _SQRT2 * _OCTILE_BUCKETS) + 3
+
+
+def _state_octile(grid: np.ndarray, informed: bool, capacity: int) -> np.ndarray:
+    """The state of ``_octile_search`` with ``capacity`` slots in the heap and as many waiting
+    entries: the grid, stamps, axis and diagonal steps of g, parent, the heap (f, h, cell), the
+    ring's bucket heads, the waiting entries (f, h, cell, next), the path; A* when
+    ``informed``, else Dijkstra."""
+    n = grid.size
+    mem = _pack(
+        *grid.shape,
+        [
+            (n, np.uint8),
+            (n, np.uint32),
+            (n, np.int32),
+            (n, np.int32),
+            (n, np.int32),
+            (capacity, np.float64),
+            (capacity, np.float64),
+            (capacity, np.int32),
+            (_OCTILE_RING, np.int32),
+            (capacity, np.float64),
+            (capacity, np.float64),
+            (capacity, np.int32),
+            (capacity, np.int32),
+            (n, np.int64),
+        ],
+    )
+    mem[_CAPACITY] = capacity
+    mem[_EXTRA] = informed
+    _view(mem, 0, np.uint8)[:n] = grid.ravel()
+    return mem
+
+
 @numba.njit(cache=True, nogil=True)
 def _octile_search(
-    blocked: np.ndarray, start: int, goal: int, max_expansions: int, informed: bool, capacity: int
-) -> tuple[np.ndarray, int]:
-    """Under ``octile`` (diagonals cost sqrt(2), no corner cutting): A* with the octile
-    heuristic when ``informed``, else Dijkstra's algorithm (h = 0); same return value as
-    ``_astar``.
+    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+) -> tuple[int, int]:
+    """Under ``octile`` (diagonals cost sqrt(2), no corner cutting), on the state ``mem``
+    (``_state_octile``): A* with the octile heuristic when it is informed, else Dijkstra's
+    algorithm (h = 0); same return value as ``_astar``.
 
     g is the exact pair (axis, diag) of step counts, cost ``axis + diag * sqrt(2)``, and so is f:
     g plus the octile distance ``(dmax - dmin) + dmin * sqrt(2)`` (see the module docstring).
@@ -449,43 +714,58 @@ def _octile_search(
     of the lowest bucket form a binary heap ordered by (f, h), so the search pops in exact
     (f, larger g) order at the cost of a heap of a few entries.
 
-    The heap and the waiting entries get ``capacity`` slots each; a search that needs more
-    returns expansions = -1 (8n + 1 always suffice, as in _astar_moore).
+    The heap and the waiting entries have the state's capacity in slots each; a search that
+    needs more returns ``_SHORT`` (8n + 1 always suffice, as in _astar_moore).
     """
-    height, width = blocked.shape
-    n = height * width
-    flat = blocked.ravel()
-    axis = np.full(n, -1, dtype=np.int32)
-    diag = np.empty(n, dtype=np.int32)
-    parent = np.empty(n, dtype=np.int32)
-    closed = np.zeros(n, dtype=np.bool_)
+    if _outside(mem, sr, sc, gr, gc):
+        return _OUTSIDE, 0
+    height = mem[_HEIGHT]
+    width = mem[_WIDTH]
+    capacity = mem[_CAPACITY]
+    informed = mem[_EXTRA] != 0
+    # The state as each dtype its segments have (see _part).
+    u8 = _as(mem, np.uint8)
+    u32 = _as(mem, np.uint32)
+    i32 = _as(mem, np.int32)
+    f64 = _as(mem, np.float64)
+    flat = _part(u8, mem, 0)
+    stamp = _part(u32, mem, 1)
+    axis = _part(i32, mem, 2)
+    diag = _part(i32, mem, 3)
+    parent = _part(i32, mem, 4)
     # The heap of the lowest bucket: f, h, cell.
-    heap_f = np.empty(capacity, dtype=np.float64)
-    heap_h = np.empty(capacity, dtype=np.float64)
-    heap_cell = np.empty(capacity, dtype=np.int32)
-    ring = int(2.0 * _SQRT2 * _OCTILE_BUCKETS) + 3
-    bucket_head = np.full(ring, -1, dtype=np.int32)
+    heap_f = _part(f64, mem, 5)
+    heap_h = _part(f64, mem, 6)
+    heap_cell = _part(i32, mem, 7)
+    ring = _OCTILE_RING
+    bucket_head = _part(i32, mem, 8)
     # The waiting entries, linked per bucket; moved entries are reused.
-    wait_f = np.empty(capacity, dtype=np.float64)
-    wait_h = np.empty(capacity, dtype=np.float64)
-    wait_cell = np.empty(capacity, dtype=np.int32)
-    wait_next = np.empty(capacity, dtype=np.int32)
+    wait_f = _part(f64, mem, 9)
+    wait_h = _part(f64, mem, 10)
+    wait_cell = _part(i32, mem, 11)
+    wait_next = _part(i32, mem, 12)
+    path = _part(mem, mem, 13)
+    start = sr * width + sc
+    goal = gr * width + gc
+    expansions = 0
+    if flat[_u(start)] or flat[_u(goal)]:
+        return 0, expansions
+    sid = _new_search(mem, stamp, 2)
+    seen = 2 * sid
+    shut = seen + 1
+    for slot in range(ring):
+        bucket_head[_u(slot)] = -1
     free = -1
     used = 0
     waiting = 0
-    goal_r = goal // width
-    goal_c = goal - goal_r * width
-    expansions = 0
-    if flat[_u(start)] or flat[_u(goal)]:
-        return np.empty((0, 2), dtype=np.int64), expansions
+    stamp[_u(start)] = seen
     axis[_u(start)] = 0
     diag[_u(start)] = 0
     parent[_u(start)] = start
     h0 = 0.0
     if informed:
-        start_r = start // width
-        dr = abs(start_r - goal_r)
-        dc = abs(start - start_r * width - goal_c)
+        dr = abs(sr - gr)
+        dc = abs(sc - gc)
         lo = min(dr, dc)
         h0 = (max(dr, dc) - lo) + lo * _SQRT2
     bucket = np.int64(h0 * _OCTILE_BUCKETS)
@@ -498,7 +778,7 @@ def _octile_search(
             bucket_head[_u(slot)] = -1
             while entry >= 0:
                 if size == capacity:
-                    return np.empty((0, 2), dtype=np.int64), -1
+                    return _SHORT, expansions
                 size = _heap2_push(
                     heap_f,
                     heap_h,
@@ -516,13 +796,13 @@ def _octile_search(
         if size == 0:
             break
         cell, size = _heap2_pop(heap_f, heap_h, heap_cell, size)
-        if closed[_u(cell)]:
+        if stamp[_u(cell)] == shut:
             continue
         if cell == goal:
-            return _trace(parent, width, goal, axis[_u(goal)] + diag[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, axis[_u(goal)] + diag[_u(goal)] + 1), expansions
         if expansions >= max_expansions:
             break
-        closed[_u(cell)] = True
+        stamp[_u(cell)] = shut
         expansions += 1
         a = axis[_u(cell)]
         d = diag[_u(cell)]
@@ -534,7 +814,10 @@ def _octile_search(
             if nr < 0 or nr >= height or nc < 0 or nc >= width:
                 continue
             nb = nr * width + nc
-            if flat[_u(nb)] or closed[_u(nb)]:
+            if flat[_u(nb)]:
+                continue
+            mark = stamp[_u(nb)]
+            if mark == shut:
                 continue
             na = a + 1
             nd = d
@@ -544,15 +827,16 @@ def _octile_search(
                 na = a
                 nd = d + 1
             g_next = na + nd * _SQRT2
-            if axis[_u(nb)] < 0 or g_next < axis[_u(nb)] + diag[_u(nb)] * _SQRT2:
+            if mark != seen or g_next < axis[_u(nb)] + diag[_u(nb)] * _SQRT2:
+                stamp[_u(nb)] = seen
                 axis[_u(nb)] = na
                 diag[_u(nb)] = nd
                 parent[_u(nb)] = cell
                 h = 0.0
                 f = g_next
                 if informed:
-                    dr = abs(nr - goal_r)
-                    dc = abs(nc - goal_c)
+                    dr = abs(nr - gr)
+                    dc = abs(nc - gc)
                     lo = min(dr, dc)
                     h = (max(dr, dc) - lo) + lo * _SQRT2
                     # f summed as one pair, so that equal f are equal floats.
@@ -560,7 +844,7 @@ def _octile_search(
                 to = np.int64(f * _OCTILE_BUCKETS)
                 if to == bucket:
                     if size == capacity:
-                        return np.empty((0, 2), dtype=np.int64), -1
+                        return _SHORT, expansions
                     size = _heap2_push(heap_f, heap_h, heap_cell, size, f, h, nb)
                     continue
                 if free >= 0:
@@ -568,7 +852,7 @@ def _octile_search(
                     free = wait_next[_u(entry)]
                 else:
                     if used == capacity:
-                        return np.empty((0, 2), dtype=np.int64), -1
+                        return _SHORT, expansions
                     entry = used
                     used += 1
                 wait_f[_u(entry)] = f
@@ -578,7 +862,7 @@ def _octile_search(
                 wait_next[_u(entry)] = bucket_head[_u(slot)]
                 bucket_head[_u(slot)] = entry
                 waiting += 1
-    return np.empty((0, 2), dtype=np.int64), expansions
+    return 0, expansions
 
 
 # Jump point search under octile (AStar under "octile"). The grid is kept twice, padded with
@@ -690,13 +974,14 @@ def _run(bits: np.ndarray, stops: np.ndarray, line: int, p: int, target: int) ->
 @numba.njit(cache=True, nogil=True, inline="always")
 def _scan(bits: np.ndarray, stops: np.ndarray, scans: np.ndarray, d: int, r: int, c: int) -> int:
     """Steps from padded cell (r, c) in axis direction ``d`` to the next jump point, or 0 (see
-    ``_run``). ``scans[d]``: start of the lines, words per line, 1 for rows (0 for columns), the
-    sign and offset turning a grid index into a position, and the goal's line and position."""
-    along_rows = scans[_u(d), 2]
+    ``_run``). ``scans[7 d : 7 d + 7]``: start of the lines, words per line, 1 for rows (0 for
+    columns), the sign and offset turning a grid index into a position, and the goal's line and
+    position."""
+    along_rows = scans[_u(d * 7 + 2)]
     line = c + (r - c) * along_rows
-    position = scans[_u(d), 4] + (r + (c - r) * along_rows) * scans[_u(d), 3]
-    target = scans[_u(d), 6] if line == scans[_u(d), 5] else -1
-    return _run(bits, stops, scans[_u(d), 0] + line * scans[_u(d), 1], position, target)
+    position = scans[_u(d * 7 + 4)] + (r + (c - r) * along_rows) * scans[_u(d * 7 + 3)]
+    target = scans[_u(d * 7 + 6)] if line == scans[_u(d * 7 + 5)] else -1
+    return _run(bits, stops, scans[_u(d * 7 + 0)] + line * scans[_u(d * 7 + 1)], position, target)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -724,6 +1009,20 @@ def _radix_insert(
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _radix_clear(heads: np.ndarray, least: np.ndarray, occupied: int) -> None:
+    """Empty the radix heap whose non-empty buckets 1..64 are the bit set ``occupied``: a
+    bucket is empty (head -1, smallest key _NO_LIMIT) from the time it is emptied, so only
+    bucket 0 and those of ``occupied`` need it, not all 65."""
+    heads[0] = -1
+    least[0] = _NO_LIMIT
+    while occupied != 0:
+        bucket = trailing_zeros(occupied) + 1
+        heads[_u(bucket)] = -1
+        least[_u(bucket)] = _NO_LIMIT
+        occupied &= occupied - 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _successor(
     successors: np.ndarray,
     n: int,
@@ -737,14 +1036,15 @@ def _successor(
     diag: int,
     d: int,
 ) -> int:
-    """Record as successor ``n`` the cell ``run`` steps in axis direction ``d`` from padded
-    ``cell`` at (``r``, ``c``), itself ``diag`` diagonal steps from the node expanded; n + 1."""
-    successors[_u(n), 0] = cell + run * step[_u(d)]
-    successors[_u(n), 1] = r + run * drow[_u(d)]
-    successors[_u(n), 2] = c + run * dcol[_u(d)]
-    successors[_u(n), 3] = run
-    successors[_u(n), 4] = diag
-    successors[_u(n), 5] = d
+    """Record as successor ``n`` (``successors[6 n : 6 n + 6]``) the cell ``run`` steps in axis
+    direction ``d`` from padded ``cell`` at (``r``, ``c``), itself ``diag`` diagonal steps from
+    the node expanded; n + 1."""
+    successors[_u(n * 6 + 0)] = cell + run * step[_u(d)]
+    successors[_u(n * 6 + 1)] = r + run * drow[_u(d)]
+    successors[_u(n * 6 + 2)] = c + run * dcol[_u(d)]
+    successors[_u(n * 6 + 3)] = run
+    successors[_u(n * 6 + 4)] = diag
+    successors[_u(n * 6 + 5)] = d
     return n + 1
 
 
@@ -782,12 +1082,12 @@ def _stop_words(bits: np.ndarray, lines: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True, nogil=True)
 def _octile_jps(
-    blocked: np.ndarray, start: int, goal: int, max_expansions: int, capacity: int
-) -> tuple[np.ndarray, int]:
+    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+) -> tuple[int, int]:
     """A* with jump point search under ``octile`` (Harabor & Grastien 2011, in its variant
     without corner cutting: runs go along axes and diagonals, and forced neighbours are those of
-    the no-corner-cutting rule); same return value as ``_astar``, the path expanded back into unit
-    steps.
+    the no-corner-cutting rule), on the state ``mem`` (``_state_jps``); same return value as
+    ``_astar``, the path expanded back into unit steps.
 
     Successors: all eight directions from the start; from a node reached along an axis, that
     axis, plus, for each side whose cell is free while the side cell behind is blocked, that side
@@ -807,57 +1107,63 @@ def _octile_jps(
     f: those of a non-negative double order as the double does, and A* with a consistent
     heuristic takes f off in non-decreasing order, as a radix heap needs. Each bucket keeps its
     smallest key, so refilling bucket 0 moves a bucket's entries without a pass to find it. Ties
-    on f go to the entry pushed last. It holds ``capacity`` entries; a search that needs more
-    returns expansions = -1.
+    on f go to the entry pushed last. It holds the state's capacity in entries; a search that
+    needs more returns ``_SHORT``.
 
-    Bit lines and their stops (``_bit_lines``, ``_stop_words``) are built inside the call and
-    timed with it.
+    A node's fields (``_CLOSED``) are this search's where its stamp is the search id, and 0
+    (not reached) elsewhere.
     """
-    height, width = blocked.shape
-    free, bits, stride, rows, lines = _bit_lines(blocked)
-    stops = _stop_words(bits, lines)
-    sr = start // width + 1
-    sc = start - (sr - 1) * width + 1
-    gr = goal // width + 1
-    gc = goal - (gr - 1) * width + 1
+    if _outside(mem, sr, sc, gr, gc):
+        return _OUTSIDE, 0
+    width = mem[_WIDTH]
+    capacity = mem[_CAPACITY]
+    stride = mem[_EXTRA]
+    # The state as each dtype its segments have (see _part).
+    u8 = _as(mem, np.uint8)
+    u32 = _as(mem, np.uint32)
+    i32 = _as(mem, np.int32)
+    f64 = _as(mem, np.float64)
+    free = _part(u8, mem, 0)
+    bits = _part(mem, mem, 1)
+    stops = _part(mem, mem, 2)
+    stamp = _part(u32, mem, 3)
+    node = _part(mem, mem, 4)
+    parent = _part(i32, mem, 5)
+    # Open-list entries: f (read as int64 through `keys`), cell, its padded row << 32 | column,
+    # next entry of its bucket.
+    keys = _part(mem, mem, 6)
+    entry_f = _part(f64, mem, 6)
+    entry_cell = _part(i32, mem, 7)
+    entry_rc = _part(mem, mem, 8)
+    nexts = _part(i32, mem, 9)
+    heads = _part(i32, mem, 10)
+    least = _part(mem, mem, 11)
+    scans = _part(mem, mem, 12)
+    # Per axis direction: its step as a change of padded index, of row, of column.
+    step = _part(mem, mem, 13)
+    drow = _part(mem, mem, 14)
+    dcol = _part(mem, mem, 15)
+    # The successors of one expansion, six words each: cell, row, column, axis steps, diagonal
+    # steps, direction.
+    successors = _part(mem, mem, 16)
+    path = _part(mem, mem, 17)
+    sr += 1
+    sc += 1
+    gr += 1
+    gc += 1
     pstart = sr * stride + sc
     pgoal = gr * stride + gc
     expansions = 0
     if not free[_u(pstart)] or not free[_u(pgoal)]:
-        return np.empty((0, 2), dtype=np.int64), expansions
-    node = np.zeros(rows * stride, dtype=np.int64)
-    parent = np.empty(rows * stride, dtype=np.int32)
-    # Open-list entries: f (read as int64 through `keys`), cell, its padded row << 32 | column,
-    # next entry of its bucket.
-    entry_f = np.empty(capacity, dtype=np.float64)
-    keys = entry_f.view(np.int64)
-    entry_cell = np.empty(capacity, dtype=np.int32)
-    entry_rc = np.empty(capacity, dtype=np.int64)
-    nexts = np.empty(capacity, dtype=np.int32)
-    heads = np.full(_RADIX_BUCKETS, -1, dtype=np.int32)
-    least = np.full(_RADIX_BUCKETS, _NO_LIMIT, dtype=np.int64)
-    scans = np.empty((4, 7), dtype=np.int64)
-    # Per axis direction: its step as a change of padded index, of row, of column.
-    step = np.empty(4, dtype=np.int64)
-    drow = np.empty(4, dtype=np.int64)
-    dcol = np.empty(4, dtype=np.int64)
-    for d in range(4):
-        along_rows = 1 if d >= _WEST else 0
-        mirrored = d == _NORTH or d == _WEST
-        scans[_u(d), 0] = lines[_u(d), 0]
-        scans[_u(d), 1] = lines[_u(d), 1]
-        scans[_u(d), 2] = along_rows
-        scans[_u(d), 3] = -1 if mirrored else 1
-        scans[_u(d), 4] = ((stride if along_rows else rows) - 1) if mirrored else 0
-        scans[_u(d), 5] = gr if along_rows else gc
-        scans[_u(d), 6] = scans[_u(d), 4] + (gc if along_rows else gr) * scans[_u(d), 3]
-        drow[_u(d)] = _DROW[d]
-        dcol[_u(d)] = _DCOL[d]
-        step[_u(d)] = _DROW[d] * stride + _DCOL[d]
-    # The successors of one expansion: cell, row, column, axis steps, diagonal steps, direction.
-    # At most 4 straight runs and 4 diagonals of 2 per cell (the start), or 3 straight and 2
-    # diagonals (a node reached along an axis).
-    successors = np.empty((8 * (rows + stride) + 8, 6), dtype=np.int64)
+        return 0, expansions
+    sid = _new_search(mem, stamp, 1)
+    for d in range(4):  # the goal's line and position (the rest of scans is the map's)
+        along_rows = scans[_u(d * 7 + 2)]
+        scans[_u(d * 7 + 5)] = gr if along_rows else gc
+        scans[_u(d * 7 + 6)] = (
+            scans[_u(d * 7 + 4)] + (gc if along_rows else gr) * scans[_u(d * 7 + 3)]
+        )
+    stamp[_u(pstart)] = sid
     node[_u(pstart)] = _START
     parent[_u(pstart)] = pstart
     dr0 = abs(sr - gr)
@@ -901,7 +1207,7 @@ def _octile_jps(
             found = True
             break
         if expansions >= max_expansions:
-            return np.empty((0, 2), dtype=np.int64), expansions
+            break
         node[_u(cell)] = state | _CLOSED
         expansions += 1
         r = rc >> 32
@@ -961,53 +1267,63 @@ def _octile_jps(
         a = state >> 34
         dg = (state >> 4) & _STEPS_MASK
         for i in range(n):
-            jp = successors[_u(i), 0]
-            known = node[_u(jp)]
+            jp = successors[_u(i * 6 + 0)]
+            known = node[_u(jp)] if stamp[_u(jp)] == sid else 0
             if known & _CLOSED:
                 continue
-            na = a + successors[_u(i), 3]
-            nd = dg + successors[_u(i), 4]
+            na = a + successors[_u(i * 6 + 3)]
+            nd = dg + successors[_u(i * 6 + 4)]
             if known and not (
                 na + nd * _SQRT2 < (known >> 34) + ((known >> 4) & _STEPS_MASK) * _SQRT2
             ):
                 continue
-            node[_u(jp)] = (na << 34) | (nd << 4) | (successors[_u(i), 5] + 1)
+            stamp[_u(jp)] = sid
+            node[_u(jp)] = (na << 34) | (nd << 4) | (successors[_u(i * 6 + 5)] + 1)
             parent[_u(jp)] = cell
-            hr = abs(successors[_u(i), 1] - gr)
-            hc = abs(successors[_u(i), 2] - gc)
+            hr = abs(successors[_u(i * 6 + 1)] - gr)
+            hc = abs(successors[_u(i * 6 + 2)] - gc)
             lo = min(hr, hc)
             if recycled >= 0:
                 entry = recycled
                 recycled = nexts[_u(entry)]
             else:
                 if used == capacity:
-                    return np.empty((0, 2), dtype=np.int64), -1
+                    _radix_clear(heads, least, occupied)
+                    return _SHORT, expansions
                 entry = used
                 used += 1
             # f summed as one pair, so that equal f are equal floats.
             entry_f[_u(entry)] = (na + max(hr, hc) - lo) + (nd + lo) * _SQRT2
             entry_cell[_u(entry)] = jp
-            entry_rc[_u(entry)] = (successors[_u(i), 1] << 32) | successors[_u(i), 2]
+            entry_rc[_u(entry)] = (successors[_u(i * 6 + 1)] << 32) | successors[_u(i * 6 + 2)]
             occupied = _radix_insert(keys, nexts, heads, least, entry, last, occupied)
             waiting += 1
+    _radix_clear(heads, least, occupied)
     if not found:
-        return np.empty((0, 2), dtype=np.int64), expansions
+        return 0, expansions
     steps = (node[_u(pgoal)] >> 34) + ((node[_u(pgoal)] >> 4) & _STEPS_MASK)
-    return _jps_path(parent, steps + 1, stride, pstart, pgoal), expansions
+    return _jps_path(parent, path, steps + 1, stride, width, pstart, pgoal), expansions
 
 
 @numba.njit(cache=True, nogil=True)
-def _jps_path(parent: np.ndarray, length: int, stride: int, pstart: int, pgoal: int) -> np.ndarray:
-    """The ``length`` unit steps' cells from the start to ``pgoal`` (padded indices, rows of
-    ``stride``), filling in each jump point's steps from its parent: diagonal ones first, so,
-    walking back from the jump point, the straight ones first."""
-    path = np.empty((length, 2), dtype=np.int64)
+def _jps_path(
+    parent: np.ndarray,
+    path: np.ndarray,
+    length: int,
+    stride: int,
+    width: int,
+    pstart: int,
+    pgoal: int,
+) -> int:
+    """Write the ``length`` unit steps' cells from the start to ``pgoal`` (padded indices, rows
+    of ``stride``) into ``path`` as flat indices of the grid (rows of ``width``), filling in each
+    jump point's steps from its parent: diagonal ones first, so, walking back from the jump
+    point, the straight ones first; ``length``."""
     i = length - 1
     cell = pgoal
     r = cell // stride
     c = cell - r * stride
-    path[_u(i), 0] = r - 1
-    path[_u(i), 1] = c - 1
+    path[_u(i)] = (r - 1) * width + c - 1
     while cell != pstart:
         up = parent[_u(cell)]
         ur = up // stride
@@ -1020,113 +1336,253 @@ def _jps_path(parent: np.ndarray, length: int, stride: int, pstart: int, pgoal: 
             if left_c >= left_r:
                 c += 1 if uc > c else -1
             i -= 1
-            path[_u(i), 0] = r - 1
-            path[_u(i), 1] = c - 1
+            path[_u(i)] = (r - 1) * width + c - 1
         cell = up
-    return path
+    return length
 
 
-def _jps(grid: np.ndarray, start: int, goal: int, max_expansions: int) -> tuple[np.ndarray, int]:
-    """``_octile_jps`` with room for n // 8 + 1024 open-list entries, then four times as many
-    each time that was short (searches keep a few hundred entries open on a 128x128 random map).
-    A node's fields hold paths of fewer than 2**29 steps, so the padded grid must have fewer
-    cells than that."""
-    if (grid.shape[0] + 9) * (grid.shape[1] + 9) >= 1 << 29:
-        raise ValueError(f"a {grid.shape[0]}x{grid.shape[1]} grid is too large for jump points")
-    capacity = grid.size // 8 + 1024
-    while True:
-        path, expansions = _octile_jps(grid, start, goal, max_expansions, capacity)
-        if expansions >= 0:
-            return path, expansions
-        capacity *= 4
-
-
-def _octile(
-    grid: np.ndarray, start: int, goal: int, max_expansions: int, informed: bool
-) -> tuple[np.ndarray, int]:
-    """``_octile_search`` with room for n + 1024 open-list entries, and again with the 8n + 1
-    that always suffice if that was short: searches keep far fewer entries open than n (a few
-    hundred on a 128x128 random map), so the worst case is allocated only when needed."""
-    n = grid.size
-    path, expansions = _octile_search(grid, start, goal, max_expansions, informed, n + 1024)
-    if expansions < 0:
-        path, expansions = _octile_search(grid, start, goal, max_expansions, informed, 8 * n + 1)
-    return path, expansions
-
-
-def _flat_query(problem: Problem) -> tuple[np.ndarray, int, int]:
-    """The problem's grid as a C-contiguous bool array and its start and goal as flat indices."""
-    grid = np.ascontiguousarray(problem.grid, dtype=np.bool_)
+def _state_jps(grid: np.ndarray, capacity: int) -> np.ndarray:
+    """The state of ``_octile_jps`` with room for ``capacity`` open-list entries: the padded
+    grid, its bit lines and their stops (``_bit_lines``, ``_stop_words``), the stamps, nodes and
+    parents of the padded cells, the open list's entries (f, cell, row and column, next) and
+    radix-heap buckets (heads, smallest keys; all empty), each direction's scan constants (those
+    of the goal set per search) and steps, the successors of one expansion, the path. A node's
+    fields hold paths of fewer than 2**29 steps, so the padded grid must have fewer cells than
+    that."""
     height, width = grid.shape
-    for name, (r, c) in (("start", problem.start), ("goal", problem.goal)):
-        if not (0 <= r < height and 0 <= c < width):
-            raise ValueError(f"{name} {(r, c)} is outside the {height}x{width} grid")
-    start = problem.start[0] * width + problem.start[1]
-    goal = problem.goal[0] * width + problem.goal[1]
-    return grid, start, goal
+    if (height + 9) * (width + 9) >= 1 << 29:
+        raise ValueError(f"a {height}x{width} grid is too large for jump points")
+    free, bits, stride, rows, lines = _bit_lines(grid)
+    stops = _stop_words(bits, lines)
+    padded = rows * stride
+    # At most 4 straight runs and 4 diagonals of 2 per cell (the start), or 3 straight and 2
+    # diagonals (a node reached along an axis), each run one successor.
+    successors = 8 * (rows + stride) + 8
+    mem = _pack(
+        height,
+        width,
+        [
+            (padded, np.uint8),
+            (len(bits), np.int64),
+            (len(stops), np.int64),
+            (padded, np.uint32),
+            (padded, np.int64),
+            (padded, np.int32),
+            (capacity, np.int64),
+            (capacity, np.int32),
+            (capacity, np.int64),
+            (capacity, np.int32),
+            (_RADIX_BUCKETS, np.int32),
+            (_RADIX_BUCKETS, np.int64),
+            (4 * 7, np.int64),
+            (4, np.int64),
+            (4, np.int64),
+            (4, np.int64),
+            (successors * 6, np.int64),
+            (grid.size, np.int64),
+        ],
+    )
+    mem[_CAPACITY] = capacity
+    mem[_EXTRA] = stride
+    mem[_EXTRA2] = rows
+    _view(mem, 0, np.uint8)[:padded] = free
+    _view(mem, 1, np.int64)[:] = bits
+    _view(mem, 2, np.int64)[:] = stops
+    _view(mem, 10, np.int32)[:] = -1  # the radix heap's buckets, empty
+    _view(mem, 11, np.int64)[:] = _NO_LIMIT
+    scans = _view(mem, 12, np.int64).reshape(4, 7)
+    for d in range(4):
+        along_rows = d >= _WEST
+        mirrored = d in (_NORTH, _WEST)
+        scans[d, :5] = (
+            lines[d, 0],
+            lines[d, 1],
+            along_rows,
+            -1 if mirrored else 1,
+            ((stride if along_rows else rows) - 1) if mirrored else 0,
+        )
+    _view(mem, 13, np.int64)[:] = [dr * stride + dc for dr, dc in zip(_DROW, _DCOL, strict=True)]
+    _view(mem, 14, np.int64)[:] = _DROW
+    _view(mem, 15, np.int64)[:] = _DCOL
+    return mem
 
 
-def _result(path: np.ndarray, expansions: int, limit: int | None) -> PlanResult:
-    if len(path):
-        # Zipping the two columns' lists builds the tuples several times faster than a loop.
-        cells = list(zip(path[:, 0].tolist(), path[:, 1].tolist(), strict=True))
-        return PlanResult(path=cells, expansions=int(expansions))
-    if limit is not None and expansions >= limit:
-        failure = f"gave up after max_expansions={limit}"
-    else:
-        failure = "the goal is unreachable from the start"
-    return PlanResult(path=None, expansions=int(expansions), failure=failure)
+# A kernel: (state, start row, start col, goal row, goal col, max_expansions) -> (path length,
+# expansions); and a state builder: (grid, its open list's capacity or 0 for the default) ->
+# state, with the capacity to try next when a search was short of room (0: it never is).
+_Kernel = Callable[[np.ndarray, int, int, int, int, int], tuple[int, int]]
+_Builder = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
 
 
-class AStar:
+def _fixed(build: Callable[[np.ndarray], np.ndarray]) -> _Builder:
+    """A builder for a kernel whose open list always has room."""
+    return lambda grid, capacity: (build(grid), 0)
+
+
+def _jps_builder(grid: np.ndarray, capacity: int) -> tuple[np.ndarray, int]:
+    """Jump points with n // 8 + 1024 open-list entries at first (searches keep a few hundred
+    entries open on a 128x128 random map), four times as many each time that was short."""
+    capacity = capacity or grid.size // 8 + 1024
+    return _state_jps(grid, capacity), 4 * capacity
+
+
+def _octile_builder(informed: bool) -> _Builder:
+    """``_octile_search`` with n + 1024 slots at first, the 8n + 1 that always suffice if that
+    was short: searches keep far fewer entries open than n (a few hundred on a 128x128 random
+    map), so the worst case is allocated only when needed."""
+
+    def build(grid: np.ndarray, capacity: int) -> tuple[np.ndarray, int]:
+        if capacity:
+            return _state_octile(grid, informed, capacity), 0
+        return _state_octile(grid, informed, grid.size + 1024), 8 * grid.size + 1
+
+    return build
+
+
+class _Prepared:
+    """One grid prepared under one movement model: the kernel, its state (``mem``), the state's
+    path segment, and the grid's cells as (row, col) tuples in flat order (None on maps over
+    ``_CELL_TABLE_CELLS`` cells)."""
+
+    __slots__ = ("builder", "cells", "grid", "kernel", "mem", "moves", "path", "regrow", "width")
+    # path: the state's path segment as a memoryview (slicing one and .tolist() are about 0.1 us
+    # faster than on a numpy array).
+
+    def __init__(self, grid: np.ndarray, moves: str, kernel: _Kernel, builder: _Builder) -> None:
+        self.grid = grid
+        self.moves = moves
+        self.kernel = kernel
+        self.builder = builder
+        blocked = np.ascontiguousarray(grid, dtype=np.bool_)
+        if blocked.ndim != 2:
+            raise ValueError(f"a grid must be a 2-D bool array, got shape {blocked.shape}")
+        self.width = blocked.shape[1]
+        self.cells: list[tuple[int, int]] | None = None
+        if blocked.size <= _CELL_TABLE_CELLS:
+            columns = list(range(self.width))
+            self.cells = [(r, c) for r in range(blocked.shape[0]) for c in columns]
+        self._build(blocked, 0)
+
+    @classmethod
+    def nothing(cls) -> _Prepared:
+        """What stands for "no grid prepared yet": no problem's grid is its grid (None)."""
+        unprepared = cls.__new__(cls)
+        unprepared.grid = unprepared.moves = None
+        return unprepared
+
+    def _build(self, blocked: np.ndarray, capacity: int) -> None:
+        self.mem, self.regrow = self.builder(blocked, capacity)
+        self.path = memoryview(_view(self.mem, int(self.mem[_COUNT]) - 1, np.int64))
+
+    def grow(self) -> None:
+        """Rebuild the state with the larger open list of ``regrow`` (a search was short)."""
+        self._build(np.ascontiguousarray(self.grid, dtype=np.bool_), self.regrow)
+
+    def path_cells(self, length: int) -> list[tuple[int, int]]:
+        """The path of the last search, ``length`` cells, as (row, col) tuples (``plan()`` has
+        the common case inline)."""
+        flat = self.path[:length].tolist()
+        if self.cells is not None:
+            return [self.cells[flat[0]]] if length == 1 else list(itemgetter(*flat)(self.cells))
+        rows, cols = np.divmod(np.array(flat, dtype=np.int64), self.width)
+        return list(zip(rows.tolist(), cols.tolist(), strict=True))
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes kept for the map: the state, and the cell tuples (64 bytes a cell: a list slot
+        and a 2-tuple; their ints are shared)."""
+        return int(self.mem.nbytes) + (0 if self.cells is None else 64 * len(self.cells))
+
+
+class _PerThread(threading.local):
+    """The grid each thread prepared last (each thread searches its own state)."""
+
+    prepared = _Prepared.nothing()
+
+
+class _GridSearch:
+    """What A* and BFS share: ``prepare()`` and a ``plan()`` that prepares lazily; a subclass
+    names its kernel and state builder per movement model (``_MODELS``)."""
+
+    _MODELS: dict[str, tuple[_Kernel, _Builder]]
+
+    def __init__(self, config: SearchConfig | None = None) -> None:
+        self._config = config or SearchConfig()
+        limit = self._config.max_expansions
+        self._most = _NO_LIMIT if limit is None else limit
+        self._local = _PerThread()
+
+    @property
+    def config(self) -> SearchConfig:
+        return self._config
+
+    def prepare(self, grid: np.ndarray, moves: str) -> int:
+        """Build the per-map state of ``grid`` (2-D bool, True = blocked) under ``moves`` for
+        this thread's later ``plan()`` calls on that very grid object; its size in bytes."""
+        if moves not in self._MODELS:
+            raise ValueError(f"moves must be one of {', '.join(movement.MODELS)}, got {moves!r}")
+        prepared = _Prepared(grid, moves, *self._MODELS[moves])
+        self._local.prepared = prepared
+        return prepared.nbytes
+
+    def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
+        """A shortest path from ``problem.start`` to ``problem.goal``, or None if there is none.
+
+        The search is deterministic, so ``rng`` is unused; the runner enforces
+        ``budget.time_s``.
+        """
+        prepared = self._local.prepared
+        if problem.grid is not prepared.grid or problem.moves != prepared.moves:
+            self.prepare(problem.grid, problem.moves)
+            prepared = self._local.prepared
+        (sr, sc), (gr, gc) = problem.start, problem.goal
+        length, expansions = prepared.kernel(prepared.mem, sr, sc, gr, gc, self._most)
+        if length > 1 and prepared.cells is not None:
+            # The common case, inline, and PlanResult's first two fields given by position:
+            # each saves about 0.1 us, a tenth of a query on the smallest maps.
+            cells = itemgetter(*prepared.path[:length].tolist())(prepared.cells)
+            return PlanResult(list(cells), expansions)
+        while length == _SHORT:
+            prepared.grow()
+            length, expansions = prepared.kernel(prepared.mem, sr, sc, gr, gc, self._most)
+        if length > 0:
+            return PlanResult(prepared.path_cells(length), expansions)
+        if length == _OUTSIDE:
+            height, width = problem.grid.shape
+            for name, (r, c) in (("start", problem.start), ("goal", problem.goal)):
+                if not (0 <= r < height and 0 <= c < width):
+                    raise ValueError(f"{name} {(r, c)} is outside the {height}x{width} grid")
+        limit = self._config.max_expansions
+        if limit is not None and expansions >= limit:
+            failure = f"gave up after max_expansions={limit}"
+        else:
+            failure = "the goal is unreachable from the start"
+        return PlanResult(path=None, expansions=expansions, failure=failure)
+
+
+class AStar(_GridSearch):
     """Optimal A* under ``Problem.moves``, with the model's heuristic (Manhattan, octile
     distance, Chebyshev); ties on f broken toward larger g. Under ``octile`` it is jump point
     search (ties on f to the entry pushed last), and ``expansions`` counts the jump points
     expanded."""
 
-    def __init__(self, config: SearchConfig | None = None) -> None:
-        self.config = config or SearchConfig()
-
-    def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
-        """A shortest path from ``problem.start`` to ``problem.goal``, or None if there is none.
-
-        A* is deterministic, so ``rng`` is unused; the runner enforces ``budget.time_s``.
-        """
-        grid, start, goal = _flat_query(problem)
-        limit = self.config.max_expansions
-        most = _NO_LIMIT if limit is None else limit
-        if problem.moves == "4":
-            path, expansions = _astar(grid, start, goal, most)
-        elif problem.moves == "moore":
-            path, expansions = _astar_moore(grid, start, goal, most)
-        else:
-            path, expansions = _jps(grid, start, goal, most)
-        return _result(path, expansions, limit)
+    _MODELS = {
+        "4": (_astar, _fixed(lambda grid: _state_4(grid, 4))),
+        "octile": (_octile_jps, _jps_builder),
+        "moore": (_astar_moore, _fixed(_state_moore)),
+    }
 
 
-class BFS:
+class BFS(_GridSearch):
     """Uninformed optimal search, expanding cells in order of cost from the start: breadth-first
     search under the unit-cost models (``"4"``, ``"moore"``), Dijkstra's algorithm under
     ``"octile"`` (steps cost 1 and sqrt(2))."""
 
-    def __init__(self, config: SearchConfig | None = None) -> None:
-        self.config = config or SearchConfig()
-
-    def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
-        """A shortest path from ``problem.start`` to ``problem.goal``, or None if there is none.
-
-        BFS is deterministic, so ``rng`` is unused; the runner enforces ``budget.time_s``.
-        """
-        grid, start, goal = _flat_query(problem)
-        limit = self.config.max_expansions
-        most = _NO_LIMIT if limit is None else limit
-        if problem.moves == "4":
-            path, expansions = _bfs_path(grid, start, goal, most)
-        elif problem.moves == "moore":
-            path, expansions = _bfs_moore(grid, start, goal, most)
-        else:
-            path, expansions = _octile(grid, start, goal, most, False)
-        return _result(path, expansions, limit)
+    _MODELS = {
+        "4": (_bfs_path, _fixed(lambda grid: _state_4(grid, 0))),
+        "octile": (_octile_search, _octile_builder(informed=False)),
+        "moore": (_bfs_moore, _fixed(lambda grid: _state_4(grid, 0))),
+    }
 
 
 def _warmed_up(planner: AStar | BFS) -> AStar | BFS:

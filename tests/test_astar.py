@@ -1,5 +1,5 @@
-"""The A* and BFS planners return valid, optimal paths under every movement model and keep no
-state between calls."""
+"""The A* and BFS planners return valid, optimal paths under every movement model, and the
+state they keep for the map prepared last answers as a fresh one would."""
 
 from __future__ import annotations
 
@@ -131,7 +131,9 @@ def test_corner_rule_of_each_model(planner: Planner, moves: str) -> None:
     grid = np.array([[0, 1], [1, 0]], dtype=bool)
     result = planner.plan(Problem(grid, (0, 0), (1, 1), moves), BUDGET, np.random.default_rng(0))
     assert result.path == ([(0, 0), (1, 1)] if moves == "moore" else None)
-    # One side cell free: octile (and 4) go round by it, moore still cuts the corner.
+    # One side cell free: octile (and 4) go round by it, moore still cuts the corner. (A new
+    # array: the planner keeps the state of the grid object it prepared last.)
+    grid = grid.copy()
     grid[1, 0] = False
     result = planner.plan(Problem(grid, (0, 0), (1, 1), moves), BUDGET, np.random.default_rng(0))
     assert result.path == ([(0, 0), (1, 1)] if moves == "moore" else [(0, 0), (1, 0), (1, 1)])
@@ -178,11 +180,17 @@ def test_start_equals_goal(planner: Planner, moves: str) -> None:
     assert planner.plan(one, BUDGET, np.random.default_rng(0)).path == [(0, 0)]
 
 
-def test_out_of_bounds_endpoint_raises(planner: Planner) -> None:
+def test_out_of_bounds_endpoint_raises(planner: Planner, moves: str) -> None:
     grid = np.zeros((3, 4), dtype=bool)
     for start, goal in [((0, 0), (3, 0)), ((-1, 0), (0, 0)), ((0, 0), (0, 4))]:
         with pytest.raises(ValueError, match="outside"):
-            planner.plan(Problem(grid, start, goal), BUDGET, np.random.default_rng(0))
+            planner.plan(Problem(grid, start, goal, moves), BUDGET, np.random.default_rng(0))
+        # A Problem that skipped its own checks: the kernels check the ends too.
+        problem = Problem(grid, (0, 0), (0, 0), moves)
+        object.__setattr__(problem, "start", start)
+        object.__setattr__(problem, "goal", goal)
+        with pytest.raises(ValueError, match="outside the 3x4 grid"):
+            planner.plan(problem, BUDGET, np.random.default_rng(0))
 
 
 def test_grid_views_and_grid_left_unchanged(planner: Planner, moves: str) -> None:
@@ -223,28 +231,74 @@ def test_octile_costs_are_exact() -> None:
         assert path_cost(result.path, "octile") == pytest.approx(7 + 40 * SQRT2, abs=1e-12)
 
 
-def test_octile_open_list_that_outgrows_its_room_is_retried() -> None:
-    # The octile search starts with n + 1024 open-list slots and, if that was short, reruns
-    # with the 8n + 1 that always suffice; the answer is the same.
+def test_octile_open_list_that_outgrows_its_room_is_regrown() -> None:
+    # The octile search starts with n + 1024 open-list slots and, if that was short, regrows its
+    # state to the 8n + 1 that always suffice and searches again; the answer is the same.
     grid = np.zeros((20, 20), dtype=bool)
     for informed in (True, False):
-        path, expansions = astar_module._octile_search(grid, 0, 399, 10**9, informed, 4)
-        assert expansions == -1 and len(path) == 0
-        path, expansions = astar_module._octile(grid, 0, 399, 10**9, informed)
-        assert len(path) == 20 and expansions > 0
+        mem = astar_module._state_octile(grid, informed, 4)
+        assert astar_module._octile_search(mem, 0, 0, 19, 19, 10**9)[0] == astar_module._SHORT
+        mem = astar_module._state_octile(grid, informed, 8 * grid.size + 1)
+        length, expansions = astar_module._octile_search(mem, 0, 0, 19, 19, 10**9)
+        assert length == 20 and expansions > 0
+
+    class TightBFS(BFS):
+        _MODELS = {
+            **BFS._MODELS,
+            "octile": (
+                astar_module._octile_search,
+                lambda grid, capacity: (
+                    astar_module._state_octile(grid, False, capacity or 4),
+                    8 * grid.size + 1,
+                ),
+            ),
+        }
+
+    _assert_regrown_state_agrees(TightBFS(), make_bfs(), 8 * 40 * 40 + 1)
 
 
-def test_jump_point_open_list_that_outgrows_its_room_is_retried() -> None:
-    # Jump point search starts with n // 8 + 1024 open-list entries and reruns with four times
-    # as many while that is short; the answer is the same.
+def test_jump_point_open_list_that_outgrows_its_room_is_regrown() -> None:
+    # Jump point search starts with n // 8 + 1024 open-list entries and regrows its state to four
+    # times as many while that is short; the answer is the same, and the room is kept.
     grid = np.random.default_rng(2).random((40, 40)) < 0.2
     grid[0, 0] = grid[39, 39] = False
-    path, expansions = astar_module._octile_jps(grid, 0, 1599, 10**9, 2)
-    assert expansions == -1 and len(path) == 0
-    path, expansions = astar_module._octile_jps(grid, 0, 1599, 10**9, 10_000)
-    retried = astar_module._jps(grid, 0, 1599, 10**9)
-    assert expansions > 0 and retried[1] == expansions
-    np.testing.assert_array_equal(retried[0], path)
+    mem = astar_module._state_jps(grid, 2)
+    assert astar_module._octile_jps(mem, 0, 0, 39, 39, 10**9)[0] == astar_module._SHORT
+
+    class TightAStar(AStar):
+        _MODELS = {
+            **AStar._MODELS,
+            "octile": (
+                astar_module._octile_jps,
+                lambda grid, capacity: (
+                    astar_module._state_jps(grid, capacity or 2),
+                    4 * (capacity or 2),
+                ),
+            ),
+        }
+
+    _assert_regrown_state_agrees(TightAStar(), make(), None)
+
+
+def _assert_regrown_state_agrees(tight: Planner, planner: Planner, capacity: int | None) -> None:
+    """``tight`` (whose octile state starts too small) answers 40x40 octile queries as
+    ``planner`` does; its state grew (to ``capacity`` if given) and kept that size."""
+    rng = np.random.default_rng(2)
+    grid = rng.random((40, 40)) < 0.2
+    grid[0, 0] = grid[39, 39] = False
+    cells = np.argwhere(~grid)
+    problems = [Problem(grid, (0, 0), (39, 39), "octile")] + [
+        Problem(grid, tuple(cells[i]), tuple(cells[j]), "octile")
+        for i, j in rng.integers(len(cells), size=(30, 2))
+    ]
+    sizes = []
+    for problem in problems:
+        got, expected = tight.plan(problem, BUDGET, rng), planner.plan(problem, BUDGET, rng)
+        assert (got.path, got.expansions) == (expected.path, expected.expansions)
+        sizes.append(int(tight._local.prepared.mem[astar_module._CAPACITY]))
+    assert sizes[0] > 4 and sizes == sorted(sizes)
+    if capacity is not None:
+        assert set(sizes) == {capacity}
 
 
 def test_bit_lines_hold_the_free_cells_in_each_direction() -> None:
@@ -315,6 +369,83 @@ def test_concurrent_threads_agree(planner: Planner) -> None:
         got = list(pool.map(lambda p: planner.plan(p, BUDGET, np.random.default_rng(0)), problems))
     assert [r.path for r in got] == [r.path for r in expected]
     assert [r.expansions for r in got] == [r.expansions for r in expected]
+
+
+def test_prepare_keeps_one_map_and_plan_prepares_lazily(planner: Planner, moves: str) -> None:
+    rng = np.random.default_rng(13)
+    grid = rng.random((30, 50)) < 0.2
+    grid[0, 0] = grid[29, 49] = False
+    size = planner.prepare(grid, moves)
+    assert isinstance(size, int) and size >= grid.size * 4
+    prepared = planner._local.prepared
+    problem = Problem(grid, (0, 0), (29, 49), moves)
+    result = planner.plan(problem, BUDGET, rng)
+    assert_optimal(problem, result)
+    assert planner._local.prepared is prepared  # the very grid object: nothing re-prepared
+    # An equal grid in another array, or another model, is prepared again, lazily.
+    again = planner.plan(Problem(grid.copy(), (0, 0), (29, 49), moves), BUDGET, rng)
+    assert planner._local.prepared is not prepared
+    assert (again.path, again.expansions) == (result.path, result.expansions)
+    other = next(m for m in MODELS if m != moves)
+    assert_optimal(
+        Problem(grid, (0, 0), (29, 49), other),
+        planner.plan(Problem(grid, (0, 0), (29, 49), other), BUDGET, rng),
+    )
+    assert planner._local.prepared.moves == other
+    with pytest.raises(ValueError, match="moves must be one of"):
+        planner.prepare(grid, "hex")
+
+
+@pytest.mark.parametrize("name", sorted(FACTORIES))
+@pytest.mark.parametrize("limit", [None, 3, 40])
+def test_reused_state_answers_as_a_fresh_one(name: str, moves: str, limit: int | None) -> None:
+    # Many queries on one prepared grid (searches stopped by max_expansions leave their state
+    # half-used), interleaved with other grids, each equal to a fresh planner's answer.
+    rng = np.random.default_rng(14)
+    grids = [rng.random((h, w)) < d for h, w, d in [(70, 90, 0.25), (9, 5, 0.1), (64, 64, 0.35)]]
+    planner = FACTORIES[name](max_expansions=limit)
+    for _ in range(150):
+        grid = grids[0] if rng.random() < 0.7 else grids[int(rng.integers(1, 3))]
+        cells = np.argwhere(~grid)
+        start, goal = (tuple(int(x) for x in cells[i]) for i in rng.integers(len(cells), size=2))
+        problem = Problem(grid, start, goal, moves)
+        got = planner.plan(problem, BUDGET, rng)
+        fresh = FACTORIES[name](max_expansions=limit).plan(problem, BUDGET, rng)
+        assert (got.path, got.expansions, got.failure) == (
+            fresh.path,
+            fresh.expansions,
+            fresh.failure,
+        )
+
+
+def test_search_ids_wrap_around_after_clearing_the_stamps(planner: Planner, moves: str) -> None:
+    # The stamps are uint32: when the next search's marks would overflow, they are cleared once
+    # and ids start again from 1, so the marks of the searches before cannot be read as its own.
+    rng = np.random.default_rng(15)
+    grid = rng.random((40, 40)) < 0.2
+    cells = [tuple(int(x) for x in cell) for cell in np.argwhere(~grid)]
+    problems = [Problem(grid, cells[i], cells[-1 - i], moves) for i in range(0, 60, 3)]
+    expected = [type(planner)().plan(p, BUDGET, rng) for p in problems]
+    for problem, answer in zip(problems, expected, strict=True):
+        mem = planner._local.prepared.mem if planner._local.prepared.grid is grid else None
+        if mem is not None:
+            mem[astar_module._SID] = astar_module._MAX_STAMP  # every next id overflows
+        got = planner.plan(problem, BUDGET, rng)
+        assert (got.path, got.expansions) == (answer.path, answer.expansions)
+        if mem is not None and got.expansions:
+            assert planner._local.prepared.mem[astar_module._SID] == 1
+
+
+def test_threads_prepare_their_own_state(planner: Planner) -> None:
+    grid = np.zeros((20, 30), dtype=bool)
+    grid[5:15, 10] = True
+    problem = Problem(grid, (10, 0), (10, 29), "octile")
+    planner.prepare(grid, "octile")
+    mine = planner._local.prepared
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        theirs = pool.submit(planner.plan, problem, BUDGET, np.random.default_rng(0)).result()
+    assert planner._local.prepared is mine
+    assert theirs.path == planner.plan(problem, BUDGET, np.random.default_rng(0)).path
 
 
 @pytest.mark.parametrize("name", sorted(FACTORIES))
