@@ -140,6 +140,8 @@ def grade(raw: RawResult, scenario: Any, budget: Budget, moves: str = "4") -> di
     row = _row(raw, scenario)
     if raw.status:
         row.update(status=raw.status, reason=stored_reason(raw.reason))
+        if raw.status == "too-long" and raw.path_length is not None:
+            row["path_length"] = raw.path_length  # a path the worker did not pass on
         return row
     if raw.path is None:
         reason = raw.failure or "the planner returned no path"

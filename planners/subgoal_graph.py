@@ -74,7 +74,15 @@ import numba
 import numpy as np
 
 from gridbench import moves as movement
-from gridbench.api import Budget, PlanResult, Problem, parse_config
+from gridbench.api import (
+    Budget,
+    NotApplicable,
+    PlanResult,
+    Problem,
+    SuiteInfo,
+    parse_config,
+    suite_aware,
+)
 
 # The 8 steps in gridbench.moves.STEPS order: up, down, left, right, then the diagonals
 # up-left, up-right, down-left, down-right. numba freezes the tuples into constants.
@@ -692,9 +700,12 @@ class SubgoalGraph:
         return PlanResult(path=None, expansions=int(expansions), failure=failure)
 
 
-def make(**config: object) -> SubgoalGraph:
+@suite_aware
+def make(suite: SuiteInfo | None = None, **config: object) -> SubgoalGraph:
     """Subgoal graph (Uras et al. 2013; optimal, octile only, compiled); config: max_expansions."""
     planner = SubgoalGraph(parse_config(SearchConfig, config, "subgoal-graph"))
+    if suite is not None and suite.moves != "octile":
+        raise NotApplicable(f"subgoal-graph plans under octile only, not moves {suite.moves!r}")
     # Load the compiled kernels now, so that the first timed prepare() and plan() do not pay
     # for it: a map with subgoals, queries between subgoals and between other cells.
     grid = np.zeros((4, 4), dtype=bool)

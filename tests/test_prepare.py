@@ -177,7 +177,9 @@ def test_prepare_time_is_not_planning_time(tmp_path):
 def test_a_failing_prepare_fails_its_maps_queries_and_the_run_goes_on(
     tmp_path, how, status, reason, extra
 ):
-    suite = _suite(tmp_path, count=30, prepare_s=1.0, fail_height=9, how=how)
+    # The hog's limit is generous, so that on a loaded machine its memory, not the clock, stops it.
+    prepare_s = 60.0 if how == "hog" else 1.0
+    suite = _suite(tmp_path, count=30, prepare_s=prepare_s, fail_height=9, how=how)
     proc = _run(tmp_path, suite, *extra)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr

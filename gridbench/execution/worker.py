@@ -86,6 +86,8 @@ class RawResult:
     #: (:func:`prepare_map`: ``map_id``, ``prepare_s``, ``index_bytes``, ``peak_bytes``,
     #: ``status``, ``reason``); None on the others.
     prepared: dict[str, Any] | None = None
+    #: Steps of a path the worker did not pass on (``too-long``: over ``max_steps``).
+    path_length: int | None = None
 
 
 #: Names this machine's node in the records of the queries it plans, instead of its hostname:
@@ -188,11 +190,105 @@ def build_planner(job: PlanJob) -> Any:
     return _PLANNERS[key]
 
 
-def _safe_int(value: Any) -> int:
+#: The largest counter (``expansions``, ``samples``, ``steps``) a result may carry: SQLite's
+#: INTEGER range.
+MAX_COUNT = 2**63 - 1
+#: A path may have at most this many cells per grid cell (a valid walk may revisit cells; none
+#: that a benchmark should store revisits each cell 16 times), and at least ``MIN_PATH_CAP``.
+PATH_CELLS_PER_CELL = 16
+MIN_PATH_CAP = 1024
+
+
+def path_cap(shape: tuple[int, int], budget: Budget) -> int:
+    """The most cells of a path the worker passes on: ``max_steps + 1`` where the suite has a
+    step limit (a longer path is ``too-long`` whatever it holds), else 16 per grid cell."""
+    if budget.max_steps is not None:
+        return budget.max_steps + 1
+    return max(MIN_PATH_CAP, PATH_CELLS_PER_CELL * shape[0] * shape[1])
+
+
+class _Unfit(Exception):
+    """A planner's output that cannot be stored as given: ``status`` and the reason (and the
+    path's steps, where it was too long to pass on)."""
+
+    def __init__(self, status: str, reason: str, steps: int | None = None) -> None:
+        super().__init__(reason)
+        self.status = status
+        self.steps = steps
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+def _count(value: Any, name: str) -> int:
+    """A counter of a PlanResult: an integer (an integral finite float too) in [0, 2**63)."""
+    if _is_int(value) or (isinstance(value, float | np.floating) and float(value).is_integer()):
+        number = int(value)
+        if 0 <= number <= MAX_COUNT:
+            return number
+    text = repr(value)
+    text = text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+    raise _Unfit("error", f"PlanResult.{name} must be a count in [0, 2**63), got {text}")
+
+
+def _cells(path: Any, cap: int, max_steps: int | None) -> list[tuple[int, int]] | str:
+    """The path as (row, col) tuples of Python ints, or a description of it (a string, which
+    the driver grades ``invalid-path``) where a cell is not a pair of integers: floats and
+    strings are never rounded or parsed. A path over ``cap`` cells is not passed on."""
     try:
-        return int(value)
-    except Exception:  # anything a planner put there
-        return 0
+        size = len(path)
+    except Exception:  # not sized: a generator, say
+        size = None
+    if size is not None and size > cap:
+        if max_steps is not None:
+            raise _Unfit(
+                "too-long",
+                f"path has {size - 1} steps, over the suite's max_steps {max_steps}",
+                size - 1,
+            )
+        raise _Unfit("invalid-path", f"path has {size} cells, over the limit of {cap} for its grid")
+    cells = []
+    try:
+        for i, cell in enumerate(path):
+            if i >= cap:
+                raise _Unfit("invalid-path", f"path has more than {cap} cells")
+            if isinstance(cell, str | bytes) or len(cell) != 2:
+                return f"cell {i} {_short(cell)} is not a (row, col) pair"
+            r, c = cell
+            if not (_is_int(r) and _is_int(c)):
+                return f"cell {i} {_short(cell)} is not a pair of integers"
+            cells.append((int(r), int(c)))
+    except _Unfit:
+        raise
+    except Exception as exc:  # described by the driver's validator
+        return f"{_short(path)} ({first_line(exc)})"
+    return cells
+
+
+def _short(value: Any) -> str:
+    try:
+        text = repr(value)
+    except Exception:  # a repr that raises
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= 80 else text[:80] + "..."
+
+
+#: The largest integer kept as a number in a result's ``info``; larger ones become strings.
+_INFO_INT = 2**63 - 1
+
+
+def _json_value(value: Any) -> Any:
+    """``value`` (from json.loads) with integers beyond SQLite's and pandas' range as text."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > _INFO_INT:
+        return (
+            f"(integer of {len(str(abs(value)))} digits)" if abs(value) < 10**4000 else "(integer)"
+        )
+    if isinstance(value, dict):
+        return {k: _json_value(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_value(v) for v in value]
+    return value
 
 
 def _json_safe(info: Any) -> dict[str, Any]:
@@ -202,7 +298,7 @@ def _json_safe(info: Any) -> dict[str, Any]:
         text = json.dumps(info, default=repr)
         if len(text) > MAX_INFO_CHARS:
             return {"info": f"(dropped: {len(text)} characters of info)"}
-        return json.loads(text)
+        return _json_value(json.loads(text))
     except Exception:  # anything a planner put there
         return {"info": "(dropped: info was not a JSON-able dict)"}
 
@@ -359,20 +455,26 @@ def plan_one(
     try:
         path = res.path
         if path is not None:
-            try:
-                path = [(int(r), int(c)) for r, c in path]
-            except Exception:  # described by the driver's validator
-                path = repr(path)[:200]
+            path = _cells(path, path_cap(problem.shape, budget), budget.max_steps)
         return RawResult(
             q.index,
             q.scenario_id,
             path=path,
             time_s=elapsed,
-            expansions=_safe_int(res.expansions),
-            samples=_safe_int(res.samples),
-            steps=_safe_int(res.steps),
+            expansions=_count(res.expansions, "expansions"),
+            samples=_count(res.samples, "samples"),
+            steps=_count(res.steps, "steps"),
             info=_json_safe(res.info),
             failure=str(res.failure)[:500] if res.failure else "",
+        )
+    except _Unfit as exc:
+        return RawResult(
+            q.index,
+            q.scenario_id,
+            time_s=elapsed,
+            status=exc.status,
+            reason=str(exc),
+            path_length=exc.steps,
         )
     except Exception as exc:  # a PlanResult whose attributes misbehave
         return RawResult(
