@@ -9,8 +9,12 @@ one that fails to import is reported as unavailable with its error while the oth
 What an entry point may resolve to (a factory, a ``suite_aware`` factory, a ``PlannerFamily``)
 and what a factory may return or raise is the contract in ``gridbench.api``. A *family* entry
 point has a name ending in ``:*`` (``ompl:*``); its members appear as ``ompl:<Name>`` and are
-known only once the family is loaded. ``build`` makes a planner and says what identifies it: its
-distribution's version plus, for learners, the digest of the weights it declared.
+known only once the family is loaded. A family whose ``make`` takes a ``suite`` keyword is told
+the ``SuiteInfo`` (as a ``suite_aware`` factory is), so a member can raise ``NotApplicable``; a
+loaded family with a ``describe(member)`` method gives its members' descriptions (``gppc:*``:
+the entry's ``GetName()``), where other names' come from their docstrings. ``build`` makes a
+planner and says what identifies it: its distribution's version plus, for learners, the digest of
+the weights it declared.
 
 The same discovery serves trainers (group ``gridbench.trainers``): ``trainer(name)``.
 """
@@ -19,6 +23,8 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import inspect
+import sys
 import warnings
 from dataclasses import dataclass, field
 from functools import cache
@@ -170,7 +176,7 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
             raise GridbenchError(f"planner family {prefix!r} is not a PlannerFamily")
         if member not in family.names():
             raise _unknown(name)
-        made = family.make(member, **config)
+        made = _make_member(family, member, config, suite)
     version = version_of(name)
     if isinstance(made, Declared):
         return Built(made.planner, made.declaration, version)
@@ -179,6 +185,19 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
             f"planner {name!r}: its factory returned a {type(made).__name__}, not a Planner"
         )
     return Built(made, Declaration(), version)
+
+
+def _make_member(
+    family: PlannerFamily, member: str, config: dict[str, Any], suite: SuiteInfo | None
+) -> Any:
+    """``family.make(member, **config)``, with ``suite=suite`` where ``make`` takes that keyword."""
+    try:
+        takes_suite = "suite" in inspect.signature(family.make).parameters
+    except (TypeError, ValueError):  # no signature to read: the plain call
+        takes_suite = False
+    if takes_suite:
+        return family.make(member, suite=suite, **config)
+    return family.make(member, **config)
 
 
 def make(name: str, **config: Any) -> Planner:
@@ -223,10 +242,19 @@ def _distribution(name: str) -> str:
 
 def describe(name: str) -> str:
     """First line of the docstring of the factory behind ``name`` (or of its module), read from
-    source without importing the plugin."""
+    source without importing the plugin; for a member of a family already loaded (listing
+    loads them) that has ``describe(member)``, what that says."""
     ep = _entry_point_for(name)
     if ep is None:
         return ""
+    prefix, sep, member = name.partition(":")
+    if sep and name not in _entry_points() and ep.module in sys.modules:
+        try:
+            text = str(_load(prefix + FAMILY_SUFFIX).describe(member) or "")
+        except Exception:  # no describe(), or a broken one: the docstring, as for the others
+            text = ""
+        if text.strip():
+            return text.strip().splitlines()[0]
     return _source_docstring(ep.module, ep.attr or "")
 
 
