@@ -169,11 +169,16 @@ def _brute_force_undominated(real: dict[str, Any]) -> dict[int, bool]:
             run["train_time_s"] or 0.0,
         ]
         figures.setdefault((run["suite"], run["suite_hash"]), {})[run["id"]] = costs
+
+    def better(x: float, y: float) -> bool:  # level within a relative 1e-9
+        return x < y if math.isinf(x) or math.isinf(y) else x < y - 1e-9 * max(abs(x), abs(y))
+
     flags = {}
     for runs in figures.values():
         for r, mine in runs.items():
             flags[r] = not any(
-                all(a <= b for a, b in zip(other, mine, strict=True)) and other != mine
+                not any(better(b, a) for a, b in zip(other, mine, strict=True))
+                and any(better(a, b) for a, b in zip(other, mine, strict=True))
                 for o, other in runs.items()
                 if o != r
             )
@@ -391,6 +396,13 @@ def test_hand_built_dominance(tmp_path: Path):
 
     assert not leaderboard.dominates(entries["d-plain"], entries["d-twin"])
     assert not leaderboard.dominates(entries["d-twin"], entries["d-plain"])
+    # A last-bit difference in accuracy (equally long octile paths summed in another order)
+    # decides nothing.
+    twin = entries["d-twin"]
+    twin.accuracy = stats.Estimate(1.0 - 1e-13, 1.0, 1.0, twin.accuracy.n)
+    assert not leaderboard.dominates(entries["d-plain"], twin)
+    twin.accuracy = stats.Estimate(0.99, 0.99, 0.99, twin.accuracy.n)
+    assert leaderboard.dominates(entries["d-plain"], twin)
     # What prepares nothing and trained for nothing counts 0 there.
     assert leaderboard.model.dominance_costs(entries["d-plain"])[3:] == (0.0, 0.0, 0.0)
 

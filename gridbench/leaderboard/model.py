@@ -740,10 +740,24 @@ def dominance_costs(e: Entry) -> tuple[float, ...]:
     return tuple(out)
 
 
+#: Figures within this relative difference of each other count as equal in dominance: the
+#: accuracy of two planners' equally long octile paths may differ in the last bits of a float.
+DOMINANCE_TOLERANCE = 1e-9
+
+
+def _better(x: float, y: float) -> bool:
+    """Cost ``x`` is lower than ``y`` by more than :data:`DOMINANCE_TOLERANCE` (relative)."""
+    if math.isinf(x) or math.isinf(y):
+        return x < y
+    return x < y - DOMINANCE_TOLERANCE * max(abs(x), abs(y))
+
+
 def dominates(a: Entry, b: Entry) -> bool:
-    """``a`` is at least as good as ``b`` on every one of :data:`DOMINANCE` and better on one."""
+    """``a`` is at least as good as ``b`` on every one of :data:`DOMINANCE` and better on one
+    (figures within :data:`DOMINANCE_TOLERANCE` of each other are level)."""
     ca, cb = dominance_costs(a), dominance_costs(b)
-    return all(x <= y for x, y in zip(ca, cb, strict=True)) and ca != cb
+    pairs = list(zip(ca, cb, strict=True))
+    return not any(_better(y, x) for x, y in pairs) and any(_better(x, y) for x, y in pairs)
 
 
 def mark_undominated(entries: Sequence[Entry]) -> None:

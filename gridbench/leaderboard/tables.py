@@ -58,8 +58,8 @@ UNDOMINATED_NOTE = (
     "success rate, accuracy, median planning time, preparation per map, index per map and "
     "training time, and better on one of them (point estimates; higher success and accuracy "
     "are better, lower times and sizes; a missing preparation, index or training figure counts "
-    "as 0, an undefined accuracy or planning time as the worst). summary.csv's undominated "
-    "column says the same."
+    "as 0, an undefined accuracy or planning time as the worst; figures within a relative 1e-9 "
+    "of each other are level). summary.csv's undominated column says the same."
 )
 PREPARATION_NOTE = (
     "Preparation and index: what a planner's per-map prepare() cost before its queries (its "
