@@ -395,6 +395,7 @@ class _Driver:
 
     def __init__(self, exe: Path, cwd: Path, memory_mb: int, label: str) -> None:
         self.label = label
+        self.memory_mb = memory_mb
         fd, log_name = tempfile.mkstemp(prefix="gridbench-gppc-", suffix=".log")
         os.close(fd)
         self._log_w = os.open(log_name, os.O_WRONLY | os.O_APPEND)
@@ -547,7 +548,8 @@ class _Driver:
             self.dead = True
             message = b" ".join(fields[3:]).decode(errors="replace")
             if fields[2] == b"memory":
-                raise MemoryError(f"{self.label}: {message}")
+                limit = f" (memory_mb: {self.memory_mb})" if self.memory_mb else ""
+                raise MemoryError(f"{self.label}: {message}{limit}")
             raise GppcDriverError(f"{self.label}: {message}")
         raise self._garbage(what, line)
 

@@ -2,7 +2,8 @@
 entries written for these tests (``tests/gppc_entries``, assembled read-only in a temporary
 folder): found through ``$GRIDBENCH_GPPC``, built once into a cache with their own build and
 gridbench's driver, prepared per map with the preprocessing cached, planned query by query with
-crashes, exceptions, memory exhaustion, hangs and debug prints each confined to their query."""
+crashes, C++ exceptions, memory exhaustion, hangs, garbage on the channel and debug prints each
+confined to their query."""
 
 from __future__ import annotations
 
@@ -30,6 +31,8 @@ NAMES = (
     "segfault",
     "hog",
     "hang",
+    "scribble",
+    "throws",
     "broken",
 )
 CORRECT = ("dijkstra", "incremental", "preprocess", "chatty")
@@ -232,8 +235,10 @@ def test_failing_entries_fail_their_queries_and_the_run_goes_on(runs):
 
     for name, status, reason in (
         ("segfault", "error", "the entry's driver was killed by SIGSEGV during GetPath("),
-        ("hog", "memory", "std::bad_alloc in PATH"),
+        ("hog", "memory", "std::bad_alloc in GetPath (memory_mb: 300)"),
         ("hang", "timeout", "did not return within 1.5 s"),
+        ("scribble", "error", "garbage on the driver's channel during GetPath("),
+        ("throws", "error", "gppc:throws: GetPath threw no route table for this start"),
     ):
         for r in results[name]:
             if r["scenario_id"] in even:

@@ -153,6 +153,15 @@ std::string do_map(std::istringstream &args) {
   return "OK";
 }
 
+// The entry function a command calls, for messages.
+std::string called(const std::string &verb) {
+  if (verb == "NAME") return "GetName";
+  if (verb == "PRE") return "PreprocessMap";
+  if (verb == "LOAD") return "PrepareForSearch";
+  if (verb == "PATH") return "GetPath";
+  return one_line(verb);
+}
+
 std::string command(const std::string &verb, std::istringstream &args) {
   if (verb == "NAME") return "OK " + one_line(GetName());
   if (verb == "MAP") return do_map(args);
@@ -210,11 +219,11 @@ int main(int argc, char **argv) {
     try {
       out = command(verb, args);
     } catch (const std::bad_alloc &) {
-      out = "ERR memory std::bad_alloc in " + verb;
+      out = "ERR memory std::bad_alloc in " + called(verb);
     } catch (const std::exception &exc) {
-      out = "ERR exception in " + verb + ": " + one_line(exc.what());
+      out = "ERR exception " + called(verb) + " threw " + one_line(exc.what());
     } catch (...) {
-      out = "ERR exception in " + verb + ": an exception that is not a std::exception";
+      out = "ERR exception " + called(verb) + " threw something that is not a std::exception";
     }
     std::fflush(stdout);
     reply(seq + " " + out);
