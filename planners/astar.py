@@ -80,10 +80,11 @@ _u = np.uint64
 
 # A map's state (``_pack``): one int64 array, a header, then its segments. The header holds the
 # current search id, the grid's height and width, the open list's capacity (in entries), two
-# words of the model's own, the number of segments (the last is the path), then per segment its
-# offset in int64 words and its length in elements of its dtype. One array argument instead of
+# words of the model's own, the number of segments (the last is the path), whether the path is
+# written as (row, col) pairs (else as flat indices), then per segment its offset in int64 words
+# and its length in elements of its dtype. One array argument instead of
 # a dozen makes a kernel call about 0.7 us cheaper (numba unboxes each array argument).
-_SID, _HEIGHT, _WIDTH, _CAPACITY, _EXTRA, _EXTRA2, _COUNT = range(7)
+_SID, _HEIGHT, _WIDTH, _CAPACITY, _EXTRA, _EXTRA2, _COUNT, _PAIRS = range(8)
 _SEGMENTS = 8
 _MAX_STAMP = np.iinfo(np.uint32).max
 # What a kernel returns as the path's length instead of one: the open list was short of room
@@ -110,19 +111,39 @@ class SearchConfig:
             )
 
 
-def _pack(height: int, width: int, segments: list[tuple[int, type]]) -> np.ndarray:
-    """A zeroed state for a ``height`` x ``width`` grid with room for ``segments`` (each a count
-    and a numpy dtype), each starting on an int64 word; ``_view`` reads one back."""
+def _pack(
+    height: int,
+    width: int,
+    segments: list[tuple[int, type]],
+    stamps: int,
+    reuse: np.ndarray | None,
+) -> np.ndarray:
+    """A state for a ``height`` x ``width`` grid with room for ``segments`` (each a count and a
+    numpy dtype), each starting on an int64 word; ``_view`` reads one back. Only the header and
+    segment ``stamps`` (the stamps) are zeroed: a kernel reads no other entry before it wrote it
+    in the same search, or its builder did (zeroing the rest cost 10 us on a 128x128 map).
+
+    ``reuse``, the state of the map prepared before under the same model, is returned as it is
+    when its layout is this one (a map of the same shape): its search id and stamps are valid for
+    any map, and its memory is already mapped and in cache (fresh memory cost more in page faults
+    than the search on a 128x128 map); the builder then writes the new map's segments."""
     at = _SEGMENTS + 2 * len(segments)
     words = [(count * np.dtype(dtype).itemsize + 7) >> 3 for count, dtype in segments]
-    mem = np.zeros(at + sum(words), dtype=np.int64)
-    mem[_HEIGHT] = height
-    mem[_WIDTH] = width
-    mem[_COUNT] = len(segments)
+    header = np.zeros(at, dtype=np.int64)
+    header[_HEIGHT] = height
+    header[_WIDTH] = width
+    header[_COUNT] = len(segments)
+    offset = at
     for i, ((count, _), size) in enumerate(zip(segments, words, strict=True)):
-        mem[_SEGMENTS + 2 * i] = at
-        mem[_SEGMENTS + 2 * i + 1] = count
-        at += size
+        header[_SEGMENTS + 2 * i] = offset
+        header[_SEGMENTS + 2 * i + 1] = count
+        offset += size
+    layout = [_HEIGHT, _WIDTH, _COUNT, *range(_SEGMENTS, at)]
+    if reuse is not None and len(reuse) == offset and np.array_equal(reuse[layout], header[layout]):
+        return reuse
+    mem = np.empty(offset, dtype=np.int64)
+    mem[:at] = header
+    _view(mem, stamps, np.uint32)[:] = 0
     return mem
 
 
@@ -231,17 +252,25 @@ def _heap_pop(keys: np.ndarray, cells: np.ndarray, size: int) -> tuple[int, int]
 
 
 @numba.njit(cache=True, nogil=True)
-def _trace(parent: np.ndarray, path: np.ndarray, goal: int, length: int) -> int:
-    """Write the ``length`` cells ending at ``goal``, following ``parent``, into ``path`` (flat
-    indices, start first); ``length``."""
+def _trace(
+    parent: np.ndarray, path: np.ndarray, goal: int, length: int, width: int, pairs: int
+) -> int:
+    """Write the ``length`` cells ending at ``goal``, following ``parent``, into ``path``, start
+    first: as (row, col) pairs if ``pairs``, else as flat indices (rows of ``width``);
+    ``length``."""
     cell = goal
     for i in range(length - 1, -1, -1):
-        path[_u(i)] = cell
+        if pairs:
+            r = cell // width
+            path[_u(2 * i)] = r
+            path[_u(2 * i + 1)] = cell - r * width
+        else:
+            path[_u(i)] = cell
         cell = parent[_u(cell)]
     return length
 
 
-def _state_4(grid: np.ndarray, heap: int) -> np.ndarray:
+def _state_4(grid: np.ndarray, heap: int, reuse: np.ndarray | None) -> np.ndarray:
     """The state of ``_astar`` (``heap`` > 0: heap slots per cell) or ``_bfs_path`` (``heap``
     = 0: a queue instead): the grid, stamps, g (distance), parent, open list, path."""
     n = grid.size
@@ -253,7 +282,7 @@ def _state_4(grid: np.ndarray, heap: int) -> np.ndarray:
         segments += [(heap * n + 1, np.int64), (heap * n + 1, np.int32)]
     else:
         segments += [(n, np.int32), (0, np.int32)]
-    mem = _pack(*grid.shape, [*segments, (n, np.int64)])
+    mem = _pack(*grid.shape, [*segments, (2 * n, np.int64)], 1, reuse)
     _view(mem, 0, np.uint8)[:n] = grid.ravel()
     return mem
 
@@ -300,7 +329,7 @@ def _astar(
         if stamp[_u(cell)] == shut:
             continue
         if cell == goal:
-            return _trace(parent, path, goal, g[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, g[_u(goal)] + 1, width, mem[_PAIRS]), expansions
         if expansions >= max_expansions:
             break
         stamp[_u(cell)] = shut
@@ -364,7 +393,7 @@ def _bfs_path(
         cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, path, goal, dist[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, dist[_u(goal)] + 1, width, mem[_PAIRS]), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
@@ -443,7 +472,7 @@ def _heap2_pop(keys: np.ndarray, ties: np.ndarray, cells: np.ndarray, size: int)
     return top, size
 
 
-def _state_moore(grid: np.ndarray) -> np.ndarray:
+def _state_moore(grid: np.ndarray, reuse: np.ndarray | None) -> np.ndarray:
     """The state of ``_astar_moore``: the grid, stamps, g, parent, the bucket queue's stack
     heads (3 levels x max(height, width) values of h, all empty), its entries, its level sizes
     and smallest h, the path."""
@@ -461,8 +490,10 @@ def _state_moore(grid: np.ndarray) -> np.ndarray:
             (8 * n + 1, np.int32),
             (8 * n + 1, np.int32),
             (6, np.int64),
-            (n, np.int64),
+            (2 * n, np.int64),
         ],
+        1,
+        reuse,
     )
     _view(mem, 0, np.uint8)[:n] = grid.ravel()
     _view(mem, 4, np.int32)[:] = -1
@@ -550,7 +581,7 @@ def _astar_moore(
         if stamp[_u(cell)] == shut:
             continue
         if cell == goal:
-            length = _trace(parent, path, goal, g[_u(goal)] + 1)
+            length = _trace(parent, path, goal, g[_u(goal)] + 1, width, mem[_PAIRS])
             break
         if expansions >= max_expansions:
             break
@@ -634,7 +665,7 @@ def _bfs_moore(
         cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, path, goal, dist[_u(goal)] + 1), expansions
+            return _trace(parent, path, goal, dist[_u(goal)] + 1, width, mem[_PAIRS]), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
@@ -665,7 +696,9 @@ _OCTILE_BUCKETS = 16.0
 _OCTILE_RING = int(2.0 * _SQRT2 * _OCTILE_BUCKETS) + 3
 
 
-def _state_octile(grid: np.ndarray, informed: bool, capacity: int) -> np.ndarray:
+def _state_octile(
+    grid: np.ndarray, informed: bool, capacity: int, reuse: np.ndarray | None = None
+) -> np.ndarray:
     """The state of ``_octile_search`` with ``capacity`` slots in the heap and as many waiting
     entries: the grid, stamps, axis and diagonal steps of g, parent, the heap (f, h, cell), the
     ring's bucket heads, the waiting entries (f, h, cell, next), the path; A* when
@@ -687,8 +720,10 @@ def _state_octile(grid: np.ndarray, informed: bool, capacity: int) -> np.ndarray
             (capacity, np.float64),
             (capacity, np.int32),
             (capacity, np.int32),
-            (n, np.int64),
+            (2 * n, np.int64),
         ],
+        1,
+        reuse,
     )
     mem[_CAPACITY] = capacity
     mem[_EXTRA] = informed
@@ -799,7 +834,9 @@ def _octile_search(
         if stamp[_u(cell)] == shut:
             continue
         if cell == goal:
-            return _trace(parent, path, goal, axis[_u(goal)] + diag[_u(goal)] + 1), expansions
+            return _trace(
+                parent, path, goal, axis[_u(goal)] + diag[_u(goal)] + 1, width, mem[_PAIRS]
+            ), expansions
         if expansions >= max_expansions:
             break
         stamp[_u(cell)] = shut
@@ -1302,7 +1339,17 @@ def _octile_jps(
     if not found:
         return 0, expansions
     steps = (node[_u(pgoal)] >> 34) + ((node[_u(pgoal)] >> 4) & _STEPS_MASK)
-    return _jps_path(parent, path, steps + 1, stride, width, pstart, pgoal), expansions
+    return _jps_path(parent, path, steps + 1, stride, width, pstart, pgoal, mem[_PAIRS]), expansions
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _put(path: np.ndarray, i: int, r: int, c: int, width: int, pairs: int) -> None:
+    """Write cell (r, c) as the path's cell ``i`` (see ``_trace``)."""
+    if pairs:
+        path[_u(2 * i)] = r
+        path[_u(2 * i + 1)] = c
+    else:
+        path[_u(i)] = r * width + c
 
 
 @numba.njit(cache=True, nogil=True)
@@ -1314,16 +1361,17 @@ def _jps_path(
     width: int,
     pstart: int,
     pgoal: int,
+    pairs: int,
 ) -> int:
     """Write the ``length`` unit steps' cells from the start to ``pgoal`` (padded indices, rows
-    of ``stride``) into ``path`` as flat indices of the grid (rows of ``width``), filling in each
-    jump point's steps from its parent: diagonal ones first, so, walking back from the jump
-    point, the straight ones first; ``length``."""
+    of ``stride``) into ``path`` as ``_trace`` does (grid cells), filling in each jump point's
+    steps from its parent: diagonal ones first, so, walking back from the jump point, the
+    straight ones first; ``length``."""
     i = length - 1
     cell = pgoal
     r = cell // stride
     c = cell - r * stride
-    path[_u(i)] = (r - 1) * width + c - 1
+    _put(path, i, r - 1, c - 1, width, pairs)
     while cell != pstart:
         up = parent[_u(cell)]
         ur = up // stride
@@ -1336,12 +1384,12 @@ def _jps_path(
             if left_c >= left_r:
                 c += 1 if uc > c else -1
             i -= 1
-            path[_u(i)] = (r - 1) * width + c - 1
+            _put(path, i, r - 1, c - 1, width, pairs)
         cell = up
     return length
 
 
-def _state_jps(grid: np.ndarray, capacity: int) -> np.ndarray:
+def _state_jps(grid: np.ndarray, capacity: int, reuse: np.ndarray | None = None) -> np.ndarray:
     """The state of ``_octile_jps`` with room for ``capacity`` open-list entries: the padded
     grid, its bit lines and their stops (``_bit_lines``, ``_stop_words``), the stamps, nodes and
     parents of the padded cells, the open list's entries (f, cell, row and column, next) and
@@ -1379,51 +1427,69 @@ def _state_jps(grid: np.ndarray, capacity: int) -> np.ndarray:
             (4, np.int64),
             (4, np.int64),
             (successors * 6, np.int64),
-            (grid.size, np.int64),
+            (2 * grid.size, np.int64),
         ],
+        3,
+        reuse,
     )
     mem[_CAPACITY] = capacity
     mem[_EXTRA] = stride
     mem[_EXTRA2] = rows
-    _view(mem, 0, np.uint8)[:padded] = free
-    _view(mem, 1, np.int64)[:] = bits
-    _view(mem, 2, np.int64)[:] = stops
-    _view(mem, 10, np.int32)[:] = -1  # the radix heap's buckets, empty
-    _view(mem, 11, np.int64)[:] = _NO_LIMIT
-    scans = _view(mem, 12, np.int64).reshape(4, 7)
-    for d in range(4):
-        along_rows = d >= _WEST
-        mirrored = d in (_NORTH, _WEST)
-        scans[d, :5] = (
-            lines[d, 0],
-            lines[d, 1],
-            along_rows,
-            -1 if mirrored else 1,
-            ((stride if along_rows else rows) - 1) if mirrored else 0,
-        )
-    _view(mem, 13, np.int64)[:] = [dr * stride + dc for dr, dc in zip(_DROW, _DCOL, strict=True)]
-    _view(mem, 14, np.int64)[:] = _DROW
-    _view(mem, 15, np.int64)[:] = _DCOL
+    _fill_jps(mem, free, bits, stops, lines)
     return mem
 
 
+@numba.njit(cache=True, nogil=True)
+def _fill_jps(
+    mem: np.ndarray, free: np.ndarray, bits: np.ndarray, stops: np.ndarray, lines: np.ndarray
+) -> None:
+    """Write the map's segments of the jump-point state ``mem`` (``_state_jps``): the padded
+    grid, the bit lines and their stops, the empty radix heap, the scan constants of each
+    direction but the goal's, and the steps (compiled: a tenth of the time in Python)."""
+    stride = mem[_EXTRA]
+    rows = mem[_EXTRA2]
+    _part(_as(mem, np.uint8), mem, 0)[: len(free)] = free
+    _part(mem, mem, 1)[:] = bits
+    _part(mem, mem, 2)[:] = stops
+    _part(_as(mem, np.int32), mem, 10)[:] = -1
+    _part(mem, mem, 11)[:] = _NO_LIMIT
+    scans = _part(mem, mem, 12)
+    step = _part(mem, mem, 13)
+    drow = _part(mem, mem, 14)
+    dcol = _part(mem, mem, 15)
+    for d in range(4):
+        along_rows = 1 if d >= _WEST else 0
+        mirrored = d == _NORTH or d == _WEST
+        scans[_u(d * 7 + 0)] = lines[_u(d), 0]
+        scans[_u(d * 7 + 1)] = lines[_u(d), 1]
+        scans[_u(d * 7 + 2)] = along_rows
+        scans[_u(d * 7 + 3)] = -1 if mirrored else 1
+        scans[_u(d * 7 + 4)] = ((stride if along_rows else rows) - 1) if mirrored else 0
+        drow[_u(d)] = _DROW[d]
+        dcol[_u(d)] = _DCOL[d]
+        step[_u(d)] = _DROW[d] * stride + _DCOL[d]
+
+
 # A kernel: (state, start row, start col, goal row, goal col, max_expansions) -> (path length,
-# expansions); and a state builder: (grid, its open list's capacity or 0 for the default) ->
-# state, with the capacity to try next when a search was short of room (0: it never is).
+# expansions); and a state builder: (grid, its open list's capacity or 0 for the default, the
+# state to reuse or None; see _pack) -> state, with the capacity to try next when a search was
+# short of room (0: it never is).
 _Kernel = Callable[[np.ndarray, int, int, int, int, int], tuple[int, int]]
-_Builder = Callable[[np.ndarray, int], tuple[np.ndarray, int]]
+_Builder = Callable[[np.ndarray, int, np.ndarray | None], tuple[np.ndarray, int]]
 
 
-def _fixed(build: Callable[[np.ndarray], np.ndarray]) -> _Builder:
+def _fixed(build: Callable[[np.ndarray, np.ndarray | None], np.ndarray]) -> _Builder:
     """A builder for a kernel whose open list always has room."""
-    return lambda grid, capacity: (build(grid), 0)
+    return lambda grid, capacity, reuse: (build(grid, reuse), 0)
 
 
-def _jps_builder(grid: np.ndarray, capacity: int) -> tuple[np.ndarray, int]:
+def _jps_builder(
+    grid: np.ndarray, capacity: int, reuse: np.ndarray | None
+) -> tuple[np.ndarray, int]:
     """Jump points with n // 8 + 1024 open-list entries at first (searches keep a few hundred
     entries open on a 128x128 random map), four times as many each time that was short."""
     capacity = capacity or grid.size // 8 + 1024
-    return _state_jps(grid, capacity), 4 * capacity
+    return _state_jps(grid, capacity, reuse), 4 * capacity
 
 
 def _octile_builder(informed: bool) -> _Builder:
@@ -1431,10 +1497,10 @@ def _octile_builder(informed: bool) -> _Builder:
     was short: searches keep far fewer entries open than n (a few hundred on a 128x128 random
     map), so the worst case is allocated only when needed."""
 
-    def build(grid: np.ndarray, capacity: int) -> tuple[np.ndarray, int]:
+    def build(grid: np.ndarray, capacity: int, reuse: np.ndarray | None) -> tuple[np.ndarray, int]:
         if capacity:
-            return _state_octile(grid, informed, capacity), 0
-        return _state_octile(grid, informed, grid.size + 1024), 8 * grid.size + 1
+            return _state_octile(grid, informed, capacity, reuse), 0
+        return _state_octile(grid, informed, grid.size + 1024, reuse), 8 * grid.size + 1
 
     return build
 
@@ -1444,11 +1510,22 @@ class _Prepared:
     path segment, and the grid's cells as (row, col) tuples in flat order (None on maps over
     ``_CELL_TABLE_CELLS`` cells)."""
 
-    __slots__ = ("builder", "cells", "grid", "kernel", "mem", "moves", "path", "regrow", "width")
+    __slots__ = ("builder", "cells", "grid", "kernel", "mem", "moves", "path", "regrow")
     # path: the state's path segment as a memoryview (slicing one and .tolist() are about 0.1 us
     # faster than on a numpy array).
 
-    def __init__(self, grid: np.ndarray, moves: str, kernel: _Kernel, builder: _Builder) -> None:
+    def __init__(
+        self,
+        grid: np.ndarray,
+        moves: str,
+        kernel: _Kernel,
+        builder: _Builder,
+        cells: bool,
+        previous: _Prepared,
+    ) -> None:
+        """Prepare ``grid`` under ``moves``, with the cell tuples if ``cells``; the state and
+        tuples of ``previous`` (the map this thread prepared before) are reused where they fit
+        (same model and shape; see ``_pack``)."""
         self.grid = grid
         self.moves = moves
         self.kernel = kernel
@@ -1456,12 +1533,16 @@ class _Prepared:
         blocked = np.ascontiguousarray(grid, dtype=np.bool_)
         if blocked.ndim != 2:
             raise ValueError(f"a grid must be a 2-D bool array, got shape {blocked.shape}")
-        self.width = blocked.shape[1]
+        height, width = blocked.shape
+        same_shape = previous.grid is not None and previous.shape == blocked.shape
         self.cells: list[tuple[int, int]] | None = None
-        if blocked.size <= _CELL_TABLE_CELLS:
-            columns = list(range(self.width))
-            self.cells = [(r, c) for r in range(blocked.shape[0]) for c in columns]
-        self._build(blocked, 0)
+        if same_shape and previous.cells is not None:
+            self.cells = previous.cells
+        elif cells and blocked.size <= _CELL_TABLE_CELLS:
+            columns = list(range(width))
+            self.cells = [(r, c) for r in range(height) for c in columns]
+        reuse = previous.mem if same_shape and previous.kernel is kernel else None
+        self._build(blocked, 0, reuse)
 
     @classmethod
     def nothing(cls) -> _Prepared:
@@ -1470,22 +1551,27 @@ class _Prepared:
         unprepared.grid = unprepared.moves = None
         return unprepared
 
-    def _build(self, blocked: np.ndarray, capacity: int) -> None:
-        self.mem, self.regrow = self.builder(blocked, capacity)
+    @property
+    def shape(self) -> tuple[int, int]:
+        return int(self.mem[_HEIGHT]), int(self.mem[_WIDTH])
+
+    def _build(self, blocked: np.ndarray, capacity: int, reuse: np.ndarray | None) -> None:
+        self.mem, self.regrow = self.builder(blocked, capacity, reuse)
+        self.mem[_PAIRS] = self.cells is None
         self.path = memoryview(_view(self.mem, int(self.mem[_COUNT]) - 1, np.int64))
 
     def grow(self) -> None:
         """Rebuild the state with the larger open list of ``regrow`` (a search was short)."""
-        self._build(np.ascontiguousarray(self.grid, dtype=np.bool_), self.regrow)
+        self._build(np.ascontiguousarray(self.grid, dtype=np.bool_), self.regrow, None)
 
     def path_cells(self, length: int) -> list[tuple[int, int]]:
         """The path of the last search, ``length`` cells, as (row, col) tuples (``plan()`` has
         the common case inline)."""
+        if self.cells is None:  # the kernel wrote (row, col) pairs
+            pairs = iter(self.path[: 2 * length].tolist())
+            return list(zip(pairs, pairs, strict=True))
         flat = self.path[:length].tolist()
-        if self.cells is not None:
-            return [self.cells[flat[0]]] if length == 1 else list(itemgetter(*flat)(self.cells))
-        rows, cols = np.divmod(np.array(flat, dtype=np.int64), self.width)
-        return list(zip(rows.tolist(), cols.tolist(), strict=True))
+        return [self.cells[flat[0]]] if length == 1 else list(itemgetter(*flat)(self.cells))
 
     @property
     def nbytes(self) -> int:
@@ -1519,11 +1605,17 @@ class _GridSearch:
     def prepare(self, grid: np.ndarray, moves: str) -> int:
         """Build the per-map state of ``grid`` (2-D bool, True = blocked) under ``moves`` for
         this thread's later ``plan()`` calls on that very grid object; its size in bytes."""
+        return self._prepare(grid, moves, cells=True).nbytes
+
+    def _prepare(self, grid: np.ndarray, moves: str, cells: bool) -> _Prepared:
+        """``prepare``; the cell tuples only if ``cells``: ``plan()`` preparing lazily leaves
+        them out, since building them (about 50 ns a cell, 0.8 ms on 128x128) pays only over
+        many queries on one map, which is what an explicit ``prepare()`` announces."""
         if moves not in self._MODELS:
             raise ValueError(f"moves must be one of {', '.join(movement.MODELS)}, got {moves!r}")
-        prepared = _Prepared(grid, moves, *self._MODELS[moves])
+        prepared = _Prepared(grid, moves, *self._MODELS[moves], cells, self._local.prepared)
         self._local.prepared = prepared
-        return prepared.nbytes
+        return prepared
 
     def plan(self, problem: Problem, budget: Budget, rng: np.random.Generator) -> PlanResult:
         """A shortest path from ``problem.start`` to ``problem.goal``, or None if there is none.
@@ -1533,8 +1625,7 @@ class _GridSearch:
         """
         prepared = self._local.prepared
         if problem.grid is not prepared.grid or problem.moves != prepared.moves:
-            self.prepare(problem.grid, problem.moves)
-            prepared = self._local.prepared
+            prepared = self._prepare(problem.grid, problem.moves, cells=False)
         (sr, sc), (gr, gc) = problem.start, problem.goal
         length, expansions = prepared.kernel(prepared.mem, sr, sc, gr, gc, self._most)
         if length > 1 and prepared.cells is not None:
@@ -1567,7 +1658,7 @@ class AStar(_GridSearch):
     expanded."""
 
     _MODELS = {
-        "4": (_astar, _fixed(lambda grid: _state_4(grid, 4))),
+        "4": (_astar, _fixed(lambda grid, reuse: _state_4(grid, 4, reuse))),
         "octile": (_octile_jps, _jps_builder),
         "moore": (_astar_moore, _fixed(_state_moore)),
     }
@@ -1579,9 +1670,9 @@ class BFS(_GridSearch):
     ``"octile"`` (steps cost 1 and sqrt(2))."""
 
     _MODELS = {
-        "4": (_bfs_path, _fixed(lambda grid: _state_4(grid, 0))),
+        "4": (_bfs_path, _fixed(lambda grid, reuse: _state_4(grid, 0, reuse))),
         "octile": (_octile_search, _octile_builder(informed=False)),
-        "moore": (_bfs_moore, _fixed(lambda grid: _state_4(grid, 0))),
+        "moore": (_bfs_moore, _fixed(lambda grid, reuse: _state_4(grid, 0, reuse))),
     }
 
 

@@ -247,8 +247,8 @@ def test_octile_open_list_that_outgrows_its_room_is_regrown() -> None:
             **BFS._MODELS,
             "octile": (
                 astar_module._octile_search,
-                lambda grid, capacity: (
-                    astar_module._state_octile(grid, False, capacity or 4),
+                lambda grid, capacity, reuse: (
+                    astar_module._state_octile(grid, False, capacity or 4, reuse),
                     8 * grid.size + 1,
                 ),
             ),
@@ -270,8 +270,8 @@ def test_jump_point_open_list_that_outgrows_its_room_is_regrown() -> None:
             **AStar._MODELS,
             "octile": (
                 astar_module._octile_jps,
-                lambda grid, capacity: (
-                    astar_module._state_jps(grid, capacity or 2),
+                lambda grid, capacity, reuse: (
+                    astar_module._state_jps(grid, capacity or 2, reuse),
                     4 * (capacity or 2),
                 ),
             ),
@@ -400,22 +400,31 @@ def test_prepare_keeps_one_map_and_plan_prepares_lazily(planner: Planner, moves:
 @pytest.mark.parametrize("limit", [None, 3, 40])
 def test_reused_state_answers_as_a_fresh_one(name: str, moves: str, limit: int | None) -> None:
     # Many queries on one prepared grid (searches stopped by max_expansions leave their state
-    # half-used), interleaved with other grids, each equal to a fresh planner's answer.
+    # half-used), interleaved with other grids, one of the same shape (whose preparation reuses
+    # the state), each equal to a fresh planner's answer.
     rng = np.random.default_rng(14)
-    grids = [rng.random((h, w)) < d for h, w, d in [(70, 90, 0.25), (9, 5, 0.1), (64, 64, 0.35)]]
+    shapes = [(70, 90, 0.25), (9, 5, 0.1), (64, 64, 0.35), (70, 90, 0.4)]
+    grids = [rng.random((h, w)) < d for h, w, d in shapes]
     planner = FACTORIES[name](max_expansions=limit)
+    reused = 0
     for _ in range(150):
-        grid = grids[0] if rng.random() < 0.7 else grids[int(rng.integers(1, 3))]
+        grid = grids[0] if rng.random() < 0.6 else grids[int(rng.integers(1, 4))]
+        before = planner._local.prepared
+        if rng.random() < 0.3:
+            planner.prepare(grid, moves)
         cells = np.argwhere(~grid)
         start, goal = (tuple(int(x) for x in cells[i]) for i in rng.integers(len(cells), size=2))
         problem = Problem(grid, start, goal, moves)
         got = planner.plan(problem, BUDGET, rng)
+        after = planner._local.prepared
+        reused += after is not before and before.grid is not None and after.mem is before.mem
         fresh = FACTORIES[name](max_expansions=limit).plan(problem, BUDGET, rng)
         assert (got.path, got.expansions, got.failure) == (
             fresh.path,
             fresh.expansions,
             fresh.failure,
         )
+    assert reused > 5
 
 
 def test_search_ids_wrap_around_after_clearing_the_stamps(planner: Planner, moves: str) -> None:
