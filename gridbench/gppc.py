@@ -610,6 +610,11 @@ def expand(waypoints: list[tuple[int, int]]) -> list[tuple[int, int]]:
 class GppcPlanner:
     """A built GPPC entry behind gridbench's contract (see the module doc)."""
 
+    #: Its planning time is the driver's timing of the GetPath calls (gridbench's C++ code, not
+    #: the entry's timer), not the pipe round trip: ``gridbench.execution.worker`` reads
+    #: ``info["getpath_ns"]`` and keeps the whole call as ``info["plan_call_s"]``.
+    TIMED_BY_DRIVER = True
+
     def __init__(self, built: Build, config: GppcConfig) -> None:
         self.built = built
         self.config = config

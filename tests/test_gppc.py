@@ -214,6 +214,9 @@ def test_correct_entries_are_ok_and_optimal(runs):
         assert {r["status"] for r in rows} == {"ok"}, [r["reason"] for r in rows]
         assert all(abs(r["accuracy"] - 1) < 1e-9 for r in rows), name
         assert all(r["info"]["getpath_ns"] > 0 for r in rows)
+        # The planning time is the driver's timing of GetPath, not the pipe round trip.
+        assert all(r["time_s"] == r["info"]["getpath_ns"] / 1e9 for r in rows)
+        assert all(r["info"]["plan_call_s"] >= r["time_s"] for r in rows)
     # GetPath was called again while it returned false (two waypoints a call).
     assert max(r["info"]["getpath_calls"] for r in results["incremental"]) > 2
     assert {r["info"]["getpath_calls"] for r in results["dijkstra"]} == {1}

@@ -417,6 +417,27 @@ def prepare_map(planner: Any, grid: np.ndarray, moves: str, budget: Budget) -> d
     }
 
 
+#: The one module whose planners are timed by gridbench's own code outside this process: the
+#: GPPC bridge, whose C++ driver (gridbench's, not the entry's) times the GetPath calls.
+_DRIVER_TIMED_MODULE = "gridbench.gppc"
+
+
+def _timed_by_driver(planner: Any) -> bool:
+    cls = type(planner)
+    return cls.__module__ == _DRIVER_TIMED_MODULE and getattr(cls, "TIMED_BY_DRIVER", False)
+
+
+def _driver_time(info: dict[str, Any], elapsed: float) -> float:
+    """A GPPC entry's planning time: the driver's timing of its GetPath calls
+    (``info["getpath_ns"]``), with the whole ``plan()`` call (pipe round trip included) kept as
+    ``info["plan_call_s"]``; the call's time where the driver reported none."""
+    ns = info.get("getpath_ns")
+    if not isinstance(ns, int) or isinstance(ns, bool) or not 0 <= ns <= elapsed * 1e9:
+        return elapsed
+    info["plan_call_s"] = elapsed
+    return ns / 1e9
+
+
 def plan_one(
     planner: Any,
     name: str,
@@ -453,6 +474,9 @@ def plan_one(
             reason=f"plan() returned {type(res).__name__}, not PlanResult",
         )
     try:
+        info = _json_safe(res.info)
+        if _timed_by_driver(planner):
+            elapsed = _driver_time(info, elapsed)
         path = res.path
         if path is not None:
             path = _cells(path, path_cap(problem.shape, budget), budget.max_steps)
@@ -464,7 +488,7 @@ def plan_one(
             expansions=_count(res.expansions, "expansions"),
             samples=_count(res.samples, "samples"),
             steps=_count(res.steps, "steps"),
-            info=_json_safe(res.info),
+            info=info,
             failure=str(res.failure)[:500] if res.failure else "",
         )
     except _Unfit as exc:
