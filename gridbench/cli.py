@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
         "most 4 per CPU of this machine, unless the tasks go to a cluster (--ray-address)",
     )
     _add_executor(run)
+    _add_gppc(run)
     run.add_argument(
         "--db", default=None, help="results database (default: results.sqlite, or $GRIDBENCH_DB)"
     )
@@ -87,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(debugging, or throughput: no time, memory or crash isolation)",
     )
 
-    sub.add_parser("planners", help="list planners and whether they are available")
+    planners = sub.add_parser("planners", help="list planners and whether they are available")
+    _add_gppc(planners)
 
     suites = sub.add_parser("suites", help="list the shipped suites, by the name to use")
     suites.add_argument("--dir", default=None, help="list the suite files in this folder instead")
@@ -311,7 +313,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def _add_gppc(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--gppc",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a GPPC entry folder, or a folder of entries, as planners gppc:<folder> (before "
+        "those of $GRIDBENCH_GPPC; repeatable)",
+    )
+
+
+def _use_gppc(folders: Sequence[str]) -> None:
+    """``--gppc DIR``: put the folders before ``$GRIDBENCH_GPPC``'s, for this process and the
+    workers it starts (``gridbench.gppc`` reads the variable)."""
+    if not folders:
+        return
+    for folder in folders:
+        if not os.path.isdir(folder):
+            raise GridbenchError(f"--gppc {folder}: no such folder")
+    rest = [p for p in os.environ.get("GRIDBENCH_GPPC", "").split(os.pathsep) if p]
+    os.environ["GRIDBENCH_GPPC"] = os.pathsep.join([*map(os.path.abspath, folders), *rest])
+
+
 def _dispatch(args: argparse.Namespace) -> int:
+    _use_gppc(getattr(args, "gppc", []))
     if args.command == "run":
         return cmd_run(args)
     if args.command == "planners":

@@ -5,7 +5,8 @@ layout (``Entry.cpp``, ``Entry.h``, ``GPPC.h``, ``compile.sh`` or a ``Makefile``
 ``main.cpp``; see ``../shared/GPPC.md``). This module makes each one a planner.
 
 Finding entries
-    ``$GRIDBENCH_GPPC`` holds folders separated by ``:``. Each is an entry (it has
+    ``$GRIDBENCH_GPPC`` holds folders separated by ``:`` (``gridbench run --gppc DIR`` and
+    ``gridbench planners --gppc DIR`` put more before them). Each is an entry (it has
     ``Entry.cpp``) or holds entries as its subfolders (the archive's ``classic/2023``). Entry
     folder ``X`` is the planner ``gppc:X`` (member of the family ``gppc:*``); where two folders
     have one name the first wins, and a folder whose name is not a plain planner name (letters,
@@ -42,8 +43,10 @@ Running
     preprocessing is kept there and reused by any later process or run of the same build on the
     same map (a lock makes concurrent workers preprocess a map once); ``prepare()`` returns the
     size of the per-map folder's files (``index_bytes``). ``plan()`` sends start and goal (``x`` =
-    column, ``y`` = row); the driver calls GetPath again while it returns false, and the runner's
-    timing of ``plan()`` is the planning time. ``info`` holds ``index_cached`` (whether this
+    column, ``y`` = row); the driver calls GetPath again while it returns false and times those
+    calls (gridbench's C++ code, not the entry's timer): that is the stored planning time
+    (``TIMED_BY_DRIVER``; the whole ``plan()`` call, pipe round trip included, is
+    ``info["plan_call_s"]``). ``info`` holds ``index_cached`` (whether this
     map's preprocessing was reused from the cache), the driver's own GetPath figures
     (``getpath_ns``, ``getpath_calls``, ``first20_ns``: until the path is 20 long, ``max_step_ns``),
     and on each map's first query ``preprocess_s``, ``prepare_search_s`` and the driver's peak

@@ -138,6 +138,22 @@ def test_listing_names_entries_and_builds_nothing(tmp_path):
     assert not (cache / "gppc" / "builds").exists()
 
 
+def test_the_gppc_flag_finds_entries_too(tmp_path):
+    entries = _assemble(tmp_path / "entries")
+    env = cli_env()
+    env.pop("GRIDBENCH_GPPC", None)
+    env["GRIDBENCH_CACHE"] = str(tmp_path / "cache")
+    proc = run_cli("planners", "--gppc", str(entries), env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert all(f"gppc:{name} " in proc.stdout for name in NAMES)
+    missing = run_cli("planners", "--gppc", str(tmp_path / "nowhere"), env=env)
+    assert (
+        missing.returncode == 2
+        and "--gppc" in missing.stderr
+        and "no such folder" in missing.stderr
+    )
+
+
 def test_not_applicable_off_octile_without_building(tmp_path):
     entries = _assemble(tmp_path / "entries")
     cache = tmp_path / "cache"
