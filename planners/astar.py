@@ -251,6 +251,18 @@ def _heap_pop(keys: np.ndarray, cells: np.ndarray, size: int) -> tuple[int, int]
 
 
 @numba.njit(cache=True, nogil=True)
+def _chain_length(parent: np.ndarray, goal: int) -> int:
+    """The number of cells from the start (its own parent) to ``goal`` along ``parent``: BFS
+    keeps no distances (one store less per cell reached) and counts the path instead."""
+    length = 1
+    cell = goal
+    while parent[_u(cell)] != cell:
+        cell = parent[_u(cell)]
+        length += 1
+    return length
+
+
+@numba.njit(cache=True, nogil=True)
 def _trace(
     parent: np.ndarray, path: np.ndarray, goal: int, length: int, width: int, pairs: int
 ) -> int:
@@ -270,10 +282,11 @@ def _trace(
 
 
 def _state_4(grid: np.ndarray, heap: int, reuse: np.ndarray | None) -> np.ndarray:
-    """The state of ``_astar`` (``heap`` > 0: heap slots per cell) or ``_bfs_path`` (``heap``
-    = 0: a queue instead): the grid, stamps, g (distance), parent, open list, path."""
+    """The state of ``_astar`` (``heap`` > 0: heap slots per cell) or of ``_bfs_path`` and
+    ``_bfs_moore`` (``heap`` = 0: a queue instead): the grid, stamps, g (none for BFS), parent,
+    open list, path."""
     n = grid.size
-    segments = [(n, np.uint8), (n, np.uint32), (n, np.int32), (n, np.int32)]
+    segments = [(n, np.uint8), (n, np.uint32), (n if heap else 0, np.int32), (n, np.int32)]
     if heap:
         # Lazy deletion: a node is pushed again when its g improves. Every push comes from
         # expanding one of its neighbours, and each node is expanded once, so heap * n + 1 slots
@@ -372,7 +385,6 @@ def _bfs_path(
     i32 = _as(mem, np.int32)
     flat = _part(u8, mem, 0)
     stamp = _part(u32, mem, 1)
-    dist = _part(i32, mem, 2)
     parent = _part(i32, mem, 3)
     queue = _part(i32, mem, 4)
     path = _part(mem, mem, 6)
@@ -381,9 +393,8 @@ def _bfs_path(
     expansions = 0
     if flat[_u(start)] or flat[_u(goal)]:
         return 0, expansions
-    seen = _new_search(mem, stamp, 1)  # a cell's dist and parent are valid where stamped
+    seen = _new_search(mem, stamp, 1)  # a cell's parent is valid where stamped
     stamp[_u(start)] = seen
-    dist[_u(start)] = 0
     parent[_u(start)] = start
     queue[0] = start
     head = 0
@@ -392,11 +403,11 @@ def _bfs_path(
         cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, path, goal, dist[_u(goal)] + 1, width, mem[_PAIRS]), expansions
+            length = _chain_length(parent, goal)
+            return _trace(parent, path, goal, length, width, mem[_PAIRS]), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
-        d = dist[_u(cell)] + 1
         r = cell // width
         c = cell - r * width
         for k in range(4):
@@ -407,7 +418,6 @@ def _bfs_path(
             nb = nr * width + nc
             if stamp[_u(nb)] != seen and not flat[_u(nb)]:
                 stamp[_u(nb)] = seen
-                dist[_u(nb)] = d
                 parent[_u(nb)] = cell
                 queue[_u(tail)] = nb
                 tail += 1
@@ -644,7 +654,6 @@ def _bfs_moore(
     i32 = _as(mem, np.int32)
     flat = _part(u8, mem, 0)
     stamp = _part(u32, mem, 1)
-    dist = _part(i32, mem, 2)
     parent = _part(i32, mem, 3)
     queue = _part(i32, mem, 4)
     path = _part(mem, mem, 6)
@@ -655,7 +664,6 @@ def _bfs_moore(
         return 0, expansions
     seen = _new_search(mem, stamp, 1)
     stamp[_u(start)] = seen
-    dist[_u(start)] = 0
     parent[_u(start)] = start
     queue[0] = start
     head = 0
@@ -664,11 +672,11 @@ def _bfs_moore(
         cell = queue[_u(head)]
         head += 1
         if cell == goal:
-            return _trace(parent, path, goal, dist[_u(goal)] + 1, width, mem[_PAIRS]), expansions
+            length = _chain_length(parent, goal)
+            return _trace(parent, path, goal, length, width, mem[_PAIRS]), expansions
         if expansions >= max_expansions:
             break
         expansions += 1
-        d = dist[_u(cell)] + 1
         r = cell // width
         c = cell - r * width
         for k in range(8):
@@ -679,7 +687,6 @@ def _bfs_moore(
             nb = nr * width + nc
             if stamp[_u(nb)] != seen and not flat[_u(nb)]:
                 stamp[_u(nb)] = seen
-                dist[_u(nb)] = d
                 parent[_u(nb)] = cell
                 queue[_u(tail)] = nb
                 tail += 1
