@@ -33,18 +33,22 @@ Per-map work is done once, in ``prepare(grid, moves)`` (the contract's optional 
 apart from ``plan()``): a copy of the grid (and, for jump points, its bit lines and their stop
 words), every per-cell array of the search (g, parent, closed state), the open list's storage, a
 buffer for the path, and, on maps of at most ``_CELL_TABLE_CELLS`` cells, the cells as (row, col)
-tuples, from which a path's list is picked. Each movement model's state is one int64 array
-(``_pack``: a header, then its segments), so a kernel call unboxes one array, and the kernel reads
-its segments through unowned views of it (``_part``). ``plan()`` reuses it without clearing
-anything: each search takes a new search id, and a cell's g, parent and closed state are valid only
-where its uint32 stamp holds a mark of the current id (ids start again from 1, after one clearing
-of the stamps, when they would overflow); the open-list heads that outlive a search are reset from
-the range it used. So a query costs what its search touches, not the size of the map. ``plan()`` on
-a problem whose grid is not the object prepared last (``is``), or under another model, prepares
-that grid first (the grid must not be changed in place between queries: the same object is the same
-map). The prepared state is kept per thread (``threading.local``), so concurrent ``plan()`` calls
-from several threads stay correct (the compiled kernels release the GIL), each thread preparing its
-own copy.
+tuples in an object array, from which numpy takes a path's list. Each movement model's state is one
+int64 array (``_pack``: a header, then its segments), so a kernel call unboxes one array, and the
+kernel reads its segments through unowned views of it (``_part``). ``plan()`` reuses it without
+clearing anything: each search takes a new search id, and a cell's g, parent and closed state are
+valid only where its uint32 stamp holds a mark of the current id (ids start again from 1, after one
+clearing of the stamps, when they would overflow); the open-list heads that outlive a search are
+reset from the range it used. So a query costs what its search touches, not the size of the map.
+Since stamps are valid for any map, the state of the map prepared before is reused for the next map
+of the same shape and model (only the map's own segments are rewritten).
+
+``plan()`` on a problem whose grid is not the object prepared last (``is``), or under another
+model, prepares that grid first, without the cell tuples (the kernel then writes (row, col) pairs);
+the grid must not be changed in place between queries: the same object is the same map. The
+prepared state is kept per thread (``threading.local``), so concurrent ``plan()`` calls from
+several threads stay correct (the compiled kernels release the GIL), each thread preparing its own
+copy.
 """
 
 from __future__ import annotations
@@ -85,6 +89,7 @@ _u = np.uint64
 # a dozen makes a kernel call about 0.7 us cheaper (numba unboxes each array argument).
 _SID, _HEIGHT, _WIDTH, _CAPACITY, _EXTRA, _EXTRA2, _COUNT, _PAIRS = range(8)
 _SEGMENTS = 8
+_ITEMSIZE = {np.uint8: 1, np.uint32: 4, np.int32: 4, np.int64: 8, np.float64: 8}
 _MAX_STAMP = np.iinfo(np.uint32).max
 # What a kernel returns as the path's length instead of one: the open list was short of room
 # (the caller grows it and searches again), start or goal outside the grid.
@@ -127,19 +132,20 @@ def _pack(
     any map, and its memory is already mapped and in cache (fresh memory cost more in page faults
     than the search on a 128x128 map); the builder then writes the new map's segments."""
     at = _SEGMENTS + 2 * len(segments)
-    words = [(count * np.dtype(dtype).itemsize + 7) >> 3 for count, dtype in segments]
-    header = np.zeros(at, dtype=np.int64)
+    header = [0] * at  # a list: building and comparing it is several us faster than in numpy
     header[_HEIGHT] = height
     header[_WIDTH] = width
     header[_COUNT] = len(segments)
     offset = at
-    for i, ((count, _), size) in enumerate(zip(segments, words, strict=True)):
+    for i, (count, dtype) in enumerate(segments):
         header[_SEGMENTS + 2 * i] = offset
         header[_SEGMENTS + 2 * i + 1] = count
-        offset += size
-    layout = [_HEIGHT, _WIDTH, _COUNT, *range(_SEGMENTS, at)]
-    if reuse is not None and len(reuse) == offset and np.array_equal(reuse[layout], header[layout]):
-        return reuse
+        offset += (count * _ITEMSIZE[dtype] + 7) >> 3
+    if reuse is not None and len(reuse) == offset:
+        old = reuse[:at].tolist()
+        old[_SID] = old[_CAPACITY] = old[_EXTRA] = old[_EXTRA2] = old[_PAIRS] = 0
+        if old == header:
+            return reuse
     mem = np.empty(offset, dtype=np.int64)
     mem[:at] = header
     _view(mem, stamps, np.uint32)[:] = 0
@@ -148,8 +154,9 @@ def _pack(
 
 def _view(mem: np.ndarray, i: int, dtype: type) -> np.ndarray:
     """Segment ``i`` of the state ``mem`` as an array of ``dtype`` (Python side)."""
-    at = int(mem[_SEGMENTS + 2 * i]) * (8 // np.dtype(dtype).itemsize)
-    return mem.view(dtype)[at : at + int(mem[_SEGMENTS + 2 * i + 1])]
+    at, count = mem[_SEGMENTS + 2 * i : _SEGMENTS + 2 * i + 2].tolist()
+    at *= 8 // _ITEMSIZE[dtype]
+    return mem.view(dtype)[at : at + count]
 
 
 @intrinsic
