@@ -463,7 +463,8 @@ def excludes(estimate: Estimate, value: float = 0.0) -> bool:
     """True when the interval of ``estimate`` lies entirely on one side of ``value``."""
     if estimate.n == 0 or math.isnan(estimate.low) or math.isnan(estimate.high):
         return False
-    return estimate.low > value or estimate.high < value
+    slack = _level(value, estimate.low, estimate.high)
+    return estimate.low > value + slack or estimate.high < value - slack
 
 
 def overlap(a: Estimate, b: Estimate) -> bool:
@@ -484,7 +485,19 @@ def within(estimate: Estimate, reference: Estimate) -> bool:
     r_nan = reference.n == 0 or math.isnan(reference.value)
     if e_nan or r_nan:
         return e_nan and r_nan
-    return reference.low <= estimate.value <= reference.high
+    slack = _level(estimate.value, reference.low, reference.high)
+    return reference.low - slack <= estimate.value <= reference.high + slack
+
+
+#: Figures within this relative distance are level: two optimal paths of one query can differ in
+#: the last bits of their float cost (octile steps summed in another order), and a bootstrap
+#: interval of equal values can miss its own mean by as much; neither must decide a rank or a
+#: comparison.
+LEVEL = 1e-9
+
+
+def _level(*values: float) -> float:
+    return LEVEL * max(1.0, *(abs(v) for v in values))
 
 
 def _hmean(opt: np.ndarray | float, exp: np.ndarray | float) -> np.ndarray:
