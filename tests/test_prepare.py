@@ -277,3 +277,19 @@ def test_on_ray_each_worker_prepares_a_map_before_its_queries(tmp_path, isolatio
     db = tmp_path / "r.sqlite"
     assert _rows(db, "SELECT DISTINCT status FROM results") == [("ok",)]
     assert _rows(db, "SELECT COUNT(DISTINCT map_id) FROM preparations")[0][0] == 3
+
+
+def test_rerun_keeps_and_forget_removes_the_preparations(tmp_path):
+    suite = _suite(tmp_path, count=9)
+    assert _run(tmp_path, suite).returncode == 0
+    again = _run(tmp_path, suite, "--rerun")
+    assert again.returncode == 0, again.stderr
+    db = tmp_path / "r.sqlite"
+    assert _rows(db, "SELECT run_id, COUNT(*) FROM preparations GROUP BY run_id") == [
+        (1, 3),
+        (2, 3),
+    ]
+    gone = run_cli("forget", "--db", str(db), "--planner", "recorder", "--yes", env=_env(tmp_path))
+    assert gone.returncode == 0, gone.stderr
+    assert _rows(db, "SELECT COUNT(*) FROM preparations") == [(0,)]
+    assert _rows(db, "SELECT COUNT(*) FROM runs") == [(0,)]
