@@ -21,6 +21,11 @@ from gridbench.safe_text import install_warning_filter, printable
 
 #: The most characters of an error line shown (a message quoting a value says enough by then).
 ERROR_CHARS = 1000
+#: The most maps ``show --png`` draws, and the most pixels its picture may have (192 MB as RGB;
+#: 100 panels of maps drawn about 600 px a side fit). Panels are drawn and pasted one at a
+#: time, so the picture (and its copy while encoded) is what is held.
+MAX_SHOW_COUNT = 100
+MAX_SHOW_PIXELS = 64_000_000
 
 
 class _Parser(argparse.ArgumentParser):
@@ -94,10 +99,29 @@ def build_parser() -> argparse.ArgumentParser:
     suites = sub.add_parser("suites", help="list the shipped suites, by the name to use")
     suites.add_argument("--dir", default=None, help="list the suite files in this folder instead")
 
-    show = sub.add_parser("show", help="describe a suite and optionally draw some of its maps")
+    show = sub.add_parser(
+        "show",
+        help="describe a suite and optionally draw some of its maps",
+        description="Describe a suite and optionally draw some of its maps. --png writes a new "
+        "file or replaces a PNG gridbench wrote, nothing else: a results database or any "
+        "SQLite file, a suite, another PNG or any other file, a symlink, a folder, FIFO or "
+        "device is refused (one line, exit 2) and left as it was. The picture is written to a "
+        "temporary file beside it, then renamed over it, so an interrupted write leaves the "
+        "old file.",
+    )
     show.add_argument("suite", help="a shipped suite's name (see `gridbench suites`) or YAML file")
-    show.add_argument("--png", default=None, help="write a PNG of the first maps here")
-    show.add_argument("--count", type=int, default=6, help="maps in the PNG (default: 6)")
+    show.add_argument(
+        "--png",
+        default=None,
+        help="write a PNG of the first maps here (a new file, or a PNG gridbench wrote)",
+    )
+    show.add_argument(
+        "--count",
+        type=int,
+        default=6,
+        help=f"maps in the PNG, 1 to {MAX_SHOW_COUNT} (default: 6); the picture may hold at "
+        f"most {MAX_SHOW_PIXELS // 1_000_000} million pixels",
+    )
     show.add_argument("--planner", default=None, help="draw this planner's paths too")
     show.add_argument(
         "--scenario",
@@ -562,6 +586,12 @@ def cmd_suites(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     from gridbench.suite import load_suite
 
+    if not 1 <= args.count <= MAX_SHOW_COUNT:
+        raise GridbenchError(f"--count must be 1 to {MAX_SHOW_COUNT}, got {args.count}")
+    if args.png:
+        from gridbench.render import check_png_out
+
+        check_png_out(args.png)  # before anything is drawn; again before the file is replaced
     suite = _with_moves(load_suite(args.suite, maps_dirs=args.maps_dir), args.moves)
     scenarios = suite.scenarios()
     optima = [s.optimal for s in scenarios]
@@ -595,7 +625,7 @@ def cmd_show(args: argparse.Namespace) -> int:
             f"optimum ({suite.moves}) {_number(s.optimal)}{octile}"
         )
     else:
-        chosen = scenarios[: max(1, args.count)]
+        chosen = scenarios[: args.count]
     if args.png:
         _write_png(suite, chosen, args.png, args.planner)
         print(f"wrote {args.png}")
@@ -630,14 +660,27 @@ def _pick_scenario(scenarios: Sequence, wanted: str):
 
 
 def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
-    from gridbench.render import tile, titled, with_legend, write_png
+    """The PNG of ``scenarios`` (with ``planner_name``'s paths): its size checked first
+    (``MAX_SHOW_PIXELS``), then each panel drawn (and planned) and pasted in turn."""
+    from gridbench import render
 
-    paths: list = [None] * len(scenarios)
-    titles = [[_scenario_title(suite, s)] for s in scenarios]
+    lines = 2 if planner_name else 1
+    shapes = []
+    for s in scenarios:
+        h, w = s.grid.shape
+        px = max(1, round(render.TARGET_PX / max(h, w)))
+        shapes.append((h * px + render.LINE_PX * lines + 4, w * px))
+    columns = min(3, len(shapes))
+    height, width = render.tiled_shape(shapes, columns)
+    if height * width > MAX_SHOW_PIXELS:
+        raise GridbenchError(
+            f"--png {out}: {len(shapes)} maps make a {width}x{height} picture, more than "
+            f"{MAX_SHOW_PIXELS // 1_000_000} million pixels; draw fewer (--count)"
+        )
+    planner = None
     if planner_name:
         from gridbench import registry
-        from gridbench.api import Problem, Untrained
-        from gridbench.execution.worker import query_rng
+        from gridbench.api import Untrained
         from gridbench.runner import suite_info
 
         try:
@@ -647,22 +690,27 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
                 f"--planner {planner_name}: not trained for this suite; {exc}"
             ) from None
         planner = built.planner
-        for i, s in enumerate(scenarios):
+
+    def panel(k: int):
+        s = scenarios[k]
+        path, title = None, [_scenario_title(suite, s)]
+        if planner is not None:
+            from gridbench.api import Problem
+            from gridbench.execution.worker import query_rng
+
             res = planner.plan(
                 Problem(s.grid, s.start, s.goal, suite.moves),
                 suite.budget,
                 query_rng(suite.seed, planner_name, s.index),
             )
-            paths[i] = res.path
-            titles[i].append(_result_title(suite, s, planner_name, res))
-    images = [
-        titled(_draw_scenario(s, p), t) for s, p, t in zip(scenarios, paths, titles, strict=True)
-    ]
-    parent = Path(out).parent
-    if not parent.exists():
-        raise GridbenchError(f"{out}: folder {parent} does not exist")
-    picture = tile(images, columns=min(3, len(images)))
-    write_png(out, with_legend(picture, path=bool(planner_name)))
+            path = res.path
+            title.append(_result_title(suite, s, planner_name, res))
+        return render.titled(_draw_scenario(s, path), title)
+
+    picture = render.with_legend(
+        render.tile_lazy(shapes, panel, columns=columns), path=bool(planner_name)
+    )
+    render.write_png(out, picture)
 
 
 def _scenario_title(suite, scenario) -> str:

@@ -6,11 +6,25 @@ diagonal lines), the start green and the goal red.
 Images are H x W x 3 uint8 RGB arrays; ``write_png`` converts to OpenCV's BGR order only when
 writing. ``titled`` puts a title over a panel and ``with_legend`` a legend under a picture
 (OpenCV's fonts draw ASCII only: other characters become ``?``).
+
+``write_png`` never costs a file gridbench did not write: every PNG it writes carries a
+``tEXt`` chunk ``Software: gridbench``, and an existing path is replaced only when it holds
+such a PNG; anything else there (a results database or any SQLite file, a suite, another
+PNG, any other file, a symlink, a folder, FIFO or device) is refused with one line, untouched,
+and a FIFO never blocks. The new picture goes to a temporary file in the same folder, then
+``os.replace``: an interrupted write leaves the old file. ``tile_lazy`` pastes panels into the
+tiled picture one at a time, so only one panel is held besides the picture.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import os
+import stat
+import struct
+import tempfile
+import zlib
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
@@ -19,6 +33,7 @@ import numpy as np
 from gridbench.api import Cell
 from gridbench.errors import GridbenchError
 from gridbench.safe_text import printable
+from gridbench.safe_yaml import check_output, file_mode
 
 FREE = (255, 255, 255)
 BLOCKED = (64, 64, 64)
@@ -98,29 +113,121 @@ def draw_map(
     return image
 
 
-def write_png(path: str | Path, rgb: np.ndarray) -> None:
-    """Write an RGB (or gray) uint8 image to ``path`` as PNG.
+#: Every PNG file begins so.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: The ``tEXt`` chunk (keyword NUL text) that marks a PNG as written by gridbench.
+PNG_MARK = b"Software\x00gridbench"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+#: How much of an existing file is read to tell what it is (the mark sits before the pixels).
+_HEAD_BYTES = 1 << 16
 
-    Raises GridbenchError naming the path when it cannot be written.
-    """
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    crc = zlib.crc32(kind + data) & 0xFFFFFFFF
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+
+def encode_png(rgb: np.ndarray, what: str = "the picture") -> bytes:
+    """``rgb`` (HxWx3 RGB or HxW gray uint8) as PNG bytes, marked as gridbench's
+    (:data:`PNG_MARK`, right after the header chunk)."""
     image = np.asarray(rgb)
     if image.dtype != np.uint8 or not (
         image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 3)
     ):
         raise GridbenchError(
-            f"cannot write {path}: expected an HxWx3 or HxW uint8 image, "
+            f"cannot write {what}: expected an HxWx3 or HxW uint8 image, "
             f"got {image.dtype} {image.shape}"
         )
     bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
-    # imencode + write_bytes instead of imwrite: imwrite only returns False on failure, this
-    # way the OS reason (missing folder, permissions) reaches the message.
     ok, encoded = cv2.imencode(".png", bgr)
     if not ok:
-        raise GridbenchError(f"cannot write {path}: PNG encoding failed")
+        raise GridbenchError(f"cannot write {what}: PNG encoding failed")
+    data = encoded.tobytes()
+    ihdr_end = len(PNG_SIGNATURE) + 8 + 13 + 4  # length, type, 13 bytes of header, CRC
+    return data[:ihdr_end] + _chunk(b"tEXt", PNG_MARK) + data[ihdr_end:]
+
+
+def is_gridbench_png(head: bytes) -> bool:
+    """Whether ``head`` (a file's first bytes) is a PNG with gridbench's mark before its
+    pixels."""
+    if not head.startswith(PNG_SIGNATURE):
+        return False
+    at = len(PNG_SIGNATURE)
+    while at + 8 <= len(head):
+        length, kind = struct.unpack(">I4s", head[at : at + 8])
+        if kind in (b"IDAT", b"IEND"):
+            return False
+        if kind == b"tEXt" and head[at + 8 : at + 8 + length] == PNG_MARK:
+            return True
+        at += 12 + length
+    return False
+
+
+def check_png_out(path: str | Path, what: str = "--png") -> None:
+    """``GridbenchError`` (one line, the file untouched) unless ``path`` may take a PNG: nothing
+    there yet (in a folder that exists), or a regular file holding a PNG gridbench wrote."""
+    if not check_output(path, what):
+        return
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0)
     try:
-        Path(path).write_bytes(encoded.tobytes())
+        fd = os.open(path, flags | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise GridbenchError(
+            f"{path}: {what}: cannot read the file there: {exc.strerror or exc}"
+        ) from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):  # swapped since the lstat
+            raise GridbenchError(f"{path}: {what} is not a regular file; it is not replaced")
+        head = os.read(fd, _HEAD_BYTES)
+    except OSError as exc:
+        raise GridbenchError(
+            f"{path}: {what}: cannot read the file there: {exc.strerror or exc}"
+        ) from None
+    finally:
+        os.close(fd)
+    if is_gridbench_png(head):
+        return
+    if head.startswith(_SQLITE_MAGIC):
+        kind = "a SQLite database (a results database?)"
+    elif head.startswith(PNG_SIGNATURE):
+        kind = "a PNG gridbench did not write"
+    else:
+        kind = "a file that is not a PNG gridbench wrote"
+    raise GridbenchError(
+        f"{path}: {what} names {kind}; it is not replaced: choose another path "
+        "(gridbench replaces only its own pictures)"
+    )
+
+
+def write_png(path: str | Path, rgb: np.ndarray, what: str = "--png") -> None:
+    """Write an RGB (or gray) uint8 image to ``path`` as PNG, atomically (a temporary file in
+    the same folder, then ``os.replace``), where :func:`check_png_out` allows it.
+
+    Raises GridbenchError naming the path when it cannot or may not be written.
+    """
+    data = encode_png(rgb, str(path))
+    check_png_out(path, what)
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:
         raise GridbenchError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        try:
+            os.fchmod(fd, file_mode())
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        check_png_out(path, what)  # again: the path may have changed while this was written
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise GridbenchError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
 
 
 def tile(
@@ -135,29 +242,58 @@ def tile(
     """
     if not images:
         raise GridbenchError("tile needs at least one image")
+    arrays = [np.asarray(image) for image in images]
+    for array in arrays:
+        _check_panel(array)
+    shapes = [(a.shape[0], a.shape[1]) for a in arrays]
+    return tile_lazy(shapes, arrays.__getitem__, columns, margin, background)
+
+
+def _check_panel(array: np.ndarray) -> None:
+    if array.dtype != np.uint8 or array.ndim != 3 or array.shape[2] != 3:
+        raise GridbenchError(f"tile expects HxWx3 uint8 images, got {array.dtype} {array.shape}")
+
+
+def tiled_shape(
+    shapes: Sequence[tuple[int, int]], columns: int, margin: int = 8
+) -> tuple[int, int]:
+    """(height, width) of :func:`tile_lazy`'s picture of panels of these ``shapes``."""
+    columns = min(int(columns), len(shapes))
+    rows = -(-len(shapes) // columns)
+    slot_h = max(h for h, _ in shapes)
+    slot_w = max(w for _, w in shapes)
+    return rows * slot_h + (rows + 1) * margin, columns * slot_w + (columns + 1) * margin
+
+
+def tile_lazy(
+    shapes: Sequence[tuple[int, int]],
+    panel: Callable[[int], np.ndarray],
+    columns: int,
+    margin: int = 8,
+    background: tuple[int, int, int] = BACKGROUND,
+) -> np.ndarray:
+    """:func:`tile` of panels made one at a time: ``panel(k)`` must return an HxWx3 uint8 image
+    of ``shapes[k]`` (height, width); each is pasted and dropped before the next is made."""
+    if not shapes:
+        raise GridbenchError("tile needs at least one image")
     if isinstance(columns, bool) or not isinstance(columns, int | np.integer) or columns < 1:
         raise GridbenchError(f"columns must be an integer >= 1, got {columns!r}")
     if margin < 0:
         raise GridbenchError(f"margin must be >= 0, got {margin!r}")
-    arrays = [np.asarray(image) for image in images]
-    for array in arrays:
-        if array.dtype != np.uint8 or array.ndim != 3 or array.shape[2] != 3:
-            raise GridbenchError(
-                f"tile expects HxWx3 uint8 images, got {array.dtype} {array.shape}"
-            )
-    columns = min(int(columns), len(arrays))
-    rows = -(-len(arrays) // columns)
-    slot_h = max(a.shape[0] for a in arrays)
-    slot_w = max(a.shape[1] for a in arrays)
-    out = np.empty(
-        (rows * slot_h + (rows + 1) * margin, columns * slot_w + (columns + 1) * margin, 3),
-        dtype=np.uint8,
-    )
+    columns = min(int(columns), len(shapes))
+    slot_h = max(h for h, _ in shapes)
+    slot_w = max(w for _, w in shapes)
+    out = np.empty((*tiled_shape(shapes, columns, margin), 3), dtype=np.uint8)
     out[:] = background
-    for k, array in enumerate(arrays):
+    for k, shape in enumerate(shapes):
+        array = np.asarray(panel(k))
+        _check_panel(array)
+        if array.shape[:2] != tuple(shape):
+            raise GridbenchError(f"panel {k} is {array.shape[:2]}, expected {tuple(shape)}")
         top = margin + (k // columns) * (slot_h + margin)
         left = margin + (k % columns) * (slot_w + margin)
         out[top : top + array.shape[0], left : left + array.shape[1]] = array
+        del array
     return out
 
 

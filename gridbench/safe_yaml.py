@@ -12,7 +12,9 @@ as UTF-8, and parses it with a ``SafeLoader`` that also
   contains it is refused too.
 
 Every problem is a ``GridbenchError`` with one line that names the file (and line, where known).
-``check_regular`` is the same file-kind check for readers of other formats.
+``check_regular`` is the same file-kind check for readers of other formats; ``check_output``
+and ``file_mode`` are the writers' side (what an output path holds, without following a link or
+blocking; the mode a new file gets under the umask).
 """
 
 from __future__ import annotations
@@ -77,6 +79,48 @@ def check_regular(path: str | Path, what: str) -> None:
         raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
     if not stat.S_ISREG(mode):
         raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+
+
+def check_output(path: str | Path, what: str) -> bool:
+    """Whether the output ``path`` holds a regular file (False: nothing there yet, and its
+    folder exists); ``GridbenchError`` (one line) when it is a symlink (gridbench writes no file
+    through a link), a folder, FIFO, device or socket, or its folder is missing. Nothing is
+    opened: ``lstat`` only, so a FIFO never blocks."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        parent = Path(path).parent
+        if not parent.is_dir():
+            raise GridbenchError(f"{path}: {what}: folder {parent} does not exist") from None
+        return False
+    except (OSError, ValueError) as exc:
+        raise GridbenchError(f"{path}: {what}: cannot check it: {_reason(exc)}") from None
+    if stat.S_ISLNK(mode):
+        raise GridbenchError(
+            f"{path}: {what} is a symlink; gridbench writes no file through a link: "
+            "choose another path"
+        )
+    if not stat.S_ISREG(mode):
+        raise GridbenchError(
+            f"{path}: {what} is {_kind(mode)}, not a regular file; it is not "
+            "replaced: choose another path"
+        )
+    return True
+
+
+def file_mode() -> int:
+    """The mode a new file gets here (0o666 less the umask), read without changing the umask
+    where ``/proc`` says it."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _reason(exc: BaseException) -> str:
