@@ -47,6 +47,12 @@ name, by the first log read (every log carries the same ``status`` enum); planne
 are shared by equal (name, settings) (the run id in the settings keeps runs apart); and a
 ``simplification time`` column would be added to ``time`` in the script's views, while
 gridbench's planning time already holds OMPL's simplification, so none is written.
+
+Text from a suite or a plugin (a suite's name, path and description, a planner's name, a stored
+config) is written through ``safe_text.printable``: a newline, carriage return or other control
+character in it is a visible escape (``\\n``), so that no such text ends a line, the setup block
+or a planner early (the parser reads the file in text mode, where ``\\r`` ends a line too).
+``Log.suite`` is the suite's name in that printable form, for a terminal.
 """
 
 from __future__ import annotations
@@ -63,6 +69,7 @@ from typing import Any
 
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.moves import path_cost
+from gridbench.safe_text import printable
 from gridbench.store import Store
 
 #: The formats ``gridbench export`` writes.
@@ -127,7 +134,8 @@ _RESULT_COLUMNS = (
 class Log:
     """One OMPL benchmark log: its file name and text, the suite (and hash) it holds, its runs
     and results, and whether the suite file was found (its map parameters and time limit are in
-    the log only then)."""
+    the log only then). ``suite`` and ``suite_hash`` are printable (``safe_text.printable``):
+    safe to show on a terminal."""
 
     name: str
     text: str
@@ -204,7 +212,9 @@ def ompl_logs(runs: Sequence[dict[str, Any]], results: Iterable[dict[str, Any]])
         name = _file_name(suite, suite_hash, names)
         text, found = _experiment(group, by_run, statuses)
         count = sum(len(by_run[int(r["id"])]) for r in group)
-        logs.append(Log(name, text, suite, suite_hash, len(group), count, found))
+        logs.append(
+            Log(name, text, printable(suite), printable(suite_hash), len(group), count, found)
+        )
     return logs
 
 
@@ -258,7 +268,8 @@ def _experiment(
     lines += [
         f"{_real(max([started, *ends]) - started)} seconds spent to collect the data",
         "1 enum type",
-        "|".join(["status", *statuses]),
+        # A status from the database is one line here, without the enum's separator.
+        "|".join(["status", *(_line(status).replace("|", "/") or "?" for status in statuses)]),
         f"{len(group)} planners",
     ]
     labels = _labels(group)
@@ -340,7 +351,7 @@ def _setup(group: list[dict[str, Any]], by_run: dict[int, list], suite: Any) -> 
             f"{len(by_run[int(run['id'])])} results, git commit {run['git_commit'] or '?'}, "
             f"versions {run['versions']}"
         )
-    return lines
+    return [printable(line) for line in lines]
 
 
 def _labels(group: list[dict[str, Any]]) -> dict[int, str]:
@@ -349,7 +360,7 @@ def _labels(group: list[dict[str, Any]]) -> dict[int, str]:
     for run in group:
         counts[run["planner"]] = counts.get(run["planner"], 0) + 1
     return {
-        int(run["id"]): _line(run["planner"])
+        int(run["id"]): _name(run["planner"])
         + (f" (run {run['id']})" if counts[run["planner"]] > 1 else "")
         for run in group
     }
@@ -360,11 +371,14 @@ def _planner(
 ) -> list[str]:
     """The lines of one run: name, common properties, run properties, one line per result."""
     common = [
-        f"{key} = {_setting(value)}" for key, value in sorted(_json(run["planner_config"]).items())
+        f"{_line(key)} = {_setting(value)}"
+        for key, value in sorted(_json(run["planner_config"]).items())
     ]
     common += [f"gridbench.run = {run['id']}", f"gridbench.attempt = {run.get('attempt') or 0}"]
     identity = _json(run.get("planner_identity"))
-    common += [f"gridbench.{key} = {_setting(value)}" for key, value in sorted(identity.items())]
+    common += [
+        f"gridbench.{_line(key)} = {_setting(value)}" for key, value in sorted(identity.items())
+    ]
     for key in ("train_steps", "train_time_s", "weights_path"):
         if run.get(key) not in (None, ""):
             common.append(f"gridbench.{key} = {_setting(run[key])}")
@@ -431,13 +445,20 @@ def _json(text: Any) -> dict[str, Any]:
 
 
 def _line(text: Any) -> str:
-    """``text`` on one line, without the ``"; "`` that separates a run's values."""
-    return re.sub(r"\s+", " ", str(text)).replace("; ", ";").strip()
+    """``text`` on one line, without the ``"; "`` that separates a run's values: runs of
+    white space (line breaks included) one space, other controls (ESC) visible escapes."""
+    return printable(re.sub(r"\s+", " ", str(text))).replace("; ", ";").strip()
+
+
+def _name(text: Any) -> str:
+    """A name on one line: its controls (newlines included) visible escapes."""
+    return printable(text).replace("; ", ";")
 
 
 def _word(text: Any) -> str:
-    """``text`` as one word: the parser keeps only the last word of a name."""
-    return re.sub(r"\s+", "_", str(text).strip()) or "unknown"
+    """``text`` as one word: the parser keeps only the last word of a name; controls are
+    visible escapes."""
+    return re.sub(r"\s+", "_", printable(str(text).strip())) or "unknown"
 
 
 def _block(lines: list[str]) -> list[str]:

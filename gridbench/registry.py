@@ -16,6 +16,14 @@ the entry's ``GetName()``), where other names' come from their docstrings. ``bui
 planner and says what identifies it: its distribution's version plus, for learners, the digest of
 the weights it declared.
 
+A name that could be taken for another (``gridbench.safe_text.name_problem``: invisible or
+format characters such as a zero-width space after ``astar``, compatibility look-alikes, or
+mixed scripts such as ``astar`` with a Cyrillic ``а``) is refused: the entry point (or family
+member) is listed under its revealed name (``safe_text.reveal``: ``astar\\u200b``,
+``\\u0430star``), unavailable with the reason ("name holds invisible characters", "name mixes
+scripts"), and never imported, built or run. Asked for by its real name, it is the same refused
+entry.
+
 The same discovery serves trainers (group ``gridbench.trainers``): ``trainer(name)``.
 """
 
@@ -43,6 +51,7 @@ from gridbench.api import (
     Trainer,
 )
 from gridbench.errors import GridbenchError, close_matches
+from gridbench.safe_text import name_problem, reveal
 
 GROUP = "gridbench.planners"
 TRAINER_GROUP = "gridbench.trainers"
@@ -79,19 +88,56 @@ class Built:
         return ident
 
 
+#: Refused names (``safe_text.name_problem``) by the revealed name they are listed under, with
+#: the reason: entry points when discovered, family members when their family is listed.
+_refused: dict[str, str] = {}
+
+
+def _key(name: str) -> str:
+    """The name ``name`` is listed under: itself, or revealed where it could be taken for
+    another (its family prefix and member revealed apart, so ``ompl:*`` stays a family)."""
+    prefix, sep, member = name.partition(":")
+    if not sep:
+        return reveal(name) if name_problem(name) else name
+    return ":".join(reveal(part) if name_problem(part) else part for part in (prefix, member))
+
+
+def _refuse(name: str) -> str:
+    """The key of ``name`` (:func:`_key`), recorded as refused where its name is a problem."""
+    key = _key(name)
+    if key != name:
+        prefix, _, member = name.partition(":")
+        problem = name_problem(prefix) or name_problem(member)
+        if problem is None:
+            # A problem cut apart at the colon (the parts fine on their own): the whole name.
+            problem = name_problem(name) or "name could be taken for another"
+        _refused[key] = problem
+    return key
+
+
 def _discover(group: str, what: str) -> dict[str, EntryPoint]:
     found: dict[str, EntryPoint] = {}
     for ep in entry_points(group=group):
-        if ep.name in found and found[ep.name].value != ep.value:
+        key = _refuse(ep.name) if group == GROUP else ep.name
+        if key in found and found[key].value != ep.value:
             warnings.warn(
-                f"{what} name {ep.name!r} is claimed by both {found[ep.name].value} and "
+                f"{what} name {key!r} is claimed by both {found[key].value} and "
                 f"{ep.value}; using the first",
                 RuntimeWarning,
                 stacklevel=3,
             )
             continue
-        found[ep.name] = ep
+        found[key] = ep
     return found
+
+
+def _refusal(name: str) -> GridbenchError | None:
+    """The error of a refused name (listed under ``name``), or None."""
+    _entry_points()  # discovery records the refused entry points
+    reason = _refused.get(name)
+    if reason is None:
+        return None
+    return GridbenchError(f"planner '{name}' is unavailable: {reason}")
 
 
 @cache
@@ -116,6 +162,9 @@ def _families() -> dict[str, EntryPoint]:
 def _load(name: str) -> Any:
     """Import one entry point; raises GridbenchError saying why it is unavailable."""
     ep = _entry_points()[name]
+    refused = _refusal(name)
+    if refused is not None:
+        raise refused
     try:
         return ep.load()
     except Exception as exc:  # any import failure makes the plugin unavailable, not fatal
@@ -126,7 +175,7 @@ def _load(name: str) -> Any:
 
 def _family_members(prefix: str) -> list[str]:
     family = _load(prefix + FAMILY_SUFFIX)
-    return [f"{prefix}:{member}" for member in family.names()]
+    return [_refuse(f"{prefix}:{member}") for member in family.names()]
 
 
 def names(expand_families: bool = True) -> list[str]:
@@ -156,6 +205,9 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
     ``suite_aware`` factories only). Raises ``ConfigError`` for a bad config, ``Untrained`` from
     a learner without weights for the suite, ``GridbenchError`` for an unknown name."""
     config = dict(config or {})
+    refused = _refusal(_key(name))
+    if refused is not None:
+        raise refused
     if name in _entry_points() and not name.endswith(FAMILY_SUFFIX):
         target = _load(name)
         if isinstance(target, SuiteAwareFactory):
@@ -220,6 +272,9 @@ def check(name: str) -> PlannerInfo:
     try:
         if ep is None:
             raise _unknown(name)
+        refused = _refusal(_key(name))
+        if refused is not None:
+            raise refused
         _load(ep.name)
     except GridbenchError as exc:
         return PlannerInfo(name, description, False, str(exc), dist)
@@ -294,7 +349,7 @@ def resolve(spec: str) -> list[str]:
         raise GridbenchError("--planners: empty list of planners")
     if spec == "all":
         return names()
-    requested = [part.strip() for part in spec.split(",") if part.strip()]
+    requested = [_key(part.strip()) for part in spec.split(",") if part.strip()]
     out: list[str] = []
     for name in requested:
         if name.endswith(FAMILY_SUFFIX) and name[: -len(FAMILY_SUFFIX)] in _families():
@@ -342,3 +397,4 @@ def refresh() -> None:
     _trainer_points.cache_clear()
     _load.cache_clear()
     _source_docstring.cache_clear()
+    _refused.clear()

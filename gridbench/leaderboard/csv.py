@@ -6,7 +6,12 @@ for runs that did not plan), comparisons.csv
 (one row per pair and metric; ``cross_node``: for time, the scenarios both timed on different
 nodes, left out), failures.csv (each failure reason of a run with its count) and
 results/<section>.csv (one row per run and scenario: the results behind every number, each with
-the node that timed it: ``node``, ``cpu``, ``cores``, ``calibration_s``)."""
+the node that timed it: ``node``, ``cpu``, ``cores``, ``calibration_s``).
+
+Every file is safe to open in a spreadsheet (OWASP's CSV-injection rule): a text cell that
+starts with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return (a suite's name, a planner's
+reason, a stored status) is written with a ``'`` before it, so that no spreadsheet runs it as a
+formula; numbers stay numbers (a negative value in a numeric column is not text)."""
 
 from __future__ import annotations
 
@@ -19,6 +24,30 @@ import pandas as pd
 from gridbench.leaderboard.load import INFO_KEYS
 from gridbench.leaderboard.model import Leaderboard, Section
 from gridbench.stats import Estimate
+
+#: What a text cell may not start with: a spreadsheet would read it as a formula.
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def defuse(value: Any) -> Any:
+    """``value`` as a CSV cell: text that starts like a formula (:data:`FORMULA_START`) with a
+    ``'`` before it; anything else (numbers, booleans, empty cells) as it is."""
+    if isinstance(value, str) and value.startswith(FORMULA_START):
+        return "'" + value
+    return value
+
+
+def defused(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with every text cell through :func:`defuse` (a copy; numeric columns as they
+    are)."""
+    frame = frame.copy()
+    for column in frame.columns:
+        if pd.api.types.is_object_dtype(frame[column]) or pd.api.types.is_string_dtype(
+            frame[column]
+        ):
+            frame[column] = frame[column].map(defuse)
+    return frame
+
 
 #: summary.csv's names of the per-query training means (its ``train_steps`` and ``train_time_s``
 #: are the run's own training record).
@@ -163,6 +192,6 @@ def write_frames(board: Leaderboard, out: Path) -> list[Path]:
     )
     written = []
     for name, frame in frames.items():
-        frame.to_csv(out / name, index=False, float_format="%.6g", lineterminator="\n")
+        defused(frame).to_csv(out / name, index=False, float_format="%.6g", lineterminator="\n")
         written.append(out / name)
     return written

@@ -423,8 +423,8 @@ def _names(labels: list[str], esc: Callable[[str], str]) -> str:
 
 def headline(section: Section, esc: Callable[[str], str]) -> str:
     """One line on a section: who is best on success (the ranking's first group), the fastest
-    of them, and the entries that fail most often; names through ``esc``. Only for a section
-    with entries."""
+    of them, and the entries that fail most often; names and statuses (stored text) through
+    ``esc``. Only for a section with entries."""
     entries = section.entries
     best = sorted(best_on_success(entries), key=lambda e: e.rank)
     low, high = (rate(f(e.success.value for e in best)) for f in (min, max))
@@ -440,7 +440,7 @@ def headline(section: Section, esc: Callable[[str], str]) -> str:
     if failing:
         worst = [
             f"{esc(e.label)} {sum(e.failures.values())} of {e.queries} "
-            f"({max(e.failures, key=e.failures.__getitem__)})"
+            f"({esc(max(e.failures, key=e.failures.__getitem__))})"
             for e in failing[:HEADLINE_NAMES]
         ]
         parts.append("most failures: " + ", ".join(worst))
@@ -720,7 +720,7 @@ def render_markdown(board: Leaderboard) -> str:
             lines += [f"### {NOT_APPLICABLE_HEADING}", "", NOT_APPLICABLE_NOTE, ""]
             lines += [markdown_table(not_applicable_table(s)), ""]
         if s.search is not None:
-            note = SEARCH_NOTE.format(reference=f"`{md_escape(s.search.reference)}`")
+            note = SEARCH_NOTE.format(reference=md_escape(s.search.reference))
             lines += ["### Search efficiency", "", note, ""]
             lines += [markdown_table(search_table(s)), ""]
         if s.comparisons:
