@@ -427,6 +427,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise GridbenchError(f"no available planner among: {', '.join(names)}")
 
     db = args.db or default_db()
+    _check_db_links(db)
     limits = Limits(grace_s=args.grace, memory_mb=args.memory_limit_mb or None)
     with Store(db) as store:
         outcomes = run_suite(
@@ -475,6 +476,20 @@ def cmd_run(args: argparse.Namespace) -> int:
             reason, n = reasons.most_common(1)[0]
             print(printable(f"  {name}: most common failure ({n} of {len(rows)}): {reason}"))
     return 0
+
+
+def _check_db_links(db: str | Path) -> None:
+    """``run --db``: no new database (or its journal, WAL or shared-memory file) is created
+    through a symlink: SQLite would create it wherever the link points. A link to an existing
+    database is the user's way to name it and is opened as the database (the store checks it
+    is one)."""
+    path = Path(db)
+    for side in (path, *(Path(f"{db}{s}") for s in ("-journal", "-wal", "-shm"))):
+        if side.is_symlink() and (side != path or not path.exists()):
+            raise GridbenchError(
+                f"{side}: is a symlink to {'nothing' if not side.exists() else 'another file'}; "
+                "gridbench creates no database file through a link: choose another --db"
+            )
 
 
 def format_summary(summaries: Sequence) -> str:
@@ -843,6 +858,11 @@ def _check_checkpoint_out(out: str) -> None:
     from gridbench.safe_yaml import check_regular
 
     path = Path(out)
+    if path.is_symlink():  # replaced or written through: either costs what it points at
+        raise GridbenchError(
+            f"--out {out}: is a symlink; gridbench writes no checkpoint through a link: "
+            "choose another --out"
+        )
     check_regular(path, "--out checkpoint")
     if path.is_file():
         try:

@@ -9,11 +9,11 @@ writing. ``titled`` puts a title over a panel and ``with_legend`` a legend under
 
 ``write_png`` never costs a file gridbench did not write: every PNG it writes carries a
 ``tEXt`` chunk ``Software: gridbench``, and an existing path is replaced only when it holds
-such a PNG; anything else there (a results database or any SQLite file, a suite, another
-PNG, any other file, a symlink, a folder, FIFO or device) is refused with one line, untouched,
-and a FIFO never blocks. The new picture goes to a temporary file in the same folder, then
-``os.replace``: an interrupted write leaves the old file. ``tile_lazy`` pastes panels into the
-tiled picture one at a time, so only one panel is held besides the picture.
+such a PNG (or is an empty file); anything else there (a results database or any SQLite file,
+a suite, another PNG, any other file, a symlink, a folder, FIFO or device) is refused with one
+line, untouched, and a FIFO never blocks. The new picture goes to a temporary file in the same
+folder, then ``os.replace``: an interrupted write leaves the old file. ``tile_lazy`` pastes
+panels into the tiled picture one at a time, so only one panel is held besides the picture.
 """
 
 from __future__ import annotations
@@ -185,7 +185,7 @@ def check_png_out(path: str | Path, what: str = "--png") -> None:
         ) from None
     finally:
         os.close(fd)
-    if is_gridbench_png(head):
+    if not head or is_gridbench_png(head):  # an empty file holds nothing to lose
         return
     if head.startswith(_SQLITE_MAGIC):
         kind = "a SQLite database (a results database?)"

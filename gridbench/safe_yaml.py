@@ -108,19 +108,19 @@ def check_output(path: str | Path, what: str) -> bool:
     return True
 
 
-def file_mode() -> int:
-    """The mode a new file gets here (0o666 less the umask), read without changing the umask
-    where ``/proc`` says it."""
+def file_mode(base: int = 0o666) -> int:
+    """The mode a new file (``base`` 0o666) or folder (0o777) gets here: ``base`` less the
+    umask, read without changing the umask where ``/proc`` says it."""
     try:
         with open("/proc/self/status", encoding="ascii") as fh:
             for line in fh:
                 if line.startswith("Umask:"):
-                    return 0o666 & ~int(line.split()[1], 8)
+                    return base & ~int(line.split()[1], 8)
     except (OSError, ValueError):
         pass
     mask = os.umask(0o022)
     os.umask(mask)
-    return 0o666 & ~mask
+    return base & ~mask
 
 
 def _reason(exc: BaseException) -> str:

@@ -16,9 +16,19 @@ marker file (``MARKER``) listing them is added, and only then does the staging f
   and every other file stays. The marker lists old and new files while this happens.
 
 So an interrupted write (an error, Ctrl-C, even ``kill -9``) leaves ``out`` as it was: at most a
-hidden staging folder is left beside it. A folder written by a gridbench from before the marker
-(its README.md a gridbench leaderboard's, and nothing but the files gridbench writes) counts as
-gridbench's own.
+hidden staging folder is left beside it.
+
+A folder without a marker whose README.md is a gridbench leaderboard's and that holds nothing but
+names gridbench writes (``LEGACY_FILES``) may be a leaderboard from before the marker, but a
+user's ``results/mine.csv`` has such a name too: it is written without ``--force``, as a merge
+(each new file replaces its namesake, and nothing else is deleted); the old files it did not
+replace then count as the user's (the next write asks for ``--force``).
+
+Nothing is written or deleted through a symlink inside ``out``: a merge walks each folder with
+``O_NOFOLLOW`` and refuses a subfolder that is a link (or a file where a folder should be),
+before anything changes; a link where one of gridbench's files goes is replaced itself, never
+written through. ``out`` itself (what the user named) may be a link to a folder. The folder
+gets the mode the umask gives a new folder (not ``mkdtemp``'s 0700).
 """
 
 from __future__ import annotations
@@ -37,6 +47,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from gridbench.errors import GridbenchError
+from gridbench.safe_yaml import file_mode
 
 #: The marker file in an output folder: the files gridbench wrote there (JSON).
 MARKER = ".gridbench-leaderboard.json"
@@ -154,6 +165,7 @@ def staged(out: str | Path, force: bool = False) -> Iterator[Path]:
         staging = Path(
             tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
         )
+        os.chmod(staging, file_mode(0o777))  # the folder becomes out: the umask's mode
     except OSError as exc:
         raise GridbenchError(f"{shown}: cannot create the output folder: {_reason(exc)}") from None
     try:
@@ -162,11 +174,15 @@ def staged(out: str | Path, force: bool = False) -> Iterator[Path]:
         _write_marker(staging, files)
         check(shown, force)  # again: the folder may have changed while the files were written
         ours, foreign = inspect(target)
+        legacy = bool(ours) and _marker_files(target) is None
+        mixed = bool(foreign) or legacy
+        if mixed:
+            _check_no_links(target, files | ours)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)  # only what was written here
         raise
     try:
-        _publish(staging, target, files, ours, bool(foreign))
+        _publish(staging, target, files, set() if legacy else ours, mixed)
     finally:
         # What is left there now is the old output's remainder: removed only if empty.
         with contextlib.suppress(OSError):
@@ -182,9 +198,17 @@ def _write_marker(folder: Path, files: set[str]) -> None:
     text = json.dumps(
         {"written_by": "gridbench leaderboard", "files": sorted(files - {MARKER})}, indent=1
     )
-    tmp = folder / f"{MARKER}.tmp"
-    tmp.write_text(text + "\n", encoding="utf-8")
-    os.replace(tmp, folder / MARKER)
+    # mkstemp creates its file anew (O_EXCL): a link planted at a temporary name is not
+    # followed; os.replace then replaces the marker's name itself.
+    fd, tmp = tempfile.mkstemp(prefix=f"{MARKER}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            os.fchmod(fh.fileno(), file_mode())
+            fh.write(text + "\n")
+        os.replace(tmp, folder / MARKER)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
 
 
 def _publish(staging: Path, target: Path, files: set[str], ours: set[str], mixed: bool) -> None:
@@ -207,7 +231,82 @@ def _publish(staging: Path, target: Path, files: set[str], ours: set[str], mixed
         else:
             _merge(staging, target, files, ours)
     except OSError as exc:
+        if exc.errno in (errno.ELOOP, errno.ENOTDIR):
+            raise _link_error(target, exc.filename) from None
         raise GridbenchError(f"{target}: cannot write the output folder: {_reason(exc)}") from None
+
+
+def _link_error(target: Path, where: object) -> GridbenchError:
+    return GridbenchError(
+        f"{target}: {where or 'a subfolder'} is a symlink or not a folder; gridbench writes "
+        "nothing through a link: remove it or choose another --out"
+    )
+
+
+def _check_no_links(target: Path, files: set[str]) -> None:
+    """``GridbenchError`` before anything changes if a folder on the way to one of ``files``
+    (relative to ``target``) is a symlink or not a folder, or a file's place is a folder."""
+    for f in sorted(files):
+        parts = Path(f).parts
+        for depth in range(1, len(parts) + 1):
+            rel = Path(*parts[:depth])
+            try:
+                mode = os.lstat(target / rel).st_mode
+            except FileNotFoundError:
+                break
+            except OSError as exc:
+                raise GridbenchError(f"{target / rel}: cannot check it: {_reason(exc)}") from None
+            last = depth == len(parts)
+            if not last and not stat.S_ISDIR(mode):
+                raise _link_error(target, rel.as_posix())
+            if last and stat.S_ISDIR(mode):
+                raise GridbenchError(
+                    f"{target}: {rel.as_posix()} is a folder where gridbench writes a file; "
+                    "choose another --out"
+                )
+
+
+_DIR_FLAGS = os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_NOFOLLOW", 0)
+
+
+@contextlib.contextmanager
+def _folder_fd(target: Path, rel: str, create: bool) -> Iterator[int | None]:
+    """A descriptor of ``target / rel``'s folder, reached without following a link (ELOOP or
+    ENOTDIR where one is on the way); None where it is missing and ``create`` is False."""
+    fds = [os.open(target, _DIR_FLAGS | getattr(os, "O_CLOEXEC", 0))]
+    try:
+        for part in Path(rel).parent.parts:
+            try:
+                fd = os.open(part, _DIR_FLAGS, dir_fd=fds[-1])
+            except FileNotFoundError:
+                if not create:
+                    yield None
+                    return
+                os.mkdir(part, file_mode(0o777), dir_fd=fds[-1])
+                fd = os.open(part, _DIR_FLAGS, dir_fd=fds[-1])
+            fds.append(fd)
+        yield fds[-1]
+    except OSError as exc:
+        if exc.errno in (errno.ELOOP, errno.ENOTDIR):
+            raise OSError(exc.errno, exc.strerror, rel) from None
+        raise
+    finally:
+        for fd in fds:
+            os.close(fd)
+
+
+def _replace_into(staging: Path, target: Path, f: str) -> None:
+    """``staging / f`` in the place of ``target / f`` (a link there is replaced, not followed)."""
+    with _folder_fd(target, f, create=True) as fd:
+        os.replace(staging / f, Path(f).name, dst_dir_fd=fd)
+
+
+def _unlink_in(target: Path, f: str) -> None:
+    """``target / f`` removed, reached without following a link; missing is fine."""
+    with _folder_fd(target, f, create=False) as fd:
+        if fd is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(Path(f).name, dir_fd=fd)
 
 
 #: renameat2's "relative to the current folder" and its flag that swaps two paths.
@@ -245,8 +344,7 @@ def _remove(folder: Path, files: set[str]) -> None:
     """Remove ``files`` (gridbench's, relative to ``folder``), then the folders they leave
     empty; anything else stays."""
     for f in files | {MARKER}:
-        with contextlib.suppress(FileNotFoundError):
-            (folder / f).unlink()
+        _unlink_in(folder, f)
     for d in sorted(_parents(files), key=lambda p: -p.count("/")):
         with contextlib.suppress(OSError):
             (folder / d).rmdir()
@@ -256,11 +354,9 @@ def _merge(staging: Path, target: Path, files: set[str], ours: set[str]) -> None
     """``--force`` into a folder with other files: gridbench's files in place one by one."""
     _write_marker(target, ours | files)  # every file that may be ours while this runs
     for f in sorted(files - {MARKER}):
-        (target / f).parent.mkdir(parents=True, exist_ok=True)
-        os.replace(staging / f, target / f)
+        _replace_into(staging, target, f)
     for f in sorted(ours - files):
-        with contextlib.suppress(FileNotFoundError):
-            (target / f).unlink()
+        _unlink_in(target, f)
     for d in sorted(_parents(ours - files) - _parents(files), key=lambda p: -p.count("/")):
         with contextlib.suppress(OSError):
             (target / d).rmdir()
