@@ -143,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--force",
         action="store_true",
         help="write into an --out folder that holds files gridbench did not write: its own "
-        "files replace those of the same name, the others stay",
+        "files replace those of the same name, the others stay; nothing is written through a "
+        "symlink inside --out (a linked subfolder is refused)",
     )
 
     train = sub.add_parser("train", help="train a learned planner (see `gridbench train --list`)")
