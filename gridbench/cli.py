@@ -999,12 +999,20 @@ def cmd_export(args: argparse.Namespace) -> int:
     db = args.db or default_db()
     logs = export(db, args.out, args.format)
     results = sum(log.results for log in logs)
-    print(f"wrote {len(logs)} {args.format} logs to {args.out}/ from {db}: {results} results")
+    print(
+        printable(
+            f"wrote {len(logs)} {args.format} logs to {args.out}/ from {db}: {results} results"
+        )
+    )
     for log in logs:
         note = "" if log.suite_found else " (suite file not found: no map parameters, time limit)"
         print(f"  {log.name}: {log.suite}, {log.runs} runs, {log.results} results{note}")
     if args.format == "ompl":
-        print(f"next: ompl_benchmark_statistics {args.out}/*.log -d arena.db (for Planner Arena)")
+        print(
+            printable(
+                f"next: ompl_benchmark_statistics {args.out}/*.log -d arena.db (for Planner Arena)"
+            )
+        )
     return 0
 
 
