@@ -381,7 +381,7 @@ def test_train_cli_and_run_cli_on_a_moore_suite(tmp_path):
     r = run_cli("leaderboard", "--db", str(db), "--out", str(tmp_path / "lb"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     text = (tmp_path / "lb" / "README.md").read_text()
-    assert "### Search efficiency" in text and "against `neural-astar-vanilla`" in text
+    assert "### Search efficiency" in text and "against neural-astar-vanilla" in text
 
 
 def test_read_directions_refuses_a_wrong_shape(tmp_path):
