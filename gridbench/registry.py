@@ -24,6 +24,32 @@ member) is listed under its revealed name (``safe_text.reveal``: ``astar\\u200b`
 scripts"), and never imported, built or run. Asked for by its real name, it is the same refused
 entry.
 
+Plugin code run in this process (importing an entry point; calling a factory, a family's
+``make``, ``names`` or ``describe``) cannot change what the driver relies on (``_guarded``):
+
+- An import that raises anything, ``SystemExit`` and ``KeyboardInterrupt`` included, makes the
+  planner unavailable with the reason ("importing it raised SystemExit(0)"); so does an import
+  that takes longer than ``$GRIDBENCH_IMPORT_TIMEOUT_S`` seconds (default 60; 0: no limit),
+  stopped by a ``SIGALRM`` timer in the main thread (an import stuck in C code that never
+  returns to Python is not stopped).
+- The working directory, the ``SIGINT``/``SIGTERM``/``SIGHUP`` handlers and ``sys.stdout``/
+  ``sys.stderr`` are saved before and restored after; an import that changed any of them makes
+  the planner unavailable, saying what it changed (a plugin that needs such a change makes it in
+  ``plan()``, in its worker). A factory that changed them, or raised ``SystemExit`` or
+  ``KeyboardInterrupt``, raises :class:`PluginMisbehaved` (the runner then records its queries
+  as ``error`` with that reason); other exceptions from factories pass as they are (the
+  contract in ``gridbench.api``).
+- What an import prints (file descriptors 1 and 2, Python and C alike) is captured, never
+  written raw: one ``gridbench: note:`` line on stderr shows it escaped and cut to 300
+  characters.
+- A real Ctrl-C or SIGTERM received during an import or a factory call still stops gridbench:
+  a temporary handler records it (and stops the import), and once everything is restored the
+  signal is raised again for the driver's own handler. A ``KeyboardInterrupt`` the plugin raises
+  itself is its failure, not an interrupt.
+
+Outcomes of imports, failures included, are kept for the process (``refresh`` forgets them),
+so a misbehaving import runs once.
+
 The same discovery serves trainers (group ``gridbench.trainers``): ``trainer(name)``.
 """
 
@@ -32,8 +58,14 @@ from __future__ import annotations
 import ast
 import importlib.util
 import inspect
+import math
+import os
+import signal
 import sys
+import tempfile
+import threading
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from importlib.metadata import EntryPoint, entry_points
@@ -51,11 +83,202 @@ from gridbench.api import (
     Trainer,
 )
 from gridbench.errors import GridbenchError, close_matches
-from gridbench.safe_text import name_problem, reveal
+from gridbench.safe_text import name_problem, printable, reveal
 
 GROUP = "gridbench.planners"
 TRAINER_GROUP = "gridbench.trainers"
 FAMILY_SUFFIX = ":*"
+
+#: Seconds an import of a plugin may take in this process (``$GRIDBENCH_IMPORT_TIMEOUT_S``).
+IMPORT_TIMEOUT_ENV = "GRIDBENCH_IMPORT_TIMEOUT_S"
+DEFAULT_IMPORT_TIMEOUT_S = 60.0
+#: Characters of what an import printed shown in its note.
+NOTE_CHARS = 300
+_SIGNALS = tuple(
+    getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+
+
+class PluginMisbehaved(RuntimeError):
+    """Plugin code run in the driver ended, hung or changed the driver's state; says how."""
+
+
+class _ImportTimeout(BaseException):
+    """Raised inside a plugin's import by the import timer (never seen outside this module)."""
+
+
+#: Nesting of :func:`_guarded` (plugin code that loads plugins runs under the outer guard).
+_depth = 0
+
+
+def import_timeout() -> float:
+    """``$GRIDBENCH_IMPORT_TIMEOUT_S`` (default 60): seconds, 0 for no limit."""
+    raw = os.environ.get(IMPORT_TIMEOUT_ENV, "").strip()
+    if not raw:
+        return DEFAULT_IMPORT_TIMEOUT_S
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not 0 <= value < math.inf:
+        raise GridbenchError(
+            f"${IMPORT_TIMEOUT_ENV} must be a finite number of seconds >= 0 (0: no limit), "
+            f"got {printable(raw, 40)!r}"
+        )
+    return value
+
+
+def _cwd() -> str | None:
+    try:
+        return os.getcwd()
+    except OSError:  # a removed working directory: nothing to restore
+        return None
+
+
+def _signal_name(sig: int) -> str:
+    return signal.Signals(sig).name
+
+
+def _guarded(call: Callable[[], Any], who: str, *, importing: bool = False, label: str = "") -> Any:
+    """``call()`` (plugin code) with the driver's state protected (see the module doc).
+
+    ``importing``: also capture what it prints (a note on stderr names ``label``, the planner
+    or trainer) and bound its time. Returns what ``call``
+    returns; re-raises an ``Exception`` it raised; raises :class:`PluginMisbehaved` where it
+    raised another ``BaseException``, timed out or changed the driver's state; re-raises a
+    signal received meanwhile once everything is restored."""
+    global _depth
+    if _depth:
+        return call()
+    main = threading.current_thread() is threading.main_thread()
+    timeout = import_timeout() if importing and main else 0.0
+    cwd = _cwd()
+    streams = (sys.stdout, sys.stderr)
+    received: list[int] = []
+    state = {"inside": False, "timed_out": False}
+
+    def on_signal(signum: int, frame: object) -> None:
+        received.append(signum)
+        if state["inside"]:
+            raise KeyboardInterrupt
+
+    def on_alarm(signum: int, frame: object) -> None:
+        state["timed_out"] = True
+        if state["inside"]:
+            raise _ImportTimeout
+
+    old: dict[int, Any] = {}
+    ours: set[int] = set()
+    if main:
+        for sig in _SIGNALS:
+            old[sig] = signal.getsignal(sig)
+            if old[sig] not in (signal.SIG_IGN, None):
+                signal.signal(sig, on_signal)
+                ours.add(sig)
+    capture = _Capture() if importing and main else None
+    alarm_old: Any = None
+    timer_old = (0.0, 0.0)
+    if timeout > 0:
+        alarm_old = signal.signal(signal.SIGALRM, on_alarm)
+        # Repeats each second after the first: an import that swallows one is stopped again.
+        timer_old = signal.setitimer(signal.ITIMER_REAL, timeout, 1.0)
+    raised: BaseException | None = None
+    value: Any = None
+    _depth += 1
+    try:
+        try:
+            state["inside"] = True
+            value = call()
+        finally:
+            state["inside"] = False
+    except BaseException as exc:  # judged below, once the driver's state is back
+        raised = exc
+    finally:
+        _depth -= 1
+        problems: list[str] = []
+        if timeout > 0:
+            signal.setitimer(signal.ITIMER_REAL, *timer_old)
+            signal.signal(signal.SIGALRM, signal.SIG_DFL if alarm_old is None else alarm_old)
+        expected = capture.streams if capture is not None else streams
+        if sys.stdout is not expected[0] or sys.stderr is not expected[1]:
+            problems.append("replaced sys.stdout or sys.stderr")
+        sys.stdout, sys.stderr = streams
+        printed = capture.close() if capture is not None else ""
+        for sig, handler in old.items():
+            now = signal.getsignal(sig)
+            if now is not (on_signal if sig in ours else handler):
+                problems.append(f"changed the {_signal_name(sig)} handler")
+            if handler is not None:
+                signal.signal(sig, handler)
+        if cwd is not None and _cwd() != cwd:
+            problems.append("changed the working directory")
+            os.chdir(cwd)
+    if received:
+        # A real signal (Ctrl-C, SIGTERM): the driver's own handler decides, as if it had
+        # arrived just now; a handler that only records it leaves the plugin interrupted.
+        signal.raise_signal(received[0])
+        raise PluginMisbehaved(f"{who} was interrupted by {_signal_name(received[0])}")
+    if state["timed_out"]:
+        problems.insert(0, f"took more than {timeout:g} s (${IMPORT_TIMEOUT_ENV})")
+    elif raised is not None and not isinstance(raised, Exception):
+        problems.insert(0, f"raised {raised!r}"[:200])
+    if problems:
+        raise PluginMisbehaved(f"{who} {'; '.join(problems)}") from raised
+    if raised is not None:
+        raise raised
+    if printed:
+        print(
+            f"gridbench: note: {printable(label)} printed while being imported (shown "
+            f"escaped): "
+            f"{printable(printed, NOTE_CHARS)}",
+            file=sys.stderr,
+        )
+    return value
+
+
+class _Capture:
+    """File descriptors 1 and 2 (and ``sys.stdout``/``sys.stderr`` over them) into a temporary
+    file until :meth:`close`, which puts them back and returns what was written."""
+
+    def __init__(self) -> None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        self.file = tempfile.TemporaryFile()
+        self.saved: dict[int, int] = {}
+        for fd in (1, 2):
+            try:
+                self.saved[fd] = os.dup(fd)
+                os.dup2(self.file.fileno(), fd)
+            except OSError:  # no such descriptor: nothing to capture there
+                self.saved.pop(fd, None)
+        self.streams = [
+            open(  # noqa: SIM115 - closed in close()
+                os.dup(self.file.fileno()),
+                "w",
+                encoding="utf-8",
+                errors="backslashreplace",
+                buffering=1,
+            )
+            for _ in range(2)
+        ]
+        sys.stdout, sys.stderr = self.streams
+
+    def close(self) -> str:
+        for stream in self.streams:
+            try:
+                stream.close()
+            except (OSError, ValueError):
+                pass
+        for fd, saved in self.saved.items():
+            os.dup2(saved, fd)
+            os.close(saved)
+        self.file.seek(0)
+        data = self.file.read(64 * 1024)
+        self.file.close()
+        return data.decode("utf-8", errors="backslashreplace").strip()
 
 
 @dataclass(frozen=True)
@@ -158,24 +381,42 @@ def _families() -> dict[str, EntryPoint]:
     }
 
 
-@cache
+#: What importing each entry point gave: the object, or the GridbenchError saying why not.
+_loaded: dict[str, Any] = {}
+
+
 def _load(name: str) -> Any:
-    """Import one entry point; raises GridbenchError saying why it is unavailable."""
-    ep = _entry_points()[name]
-    refused = _refusal(name)
-    if refused is not None:
-        raise refused
-    try:
-        return ep.load()
-    except Exception as exc:  # any import failure makes the plugin unavailable, not fatal
-        raise GridbenchError(
-            f"planner {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
-        ) from exc
+    """Import one entry point (once); raises GridbenchError saying why it is unavailable."""
+    if name not in _loaded:
+        ep = _entry_points()[name]
+        refused = _refusal(name)
+        if refused is not None:
+            raise refused
+        try:
+            _loaded[name] = _guarded(
+                ep.load, "importing it", importing=True, label=f"planner {name!r}"
+            )
+        except PluginMisbehaved as exc:
+            _loaded[name] = GridbenchError(f"planner {name!r} is unavailable: {exc}")
+        except Exception as exc:  # any import failure makes the plugin unavailable, not fatal
+            _loaded[name] = GridbenchError(
+                f"planner {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
+            )
+    got = _loaded[name]
+    if isinstance(got, GridbenchError):
+        raise GridbenchError(str(got))
+    return got
 
 
 def _family_members(prefix: str) -> list[str]:
     family = _load(prefix + FAMILY_SUFFIX)
-    return [_refuse(f"{prefix}:{member}") for member in family.names()]
+    try:
+        members = _guarded(lambda: list(family.names()), "its names()")
+    except Exception as exc:  # a family that cannot list its members is unavailable
+        raise GridbenchError(
+            f"planner family {prefix!r} is unavailable: {type(exc).__name__}: {exc}"
+        ) from None
+    return [_refuse(f"{prefix}:{member}") for member in members]
 
 
 def names(expand_families: bool = True) -> list[str]:
@@ -211,9 +452,9 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
     if name in _entry_points() and not name.endswith(FAMILY_SUFFIX):
         target = _load(name)
         if isinstance(target, SuiteAwareFactory):
-            made = target.factory(suite, **config)
+            made = _guarded(lambda: target.factory(suite, **config), "its factory")
         elif callable(target):
-            made = target(**config)
+            made = _guarded(lambda: target(**config), "its factory")
         else:
             raise GridbenchError(
                 f"planner {name!r}: its entry point is a {type(target).__name__}, "
@@ -226,9 +467,9 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
         family = _load(prefix + FAMILY_SUFFIX)
         if not isinstance(family, PlannerFamily):
             raise GridbenchError(f"planner family {prefix!r} is not a PlannerFamily")
-        if member not in family.names():
+        if name not in _family_members(prefix):
             raise _unknown(name)
-        made = _make_member(family, member, config, suite)
+        made = _guarded(lambda: _make_member(family, member, config, suite), "its make()")
     version = version_of(name)
     if isinstance(made, Declared):
         return Built(made.planner, made.declaration, version)
@@ -269,6 +510,7 @@ def check(name: str) -> PlannerInfo:
     description = describe(name)
     dist = _distribution(name)
     ep = _entry_point_for(name)
+    import_timeout()  # a bad $GRIDBENCH_IMPORT_TIMEOUT_S is an error, not every plugin's
     try:
         if ep is None:
             raise _unknown(name)
@@ -305,7 +547,8 @@ def describe(name: str) -> str:
     prefix, sep, member = name.partition(":")
     if sep and name not in _entry_points() and ep.module in sys.modules:
         try:
-            text = str(_load(prefix + FAMILY_SUFFIX).describe(member) or "")
+            family = _load(prefix + FAMILY_SUFFIX)
+            text = str(_guarded(lambda: family.describe(member), "its describe()") or "")
         except Exception:  # no describe(), or a broken one: the docstring, as for the others
             text = ""
         if text.strip():
@@ -381,8 +624,8 @@ def trainer(name: str) -> Trainer:
             f"(known: {', '.join(known) or 'none'})"
         )
     try:
-        obj = eps[name].load()
-    except Exception as exc:  # a broken plugin is unavailable, not fatal
+        obj = _guarded(eps[name].load, "importing it", importing=True, label=f"trainer {name!r}")
+    except Exception as exc:  # a broken plugin (PluginMisbehaved too) is unavailable, not fatal
         raise GridbenchError(
             f"trainer {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
         ) from exc
@@ -395,6 +638,6 @@ def refresh() -> None:
     """Forget discovered entry points and loaded plugins (after installing a plugin)."""
     _entry_points.cache_clear()
     _trainer_points.cache_clear()
-    _load.cache_clear()
+    _loaded.clear()
     _source_docstring.cache_clear()
     _refused.clear()
