@@ -8,6 +8,7 @@ Every user error ends with one line on stderr (``gridbench: error: ...``) and ex
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import os
 import signal
@@ -332,6 +333,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except OSError as exc:
+        # A name made from inputs (a log named after a suite, a file found in a folder) that
+        # the file system refuses: one line, like every bad input. Other OS errors are bugs
+        # or faults and keep their traceback.
+        if args.debug or exc.errno != errno.ENAMETOOLONG:
+            raise
+        name = exc.filename if exc.filename is not None else ""
+        print(
+            f"gridbench: error: {printable(name, ERROR_CHARS // 2)}: file name too long",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         _ignore_interrupts()  # also after a KeyboardInterrupt raised by code (training)
         print("gridbench: interrupted; results so far are saved, rerun to resume", file=sys.stderr)
@@ -361,7 +374,39 @@ def _use_gppc(folders: Sequence[str]) -> None:
     os.environ["GRIDBENCH_GPPC"] = os.pathsep.join([*map(os.path.abspath, folders), *rest])
 
 
+#: The file and folder arguments of the commands, by attribute: each name is checked first
+#: (``safe_yaml.check_name``: UTF-8, not too long) so that no command meets it half-way.
+_PATH_ARGS = {
+    "suite": "suite",
+    "db": "--db",
+    "out": "--out",
+    "dir": "--dir",
+    "png": "--png",
+    "maps_dir": "--maps-dir",
+    "gppc": "--gppc",
+}
+
+
+def _check_path_args(args: argparse.Namespace) -> None:
+    """Every file name the command line gives (``_PATH_ARGS``, ``--checkpoint``'s paths and
+    ``$GRIDBENCH_DB`` where no ``--db`` is given), before anything is read or written."""
+    from gridbench.safe_yaml import check_name
+
+    for attr, flag in _PATH_ARGS.items():
+        value = getattr(args, attr, None)
+        for item in value if isinstance(value, list) else [value]:
+            if item is not None:
+                check_name(item, flag)
+    for value in getattr(args, "checkpoint", []):
+        name, sep, path = value.partition("=")
+        if sep:
+            check_name(path.strip(), f"--checkpoint {name.strip()}=")
+    if getattr(args, "db", "") is None and os.environ.get("GRIDBENCH_DB"):
+        check_name(os.environ["GRIDBENCH_DB"], "$GRIDBENCH_DB")
+
+
 def _dispatch(args: argparse.Namespace) -> int:
+    _check_path_args(args)
     _use_gppc(getattr(args, "gppc", []))
     if args.command == "run":
         return cmd_run(args)
@@ -417,6 +462,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     suite = _with_moves(suite, args.moves)
     suite = _with_checkpoints(suite, args.checkpoint)
     names = registry.resolve(args.planners)
+    _check_planner_sections(suite, names)
     runnable = []
     for name in names:
         info = registry.check(name)
@@ -782,15 +828,62 @@ def _pairs(values: Sequence[str], option: str) -> dict[str, str]:
     return out
 
 
+def _registered(name: str, known: set[str]) -> bool:
+    """Whether ``name`` is a registered planner, a registered family (``ompl:*``) or may be a
+    member of one (``ompl:RRT``: members are known only once a family is loaded, which is not
+    done for this check). ``known``: ``registry.names(expand_families=False)``."""
+    from gridbench.registry import FAMILY_SUFFIX
+
+    if name in known:
+        return True
+    prefix, sep, _ = name.partition(":")
+    return bool(sep) and prefix + FAMILY_SUFFIX in known
+
+
+def _unregistered(name: str, known: set[str], what: str) -> GridbenchError:
+    from gridbench.errors import close_matches
+
+    plain = sorted(known)
+    return GridbenchError(
+        f"{what}: no planner {name!r} is registered{close_matches(name, plain, quote=True)} "
+        "(`gridbench planners` lists them)"
+    )
+
+
+def _check_planner_sections(suite, running: Sequence[str]) -> None:
+    """A suite's ``planners:`` section names planners: one that is neither run now nor
+    registered (nor a family or a family's member) is a typo (``astr:``), refused with the
+    closest names. Sections of registered planners that this run does not select stay valid
+    (the same suite serves several runs)."""
+    from gridbench import registry
+
+    if not suite.planner_config:
+        return
+    known = set(registry.names(expand_families=False))
+    for name in suite.planner_config:
+        if name not in running and not _registered(name, known):
+            raise _unregistered(name, known, f"{suite.path}: planners.{name}")
+
+
 def _with_checkpoints(suite, values: Sequence[str]):
-    """``--checkpoint NAME=PATH``: merged into planner NAME's config from the suite."""
+    """``--checkpoint NAME=PATH``: merged into planner NAME's config from the suite; NAME must
+    be a registered planner (a typo would silently run the shipped weights)."""
     from dataclasses import replace
+
+    from gridbench import registry
 
     pairs = _pairs(values, "--checkpoint")
     if not pairs:
         return suite
+    known = set(registry.names(expand_families=False))
     config = {name: dict(cfg) for name, cfg in suite.planner_config.items()}
     for name, path in pairs.items():
+        if name.endswith(registry.FAMILY_SUFFIX):
+            raise GridbenchError(
+                f"--checkpoint {name}={path}: names a family of planners; name one planner"
+            )
+        if not _registered(name, known):
+            raise _unregistered(name, known, f"--checkpoint {name}={path}")
         if not Path(path).is_file():
             raise GridbenchError(f"--checkpoint {name}={path}: file not found")
         config.setdefault(name, {})["checkpoint"] = str(Path(path).resolve())

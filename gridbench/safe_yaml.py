@@ -22,6 +22,7 @@ from __future__ import annotations
 import errno
 import os
 import stat
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +82,45 @@ def check_regular(path: str | Path, what: str) -> None:
         raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
 
 
+#: The longest file name (one path component) and path most file systems take, in bytes.
+NAME_MAX = 255
+PATH_MAX = 4096
+
+
+def check_name(path: str | Path, what: str) -> None:
+    """``GridbenchError`` (one line naming ``what`` and the name) when the name ``path`` cannot
+    be used: a byte that is not UTF-8 (a surrogate from ``os.fsdecode``: gridbench stores and
+    shows file names as text), a NUL byte, or a component or whole path longer than the file
+    system takes (ENAMETOOLONG). What the name points at is not checked here."""
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raw = os.fsencode(text[exc.start : exc.end])
+        shown = text.encode("utf-8", "backslashreplace").decode("ascii", "backslashreplace")
+        raise GridbenchError(
+            f"{what} {shown}: the name is not UTF-8 text (byte 0x{raw[0]:02x}); gridbench "
+            "stores and shows file names as text: rename it"
+        ) from None
+    if "\0" in text:
+        raise GridbenchError(f"{what} {text!r}: the name holds a NUL byte")
+    raw = os.fsencode(text)
+    longest = max((len(part) for part in raw.split(b"/")), default=0)
+    too_long = longest > NAME_MAX or len(raw) > PATH_MAX
+    if not too_long:
+        try:
+            os.lstat(raw)
+        except OSError as exc:
+            too_long = exc.errno == errno.ENAMETOOLONG
+    if too_long:
+        raise GridbenchError(
+            f"{what} {text}: file name too long ({len(raw)} bytes, the longest part "
+            f"{longest}; at most {NAME_MAX} a part and {PATH_MAX} in all)"
+        )
+
+
 def check_output(path: str | Path, what: str) -> bool:
     """Whether the output ``path`` holds a regular file (False: nothing there yet, and its
     folder exists); ``GridbenchError`` (one line) when it is a symlink (gridbench writes no file
@@ -132,6 +172,13 @@ def read_regular(path: str | Path, what: str, limit: int = MAX_BYTES) -> bytes:
     """The bytes of the regular file ``path`` (at most ``limit``); ``GridbenchError`` otherwise.
     Never blocks: a FIFO is refused before it is opened, and opened without blocking if it
     appears in between."""
+    return b"".join(iter_regular(path, what, limit))
+
+
+def iter_regular(path: str | Path, what: str, limit: int = MAX_BYTES) -> Iterator[bytes]:
+    """``read_regular``'s bytes in chunks of at most 64 KiB, for readers that need not hold
+    the whole file (a digest); the same checks, and the limit raised before the chunk that
+    passes it is yielded."""
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:
@@ -148,25 +195,29 @@ def read_regular(path: str | Path, what: str, limit: int = MAX_BYTES) -> bytes:
     except OSError as exc:
         raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
     try:
-        mode = os.fstat(fd).st_mode
+        try:
+            mode = os.fstat(fd).st_mode
+        except OSError as exc:
+            raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
         if not stat.S_ISREG(mode):  # swapped for something else since the stat above
             raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
-        chunks, size = [], 0
-        while size <= limit:
-            chunk = os.read(fd, min(1 << 16, limit + 1 - size))
+        size = 0
+        while True:
+            try:
+                chunk = os.read(fd, min(1 << 16, limit + 1 - size))
+            except OSError as exc:
+                raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
             if not chunk:
                 break
-            chunks.append(chunk)
             size += len(chunk)
-    except OSError as exc:
-        raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
+            if size > limit:
+                raise GridbenchError(
+                    f"{path}: {what} file is larger than {_size_text(limit)}, the most "
+                    "gridbench reads"
+                )
+            yield chunk
     finally:
         os.close(fd)
-    if size > limit:
-        raise GridbenchError(
-            f"{path}: {what} file is larger than {_size_text(limit)}, the most gridbench reads"
-        )
-    return b"".join(chunks)
 
 
 def _size_text(limit: int) -> str:

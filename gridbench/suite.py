@@ -70,6 +70,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -104,6 +105,11 @@ MAX_COUNT = 10_000_000
 #: The most memory the maps of a generator suite's scenarios may take (each scenario holds its
 #: own ``height x width`` grid of one byte a cell): checked before any is generated.
 MAX_SCENARIO_BYTES = 2 * 1024**3
+#: What a scenario costs besides its map's cells, in bytes (measured 1.7 KB with tracemalloc
+#: on 2x2 maps: the Scenario, its id and origin strings, its grid's array header, and the
+#: lists that hold them): counted in that estimate, so that a huge ``count`` of tiny maps is
+#: refused up front too.
+SCENARIO_OVERHEAD_BYTES = 2048
 
 
 class SuiteError(GridbenchError):
@@ -463,9 +469,15 @@ def load_suite(suite: str | Path, maps_dirs: Sequence[str | Path] | str | Path =
     ``maps_dirs``: extra folders for relative map paths (after the suite's own folder, before
     ``$GRIDBENCH_MAPS``).
     """
-    path = suite_file(suite)
+    from gridbench.safe_yaml import check_name
+
+    check_name(suite, "suite")
     if isinstance(maps_dirs, str | Path):
         maps_dirs = [maps_dirs]
+    for folder in maps_dirs:
+        check_name(folder, "--maps-dir")
+    path = suite_file(suite)
+    check_name(path, "suite")  # a shipped name resolves to a file under gridbench's folder
     try:
         data = load_yaml(path, "suite")
     except GridbenchError as exc:
@@ -509,17 +521,25 @@ def parse_suite(data: Any, path: Path) -> Suite:
         if "size" not in map_section:
             raise r.fail("missing key 'map.size'")
         height, width = _size(r, map_section["size"])
-        needed = count * height * width
+        needed = count * (height * width + SCENARIO_OVERHEAD_BYTES)
         if needed > MAX_SCENARIO_BYTES:
             raise r.fail(
-                f"count {count} x map.size {height}x{width}: the scenarios' maps would take "
-                f"{needed / 1024**3:.1f} GiB (at most {MAX_SCENARIO_BYTES / 1024**3:.0f} GiB); "
+                f"count {count} x map.size {height}x{width}: the scenarios would take "
+                f"{needed / 1024**3:.1f} GiB (their maps, and about {SCENARIO_OVERHEAD_BYTES} "
+                f"bytes each besides; at most {MAX_SCENARIO_BYTES / 1024**3:.0f} GiB); "
                 "lower count or map.size"
             )
         params = {k: v for k, v in map_section.items() if k not in MAP_KEYS}
         _check_generator(r, generator, params, height, width)
     else:
         file_source = _file_source(r, source, map_section)
+        needed = count * SCENARIO_OVERHEAD_BYTES  # the maps' size is known once they are read
+        if file_source.sampled and needed > MAX_SCENARIO_BYTES:
+            raise r.fail(
+                f"count {count}: the scenarios would take {needed / 1024**3:.1f} GiB (about "
+                f"{SCENARIO_OVERHEAD_BYTES} bytes each besides their maps; at most "
+                f"{MAX_SCENARIO_BYTES / 1024**3:.0f} GiB); lower count"
+            )
         if not file_source.sampled:
             if "count" in top:
                 raise r.fail(
@@ -765,6 +785,13 @@ def _check_generator(
 def find_suites(directory: str | Path | None = None) -> list[Path]:
     """Suite files in ``directory`` (recursively; default: the shipped suites), sorted."""
     directory = shipped_dir() if directory is None else Path(directory)
-    if not directory.is_dir():
+    if not _exists(directory, Path.is_dir):
         return []
-    return sorted(p for p in directory.rglob("*.y*ml") if p.suffix in {".yaml", ".yml"})
+    found = []
+    # os.walk skips a folder that cannot be listed or vanished after its parent was listed
+    # (its errors go to ``onerror``); symlinked folders are not followed (no loops).
+    for folder, subfolders, files in os.walk(directory, onerror=lambda exc: None):
+        subfolders.sort()
+        base = Path(folder)
+        found += [base / f for f in files if Path(f).suffix in {".yaml", ".yml"}]
+    return sorted(found)

@@ -28,7 +28,7 @@ import numpy as np
 
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.maps.mapfile import MapFile as MapFile  # re-exported
-from gridbench.safe_yaml import check_regular
+from gridbench.safe_yaml import check_regular, iter_regular
 
 #: Where a suite's maps can come from: ``map.generator`` (gridbench.maps.generators), or
 #: ``map.source`` files of one of the other kinds.
@@ -55,6 +55,9 @@ FOLDER_SUFFIXES: dict[str, tuple[str, ...]] = {
 }
 #: Environment variable with extra map folders.
 MAPS_ENV = "GRIDBENCH_MAPS"
+#: The largest file the content digest reads again: the most any map reader takes (a planning
+#: dataset's archive holds at most 2 GiB unpacked; images 256 MiB, MovingAI files 64 MiB).
+DIGEST_MAX_BYTES = 2 * 1024**3
 
 
 def env_maps_dirs() -> tuple[Path, ...]:
@@ -288,9 +291,11 @@ def content_digest(maps: Sequence[MapFile]) -> str:
     digest = hashlib.sha256()
     for m in maps:
         for path in m.files:
-            try:
-                data = path.read_bytes()
-            except OSError as exc:
-                raise GridbenchError(f"{path}: cannot read: {exc.strerror or exc}") from None
-            digest.update(hashlib.sha256(data).digest())
+            # Read again since it was parsed: through the same checks (a regular file, opened
+            # without blocking, at most DIGEST_MAX_BYTES), so a file swapped in between for a
+            # FIFO or /dev/zero is refused instead of hanging or filling memory.
+            one = hashlib.sha256()
+            for chunk in iter_regular(path, "map or scenario", DIGEST_MAX_BYTES):
+                one.update(chunk)
+            digest.update(one.digest())
     return digest.hexdigest()

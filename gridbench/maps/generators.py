@@ -111,11 +111,18 @@ def _check_loops(name: str, value: Any) -> None:
         )
 
 
+#: The largest integer parameter (``room_size``, ``doors``): the largest map side a suite takes
+#: (``gridbench.suite.MAX_SIDE``); beyond it a value changes no map, and past 64 bits numpy
+#: cannot index with it.
+MAX_INT_PARAM = 4096
+
+
 def _check_positive_int(param: str) -> Callable[[str, Any], None]:
     def check(name: str, value: Any) -> None:
-        if not (_is_int(value) and value >= 1):
+        if not (_is_int(value) and 1 <= value <= MAX_INT_PARAM):
             raise GridbenchError(
-                f"map generator {name!r}: {param} must be an integer >= 1, got {value!r}"
+                f"map generator {name!r}: {param} must be an integer in 1..{MAX_INT_PARAM}, "
+                f"got {value!r}"[:300]
             )
 
     return check

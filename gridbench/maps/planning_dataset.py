@@ -57,7 +57,14 @@ MAX_UNPACKED_BYTES = 2 * 1024**3
 #: up-right, up-left, down-right, down-left, as ``(d_row, d_col)`` (checked on the shared maze
 #: dataset: following them descends the distances by one per step).
 DIRECTION_MOVES: tuple[tuple[int, int], ...] = (
-    (-1, 0), (0, 1), (0, -1), (1, 0), (-1, 1), (-1, -1), (1, 1), (1, -1),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 0),
+    (-1, 1),
+    (-1, -1),
+    (1, 1),
+    (1, -1),
 )
 
 
@@ -124,13 +131,17 @@ def dataset_splits(path: str | Path) -> list[str]:
 
 
 def _open(path: Path):  # -> np.lib.npyio.NpzFile
+    from gridbench.safe_yaml import iter_regular
+
+    # The first bytes through the checked reader: a regular file, opened without blocking (a
+    # FIFO or device swapped in since the suite's check is refused, not waited on).
+    chunks = iter_regular(path, "planning dataset", MAX_UNPACKED_BYTES)
     try:
-        with path.open("rb") as f:
-            magic = f.read(4)
-    except FileNotFoundError:
-        raise PlanningDatasetError(f"{path}: planning dataset file not found") from None
-    except OSError as exc:
-        raise PlanningDatasetError(f"{path}: cannot read: {exc.strerror or exc}") from None
+        magic = next(chunks, b"")[:4]
+    except GridbenchError as exc:
+        raise PlanningDatasetError(str(exc)) from None
+    finally:
+        chunks.close()
     if magic not in (b"PK\x03\x04", b"PK\x05\x06"):  # a zip file, or an empty one
         raise PlanningDatasetError(f"{path} {_NOT_A_DATASET}: not an .npz (zip) archive")
     try:

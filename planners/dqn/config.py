@@ -47,6 +47,40 @@ FAST: dict[str, Any] = {
 }
 
 
+#: The most torch threads a training or a planner may ask for: far more than any machine's
+#: cores, far fewer than the 100 000 that make torch's thread pool crash the process.
+MAX_THREADS = 1024
+#: Steps, counts and sizes at most (beyond them a setting is a typo, or costs more memory or
+#: time than any machine has: the replay buffer holds ``buffer_size`` observations).
+MAX_STEPS = 10**12
+
+#: The range of every integer setting (inclusive); ``pre_train_steps`` and ``total_steps`` may
+#: also be None (the paper's budgets).
+INT_RANGES: dict[str, tuple[int, int]] = {
+    "buffer_size": (1, 100_000_000),
+    "batch_size": (1, 1_000_000),
+    "target_every": (1, MAX_STEPS),
+    "num_envs": (1, 65_536),
+    "gradient_steps": (1, 10_000),
+    "pre_train_steps": (0, MAX_STEPS),
+    "total_steps": (0, MAX_STEPS),
+    "decline_steps": (0, MAX_STEPS),
+    "eval_every": (0, MAX_STEPS),
+    "eval_count": (0, 10_000_000),
+    "log_every": (0, MAX_STEPS),
+    "save_every": (0, MAX_STEPS),
+    "threads": (1, MAX_THREADS),
+}
+
+
+def check_threads(value: object, key: str = "threads") -> None:
+    """ValueError unless ``value`` is an integer in 1..``MAX_THREADS`` (torch threads)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_THREADS:
+        raise ValueError(
+            f"config key {key!r} must be an integer in 1..{MAX_THREADS}, got {value!r}"[:300]
+        )
+
+
 @dataclass
 class DQNConfig:
     """DQN (Algorithm 1): plain Q network, epsilon-greedy on argmax q, no policy changes."""
@@ -123,10 +157,14 @@ class DQNConfig:
             raise GridbenchError(
                 f"truncation must be one of {', '.join(TRUNCATION)}, got {self.truncation!r}"
             )
-        for name in ("buffer_size", "batch_size", "target_every", "num_envs", "gradient_steps"):
+        for name, (low, high) in INT_RANGES.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise GridbenchError(f"{name} must be an integer >= 1, got {value!r}")
+            if value is None and name in ("pre_train_steps", "total_steps"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise GridbenchError(
+                    f"{name} must be an integer in {low}..{high}, got {value!r}"[:300]
+                )
         for f in fields(self):
             # nan or inf in a float setting (--set lr=nan) would train on silently: refuse it.
             value = getattr(self, f.name)  # (an int is always finite)
@@ -249,6 +287,9 @@ __all__ = [
     "PAPER_BUDGETS",
     "TRUNCATION",
     "PRECISION",
+    "MAX_THREADS",
+    "INT_RANGES",
+    "check_threads",
     "config_from",
     "as_dict",
     "from_dict",
