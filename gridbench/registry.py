@@ -159,7 +159,7 @@ def _guarded(call: Callable[[], Any], who: str, *, importing: bool = False, labe
 
     def on_signal(signum: int, frame: object) -> None:
         received.append(signum)
-        if state["inside"]:
+        if state["inside"] and len(received) == 1:  # later ones wait, as the driver's do
             raise KeyboardInterrupt
 
     def on_alarm(signum: int, frame: object) -> None:

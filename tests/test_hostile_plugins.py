@@ -23,6 +23,11 @@ def make(**config):
     return make_astar()
 """
 
+#: The import time limit where the sleeping plugin is installed: short, but not so short that
+#: importing astar (numba) in a worker on a loaded machine passes it.
+SHORT_TIMEOUT_S = "3"
+
+
 #: Behaviour -> (module source run at import, what ``gridbench planners`` says about it).
 HOSTILE = {
     "exits": ("raise SystemExit(0)\n", "importing it raised SystemExit(0)"),
@@ -37,7 +42,10 @@ HOSTILE = {
         "    signal.signal(s, signal.SIG_IGN)\n",
         "changed the SIGTERM handler",
     ),
-    "sleeps": ("import time\ntime.sleep(1e6)\n", "importing it took more than 1 s"),
+    "sleeps": (
+        "import time\ntime.sleep(1e6)\n",
+        f"importing it took more than {SHORT_TIMEOUT_S} s",
+    ),
     "stdout": (
         "import io, sys\nsys.stdout = io.StringIO()\n",
         "importing it replaced sys.stdout or sys.stderr",
@@ -86,9 +94,9 @@ def _install(site: Path, elsewhere: Path, which: list[str]) -> None:
         write_plugin(site, f"hp_{kind}", {f"h-{kind}": f"hp_{kind}:make"}, source)
 
 
-def _env(site: Path) -> dict[str, str]:
+def _env(site: Path, timeout_s: str = "60") -> dict[str, str]:
     env = cli_env(site)
-    env["GRIDBENCH_IMPORT_TIMEOUT_S"] = "1"
+    env["GRIDBENCH_IMPORT_TIMEOUT_S"] = timeout_s
     return env
 
 
@@ -116,7 +124,7 @@ def test_a_misbehaving_import_is_unavailable_and_astar_runs(tmp_path, small_suit
     site, elsewhere, work = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "work"
     work.mkdir()
     _install(site, elsewhere, [kind])
-    env = _env(site)
+    env = _env(site, SHORT_TIMEOUT_S if kind == "sleeps" else "60")
     reason = HOSTILE[kind][1]
 
     listing = run_cli("planners", env=env, cwd=work, timeout=60)
@@ -175,7 +183,7 @@ def test_all_of_them_beside_every_planner(tmp_path):
         "name: tiny\nseed: 5\ncount: 3\nmap: {generator: random, size: 8, density: 0.2}\n"
         "scenario: {max_distance: 25}\nbudget: {time_s: 1.0, max_steps: 25}\n"
     )
-    env = _env(site)
+    env = _env(site, SHORT_TIMEOUT_S)
     lines = _listing(run_cli("planners", env=env, cwd=work, timeout=60))
     for kind, (_, reason) in HOSTILE.items():
         assert reason in lines[f"h-{kind}"], lines[f"h-{kind}"]
