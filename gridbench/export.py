@@ -158,30 +158,85 @@ def export(db: str | Path, out: str | Path, fmt: str = "ompl") -> list[Log]:
     out = Path(out)
     _check_out(out)
     with Store(db, readonly=True) as store:
+        store.check_values()  # a damaged value: one line naming table, column and row
         runs = store.runs()
         results = store.all_results(_RESULT_COLUMNS)
     if not runs:
         raise GridbenchError(f"{db}: the database holds no runs; nothing to export")
     logs = ompl_logs(runs, results)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        for log in logs:
-            (out / log.name).write_text(log.text, encoding="utf-8", newline="\n")
-    except OSError as exc:
-        raise GridbenchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
+    _check_out(out, {log.name for log in logs})
+    _write(out, logs)
     return logs
 
 
-def _check_out(out: Path) -> None:
-    """``out`` must be a new or empty folder in a place this process may write."""
+#: How every log gridbench writes begins (``_experiment``): what tells its own logs apart.
+LOG_START = b"gridbench version "
+
+
+def _write(out: Path, logs: Sequence[Log]) -> None:
+    """Write ``logs`` into ``out`` atomically: into a hidden folder made beside it (``.NAME.
+    export-XXXX``, new, so nothing planted in it), renamed into place where ``out`` is new, else
+    each log moved into ``out`` with ``os.replace`` (which replaces a link planted there, never
+    writes through it). Interrupted (Ctrl-C, SIGTERM), a full disk: the hidden folder is
+    removed and ``out`` is as it was, or holds whole logs only, which a rerun replaces."""
+    import shutil
+    import tempfile
+
+    parent = out.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.export-", dir=parent))
+    except OSError as exc:
+        raise GridbenchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
+    try:
+        for log in logs:
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            with os.fdopen(os.open(stage / log.name, flags, 0o666), "wb") as handle:
+                handle.write(log.text.encode("utf-8"))
+                handle.flush()
+                os.fsync(handle.fileno())
+        if not out.exists() and not out.is_symlink():
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(stage, 0o777 & ~mask)  # mkdtemp makes it 0700; a new folder follows umask
+            os.rename(stage, out)
+            return
+        for log in logs:
+            os.replace(stage / log.name, out / log.name)
+    except OSError as exc:
+        raise GridbenchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _own_log(path: Path, names: set[str] | None) -> bool:
+    """Whether ``path`` is a log an earlier export wrote (a regular file, no link, beginning
+    as gridbench's logs do) that this export writes again (one of ``names``; None: any)."""
+    import stat
+
+    try:
+        info = path.lstat()
+        if (names is not None and path.name not in names) or not stat.S_ISREG(info.st_mode):
+            return False
+        with open(path, "rb") as handle:
+            return handle.read(len(LOG_START)) == LOG_START
+    except OSError:
+        return False
+
+
+def _check_out(out: Path, names: set[str] | None = None) -> None:
+    """``out`` must be a new or empty folder in a place this process may write, or one
+    holding only gridbench's own logs (an earlier export, interrupted) of ``names`` (the logs
+    about to be written; None before they are known): they are replaced."""
     if out.exists():
         if not out.is_dir():
             raise GridbenchError(f"--out {out}: not a folder")
         try:
-            holds = any(out.iterdir())
+            held = list(out.iterdir())
         except OSError as exc:
             raise GridbenchError(f"--out {out}: cannot read the folder: {exc.strerror}") from None
-        if holds:
+        if not all(_own_log(p, names) for p in held):
             raise GridbenchError(
                 f"--out {out}: the folder already holds files; export into a new or empty one"
             )
@@ -414,8 +469,11 @@ def _solution_length(row: dict[str, Any], moves: str) -> float | None:
         return None
     if moves != "octile":
         return float(row["path_length"])
-    path = json.loads(row["path"]) if isinstance(row["path"], str) else row["path"]
-    return path_cost(path, moves) if path else None
+    try:
+        path = json.loads(row["path"]) if isinstance(row["path"], str) else row["path"]
+        return path_cost(path, moves) if path else None
+    except (TypeError, ValueError, IndexError, KeyError):
+        return None  # a stored path that is not a list of cells: no length
 
 
 def _real(value: Any) -> str:

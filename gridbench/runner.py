@@ -380,8 +380,10 @@ def run_suite(
                     if part.bar is not None:
                         part.bar.close()
             for part in parts:
-                # Identical scenarios (same content hash) share one stored result.
-                if len(part.done) + part.outcome.new >= distinct:
+                # Identical scenarios (same content hash) share one stored result. Counted in
+                # the store, not from this call's own results: another `gridbench run` of the
+                # same run may have stored some of them meanwhile.
+                if store.stored(part.outcome.run_id) >= distinct:
                     store.finish_run(part.outcome.run_id)
                 outcomes.append(part.outcome)
     finally:
@@ -426,6 +428,7 @@ def _open(
 ) -> _Part:
     """Open ``p``'s run (or find it, to resume) and list the queries it still needs."""
     run_id = store.open_run(run_key(suite, p), prov, rerun=rerun)
+    store.check_values(run_id)  # a damaged stored value: one line, before anything is planned
     retried = store.drop_results(run_id, limit_failures(store, run_id, applied))
     done = store.done_ids(run_id)
     todo = map_by_map(

@@ -208,8 +208,7 @@ class Store:
         check_database(self.path, timeout_s)
         try:
             if readonly:
-                uri = f"file:{quote(str(self.path.resolve()))}?mode=ro"
-                self.conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None)
+                self.conn = _connect_readonly(self.path, timeout_s, isolation_level=None)
             else:
                 self.conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
             self.conn.row_factory = sqlite3.Row
@@ -299,7 +298,7 @@ class Store:
         return {row[1] for row in self.conn.execute(f"PRAGMA table_info({table})")}
 
     def _transaction(self):
-        return _Transaction(self.conn)
+        return _Transaction(self.conn, self.path)
 
     def __enter__(self) -> Store:
         return self
@@ -363,6 +362,14 @@ class Store:
         rows = self.conn.execute("SELECT scenario_id FROM results WHERE run_id=?", (run_id,))
         return {r[0] for r in rows}
 
+    def stored(self, run_id: int) -> int:
+        """How many results of ``run_id`` are stored (by any process)."""
+        return int(
+            self.conn.execute("SELECT COUNT(*) FROM results WHERE run_id=?", (run_id,)).fetchone()[
+                0
+            ]
+        )
+
     def add_results(self, run_id: int, results: Iterable[dict[str, Any]]) -> int:
         """Insert results in one transaction; a result already stored is ignored. Returns the
         number of new rows. A result's optional ``node`` (``{"node", "cpu", "cores",
@@ -393,10 +400,13 @@ class Store:
                     )
                 )
             before = self.conn.total_changes
-            self.conn.executemany(
-                f"INSERT OR IGNORE INTO results ({', '.join(columns)}) VALUES ({placeholders})",
-                rows,
-            )
+            try:
+                self.conn.executemany(
+                    f"INSERT OR IGNORE INTO results ({', '.join(columns)}) VALUES ({placeholders})",
+                    rows,
+                )
+            except sqlite3.IntegrityError as exc:
+                self._integrity(run_id, exc)
             return self.conn.total_changes - before
 
     def _node_id(self, record: dict[str, Any], known: dict[tuple, int | None]) -> int | None:
@@ -444,12 +454,27 @@ class Store:
                 for rec in records
             ]
             before = self.conn.total_changes
-            self.conn.executemany(
-                "INSERT OR IGNORE INTO preparations (run_id, map_id, node_id, prepare_s, "
-                "index_bytes, peak_bytes, status, reason, created) VALUES (?,?,?,?,?,?,?,?,?)",
-                rows,
-            )
+            try:
+                self.conn.executemany(
+                    "INSERT OR IGNORE INTO preparations (run_id, map_id, node_id, prepare_s, "
+                    "index_bytes, peak_bytes, status, reason, created) VALUES (?,?,?,?,?,?,?,?,?)",
+                    rows,
+                )
+            except sqlite3.IntegrityError as exc:
+                self._integrity(run_id, exc)
             return self.conn.total_changes - before
+
+    def _integrity(self, run_id: int, exc: sqlite3.IntegrityError) -> None:
+        """A write of ``run_id``'s rows refused by a constraint (inside the transaction): where
+        the run's row is gone (``gridbench forget`` while this run wrote), ``RunRemoved``."""
+        gone = self.conn.execute("SELECT 1 FROM runs WHERE id=?", (run_id,)).fetchone() is None
+        if gone:
+            raise RunRemoved(
+                f"{self.path}: run {run_id} was removed from the database while this command "
+                "wrote it (gridbench forget); its results since then are not stored; rerun to "
+                "plan it again as a new run"
+            ) from None
+        raise GridbenchError(f"{self.path}: cannot store the results of run {run_id}: {exc}")
 
     def preparations(self) -> list[dict[str, Any]]:
         """Every stored preparation (``PREPARATION_FIELDS``), by run and map; [] for a
@@ -545,6 +570,48 @@ class Store:
         )
         return [dict(r) for r in rows]
 
+    def check_values(self, run_id: int | None = None) -> None:
+        """``GridbenchError`` (one line naming the table, column and row) where a stored value
+        does not have its column's type (``_VALUE_TYPES``: text in ``seed``, ``started`` or
+        ``time_s``, a ``path`` or ``info`` that is not JSON): SQLite stores whatever is written
+        with other tools, and such a value would break every reader. Every run and result, or
+        with ``run_id`` that run's row and its results only."""
+        for table, spec in _VALUE_TYPES.items():
+            have = self._columns(table)
+            checks = [(c, k) for c, k in spec.items() if c in have]
+            key = "id" if table == "runs" else "rowid"
+            where = " OR ".join(f"({_bad_value_sql(c, k)})" for c, k in checks)
+            scope = ""
+            if run_id is not None:
+                scope = f"{'id' if table == 'runs' else 'run_id'} = ? AND "
+            args = () if run_id is None else (run_id,)
+            try:
+                row = self.conn.execute(
+                    f"SELECT {key}, {', '.join(c for c, _ in checks)} FROM {table} "
+                    f"WHERE {scope}({where}) LIMIT 1",
+                    args,
+                ).fetchone()
+            except sqlite3.Error as exc:
+                raise GridbenchError(
+                    f"{self.path}: not a usable gridbench database: {exc}"
+                ) from None
+            if row is None:
+                continue
+            for i, (column, kind) in enumerate(checks, start=1):
+                bad = self.conn.execute(
+                    f"SELECT 1 FROM {table} WHERE {key} = ? AND ({_bad_value_sql(column, kind)})",
+                    (row[0],),
+                ).fetchone()
+                if bad is not None:
+                    value = row[i]
+                    shown = repr(value if not isinstance(value, str) else value[:30])
+                    raise GridbenchError(
+                        f"{self.path}: damaged database: table {table}, column {column}, row "
+                        f"{'id' if table == 'runs' else 'rowid'} {row[0]} holds "
+                        f"{type(value).__name__} {shown}, not {_KIND_NAMES[kind.rstrip('?')]}; "
+                        "fix or remove that row (gridbench forget removes a run)"
+                    )
+
     def runs(self) -> list[dict[str, Any]]:
         """Every run, oldest first: all columns, JSON columns as text."""
         return [dict(r) for r in self.conn.execute("SELECT * FROM runs ORDER BY id").fetchall()]
@@ -598,6 +665,87 @@ class Store:
             return cur.rowcount
 
 
+#: What each column read back must hold (SQLite ``typeof``): "integer", "real" (an integer
+#: too), "time" (a number of seconds since 1970 before the year 10000), "text", "json" (text
+#: that parses as JSON; "json-list" a list or null); a trailing "?" allows NULL.
+#: A column a database lacks (an older schema) is not checked.
+_VALUE_TYPES = {
+    "runs": {
+        "id": "integer",
+        "suite": "text",
+        "suite_path": "text",
+        "suite_hash": "text",
+        "planner": "text",
+        "planner_config": "json",
+        "seed": "integer",
+        "scenarios": "integer",
+        "versions": "json",
+        "git_commit": "text",
+        "machine": "json",
+        "started": "time",
+        "finished": "time?",
+        "planner_identity": "json",
+        "attempt": "integer",
+        "train_steps": "integer?",
+        "train_time_s": "real?",
+        "weights_path": "text",
+        "moves": "text",
+    },
+    "results": {
+        "run_id": "integer",
+        "scenario_id": "text",
+        "scenario_index": "integer",
+        "success": "integer",
+        "status": "text",
+        "reason": "text",
+        "optimal": "real",
+        "path_length": "integer?",
+        "accuracy": "real?",
+        "time_s": "real?",
+        "expansions": "integer",
+        "samples": "integer",
+        "steps": "integer",
+        "path": "json-list?",
+        "info": "json",
+        "created": "time",
+        "node_id": "integer?",
+        "calibration_s": "real?",
+    },
+}
+_KIND_NAMES = {
+    "integer": "an integer",
+    "real": "a number",
+    "time": "a time (seconds since 1970, before the year 10000)",
+    "text": "text",
+    "json": "JSON text",
+    "json-list": "a JSON list",
+}
+_SQL_TYPES = {
+    "integer": "('integer')",
+    "real": "('integer', 'real')",
+    "time": "('integer', 'real')",
+    "text": "('text')",
+    "json": "('text')",
+    "json-list": "('text')",
+}
+
+
+def _bad_value_sql(column: str, kind: str) -> str:
+    """A condition true where ``column`` does not hold a value of ``kind``."""
+    base = kind.rstrip("?")
+    allowed = _SQL_TYPES[base]
+    if kind.endswith("?"):
+        allowed = allowed[:-1] + ", 'null')"
+    test = f"typeof({column}) NOT IN {allowed}"
+    if base in ("json", "json-list"):
+        test += f" OR (typeof({column}) = 'text' AND NOT json_valid({column}))"
+    if base == "time":
+        test += f" OR {column} < 0 OR {column} > 253402300799"
+    if base == "json-list":
+        test += f" OR (typeof({column}) = 'text' AND json_type({column}) NOT IN ('array', 'null'))"
+    return test
+
+
 #: The columns every gridbench database has had since schema 1, per table.
 _COLUMNS_V1 = {
     "runs": {
@@ -642,9 +790,8 @@ def check_database(path: str | Path, timeout_s: float = 30.0) -> None:
         return
     except OSError as exc:
         raise GridbenchError(f"{path}: cannot read the results database: {exc.strerror}") from None
-    uri = f"file:{quote(str(path.resolve()))}?mode=ro"
     try:
-        conn = sqlite3.connect(uri, uri=True, timeout=timeout_s)
+        conn = _connect_readonly(path, timeout_s)
     except sqlite3.Error as exc:
         raise GridbenchError(f"{path}: not a usable gridbench database: {exc}") from None
     try:
@@ -675,23 +822,70 @@ def check_database(path: str | Path, timeout_s: float = 30.0) -> None:
         conn.close()
 
 
-class _Transaction:
-    """BEGIN IMMEDIATE ... COMMIT, rolled back on error; waits for other writers (busy timeout)."""
+def _connect_readonly(path: Path, timeout_s: float, **kwargs: Any) -> sqlite3.Connection:
+    """``path`` opened read-only (``mode=ro``). A database in WAL mode needs its ``-shm`` file
+    even to be read; in a folder this process cannot write (a read-only file system, a
+    read-only bind) where none exists, SQLite cannot make one and cannot open the file: then it
+    is opened ``immutable=1`` (no locks, no shared memory), which is right for a file that
+    nothing can change there."""
+    base = f"file:{quote(str(path.resolve()))}?mode=ro"
+    conn = sqlite3.connect(base, uri=True, timeout=timeout_s, **kwargs)
+    try:
+        conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+        return conn
+    except sqlite3.OperationalError:
+        conn.close()
+        if os.access(path.resolve().parent, os.W_OK):
+            raise
+    return sqlite3.connect(base + "&immutable=1", uri=True, timeout=timeout_s, **kwargs)
 
-    def __init__(self, conn: sqlite3.Connection) -> None:
+
+def _write_error(path: Path | None, exc: sqlite3.Error) -> GridbenchError:
+    """One line for a write the database refused: a full disk, a file size limit, an I/O
+    error, a file that became read-only. Nothing already committed is lost: SQLite rolls the
+    transaction back."""
+    where = f"{path}: " if path is not None else ""
+    return GridbenchError(
+        f"{where}cannot write the results database ({exc}); what was stored before is kept: "
+        "free some space (or fix the file) and rerun to resume"
+    )
+
+
+class RunRemoved(GridbenchError):
+    """The run a command writes was removed meanwhile (``gridbench forget``)."""
+
+
+class _Transaction:
+    """BEGIN IMMEDIATE ... COMMIT, rolled back on error; waits for other writers (busy timeout).
+    A write the database refuses (``sqlite3.OperationalError``: disk full, I/O error, read-only)
+    is a ``GridbenchError``, one line."""
+
+    def __init__(self, conn: sqlite3.Connection, path: Path | None = None) -> None:
         self.conn = conn
+        self.path = path
 
     def __enter__(self) -> None:
         try:
             self.conn.execute("BEGIN IMMEDIATE")
         except sqlite3.OperationalError as exc:
-            raise GridbenchError(f"the results database is busy or locked: {exc}") from None
+            if "lock" in str(exc) or "busy" in str(exc):
+                raise GridbenchError(f"the results database is busy or locked: {exc}") from None
+            raise _write_error(self.path, exc) from None
 
-    def __exit__(self, exc_type: Any, *rest: Any) -> None:
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         if exc_type is None:
-            self.conn.execute("COMMIT")
-        else:
-            self.conn.execute("ROLLBACK")
+            try:
+                self.conn.execute("COMMIT")
+                return
+            except sqlite3.OperationalError as error:
+                exc = error
+        if self.conn.in_transaction:
+            try:
+                self.conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass  # SQLite rolled it back itself (a full disk, an I/O error)
+        if isinstance(exc, sqlite3.OperationalError):
+            raise _write_error(self.path, exc) from None
 
 
 def _bytes(value: Any) -> int | None:

@@ -56,6 +56,7 @@ def load(db: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | Non
     if not path.is_file():
         raise GridbenchError(f"{db}: no such results database")
     with Store(path, readonly=True) as store:
+        store.check_values()  # a damaged value: one line naming table, column and row
         runs = store.runs()
         results = store.all_results([*RESULT_COLUMNS, *NODE_FIELDS, "info"])
         curves = store.training_curves()

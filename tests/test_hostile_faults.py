@@ -1,0 +1,428 @@
+"""Hostile faults (issue 40, class 5): concurrency, faults and damaged databases, through the CLI.
+
+- The same run started twice at once ends finished once all its results are in.
+- ``gridbench forget`` while a run writes it: the run stops with one line (exit 2), no traceback.
+- A full disk (a file size limit, ``RLIMIT_FSIZE``) during ``run``, ``leaderboard`` or
+  ``export``: one line, exit 2, nothing stored lost, no partial export left.
+- A healthy database on a read-only file system is read by ``leaderboard`` and ``export``.
+- ``export`` writes atomically; a rerun into a folder holding only its own logs proceeds; a link
+  planted in ``--out`` is never written through.
+- Wrong-typed stored values (text in ``seed``, ``started``, ``time_s``; a ``path`` or ``info``
+  that is not JSON): one line naming table, column and row, exit 2; fuzzed with hypothesis.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import resource
+import shutil
+import signal
+import sqlite3
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from conftest import (
+    ROOT,
+    cli_command,
+    cli_env,
+    one_line_error,
+    run_cli,
+    wait_for_results,
+    write_plugin,
+    write_suite,
+)
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+PLUGIN = """
+import time
+
+
+class Slow:
+    '''Answers as A* does, after DELAY seconds.'''
+
+    def __init__(self, delay):
+        from planners.astar import make
+
+        self.inner = make()
+        self.delay = delay
+
+    def plan(self, problem, budget, rng):
+        time.sleep(self.delay)
+        return self.inner.plan(problem, budget, rng)
+
+
+def slow(**config):
+    return Slow(0.05)
+
+
+def slower(**config):
+    return Slow(0.2)
+"""
+
+
+@pytest.fixture
+def env(tmp_path: Path) -> dict[str, str]:
+    site = write_plugin(
+        tmp_path / "site",
+        "faultplug",
+        {"slow-x": "faultplug:slow", "slower-x": "faultplug:slower"},
+        PLUGIN,
+    )
+    return cli_env(site)
+
+
+def _suite(tmp_path: Path, count: int, name: str = "faults", seed: int = 4) -> Path:
+    return write_suite(
+        tmp_path / f"{name}{count}.yaml",
+        f"""
+        name: {name}
+        seed: {seed}
+        count: {count}
+        map: {{generator: random, size: 8, density: 0.2}}
+        budget: {{time_s: 5.0, max_steps: 40}}
+        """,
+    )
+
+
+def _query(db: Path, sql: str, *args) -> list[tuple]:
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        return conn.execute(sql, args).fetchall()
+
+
+def _no_traceback(proc: subprocess.CompletedProcess) -> None:
+    assert "Traceback" not in proc.stderr, proc.stderr
+
+
+def _stored_db(tmp_path: Path, count: int = 12, planner: str = "astar") -> Path:
+    db = tmp_path / "r.sqlite"
+    suite = _suite(tmp_path, count)
+    proc = run_cli("run", str(suite), "--planners", planner, "--db", str(db), "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    # The last writer closing removes the WAL and shared-memory files: a clean database.
+    sqlite3.connect(db).close()
+    return db
+
+
+def _limited(max_bytes: int):
+    """A ``preexec_fn``: files this process writes may grow to ``max_bytes`` (``ulimit -f``);
+    Python ignores SIGXFSZ, so a write past it fails with EFBIG."""
+
+    def apply() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (max_bytes, max_bytes))
+
+    return apply
+
+
+def _run_limited(max_bytes: int, *args: str, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        cli_command(*args),
+        capture_output=True,
+        text=True,
+        env=env or cli_env(),
+        cwd=ROOT,
+        timeout=300,
+        preexec_fn=_limited(max_bytes),
+    )
+
+
+# -- concurrency ------------------------------------------------------------------------------
+
+
+def test_the_same_run_started_twice_at_once_ends_finished(tmp_path, env):
+    suite, db = _suite(tmp_path, 40), tmp_path / "r.sqlite"
+    args = cli_command("run", str(suite), "--planners", "slow-x", "--db", str(db), "--no-progress")
+    procs = [
+        subprocess.Popen(args, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=240) for p in procs]
+    for proc, (_, err) in zip(procs, outs, strict=True):
+        assert proc.returncode == 0, err.decode()
+    rows = _query(db, "SELECT id, finished, (SELECT COUNT(*) FROM results) FROM runs")
+    assert len(rows) == 1 and rows[0][2] == 40
+    assert rows[0][1] is not None, "all 40 results are in but the run is not marked finished"
+
+
+def test_forget_while_a_run_writes_stops_the_run_with_one_line(tmp_path, env):
+    suite, db = _suite(tmp_path, 200), tmp_path / "r.sqlite"
+    args = cli_command("run", str(suite), "--planners", "slow-x", "--db", str(db), "--no-progress")
+    run = subprocess.Popen(args, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        wait_for_results(db, at_least=10)
+        forget = run_cli("forget", "--planner", "slow-x", "--db", str(db), "--yes", env=env)
+        assert forget.returncode == 0, forget.stderr
+        _, err = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    proc = subprocess.CompletedProcess(args, run.returncode, "", err.decode())
+    line = one_line_error(proc, "was removed", "gridbench forget", "rerun")
+    assert "FOREIGN KEY" not in line
+    assert _query(db, "SELECT COUNT(*) FROM runs") == [(0,)]
+    assert _query(db, "SELECT COUNT(*) FROM results") == [(0,)]
+
+
+# -- full disk --------------------------------------------------------------------------------
+
+
+def test_a_full_disk_during_a_run_is_one_line_and_loses_nothing(tmp_path):
+    db = _stored_db(tmp_path, count=12)
+    before = _query(db, "SELECT * FROM results ORDER BY rowid")
+    big = _suite(tmp_path, 600, name="bigger")
+    limit = db.stat().st_size + 24 * 1024
+    proc = _run_limited(
+        limit, "run", str(big), "--planners", "astar", "--db", str(db), "--no-progress"
+    )
+    one_line_error(proc, "cannot write the results database", "rerun to resume")
+    assert _query(db, "PRAGMA integrity_check") == [("ok",)]
+    run_ids = {r[0] for r in before}
+    kept = _query(
+        db,
+        f"SELECT * FROM results WHERE run_id IN ({','.join('?' * len(run_ids))}) ORDER BY rowid",
+        *run_ids,
+    )
+    assert kept == before
+    # With room again, the rerun resumes the bigger run to its end.
+    again = run_cli("run", str(big), "--planners", "astar", "--db", str(db), "--no-progress")
+    assert again.returncode == 0, again.stderr
+    assert _query(db, "SELECT COUNT(*) FROM results") == [(612,)]
+
+
+def test_a_full_disk_while_writing_the_leaderboard_is_one_line(tmp_path):
+    db = _stored_db(tmp_path)
+    out = tmp_path / "board"
+    proc = _run_limited(2048, "leaderboard", "--db", str(db), "--out", str(out))
+    assert proc.returncode != 0
+    _no_traceback(proc)
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("gridbench: error: "), proc.stderr
+    assert _query(db, "SELECT COUNT(*) FROM results") == [(12,)]
+
+
+def test_a_full_disk_during_export_leaves_no_partial_log(tmp_path):
+    db = _stored_db(tmp_path, count=1500)  # a log of some 80 KB
+    out = tmp_path / "logs"
+    # Room for SQLite's shared-memory file (32 KB), not for the log.
+    proc = _run_limited(40 * 1024, "export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    one_line_error(proc, "cannot write there")
+    assert not out.exists(), list(out.iterdir())
+    assert not list(tmp_path.glob(".logs.export-*")), "the staging folder was left behind"
+    again = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    assert again.returncode == 0, again.stderr
+
+
+# -- read-only file system --------------------------------------------------------------------
+
+
+@pytest.fixture
+def readonly_copy(tmp_path: Path):
+    """A read-only bind mount of a folder holding a clean database (WAL mode, no -shm)."""
+    db = _stored_db(tmp_path)
+    assert not Path(f"{db}-shm").exists()
+    source, view = tmp_path / "src", tmp_path / "ro"
+    source.mkdir()
+    view.mkdir()
+    shutil.move(db, source / db.name)
+    mounted = subprocess.run(["mount", "--bind", str(source), str(view)], capture_output=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot bind-mount here: {mounted.stderr.decode().strip()}")
+    try:
+        ro = subprocess.run(
+            ["mount", "-o", "remount,bind,ro", str(view)], capture_output=True, text=True
+        )
+        if ro.returncode != 0:
+            pytest.skip(f"cannot remount read-only here: {ro.stderr.strip()}")
+        yield view / db.name
+    finally:
+        subprocess.run(["umount", str(view)], check=False)
+
+
+def test_a_database_on_a_read_only_file_system_is_read(readonly_copy, tmp_path):
+    db = readonly_copy
+    board = run_cli("leaderboard", "--db", str(db), "--out", str(tmp_path / "board"))
+    assert board.returncode == 0, board.stderr
+    assert (tmp_path / "board").is_dir()
+    logs = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(tmp_path / "logs"))
+    assert logs.returncode == 0, logs.stderr
+    assert "12 results" in logs.stdout
+
+
+# -- export: atomic, resumable, no links ------------------------------------------------------
+
+
+def test_export_reruns_into_its_own_logs_and_refuses_other_files(tmp_path):
+    db = _stored_db(tmp_path)
+    out = tmp_path / "logs"
+    first = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    (log,) = out.iterdir()
+    text = log.read_text()
+    again = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert [p.name for p in out.iterdir()] == [log.name] and log.read_text() == text
+    (out / "notes.txt").write_text("mine")
+    refused = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    one_line_error(refused, "already holds files")
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_export_writes_through_no_link_planted_in_out(tmp_path):
+    db = _stored_db(tmp_path)
+    first = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(tmp_path / "a"))
+    (name,) = [p.name for p in (tmp_path / "a").iterdir()]
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "logs"
+    out.mkdir()
+    (out / name).symlink_to(victim)
+    proc = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    one_line_error(proc, "already holds files")
+    assert victim.read_text() == "precious"
+    assert first.returncode == 0
+
+
+def test_sigterm_during_export_then_rerun_gives_every_log(tmp_path, env):
+    db = tmp_path / "r.sqlite"
+    for n in range(6):  # several logs, one per suite
+        suite = _suite(tmp_path, 30, name=f"s{n}", seed=n)
+        proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress")
+        assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "logs"
+    args = cli_command("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    child = subprocess.Popen(args, cwd=ROOT, env=cli_env(), stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and child.poll() is None:
+        if list(tmp_path.glob(".logs.export-*")):
+            child.send_signal(signal.SIGTERM)
+            break
+        time.sleep(0.002)
+    _, err = child.communicate(timeout=60)
+    assert "Traceback" not in err
+    assert child.returncode in (0, 130), err
+    if out.exists():  # whole logs only, never a part of one
+        for log in out.iterdir():
+            assert log.read_text().endswith(".\n")
+    again = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert len(list(out.iterdir())) == 6
+
+
+# -- damaged values ---------------------------------------------------------------------------
+
+DAMAGE = [
+    ("runs", "seed", "abc", "id"),
+    ("runs", "started", "yesterday", "id"),
+    ("runs", "planner_config", "{not json", "id"),
+    ("results", "time_s", "fast", "rowid"),
+    ("results", "path", "[[0, 0], [0,", "rowid"),
+    ("results", "info", "not json", "rowid"),
+    ("results", "created", 1e300, "rowid"),
+]
+
+
+def _damage(db: Path, table: str, column: str, value, key: str) -> None:
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        first = conn.execute(f"SELECT {key} FROM {table} ORDER BY {key} LIMIT 1").fetchone()[0]
+        conn.execute(f"UPDATE {table} SET {column} = ? WHERE {key} = ?", (value, first))
+        conn.commit()
+
+
+@pytest.mark.parametrize(("table", "column", "value", "key"), DAMAGE)
+def test_a_wrong_typed_value_is_one_line_naming_table_column_and_row(
+    tmp_path, table, column, value, key
+):
+    db = _stored_db(tmp_path)
+    _damage(db, table, column, value, key)
+    needles = (f"table {table}", f"column {column}")
+    board = run_cli("leaderboard", "--db", str(db), "--out", str(tmp_path / "board"))
+    one_line_error(board, *needles)
+    logs = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(tmp_path / "logs"))
+    one_line_error(logs, *needles)
+    suite = _suite(tmp_path, 12)
+    run = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress")
+    _no_traceback(run)
+    if (table, column) not in (("runs", "seed"), ("runs", "planner_config")):
+        one_line_error(run, *needles)
+    else:  # the damaged run no longer has the identity asked for: another run, which runs
+        assert run.returncode == 0, run.stderr
+
+
+stored_values = st.one_of(
+    st.text(max_size=20),
+    st.sampled_from(["", "{}", "[]", "null", "[[0, 0]]", "[1, 2]", '{"a": 1}', "nan", "1e999"]),
+    st.integers(min_value=-(2**63), max_value=2**63 - 1),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.binary(max_size=12),
+)
+COLUMNS = {
+    "runs": (
+        "suite", "suite_path", "suite_hash", "planner", "planner_config", "seed", "scenarios",
+        "versions", "git_commit", "machine", "started", "finished", "planner_identity",
+        "attempt", "train_steps", "train_time_s", "weights_path", "moves",
+    ),
+    "results": (
+        "scenario_id", "scenario_index", "success", "status", "reason", "optimal",
+        "path_length", "accuracy", "time_s", "expansions", "samples", "steps", "path", "info",
+        "created", "calibration_s",
+    ),
+}  # fmt: skip
+cells = st.sampled_from([(t, c) for t, cs in COLUMNS.items() for c in cs])
+
+
+def _in_process(*args: str) -> tuple[int, str]:
+    """``gridbench *args`` in this process: its exit code and stderr (no traceback escapes)."""
+    from gridbench.cli import main
+
+    err = io.StringIO()
+    handlers = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(list(args))
+    finally:
+        signal.signal(signal.SIGINT, handlers[0])
+        signal.signal(signal.SIGTERM, handlers[1])
+    return code, err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def healthy_db(tmp_path_factory) -> Path:
+    return _stored_db(tmp_path_factory.mktemp("healthy"), count=8)
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(damage=st.lists(st.tuples(cells, stored_values), min_size=1, max_size=3))
+def test_fuzzed_stored_values_give_exit_0_or_one_line(healthy_db, tmp_path, damage):
+    work = tmp_path / f"fuzz-{time.monotonic_ns()}"
+    work.mkdir()
+    db = work / "r.sqlite"
+    shutil.copy(healthy_db, db)
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        for (table, column), value in damage:
+            key = "id" if table == "runs" else "rowid"
+            try:
+                conn.execute(
+                    f"UPDATE {table} SET {column} = ? WHERE {key} = "
+                    f"(SELECT MIN({key}) FROM {table})",
+                    (value,),
+                )
+            except sqlite3.IntegrityError:
+                pass  # NULL where NOT NULL holds, a duplicate key: SQLite refuses it itself
+        conn.commit()
+    for args in (
+        ("export", "--format", "ompl", "--db", str(db), "--out", str(work / "logs")),
+        ("leaderboard", "--db", str(db), "--out", str(work / "board")),
+    ):
+        code, err = _in_process(*args)
+        assert code in (0, 2), (args[0], code, err)
+        assert "Traceback" not in err
+        if code == 2:
+            lines = err.splitlines()
+            assert len(lines) == 1 and lines[0].startswith("gridbench: error: "), err
