@@ -111,8 +111,8 @@ class SearchConfig:
         # The compiled search counts in int64: a larger limit cannot be passed to it.
         if self.max_expansions is not None and not 0 <= self.max_expansions <= _NO_LIMIT:
             raise ValueError(
-                f"config key 'max_expansions' must be an integer in 0..{_NO_LIMIT} "
-                f"(2**63 - 1) or null, got {self.max_expansions!r}"
+                f"config key 'max_expansions' must be a non-negative integer at most "
+                f"{_NO_LIMIT} (2**63 - 1) or null, got {self.max_expansions!r}"
             )
 
 
