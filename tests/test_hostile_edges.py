@@ -265,3 +265,19 @@ def test_a_scen_swapped_for_dev_zero_before_the_hash_is_refused(tmp_path):
     )  # fmt: skip
     one_line_error(proc, str(scen), "a device", "not a regular file")
     assert not db.exists() or _results(db) == 0
+
+
+def test_dqn_planner_threads_beyond_the_bound_are_one_line(tmp_path):
+    suite = write_suite(
+        tmp_path / "threads.yaml",
+        """
+        name: threads
+        count: 4
+        map: {generator: random, size: 8, density: 0.2}
+        budget: {max_steps: 25}
+        planners:
+          dqn: {threads: 100000}
+        """,
+    )
+    proc = run_cli("run", str(suite), "--planners", "dqn", "--db", str(tmp_path / "r.sqlite"))
+    one_line_error(proc, "threads", "100000")

@@ -39,6 +39,7 @@ from gridbench.api import (
 from gridbench.errors import GridbenchError
 from gridbench.training import file_digest
 from planners.dqn import checkpoint
+from planners.dqn.config import check_threads
 
 #: Why a rollout returned no path (``info["outcome"]`` -> ``PlanResult.failure``).
 FAILURES = {
@@ -125,8 +126,7 @@ class DQNPlannerConfig:
         from gridbench.env import check_observation
 
         check_observation(self.obs)
-        if self.threads < 1:
-            raise ValueError(f"config key 'threads' must be at least 1, got {self.threads}")
+        check_threads(self.threads)  # 100000 torch threads segfault the process
 
 
 def weights_digest(path: Path) -> str:
