@@ -38,29 +38,30 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 PLUGIN = """
+import os
 import time
 
 
 class Slow:
-    '''Answers as A* does, after DELAY seconds.'''
+    '''Answers as A* does after 0.02 s; the STALL_AT-th call in a process (from the
+    environment) sleeps STALL_S seconds first.'''
 
-    def __init__(self, delay):
+    def __init__(self):
         from planners.astar import make
 
         self.inner = make()
-        self.delay = delay
+        self.calls = 0
 
     def plan(self, problem, budget, rng):
-        time.sleep(self.delay)
+        self.calls += 1
+        if self.calls == int(os.environ.get("STALL_AT", "0")):
+            time.sleep(float(os.environ["STALL_S"]))
+        time.sleep(0.02)
         return self.inner.plan(problem, budget, rng)
 
 
 def slow(**config):
-    return Slow(0.05)
-
-
-def slower(**config):
-    return Slow(0.2)
+    return Slow()
 """
 
 
@@ -69,7 +70,7 @@ def env(tmp_path: Path) -> dict[str, str]:
     site = write_plugin(
         tmp_path / "site",
         "faultplug",
-        {"slow-x": "faultplug:slow", "slower-x": "faultplug:slower"},
+        {"slow-x": "faultplug:slow"},
         PLUGIN,
     )
     return cli_env(site)
@@ -134,11 +135,20 @@ def _run_limited(max_bytes: int, *args: str, env=None) -> subprocess.CompletedPr
 
 
 def test_the_same_run_started_twice_at_once_ends_finished(tmp_path, env):
+    """Run A stores batches 1-7 (of 5 queries) then stalls on the last; run B stalls on its
+    first query, then finds batches 1-7 stored (its results ignored) and stores batch 8; A's
+    batch 8 is then ignored. Neither stored all 40 itself; the last to end must see them all."""
     suite, db = _suite(tmp_path, 40), tmp_path / "r.sqlite"
     args = cli_command("run", str(suite), "--planners", "slow-x", "--db", str(db), "--no-progress")
     procs = [
-        subprocess.Popen(args, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        for _ in range(2)
+        subprocess.Popen(
+            args,
+            env={**env, "STALL_AT": at, "STALL_S": stall},
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        for at, stall in (("36", "9"), ("1", "3"))
     ]
     outs = [p.communicate(timeout=240) for p in procs]
     for proc, (_, err) in zip(procs, outs, strict=True):
