@@ -5,6 +5,7 @@ database size, the max_cells refusal, and a clear refusal of other movement mode
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -22,8 +23,16 @@ from planners.path_database import PathDatabase, make
 BUDGET = Budget(time_s=10.0)
 RNG = np.random.default_rng(0)
 MAPS = sorted(SHARED_MOVINGAI.glob("*.map")) if SHARED_MOVINGAI.is_dir() else []
-# Maps whose database takes minutes to build (Berlin_1_256: 47 540 free cells) run as slow.
+# Maps whose database takes about a minute to build (Berlin_1_256: 47 540 free cells) run only
+# with GRIDBENCH_BIG_TESTS=1 (the test suite must stay under 10 minutes on 2 cores).
 BIG = {"Berlin_1_256"}
+BIG_MARKS = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        not os.environ.get("GRIDBENCH_BIG_TESTS"),
+        reason="a minute to build: set GRIDBENCH_BIG_TESTS=1 to run it",
+    ),
+]
 UNREACHABLE = "the goal is unreachable from the start"
 
 
@@ -66,7 +75,7 @@ def _check_against_oracle(
 @pytest.mark.skipif(not MAPS, reason=f"no MovingAI maps in {SHARED_MOVINGAI}")
 @pytest.mark.parametrize(
     "map_path",
-    [pytest.param(p, marks=pytest.mark.slow) if p.stem in BIG else p for p in MAPS],
+    [pytest.param(p, marks=BIG_MARKS) if p.stem in BIG else p for p in MAPS],
     ids=[p.stem for p in MAPS],
 )
 def test_every_scen_line_of_the_shared_maps_is_optimal(planner: PathDatabase, map_path) -> None:
