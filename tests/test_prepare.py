@@ -98,7 +98,10 @@ def _maps(folder: Path) -> list[Path]:
 
 def _suite(tmp_path: Path, count: int = 30, prepare_s: float | None = None, **config) -> Path:
     _maps(tmp_path / "maps")
-    budget = f"budget: {{time_s: 5.0, prepare_s: {prepare_s}}}\n" if prepare_s else ""
+    # A generous time limit: these tests are about when prepare() runs, not how fast plan() is
+    # (a Ray worker's first query can take over a second on a loaded machine).
+    limit = f", prepare_s: {prepare_s}" if prepare_s else ""
+    budget = f"budget: {{time_s: 30.0{limit}}}\n"
     planner = json.dumps({"log": str(tmp_path / "log.jsonl"), **config})
     path = tmp_path / "prep.yaml"
     path.write_text(
