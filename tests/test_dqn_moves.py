@@ -1,5 +1,5 @@
 """The four DQN models are the 2019 paper's 4-action models: under another movement model
-their factories refuse as untrained (with the reason) and their trainers refuse to train."""
+their factories refuse as not applicable (with the reason) and their trainers refuse to train."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 from conftest import ROOT
 
 from gridbench import registry
-from gridbench.api import SuiteInfo, Untrained
+from gridbench.api import NotApplicable, SuiteInfo
 from gridbench.errors import GridbenchError
 from gridbench.suite import load_suite
 from planners.dqn import checkpoint
@@ -24,17 +24,17 @@ def info(moves: str) -> SuiteInfo:
 
 @pytest.mark.parametrize("moves", ["octile", "moore"])
 @pytest.mark.parametrize("model", MODELS)
-def test_the_factories_refuse_another_movement_model_as_untrained(model: str, moves: str) -> None:
+def test_the_factories_refuse_another_movement_model(model: str, moves: str) -> None:
     expected = (
         f"{model} has 4 actions (the 2019 paper's MDP); this suite's movement model is {moves}"
     )
-    with pytest.raises(Untrained) as refused:
+    with pytest.raises(NotApplicable) as refused:
         registry.build(model, {}, info(moves))
     assert str(refused.value) == expected
     # A checkpoint of the suite's own distribution does not change that: it has 4 actions too.
     shipped = checkpoint.find(model, "grid", dict(info("4").distribution))
     assert shipped is not None
-    with pytest.raises(Untrained, match="has 4 actions"):
+    with pytest.raises(NotApplicable, match="has 4 actions"):
         registry.build(model, {"checkpoint": str(shipped)}, info(moves))
 
 

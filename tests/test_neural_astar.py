@@ -12,7 +12,7 @@ torch = pytest.importorskip("torch")
 
 from conftest import ROOT, run_cli  # noqa: E402
 
-from gridbench.api import Budget, Problem, SuiteInfo, Untrained  # noqa: E402
+from gridbench.api import Budget, NotApplicable, Problem, SuiteInfo  # noqa: E402
 from gridbench.errors import GridbenchError  # noqa: E402
 from gridbench.maps.planning_dataset import read_planning_dataset  # noqa: E402
 from gridbench.metrics import path_cost, validate_path  # noqa: E402
@@ -161,9 +161,9 @@ def test_planner_paths_are_valid_and_never_shorter_than_the_optimum(encoder):
 
 def test_planner_refuses_other_movement_models_and_bad_config(tmp_path):
     four = SuiteInfo(name="t", distribution={}, budget=Budget(), moves="4")
-    with pytest.raises(Untrained, match="moves: moore"):
+    with pytest.raises(NotApplicable, match="moves: moore"):
         make(four)
-    with pytest.raises(Untrained, match="octile"):
+    with pytest.raises(NotApplicable, match="octile"):
         make_vanilla(SuiteInfo(name="t", distribution={}, budget=Budget(), moves="octile"))
     with pytest.raises(GridbenchError, match="tmax"):
         make_vanilla(MOORE, tmax=0)

@@ -14,7 +14,7 @@ A rollout succeeds only if it enters the goal without a crash within the step li
 the step limit gives ``path=None`` with ``failure`` (and ``info["outcome"]``) saying which.
 
 The four models are the paper's 4-action models: on a suite whose movement model
-(``SuiteInfo.moves``) is not ``"4"`` the factories raise ``api.Untrained`` saying so
+(``SuiteInfo.moves``) is not ``"4"`` the factories raise ``api.NotApplicable`` saying so
 (``moves_refusal``), with or without ``checkpoint=PATH``.
 """
 
@@ -29,6 +29,7 @@ from gridbench.api import (
     Budget,
     Declaration,
     Declared,
+    NotApplicable,
     PlanResult,
     Problem,
     SuiteInfo,
@@ -148,7 +149,7 @@ def moves_refusal(model: str, moves: str) -> str:
 def _make(model: str, suite: SuiteInfo | None, config: dict) -> Declared:
     cfg = parse_config(DQNPlannerConfig, config, model)
     if suite is not None and suite.moves != "4":
-        raise Untrained(moves_refusal(model, suite.moves))
+        raise NotApplicable(moves_refusal(model, suite.moves))
     if cfg.checkpoint is None:
         if suite is None:
             raise GridbenchError(

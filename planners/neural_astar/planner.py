@@ -37,6 +37,7 @@ from gridbench.api import (
     Budget,
     Declaration,
     Declared,
+    NotApplicable,
     PlanResult,
     Problem,
     SuiteInfo,
@@ -185,7 +186,7 @@ def moves_refusal(moves: str) -> str:
 def _make(suite: SuiteInfo | None, config: dict, default_encoder: str, name: str) -> Declared:
     cfg = parse_config(NeuralAstarConfig, {"encoder": default_encoder, **config}, name)
     if suite is not None and suite.moves != MOVES:
-        raise Untrained(moves_refusal(suite.moves))
+        raise NotApplicable(moves_refusal(suite.moves))
     if cfg.encoder == "none":
         planner = NeuralAstar(None, tmax=cfg.tmax, g_ratio=cfg.g_ratio)
         return Declared(planner, Declaration(version="vanilla", search_reference=True))
