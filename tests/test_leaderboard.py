@@ -390,8 +390,8 @@ def test_configs_seeds_and_incomplete_runs(tmp_path: Path):
     board = _board(db)
     titles = [s.title for s in board.sections]
     assert titles == [
-        "synthetic (seed 0, hash 5e7d1a2b3c4d5e6f)",
-        "synthetic (seed 7, hash ffff0000)",
+        "synthetic · seed 0 · 100 scenarios",
+        "synthetic · seed 7 · 50 scenarios",
     ]
     first = board.sections[0]
     labels = {e.label for e in first.entries}

@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -210,6 +211,8 @@ class Section:
     seed: int
     scenarios: int  # the suite's count
     distinct: int  # distinct scenario ids among the results (identical scenarios share one)
+    #: Its heading and overview column label (:func:`section_titles`): the suite's name, and
+    #: its movement model, seed, count or hash where these tell it apart.
     title: str
     slug: str
     entries: list[Entry]
@@ -266,32 +269,88 @@ def build(
         prepared = {int(r): rows for r, rows in preparations.groupby("run_id", sort=False)}
     sections = []
     slugs: set[str] = set()
+    titles = section_titles(runs, order)
     for suite, suite_hash in order:
         section_runs = runs[(runs["suite"] == suite) & (runs["suite_hash"] == suite_hash)]
         section_runs = section_runs.sort_values(["planner", "planner_config", "run_id"])
         frames = {int(r): by_run[r] for r in section_runs["run_id"]}
         several = hashes_per_suite[suite] > 1
+        title = titles[(suite, suite_hash)]
         sections.append(
-            _section(section_runs, frames, training, several, seed, n_boot, slugs, prepared)
+            _section(section_runs, frames, training, several, seed, n_boot, slugs, prepared, title)
         )
     return Leaderboard(db_name, sections, seed, n_boot, runs, results)
 
 
 def overview_order(board: Leaderboard) -> list[str]:
-    """The labels of a board's entries and untrained runs, in order of mean rank position
-    (rank / entries ranked, over the sections where each is ranked); untrained-only last."""
+    """The labels of a board's entries and untrained runs in overview order: by suites won
+    (ranked first, ties included) descending, then by mean rank position (rank / entries
+    ranked) over the suites where each is ranked, then by label; those never ranked (not
+    trained or not applicable everywhere) last. Breadth counts: a planner first on five suites
+    sits above one first on the only suite it ran."""
     position: dict[str, list[float]] = {}
+    wins: dict[str, int] = {}
     for s in board.sections:
         for e in s.entries:
             position.setdefault(e.label, []).append(e.rank / len(s.entries))
+            wins[e.label] = wins.get(e.label, 0) + (e.rank == 1)
         for u in [*s.untrained, *s.not_applicable]:
             position.setdefault(u.label, [])
 
     def key(label: str) -> tuple:
         ranks = position[label]
-        return (not ranks, sum(ranks) / len(ranks) if ranks else 0.0, label)
+        mean = sum(ranks) / len(ranks) if ranks else 0.0
+        return (not ranks, -wins.get(label, 0), mean, label)
 
     return sorted(position, key=key)
+
+
+def section_titles(runs: pd.DataFrame, keys: Sequence[tuple[str, str]]) -> dict[tuple, str]:
+    """A title per section ``(suite, suite_hash)`` of ``keys``, unique on the board: the suite's
+    name, followed by what its runs stored that tells it apart (``·``-separated): its movement
+    model (``moves octile``) where it is not ``4`` or the suite name's sections differ in it,
+    its seed and its scenario count where that name's sections differ in them, and, where
+    these still leave two titles alike, the hash's first 8 digits (the whole hash last)."""
+    facts: dict[tuple, dict[str, str]] = {}
+    for suite, suite_hash in keys:
+        rows = runs[(runs["suite"] == suite) & (runs["suite_hash"] == suite_hash)]
+        first = rows.sort_values("run_id").iloc[0]
+        facts[(suite, suite_hash)] = {
+            "moves": str(first["moves"]),
+            "seed": str(int(first["seed"])),
+            "scenarios": str(int(rows["scenarios"].max())),
+        }
+    titles: dict[tuple, str] = {}
+    for name in dict.fromkeys(k[0] for k in keys):
+        group = [k for k in keys if k[0] == name]
+
+        def differ(field: str, group: list[tuple] = group) -> bool:
+            return len({facts[k][field] for k in group}) > 1
+
+        for k in group:
+            f = facts[k]
+            parts = [str(name)]
+            if f["moves"] != "4" or differ("moves"):
+                parts.append(f"moves {f['moves']}")
+            if differ("seed"):
+                parts.append(f"seed {f['seed']}")
+            if differ("scenarios"):
+                parts.append(f"{f['scenarios']} scenarios")
+            titles[k] = " · ".join(parts)
+    base = dict(titles)
+    for digits in (8, None):  # what the stored runs show leaves two alike: name the hash
+        counts = Counter(titles.values())
+        for k in titles:
+            if counts[titles[k]] > 1:
+                titles[k] = f"{base[k]} · hash {k[1][:digits]}"
+    seen: set[str] = set()
+    for k in titles:  # a suite named like another's title: numbered, never alike
+        title, n = titles[k], 2
+        while title in seen:
+            title, n = f"{titles[k]} ({n})", n + 1
+        seen.add(title)
+        titles[k] = title
+    return titles
 
 
 def _slug(text: str, taken: set[str]) -> str:
@@ -452,6 +511,7 @@ def _section(
     n_boot: int,
     slugs: set[str],
     prepared: dict[int, pd.DataFrame] | None = None,
+    title: str | None = None,
 ) -> Section:
     first = section_runs.iloc[0]
     suite, suite_hash = str(first["suite"]), str(first["suite_hash"])
@@ -528,7 +588,7 @@ def _section(
         seed=int(first["seed"]),
         scenarios=int(section_runs["scenarios"].max()),
         distinct=distinct,
-        title=f"{suite} (seed {first['seed']}, hash {suite_hash})" if several_hashes else suite,
+        title=title if title is not None else suite,
         slug=_slug(f"{suite}-{suite_hash[:8]}" if several_hashes else suite, slugs),
         entries=ranked,
         comparisons=comparisons,

@@ -368,8 +368,11 @@ OVERVIEW_NOTE = (
     "Each cell: success rate · median planning time of the planner on that suite (intervals, "
     "accuracy and the rest in the suite's section); bold: ranked first there; —: not trained "
     "for that suite; ∅: does not apply to that suite; blank: not run there; †: the suite's "
-    "planners were not all timed on the same nodes (see its section). Rows in order of mean "
-    "rank (rank ÷ planners ranked, over the suites a planner is ranked on)."
+    "planners were not all timed on the same nodes (see its section). Rows in order of suites "
+    "won (ranked first there, ties included), most first; then of mean rank (rank ÷ planners "
+    "ranked, over the suites a planner is ranked on), lowest first; then of name. A column "
+    "names the suite's movement model unless all of that suite's runs are 4-connected, and "
+    "its seed, scenario count or hash where that suite's runs differ in them."
 )
 #: What stands in the overview for a learned planner that is not trained for the suite.
 UNTRAINED_CELL = "—"
