@@ -33,8 +33,10 @@ What a table row is:
 
 - A *section* is one set of scenarios: a suite name with one suite hash (the hash covers the seed,
   the maps and the budget). A suite run again with ``--seed`` (or after its file changed) is
-  another set of scenarios and gets its own section, titled with its seed and hash: results of
-  different scenario sets are never pooled, so every comparison stays paired.
+  another set of scenarios and gets its own section, titled with what tells it apart (its
+  movement model, seed or scenario count, e.g. ``random_32x32 · moves octile``; the hash where
+  nothing else does: ``model.section_titles``): results of different scenario sets are never
+  pooled, so every comparison stays paired.
 - An *entry* is one run: one planner with one configuration and one identity (version and
   weights) on one section. The same planner with two configurations, or with retrained weights,
   gives two entries, labelled with what tells them apart.
