@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     run = sub.add_parser("run", help="run planners on a suite and store the results")
-    run.add_argument("suite", help="suite YAML file")
+    run.add_argument("suite", help="a shipped suite's name (see `gridbench suites`) or a YAML file")
     run.add_argument(
         "--planners",
         default="all",
@@ -469,7 +469,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if info.available:
             runnable.append(name)
         else:
-            print(f"gridbench: skipping {printable(info.error)}", file=sys.stderr)
+            print(f"gridbench: {printable(_skipping(name, info.error))}", file=sys.stderr)
     if not runnable:
         raise GridbenchError(f"no available planner among: {', '.join(names)}")
 
@@ -516,13 +516,97 @@ def cmd_run(args: argparse.Namespace) -> int:
                 f"  {printable(o.planner)}: {o.retried} queries stopped by a limit (--grace, "
                 "--memory-limit-mb) under another value were planned again"
             )
-    print(format_summary(summaries))
-    for name, rows in results.items():
-        reasons = Counter(r["reason"] for r in rows if not r["success"])
-        if reasons:
-            reason, n = reasons.most_common(1)[0]
-            print(printable(f"  {name}: most common failure ({n} of {len(rows)}): {reason}"))
+    ranked, ranks, headline = _ranked(suite, summaries)
+    print(format_summary(ranked, ranks))
+    for summary in ranked:
+        line = failure_text(results[summary.planner])
+        if line:
+            print(printable(f"  {summary.planner}: {line}"))
+    if headline:
+        print(printable(headline))
     return 0
+
+
+def _skipping(name: str, error: str) -> str:
+    """The line of a planner left out of a run: ``skipping planner 'x': unavailable: why``."""
+    if error.startswith("planner") and " is unavailable: " in error:
+        return "skipping " + error.replace(" is unavailable: ", ": unavailable: ", 1)
+    return f"skipping planner {name!r}: {error}"
+
+
+def _ranked(suite, summaries: Sequence) -> tuple[list, list[int] | None, str | None]:
+    """``summaries`` in the leaderboard's rank order (``gridbench.leaderboard.model.rank``),
+    their ranks and the leaderboard's one-line headline of the suite; without pandas (the
+    ``leaderboard`` extra) the summaries as given, no ranks and no headline."""
+    try:
+        from gridbench.leaderboard.model import Entry, Section, rank
+        from gridbench.leaderboard.tables import headline
+    except ImportError:
+        return list(summaries), None, None
+    if not summaries:
+        return [], [], None
+    by_id = dict(enumerate(summaries))
+    entries = [
+        Entry(
+            run_id=k,
+            planner=s.planner,
+            config="",
+            label=s.planner,
+            queries=s.queries,
+            expected=s.queries,
+            finished=True,
+            success=s.success,
+            accuracy=s.accuracy,
+            time_median=s.time_median,
+            time_p95=s.time_p95,
+            counters={},
+            failures=s.failures,
+            provenance={},
+        )
+        for k, s in by_id.items()
+    ]
+    ranked = rank(entries)
+    section = Section(
+        suite=suite.name,
+        suite_hash=suite.hash,
+        suite_path=str(suite.path),
+        seed=suite.seed,
+        scenarios=suite.count,
+        distinct=suite.count,
+        title=suite.name,
+        slug=suite.name,
+        entries=ranked,
+        comparisons=[],
+        counters=[],
+        times={},
+        moves=suite.moves,
+    )
+    return [by_id[e.run_id] for e in ranked], [e.rank for e in ranked], headline(section, str)
+
+
+def failure_text(rows: Sequence) -> str:
+    """A run's most common failure, by status first (the runner's own, ``too-long``,
+    ``timeout``, ``invalid-path``, ..., as much as the planner's ``no-path``), then by reason
+    within it: ``most common failure: too-long 21 of 23 failures (path has 40 steps ...)``.
+    The reason is shown alone where every failure of the status gives it, with its count where
+    it covers at least half of them, and as an example beside the number of distinct reasons
+    where most differ; "" for a run without failures."""
+    failed = [r for r in rows if not r["success"]]
+    if not failed:
+        return ""
+    statuses = Counter(str(r["status"]) for r in failed)
+    status, n = min(statuses.items(), key=lambda item: (-item[1], item[0]))
+    reasons = Counter(str(r["reason"] or "") for r in failed if str(r["status"]) == status)
+    reasons.pop("", None)
+    text = f"most common failure: {status} {n} of {len(failed)} failures"
+    if not reasons:
+        return text
+    reason, k = reasons.most_common(1)[0]
+    if k == n:
+        return f"{text} ({reason})"
+    if 2 * k >= n:
+        return f"{text} ({k} of {n}: {reason})"
+    return f"{text} ({len(reasons)} distinct reasons, e.g. {reason})"
 
 
 def _check_db_links(db: str | Path) -> None:
@@ -539,8 +623,11 @@ def _check_db_links(db: str | Path) -> None:
             )
 
 
-def format_summary(summaries: Sequence) -> str:
-    """The summary table: success, accuracy, time median and p95, each with a 95% CI."""
+def format_summary(summaries: Sequence, ranks: Sequence[int] | None = None) -> str:
+    """The summary table: success, accuracy, time median and p95, each with a 95% CI, to the
+    leaderboard's significant figures (``gridbench.leaderboard.tables``: ``rate``, ``figures``);
+    with ``ranks`` (the leaderboard's) a rank column first. Without pandas the figures are
+    printed to fixed decimals."""
     header = [
         "planner",
         "queries",
@@ -550,25 +637,42 @@ def format_summary(summaries: Sequence) -> str:
         "time p95 ms [95% CI]",
         "failures",
     ]
+    if ranks is not None:
+        header.insert(0, "rank")
+    try:
+        from gridbench.leaderboard.tables import figures, rate
+    except ImportError:  # no pandas: the leaderboard extra is not installed
+
+        def rate(x: float) -> str:
+            return f"{x:.4f}"
+
+        def figures(x: float) -> str:
+            return f"{x:.3f}"
+
     rows = []
-    for s in summaries:
-        ms = "{:.3f}"
-        rows.append(
-            [
-                printable(s.planner),
-                str(s.queries),
-                s.success.format(),
-                s.accuracy.format(),
-                _scaled(s.time_median, 1e3).format(ms),
-                _scaled(s.time_p95, 1e3).format(ms),
-                ", ".join(f"{k}: {v}" for k, v in sorted(s.failures.items())) or "-",
-            ]
-        )
+    for i, s in enumerate(summaries):
+        row = [
+            printable(s.planner),
+            str(s.queries),
+            _interval_text(s.success, rate),
+            _interval_text(s.accuracy, rate),
+            _interval_text(_scaled(s.time_median, 1e3), figures),
+            _interval_text(_scaled(s.time_p95, 1e3), figures),
+            ", ".join(f"{k}: {v}" for k, v in sorted(s.failures.items())) or "-",
+        ]
+        rows.append(row if ranks is None else [str(ranks[i]), *row])
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
     lines = [" | ".join(c.ljust(w) for c, w in zip(header, widths, strict=True))]
     lines.append("-+-".join("-" * w for w in widths))
     lines += [" | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     return "\n".join(lines)
+
+
+def _interval_text(est, fmt) -> str:
+    """``value [low, high]``, each through ``fmt``; ``n/a`` where there is no data."""
+    if est.n == 0 or math.isnan(est.value):
+        return "n/a"
+    return f"{fmt(est.value)} [{fmt(est.low)}, {fmt(est.high)}]"
 
 
 def _scaled(est, factor: float):
@@ -625,13 +729,14 @@ def cmd_suites(args: argparse.Namespace) -> int:
         suites = {str(path): path for path in find_suites(args.dir)}
         if not suites:
             raise GridbenchError(f"{args.dir}: no suite files (*.yaml) found")
-    width = max(len(label) for label in suites)
-    print(f"{'SUITE':{width}s}  {'STORED AS':16s} {'MAPS':8s} {'SIZE':>9s} {'SCENARIOS':>9s}")
+    # Every column as wide as its longest cell: names of suites and of map kinds vary.
+    rows, invalid = [], {}
     for label, path in suites.items():
         try:
             s = load_suite(path)
         except GridbenchError as exc:
-            print(printable(f"{label:{width}s}  invalid: {exc}"))
+            invalid[label] = str(exc)
+            rows.append([label])
             continue
         if s.maps is not None:
             # Reads no map file: the maps may not be here (see --maps-dir).
@@ -640,8 +745,21 @@ def cmd_suites(args: argparse.Namespace) -> int:
             size = f"{n} map{'' if n == 1 else 's'}"
         else:
             kind, count, size = str(s.generator), str(s.count), f"{s.height}x{s.width}"
-        line = f"{label:{width}s}  {s.name:16s} {kind:8s} {size:>9s} {count:>9s}  {s.description}"
-        print(printable(line))
+        rows.append([label, s.name, kind, size, count, s.description])
+    header = ["SUITE", "STORED AS", "MAPS", "SIZE", "SCENARIOS"]
+    rows = [[printable(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in [header, *rows] if len(r) > i) for i in range(len(header))]
+    align = ["<", "<", "<", ">", ">"]
+
+    def line(cells: Sequence[str]) -> str:
+        return "  ".join(f"{c:{a}{w}}" for c, a, w in zip(cells, align, widths, strict=False))
+
+    print(line(header))
+    for label, r in zip(suites, rows, strict=True):
+        if label in invalid:
+            print(printable(f"{r[0]:{widths[0]}}  invalid: {invalid[label]}"))
+        else:
+            print(f"{line(r[:5])}  {r[5]}")
     return 0
 
 

@@ -257,7 +257,10 @@ def prepare(suite: Any, planners: Sequence[str], info: SuiteInfo | None = None) 
         except Untrained as exc:
             prepared.untrained = str(exc) or f"{name} has no weights for this suite"
         except (ConfigError, GridbenchError) as exc:
-            raise GridbenchError(f"suite {suite.name} ({suite.path}): planner {exc}") from None
+            raise GridbenchError(
+                f"suite {suite.name} ({suite.path}): "
+                + (str(exc) if repr(name) in str(exc) else f"planner {name!r}: {exc}")
+            ) from None
         except Exception as exc:  # a planner that cannot be built fails its queries, not the run
             prepared.error = f"cannot build planner: {first_line(exc)}"
         out.append(prepared)

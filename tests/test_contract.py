@@ -149,7 +149,9 @@ def test_the_step_limit_binds_every_planner_and_failure_reasons_are_kept(tmp_pat
     assert all(r[1] == "ok" and r[3] <= 25 for r in walks if r[1] != "too-long")
     quits = [r for r in rows if r[0] == "quitter"]
     assert {(r[1], r[2]) for r in quits} == {("no-path", "refuses on principle")}
-    assert "quitter: most common failure (40 of 40): refuses on principle" in proc.stdout
+    assert "quitter: most common failure: no-path 40 of 40 failures (refuses on principle)" in (
+        proc.stdout
+    )
 
 
 def test_rerun_plans_again_and_forget_removes_runs(tmp_path, small_suite):

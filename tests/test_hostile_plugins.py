@@ -148,7 +148,7 @@ def test_a_misbehaving_import_is_unavailable_and_astar_runs(tmp_path, small_suit
     stored = _stored(work / "relative.sqlite")
     assert len(stored["astar"]) == 40 and {s for s, _ in stored["astar"]} == {"ok"}
     if reason:
-        assert f"skipping planner 'h-{kind}' is unavailable" in proc.stderr
+        assert f"skipping planner 'h-{kind}': unavailable" in proc.stderr
         assert f"h-{kind}" not in stored
     else:
         assert {s for s, _ in stored[f"h-{kind}"]} == {"ok"}

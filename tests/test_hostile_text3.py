@@ -316,10 +316,10 @@ def test_look_alike_planner_names_are_refused_and_shown_revealed(tmp_path, looka
     db = tmp_path / "r.sqlite"
     run = _run(suite, "all", db, lookalike_env)
     assert _raw_controls(run.stdout) == [] and _raw_controls(run.stderr) == []
-    rows = [line.split(" | ")[0].strip() for line in run.stdout.splitlines() if " | " in line]
+    rows = [line.split(" | ")[1].strip() for line in run.stdout.splitlines() if " | " in line]
     assert rows.count("astar") == 1 and all(row.isascii() for row in rows), rows
-    assert "planner '\\u0430star' is unavailable: name mixes scripts" in run.stderr
-    assert "planner 'astar\\u200b' is unavailable: name holds invisible characters" in run.stderr
+    assert "planner '\\u0430star': unavailable: name mixes scripts" in run.stderr
+    assert "planner 'astar\\u200b': unavailable: name holds invisible characters" in run.stderr
     with sqlite3.connect(db) as conn:
         stored = [r[0] for r in conn.execute("SELECT planner FROM runs")]
     assert stored.count("astar") == 1 and all(name.isascii() for name in stored), stored

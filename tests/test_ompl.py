@@ -655,7 +655,7 @@ def test_without_ompl_the_family_is_unavailable_and_all_still_runs(tmp_path):
     db = tmp_path / "r.sqlite"
     proc = run_cli("run", str(suite), "--planners", "all", "--db", str(db), env=env)
     assert proc.returncode == 0, proc.stderr
-    assert "skipping planner 'ompl:*' is unavailable" in proc.stderr
+    assert "skipping planner 'ompl:*': unavailable" in proc.stderr
     with sqlite3.connect(db) as conn:
         ran = {r[0] for r in conn.execute("SELECT planner FROM runs")}
     assert "astar" in ran and not any(name.startswith("ompl") for name in ran)

@@ -100,7 +100,7 @@ def test_third_party_plugin_and_broken_plugin(tmp_path, small_suite):
     db = tmp_path / "r.sqlite"
     proc = run_cli("run", str(small_suite), "--planners", "all", "--db", str(db), env=env)
     assert proc.returncode == 0, proc.stderr
-    assert "skipping planner 'broken' is unavailable" in proc.stderr
+    assert "skipping planner 'broken': unavailable" in proc.stderr
     with sqlite3.connect(db) as conn:
         ran = {r[0] for r in conn.execute("SELECT planner FROM runs")}
         ok = conn.execute(
