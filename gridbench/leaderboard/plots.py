@@ -30,8 +30,12 @@ _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 def _plain(label: str) -> str:
     """A label that matplotlib draws as typed (``$`` would start mathtext), its control and
-    bidi characters as visible escapes."""
-    return printable(label).replace("$", r"\$")
+    bidi characters as visible escapes; an empty label, or one starting with ``_`` (which
+    matplotlib leaves out of legends), is shown too."""
+    text = printable(label).replace("$", r"\$")
+    if not text:
+        return "(no name)"
+    return f" {text}" if text.startswith("_") else text
 
 
 def _style(k: int) -> dict[str, Any]:
