@@ -406,7 +406,10 @@ def healthy_db(tmp_path_factory) -> Path:
 
 
 @settings(
-    max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=15,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(damage=st.lists(st.tuples(cells, stored_values), min_size=1, max_size=3))
 def test_fuzzed_stored_values_give_exit_0_or_one_line(healthy_db, tmp_path, damage):
