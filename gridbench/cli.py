@@ -3,6 +3,33 @@ export.
 
 Every user error ends with one line on stderr (``gridbench: error: ...``) and exit code 2;
 ``--debug`` shows the traceback instead.
+
+What gridbench refuses, escapes and caps (each enforced where named):
+
+- Planner output (``execution.worker``): cells must be pairs of integers (numpy integers too;
+  else ``invalid-path``), counters counts in [0, 2**63) (else ``error``), ``info`` at most
+  10 000 characters of JSON (integers beyond 64 bits kept as text), a path at most
+  ``max_steps + 1`` cells (else ``too-long``, its length kept, the path not stored) or, without
+  a step limit, 16 cells per grid cell.
+- Output files: ``show --png`` writes a new file or replaces a PNG gridbench wrote, refusing
+  anything else (a database, a suite, another file, a symlink, a FIFO), atomically; ``--count``
+  is at most 100 maps. ``leaderboard --force`` keeps every file gridbench did not write and
+  writes nothing through a symlink inside ``--out``; ``export`` stages its logs and moves them
+  into place; ``run --db`` creates no database through a link.
+- Names and text (``safe_text``, ``registry``): planner names with invisible or format
+  characters, look-alikes (fullwidth letters) or mixed scripts are unavailable, listed escaped;
+  text from suites, plugins and the database is escaped wherever it is shown; a CSV text cell
+  starting with ``=``, ``+``, ``-``, ``@``, tab or CR gets a leading ``'``.
+- Plugins (``registry``): an import that exits, raises, hangs (over
+  ``$GRIDBENCH_IMPORT_TIMEOUT_S``, default 60 s) or changes the working directory, signal
+  handlers or ``sys.stdout`` makes the planner unavailable and is undone; what an import prints
+  is shown escaped in a ``note:`` line; Ctrl-C and SIGTERM still stop gridbench.
+- Values at the edges: file names that are not UTF-8 or too long; a ``planners:`` section or
+  ``--checkpoint`` naming no registered planner (did you mean); integers beyond what a setting
+  can use; a ``count`` whose scenarios would need more than 2 GiB.
+- Faults (``store``): a full disk ends with one line, nothing stored lost; ``forget`` during a
+  run stops that run with one line; a database on a read-only file system is read; a stored
+  value of the wrong type is refused, naming table, column and row.
 """
 
 from __future__ import annotations
