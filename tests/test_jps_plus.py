@@ -10,6 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 from conftest import SHARED_MOVINGAI
+from octile_oracle import check_against_oracle, free_cells, oracle_sweep, random_cell
 
 import planners.jps_plus as jps_plus
 from gridbench import registry
@@ -30,30 +31,8 @@ def planner() -> JPSPlus:
     return make()
 
 
-def _free_cells(grid: np.ndarray) -> np.ndarray:
-    return np.argwhere(~grid)
-
-
-def _cell(cells: np.ndarray, rng: np.random.Generator) -> tuple[int, int]:
-    r, c = cells[rng.integers(len(cells))]
-    return int(r), int(c)
-
-
-def _check_against_oracle(
-    planner: JPSPlus, grid: np.ndarray, start: tuple[int, int], goal: tuple[int, int], dist: float
-) -> bool:
-    """Plan one query and check it against the oracle's optimum ``dist`` (inf: no path); whether
-    a path exists."""
-    result = planner.plan(Problem(grid, start, goal, "octile"), BUDGET, RNG)
-    where = (grid.shape, start, goal)
-    if np.isinf(dist):
-        assert result.path is None, where
-        assert result.failure == "the goal is unreachable from the start", where
-        return False
-    cells, why = validate_path(grid, start, goal, result.path, moves="octile")
-    assert cells is not None, (where, why)
-    assert abs(path_cost(cells, "octile") - dist) <= 1e-9, where
-    return True
+def _check_against_oracle(planner: JPSPlus, grid, start, goal, dist: float) -> bool:
+    return check_against_oracle(planner, grid, start, goal, dist)[1] is not None
 
 
 @pytest.mark.skipif(not MAPS, reason=f"no MovingAI maps in {SHARED_MOVINGAI}")
@@ -75,29 +54,7 @@ def test_matches_the_oracle_on_ten_thousand_generated_scenarios(planner: JPSPlus
     # Grids of sides 1..64 and densities 0..0.45, each prepared once and then asked several
     # goals (one oracle table each) and several starts per goal, start == goal among them.
     rng = np.random.default_rng(2024)
-    counts = {"queries": 0, "found": 0, "unreachable": 0, "same": 0, "grids": 0}
-    while counts["queries"] < 10_000:
-        side = int(rng.choice([4, 8, 16, 32, 64]))
-        height, width = (int(x) for x in rng.integers(1, side + 1, size=2))
-        grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
-        cells = _free_cells(grid)
-        if not len(cells):
-            continue
-        counts["grids"] += 1
-        assert planner.prepare(grid, "octile") > 0
-        for _ in range(3):
-            goal = _cell(cells, rng)
-            dist = distances(grid, goal, "octile")
-            for k in range(4):
-                start = goal if k == 0 and rng.random() < 0.3 else _cell(cells, rng)
-                counts["same"] += start == goal
-                found = _check_against_oracle(planner, grid, start, goal, float(dist[start]))
-                counts["found"] += found
-                counts["unreachable"] += not found
-                counts["queries"] += 1
-    assert counts["found"] >= 7000, counts
-    assert counts["unreachable"] >= 500, counts
-    assert counts["same"] >= 500, counts
+    oracle_sweep(_check_against_oracle, planner, rng, [4, 8, 16, 32, 64])
 
 
 def test_plan_without_prepare_alternating_between_grids() -> None:
@@ -109,15 +66,15 @@ def test_plan_without_prepare_alternating_between_grids() -> None:
     grids.append(grids[2].copy())
     tables = []
     for grid in grids:
-        cells = _free_cells(grid)
-        goals = [_cell(cells, rng) for _ in range(4)]
+        cells = free_cells(grid)
+        goals = [random_cell(cells, rng) for _ in range(4)]
         tables.append((cells, [(goal, distances(grid, goal, "octile")) for goal in goals]))
     queries = 0
     for i in range(600):
         g = int(rng.integers(len(grids))) if i % 3 else i % len(grids)
         cells, goals = tables[g]
         goal, dist = goals[int(rng.integers(len(goals)))]
-        start = _cell(cells, rng)
+        start = random_cell(cells, rng)
         _check_against_oracle(planner, grids[g], start, goal, float(dist[start]))
         queries += 1
     assert queries == 600
@@ -139,12 +96,12 @@ def test_search_ids_wrap_around() -> None:
     rng = np.random.default_rng(11)
     planner = make()
     grid = rng.random((24, 24)) < 0.25
-    cells = _free_cells(grid)
+    cells = free_cells(grid)
     planner.prepare(grid, "octile")
     planner._sid = jps_plus._MAX_STAMP - 3
     for _ in range(8):
-        goal = _cell(cells, rng)
-        start = _cell(cells, rng)
+        goal = random_cell(cells, rng)
+        start = random_cell(cells, rng)
         _check_against_oracle(
             planner, grid, start, goal, float(distances(grid, goal, "octile")[start])
         )
@@ -154,10 +111,10 @@ def test_search_ids_wrap_around() -> None:
 def test_concurrent_calls_share_the_scratch_safely(planner: JPSPlus) -> None:
     rng = np.random.default_rng(13)
     grid = rng.random((64, 64)) < 0.25
-    cells = _free_cells(grid)
-    goal = _cell(cells, rng)
+    cells = free_cells(grid)
+    goal = random_cell(cells, rng)
     dist = distances(grid, goal, "octile")
-    starts = [_cell(cells, rng) for _ in range(200)]
+    starts = [random_cell(cells, rng) for _ in range(200)]
     planner.prepare(grid, "octile")
     with ThreadPoolExecutor(4) as pool:
         found = list(

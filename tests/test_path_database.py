@@ -11,6 +11,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 from conftest import SHARED_MOVINGAI
+from octile_oracle import check_against_oracle, free_cells, oracle_sweep, random_cell
 
 from gridbench import registry
 from gridbench.api import Budget, ConfigError, NotApplicable, Problem, SuiteInfo, prepare
@@ -41,35 +42,12 @@ def planner() -> PathDatabase:
     return make()
 
 
-def _free_cells(grid: np.ndarray) -> np.ndarray:
-    return np.argwhere(~grid)
-
-
-def _cell(cells: np.ndarray, rng: np.random.Generator) -> tuple[int, int]:
-    r, c = cells[rng.integers(len(cells))]
-    return int(r), int(c)
-
-
-def _check_against_oracle(
-    planner: PathDatabase,
-    grid: np.ndarray,
-    start: tuple[int, int],
-    goal: tuple[int, int],
-    dist: float,
-) -> bool:
-    """Plan one query and check it against the oracle's optimum ``dist`` (inf: no path); whether
-    a path exists."""
-    result = planner.plan(Problem(grid, start, goal, "octile"), BUDGET, RNG)
-    where = (grid.shape, start, goal)
-    if np.isinf(dist):
-        assert result.path is None, where
-        assert result.failure == UNREACHABLE, where
-        return False
-    cells, why = validate_path(grid, start, goal, result.path, moves="octile")
-    assert cells is not None, (where, why)
-    assert abs(path_cost(cells, "octile") - dist) <= 1e-9, where
-    assert result.expansions == len(cells) - 1
-    return True
+def _check_against_oracle(planner: PathDatabase, grid, start, goal, dist: float) -> bool:
+    """The shared oracle check, and a table walk's expansions are its steps."""
+    result, cells = check_against_oracle(planner, grid, start, goal, dist)
+    if cells is not None:
+        assert result.expansions == len(cells) - 1
+    return cells is not None
 
 
 @pytest.mark.skipif(not MAPS, reason=f"no MovingAI maps in {SHARED_MOVINGAI}")
@@ -95,36 +73,14 @@ def test_matches_the_oracle_on_ten_thousand_generated_scenarios(planner: PathDat
     # Grids of sides 1..32 and densities 0..0.45, each prepared once and then asked several
     # goals (one oracle table each) and several starts per goal, start == goal among them.
     rng = np.random.default_rng(2024)
-    counts = {"queries": 0, "found": 0, "unreachable": 0, "same": 0, "grids": 0}
-    while counts["queries"] < 10_000:
-        side = int(rng.choice([4, 8, 16, 32]))
-        height, width = (int(x) for x in rng.integers(1, side + 1, size=2))
-        grid = rng.random((height, width)) < rng.uniform(0.0, 0.45)
-        cells = _free_cells(grid)
-        if not len(cells):
-            continue
-        counts["grids"] += 1
-        assert planner.prepare(grid, "octile") > 0
-        for _ in range(3):
-            goal = _cell(cells, rng)
-            dist = distances(grid, goal, "octile")
-            for k in range(4):
-                start = goal if k == 0 and rng.random() < 0.3 else _cell(cells, rng)
-                counts["same"] += start == goal
-                found = _check_against_oracle(planner, grid, start, goal, float(dist[start]))
-                counts["found"] += found
-                counts["unreachable"] += not found
-                counts["queries"] += 1
-    assert counts["found"] >= 7000, counts
-    assert counts["unreachable"] >= 500, counts
-    assert counts["same"] >= 500, counts
+    oracle_sweep(_check_against_oracle, planner, rng, [4, 8, 16, 32])
 
 
 def _optimal_first_moves(grid: np.ndarray) -> dict[tuple[int, int], dict[tuple, int]]:
     """For every pair of free cells (s, t), t reachable from s and t != s, the set of optimal
     first moves from s towards t (bit k: STEPS["octile"] order), from the oracle's distances
     to t."""
-    cells = [tuple(int(x) for x in cell) for cell in _free_cells(grid)]
+    cells = [tuple(int(x) for x in cell) for cell in free_cells(grid)]
     out: dict[tuple[int, int], dict[tuple, int]] = {s: {} for s in cells}
     height, width = grid.shape
     for t in cells:
@@ -167,7 +123,7 @@ def test_runs_are_the_fewest_the_order_allows_and_every_move_is_optimal() -> Non
         stride = width + 2
         cell_index = index.reshape(height + 2, stride)[1:-1, 1:-1]
         order = [None] * planner.cells
-        for r, c in _free_cells(grid):
+        for r, c in free_cells(grid):
             order[cell_index[r, c]] = (int(r), int(c))
         first = _optimal_first_moves(grid)
         for s, sets in first.items():
@@ -211,15 +167,15 @@ def test_plan_without_prepare_alternating_between_grids() -> None:
     grids.append(grids[2].copy())
     tables = []
     for grid in grids:
-        cells = _free_cells(grid)
-        goals = [_cell(cells, rng) for _ in range(4)]
+        cells = free_cells(grid)
+        goals = [random_cell(cells, rng) for _ in range(4)]
         tables.append((cells, [(goal, distances(grid, goal, "octile")) for goal in goals]))
     found = 0
     for i in range(600):
         g = int(rng.integers(len(grids))) if i % 3 else i % len(grids)
         cells, goals = tables[g]
         goal, dist = goals[int(rng.integers(len(goals)))]
-        start = _cell(cells, rng)
+        start = random_cell(cells, rng)
         found += _check_against_oracle(planner, grids[g], start, goal, float(dist[start]))
     assert found >= 300
 
@@ -311,10 +267,10 @@ def test_no_corner_cutting_and_isolated_corners(planner: PathDatabase) -> None:
 def test_concurrent_calls_share_the_database_safely(planner: PathDatabase) -> None:
     rng = np.random.default_rng(13)
     grid = rng.random((32, 32)) < 0.25
-    cells = _free_cells(grid)
-    goal = _cell(cells, rng)
+    cells = free_cells(grid)
+    goal = random_cell(cells, rng)
     dist = distances(grid, goal, "octile")
-    starts = [_cell(cells, rng) for _ in range(200)]
+    starts = [random_cell(cells, rng) for _ in range(200)]
     planner.prepare(grid, "octile")
     with ThreadPoolExecutor(4) as pool:
         found = list(
