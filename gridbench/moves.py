@@ -17,6 +17,10 @@ down, left, right: ``gridbench.api.MOVES``, the 2019 paper's action order), then
 8-connected models, the diagonals up-left, up-right, down-left, down-right. Learning
 environments use this order for their actions.
 
+``neighbours(grid, cell, moves)`` gives the legal steps from a cell with their costs;
+``illegal_step`` says why one step is not allowed, ``path_cost`` what a path costs. This module
+is part of the planner contract: ``from gridbench import moves``.
+
 The heuristic of each model (``heuristic``) is admissible and consistent: Manhattan for ``4``,
 octile distance for ``octile``, Chebyshev for ``moore``.
 """
@@ -100,6 +104,26 @@ def illegal_step(grid: np.ndarray, a: Cell, b: Cell, moves: str) -> str:
     return ""
 
 
+def neighbours(grid: np.ndarray, cell: Cell, moves: str = DEFAULT) -> list[tuple[Cell, float]]:
+    """The cells one legal step from ``cell`` under ``moves``, with each step's cost, in the
+    order of ``STEPS[moves]``: in bounds, free, and (``octile``) not past a blocked side cell.
+    The contract's way for a planner to expand a cell under ``problem.moves``::
+
+        for nxt, cost in neighbours(problem.grid, cell, problem.moves): ...
+    """
+    height, width = grid.shape
+    r, c = int(cell[0]), int(cell[1])
+    out = []
+    for (dr, dc), cost in zip(STEPS[moves], COSTS[moves], strict=True):
+        nr, nc = r + dr, c + dc
+        if not (0 <= nr < height and 0 <= nc < width) or grid[nr, nc]:
+            continue
+        if dr and dc and not CORNER_CUTTING[moves] and (grid[nr, c] or grid[r, nc]):
+            continue
+        out.append(((nr, nc), cost))
+    return out
+
+
 def path_cost(path: Sequence[Cell], moves: str = DEFAULT) -> float:
     """The cost of ``path`` (a sequence of cells) under ``moves``: its number of steps for ``4``
     and ``moore``, axis steps + sqrt(2) x diagonal steps for ``octile`` (no legality check)."""
@@ -125,8 +149,7 @@ def reference_distances(grid: np.ndarray, goal: Cell, moves: str = DEFAULT) -> n
     import heapq
 
     moves = check(moves)
-    height, width = grid.shape
-    dist = np.full((height, width), np.inf)
+    dist = np.full(grid.shape, np.inf)
     if grid[goal]:
         return dist
     dist[goal] = 0.0
@@ -135,13 +158,8 @@ def reference_distances(grid: np.ndarray, goal: Cell, moves: str = DEFAULT) -> n
         d, cell = heapq.heappop(heap)
         if d > dist[cell]:
             continue
-        for dr, dc in STEPS[moves]:
-            nxt = (cell[0] + dr, cell[1] + dc)
-            if not (0 <= nxt[0] < height and 0 <= nxt[1] < width) or grid[nxt]:
-                continue
-            if illegal_step(grid, cell, nxt, moves):
-                continue
-            nd = d + step_cost(cell, nxt, moves)
+        for nxt, cost in neighbours(grid, cell, moves):
+            nd = d + cost
             if nd < dist[nxt] - 1e-12:
                 dist[nxt] = nd
                 heapq.heappush(heap, (nd, nxt))

@@ -87,3 +87,28 @@ def test_reference_distances_small_cases() -> None:
     assert np.isinf(movement.reference_distances(grid, (0, 1), "4")).all()
     with pytest.raises(GridbenchError):
         movement.reference_distances(grid, (0, 0), "8")
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_neighbours_are_the_legal_steps_with_their_costs(model):
+    """``movement.neighbours`` (the contract's way to expand a cell) gives exactly the steps that
+    ``illegal_step`` and the bounds allow, in ``STEPS`` order, with ``step_cost``'s costs."""
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        grid = rng.random((7, 9)) < 0.35
+        for r, c in zip(*np.nonzero(~grid), strict=True):
+            cell = (int(r), int(c))
+            expected = []
+            for dr, dc in movement.STEPS[model]:
+                nxt = (cell[0] + dr, cell[1] + dc)
+                inside = 0 <= nxt[0] < 7 and 0 <= nxt[1] < 9
+                if inside and not grid[nxt] and not movement.illegal_step(grid, cell, nxt, model):
+                    expected.append((nxt, movement.step_cost(cell, nxt, model)))
+            assert movement.neighbours(grid, cell, model) == expected
+    # octile's corner rule: no diagonal past a blocked side cell; moore cuts it
+    grid = np.zeros((3, 3), dtype=bool)
+    grid[0, 1] = True
+    octile = [n for n, _ in movement.neighbours(grid, (1, 1), "octile")]
+    moore = [n for n, _ in movement.neighbours(grid, (1, 1), "moore")]
+    assert (0, 0) not in octile and (0, 2) not in octile and (2, 2) in octile
+    assert (0, 0) in moore and (0, 2) in moore
