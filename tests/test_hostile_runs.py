@@ -1,11 +1,10 @@
 """Hostile runs (issue 23, classes 4 and 6): stored outcomes a rerun can fix, canonical configs,
-finite limits, and processes that end with the driver.
+finite limits and Ray addresses (workers ending with their driver: test_execution.py).
 
 - A result a worker limit stopped (``--memory-limit-mb``, ``--grace``) is stored with the limit's
   value; a rerun under another value plans it again, one under the same value keeps it.
 - A planner config must be JSON (a YAML ``!!set`` would give a new run key on every run).
 - ``--grace`` and ``--memory-limit-mb`` must be finite.
-- After ``kill -9`` of ``gridbench run`` its workers end within seconds, without a traceback.
 - A Ray address that does not answer fails within seconds with one line.
 """
 
@@ -13,15 +12,12 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import signal
 import sqlite3
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
+from conftest import cli_env, one_line_error, run_cli, write_plugin, write_suite
 
 PLUGIN = """
 import os
@@ -57,25 +53,12 @@ class Slow:
         return self.inner.plan(problem, budget, rng)
 
 
-class Spin:
-    '''Writes its pid where $PIDDIR says, then spins at 100% CPU, forever.'''
-
-    def plan(self, problem, budget, rng):
-        Path(os.environ["PIDDIR"], str(os.getpid())).touch()
-        while True:
-            pass
-
-
 def hungry(**config):
     return Hungry()
 
 
 def slow(**config):
     return Slow()
-
-
-def spin(**config):
-    return Spin()
 """
 
 
@@ -84,7 +67,7 @@ def env(tmp_path: Path) -> dict[str, str]:
     site = write_plugin(
         tmp_path / "site",
         "runplug",
-        {"hungry-x": "runplug:hungry", "slow-x": "runplug:slow", "spin-x": "runplug:spin"},
+        {"hungry-x": "runplug:hungry", "slow-x": "runplug:slow"},
         PLUGIN,
     )
     return cli_env(site)
@@ -198,71 +181,6 @@ def test_limits_must_be_finite(tmp_path, flag, value):
     proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), *values)
     one_line_error(proc, flag.split("=")[0], "finite")
     assert not db.exists()
-
-
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` runs (a zombie, dead but not yet reaped by init, does not)."""
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (FileNotFoundError, ProcessLookupError):
-        return False
-
-
-@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
-@pytest.mark.parametrize("workers", [1, 2])
-def test_workers_die_with_a_killed_driver(tmp_path, env, workers):
-    suite, db = _suite(tmp_path, 6, 60.0), tmp_path / "r.sqlite"
-    piddir = tmp_path / "pids"
-    piddir.mkdir()
-    args = cli_command(
-        "run", str(suite), "--planners", "spin-x,astar", "--workers", str(workers),
-        "--db", str(db), "--no-progress",
-    )  # fmt: skip
-    child = subprocess.Popen(
-        args,
-        env={**env, "PIDDIR": str(piddir)},
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while len(list(piddir.iterdir())) < workers and time.monotonic() < deadline:
-            time.sleep(0.05)
-        pids = [int(p.name) for p in piddir.iterdir()]
-        assert len(pids) == workers and all(_alive(p) for p in pids)
-        child.send_signal(signal.SIGKILL)
-        # The pipes close only when every process holding them (the workers too) has ended.
-        out, err = child.communicate(timeout=10)
-    finally:
-        if child.poll() is None:
-            child.kill()
-            child.wait()
-    deadline = time.monotonic() + 5
-    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not any(_alive(p) for p in pids)
-    assert "Traceback" not in err and "BrokenPipeError" not in err, err
-
-
-def test_a_worker_whose_driver_is_gone_ends_quietly(tmp_path):
-    """The pipe to the driver closed while the worker sends: no traceback, exit 0."""
-    code = (
-        "import multiprocessing as mp, os\n"
-        "from gridbench.execution.pool import _worker_main\n"
-        "if __name__ == '__main__':\n"
-        "    ours, theirs = mp.Pipe()\n"
-        "    ours.close()\n"
-        "    _worker_main(theirs, os.getpid())\n"
-        "    print('ended')\n"
-    )
-    proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=60
-    )
-    assert proc.returncode == 0 and proc.stdout.strip() == "ended", proc.stderr
-    assert proc.stderr == ""
 
 
 needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs ray")
