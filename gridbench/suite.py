@@ -71,8 +71,8 @@ import hashlib
 import json
 import math
 import os
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -81,7 +81,14 @@ import numpy as np
 
 from gridbench.api import Budget
 from gridbench.errors import GridbenchError, close_matches
-from gridbench.maps.files import MAP_SOURCE_OPTIONS, MAP_SOURCES, MapSource
+
+# FILE_MAP_KEYS, MAP_KEYS, MAX_*, SCENARIO_OVERHEAD_BYTES: re-exported (they were defined here).
+from gridbench.maps.sources import FILE_MAP_KEYS as FILE_MAP_KEYS
+from gridbench.maps.sources import MAP_KEYS as MAP_KEYS
+from gridbench.maps.sources import MAX_COUNT, MapSource, MapSpec, source_kind
+from gridbench.maps.sources import MAX_SCENARIO_BYTES as MAX_SCENARIO_BYTES
+from gridbench.maps.sources import MAX_SIDE as MAX_SIDE
+from gridbench.maps.sources import SCENARIO_OVERHEAD_BYTES as SCENARIO_OVERHEAD_BYTES
 from gridbench.moves import check as check_moves
 from gridbench.safe_yaml import load_yaml
 
@@ -96,20 +103,10 @@ TOP_KEYS = {
     "budget",
     "planners",
 }
-MAP_KEYS = {"generator", "size"}
-FILE_MAP_KEYS = {"source", "files", "scen", "per_map"}
 SCENARIO_KEYS = {"min_distance", "max_distance"}
 BUDGET_KEYS = {"time_s", "max_steps", "train_episodes", "prepare_s"}
-MAX_SIDE = 4096
-MAX_COUNT = 10_000_000
-#: The most memory the maps of a generator suite's scenarios may take (each scenario holds its
-#: own ``height x width`` grid of one byte a cell): checked before any is generated.
-MAX_SCENARIO_BYTES = 2 * 1024**3
-#: What a scenario costs besides its map's cells, in bytes (measured 1.7 KB with tracemalloc
-#: on 2x2 maps: the Scenario, its id and origin strings, its grid's array header, and the
-#: lists that hold them): counted in that estimate, so that a huge ``count`` of tiny maps is
-#: refused up front too.
-SCENARIO_OVERHEAD_BYTES = 2048
+#: The largest seed (``seed:``, ``--seed``): SQLite stores integers as signed 64-bit.
+SEED_MAX = 2**63 - 1
 
 
 class SuiteError(GridbenchError):
@@ -126,23 +123,47 @@ class Suite:
     seed: int
     #: The suite's ``count``; None for .scen suites, whose ``count`` is the scenarios they hold.
     requested_count: int | None
-    generator: str | None
-    height: int | None
-    width: int | None
-    params: dict[str, Any]
+    #: Where the maps come from: the ``map:`` section, one ``gridbench.maps.sources.MapSpec``
+    #: per kind of source (a generator, MovingAI maps, images, ROS maps, a planning dataset).
+    map: MapSpec
     min_distance: int
     max_distance: int | None
     budget: Budget
     planner_config: dict[str, dict[str, Any]] = field(default_factory=dict)
-    #: The kind of map source (``map.source``): "generator", "movingai", "images", "ros" or
-    #: "planning-dataset".
-    source: str = "generator"
-    #: The map files (None for generator suites).
-    maps: MapSource | None = None
     #: Extra folders relative map paths are looked up in (--maps-dir, then $GRIDBENCH_MAPS).
     maps_dirs: tuple[Path, ...] = ()
     #: The movement model (``gridbench.moves``): "4" (default), "octile" or "moore".
     moves: str = "4"
+
+    @property
+    def source(self) -> str:
+        """The kind of map source (``map.source``): "generator", "movingai", "images", "ros"
+        or "planning-dataset"."""
+        return self.map.kind
+
+    @property
+    def maps(self) -> MapSource | None:
+        """The map files' section (a ``MapSource``); None for generator suites."""
+        return self.map if isinstance(self.map, MapSource) else None
+
+    @property
+    def generator(self) -> str | None:
+        """The map generator's name; None for maps from files."""
+        return self.map.generator
+
+    @property
+    def height(self) -> int | None:
+        return self.map.height
+
+    @property
+    def width(self) -> int | None:
+        return self.map.width
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """The generator's parameters (empty for maps from files)."""
+        params = self.map.params
+        return params if isinstance(params, dict) else dict(params)
 
     @property
     def count(self) -> int:
@@ -158,33 +179,17 @@ class Suite:
         movement model is included when it is not the default ``4`` (so 4-connected suites keep
         the hashes they had before movement models existed).
         """
-        out = self._canonical()
-        if self.moves != "4":
-            out["moves"] = self.moves
-        return out
-
-    def _canonical(self) -> dict[str, Any]:
-        if self.maps is not None:
-            return {
-                "seed": self.seed,
-                "count": self.requested_count,
-                "source": self.maps.canonical(),
-                "content": self._content_digest,
-                "min_distance": self.min_distance,
-                "max_distance": self.max_distance,
-                "budget": self._budget_canonical(),
-            }
-        return {
+        out = {
             "seed": self.seed,
-            "count": self.count,
-            "generator": self.generator,
-            "height": self.height,
-            "width": self.width,
-            "params": self.params,
+            "count": self.requested_count,
+            **self.map.hash_part(lambda: self._content_digest),
             "min_distance": self.min_distance,
             "max_distance": self.max_distance,
             "budget": self._budget_canonical(),
         }
+        if self.moves != "4":
+            out["moves"] = self.moves
+        return out
 
     def _budget_canonical(self) -> dict[str, Any]:
         """The budget in the hash; ``prepare_s`` only where it is not the default (so suites
@@ -205,24 +210,22 @@ class Suite:
 
     def scenarios(self) -> list:
         """The suite's scenarios, in order; the same on every machine for the same seed."""
-        from gridbench.scenarios import generate_scenarios
-
-        if self.maps is not None:
+        if self.map.from_files:
             return list(self._from_files[0])
         try:
-            return generate_scenarios(
-                self.generator,
-                self.params,
-                self.height,
-                self.width,
-                self.count,
-                self.seed,
-                min_distance=self.min_distance,
-                max_distance=self.max_distance,
-                moves=self.moves,
-            )
+            return list(self._draw()[0])  # generated maps: drawn again on every call
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from exc
+
+    def _draw(self) -> tuple[Sequence[Any], Any]:
+        return self.map.scenarios(
+            lambda: self._maps,
+            self.requested_count,
+            self.seed,
+            self.min_distance,
+            self.max_distance,
+            self.moves,
+        )
 
     def distribution(self) -> dict[str, Any]:
         """What a learner trained for this suite must match: the map distribution and the step
@@ -230,10 +233,7 @@ class Suite:
         larger evaluation set). ``moves`` is there only when it is not the default ``4``, so
         the 4-connected distributions keep their hashes (and their shipped checkpoints)."""
         out = {
-            "generator": self.generator,
-            "height": self.height,
-            "width": self.width,
-            "params": self.params,
+            **self.map.distribution(),
             "min_distance": self.min_distance,
             "max_distance": self.max_distance,
             "max_steps": self.budget.max_steps,
@@ -242,28 +242,83 @@ class Suite:
             out["moves"] = self.moves
         return out
 
-    def with_seed(self, seed: int) -> Suite:
-        from dataclasses import replace
+    # --- overrides (``gridbench run --seed/--moves/--maps-dir/--checkpoint``) -----------------
 
+    def with_seed(self, seed: int) -> Suite:
+        """The same suite drawn from another seed (``--seed``): an integer in [0, 2**63 - 1]."""
+        _check_seed(seed)
         return replace(self, seed=int(seed))
 
     def with_moves(self, moves: str) -> Suite:
         """The same maps under another movement model (``gridbench run --moves``): a new hash,
         and scenarios whose optimum is taken under ``moves``."""
-        from dataclasses import replace
+        return replace(self, moves=check_moves(moves, "--moves"))
 
-        from gridbench.moves import check
-
-        return replace(self, moves=check(moves, "--moves"))
-
-    def with_maps_dirs(self, maps_dirs: Sequence[str | Path]) -> Suite:
-        """The same suite with other extra map folders (``$GRIDBENCH_MAPS`` is kept last)."""
-        from dataclasses import replace
-
+    def with_maps_dirs(self, maps_dirs: Sequence[str | Path] | str | Path) -> Suite:
+        """The same suite with other extra map folders (``--maps-dir``; ``$GRIDBENCH_MAPS`` is
+        kept last)."""
         from gridbench.maps.files import env_maps_dirs
+        from gridbench.safe_yaml import check_name
 
+        if isinstance(maps_dirs, str | Path):  # one folder
+            maps_dirs = [maps_dirs]
+        for folder in maps_dirs:
+            check_name(folder, "--maps-dir")
         dirs = tuple(Path(d).expanduser() for d in maps_dirs) + env_maps_dirs()
         return replace(self, maps_dirs=dirs)
+
+    def with_planner_config(self, planner: str, settings: Mapping[str, Any]) -> Suite:
+        """``settings`` merged into planner ``planner``'s section (over the suite's)."""
+        config = {name: dict(cfg) for name, cfg in self.planner_config.items()}
+        config.setdefault(planner, {}).update(settings)
+        return replace(self, planner_config=config)
+
+    def with_checkpoints(self, checkpoints: Mapping[str, str | Path]) -> Suite:
+        """``--checkpoint NAME=PATH``: each merged into planner NAME's config as its
+        ``checkpoint`` (an absolute path); NAME must be a registered planner, not a family (a
+        typo would silently run the shipped weights), and PATH a file."""
+        from gridbench import registry
+
+        if not checkpoints:
+            return self
+        known = set(registry.names(expand_families=False))
+        suite = self
+        for name, path in checkpoints.items():
+            if name.endswith(registry.FAMILY_SUFFIX):
+                raise GridbenchError(
+                    f"--checkpoint {name}={path}: names a family of planners; name one planner"
+                )
+            if not planner_registered(name, known):
+                raise unregistered_planner(name, known, f"--checkpoint {name}={path}")
+            if not Path(path).is_file():
+                raise GridbenchError(f"--checkpoint {name}={path}: file not found")
+            suite = suite.with_planner_config(name, {"checkpoint": str(Path(path).resolve())})
+        return suite
+
+    def with_overrides(
+        self,
+        *,
+        maps_dirs: Sequence[str | Path] | str | Path | None = None,
+        seed: int | None = None,
+        moves: str | None = None,
+        checkpoints: Mapping[str, str | Path] | None = None,
+    ) -> Suite:
+        """Every override at once, each left as the suite has it where None: the extra map
+        folders (``--maps-dir``), the seed (``--seed``), the movement model (``--moves``) and
+        learned planners' checkpoints (``--checkpoint NAME=PATH``), validated in that order
+        with the messages of the ``with_*`` methods."""
+        suite = self
+        if maps_dirs is not None:
+            suite = suite.with_maps_dirs(maps_dirs)
+        if seed is not None:
+            suite = suite.with_seed(seed)
+        if moves is not None:
+            suite = suite.with_moves(moves)
+        if checkpoints:
+            suite = suite.with_checkpoints(checkpoints)
+        return suite
+
+    # --- maps and scenarios -------------------------------------------------------------------
 
     def roots(self) -> list[Path]:
         """The folders relative map paths are looked up in, in order."""
@@ -276,22 +331,24 @@ class Suite:
     def scenario_report(self):
         """What building the scenarios from map files did (a
         ``gridbench.scenarios.ScenarioReport``); None for generator suites."""
-        return self._from_files[1] if self.maps is not None else None
+        return self._from_files[1] if self.map.from_files else None
 
     def describe_maps(self) -> str:
         """One line saying where the maps come from (reads no file)."""
-        if self.maps is None:
-            return f"{self.generator} {self.height}x{self.width} {self.params}"
-        return self.maps.describe()
+        return self.map.describe()
+
+    def listing(self) -> tuple[str, str, str]:
+        """``gridbench suites``' cells for this suite: the maps (a generator's name or the kind
+        of files), their size (or how many file entries), the scenarios (``.scen`` where
+        they are as many as the files hold). Reads no map file."""
+        return self.map.listing(lambda: self.count, self.requested_count)
 
     @cached_property
     def _maps(self) -> list:
-        from gridbench.maps.files import load_maps
+        from gridbench.maps import files
 
-        if self.maps is None:
-            raise SuiteError(f"{self.path}: a generator suite has no map files")
         try:
-            return load_maps(self.maps, self.roots())
+            return files.load_maps(self.map, self.roots())
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from None
 
@@ -307,32 +364,10 @@ class Suite:
 
     @cached_property
     def _from_files(self) -> tuple[tuple, Any]:
-        from gridbench.scenarios import sampled_scenarios, scen_scenarios
-
-        assert self.maps is not None
-        maps = self._maps
+        assert self.map.from_files
+        self._maps  # noqa: B018  read first: an error reading them names the suite file once
         try:
-            if self.maps.kind == "planning-dataset":
-                from gridbench.scenarios.planning import planning_scenarios
-
-                assert self.requested_count is not None
-                scenarios, report = planning_scenarios(
-                    maps, self.requested_count, self.seed, self.moves
-                )
-            elif self.maps.sampled:
-                assert self.requested_count is not None
-                scenarios, report = sampled_scenarios(
-                    maps,
-                    self.requested_count,
-                    self.seed,
-                    self.min_distance,
-                    self.max_distance,
-                    self.moves,
-                )
-            else:
-                scenarios, report = scen_scenarios(
-                    maps, self.maps.per_map, self.min_distance, self.max_distance, self.moves
-                )
+            scenarios, report = self._draw()
         except GridbenchError as exc:
             raise SuiteError(f"{self.path}: {exc}") from None
         if not scenarios:
@@ -345,6 +380,27 @@ class Suite:
         prefix, sep, _ = planner.partition(":")
         family = self.planner_config.get(f"{prefix}:*", {}) if sep else {}
         return {**family, **self.planner_config.get(planner, {})}
+
+
+def planner_registered(name: str, known: set[str]) -> bool:
+    """Whether ``name`` is a registered planner, a registered family (``ompl:*``) or may be a
+    member of one (``ompl:RRT``: members are known only once a family is loaded, which is not
+    done for this check). ``known``: ``registry.names(expand_families=False)``."""
+    from gridbench.registry import FAMILY_SUFFIX
+
+    if name in known:
+        return True
+    prefix, sep, _ = name.partition(":")
+    return bool(sep) and prefix + FAMILY_SUFFIX in known
+
+
+def unregistered_planner(name: str, known: set[str], what: str) -> GridbenchError:
+    """The error for ``name``, no registered planner, with the closest names."""
+    plain = sorted(known)
+    return GridbenchError(
+        f"{what}: no planner {name!r} is registered{close_matches(name, plain, quote=True)} "
+        "(`gridbench planners` lists them)"
+    )
 
 
 def _type_name(value: Any) -> str:
@@ -463,11 +519,21 @@ def suite_file(suite: str | Path) -> Path:
     )
 
 
-def load_suite(suite: str | Path, maps_dirs: Sequence[str | Path] | str | Path = ()) -> Suite:
+def load_suite(
+    suite: str | Path,
+    maps_dirs: Sequence[str | Path] | str | Path = (),
+    *,
+    seed: int | None = None,
+    moves: str | None = None,
+    checkpoints: Mapping[str, str | Path] | None = None,
+) -> Suite:
     """Read and validate a suite: a YAML file's path, or a shipped suite's name (module doc).
 
     ``maps_dirs``: extra folders for relative map paths (after the suite's own folder, before
-    ``$GRIDBENCH_MAPS``).
+    ``$GRIDBENCH_MAPS``). The other overrides are ``Suite.with_overrides``' (None: the
+    suite's own): ``seed``, ``moves``, ``checkpoints`` (planner name to checkpoint file). The
+    override values that need no suite (the seed, the map folders' names) are checked before
+    the file is read.
     """
     from gridbench.safe_yaml import check_name
 
@@ -476,13 +542,25 @@ def load_suite(suite: str | Path, maps_dirs: Sequence[str | Path] | str | Path =
         maps_dirs = [maps_dirs]
     for folder in maps_dirs:
         check_name(folder, "--maps-dir")
+    if seed is not None:
+        _check_seed(seed)
     path = suite_file(suite)
     check_name(path, "suite")  # a shipped name resolves to a file under gridbench's folder
     try:
         data = load_yaml(path, "suite")
     except GridbenchError as exc:
         raise SuiteError(str(exc)) from None
-    return parse_suite(data, path).with_maps_dirs(maps_dirs)
+    return parse_suite(data, path).with_overrides(
+        maps_dirs=maps_dirs, seed=seed, moves=moves, checkpoints=checkpoints
+    )
+
+
+def _check_seed(seed: Any) -> None:
+    """``seed`` (``--seed``) is an integer in [0, 2**63 - 1], or one line naming the flag."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise GridbenchError(f"--seed must be an integer, got {seed!r}")
+    if not 0 <= seed <= SEED_MAX:
+        raise GridbenchError(f"--seed must be in [0, 2**63 - 1], got {seed}")
 
 
 def parse_suite(data: Any, path: Path) -> Suite:
@@ -493,70 +571,18 @@ def parse_suite(data: Any, path: Path) -> Suite:
     top = r.mapping(data, "the suite", TOP_KEYS)
     name = r.string(top.get("name", path.stem), "name")
     description = r.string(top.get("description", ""), "description")
-    seed = r.integer(top.get("seed", 0), "seed", 0, 2**63 - 1)
+    seed = r.integer(top.get("seed", 0), "seed", 0, SEED_MAX)
     count: int | None = r.integer(top.get("count", 100), "count", 1, MAX_COUNT)
 
     if "map" not in top:
         raise r.fail("missing key 'map'")
     map_section = r.mapping(top["map"], "map", None)
-    source = map_section.get("source", "generator" if "generator" in map_section else None)
-    if source is None:
-        raise r.fail("missing key 'map.generator' (or 'map.source' for maps from files)")
-    source = r.string(source, "map.source")
-    if source not in MAP_SOURCES:
-        raise r.fail(
-            f"map.source: unknown source {source!r}{close_matches(source, MAP_SOURCES, quote=True)}"
-            f" (known: {', '.join(MAP_SOURCES)})"
-        )
-    file_source = None
-    generator: str | None = None
-    height: int | None = None
-    width: int | None = None
-    params: dict[str, Any] = {}
-    if source == "generator":
-        map_section = {k: v for k, v in map_section.items() if k != "source"}
-        if "generator" not in map_section:
-            raise r.fail("missing key 'map.generator'")
-        generator = r.string(map_section["generator"], "map.generator")
-        if "size" not in map_section:
-            raise r.fail("missing key 'map.size'")
-        height, width = _size(r, map_section["size"])
-        needed = count * (height * width + SCENARIO_OVERHEAD_BYTES)
-        if needed > MAX_SCENARIO_BYTES:
-            raise r.fail(
-                f"count {count} x map.size {height}x{width}: the scenarios would take "
-                f"{needed / 1024**3:.1f} GiB (their maps, and about {SCENARIO_OVERHEAD_BYTES} "
-                f"bytes each besides; at most {MAX_SCENARIO_BYTES / 1024**3:.0f} GiB); "
-                "lower count or map.size"
-            )
-        params = {k: v for k, v in map_section.items() if k not in MAP_KEYS}
-        _check_generator(r, generator, params, height, width)
-    else:
-        file_source = _file_source(r, source, map_section)
-        needed = count * SCENARIO_OVERHEAD_BYTES  # the maps' size is known once they are read
-        if file_source.sampled and needed > MAX_SCENARIO_BYTES:
-            raise r.fail(
-                f"count {count}: the scenarios would take {needed / 1024**3:.1f} GiB (about "
-                f"{SCENARIO_OVERHEAD_BYTES} bytes each besides their maps; at most "
-                f"{MAX_SCENARIO_BYTES / 1024**3:.0f} GiB); lower count"
-            )
-        if not file_source.sampled:
-            if "count" in top:
-                raise r.fail(
-                    "count: a suite with .scen files has one scenario per usable line; "
-                    "cap them per map with map.per_map instead"
-                )
-            count = None
+    spec = source_kind(r, map_section).parse(r, map_section, count)
+    count = spec.check_count(r, count, "count" in top)
 
     scen = r.mapping(top.get("scenario"), "scenario", SCENARIO_KEYS)
-    if scen and source == "planning-dataset":
-        raise r.fail(
-            f"scenario.{sorted(scen)[0]}: a planning-dataset suite draws its starts from the "
-            "dataset's distance bands (55-70, 70-85, 85-100th percentile); distance limits "
-            "do not apply"
-        )
-    # .scen lines are filtered by distance only when asked (0 keeps start == goal lines).
-    lowest = 0 if file_source is not None and not file_source.sampled else 1
+    spec.check_scenario(r, scen)
+    lowest = spec.lowest_min_distance
     min_distance = r.integer(
         scen.get("min_distance", lowest), "scenario.min_distance", lowest, 2**31
     )
@@ -568,8 +594,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
                 f"scenario.max_distance ({max_distance}) is below "
                 f"scenario.min_distance ({min_distance})"
             )
-    if height is not None and width is not None and min_distance > height * width:
-        raise r.fail(f"scenario.min_distance {min_distance} cannot fit on a {height}x{width} map")
+    spec.check_distances(r, min_distance, max_distance)
 
     bud = r.mapping(top.get("budget"), "budget", BUDGET_KEYS)
     time_s = r.number(bud.get("time_s", 1.0), "budget.time_s", 0.0, 3600.0)
@@ -598,10 +623,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
         description=description,
         seed=seed,
         requested_count=count,
-        generator=generator,
-        height=height,
-        width=width,
-        params=params,
+        map=spec,
         min_distance=min_distance,
         max_distance=max_distance,
         budget=Budget(
@@ -611,175 +633,8 @@ def parse_suite(data: Any, path: Path) -> Suite:
             prepare_s=prepare_s,
         ),
         planner_config=planner_config,
-        source=source,
-        maps=file_source,
         moves=moves,
     )
-
-
-def _strings(r: _Reader, value: Any, where: str) -> tuple[str, ...]:
-    """A string or a non-empty list of strings."""
-    items = value if isinstance(value, list) else [value]
-    if not items:
-        raise r.fail(f"{where} must not be empty")
-    out = []
-    for i, item in enumerate(items):
-        label = f"{where}[{i}]" if isinstance(value, list) else where
-        text = r.string(item, label)
-        if not text.strip():
-            raise r.fail(f"{label} must not be empty")
-        out.append(text)
-    return tuple(out)
-
-
-def _file_source(r: _Reader, kind: str, section: dict[str, Any]) -> MapSource:
-    """The ``map:`` section of a MovingAI, image or ROS suite (no file is read here)."""
-    from gridbench.maps.image import UNKNOWN_POLICIES, check_options
-    from gridbench.maps.movingai import POLICIES
-
-    if kind == "planning-dataset":
-        return _planning_source(r, section)
-    defaults = MAP_SOURCE_OPTIONS[kind]
-    known = FILE_MAP_KEYS | set(defaults)
-    if kind != "movingai":
-        known -= {"scen", "per_map"}
-    unknown = sorted(set(section) - known)
-    if unknown:
-        hint = close_matches(unknown[0], sorted(known), quote=True)
-        raise r.fail(
-            f"unknown key {unknown[0]!r} in map for source {kind!r}{hint} "
-            f"(known: {', '.join(sorted(known))})"
-        )
-    if "files" not in section:
-        raise r.fail(f"missing key 'map.files' (the {kind} maps)")
-    files = _strings(r, section["files"], "map.files")
-    scen = _strings(r, section["scen"], "map.scen") if section.get("scen") is not None else ()
-    per_map = section.get("per_map")
-    if per_map is not None:
-        if not scen:
-            raise r.fail("map.per_map only applies with map.scen; sampled suites use count")
-        per_map = r.integer(per_map, "map.per_map", 1, MAX_COUNT)
-    options = {k: section.get(k, v) for k, v in defaults.items()}
-    if kind == "movingai":
-        for key in ("water", "swamp"):
-            if options[key] not in POLICIES:
-                raise r.fail(
-                    f"map.{key} must be one of {', '.join(POLICIES)}, got {options[key]!r}"
-                )
-    else:
-        if options["unknown"] not in UNKNOWN_POLICIES:
-            raise r.fail(
-                f"map.unknown must be one of {', '.join(UNKNOWN_POLICIES)}, "
-                f"got {options['unknown']!r}"
-            )
-        downsample = options["downsample"]
-        if isinstance(downsample, bool) or not isinstance(downsample, int) or downsample < 1:
-            raise r.fail(f"map.downsample must be an integer >= 1, got {downsample!r}")
-    if kind == "images":
-        threshold = options["threshold"]
-        split = options["occupied_thresh"] is not None or options["free_thresh"] is not None
-        if threshold is not None and split:
-            raise r.fail("map.threshold: give threshold, or occupied_thresh/free_thresh, not both")
-        if threshold is not None:
-            occupied = free = threshold
-        else:
-            occupied = 0.5 if options["occupied_thresh"] is None else options["occupied_thresh"]
-            free = occupied if options["free_thresh"] is None else options["free_thresh"]
-        try:
-            check_options(occupied, free, options["negate"], options["unknown"], 1)
-        except GridbenchError as exc:
-            field_name = str(exc).split(" ", 1)[0]
-            if field_name in ("occupied_thresh", "free_thresh") and threshold is not None:
-                field_name = "threshold"
-            raise r.fail(f"map.{field_name}: {exc}") from None
-        if "unknown" in section and float(free) == float(occupied):
-            # One threshold splits every opaque pixel into free or blocked: nothing is unknown.
-            if threshold is not None:
-                how = f"map.threshold {threshold}"
-            elif options["occupied_thresh"] is None and options["free_thresh"] is None:
-                how = "the default threshold 0.5"
-            elif options["free_thresh"] is None:
-                how = f"map.occupied_thresh {occupied} and no map.free_thresh"
-            else:
-                how = f"map.free_thresh = map.occupied_thresh = {occupied}"
-            raise r.fail(
-                f"map.unknown does nothing with one threshold ({how}): every pixel is free or "
-                "blocked by it (transparent ones blocked); give map.occupied_thresh and "
-                "map.free_thresh (free_thresh < occupied_thresh) for a band of unknown pixels, "
-                "or leave map.unknown out"
-            )
-    return MapSource(
-        kind=kind,
-        files=files,
-        scen=scen,
-        per_map=per_map,
-        options=options,
-        given=frozenset(k for k in defaults if k in section),
-    )
-
-
-def _planning_source(r: _Reader, section: dict[str, Any]) -> MapSource:
-    """The ``map:`` section of a planning-dataset suite: ``file`` and ``split``."""
-    from gridbench.maps.planning_dataset import SPLITS
-
-    known = {"source", "file", "split"}
-    unknown = sorted(set(section) - known)
-    if unknown:
-        hint = close_matches(unknown[0], sorted(known), quote=True)
-        raise r.fail(
-            f"unknown key {unknown[0]!r} in map for source 'planning-dataset'{hint} "
-            f"(known: {', '.join(sorted(known))})"
-        )
-    for key, what in (("file", "the dataset's .npz file"), ("split", ", ".join(SPLITS))):
-        if key not in section:
-            raise r.fail(f"missing key 'map.{key}' ({what})")
-    file = r.string(section["file"], "map.file")
-    if not file.strip():
-        raise r.fail("map.file must not be empty")
-    split = section["split"]
-    if split not in SPLITS:
-        raise r.fail(f"map.split must be one of {', '.join(SPLITS)}, got {split!r}")
-    return MapSource(kind="planning-dataset", files=(file,), options={"split": split})
-
-
-def _size(r: _Reader, value: Any) -> tuple[int, int]:
-    if isinstance(value, list | tuple):
-        if len(value) != 2:
-            raise r.fail(f"map.size must be N or [height, width], got {value!r}")
-        return (
-            r.integer(value[0], "map.size[0] (height)", 1, MAX_SIDE),
-            r.integer(value[1], "map.size[1] (width)", 1, MAX_SIDE),
-        )
-    side = r.integer(value, "map.size", 1, MAX_SIDE)
-    return side, side
-
-
-def _check_generator(
-    r: _Reader, generator: str, params: dict[str, Any], height: int, width: int
-) -> None:
-    """Check the generator name and its parameters by drawing one map with a throwaway rng."""
-    from gridbench.maps.generators import GENERATOR_PARAMS, GENERATORS
-
-    if generator not in GENERATORS:
-        known = sorted(GENERATORS)
-        raise r.fail(
-            f"map.generator: unknown generator {generator!r}"
-            f"{close_matches(generator, known, quote=True)} (known: {', '.join(known)})"
-        )
-    known = set(GENERATOR_PARAMS.get(generator, {}))
-    unknown = sorted(set(params) - known)
-    if unknown:
-        listed = sorted(MAP_KEYS | known)
-        raise r.fail(
-            f"unknown key {unknown[0]!r} in map for generator {generator!r}"
-            f"{close_matches(unknown[0], listed, quote=True)} (known: {', '.join(listed)})"
-        )
-    try:
-        GENERATORS[generator](np.random.default_rng(0), height, width, **params)
-    except GridbenchError as exc:
-        raise r.fail(f"map: {exc}") from None
-    except (TypeError, ValueError) as exc:
-        raise r.fail(f"map: invalid parameters for generator {generator!r}: {exc}") from None
 
 
 def find_suites(directory: str | Path | None = None) -> list[Path]:

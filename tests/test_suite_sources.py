@@ -400,7 +400,7 @@ def test_shipped_suites_find_their_files_in_a_maps_dir(tmp_path, path):
         link = tmp_path / suite.maps.scen[0].replace("{stem}", stem)
         if not link.exists():
             link.symlink_to(SHARED_MOVINGAI / f"{stem}-even-10.scen")
-    local = replace(suite, maps=replace(suite.maps, files=tuple(present)))
+    local = replace(suite, map=replace(suite.map, files=tuple(present)))
     local = local.with_maps_dirs([tmp_path])
     scenarios = local.scenarios()
     cap = suite.maps.per_map
