@@ -1,7 +1,7 @@
 """Tabular Q-learning, trained from scratch on each query's map: the simplest learned planner.
 
 It knows nothing in advance. For each query it learns on that map with the MDP of
-``gridbench.env`` (state = the agent's cell; the map, start and goal stay fixed; a crash into an
+``gridbench.rl.mdp`` (state = the agent's cell; the map, start and goal stay fixed; a crash into an
 obstacle or off the grid ends an episode with -1, entering the goal with +1, the step limit
 truncates), every episode from the query's start, within a budget of episodes
 (``budget.train_episodes`` from the suite) and of time (``time_fraction`` of
@@ -17,7 +17,7 @@ every untried action looks as good as reaching the goal, so the agent tries each
 wandering, which is what lets it find distant goals within the paper's step limits.
 
 Movement models: it plans under ``problem.moves`` (``gridbench.moves``), with the actions and
-the corner rule of ``gridbench.mdp`` (4 actions for ``"4"``; 8 for ``"octile"`` and
+the corner rule of ``gridbench.rl.mdp`` (4 actions for ``"4"``; 8 for ``"octile"`` and
 ``"moore"``, and under ``"octile"`` a diagonal past a blocked side cell is a crash), so its
 path is legal under the model. Under ``"4"`` and ``"moore"`` every move costs 1 and the update
 is the one above. Under ``"octile"`` a diagonal costs sqrt(2), and a discount per move would
@@ -48,7 +48,7 @@ import numpy as np
 from gridbench import api
 from gridbench import moves as movement
 from gridbench.api import Budget, Cell, PlanResult, Problem
-from gridbench.env import Rewards, transition_table
+from gridbench.rl.mdp import Rewards, transition_table
 
 #: Uniforms drawn (and training moves made at most) per call of the compiled loop.
 CHUNK_STEPS = 8192
@@ -82,7 +82,7 @@ class QLearningConfig:
     time_fraction: float = 0.5
     """Stop learning after this fraction of budget.time_s (the rest is for the rollout)."""
     rewards: Mapping[str, float] | None = None
-    """Reward values (reach, crash, step), as gridbench.env.Rewards; None: +1, -1, 0."""
+    """Reward values (reach, crash, step), as gridbench.rl.mdp.Rewards; None: +1, -1, 0."""
 
     def __post_init__(self) -> None:
         _check(self)

@@ -14,23 +14,25 @@ from gymnasium.vector import AutoresetMode
 
 import gridbench
 from gridbench.api import MOVES, Problem
-from gridbench.env import (
+from gridbench.errors import GridbenchError
+from gridbench.moves import MODELS, STEPS, illegal_step, reference_distances
+from gridbench.oracle import bfs_distances
+from gridbench.rl.env import (
     AGENT_COLOUR,
     ENV_ID,
     PAPER_COLOURS,
     GridNavEnv,
-    Rewards,
+    image_to_planes,
+    paper_rgb_image,
+)
+from gridbench.rl.mdp import Rewards, transition_table
+from gridbench.rl.observations import (
     grid_planes,
     grid_planes_batch,
     grid_to_image_planes,
-    image_to_planes,
-    paper_rgb_image,
     pixel_counts,
-    transition_table,
 )
-from gridbench.errors import GridbenchError
-from gridbench.moves import MODELS, STEPS, illegal_step, reference_distances
-from gridbench.oracle import bfs_distances
+from gridbench.rl.vector_env import GridNavVectorEnv
 from gridbench.scenarios import (
     DistributionSource,
     FixedSource,
@@ -40,7 +42,6 @@ from gridbench.scenarios import (
 )
 from gridbench.scenarios.sampling import _sample_pairs, _sample_pairs_bits
 from gridbench.suite import load_suite
-from gridbench.vector_env import GridNavVectorEnv
 
 SUITE_8 = ROOT / "suites" / "random_8x8.yaml"
 SUITE_5 = ROOT / "suites" / "random_5x5.yaml"
@@ -94,7 +95,7 @@ def test_importing_gridbench_registers_the_env_and_patches_nothing() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=60
     )
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "gridbench.env:GridNavEnv"
+    assert done.stdout.strip() == "gridbench.rl.env:GridNavEnv"
     # And the other order: gymnasium first.
     code = "import gymnasium, gridbench\nprint(gymnasium.spec('gridbench/GridNav-v0').id)\n"
     done = subprocess.run(
@@ -102,6 +103,90 @@ def test_importing_gridbench_registers_the_env_and_patches_nothing() -> None:
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == ENV_ID == gridbench.ENV_ID
+
+
+def _python(code: str) -> subprocess.CompletedProcess[str]:
+    """Run ``code`` in a fresh interpreter (nothing imported yet)."""
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=120
+    )
+
+
+def test_the_ids_work_without_importing_gridbench_first() -> None:
+    # gymnasium 1.x loads no plugins by entry point (it dropped import-time plugin loading);
+    # naming the module in the id ("module:id") makes gymnasium import it, which registers.
+    code = (
+        "import sys, gymnasium\n"
+        "assert 'gridbench' not in sys.modules\n"
+        "env = gymnasium.make('gridbench:gridbench/GridNav-v0', observation='image')\n"
+        "obs, info = env.reset(seed=0)\n"
+        "envs = gymnasium.make_vec('gridbench:gridbench/GridNav-v0', num_envs=3)\n"
+        "obs_v, _ = envs.reset(seed=0)\n"
+        "spec = gymnasium.spec('gridbench/GridNav-v0')\n"
+        "print(type(env.unwrapped).__name__, obs.shape, type(envs).__name__, obs_v.shape)\n"
+        "print(spec.entry_point, spec.vector_entry_point)\n"
+    )
+    done = _python(code)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines() == [
+        "GridNavEnv (4, 80, 80) GridNavVectorEnv (3, 4, 8, 8)",
+        "gridbench.rl.env:GridNavEnv gridbench.rl.vector_env:GridNavVectorEnv",
+    ]
+
+
+def test_the_numpy_layer_needs_neither_gymnasium_nor_opencv() -> None:
+    # gridbench.rl.mdp and .observations (and the old gridbench.mdp / gridbench.env names,
+    # re-exported) import and work with gymnasium and cv2 made unimportable.
+    code = (
+        "import sys\n"
+        "sys.modules['gymnasium'] = None\n"
+        "sys.modules['cv2'] = None\n"
+        "import numpy as np\n"
+        "from gridbench.rl import mdp, observations\n"
+        "from gridbench.env import check_observation, grid_to_image_planes\n"
+        "from gridbench.mdp import Episodes, Transition\n"
+        "from gridbench.scenarios import DistributionSource\n"
+        "episodes = Episodes(DistributionSource(size=8), 4, np.random.default_rng(0))\n"
+        "episodes.reset()\n"
+        "t = episodes.step(np.zeros(4, dtype=np.int64))\n"
+        "assert isinstance(t, Transition)\n"
+        "planes = observations.grid_planes_batch(episodes.grids, episodes.agents, "
+        "episodes.goals)\n"
+        "image = observations.encode_observation(planes, check_observation('image'))\n"
+        "assert (image == grid_to_image_planes(planes)).all()\n"
+        "table = mdp.transition_table(episodes.grids[0], 'octile')\n"
+        "print(image.shape, table.shape, mdp.Rewards.of({'step': -0.1}).step)\n"
+    )
+    done = _python(code)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["(4,", "4,", "80,", "80)", "(64,", "8)", "-0.1"]
+
+
+def test_the_numpy_layer_loads_neither_opencv_nor_torch() -> None:
+    code = (
+        "import sys\n"
+        "import gridbench.rl.mdp, gridbench.rl.observations, gridbench.env, gridbench.mdp\n"
+        "print(sorted(m for m in ('gymnasium', 'cv2', 'torch') if m in sys.modules))\n"
+    )
+    done = _python(code)
+    assert done.returncode == 0, done.stderr
+    # gridbench itself imports gymnasium (when installed) to register the id; nothing else.
+    assert done.stdout.strip() == "['gymnasium']"
+
+
+def test_observation_space_is_the_encoded_observation() -> None:
+    from gridbench.rl.env import observation_space
+    from gridbench.rl.observations import encode_observation, observation_shape
+
+    planes = grid_planes(CORRIDOR, (0, 0), (2, 3))
+    for observation in ("grid", "image"):
+        for dtype in ("float32", "uint8"):
+            for flatten in (False, True):
+                space = observation_space(observation, 3, 4, dtype=dtype, flatten=flatten)
+                obs = encode_observation(planes, observation, dtype=dtype, flatten=flatten)
+                assert space.shape == observation_shape(observation, 3, 4, flatten=flatten)
+                assert obs.shape == space.shape and obs.dtype == space.dtype
+                assert obs in space
 
 
 def test_reset_with_a_seed_repeats() -> None:
@@ -619,11 +704,11 @@ def test_moves_match_the_api_action_order() -> None:
         assert env.agent == (1 + dr, 1 + dc)
 
 
-# -- the MDP step itself (gridbench.mdp) ------------------------------------------------------
+# -- the MDP step itself (gridbench.rl.mdp) ---------------------------------------------------
 
 
 def test_the_mdp_step_moves_crashes_reaches_and_truncates_a_batch() -> None:
-    from gridbench.mdp import GridMDP, blocked_cells
+    from gridbench.rl.mdp import GridMDP, blocked_cells
 
     mdp = GridMDP(3, 4, max_steps=3, rewards={"step": -0.1})
     # Two maps; the four episodes are on maps 0, 0, 1, 1 (``rows``).
@@ -649,7 +734,7 @@ def test_the_mdp_step_moves_crashes_reaches_and_truncates_a_batch() -> None:
 
 
 def test_episodes_save_and_restore_their_state_exactly() -> None:
-    from gridbench.mdp import Episodes
+    from gridbench.rl.mdp import Episodes
 
     source = DistributionSource.from_suite(load_suite(SUITE_5))
 
@@ -822,7 +907,7 @@ def test_fixed_scenarios_are_taken_under_the_model() -> None:
 
 
 def test_episodes_save_and_restore_exactly_under_octile() -> None:
-    from gridbench.mdp import Episodes
+    from gridbench.rl.mdp import Episodes
 
     source = DistributionSource.from_suite(load_suite(SUITE_5).with_moves("octile"))
     with pytest.raises(GridbenchError, match="draws under movement model octile; these episo"):

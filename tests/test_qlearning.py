@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
-from conftest import ROOT, run_cli
+from conftest import ROOT, cli_env, run_cli
 
 from gridbench import registry
 from gridbench.api import Budget, Problem
-from gridbench.env import GridNavEnv, transition_table
 from gridbench.errors import GridbenchError
 from gridbench.metrics import validate_path
 from gridbench.moves import SQRT2, path_cost, reference_distances
 from gridbench.oracle import shortest_path_length
+from gridbench.rl.mdp import transition_table
 from gridbench.store import Store
 from gridbench.suite import load_suite
 from planners.qlearning import QLearning, QLearningConfig, greedy_path, make
@@ -91,6 +94,9 @@ def test_greedy_path_stops_at_crashes_and_loops() -> None:
 
 def test_its_mdp_is_the_environments() -> None:
     """Q-learning steps ``transition_table``; the env must agree with it move for move."""
+    pytest.importorskip("gymnasium")
+    from gridbench.rl.env import GridNavEnv
+
     env = GridNavEnv(PROBLEM)
     table = transition_table(DETOUR)
     rng = np.random.default_rng(0)
@@ -128,6 +134,31 @@ def test_it_is_registered() -> None:
     assert "qlearning" in registry.names()
     assert isinstance(registry.make("qlearning", gamma=0.95), QLearning)
     assert "Q-learning" in registry.describe("qlearning")
+
+
+def test_it_needs_neither_gymnasium_nor_opencv() -> None:
+    """A light install (no ``learn`` extra) has no gymnasium; qlearning needs numpy (and numba)
+    only: built through the registry with gymnasium and cv2 unimportable, it plans as here."""
+    code = (
+        "import sys\n"
+        "sys.modules['gymnasium'] = None\n"
+        "sys.modules['cv2'] = None\n"
+        "import numpy as np\n"
+        "from gridbench import registry\n"
+        "from gridbench.api import Budget, Problem\n"
+        f"grid = np.array({DETOUR.astype(int).tolist()}, dtype=bool)\n"
+        "budget = Budget(time_s=10.0, max_steps=25, train_episodes=500)\n"
+        "planner = registry.make('qlearning')\n"
+        "result = planner.plan(Problem(grid, (0, 0), (0, 4)), budget, np.random.default_rng(0))\n"
+        "print(result.path, result.expansions, result.info['episodes'])\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(), timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    here = make().planner.plan(PROBLEM, BUDGET, np.random.default_rng(0))
+    assert len(here.path) == 9
+    assert done.stdout.strip() == f"{here.path} {here.expansions} 500"
 
 
 def test_random_8x8_success_with_the_suites_budget() -> None:

@@ -301,7 +301,7 @@ def as_source(source: Any = None, max_steps: int | None = None, **distribution: 
     - None: ``DistributionSource(**distribution)`` (the paper's 8x8 setting by default);
     - a ``ScenarioSource``: itself;
     - (a suite is turned into ``DistributionSource.from_suite(suite)`` by the caller that loads
-      it: ``gridbench.env.make_source``; this package does not know suites);
+      it: ``gridbench.rl.mdp.make_source``; this package does not know suites);
     - a ``Scenario``, ``Problem`` or mapping, or a list of them: a ``FixedSource``.
 
     ``max_steps`` replaces the source's step limit; ``distribution`` (generator, params, size,

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gridbench.env import IMAGE_SIZE, grid_planes_batch, grid_to_image_planes
+from gridbench.rl.observations import IMAGE_SIZE, grid_planes_batch, grid_to_image_planes
 
 #: Channels each dense-block layer adds, per block (growth rate x bottleneck 2).
 DENSE_GROWTH = (16, 32, 32)

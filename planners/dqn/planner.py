@@ -16,6 +16,10 @@ the step limit gives ``path=None`` with ``failure`` (and ``info["outcome"]``) sa
 The four models are the paper's 4-action models: on a suite whose movement model
 (``SuiteInfo.moves``) is not ``"4"`` the factories raise ``api.NotApplicable`` saying so
 (``moves_refusal``), with or without ``checkpoint=PATH``.
+
+The planners need torch (the ``learn`` extra): it is imported with this module, so without it
+the factories cannot even be loaded (ModuleNotFoundError for 'torch') and the registry lists
+the four as unavailable instead of building planners that fail on every query.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from gridbench.api import (
     Budget,
@@ -38,6 +43,7 @@ from gridbench.api import (
     suite_aware,
 )
 from gridbench.errors import GridbenchError
+from gridbench.rl.observations import check_observation
 from gridbench.training import file_digest
 from planners.dqn import checkpoint
 from planners.dqn.config import check_threads
@@ -53,8 +59,6 @@ class DQNPlanner:
     """A trained DQN-family policy as a planner."""
 
     def __init__(self, path: str | Path, model: str | None = None, threads: int = 1) -> None:
-        import torch
-
         from planners.dqn.config import from_dict
         from planners.dqn.networks import ENetwork, q_network
 
@@ -124,8 +128,6 @@ class DQNPlannerConfig:
     """Torch threads for inference (the runner runs one planner per worker process)."""
 
     def __post_init__(self) -> None:
-        from gridbench.env import check_observation
-
         check_observation(self.obs)
         check_threads(self.threads)  # 100000 torch threads segfault the process
 

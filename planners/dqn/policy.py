@@ -143,9 +143,9 @@ def greedy_rollout(
     """Run the greedy policy (argmax q, or argmax q*e with E) on B scenarios at once, up to
     ``max_steps`` moves each. Returns (reached (B,), crashed (B,), steps (B,), trace), where
     ``trace`` (max_steps + 1, B) holds each episode's cell after every move (it stays put once
-    the episode ends). The moves are the MDP's (``gridbench.mdp.GridMDP.step``). Networks must
+    the episode ends). The moves are the MDP's (``gridbench.rl.mdp.GridMDP.step``). Networks must
     be in eval mode."""
-    from gridbench.mdp import GridMDP, blocked_cells
+    from gridbench.rl.mdp import GridMDP, blocked_cells
     from planners.dqn.networks import e_input, q_input
 
     count, height, width = grids.shape

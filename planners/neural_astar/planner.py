@@ -22,6 +22,10 @@ Config (``planners: neural-astar: {...}``):
 - ``threads``: torch threads (default 1: the runner runs one planner per worker process).
 
 The planner plans on ``moves: moore`` only; on other suites it records ``untrained`` saying so.
+
+``encoder: cnn`` needs torch (the ``learn`` extra): without it the factory raises
+ModuleNotFoundError for 'torch' when the planner is built (the registry lists it as unavailable),
+not inside ``plan()``. ``encoder: none`` (``neural-astar-vanilla``) needs numpy and numba only.
 """
 
 from __future__ import annotations
@@ -190,6 +194,10 @@ def _make(suite: SuiteInfo | None, config: dict, default_encoder: str, name: str
     if cfg.encoder == "none":
         planner = NeuralAstar(None, tmax=cfg.tmax, g_ratio=cfg.g_ratio)
         return Declared(planner, Declaration(version="vanilla", search_reference=True))
+    # The encoder needs torch: without it this raises ModuleNotFoundError('torch') here, when
+    # the planner is built, before any weights are looked for.
+    import torch  # noqa: F401
+
     if cfg.checkpoint is not None:
         path = Path(cfg.checkpoint)
         if not path.is_file():
@@ -202,10 +210,7 @@ def _make(suite: SuiteInfo | None, config: dict, default_encoder: str, name: str
                 f"train them with: gridbench train neural-astar --suite planning/mazes_032_moore"
             )
         path = found
-    try:
-        encoder, meta = checkpoint.build_encoder(path)
-    except ImportError as exc:
-        raise GridbenchError(f"{name} needs the learn extra (torch): {exc}") from None
+    encoder, meta = checkpoint.build_encoder(path)
     precision = resolve_precision(cfg.precision)
     planner = NeuralAstar(
         encoder, precision=precision, tmax=cfg.tmax, g_ratio=cfg.g_ratio, threads=cfg.threads

@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 
 from gridbench.api import Budget
-from gridbench.env import GridNavEnv, grid_planes_batch, grid_to_image_planes
 from gridbench.registry import make
+from gridbench.rl.env import GridNavEnv
+from gridbench.rl.observations import grid_planes_batch, grid_to_image_planes
+from gridbench.rl.vector_env import GridNavVectorEnv
 from gridbench.scenarios import DistributionSource
 from gridbench.suite import load_suite
-from gridbench.vector_env import GridNavVectorEnv
 
 SUITE_8 = Path(__file__).resolve().parents[2] / "suites" / "random_8x8.yaml"
 NUM_ENVS = 256

@@ -1,6 +1,6 @@
 """Many grid navigation episodes at once, as a gymnasium vector environment.
 
-``GridNavVectorEnv`` is a ``gymnasium.vector.VectorEnv`` around ``gridbench.mdp.Episodes``: the
+``GridNavVectorEnv`` is a ``gymnasium.vector.VectorEnv`` around ``gridbench.rl.mdp.Episodes``: the
 same MDP step as ``GridNavEnv`` (checked against it in the tests), for all environments
 together with a handful of numpy operations. What it adds is gymnasium's interface:
 
@@ -10,7 +10,7 @@ together with a handful of numpy operations. What it adds is gymnasium's interfa
   ``image`` observation is upscaled from them with ``np.repeat``.
 
 Learners that need the cell-resolution state, reset apart from step, their own generator or
-exact resumption can use ``gridbench.mdp.Episodes`` directly (planners/dqn's trainer does).
+exact resumption can use ``gridbench.rl.mdp.Episodes`` directly (planners/dqn's trainer does).
 
 Autoreset follows gymnasium 1.x: ``NEXT_STEP`` (default) resets an environment on the step after
 it terminated or truncated (that step ignores its action and returns reward 0, not terminated,
@@ -30,8 +30,10 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from gridbench.env import (
-    ACTION_NAMES,
+from gridbench.errors import GridbenchError
+from gridbench.rl.env import observation_space
+from gridbench.rl.mdp import ACTION_NAMES, Episodes, Rewards, make_source
+from gridbench.rl.observations import (
     IMAGE_SIZE,
     PLANES,
     check_dtype,
@@ -39,11 +41,7 @@ from gridbench.env import (
     check_observation,
     encode_observation,
     grid_planes_batch,
-    make_source,
-    observation_space,
 )
-from gridbench.errors import GridbenchError
-from gridbench.mdp import Episodes, Rewards
 from gridbench.scenarios import ScenarioBatch
 
 
