@@ -58,9 +58,18 @@ Relative paths resolve against the suite file's folder, then ``--maps-dir`` (``m
 ``$GRIDBENCH_MAPS``; nothing is read until ``scenarios()`` or ``hash`` is asked for. With .scen
 files every line is a scenario (``count`` is how many there are) except those skipped and
 counted in ``scenario_report()``; ``scenario.min_distance``/``max_distance`` filter them only
-when given. ``suite.source`` tells the kinds of map source apart; ``generator``, ``height``,
-``width`` and ``params`` are None/empty for file sources, whose hash covers the bytes of the
-files read.
+when given. The hash of a file source covers the bytes of the files read.
+
+``suite.map`` is the ``map:`` section as one object per kind of source
+(``gridbench.maps.sources``: ``GeneratorSource``, ``MovingAISource``, ``ImageSource``,
+``RosSource``, ``PlanningDatasetSource``), which validates it, reads the maps, draws the
+scenarios and gives its part of the hash; ``suite.source`` is its kind's name, ``suite.maps``
+the file source (None for a generator), and ``generator``, ``height``, ``width`` and ``params``
+a generator's setting (None/empty for file sources).
+
+Overrides (``gridbench run --maps-dir/--seed/--moves/--checkpoint``) are ``Suite.with_*``
+methods, all at once ``Suite.with_overrides`` or ``load_suite(path, maps_dirs, seed=..., moves=...,
+checkpoints=...)``; each is validated with one line naming the flag.
 
 Validation errors name the file and the field, in one line.
 """
@@ -107,6 +116,8 @@ SCENARIO_KEYS = {"min_distance", "max_distance"}
 BUDGET_KEYS = {"time_s", "max_steps", "train_episodes", "prepare_s"}
 #: The largest seed (``seed:``, ``--seed``): SQLite stores integers as signed 64-bit.
 SEED_MAX = 2**63 - 1
+#: Checkpoint overrides: planner name to checkpoint file, or ``NAME=PATH`` texts.
+Checkpoints = Mapping[str, "str | Path"] | Sequence[str]
 
 
 class SuiteError(GridbenchError):
@@ -273,17 +284,19 @@ class Suite:
         config.setdefault(planner, {}).update(settings)
         return replace(self, planner_config=config)
 
-    def with_checkpoints(self, checkpoints: Mapping[str, str | Path]) -> Suite:
+    def with_checkpoints(self, checkpoints: Checkpoints) -> Suite:
         """``--checkpoint NAME=PATH``: each merged into planner NAME's config as its
         ``checkpoint`` (an absolute path); NAME must be a registered planner, not a family (a
-        typo would silently run the shipped weights), and PATH a file."""
+        typo would silently run the shipped weights), and PATH a file. ``checkpoints``: planner
+        names to files, or the ``NAME=PATH`` texts of the flags (a later NAME wins)."""
         from gridbench import registry
 
-        if not checkpoints:
+        pairs = _checkpoint_pairs(checkpoints)
+        if not pairs:
             return self
         known = set(registry.names(expand_families=False))
         suite = self
-        for name, path in checkpoints.items():
+        for name, path in pairs.items():
             if name.endswith(registry.FAMILY_SUFFIX):
                 raise GridbenchError(
                     f"--checkpoint {name}={path}: names a family of planners; name one planner"
@@ -301,7 +314,7 @@ class Suite:
         maps_dirs: Sequence[str | Path] | str | Path | None = None,
         seed: int | None = None,
         moves: str | None = None,
-        checkpoints: Mapping[str, str | Path] | None = None,
+        checkpoints: Checkpoints | None = None,
     ) -> Suite:
         """Every override at once, each left as the suite has it where None: the extra map
         folders (``--maps-dir``), the seed (``--seed``), the movement model (``--moves``) and
@@ -525,7 +538,7 @@ def load_suite(
     *,
     seed: int | None = None,
     moves: str | None = None,
-    checkpoints: Mapping[str, str | Path] | None = None,
+    checkpoints: Checkpoints | None = None,
 ) -> Suite:
     """Read and validate a suite: a YAML file's path, or a shipped suite's name (module doc).
 
@@ -553,6 +566,22 @@ def load_suite(
     return parse_suite(data, path).with_overrides(
         maps_dirs=maps_dirs, seed=seed, moves=moves, checkpoints=checkpoints
     )
+
+
+def _checkpoint_pairs(checkpoints: Checkpoints) -> dict[str, str | Path]:
+    """``checkpoints`` as planner name to file; ``NAME=PATH`` texts are split (one line naming
+    the flag when one is not)."""
+    if isinstance(checkpoints, Mapping):
+        return dict(checkpoints)
+    if isinstance(checkpoints, str):
+        checkpoints = [checkpoints]
+    out: dict[str, str | Path] = {}
+    for value in checkpoints:
+        key, sep, rest = value.partition("=")
+        if not sep or not key.strip() or not rest.strip():
+            raise GridbenchError(f"--checkpoint wants NAME=VALUE, got {value!r}")
+        out[key.strip()] = rest.strip()
+    return out
 
 
 def _check_seed(seed: Any) -> None:

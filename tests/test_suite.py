@@ -33,7 +33,7 @@ def test_shipped_suites_load_and_draw_their_scenarios():
     assert {"random_5x5", "random_8x8"} <= names
     for path in paths:
         suite = load_suite(path)
-        if suite.source != "generator":
+        if suite.map.from_files:
             continue  # their maps are not in the repo: tests/test_suite_sources.py runs them
         scenarios = suite.scenarios()
         assert len(scenarios) == suite.count
