@@ -1,4 +1,5 @@
-"""Hostile planners, killed runs and concurrent writers: nothing crashes the run or is lost."""
+"""Hostile planners and killed runs: nothing crashes the run or is lost (two runs writing one
+database at once: test_store.py)."""
 
 from __future__ import annotations
 
@@ -283,46 +284,6 @@ def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
         assert conn.execute(
             "SELECT COUNT(DISTINCT scenario_id), COUNT(*) FROM results"
         ).fetchone() == (400, 400)
-
-
-def test_two_runs_on_one_database_do_not_corrupt_it(tmp_path, hostile_env):
-    suite = _suite(tmp_path, 150, seed=9)
-    db = tmp_path / "shared.sqlite"
-    args = cli_command(
-        "run", str(suite), "--planners", "h-slow,astar", "--db", str(db), "--no-progress"
-    )
-    children = [
-        subprocess.Popen(
-            args,
-            env=hostile_env,
-            cwd=ROOT,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for _ in range(2)
-    ]
-    for child in children:
-        _, err = child.communicate(timeout=120)
-        assert child.returncode == 0, err
-    with sqlite3.connect(db) as conn:
-        assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        assert conn.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2
-        total, distinct = conn.execute(
-            "SELECT COUNT(*), COUNT(DISTINCT run_id || scenario_id) FROM results"
-        ).fetchone()
-    assert total == distinct == 300
-
-
-def test_a_file_that_is_not_a_database_is_refused_and_left_alone(tmp_path, small_suite):
-    db = tmp_path / "notes.txt"
-    db.write_text("my precious notes\n" * 100)
-    before = db.read_bytes()
-    proc = run_cli("run", str(small_suite), "--planners", "astar", "--db", str(db))
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    assert str(db) in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
-    assert db.read_bytes() == before
 
 
 @pytest.mark.parametrize(

@@ -1,14 +1,14 @@
 """Hostile faults (issue 40, class 5): concurrency, faults and damaged databases, through the CLI.
 
 - The same run started twice at once ends finished once all its results are in.
-- ``gridbench forget`` while a run writes it: the run stops with one line (exit 2), no traceback.
-- A full disk (a file size limit, ``RLIMIT_FSIZE``) during ``run``, ``leaderboard`` or
-  ``export``: one line, exit 2, nothing stored lost, no partial export left.
-- A healthy database on a read-only file system is read by ``leaderboard`` and ``export``.
+- A full disk (a file size limit, ``RLIMIT_FSIZE``) during ``leaderboard`` or ``export``: one
+  line, exit 2, nothing stored lost, no partial export left.
 - ``export`` writes atomically; a rerun into a folder holding only its own logs proceeds; a link
   planted in ``--out`` is never written through.
-- Wrong-typed stored values (text in ``seed``, ``started``, ``time_s``; a ``path`` or ``info``
-  that is not JSON): one line naming table, column and row, exit 2; fuzzed with hypothesis.
+- Wrong-typed stored values, fuzzed with hypothesis: exit 0 or one line.
+
+The store's own faults (``forget`` while a run writes, a full disk during ``run``, a read-only
+file system, a wrong-typed value naming table, column and row) are in test_store.py.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from conftest import (
     cli_env,
     one_line_error,
     run_cli,
-    wait_for_results,
     write_plugin,
     write_suite,
 )
@@ -158,50 +157,7 @@ def test_the_same_run_started_twice_at_once_ends_finished(tmp_path, env):
     assert rows[0][1] is not None, "all 40 results are in but the run is not marked finished"
 
 
-def test_forget_while_a_run_writes_stops_the_run_with_one_line(tmp_path, env):
-    suite, db = _suite(tmp_path, 200), tmp_path / "r.sqlite"
-    args = cli_command("run", str(suite), "--planners", "slow-x", "--db", str(db), "--no-progress")
-    run = subprocess.Popen(args, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        wait_for_results(db, at_least=10)
-        forget = run_cli("forget", "--planner", "slow-x", "--db", str(db), "--yes", env=env)
-        assert forget.returncode == 0, forget.stderr
-        _, err = run.communicate(timeout=120)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
-    proc = subprocess.CompletedProcess(args, run.returncode, "", err.decode())
-    line = one_line_error(proc, "was removed", "gridbench forget", "rerun")
-    assert "FOREIGN KEY" not in line
-    assert _query(db, "SELECT COUNT(*) FROM runs") == [(0,)]
-    assert _query(db, "SELECT COUNT(*) FROM results") == [(0,)]
-
-
 # -- full disk --------------------------------------------------------------------------------
-
-
-def test_a_full_disk_during_a_run_is_one_line_and_loses_nothing(tmp_path):
-    db = _stored_db(tmp_path, count=12)
-    before = _query(db, "SELECT * FROM results ORDER BY rowid")
-    big = _suite(tmp_path, 600, name="bigger")
-    limit = db.stat().st_size + 24 * 1024
-    proc = _run_limited(
-        limit, "run", str(big), "--planners", "astar", "--db", str(db), "--no-progress"
-    )
-    one_line_error(proc, "cannot write the results database", "rerun to resume")
-    assert _query(db, "PRAGMA integrity_check") == [("ok",)]
-    run_ids = {r[0] for r in before}
-    kept = _query(
-        db,
-        f"SELECT * FROM results WHERE run_id IN ({','.join('?' * len(run_ids))}) ORDER BY rowid",
-        *run_ids,
-    )
-    assert kept == before
-    # With room again, the rerun resumes the bigger run to its end.
-    again = run_cli("run", str(big), "--planners", "astar", "--db", str(db), "--no-progress")
-    assert again.returncode == 0, again.stderr
-    assert _query(db, "SELECT COUNT(*) FROM results") == [(612,)]
 
 
 def test_a_full_disk_while_writing_the_leaderboard_is_one_line(tmp_path):
@@ -225,42 +181,6 @@ def test_a_full_disk_during_export_leaves_no_partial_log(tmp_path):
     assert not list(tmp_path.glob(".logs.export-*")), "the staging folder was left behind"
     again = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
     assert again.returncode == 0, again.stderr
-
-
-# -- read-only file system --------------------------------------------------------------------
-
-
-@pytest.fixture
-def readonly_copy(tmp_path: Path):
-    """A read-only bind mount of a folder holding a clean database (WAL mode, no -shm)."""
-    db = _stored_db(tmp_path)
-    assert not Path(f"{db}-shm").exists()
-    source, view = tmp_path / "src", tmp_path / "ro"
-    source.mkdir()
-    view.mkdir()
-    shutil.move(db, source / db.name)
-    mounted = subprocess.run(["mount", "--bind", str(source), str(view)], capture_output=True)
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot bind-mount here: {mounted.stderr.decode().strip()}")
-    try:
-        ro = subprocess.run(
-            ["mount", "-o", "remount,bind,ro", str(view)], capture_output=True, text=True
-        )
-        if ro.returncode != 0:
-            pytest.skip(f"cannot remount read-only here: {ro.stderr.strip()}")
-        yield view / db.name
-    finally:
-        subprocess.run(["umount", str(view)], check=False)
-
-
-def test_a_database_on_a_read_only_file_system_is_read(readonly_copy, tmp_path):
-    db = readonly_copy
-    board = run_cli("leaderboard", "--db", str(db), "--out", str(tmp_path / "board"))
-    assert board.returncode == 0, board.stderr
-    assert (tmp_path / "board").is_dir()
-    logs = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(tmp_path / "logs"))
-    assert logs.returncode == 0, logs.stderr
-    assert "12 results" in logs.stdout
 
 
 # -- export: atomic, resumable, no links ------------------------------------------------------
@@ -324,44 +244,6 @@ def test_sigterm_during_export_then_rerun_gives_every_log(tmp_path, env):
 
 
 # -- damaged values ---------------------------------------------------------------------------
-
-DAMAGE = [
-    ("runs", "seed", "abc", "id"),
-    ("runs", "started", "yesterday", "id"),
-    ("runs", "planner_config", "{not json", "id"),
-    ("results", "time_s", "fast", "rowid"),
-    ("results", "path", "[[0, 0], [0,", "rowid"),
-    ("results", "info", "not json", "rowid"),
-    ("results", "created", 1e300, "rowid"),
-]
-
-
-def _damage(db: Path, table: str, column: str, value, key: str) -> None:
-    with contextlib.closing(sqlite3.connect(db)) as conn:
-        first = conn.execute(f"SELECT {key} FROM {table} ORDER BY {key} LIMIT 1").fetchone()[0]
-        conn.execute(f"UPDATE {table} SET {column} = ? WHERE {key} = ?", (value, first))
-        conn.commit()
-
-
-@pytest.mark.parametrize(("table", "column", "value", "key"), DAMAGE)
-def test_a_wrong_typed_value_is_one_line_naming_table_column_and_row(
-    tmp_path, table, column, value, key
-):
-    db = _stored_db(tmp_path)
-    _damage(db, table, column, value, key)
-    needles = (f"table {table}", f"column {column}")
-    board = run_cli("leaderboard", "--db", str(db), "--out", str(tmp_path / "board"))
-    one_line_error(board, *needles)
-    logs = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(tmp_path / "logs"))
-    one_line_error(logs, *needles)
-    suite = _suite(tmp_path, 12)
-    run = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress")
-    _no_traceback(run)
-    if (table, column) not in (("runs", "seed"), ("runs", "planner_config")):
-        one_line_error(run, *needles)
-    else:  # the damaged run no longer has the identity asked for: another run, which runs
-        assert run.returncode == 0, run.stderr
-
 
 stored_values = st.one_of(
     st.text(max_size=20),

@@ -2,16 +2,15 @@
 
 The leaderboard folder is written whole or not at all and refuses a folder holding other files
 (unless --force, which still deletes none of them); `train --out` refuses a file that is not a
-checkpoint and an unwritable place before training; a foreign or newer database is refused
-before anything is written to it. Every refusal is one line, exit 2, and the files are byte for
-byte as they were.
+checkpoint and an unwritable place before training (a foreign or newer database refused before
+anything is written to it: test_store.py). Every refusal is one line, exit 2, and the files are
+byte for byte as they were.
 """
 
 from __future__ import annotations
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import textwrap
@@ -302,49 +301,3 @@ def test_a_damaged_training_state_beside_out_is_one_line(tmp_path, suite):
     proc = run_cli(*args, "--out", str(out), timeout=180)
     one_line_error(proc, str(state), "damaged training state", "--restart")
     assert state.read_bytes() == b"PK\x03\x04 truncated zip" and not out.exists()
-
-
-# --- foreign databases -------------------------------------------------------------------------
-
-
-FOREIGN = {
-    "own-runs-table": "CREATE TABLE runs (id INTEGER PRIMARY KEY, name TEXT);"
-    "INSERT INTO runs VALUES (1, 'mine');",
-    "other-tables": "CREATE TABLE photos (path TEXT); CREATE TABLE tags (tag TEXT);",
-    "schema-abc": "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);"
-    "INSERT INTO meta VALUES ('schema_version', 'abc');",
-    "schema-newer": "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);"
-    "INSERT INTO meta VALUES ('schema_version', '99');",
-    "schema-float": "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);"
-    "INSERT INTO meta VALUES ('schema_version', '2.0');",
-    "meta-but-other-runs": "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);"
-    "INSERT INTO meta VALUES ('schema_version', '2'); CREATE TABLE runs (id, name);",
-}
-NEEDLES = {
-    "own-runs-table": "not a gridbench results database",
-    "other-tables": "photos, tags",
-    "schema-abc": "schema_version 'abc'",
-    "schema-newer": "newer gridbench",
-    "schema-float": "schema_version '2.0'",
-    "meta-but-other-runs": "table runs lacks",
-}
-
-
-@pytest.mark.parametrize("kind", sorted(FOREIGN))
-def test_a_foreign_database_is_refused_before_anything_is_written(tmp_path, suite, kind):
-    db = tmp_path / "foreign.sqlite"
-    with sqlite3.connect(db) as conn:
-        conn.executescript(FOREIGN[kind])
-    conn.close()
-    before = db.read_bytes()
-    commands = [
-        ["run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress"],
-        ["leaderboard", "--db", str(db), "--out", str(tmp_path / "board")],
-        ["forget", "--db", str(db), "--planner", "astar", "--yes"],
-    ]
-    for argv in commands:
-        proc = run_cli(*argv, timeout=120)
-        one_line_error(proc, str(db), NEEDLES[kind])
-        assert db.read_bytes() == before, argv
-    # Nothing beside it either: no WAL or shared-memory files, no leaderboard.
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.sqlite", "tiny.yaml"]
