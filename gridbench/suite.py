@@ -601,13 +601,13 @@ def parse_suite(data: Any, path: Path) -> Suite:
     name = r.string(top.get("name", path.stem), "name")
     description = r.string(top.get("description", ""), "description")
     seed = r.integer(top.get("seed", 0), "seed", 0, SEED_MAX)
-    count: int | None = r.integer(top.get("count", 100), "count", 1, MAX_COUNT)
+    count = r.integer(top.get("count", 100), "count", 1, MAX_COUNT)
 
     if "map" not in top:
         raise r.fail("missing key 'map'")
     map_section = r.mapping(top["map"], "map", None)
     spec = source_kind(r, map_section).parse(r, map_section, count)
-    count = spec.check_count(r, count, "count" in top)
+    requested_count = spec.check_count(r, count, "count" in top)
 
     scen = r.mapping(top.get("scenario"), "scenario", SCENARIO_KEYS)
     spec.check_scenario(r, scen)
@@ -651,7 +651,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
         name=name,
         description=description,
         seed=seed,
-        requested_count=count,
+        requested_count=requested_count,
         map=spec,
         min_distance=min_distance,
         max_distance=max_distance,

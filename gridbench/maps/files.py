@@ -30,7 +30,7 @@ from gridbench.maps.mapfile import MapFile as MapFile  # re-exported
 from gridbench.safe_yaml import check_regular, iter_regular
 
 if TYPE_CHECKING:
-    from gridbench.maps.sources import MapSource
+    from gridbench.maps.sources import MapSource, MapSpec
 
 #: Names that moved to ``gridbench.maps.sources`` (each kind of source is a class there),
 #: still importable from here.
@@ -159,7 +159,7 @@ def resolve_files(source: MapSource, roots: Sequence[Path]) -> list[tuple[Path, 
     return out
 
 
-def load_maps(source: MapSource, roots: Sequence[Path]) -> list[MapFile]:
+def load_maps(source: MapSpec, roots: Sequence[Path]) -> list[MapFile]:
     """Resolve and read every map of ``source`` (``source.load_maps``: each kind reads its
     own files)."""
     return source.load_maps(roots)

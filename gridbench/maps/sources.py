@@ -257,10 +257,10 @@ def _check_generator(
     from gridbench.maps.generators import GENERATOR_PARAMS, GENERATORS
 
     if generator not in GENERATORS:
-        known = sorted(GENERATORS)
+        names = sorted(GENERATORS)
         raise r.fail(
             f"map.generator: unknown generator {generator!r}"
-            f"{close_matches(generator, known, quote=True)} (known: {', '.join(known)})"
+            f"{close_matches(generator, names, quote=True)} (known: {', '.join(names)})"
         )
     known = set(GENERATOR_PARAMS.get(generator, {}))
     unknown = sorted(set(params) - known)
@@ -292,11 +292,11 @@ class MapSource(MapSpec):
     SUFFIXES: ClassVar[tuple[str, ...]] = ()
     #: Whether ``map.scen`` and ``map.per_map`` are keys of this source.
     HAS_SCEN: ClassVar[bool] = False
-    #: No generator setting: maps from files.
-    generator: ClassVar[str | None] = None
-    height: ClassVar[int | None] = None
-    width: ClassVar[int | None] = None
-    params: ClassVar[Mapping[str, Any]] = MappingProxyType({})
+    # No generator setting: maps from files (class attributes, not dataclass fields).
+    generator = None
+    height = None
+    width = None
+    params = MappingProxyType({})
 
     files: tuple[str, ...]
     scen: tuple[str, ...] = ()
