@@ -232,12 +232,7 @@ def test_bad_input_is_one_clear_error(tmp_path: Path):
     with pytest.raises(GridbenchError, match="cannot create the folder"):
         export(db, busy / "mine.txt" / "logs")
     assert not (tmp_path / "a").exists()  # nothing created by a failed export
-
-    proc = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(busy))
-    assert proc.returncode == 2
-    assert proc.stderr.startswith("gridbench: error: --out") and proc.stderr.count("\n") == 1
-    proc = run_cli("export", "--db", str(db), "--out", str(tmp_path / "b"))
-    assert proc.returncode == 2 and "--format" in proc.stderr
+    # The same through the command line: test_cli.py.
 
 
 def test_an_empty_database_is_an_error_not_an_empty_folder(tmp_path: Path):

@@ -1,5 +1,5 @@
 """Hostile planners and killed runs: nothing crashes the run or is lost (two runs writing one
-database at once: test_store.py)."""
+database at once: test_store.py; bad arguments and --debug: test_cli.py)."""
 
 from __future__ import annotations
 
@@ -284,33 +284,3 @@ def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
         assert conn.execute(
             "SELECT COUNT(DISTINCT scenario_id), COUNT(*) FROM results"
         ).fetchone() == (400, 400)
-
-
-@pytest.mark.parametrize(
-    "args,needle",
-    [
-        (["run", "SUITE", "--workers", "0"], "--workers"),
-        (["run", "SUITE", "--workers", "two"], "--workers"),
-        (["run", "SUITE", "--planners", "astr"], "did you mean astar"),
-        (["run", "SUITE", "--seed", "-1"], "--seed"),
-        (["run", "SUITE", "--grace", "-1"], "--grace"),
-        (["frobnicate"], "invalid choice"),
-        (["run"], "suite"),
-    ],
-)
-def test_bad_cli_arguments_are_one_line_exit_2(small_suite, args, needle, tmp_path):
-    args = [str(small_suite) if a == "SUITE" else a for a in args]
-    proc = (
-        run_cli(*args, "--db", str(tmp_path / "r.sqlite"))
-        if args[0] == "run" and len(args) > 1
-        else run_cli(*args)
-    )
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert needle in proc.stderr
-
-
-def test_debug_shows_the_traceback(tmp_path):
-    proc = run_cli("--debug", "run", str(tmp_path / "missing.yaml"))
-    assert proc.returncode != 0
-    assert "Traceback" in proc.stderr and "SuiteError" in proc.stderr

@@ -1,10 +1,10 @@
 """Hostile runs (issue 23, classes 4 and 6): stored outcomes a rerun can fix, canonical configs,
-finite limits and Ray addresses (workers ending with their driver: test_execution.py).
+and Ray addresses (finite limits: test_cli.py; workers ending with their driver:
+test_execution.py).
 
 - A result a worker limit stopped (``--memory-limit-mb``, ``--grace``) is stored with the limit's
   value; a rerun under another value plans it again, one under the same value keeps it.
 - A planner config must be JSON (a YAML ``!!set`` would give a new run key on every run).
-- ``--grace`` and ``--memory-limit-mb`` must be finite.
 - A Ray address that does not answer fails within seconds with one line.
 """
 
@@ -161,25 +161,6 @@ def test_planner_configs_hold_json_values_only(tmp_path, value, needle):
     db = tmp_path / "r.sqlite"
     proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), timeout=60)
     one_line_error(proc, str(suite), "planners.astar.weights", needle)
-    assert not db.exists()
-
-
-@pytest.mark.parametrize(
-    "flag, value",
-    [
-        ("--grace", "inf"),
-        ("--grace", "nan"),
-        ("--grace=-inf", None),
-        ("--memory-limit-mb", "inf"),
-        ("--memory-limit-mb", "nan"),
-        ("--memory-limit-mb", "1e999"),
-    ],
-)
-def test_limits_must_be_finite(tmp_path, flag, value):
-    suite, db = _suite(tmp_path, 3, 1.0), tmp_path / "r.sqlite"
-    values = [flag] if value is None else [flag, value]
-    proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), *values)
-    one_line_error(proc, flag.split("=")[0], "finite")
     assert not db.exists()
 
 
