@@ -2,7 +2,9 @@
 
 Free cells are white, obstacles dark gray, the path blue (its cells tinted, and a line from the
 centre of each cell to the next, so the diagonal steps of ``octile`` and ``moore`` paths are
-diagonal lines), the start green and the goal red.
+diagonal lines), the start green and the goal red. ``draw_episode`` adds an agent (an orange
+square) to such a picture, and ``episode_text`` is the same state as text, one character a cell
+(what the gymnasium env's ``render_mode="ansi"`` returns).
 Images are H x W x 3 uint8 RGB arrays; ``write_png`` converts to OpenCV's BGR order only when
 writing. ``titled`` puts a title over a panel and ``with_legend`` a legend under a picture
 (OpenCV's fonts draw ASCII only: other characters become ``?``).
@@ -44,6 +46,19 @@ START = (30, 170, 60)
 GOAL = (220, 40, 40)
 BACKGROUND = (240, 240, 240)
 TEXT = (34, 34, 34)
+#: The agent of :func:`draw_episode`: a filled square inside its cell.
+AGENT = (255, 150, 0)
+
+#: The characters of :func:`episode_text`, one per cell (where several apply, the first of
+#: agent, goal, start, trail wins).
+EPISODE_CHARS: dict[str, str] = {
+    "free": ".",
+    "blocked": "#",
+    "trail": "*",
+    "start": "S",
+    "goal": "G",
+    "agent": "A",
+}
 
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 FONT_SCALE = 0.5
@@ -111,6 +126,55 @@ def draw_map(
         else:
             image[r * px : (r + 1) * px, c * px : (c + 1) * px] = colour
     return image
+
+
+def draw_episode(
+    grid: np.ndarray,
+    start: Cell,
+    goal: Cell,
+    agent: Cell,
+    trail: Sequence[Cell] | None = None,
+    cell_px: int | None = None,
+) -> np.ndarray:
+    """:func:`draw_map` of ``grid`` with ``start``, ``goal`` and the cells visited so far
+    (``trail``, drawn as a path), and the agent: a square of :data:`AGENT` inset by a quarter
+    of a cell (the whole cell where cells are under 4 px). RGB uint8, H x W x 3."""
+    image = draw_map(grid, start, goal, path=trail, cell_px=cell_px)
+    r, c = _cell(np.asarray(grid), agent, "agent")
+    px = image.shape[0] // np.asarray(grid).shape[0]
+    inset = px // 4
+    # OpenCV points are (x, y); the far corner is inclusive.
+    cv2.rectangle(
+        image,
+        (c * px + inset, r * px + inset),
+        ((c + 1) * px - 1 - inset, (r + 1) * px - 1 - inset),
+        AGENT,
+        thickness=cv2.FILLED,
+    )
+    return image
+
+
+def episode_text(
+    grid: np.ndarray,
+    start: Cell,
+    goal: Cell,
+    agent: Cell,
+    trail: Sequence[Cell] | None = None,
+) -> str:
+    """The state as text: one line per row, one character per cell (:data:`EPISODE_CHARS`:
+    ``#`` blocked, ``.`` free, ``*`` visited, ``S`` start, ``G`` goal, ``A`` the agent, which
+    hides the goal once it stands on it), each line ending in a newline."""
+    grid = np.asarray(grid, dtype=np.bool_)
+    if grid.ndim != 2 or grid.size == 0:
+        raise GridbenchError(f"a map to draw must be a non-empty 2-D grid, got shape {grid.shape}")
+    chars = np.where(grid, EPISODE_CHARS["blocked"], EPISODE_CHARS["free"])
+    for cell in trail or ():
+        r, c = _cell(grid, cell, "trail cell")
+        if not grid[r, c]:
+            chars[r, c] = EPISODE_CHARS["trail"]
+    for cell, what in ((start, "start"), (goal, "goal"), (agent, "agent")):
+        chars[_cell(grid, cell, what)] = EPISODE_CHARS[what]
+    return "".join("".join(row) + "\n" for row in chars)
 
 
 #: Every PNG file begins so.

@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import gridbench
+from gridbench import render
 from gridbench.api import MOVES, Problem
 from gridbench.errors import GridbenchError
 from gridbench.moves import MODELS, STEPS, illegal_step, reference_distances
@@ -66,7 +67,7 @@ def corridor_env(**kwargs) -> GridNavEnv:
 
 
 @pytest.mark.parametrize("observation", ["grid", "image"])
-@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+@pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
 def test_check_env_passes(observation: str, render_mode: str | None) -> None:
     env = gymnasium.make(ENV_ID, observation=observation, render_mode=render_mode)
     check_env(env.unwrapped)
@@ -406,6 +407,115 @@ def test_render_draws_map_trail_and_agent() -> None:
     # The trail is drawn: the cell between start and agent is not plain white.
     passed = image[0 * px + px // 2, 1 * px + px // 2]
     assert tuple(passed) != (255, 255, 255)
+
+
+def _cell_centre(image: np.ndarray, cell: tuple[int, int], cells: int) -> tuple[int, ...]:
+    px = image.shape[0] // cells
+    return tuple(image[cell[0] * px + px // 2, cell[1] * px + px // 2])
+
+
+def test_the_render_modes_are_declared_and_checked() -> None:
+    assert GridNavEnv.metadata["render_modes"] == ["rgb_array", "ansi"]
+    assert GridNavVectorEnv.metadata["render_modes"] == ["rgb_array", "ansi"]
+    for make in (
+        lambda mode: corridor_env(render_mode=mode),
+        lambda mode: GridNavVectorEnv(2, render_mode=mode),
+    ):
+        for mode in ("human", "rgb", 1):
+            with pytest.raises(GridbenchError) as caught:
+                make(mode)
+            assert str(caught.value) == (
+                f"render_mode must be None, 'rgb_array' or 'ansi', got {mode!r}"
+            )
+    assert corridor_env().render_mode is None
+    assert gymnasium.make(ENV_ID, render_mode="ansi").render_mode == "ansi"
+
+
+def test_rgb_array_colours_agent_goal_start_trail_and_walls_at_their_cells() -> None:
+    env = corridor_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(RIGHT)
+    env.step(RIGHT)
+    image = env.render()
+    px = 150  # 600 px across 4 columns
+    assert image.dtype == np.uint8 and image.shape == (3 * px, 4 * px, 3)
+    h = CORRIDOR.shape[0]
+    assert _cell_centre(image, (0, 2), h) == render.AGENT == AGENT_COLOUR
+    assert _cell_centre(image, (2, 3), h) == render.GOAL
+    assert _cell_centre(image, (0, 0), h) == render.START
+    assert _cell_centre(image, (0, 1), h) == render.PATH_LINE  # the trail's line
+    assert _cell_centre(image, (1, 1), h) == _cell_centre(image, (1, 2), h) == render.BLOCKED
+    assert _cell_centre(image, (2, 0), h) == render.FREE
+    # The agent is a square inset by a quarter cell: the cell's corner shows the trail's tint.
+    assert tuple(image[2, 2 * px + 2]) == render.PATH_CELL
+    # Standing on the goal, the agent hides it.
+    for action in (RIGHT, DOWN, DOWN):
+        env.step(action)
+    assert env.agent == (2, 3)
+    assert _cell_centre(env.render(), (2, 3), h) == render.AGENT
+
+
+def test_ansi_is_a_text_picture_of_walls_trail_agent_and_goal() -> None:
+    env = corridor_env(render_mode="ansi")
+    env.reset(seed=0)
+    assert env.render() == "A...\n.##.\n...G\n"
+    env.step(RIGHT)
+    env.step(RIGHT)
+    assert env.render() == "S*A.\n.##.\n...G\n"
+    _, _, terminated, _, _ = env.step(DOWN)  # into the wall: a crash, the agent stays
+    assert terminated and env.render() == "S*A.\n.##.\n...G\n"
+    env.reset()
+    for action in (DOWN, DOWN, RIGHT, RIGHT, RIGHT):
+        env.step(action)
+    assert env.render() == "S...\n*##.\n***A\n"
+
+
+def test_on_cells_under_4_px_the_agent_fills_its_cell_and_bad_cells_are_named() -> None:
+    grid = np.zeros((5, 200), dtype=bool)  # 3 px cells
+    image = render.draw_episode(grid, (0, 0), (4, 199), (2, 100))
+    assert (image[6:9, 300:303] == render.AGENT).all()
+    assert not (image[6:9, 297:300] == render.AGENT).all(axis=-1).any()
+    with pytest.raises(GridbenchError, match=r"agent \(5, 0\) is outside the 5x200 map"):
+        render.episode_text(grid, (0, 0), (4, 199), (5, 0))
+    with pytest.raises(GridbenchError, match="agent"):
+        render.draw_episode(grid, (0, 0), (4, 199), (0, 200))
+
+
+def test_without_a_render_mode_render_warns_and_returns_none() -> None:
+    env = corridor_env()
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render\\(\\) without a render mode"):
+        assert env.render() is None
+    with pytest.raises(gymnasium.error.ResetNeeded):
+        corridor_env(render_mode="ansi").render()
+
+
+@pytest.mark.parametrize("mode", ["rgb_array", "ansi"])
+def test_the_vector_env_renders_one_frame_per_environment(mode: str) -> None:
+    envs = GridNavVectorEnv(3, Problem(CORRIDOR, (0, 0), (2, 3)), render_mode=mode)
+    with pytest.raises(GridbenchError, match="call reset\\(\\) before render\\(\\)"):
+        envs.render()
+    envs.reset(seed=0)
+    envs.step(np.array([RIGHT, DOWN, UP]))
+    frames = envs.render()
+    assert isinstance(frames, tuple) and len(frames) == 3
+    if mode == "ansi":
+        assert frames[0] == "SA..\n.##.\n...G\n"  # no trail: the vector env keeps none
+    agents = [(0, 1), (1, 0), (0, 0)]  # the third crashed off the map and stayed
+    for frame, agent in zip(frames, agents, strict=True):
+        if mode == "ansi":
+            assert frame == render.episode_text(CORRIDOR, (0, 0), (2, 3), agent)
+            assert frame.count("A") == 1 and frame.endswith("...G\n")
+        else:
+            np.testing.assert_array_equal(
+                frame, render.draw_episode(CORRIDOR, (0, 0), (2, 3), agent)
+            )
+            assert _cell_centre(frame, agent, 3) == render.AGENT
+            assert _cell_centre(frame, (2, 3), 3) == render.GOAL
+    made = gymnasium.make_vec(ENV_ID, num_envs=2, render_mode=mode)
+    assert isinstance(made.unwrapped, GridNavVectorEnv) and made.render_mode == mode
+    made.reset(seed=0)
+    assert len(made.render()) == 2
 
 
 # -- bad input -----------------------------------------------------------------------------------
@@ -769,7 +879,7 @@ UP_LEFT, UP_RIGHT, DOWN_LEFT, DOWN_RIGHT = range(4, 8)
 
 @pytest.mark.parametrize("moves", ["octile", "moore"])
 @pytest.mark.parametrize("observation", ["grid", "image"])
-@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+@pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
 def test_check_env_passes_under_every_model(
     moves: str, observation: str, render_mode: str | None
 ) -> None:

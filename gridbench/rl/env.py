@@ -36,7 +36,7 @@ from gymnasium import spaces
 from gridbench import ENV_ID as ENV_ID  # re-exported: the id this env is registered under
 from gridbench.api import Cell
 from gridbench.errors import GridbenchError
-from gridbench.render import draw_map
+from gridbench.render import AGENT, draw_episode, episode_text
 from gridbench.rl.mdp import ACTION_NAMES, Episodes, Rewards, check_action, make_source
 from gridbench.rl.observations import (
     IMAGE_SIZE,
@@ -62,9 +62,21 @@ PAPER_COLOURS: dict[str, tuple[int, int, int]] = {
     "goal": (0, 255, 0),
 }
 
-#: Marker of the agent in ``render()`` pictures (the map, start and goal come from
-#: ``gridbench.render.draw_map``).
-AGENT_COLOUR = (255, 150, 0)
+#: The agent's colour in ``render()`` pictures (``gridbench.render.AGENT``).
+AGENT_COLOUR = AGENT
+
+#: The render modes: ``render()`` returns an H x W x 3 uint8 picture (``rgb_array``) or a text
+#: picture, one character a cell (``ansi``), both drawn by ``gridbench.render``.
+RENDER_MODES: tuple[str, ...] = ("rgb_array", "ansi")
+
+
+def check_render_mode(render_mode: Any) -> str | None:
+    """``render_mode`` if it is None or one of ``RENDER_MODES``; GridbenchError otherwise."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        *rest, last = (repr(m) for m in RENDER_MODES)
+        modes = ", ".join(["None", *rest])
+        raise GridbenchError(f"render_mode must be {modes} or {last}, got {render_mode!r}")
+    return render_mode
 
 
 def paper_rgb_image(
@@ -207,12 +219,16 @@ class GridNavEnv(gymnasium.Env):
     - `dtype`: "float32" (planes of 0 and 1) or "uint8" (0 and 255); `flatten`: one axis.
     - `max_steps`: step limit (default: the source's; the paper's for 5x5 and 8x8).
     - `rewards`: a `Rewards` or a mapping overriding some of reach, crash, step.
-    - `render_mode`: None or "rgb_array": `render()` draws the map, start, goal, the trail so
-      far and the agent with OpenCV.
+    - `render_mode`: None (the default: `render()` warns and returns None), "rgb_array" or
+      "ansi": `render()` returns a picture of the map, start, goal, the trail so far and the
+      agent, as an H x W x 3 uint8 RGB array (`gridbench.render.draw_episode`: obstacles dark
+      gray, start green, goal red, trail blue, the agent an orange square) or as text, one
+      line a row (`gridbench.render.episode_text`: `#` obstacle, `.` free, `*` trail, `S`
+      start, `G` goal, `A` agent).
     - `batch_size`: scenarios drawn at a time (64).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
     def __init__(
         self,
@@ -237,9 +253,7 @@ class GridNavEnv(gymnasium.Env):
         self.dtype = check_dtype(dtype)
         self.flatten = check_flatten(flatten)
         self.rewards = Rewards.of(rewards)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise GridbenchError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_mode = render_mode
+        self.render_mode = check_render_mode(render_mode)
         self.batch_size = batch_size
         self.observation_space = observation_space(
             observation, self.height, self.width, image_size, self.dtype, self.flatten
@@ -308,8 +322,10 @@ class GridNavEnv(gymnasium.Env):
         self._done = terminated or truncated
         return self._observe(), float(t.rewards[0]), terminated, truncated, self._info(t.reached[0])
 
-    def render(self) -> np.ndarray | None:
-        """RGB picture (uint8) of the map, start, goal, the trail so far and the agent."""
+    def render(self) -> np.ndarray | str | None:
+        """The map, start, goal, the trail so far and the agent: an RGB picture (uint8,
+        H x W x 3) for ``render_mode="rgb_array"``, text for ``"ansi"``; None (with a warning)
+        without a render mode."""
         if self.render_mode is None:
             gymnasium.logger.warn(
                 "render() without a render mode; make the env with render_mode='rgb_array'"
@@ -318,18 +334,8 @@ class GridNavEnv(gymnasium.Env):
         if not self._reset_called:
             raise gymnasium.error.ResetNeeded("call reset() before render()")
         start = divmod(self._start, self.width)
-        image = draw_map(self.grid, start, self.goal, path=self._trail)
-        px = image.shape[0] // self.height
-        r, c = self.agent
-        inset = max(1, px // 4)
-        cv2.rectangle(
-            image,
-            (c * px + inset, r * px + inset),
-            ((c + 1) * px - 1 - inset, (r + 1) * px - 1 - inset),
-            AGENT_COLOUR,
-            thickness=cv2.FILLED,
-        )
-        return image
+        draw = episode_text if self.render_mode == "ansi" else draw_episode
+        return draw(self.grid, start, self.goal, self.agent, self._trail)
 
     # -- helpers --------------------------------------------------------------------------------
 

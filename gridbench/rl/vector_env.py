@@ -17,6 +17,11 @@ it terminated or truncated (that step ignores its action and returns reward 0, n
 not truncated); ``SAME_STEP`` resets it at once and puts the last observation and info in
 ``info["final_obs"]`` / ``info["final_info"]`` (dense arrays, rows valid where
 ``info["_final_obs"]``). Terminated and truncated are always reported separately.
+
+Rendering follows gymnasium's vector convention (``SyncVectorEnv``): ``render_mode`` is one mode
+for all environments (``"rgb_array"`` or ``"ansi"``, as ``GridNavEnv``), and ``render()`` returns
+a tuple of frames, one per environment, each what ``GridNavEnv.render()`` would draw of that
+state but without the trail (the vector env keeps no history: an agent, its start and goal).
 """
 
 from __future__ import annotations
@@ -25,13 +30,15 @@ from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from gridbench.errors import GridbenchError
-from gridbench.rl.env import observation_space
+from gridbench.render import draw_episode, episode_text
+from gridbench.rl.env import RENDER_MODES, check_render_mode, observation_space
 from gridbench.rl.mdp import ACTION_NAMES, Episodes, Rewards, make_source
 from gridbench.rl.observations import (
     IMAGE_SIZE,
@@ -63,9 +70,17 @@ class GridNavVectorEnv(VectorEnv):
     and ``reached`` arrays (with gymnasium's ``_key`` masks). Observations are fresh arrays on
     every call. The action space is ``Discrete(4)``, or ``Discrete(8)`` for the 8-connected
     models, batched.
+
+    ``render_mode`` (None, ``"rgb_array"`` or ``"ansi"``): ``render()`` returns one frame per
+    environment, as a tuple (gymnasium's vector convention): ``GridNavEnv``'s picture of its
+    map, start, goal and agent, with no trail (the vector env keeps no history).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 4,
+    }
 
     def __init__(
         self,
@@ -86,8 +101,7 @@ class GridNavVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise GridbenchError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if render_mode is not None:
-            raise GridbenchError("GridNavVectorEnv does not render; watch a GridNavEnv instead")
+        self.render_mode = check_render_mode(render_mode)
         self.num_envs = int(num_envs)
         self.source, self.moves = make_source(source, max_steps, distribution, moves)
         self._action_names = ACTION_NAMES[self.moves]
@@ -127,6 +141,7 @@ class GridNavVectorEnv(VectorEnv):
         )
         self._planes = np.zeros((n, len(PLANES), cells), dtype=np.float32)
         self._autoreset = np.zeros(n, dtype=np.bool_)
+        self._starts = np.zeros(n, dtype=np.int64)  # for render(): where each episode began
 
     # -- gymnasium API --------------------------------------------------------------------------
 
@@ -199,6 +214,29 @@ class GridNavVectorEnv(VectorEnv):
         )
         return self._observe(), rewards, terminated, truncated, info
 
+    def render(self) -> tuple[np.ndarray, ...] | tuple[str, ...] | None:
+        """One frame per environment (a tuple): an RGB picture (uint8, H x W x 3) of its map,
+        start, goal and agent for ``render_mode="rgb_array"``, text for ``"ansi"`` (see
+        ``GridNavEnv.render``; no trail); None (with a warning) without a render mode."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "render() without a render mode; make the env with render_mode='rgb_array'"
+            )
+            return None
+        if self._episodes.queue is None:
+            raise GridbenchError("call reset() before render()")
+        draw = episode_text if self.render_mode == "ansi" else draw_episode
+        w, episodes = self.width, self._episodes
+        return tuple(
+            draw(
+                episodes.grids[i],
+                divmod(int(self._starts[i]), w),
+                divmod(int(episodes.goals[i]), w),
+                divmod(int(episodes.agents[i]), w),
+            )
+            for i in range(self.num_envs)
+        )
+
     # -- cell-resolution state, for learners ------------------------------------------------------
 
     def grid_observation(self) -> np.ndarray:
@@ -263,6 +301,7 @@ class GridNavVectorEnv(VectorEnv):
         batch = self._episodes.reset(which)
         if batch is not None:
             self._planes[which] = batch.planes
+            self._starts[which] = batch.starts
 
     def _observe(self, which: np.ndarray | None = None) -> np.ndarray:
         planes = self._planes if which is None else self._planes[which]
