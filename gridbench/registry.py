@@ -13,8 +13,16 @@ known only once the family is loaded. A family whose ``make`` takes a ``suite`` 
 the ``SuiteInfo`` (as a ``suite_aware`` factory is), so a member can raise ``NotApplicable``; a
 loaded family with a ``describe(member)`` method gives its members' descriptions (``gppc:*``:
 the entry's ``GetName()``), where other names' come from their docstrings. ``build`` makes a
-planner and says what identifies it: its distribution's version plus, for learners, the digest of
-the weights it declared.
+planner and says what identifies it (``identity``): its distribution's version, the digest of its
+source (``source_digest``: its module's file, or its package's Python where it lives in a package
+below the top level; read once per module per process) and, for learners, the digest of the
+weights it declared.
+
+A planner that cannot be had here is :class:`Unavailable`, not failed: its import raised (an
+``ImportError`` from its factory or family ``make`` too: a missing extra), or its name is
+refused. The reason of an ``ImportError`` names the extra of the planner's distribution that
+provides the missing module, from the distribution's metadata (``No module named 'torch' (pip
+install 'gridbench[learn]')``); a run leaves such a planner out, storing nothing for it.
 
 A name that could be taken for another (``gridbench.safe_text.name_problem``: invisible or
 format characters such as a zero-width space after ``astar``, compatibility look-alikes, or
@@ -56,10 +64,12 @@ The same discovery serves trainers (group ``gridbench.trainers``): ``trainer(nam
 from __future__ import annotations
 
 import ast
+import hashlib
 import importlib.util
 import inspect
 import math
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -68,7 +78,8 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
-from importlib.metadata import EntryPoint, entry_points
+from importlib.metadata import EntryPoint, entry_points, packages_distributions
+from pathlib import Path
 from typing import Any
 
 from gridbench.api import (
@@ -101,6 +112,18 @@ _SIGNALS = tuple(
 
 class PluginMisbehaved(RuntimeError):
     """Plugin code run in the driver ended, hung or changed the driver's state; says how."""
+
+
+class Unavailable(GridbenchError):
+    """A planner that cannot be had here: its import failed (an ``ImportError`` from the import
+    or the factory: a missing extra), or its name is refused. ``reason`` says why (with the
+    extra to install where one provides the missing module); the message is
+    ``planner 'x' is unavailable: <reason>``. A run leaves it out: no run, no results."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        super().__init__(f"planner {name!r} is unavailable: {reason}")
+        self.name = name
+        self.reason = reason
 
 
 class _ImportTimeout(BaseException):
@@ -299,16 +322,118 @@ class Built:
     planner: Planner
     declaration: Declaration = field(default_factory=Declaration)
     version: str = ""
+    #: The name it was built as (its source digest is read for :attr:`identity`).
+    name: str = ""
 
     @property
     def identity(self) -> dict[str, str]:
-        """Part of the run's key: the planner's version and its weights' digest."""
-        ident = {"version": self.declaration.version or self.version}
-        if self.declaration.weights:
-            ident["weights"] = self.declaration.weights
-        if self.declaration.search_reference:
-            ident["role"] = SEARCH_REFERENCE
-        return ident
+        """Part of the run's key (:func:`identity`): version, source digest, weights' digest."""
+        return identity(self.name, self.declaration, self.version)
+
+
+def identity(
+    name: str, declaration: Declaration | None = None, version: str | None = None
+) -> dict[str, str]:
+    """What identifies planner ``name``'s results besides suite, config and seed: its
+    distribution's version (or the declared one), the digest of its source
+    (:func:`source_digest`, where it has Python source), and the digest of the weights it
+    declared. Editing a planner's code, retraining it or releasing it makes a new run."""
+    declaration = declaration or Declaration()
+    if version is None:
+        version = version_of(name)
+    ident = {"version": declaration.version or version}
+    source = source_digest(name) if name else ""
+    if source:
+        ident["source"] = source
+    if declaration.weights:
+        ident["weights"] = declaration.weights
+    if declaration.search_reference:
+        ident["role"] = SEARCH_REFERENCE
+    return ident
+
+
+#: Files beyond its Python that are a module's source: module -> (folder beside it, suffixes).
+#: The GPPC bridge compiles its driver into every entry.
+_EXTRA_SOURCES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "gridbench.gppc": ("gppc_driver", (".cpp", ".h")),
+}
+
+
+def source_module(name: str) -> str:
+    """The module whose source is planner ``name``'s (see :func:`source_digest`): the one that
+    defines its entry point's target (once imported; else the entry point's module), "" for an
+    unknown name."""
+    ep = _entry_point_for(name)
+    if ep is None:
+        return ""
+    module = ep.module
+    target = _loaded.get(ep.name)
+    if target is not None and not isinstance(target, GridbenchError):
+        inner = target.factory if isinstance(target, SuiteAwareFactory) else target
+        defining = getattr(inner, "__module__", None)
+        if isinstance(defining, str) and defining.split(".")[0] == module.split(".")[0]:
+            module = defining
+    return module
+
+
+def source_digest(name: str) -> str:
+    """The first 16 hex digits of the SHA-256 of planner ``name``'s source files
+    (:func:`source_files` of :func:`source_module`), "" where it has none. Once per module per
+    process (``refresh`` forgets)."""
+    module = source_module(name)
+    return _module_digest(module) if module else ""
+
+
+@cache
+def _module_digest(module: str) -> str:
+    files = source_files(module)
+    if not files:
+        return ""
+    digest = hashlib.sha256()
+    for rel, path in files:
+        try:
+            data = path.read_bytes()
+        except OSError:
+            return ""  # a source that cannot be read: no digest rather than a wrong one
+        digest.update(f"{rel}\0{len(data)}\0".encode())
+        digest.update(data)
+    return digest.hexdigest()[:16]
+
+
+def source_files(module: str) -> list[tuple[str, Path]]:
+    """The source files of a planner defined in ``module``, as (relative path, file), sorted by
+    the relative path (``planners/astar.py``): the module's own file where it is a module of a
+    top-level package (``planners.astar``, ``gridbench.gppc``) or a top-level module; every
+    ``.py`` of its package where it is (or lives in) a package below the top level
+    (``planners.dqn.planner`` -> ``planners/dqn/``) or is a top-level package itself. Only
+    Python source (and, for ``gridbench.gppc``, its C++ driver). Nothing is imported beyond the
+    packages above ``module``."""
+    parts = module.split(".")
+    package = ".".join(parts[:2]) if len(parts) > 2 else module
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        return []
+    if spec is None:
+        return []
+    files: dict[str, Path] = {}
+    base = Path(*package.split("."))
+    if spec.submodule_search_locations:  # a package: all its Python
+        for location in spec.submodule_search_locations:
+            root = Path(location)
+            for path in root.rglob("*.py"):
+                if path.is_file():
+                    files.setdefault((base / path.relative_to(root)).as_posix(), path)
+    elif spec.origin and spec.origin.endswith(".py"):
+        origin = Path(spec.origin)
+        files[(base.parent / origin.name).as_posix()] = origin
+        extra = _EXTRA_SOURCES.get(package)
+        if extra is not None:
+            folder, suffixes = extra
+            for path in (origin.parent / folder).glob("*"):
+                if path.suffix in suffixes and path.is_file():
+                    files[(base.parent / folder / path.name).as_posix()] = path
+    return sorted(files.items())
 
 
 #: Refused names (``safe_text.name_problem``) by the revealed name they are listed under, with
@@ -360,7 +485,7 @@ def _refusal(name: str) -> GridbenchError | None:
     reason = _refused.get(name)
     if reason is None:
         return None
-    return GridbenchError(f"planner '{name}' is unavailable: {reason}")
+    return Unavailable(name, reason)
 
 
 @cache
@@ -397,15 +522,77 @@ def _load(name: str) -> Any:
                 ep.load, "importing it", importing=True, label=f"planner {name!r}"
             )
         except PluginMisbehaved as exc:
-            _loaded[name] = GridbenchError(f"planner {name!r} is unavailable: {exc}")
+            _loaded[name] = Unavailable(name, str(exc))
+        except ImportError as exc:  # a missing module: say which extra provides it
+            _loaded[name] = Unavailable(name, import_reason(exc, ep))
         except Exception as exc:  # any import failure makes the plugin unavailable, not fatal
-            _loaded[name] = GridbenchError(
-                f"planner {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
-            )
+            _loaded[name] = Unavailable(name, f"{type(exc).__name__}: {exc}".splitlines()[0])
     got = _loaded[name]
-    if isinstance(got, GridbenchError):
-        raise GridbenchError(str(got))
+    if isinstance(got, Unavailable):
+        raise Unavailable(got.name, got.reason)
     return got
+
+
+#: Planners whose factory raised ``ImportError`` in this process: name -> Unavailable.
+_unavailable: dict[str, Unavailable] = {}
+
+
+def import_reason(exc: ImportError, ep: EntryPoint | None = None) -> str:
+    """Why an import failed, in one line, with the extra of ``ep``'s distribution to install
+    where one provides the missing module: ``No module named 'torch' (pip install
+    'gridbench[learn]')``. A reason that already says what to install is kept as it is."""
+    text = (str(exc).strip() or type(exc).__name__).splitlines()[0]
+    missing = (exc.name or "").partition(".")[0]
+    if not missing or "pip install" in text or not _is_missing(missing):
+        return text
+    dist = ep.dist if ep is not None else None
+    extra = _extra_for(missing, dist) if dist is not None else None
+    if extra is None:
+        return text
+    return f"{text} (pip install '{_dist_name(dist)}[{extra}]')"
+
+
+def _is_missing(module: str) -> bool:
+    """Whether top-level ``module`` cannot be imported here (not installed, or blocked by a
+    ``None`` in ``sys.modules``)."""
+    if module in sys.modules:
+        return sys.modules[module] is None
+    try:
+        return importlib.util.find_spec(module) is None
+    except (ImportError, ValueError):
+        return True
+
+
+def _normal(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+_EXTRA_MARKER = re.compile(r"""\bextra\s*==\s*["']([^"']+)["']""")
+_REQUIREMENT_NAME = re.compile(r"\s*([A-Za-z0-9][A-Za-z0-9._-]*)")
+
+
+@cache
+def _providers() -> dict[str, list[str]]:
+    """``packages_distributions()``, read once per process (``refresh`` forgets)."""
+    try:
+        return dict(packages_distributions())
+    except Exception:  # unreadable metadata elsewhere: the module's own name still matches
+        return {}
+
+
+def _extra_for(module: str, dist: Any) -> str | None:
+    """The first extra of ``dist`` (its ``requires`` with an ``extra == "..."`` marker) whose
+    requirement provides top-level ``module``: the requirement's name is the module's (``-``,
+    ``_``, ``.`` and case aside) or a distribution that installs it
+    (``packages_distributions``); None where no extra does."""
+    wanted = {_normal(module)} | {_normal(d) for d in _providers().get(module, [])}
+    for requirement in dist.requires or []:
+        spec, _, marker = requirement.partition(";")
+        extra = _EXTRA_MARKER.search(marker)
+        named = _REQUIREMENT_NAME.match(spec)
+        if extra and named and _normal(named.group(1)) in wanted:
+            return extra.group(1)
+    return None
 
 
 def _family_members(prefix: str) -> list[str]:
@@ -452,9 +639,9 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
     if name in _entry_points() and not name.endswith(FAMILY_SUFFIX):
         target = _load(name)
         if isinstance(target, SuiteAwareFactory):
-            made = _guarded(lambda: target.factory(suite, **config), "its factory")
+            made = _factory(name, lambda: target.factory(suite, **config), "its factory")
         elif callable(target):
-            made = _guarded(lambda: target(**config), "its factory")
+            made = _factory(name, lambda: target(**config), "its factory")
         else:
             raise GridbenchError(
                 f"planner {name!r}: its entry point is a {type(target).__name__}, "
@@ -469,15 +656,26 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
             raise GridbenchError(f"planner family {prefix!r} is not a PlannerFamily")
         if name not in _family_members(prefix):
             raise _unknown(name)
-        made = _guarded(lambda: _make_member(family, member, config, suite), "its make()")
+        made = _factory(name, lambda: _make_member(family, member, config, suite), "its make()")
     version = version_of(name)
     if isinstance(made, Declared):
-        return Built(made.planner, made.declaration, version)
+        return Built(made.planner, made.declaration, version, name)
     if not isinstance(made, Planner):
         raise ConfigError(
             f"planner {name!r}: its factory returned a {type(made).__name__}, not a Planner"
         )
-    return Built(made, Declaration(), version)
+    return Built(made, Declaration(), version, name)
+
+
+def _factory(name: str, call: Callable[[], Any], who: str) -> Any:
+    """``call()``, a factory (or family ``make``) of ``name``, guarded; an ``ImportError`` it
+    raises (a missing extra) makes the planner :class:`Unavailable`, remembered for
+    :func:`check` in this process."""
+    try:
+        return _guarded(call, who)
+    except ImportError as exc:
+        _unavailable[name] = Unavailable(name, import_reason(exc, _entry_point_for(name)))
+        raise Unavailable(name, _unavailable[name].reason) from None
 
 
 def _make_member(
@@ -518,9 +716,81 @@ def check(name: str) -> PlannerInfo:
         if refused is not None:
             raise refused
         _load(ep.name)
+        if name in _unavailable:
+            raise _unavailable[name]
+        missing = _missing_extra(name)
+        if missing:
+            raise Unavailable(name, missing)
     except GridbenchError as exc:
         return PlannerInfo(name, description, False, str(exc), dist)
     return PlannerInfo(name, description, True, "", dist)
+
+
+def _missing_extra(name: str) -> str:
+    """Why planner ``name`` will not build here, read from its source without running it:
+    a module its source imports (anywhere, lazily too; not inside a ``try`` that catches the
+    ImportError, nor under ``TYPE_CHECKING``) that an extra of its distribution provides and
+    that is missing; "" where none is. So ``gridbench planners`` lists ``dqn`` unavailable
+    without torch although importing its entry point needs none (its factory raises then)."""
+    ep = _entry_point_for(name)
+    dist = ep.dist if ep is not None else None
+    if dist is None:
+        return ""
+    for module in _imported_modules(source_module(name)):
+        extra = _extra_for(module, dist) if _is_missing(module) else None
+        if extra is not None:
+            return f"No module named {module!r} (pip install '{_dist_name(dist)}[{extra}]')"
+    return ""
+
+
+def _dist_name(dist: Any) -> str:
+    return str(dist.metadata["Name"] or dist.name)
+
+
+_IMPORT_CATCHERS = {"ImportError", "ModuleNotFoundError", "Exception", "BaseException"}
+
+
+def _catches_import_error(node: ast.Try) -> bool:
+    for handler in node.handlers:
+        if handler.type is None:
+            return True
+        types = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
+        if any(isinstance(t, ast.Name) and t.id in _IMPORT_CATCHERS for t in types):
+            return True
+    return False
+
+
+@cache
+def _imported_modules(module: str) -> tuple[str, ...]:
+    """The top-level modules imported, unguarded, by the source files of ``module``
+    (:func:`source_files`), in the order first met."""
+    found: dict[str, None] = {}
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.Try | ast.TryStar) and _catches_import_error(node):
+            for child in [*node.handlers, *node.orelse, *node.finalbody]:
+                visit(child)  # the body's imports are guarded; the rest are not
+            return
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.dump(node.test):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                found.setdefault(alias.name.partition(".")[0], None)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            found.setdefault(node.module.partition(".")[0], None)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    for _, path in source_files(module):
+        if path.suffix != ".py":
+            continue
+        try:
+            visit(ast.parse(path.read_text(encoding="utf-8")))
+        except (OSError, SyntaxError, ValueError, RecursionError):
+            continue
+    return tuple(found)
 
 
 def _entry_point_for(name: str) -> EntryPoint | None:
@@ -585,8 +855,8 @@ def _source_docstring(module: str, attr: str) -> str:
 def resolve(spec: str) -> list[str]:
     """Turn a ``--planners`` value (``all`` or comma-separated names) into planner names.
 
-    ``all`` means every registered planner, including unavailable ones (they are recorded as
-    unavailable by the runner, not silently skipped)."""
+    ``all`` means every registered planner, including unavailable ones (``gridbench run``
+    leaves them out, saying which and why, and stores nothing for them)."""
     spec = spec.strip()
     if not spec:
         raise GridbenchError("--planners: empty list of planners")
@@ -639,5 +909,9 @@ def refresh() -> None:
     _entry_points.cache_clear()
     _trainer_points.cache_clear()
     _loaded.clear()
+    _unavailable.clear()
+    _module_digest.cache_clear()
+    _imported_modules.cache_clear()
+    _providers.cache_clear()
     _source_docstring.cache_clear()
     _refused.clear()

@@ -3,8 +3,10 @@
 Before any query, every planner is built once here in the driver (``registry.build``): a bad
 config stops the run with one line naming the suite, planner and key; a learner without weights
 for the suite (``api.Untrained``) has its queries recorded as ``untrained``, one that does not
-apply to it (``api.NotApplicable``) as ``not-applicable``; and what the planner
-declared (its identity, its training record) becomes part of the run. Then the queries go in
+apply to it (``api.NotApplicable``) as ``not-applicable``; one that is unavailable here
+(``registry.Unavailable``: an ``ImportError``, a missing extra) is left out, with nothing stored;
+and what identifies the planner (``registry.identity``: version, source digest, declared weights)
+and its training record become part of the run. Then the queries go in
 batches to an executor (``gridbench.execution``: isolated worker processes by default, Ray
 tasks, or this process), which times ``plan()`` only. Here, never in a planner, each returned
 path is validated and graded. Results are written to the store as each batch arrives, and
@@ -32,7 +34,7 @@ import os
 import platform
 import subprocess
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -190,24 +192,37 @@ def untrained_row(
     return row
 
 
+def git_commit(folder: str | os.PathLike[str]) -> str:
+    """The commit of the git checkout holding ``folder``, with ``-dirty`` appended where its
+    tracked files differ from it (``git status --porcelain``; untracked files aside): results
+    of uncommitted code do not claim a commit. "" outside a checkout (or without git)."""
+
+    def git(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["git", *args], capture_output=True, text=True, timeout=5, cwd=folder)
+
+    try:
+        head = git("rev-parse", "HEAD")
+        commit = head.stdout.strip() if head.returncode == 0 else ""
+        if not commit:
+            return ""
+        status = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    if status.returncode != 0 or status.stdout.strip():
+        return f"{commit}-dirty"  # changed (or unknown: not claimed clean)
+    return commit
+
+
 def provenance() -> dict[str, Any]:
-    """Package versions, git commit and machine, stored with every run."""
+    """Package versions, git commit (``-dirty`` with uncommitted changes: :func:`git_commit`)
+    and machine, stored with every run."""
     versions = {"python": platform.python_version()}
     for dist in ("gridbench", "numpy", "numba", "ompl", "torch", "gymnasium"):
         try:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             continue
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            cwd=os.path.dirname(os.path.abspath(__file__)),
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
+    commit = git_commit(os.path.dirname(os.path.abspath(__file__)))
     machine = {
         "node": platform.node(),
         "system": platform.system(),
@@ -237,6 +252,9 @@ class Prepared:
     built: Built | None = None
     untrained: str = ""
     error: str = ""
+    #: Why it cannot be had here (``registry.Unavailable``: a missing extra): left out of the
+    #: run, nothing stored.
+    unavailable: str = ""
     #: The status of its queries when ``untrained`` is set: ``untrained`` or ``not-applicable``.
     idle_status: str = "untrained"
 
@@ -256,6 +274,8 @@ def prepare(suite: Any, planners: Sequence[str], info: SuiteInfo | None = None) 
             prepared.idle_status = NOT_APPLICABLE
         except Untrained as exc:
             prepared.untrained = str(exc) or f"{name} has no weights for this suite"
+        except registry.Unavailable as exc:  # an ImportError: left out, not failed
+            prepared.unavailable = exc.reason
         except (ConfigError, GridbenchError) as exc:
             raise GridbenchError(
                 f"suite {suite.name} ({suite.path}): "
@@ -278,9 +298,7 @@ def run_key(suite: Any, p: Prepared) -> RunKey:
         planner_config=p.config,
         seed=suite.seed,
         scenarios=suite.count,
-        planner_identity=built.identity
-        if built is not None
-        else {"version": registry.version_of(p.planner)},
+        planner_identity=built.identity if built is not None else registry.identity(p.planner),
         train_steps=declaration.train_steps if declaration else None,
         train_time_s=declaration.train_time_s if declaration else None,
         weights_path=declaration.weights_path if declaration else "",
@@ -344,6 +362,7 @@ def run_suite(
     executor: str = "local",
     ray_address: str | None = None,
     rerun: bool = False,
+    on_unavailable: Callable[[str, str], None] | None = None,
 ) -> list[PlannerOutcome]:
     """Run ``planners`` on every scenario of ``suite``, storing results as they arrive.
 
@@ -353,9 +372,19 @@ def run_suite(
     Ray tasks (a cluster at ``ray_address``, or a local instance for this run), every planner's
     queries for a scenario in one task. Results come back here and only here are they stored.
     ``rerun`` plans every query again into a new run.
+
+    A planner that turns out unavailable when built (``registry.Unavailable``: an
+    ``ImportError``, a missing extra) is left out: no run is opened for it and no outcome
+    returned; ``on_unavailable(name, reason)`` is told (by default a ``skipping planner``
+    line on stderr), and once it is available the same command plans it.
     """
     info = suite_info(suite)
-    prepared = prepare(suite, planners, info)
+    prepared = []
+    for p in prepare(suite, planners, info):
+        if p.unavailable:
+            (on_unavailable or _say_unavailable)(p.planner, p.unavailable)
+        else:
+            prepared.append(p)
     scenarios = suite.scenarios()
     by_index = {s.index: s for s in scenarios}
     distinct = len({s.id for s in scenarios})
@@ -393,6 +422,12 @@ def run_suite(
         if pool is not None:
             pool.close()
     return outcomes
+
+
+def _say_unavailable(name: str, reason: str) -> None:
+    print(
+        printable(f"gridbench: skipping planner {name!r}: unavailable: {reason}"), file=sys.stderr
+    )
 
 
 def map_ids(scenarios: Sequence[Any]) -> dict[int, str]:

@@ -165,7 +165,9 @@ _NODE_SQL = {
 class RunKey:
     """What identifies a run (and what is stored with it).
 
-    ``planner_identity`` is ``{"version": ..., "weights": ...}`` (``registry.Built.identity``);
+    ``planner_identity`` is ``{"version": ..., "source": ..., "weights": ...}`` (the
+    distribution's version, the digests of the planner's source and weights:
+    ``registry.identity``);
     ``train_steps``, ``train_time_s`` and ``weights_path`` are a learner's training record,
     stored with the run but not part of its identity. ``moves`` is the suite's movement model,
     stored for the leaderboard; not part of the identity either (the suite hash covers it).
