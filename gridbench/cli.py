@@ -740,7 +740,9 @@ def cmd_planners() -> int:
     width = max(len(n) for n in names)
     for name in names:
         info = registry.check(name)
-        state = "available" if info.available else f"unavailable ({info.error})"
+        # "unavailable: No module named 'torch' (pip install 'gridbench[learn]')"
+        reason = info.error.partition(" is unavailable: ")[2] or info.error
+        state = "available" if info.available else f"unavailable: {reason}"
         print(printable(f"{name.ljust(width)}  {state}  {info.description}"))
     return 0
 
