@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench lint install clean leaderboard paper-table3
+.PHONY: run test bench lint typecheck install clean leaderboard paper-table3
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +55,10 @@ paper-table3: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check gridbench planners tests research
+
+# The type checker over gridbench/ (its settings: [tool.mypy] in pyproject.toml).
+typecheck: $(STAMP)
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV) build *.egg-info results.sqlite results.sqlite-wal results.sqlite-shm
