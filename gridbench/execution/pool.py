@@ -42,7 +42,7 @@ from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
-from typing import Any
+from multiprocessing.process import BaseProcess
 
 from gridbench.api import Budget
 from gridbench.execution.worker import (
@@ -91,7 +91,7 @@ class Limits:
         }
 
 
-def _context() -> mp.context.BaseContext:
+def _context() -> mp.context.ForkServerContext:
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(
         ["gridbench.execution.forkserver_init", "gridbench.execution.worker"]
@@ -181,9 +181,9 @@ def _serve(conn: Connection) -> None:
 
 @dataclass
 class _Worker:
-    process: Any
+    process: BaseProcess
     conn: Connection
-    batch: deque = field(default_factory=deque)
+    batch: deque[Query] = field(default_factory=deque)
     job: tuple | None = None
     ready: bool = False
     #: Inside ``prepare()`` (between ``_PREPARING`` and ``_PREPARED``).
@@ -195,7 +195,7 @@ class _Worker:
         return bool(self.batch)
 
 
-def _rss_mb(pid: int) -> float:
+def _rss_mb(pid: int | None) -> float:
     try:
         with open(f"/proc/{pid}/statm", encoding="ascii") as fh:
             pages = int(fh.read().split()[1])
@@ -204,7 +204,7 @@ def _rss_mb(pid: int) -> float:
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def _death(process: Any) -> str:
+def _death(process: BaseProcess) -> str:
     process.join(timeout=1.0)
     code = process.exitcode
     if code is None:
@@ -248,7 +248,7 @@ class WorkerPool:
     def __enter__(self) -> WorkerPool:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def _spawn(self) -> _Worker:
@@ -287,7 +287,7 @@ class WorkerPool:
     ) -> Iterator[list[RawResult]]:
         """Plan every query; yields lists of RawResult as they arrive (completion order)."""
         budget = job.budget
-        todo: deque = deque(
+        todo: deque[list[Query]] = deque(
             list(queries[i : i + batch_size]) for i in range(0, len(queries), batch_size)
         )
         while len(self._workers) < self.size:
@@ -311,7 +311,7 @@ class WorkerPool:
                         self._spawn()
             busy = [w for w in self._workers if w.busy]
             ready_conns = wait([w.conn for w in busy], timeout=POLL_S) if busy else []
-            arrived: list[Any] = []
+            arrived: list[RawResult] = []
             for worker in busy:
                 if worker.conn in ready_conns:
                     try:
@@ -372,14 +372,14 @@ class WorkerPool:
     def _fail(
         self,
         worker: _Worker,
-        todo: deque,
+        todo: deque[list[Query]],
         status: str,
         reason: str,
         elapsed: float | None = None,
         kill: bool = False,
-        limit: dict[str, Any] | None = None,
+        limit: dict[str, float] | None = None,
         whole_map: bool = False,
-    ) -> list[Any]:
+    ) -> list[RawResult]:
         """Record the query ``worker`` was running as failed, requeue the rest, replace it.
         ``limit`` names the limit that stopped it, with its value (``{"memory_mb": 1.0}``):
         kept in the result's ``info`` under ``LIMIT_KEY``, so that a rerun under another

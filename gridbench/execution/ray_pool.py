@@ -50,11 +50,15 @@ import time
 from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 from gridbench.errors import GridbenchError
 from gridbench.execution.pool import Limits, Work, WorkerPool
 from gridbench.execution.worker import PlanJob, Query, RawResult, plan_batch
+
+if TYPE_CHECKING:
+    from ray import ObjectRef
 
 #: How to get Ray, said wherever it is missing.
 INSTALL_HINT = "pip install 'gridbench[ray]'"
@@ -70,7 +74,7 @@ POLL_S = 0.5
 IN_FLIGHT = 4
 
 
-def import_ray() -> Any:
+def import_ray() -> ModuleType:
     """``ray``, or a one-line error that says how to install it."""
     try:
         import ray
@@ -152,7 +156,13 @@ def start_ray(address: str | None, cpus: int | None = None) -> bool:
 
 
 # In a Ray worker process: its one isolated planner process, reused by every task it runs.
-_INNER: dict[str, Any] = {}
+@dataclass
+class _Inner:
+    pool: WorkerPool | None = None
+    limits: Limits | None = None
+
+
+_INNER = _Inner()
 
 #: What a task plans: per job, the job and its queries for the task's scenarios.
 Parts = Sequence[tuple[PlanJob, Sequence[Query]]]
@@ -161,15 +171,15 @@ Parts = Sequence[tuple[PlanJob, Sequence[Query]]]
 def plan_task(parts: Parts, limits: Limits) -> list[list[RawResult]]:
     """The body of one Ray task: plan each part's queries under ``limits``, one part (planner)
     after another in this Ray worker's isolated process; one list of RawResult per part."""
-    pool = _INNER.get("pool")
-    if pool is None or _INNER.get("limits") != limits:
+    pool = _INNER.pool
+    if pool is None or _INNER.limits != limits:
         if pool is not None:
             pool.close()
-        pool = _INNER["pool"] = WorkerPool(1, limits)
-        _INNER["limits"] = limits
+        pool = _INNER.pool = WorkerPool(1, limits)
+        _INNER.limits = limits
     out = []
     for job, queries in parts:
-        results: list[Any] = []
+        results: list[RawResult] = []
         for raws in pool.run(job, queries, len(queries)):
             results.extend(raws)
         out.append(results)
@@ -186,7 +196,7 @@ def plan_batch_task(parts: Parts) -> list[list[RawResult]]:
 class _Batch:
     """One task's work: ``(job index, queries)`` per job, all for the same scenarios."""
 
-    parts: list[tuple[int, list[Any]]]
+    parts: list[tuple[int, list[Query]]]
     attempts: int = 0
     since: float = 0.0
     failures: list[str] = field(default_factory=list)
@@ -197,19 +207,19 @@ def scenario_batches(work: Work, batch_size: int) -> list[_Batch]:
     same batch), each of about ``batch_size`` queries (at least one scenario), map by map (a
     map's scenarios together, so a Ray worker prepares each map once: the runner's order), in
     scenario order within a map."""
-    by_scenario: dict[int, list[tuple[int, Any]]] = {}
+    by_scenario: dict[int, list[tuple[int, Query]]] = {}
     map_order: dict[str, int] = {}
-    for k, (_, queries) in enumerate(work):
-        for q in queries:
+    for k, (_, job_queries) in enumerate(work):
+        for q in job_queries:
             by_scenario.setdefault(q.index, []).append((k, q))
     for index in sorted(by_scenario):
         map_order.setdefault(by_scenario[index][0][1].map_id, index)
 
-    def order(item: tuple[int, list[tuple[int, Any]]]) -> tuple[int, int]:
+    def order(item: tuple[int, list[tuple[int, Query]]]) -> tuple[int, int]:
         return map_order[item[1][0][1].map_id], item[0]
 
     batches: list[_Batch] = []
-    current: dict[int, list[Any]] = {}
+    current: dict[int, list[Query]] = {}
     size = 0
     for _, queries in sorted(by_scenario.items(), key=order):
         if current and size + len(queries) > batch_size:
@@ -249,12 +259,12 @@ class RayPool:
         self._task = ray.remote(num_cpus=1, max_retries=0)(
             plan_task if isolate else plan_batch_task
         )
-        self._inflight: dict[Any, _Batch] = {}
+        self._inflight: dict[ObjectRef[list[list[RawResult]]], _Batch] = {}
 
     def __enter__(self) -> RayPool:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:
@@ -306,7 +316,7 @@ class RayPool:
                     parts = [(jobs[k], queries) for k, queries in batch.parts]
                     self._inflight[self._task.remote(parts, *rest)] = batch
                 ready, _ = ray.wait(list(self._inflight), num_returns=1, timeout=POLL_S)
-                arrived: list[tuple[int, list[Any]]] = []
+                arrived: list[tuple[int, list[RawResult]]] = []
                 for ref in ready:
                     batch = self._inflight.pop(ref)
                     try:
@@ -338,7 +348,7 @@ class RayPool:
         reason: str,
         todo: deque[_Batch] | None = None,
         retry: bool = True,
-    ) -> list[tuple[int, list[Any]]]:
+    ) -> list[tuple[int, list[RawResult]]]:
         """Requeue ``batch`` if it may be retried (returns nothing), else its failed results,
         per job. A batch of several jobs that failed on every attempt is split instead, each
         job's part planned once more alone: a planner that takes its Ray worker down then loses

@@ -17,17 +17,20 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from gridbench.errors import GridbenchError
 
+#: What a task's function returns.
+T = TypeVar("T")
+
 
 @dataclass
-class TaskOutcome:
+class TaskOutcome(Generic[T]):
     """What one task did: its value, or why it failed (``error``)."""
 
     index: int
-    value: Any = None
+    value: T | None = None
     error: str = ""
     wall_s: float = 0.0
 
@@ -36,7 +39,7 @@ class TaskOutcome:
         return not self.error
 
 
-def call(index: int, fn: Callable[..., Any], kwargs: dict[str, Any]) -> TaskOutcome:
+def call(index: int, fn: Callable[..., T], kwargs: dict[str, Any]) -> TaskOutcome[T]:
     """Run ``fn(**kwargs)`` here; never raises for the task's own failures."""
     start = time.perf_counter()
     try:
@@ -50,8 +53,8 @@ def call(index: int, fn: Callable[..., Any], kwargs: dict[str, Any]) -> TaskOutc
 
 
 def _local(
-    fn: Callable[..., Any], items: Sequence[dict[str, Any]], workers: int
-) -> Iterator[TaskOutcome]:
+    fn: Callable[..., T], items: Sequence[dict[str, Any]], workers: int
+) -> Iterator[TaskOutcome[T]]:
     if workers <= 1 or len(items) == 1:
         for i, kwargs in enumerate(items):
             yield call(i, fn, kwargs)
@@ -71,8 +74,8 @@ def _local(
 
 
 def _ray(
-    fn: Callable[..., Any], items: Sequence[dict[str, Any]], cpus: int, address: str | None
-) -> Iterator[TaskOutcome]:
+    fn: Callable[..., T], items: Sequence[dict[str, Any]], cpus: int, address: str | None
+) -> Iterator[TaskOutcome[T]]:
     from gridbench.execution.ray_pool import import_ray, ray_error, start_ray
 
     ray = import_ray()
@@ -99,13 +102,13 @@ def _ray(
 
 
 def run_tasks(
-    fn: Callable[..., Any],
+    fn: Callable[..., T],
     items: Sequence[dict[str, Any]],
     executor: str = "local",
     workers: int = 1,
     cpus: int = 1,
     address: str | None = None,
-) -> Iterator[TaskOutcome]:
+) -> Iterator[TaskOutcome[T]]:
     """``fn(**kwargs)`` for each ``kwargs`` in ``items``, ``workers`` at a time locally or as
     Ray tasks of ``cpus`` CPUs; yields outcomes as they finish."""
     if executor == "ray":

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from gridbench import registry
-from gridbench.api import Budget, PlanResult, Problem, SuiteInfo
+from gridbench.api import Budget, Cell, Planner, PlanResult, Problem, SuiteInfo
 from gridbench.api import prepare as api_prepare
 from gridbench.safe_text import install_warning_filter
 
@@ -70,7 +70,9 @@ class RawResult:
 
     index: int
     scenario_id: str
-    path: Any = None
+    #: The planner's path as cells (:func:`_cells`), a description of what it returned instead
+    #: (graded ``invalid-path`` by the driver), or None: no path.
+    path: list[Cell] | str | None = None
     time_s: float | None = None
     expansions: int = 0
     samples: int = 0
@@ -169,10 +171,10 @@ def query_rng(seed: int, planner: str, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(index,)))
 
 
-_PLANNERS: dict[str, Any] = {}
+_PLANNERS: dict[str, Planner] = {}
 
 
-def build_planner(job: PlanJob) -> Any:
+def build_planner(job: PlanJob) -> Planner:
     """One planner instance per (name, config, suite) per process, made on first use."""
     key = json.dumps(
         [
@@ -232,7 +234,7 @@ def _count(value: Any, name: str) -> int:
     raise _Unfit("error", f"PlanResult.{name} must be a count in [0, 2**63), got {text}")
 
 
-def _cells(path: Any, cap: int, max_steps: int | None) -> list[tuple[int, int]] | str:
+def _cells(path: Any, cap: int, max_steps: int | None) -> list[Cell] | str:
     """The path as (row, col) tuples of Python ints, or a description of it (a string, which
     the driver grades ``invalid-path``) where a cell is not a pair of integers: floats and
     strings are never rounded or parsed. A path over ``cap`` cells is not passed on."""
@@ -352,7 +354,7 @@ class PreparedMaps:
         self._last: dict[int, tuple[str, np.ndarray, str, str]] = {}
         self._pending: dict[int, dict[str, Any]] = {}
 
-    def needs(self, planner: Any, q: Query) -> bool:
+    def needs(self, planner: Planner, q: Query) -> bool:
         """Whether ``planner`` has a ``prepare()`` and ``q``'s map is not the one it prepared
         last in this process."""
         if getattr(type(planner), "prepare", None) is None:
@@ -360,7 +362,7 @@ class PreparedMaps:
         last = self._last.get(id(planner))
         return last is None or last[0] != (q.map_id or q.scenario_id)
 
-    def prepare(self, planner: Any, q: Query, moves: str, budget: Budget) -> None:
+    def prepare(self, planner: Planner, q: Query, moves: str, budget: Budget) -> None:
         """Prepare ``q``'s map (:func:`prepare_map`); its record goes with the next result."""
         key = q.map_id or q.scenario_id
         record = prepare_map(planner, q.grid, moves, budget)
@@ -369,7 +371,7 @@ class PreparedMaps:
         self._pending[id(planner)] = record
 
     def grid_for(
-        self, planner: Any, q: Query, moves: str, budget: Budget
+        self, planner: Planner, q: Query, moves: str, budget: Budget
     ) -> tuple[np.ndarray, dict[str, Any] | None, tuple[str, str] | None]:
         """The grid to plan ``q`` on (its map as prepared, which is done here if it was not),
         what preparing it cost (None where that was told before) and, where the preparation
@@ -383,7 +385,7 @@ class PreparedMaps:
         return grid, record, (status, reason) if status else None
 
 
-def prepare_map(planner: Any, grid: np.ndarray, moves: str, budget: Budget) -> dict[str, Any]:
+def prepare_map(planner: Planner, grid: np.ndarray, moves: str, budget: Budget) -> dict[str, Any]:
     """Run and time ``planner.prepare(grid, moves)`` (``gridbench.api.prepare``), measuring the
     process's peak memory growth during it; whatever the planner does, return its record:
     ``prepare_s``, ``index_bytes`` (what it returned), ``peak_bytes`` (None where the system
@@ -422,7 +424,7 @@ def prepare_map(planner: Any, grid: np.ndarray, moves: str, budget: Budget) -> d
 _DRIVER_TIMED_MODULE = "gridbench.gppc"
 
 
-def _timed_by_driver(planner: Any) -> bool:
+def _timed_by_driver(planner: Planner) -> bool:
     cls = type(planner)
     return cls.__module__ == _DRIVER_TIMED_MODULE and getattr(cls, "TIMED_BY_DRIVER", False)
 
@@ -439,7 +441,7 @@ def _driver_time(info: dict[str, Any], elapsed: float) -> float:
 
 
 def plan_one(
-    planner: Any,
+    planner: Planner,
     name: str,
     q: Query,
     budget: Budget,
@@ -477,9 +479,9 @@ def plan_one(
         info = _json_safe(res.info)
         if _timed_by_driver(planner):
             elapsed = _driver_time(info, elapsed)
-        path = res.path
-        if path is not None:
-            path = _cells(path, path_cap(problem.shape, budget), budget.max_steps)
+        path = None
+        if res.path is not None:
+            path = _cells(res.path, path_cap(problem.shape, budget), budget.max_steps)
         return RawResult(
             q.index,
             q.scenario_id,
@@ -524,7 +526,7 @@ def plan_batch(job: PlanJob, queries: Sequence[Query]) -> list[RawResult]:
 MAPS = PreparedMaps()
 
 
-def plan_prepared(planner: Any, job: PlanJob, q: Query, node: dict[str, Any]) -> RawResult:
+def plan_prepared(planner: Planner, job: PlanJob, q: Query, node: dict[str, Any]) -> RawResult:
     """``q`` planned after its map's ``prepare()`` (done here when this process has not
     prepared that map last): the result carries the preparation's record where there was
     one, and a failed preparation is the query's failure, with its reason."""
