@@ -65,12 +65,15 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.moves import path_cost
 from gridbench.safe_text import printable
 from gridbench.store import Store
+
+if TYPE_CHECKING:
+    from gridbench.suite import Suite
 
 #: The formats ``gridbench export`` writes.
 FORMATS: tuple[str, ...] = ("ompl",)
@@ -262,7 +265,8 @@ def ompl_logs(runs: Sequence[dict[str, Any]], results: Iterable[dict[str, Any]])
         groups.setdefault((str(run["suite"]), str(run["suite_hash"])), []).append(run)
     statuses = list(STATUSES)
     statuses += sorted({r["status"] for rows in by_run.values() for r in rows} - set(STATUSES))
-    logs, names = [], set()
+    logs: list[Log] = []
+    names: set[str] = set()
     for (suite, suite_hash), group in groups.items():
         name = _file_name(suite, suite_hash, names)
         text, found = _experiment(group, by_run, statuses)
@@ -333,7 +337,7 @@ def _experiment(
     return "\n".join(lines) + "\n", suite is not None
 
 
-def _suite_of(run: dict[str, Any], moves: str) -> Any:
+def _suite_of(run: dict[str, Any], moves: str) -> Suite | None:
     """The suite the run was made from, if its file is still at the stored path and gives the
     stored hash (same seed and movement model); else None."""
     from gridbench.suite import load_suite
@@ -347,7 +351,9 @@ def _suite_of(run: dict[str, Any], moves: str) -> Any:
         return None
 
 
-def _experiment_properties(run: dict[str, Any], moves: str, suite: Any) -> list[tuple]:
+def _experiment_properties(
+    run: dict[str, Any], moves: str, suite: Suite | None
+) -> list[tuple[str, str, int | str]]:
     """``(name, SQL type, value)`` of the experiment: names are column names, so words of
     letters, digits and underscores; None values are left out (the parser needs a value)."""
     props: list[tuple[str, Any]] = [
@@ -371,7 +377,7 @@ def _experiment_properties(run: dict[str, Any], moves: str, suite: Any) -> list[
             ("max_steps", suite.budget.max_steps),
             ("train_episodes", suite.budget.train_episodes),
         ]
-    out = []
+    out: list[tuple[str, str, int | str]] = []
     for name, value in props:
         if value is None:
             continue
@@ -388,7 +394,9 @@ def _experiment_properties(run: dict[str, Any], moves: str, suite: Any) -> list[
     return out
 
 
-def _setup(group: list[dict[str, Any]], by_run: dict[int, list], suite: Any) -> list[str]:
+def _setup(
+    group: list[dict[str, Any]], by_run: dict[int, list[dict[str, Any]]], suite: Suite | None
+) -> list[str]:
     """The experiment's setup text: where the results come from, one line per run."""
     first = group[0]
     found = "found" if suite is not None else "not found or changed: map parameters left out"
@@ -476,23 +484,23 @@ def _solution_length(row: dict[str, Any], moves: str) -> float | None:
         return None  # a stored path that is not a list of cells: no length
 
 
-def _real(value: Any) -> str:
+def _real(value: float | None) -> str:
     """A REAL value: 17 significant digits (exact through SQLite), empty for None (NULL)."""
     if value is None:
         return ""
-    value = float(value)
-    return "nan" if math.isnan(value) else f"{value:.17g}"
+    number = float(value)
+    return "nan" if math.isnan(number) else f"{number:.17g}"
 
 
-def _int(value: Any) -> str:
+def _int(value: int | None) -> str:
     return "" if value is None else str(int(value))
 
 
-def _setting(value: Any) -> str:
+def _setting(value: object) -> str:
     return _line(value if isinstance(value, str) else json.dumps(value, sort_keys=True))
 
 
-def _json(text: Any) -> dict[str, Any]:
+def _json(text: object) -> dict[str, Any]:
     if isinstance(text, dict):
         return text
     try:
@@ -502,18 +510,18 @@ def _json(text: Any) -> dict[str, Any]:
     return value if isinstance(value, dict) else {}
 
 
-def _line(text: Any) -> str:
+def _line(text: object) -> str:
     """``text`` on one line, without the ``"; "`` that separates a run's values: runs of
     white space (line breaks included) one space, other controls (ESC) visible escapes."""
     return printable(re.sub(r"\s+", " ", str(text))).replace("; ", ";").strip()
 
 
-def _name(text: Any) -> str:
+def _name(text: object) -> str:
     """A name on one line: its controls (newlines included) visible escapes."""
     return printable(text).replace("; ", ";")
 
 
-def _word(text: Any) -> str:
+def _word(text: object) -> str:
     """``text`` as one word: the parser keeps only the last word of a name; controls are
     visible escapes."""
     return re.sub(r"\s+", "_", printable(str(text).strip())) or "unknown"

@@ -453,7 +453,10 @@ def compare_pairs(
         both = present[:, i] & present[:, j]
         succ, acc, log_ratio = est[3 * k : 3 * k + 3]
         ratio = Estimate(
-            *(math.exp(x) for x in (log_ratio.value, log_ratio.low, log_ratio.high)), log_ratio.n
+            math.exp(log_ratio.value),
+            math.exp(log_ratio.low),
+            math.exp(log_ratio.high),
+            log_ratio.n,
         )
         out.append(Paired(succ, acc, log_ratio, ratio, mcnemar(success[both, i], success[both, j])))
     return out
