@@ -750,7 +750,7 @@ def _dist_name(dist: Any) -> str:
 _IMPORT_CATCHERS = {"ImportError", "ModuleNotFoundError", "Exception", "BaseException"}
 
 
-def _catches_import_error(node: ast.Try) -> bool:
+def _catches_import_error(node: ast.Try | ast.TryStar) -> bool:
     for handler in node.handlers:
         if handler.type is None:
             return True
