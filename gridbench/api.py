@@ -15,7 +15,8 @@ What a plugin registers under the ``gridbench.planners`` entry-point group is on
 A factory that has no weights for the suite raises :class:`Untrained`; one whose planner does not
 apply to the suite (its movement model) raises :class:`NotApplicable`; one whose ``config`` is
 wrong raises :class:`ConfigError` (:func:`parse_config` does both the checking and the message).
-Trainers are registered under ``gridbench.trainers`` (see :class:`Trainer`).
+Trainers are registered under ``gridbench.trainers`` (see :class:`Trainer`); each is handed a
+:class:`TrainingSpec` of the suite it trains for.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol, TypeVar, runtime_checkable
+from typing import Any, NamedTuple, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -81,7 +82,7 @@ class Problem:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.grid.shape  # type: ignore[return-value]
+        return self.grid.shape
 
 
 @dataclass(frozen=True)
@@ -274,19 +275,165 @@ class PlannerFamily(Protocol):
         ...
 
 
+class ScenarioArrays(NamedTuple):
+    """Scenarios as arrays: ``grids`` (N, H, W) bool (True = blocked), ``starts`` and ``goals``
+    (N,) int64 flat cells (``row * W + col``), ``optimal`` (N,) each one's optimal cost under
+    the suite's movement model (int64 steps for ``"4"``)."""
+
+    grids: np.ndarray
+    starts: np.ndarray
+    goals: np.ndarray
+    optimal: np.ndarray
+
+
+@runtime_checkable
+class ScenarioSampler(Protocol):
+    """Training scenarios from the map distribution of a suite with a map generator
+    (:attr:`TrainingSpec.sampler`): the maps and queries a trainer learns from.
+
+    ``draw(count, rng)`` returns ``count`` fresh scenarios as a batch with the fields of
+    :class:`ScenarioArrays` (``gridbench.scenarios.ScenarioBatch``; maps that have no query
+    within the suite's distance limits are replaced by new ones). Drawn with the generators of
+    ``gridbench.training.generators``, they come from other random streams than the suite's
+    evaluation scenarios (scenario ``i`` of a suite is drawn from ``SeedSequence(suite seed,
+    spawn_key=(i,))``; the training streams have spawn keys of two entries), for every training
+    seed, the suite's own included. (Both draw from the same distribution: on a distribution of
+    few maps, such as empty ones, the same query can come up in both by chance.)
+
+    ``height``, ``width`` are the maps' size, ``max_steps`` the suite's step limit and ``moves``
+    its movement model. ``scenarios(count, seed)`` draws ``count`` scenarios as a suite of this
+    distribution with ``seed`` draws them (:meth:`TrainingSpec.evaluation_scenarios` gives the
+    suite's own).
+    """
+
+    height: int
+    width: int
+    max_steps: int
+    moves: str
+
+    def draw(self, count: int, rng: np.random.Generator) -> Any: ...
+
+    def scenarios(self, count: int, seed: int) -> ScenarioArrays: ...
+
+
+@runtime_checkable
+class PlanningDataset(Protocol):
+    """The data of a planning-dataset suite (``map.source: planning-dataset``, a GPPN / Neural
+    A* ``.npz``) for training (:attr:`TrainingSpec.dataset`); reading it is left until asked.
+
+    ``name`` is the file's name, ``split`` the split the suite evaluates on. A split read here is
+    an object with ``grids`` (N, H, W) bool, ``goals`` (N, 2), ``distances`` (N, H, W) float64
+    (``inf`` where blocked or unreachable) and ``goal(i) -> (row, col)``
+    (``gridbench.maps.planning_dataset.PlanningSplit``).
+
+    - ``training_split()``: the ``train`` split, to learn from; refused (``GridbenchError``)
+      when the suite evaluates on it, so that training never sees the evaluation maps.
+    - ``training_directions()``: its optimal-direction maps, (N, H, W) int8 indices into
+      ``direction_moves`` (-1 where none).
+    - ``scenarios(split, seed, per_map)``: ``per_map`` queries on every map of ``split`` drawn
+      as a suite of that split with ``seed`` and ``per_map`` times as many scenarios as maps
+      draws them (``gridbench.scenarios.Scenario`` objects, in the suite's order).
+    - ``draw_start(distances, goal, rng)``: a start for ``goal`` drawn as a suite draws them
+      (the papers' distance bands), None where no cell but the goal reaches it.
+    """
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def split(self) -> str: ...
+
+    @property
+    def direction_moves(self) -> tuple[Cell, ...]: ...
+
+    def training_split(self) -> Any: ...
+
+    def training_directions(self) -> np.ndarray: ...
+
+    def scenarios(self, split: str, seed: int, per_map: int) -> list[Any]: ...
+
+    def draw_start(
+        self, distances: np.ndarray, goal: Cell, rng: np.random.Generator
+    ) -> Cell | None: ...
+
+
+@dataclass(frozen=True)
+class TrainingSpec:
+    """What a :class:`Trainer` is told about the suite it trains for (``gridbench.training.
+    spec_for`` makes it from a suite; ``gridbench train`` hands it over). Nothing in it reads a
+    map file until asked.
+
+    - ``name``: the suite's name; ``ref``: how the suite is named on the command line (a shipped
+      suite's name, or its file's path), for messages; ``path``: its file.
+    - ``distribution``: ``Suite.distribution()``, what weights trained here must match (map
+      distribution and step limit; ``generator`` is None for maps read from files), and
+      ``distribution_digest`` its digest (``gridbench.training.distribution_digest``).
+    - ``moves``: the movement model; ``budget``: the suite's :class:`Budget`.
+    - ``seed``, ``count``: how the suite draws its evaluation scenarios (``count`` is None for
+      ``.scen`` suites, whose scenarios are those the files hold).
+    - ``maps``: the kind of map source (``"generator"``, ``"movingai"``, ``"images"``,
+      ``"ros"``, ``"planning-dataset"``); ``height``, ``width`` the size of generated maps
+      (None for maps from files).
+    - ``sampler``: the training scenarios of a suite with a map generator
+      (:class:`ScenarioSampler`), else None; :meth:`training_sampler` says why there is none.
+    - ``dataset``: a planning-dataset suite's data (:class:`PlanningDataset`), else None.
+
+    :meth:`suite_hash` is the suite's hash (for a trainer's records; it reads map files);
+    :meth:`evaluation_scenarios` the suite's own first scenarios, to watch a training by (never
+    to train on).
+    """
+
+    name: str
+    ref: str
+    path: str
+    distribution: Mapping[str, Any]
+    distribution_digest: str
+    moves: str
+    budget: Budget
+    seed: int
+    count: int | None
+    maps: str
+    height: int | None = None
+    width: int | None = None
+    sampler: ScenarioSampler | None = None
+    dataset: PlanningDataset | None = None
+    #: Why ``sampler`` is None (one line), for :meth:`training_sampler`.
+    no_sampler: str = ""
+    #: Computes :meth:`suite_hash` (a callable, so that making a spec reads no file).
+    hash_of: Callable[[], str] | None = field(default=None, repr=False, compare=False)
+
+    def training_sampler(self) -> ScenarioSampler:
+        """``sampler``, or a ``GridbenchError`` saying why the suite has none."""
+        if self.sampler is None:
+            raise GridbenchError(self.no_sampler or f"{self.path}: no map distribution to train on")
+        return self.sampler
+
+    def evaluation_scenarios(self, count: int) -> ScenarioArrays:
+        """The first ``count`` of the suite's own evaluation scenarios (at most ``count``), to
+        report a training's progress on: a trainer must not learn from them."""
+        limit = count if self.count is None else min(count, self.count)
+        return self.training_sampler().scenarios(limit, self.seed)
+
+    def suite_hash(self) -> str:
+        """The suite's hash (``Suite.hash``; a suite of map files reads them for it)."""
+        return self.hash_of() if self.hash_of is not None else ""
+
+
 @runtime_checkable
 class Trainer(Protocol):
     """What ``gridbench train NAME`` resolves NAME to (entry-point group ``gridbench.trainers``).
 
-    ``train`` trains on the suite's map distribution and returns a one-line summary; it writes
+    ``train`` trains for the suite described by ``spec`` (:class:`TrainingSpec`: its map
+    distribution, the training scenarios or dataset) and returns a one-line summary; it writes
     its weights where the matching planner's factory will find them (or to ``out``), resumes
     from its own saved state unless ``restart``, and raises :class:`ConfigError` for a bad
-    setting in ``settings`` (``--set FIELD=VALUE``, values as strings).
+    setting in ``settings`` (``--set FIELD=VALUE``, values as strings). ``gridbench.training``
+    holds what every trainer shares (settings, resumable state, curves, Ctrl-C, progress).
     """
 
     def train(
         self,
-        suite: Any,
+        spec: TrainingSpec,
         *,
         seed: int = 0,
         steps: int | None = None,

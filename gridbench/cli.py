@@ -1040,6 +1040,7 @@ def _with_checkpoints(suite, values: Sequence[str]):
 def cmd_train(args: argparse.Namespace) -> int:
     from gridbench import registry
     from gridbench.suite import load_suite
+    from gridbench.training import spec_for
 
     if args.list:
         for name in registry.trainer_names():
@@ -1070,7 +1071,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
     if len(names) * len(seeds) == 1 and args.executor == "local":
         line = trainers[names[0]].train(
-            suite,
+            spec_for(suite),
             seed=seeds[0],
             steps=args.steps,
             settings=settings,
@@ -1162,6 +1163,7 @@ def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) 
             "steps": args.steps,
             "settings": settings,
             "restart": args.restart,
+            "maps_dirs": [str(d) for d in args.maps_dir or ()],
         }
         for name, seed in jobs
     ]

@@ -14,6 +14,7 @@ from gridbench import registry  # noqa: E402
 from gridbench.api import Budget, ConfigError, Problem, SuiteInfo  # noqa: E402
 from gridbench.errors import GridbenchError  # noqa: E402
 from gridbench.suite import load_suite  # noqa: E402
+from gridbench.training import spec_for  # noqa: E402
 from planners.dqn import checkpoint  # noqa: E402
 from planners.dqn.config import config_from  # noqa: E402
 from planners.dqn.networks import ENetwork, q_input, q_network  # noqa: E402
@@ -64,9 +65,10 @@ def test_each_model_learns_on_5x5(model, tmp_path):
     neither and pn-dqn both, so these two learn through every part (p-dqn and n-dqn, one switch
     each, are trained in the other tests here and shipped with their figures)."""
     suite = load_suite(SUITE_5)
+    spec = spec_for(suite)
     cfg = config_from(model, {**SMOKE, "total_steps": 6000})
     height, width = suite.height, suite.width
-    eval_set = _eval_scenarios(suite, cfg.eval_count)
+    eval_set = _eval_scenarios(spec, cfg.eval_count)
     torch.manual_seed(0)
     untrained = evaluate(
         q_network(cfg.network, "grid", height, width).eval(),
@@ -75,7 +77,7 @@ def test_each_model_learns_on_5x5(model, tmp_path):
         eval_set,
         15,
     )
-    result = train(cfg, suite, out=tmp_path / f"{model}.pt", progress=False)
+    result = train(cfg, spec, out=tmp_path / f"{model}.pt", progress=False)
     trained = result.metrics
     # On 300 held-out scenarios, +0.1 from an untrained ~0.08 is many standard errors.
     assert trained["eval_success"] >= max(untrained["success"] + 0.1, 2 * untrained["success"]), (
@@ -87,8 +89,9 @@ def test_each_model_learns_on_5x5(model, tmp_path):
 
 def test_checkpoint_records_what_it_was_trained_on(tmp_path):
     suite = load_suite(SUITE_5)
+    spec = spec_for(suite)
     result = train(
-        config_from("pn-dqn", _tiny()), suite, seed=3, out=tmp_path / "pn.pt", progress=False
+        config_from("pn-dqn", _tiny()), spec, seed=3, out=tmp_path / "pn.pt", progress=False
     )
     tensors, meta = checkpoint.load(result.path)
     assert set(tensors) == {"q", "e"}
@@ -120,28 +123,29 @@ def _assert_same_weights(path_a, path_b):
 
 def test_interrupted_training_resumes_exactly(tmp_path):
     suite = load_suite(SUITE_5)
+    spec = spec_for(suite)
     settings = _tiny(total_steps=600, pre_train_steps=200)
-    whole = train(config_from("pn-dqn", settings), suite, out=tmp_path / "a.pt", progress=False)
+    whole = train(config_from("pn-dqn", settings), spec, out=tmp_path / "a.pt", progress=False)
     part = train(
-        config_from("pn-dqn", settings), suite, out=tmp_path / "b.pt", progress=False, stop_at=360
+        config_from("pn-dqn", settings), spec, out=tmp_path / "b.pt", progress=False, stop_at=360
     )
     assert part.interrupted and part.steps == 360 and not (tmp_path / "b.pt").exists()
-    rest = train(config_from("pn-dqn", settings), suite, out=tmp_path / "b.pt", progress=False)
+    rest = train(config_from("pn-dqn", settings), spec, out=tmp_path / "b.pt", progress=False)
     assert rest.resumed_from == 360 and rest.steps == 600
     _assert_same_weights(whole.path, rest.path)
     assert whole.metrics == rest.metrics
     # A finished run continued to a larger budget is the run made with that budget at once
     # (how the shipped 8x8 checkpoints were trained in stages).
     longer = {**settings, "total_steps": 840}
-    at_once = train(config_from("pn-dqn", longer), suite, out=tmp_path / "c.pt", progress=False)
-    extended = train(config_from("pn-dqn", longer), suite, out=tmp_path / "b.pt", progress=False)
+    at_once = train(config_from("pn-dqn", longer), spec, out=tmp_path / "c.pt", progress=False)
+    extended = train(config_from("pn-dqn", longer), spec, out=tmp_path / "b.pt", progress=False)
     assert extended.resumed_from == 600 and extended.steps == 840
     _assert_same_weights(at_once.path, extended.path)
     # Other settings cannot resume this state.
     with pytest.raises(GridbenchError, match="--restart"):
         train(
             config_from("pn-dqn", {**settings, "lr": 0.5}),
-            suite,
+            spec,
             out=tmp_path / "b.pt",
             progress=False,
         )
@@ -151,8 +155,9 @@ def test_target_network_copies_q_with_its_batch_norm_buffers(tmp_path):
     # target_every=1: the target copies Q after every gradient step, so the saved state of a
     # finished run holds the same parameters and batch-norm statistics in both.
     suite = load_suite(SUITE_5)
+    spec = spec_for(suite)
     cfg = config_from("n-dqn", _tiny(target_every=1))
-    train(cfg, suite, out=tmp_path / "a.pt", progress=False)
+    train(cfg, spec, out=tmp_path / "a.pt", progress=False)
     state = torch.load(checkpoint.state_path(tmp_path / "a.pt"), weights_only=True)
     assert state["q"].keys() == state["target"].keys()
     assert any("running_mean" in k for k in state["q"])
@@ -171,11 +176,12 @@ def test_step_limit_transitions_are_not_stored_with_the_switch_on(tmp_path):
     """,
     )
     suite = load_suite(suite_path)
+    spec = spec_for(suite)
     for truncation, limit_stored in (("drop", False), ("terminal", True)):
         out = tmp_path / f"{truncation}.pt"
         train(
             config_from("dqn", _tiny(truncation=truncation, total_steps=200, eval_count=5)),
-            suite,
+            spec,
             out=out,
             progress=False,
         )
@@ -216,13 +222,14 @@ def test_missing_checkpoint_message_is_true_for_any_suite(tmp_path, monkeypatch)
     assert files.endswith("run this one with --checkpoint pn-dqn=PATH")
     # ... and training on it is refused with a one-line reason.
     with pytest.raises(GridbenchError, match="no map distribution to train on"):
-        DQN_TRAINER.train(plan, settings={"threads": "1"}, out=str(tmp_path / "x.pt"))
+        DQN_TRAINER.train(spec_for(plan), settings={"threads": "1"}, out=str(tmp_path / "x.pt"))
 
 
 def test_planner_rolls_out_the_trained_policy(tmp_path, monkeypatch):
     monkeypatch.setenv(checkpoint.ENV_VAR, str(tmp_path))
     suite = load_suite(SUITE_5)
-    train(config_from("p-dqn", _tiny()), suite, progress=False)
+    spec = spec_for(suite)
+    train(config_from("p-dqn", _tiny()), spec, progress=False)
     assert checkpoint.default_path("p-dqn", "grid", suite.distribution()).is_file()
     budget = Budget(time_s=1.0, max_steps=15)
     built = registry.build("p-dqn", suite=SuiteInfo(suite.name, suite.distribution(), budget))
@@ -306,7 +313,8 @@ def test_cli_train_then_run_with_checkpoint_override(tmp_path):
 
 def test_damaged_foreign_and_newer_checkpoints_are_one_line_errors(tmp_path):
     suite = load_suite(SUITE_5)
-    good = train(config_from("dqn", _tiny()), suite, seed=1, out=tmp_path / "d.pt", progress=False)
+    spec = spec_for(suite)
+    good = train(config_from("dqn", _tiny()), spec, seed=1, out=tmp_path / "d.pt", progress=False)
     data = good.path.read_bytes()
 
     truncated = tmp_path / "truncated.pt"
@@ -354,16 +362,17 @@ def _edit_saved_config(state_file, edit):
 )
 def test_a_state_saved_by_another_version_resumes_when_it_agrees(tmp_path, edit, resumes):
     suite = load_suite(SUITE_5)
+    spec = spec_for(suite)
     settings = _tiny(total_steps=600, pre_train_steps=200)
     out = tmp_path / "a.pt"
-    train(config_from("dqn", settings), suite, out=out, progress=False, stop_at=360)
+    train(config_from("dqn", settings), spec, out=out, progress=False, stop_at=360)
     _edit_saved_config(checkpoint.state_path(out), edit)
     if resumes:
-        rest = train(config_from("dqn", settings), suite, out=out, progress=False)
+        rest = train(config_from("dqn", settings), spec, out=out, progress=False)
         assert rest.resumed_from == 360 and rest.steps == 600
     else:
         with pytest.raises(GridbenchError, match="--restart"):
-            train(config_from("dqn", settings), suite, out=out, progress=False)
+            train(config_from("dqn", settings), spec, out=out, progress=False)
 
 
 def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_path):
@@ -400,7 +409,7 @@ def test_bfloat16_precision_trains_in_bfloat16_and_keeps_float32_weights(tmp_pat
     settings = _tiny(total_steps=400, pre_train_steps=200)
     result = train(
         config_from("n-dqn", {**settings, "precision": "bfloat16"}),
-        load_suite(SUITE_5),
+        spec_for(load_suite(SUITE_5)),
         out=tmp_path / "bf.pt",
         progress=False,
     )
@@ -457,7 +466,7 @@ def test_terminal_w_is_judged_by_the_current_weights_at_both_wandering_states(
     monkeypatch.setattr(train_mod, "structure_ends", spy)
     train(
         config_from("pn-dqn", _tiny(total_steps=1200, eval_count=5)),
-        load_suite(SUITE_5),
+        spec_for(load_suite(SUITE_5)),
         out=tmp_path / "ck.pt",
         progress=False,
     )
@@ -514,8 +523,9 @@ def test_trainer_writes_one_checkpoint_per_model_and_seed_and_keeps_finished_one
 ):
     monkeypatch.setenv(checkpoint.ENV_VAR, str(tmp_path))
     suite = load_suite(SUITE_5)
+    spec = spec_for(suite)
     lines = [
-        DQN_TRAINER.train(suite, seed=seed, steps=240, settings=TINY_SETTINGS, progress=False)
+        DQN_TRAINER.train(spec, seed=seed, steps=240, settings=TINY_SETTINGS, progress=False)
         for seed in (0, 2)
     ]
     assert lines[0].startswith("dqn (grid, seed 0) trained 240 steps on random_5x5: held-out")
@@ -527,23 +537,23 @@ def test_trainer_writes_one_checkpoint_per_model_and_seed_and_keeps_finished_one
     # The same training again: the checkpoint there is kept, nothing runs.
     seed0 = checkpoint.default_path("dqn", "grid", suite.distribution())
     before = seed0.stat().st_mtime_ns
-    again = DQN_TRAINER.train(suite, seed=0, steps=240, settings=TINY_SETTINGS, progress=False)
+    again = DQN_TRAINER.train(spec, seed=0, steps=240, settings=TINY_SETTINGS, progress=False)
     assert again.startswith("dqn (grid, seed 0) already trained 240 steps on random_5x5")
     assert seed0.stat().st_mtime_ns == before
     # Settings that do not change the weights (how often to log, evaluate) keep it too.
     quiet = {**TINY_SETTINGS, "log_every": "120", "eval_count": "10"}
-    assert "already trained" in DQN_TRAINER.train(suite, steps=240, settings=quiet)
+    assert "already trained" in DQN_TRAINER.train(spec, steps=240, settings=quiet)
     # restart trains it again, to the same weights.
     weights = checkpoint.load(seed0)[0]["q"]
     redone = DQN_TRAINER.train(
-        suite, seed=0, steps=240, settings=TINY_SETTINGS, restart=True, progress=False
+        spec, seed=0, steps=240, settings=TINY_SETTINGS, restart=True, progress=False
     )
     assert " trained 240 steps" in redone and "already" not in redone
     assert seed0.stat().st_mtime_ns != before
     assert all(torch.equal(v, checkpoint.load(seed0)[0]["q"][k]) for k, v in weights.items())
     # A larger budget is not done: it continues from the saved state.
-    longer = DQN_TRAINER.train(suite, seed=0, steps=320, settings=TINY_SETTINGS, progress=False)
+    longer = DQN_TRAINER.train(spec, seed=0, steps=320, settings=TINY_SETTINGS, progress=False)
     assert "trained 320 steps on random_5x5 (resumed at step 240)" in longer
     # Other settings are another training: its state there is refused.
     with pytest.raises(GridbenchError, match="--restart"):
-        DQN_TRAINER.train(suite, steps=240, settings={**TINY_SETTINGS, "lr": "0.01"})
+        DQN_TRAINER.train(spec, steps=240, settings={**TINY_SETTINGS, "lr": "0.01"})

@@ -19,6 +19,7 @@ from gridbench.metrics import path_cost, validate_path  # noqa: E402
 from gridbench.oracle import distances  # noqa: E402
 from gridbench.stats import search_efficiency  # noqa: E402
 from gridbench.suite import load_suite  # noqa: E402
+from gridbench.training import spec_for  # noqa: E402
 from planners.neural_astar import checkpoint  # noqa: E402
 from planners.neural_astar.differentiable import backtrack, differentiable_astar  # noqa: E402
 from planners.neural_astar.encoder import batch_inputs  # noqa: E402
@@ -38,12 +39,13 @@ needs_data = pytest.mark.skipif(
     not (MAZES.is_file() and ORIGINAL.is_file()), reason=f"planning datasets not found at {DATA}"
 )
 MOORE = SuiteInfo(name="t", distribution={}, budget=Budget(), moves="moore")
+MAZE_SUITE = ROOT / "suites" / "planning" / "mazes_032_moore.yaml"
 
 
 @pytest.fixture(scope="module")
 def valid():
     """The shipped maze suite's 500 problems (valid split, 5 starts per map)."""
-    return validation_problems(MAZES, seed=0, per_map=5)
+    return validation_problems(spec_for(load_suite(MAZE_SUITE, [DATA])).dataset, seed=0, per_map=5)
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +208,7 @@ def test_batch_search_equals_single_searches():
 
 @needs_data
 def test_dataset_directions_give_optimal_demonstrations():
-    from gridbench.maps.planning_dataset import read_directions
+    from gridbench.maps.planning_dataset import DIRECTION_MOVES, read_directions
 
     split = read_planning_dataset(MAZES, "train")
     directions = read_directions(MAZES, "train")
@@ -216,7 +218,7 @@ def test_dataset_directions_give_optimal_demonstrations():
         d = split.distances[i].ravel()
         starts.append(int(rng.choice(np.flatnonzero(np.isfinite(d) & (d > 0)))))
     dist = np.where(np.isinf(split.distances[:100]), -1.0, split.distances[:100])
-    demo = demonstrations(dist, np.array(starts), directions[:100])
+    demo = demonstrations(dist, np.array(starts), directions[:100], DIRECTION_MOVES)
     descended = demonstrations(dist, np.array(starts))
     for i in range(100):
         cells = [tuple(c) for c in np.argwhere(demo[i] > 0)]
@@ -260,14 +262,14 @@ def _tiny_suite(tmp_path: Path) -> Path:
 def test_training_writes_a_checkpoint_the_planner_loads_and_resumes_exactly(tmp_path):
     from planners.neural_astar.train import TrainConfig, train
 
-    suite = load_suite(_tiny_suite(tmp_path))
+    spec = spec_for(load_suite(_tiny_suite(tmp_path)))
     cfg = TrainConfig(epochs=2, batch_size=8, threads=1, valid_starts=1)
-    straight = train(cfg, suite, out=tmp_path / "a.pt", progress=False)
+    straight = train(cfg, spec, out=tmp_path / "a.pt", progress=False)
     assert straight.steps == 6 and straight.epochs == 2
     assert set(straight.metrics) == {"opt", "exp", "hmean", "ratio"}
-    stopped = train(cfg, suite, out=tmp_path / "b.pt", progress=False, max_steps=4)
+    stopped = train(cfg, spec, out=tmp_path / "b.pt", progress=False, max_steps=4)
     assert stopped.steps == 4 and checkpoint.state_path(tmp_path / "b.pt").is_file()
-    resumed = train(cfg, suite, out=tmp_path / "b.pt", progress=False)
+    resumed = train(cfg, spec, out=tmp_path / "b.pt", progress=False)
     assert resumed.resumed_from == 4 and resumed.steps == 6
     a, meta = checkpoint.load(tmp_path / "a.pt")
     b, _ = checkpoint.load(tmp_path / "b.pt")
@@ -278,7 +280,7 @@ def test_training_writes_a_checkpoint_the_planner_loads_and_resumes_exactly(tmp_
     from planners.neural_astar.planner import resolve_precision
 
     assert meta["config"]["precision"] == resolve_precision("auto") != "auto"
-    again = train(cfg, suite, out=tmp_path / "a.pt", progress=False)
+    again = train(cfg, spec, out=tmp_path / "a.pt", progress=False)
     assert again.already
     built = make(MOORE, checkpoint=str(tmp_path / "a.pt"))
     assert built.declaration.train_steps == 6 and built.declaration.weights
@@ -289,10 +291,10 @@ def test_holdout_selection_keeps_the_best_epoch_on_held_out_train_maps(tmp_path)
 
     from planners.neural_astar.train import TrainConfig, train
 
-    suite = load_suite(_tiny_suite(tmp_path))
+    spec = spec_for(load_suite(_tiny_suite(tmp_path)))
     cfg = TrainConfig(epochs=3, batch_size=8, threads=1, valid_starts=1, holdout_maps=4,
                       select="holdout")
-    done = train(cfg, suite, out=tmp_path / "h.pt", progress=False)
+    done = train(cfg, spec, out=tmp_path / "h.pt", progress=False)
     _, meta = checkpoint.load(tmp_path / "h.pt")
     text = checkpoint.curves_path(tmp_path / "h.pt").read_text()
     rows = list(csv.DictReader(text.splitlines()))
@@ -302,8 +304,8 @@ def test_holdout_selection_keeps_the_best_epoch_on_held_out_train_maps(tmp_path)
     assert done.metrics["hmean"] == pytest.approx(float(best["hmean"]))
     assert meta["dataset"]["holdout_maps"] == 4
     # Stopped after the first epoch and resumed: the same selection, the same weights.
-    train(cfg, suite, out=tmp_path / "s.pt", progress=False, max_steps=done.steps // 3)
-    train(cfg, suite, out=tmp_path / "s.pt", progress=False)
+    train(cfg, spec, out=tmp_path / "s.pt", progress=False, max_steps=done.steps // 3)
+    train(cfg, spec, out=tmp_path / "s.pt", progress=False)
     a, _ = checkpoint.load(tmp_path / "h.pt")
     b, meta_b = checkpoint.load(tmp_path / "s.pt")
     assert meta_b["selected_epoch"] == meta["selected_epoch"]
@@ -319,14 +321,13 @@ def test_valid_selection_keeps_the_best_epoch_on_another_draw_of_the_valid_split
     from planners.neural_astar.train import (
         SELECT_SEED_OFFSET,
         TrainConfig,
-        _dataset_path,
         train,
         validation_problems,
     )
 
-    suite = load_suite(_tiny_suite(tmp_path))
+    spec = spec_for(load_suite(_tiny_suite(tmp_path)))
     cfg = TrainConfig(epochs=2, batch_size=8, threads=1, valid_starts=1, select="valid")
-    done = train(cfg, suite, out=tmp_path / "v.pt", progress=False)
+    done = train(cfg, spec, out=tmp_path / "v.pt", progress=False)
     _, meta = checkpoint.load(tmp_path / "v.pt")
     rows = list(csv.DictReader(checkpoint.curves_path(tmp_path / "v.pt").read_text()
                                .splitlines()))
@@ -334,25 +335,25 @@ def test_valid_selection_keeps_the_best_epoch_on_another_draw_of_the_valid_split
     best = max(rows, key=lambda r: float(r["select_hmean"]))  # the first of equal bests
     assert meta["selected_epoch"] == int(best["epoch"])
     assert done.metrics["hmean"] == pytest.approx(float(best["hmean"]))
-    assert meta["dataset"]["select_seed"] == suite.seed + SELECT_SEED_OFFSET
+    assert meta["dataset"]["select_seed"] == spec.seed + SELECT_SEED_OFFSET
     # The selection draw is not the validation draw: same maps, other starts.
-    data = _dataset_path(suite)
-    chosen = validation_problems(data, suite.seed + SELECT_SEED_OFFSET, 1)
-    valid = validation_problems(data, suite.seed, 1)
+    data = spec.dataset
+    chosen = validation_problems(data, spec.seed + SELECT_SEED_OFFSET, 1)
+    valid = validation_problems(data, spec.seed, 1)
     assert (chosen.goals == valid.goals).all() and (chosen.starts != valid.starts).any()
 
 
 def test_average_writes_the_mean_of_the_last_epochs_weights(tmp_path):
     from planners.neural_astar.train import TrainConfig, train
 
-    suite = load_suite(_tiny_suite(tmp_path))
+    spec = spec_for(load_suite(_tiny_suite(tmp_path)))
     plain = TrainConfig(epochs=3, batch_size=8, threads=1, valid_starts=1)
-    last = train(plain, suite, out=tmp_path / "last.pt", progress=False)
-    train(plain, suite, out=tmp_path / "two.pt", progress=False, max_steps=2 * last.steps // 3)
+    last = train(plain, spec, out=tmp_path / "last.pt", progress=False)
+    train(plain, spec, out=tmp_path / "two.pt", progress=False, max_steps=2 * last.steps // 3)
     second = torch.load(checkpoint.state_path(tmp_path / "two.pt"), weights_only=True)["encoder"]
     third, _ = checkpoint.load(tmp_path / "last.pt")
     avg = TrainConfig(epochs=3, batch_size=8, threads=1, valid_starts=1, average=2)
-    done = train(avg, suite, out=tmp_path / "avg.pt", progress=False)
+    done = train(avg, spec, out=tmp_path / "avg.pt", progress=False)
     mean, meta = checkpoint.load(tmp_path / "avg.pt")
     assert meta["averaged_epochs"] == 2 and set(done.metrics) == {"opt", "exp", "hmean", "ratio"}
     for key, value in mean.items():

@@ -26,7 +26,7 @@ class Counter:
     def threads(self, settings=None):
         return 1
 
-    def train(self, suite, *, seed=0, steps=None, settings=None, out=None, restart=False,
+    def train(self, spec, *, seed=0, steps=None, settings=None, out=None, restart=False,
               progress=None):
         settings = dict(settings or {})
         if set(settings) - {"fail", "rate"}:
@@ -34,10 +34,10 @@ class Counter:
         if settings.get("fail") == "yes" and seed == 1:
             raise RuntimeError("seed 1 refuses")
         folder = Path(os.environ["COUNTER_OUT"])
-        record = {"trainer": self.name, "suite": suite.name, "seed": seed, "steps": steps,
+        record = {"trainer": self.name, "suite": spec.name, "seed": seed, "steps": steps,
                   "settings": settings, "pid": os.getpid()}
         (folder / f"{self.name}-{seed}.json").write_text(json.dumps(record))
-        return f"{self.name} seed {seed}: trained {steps} steps on {suite.name}"
+        return f"{self.name} seed {seed}: trained {steps} steps on {spec.name}"
 
 
 ONE = Counter("one")

@@ -19,7 +19,6 @@ generators) is a second file next to it, ``<name>.state``, and the training curv
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -40,9 +39,10 @@ ENV_VAR = CHECKPOINTS_ENV
 
 
 def distribution_hash(distribution: dict[str, Any]) -> str:
-    """12 hex digits of sha256 over the canonical JSON of a suite's ``distribution()``."""
-    blob = json.dumps(distribution, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+    """12 hex digits of sha256 over the canonical JSON of a suite's ``distribution()``
+    (``gridbench.training.distribution_digest``, a ``TrainingSpec``'s
+    ``distribution_digest``)."""
+    return training.distribution_digest(distribution)
 
 
 def checkpoint_name(
@@ -80,16 +80,7 @@ def find(model: str, observation: str, distribution: dict[str, Any]) -> Path | N
 
 def suite_for(distribution: dict[str, Any], folder: str | Path = "suites") -> Path | None:
     """A suite file under ``folder`` whose distribution is ``distribution`` (for messages)."""
-    from gridbench.suite import find_suites, load_suite
-
-    wanted = distribution_hash(distribution)
-    for path in find_suites(folder):
-        try:
-            if distribution_hash(load_suite(path).distribution()) == wanted:
-                return path
-        except GridbenchError:
-            continue
-    return None
+    return training.find_suite(distribution, folder)
 
 
 def missing_message(

@@ -6,9 +6,15 @@ Algorithm 2 with each policy change behind its switch of the config (``depth``, 
 ``_Training`` (setup, then per vector step ``collect``, ``learn``, ``end_episodes``,
 ``evaluate_and_save``, and ``finish``), described here in the order they run.
 
+What it trains for is an ``api.TrainingSpec``: the episodes draw their scenarios from its
+``sampler`` (the suite's map distribution), and the held-out evaluation is on the suite's own
+first scenarios. The loop, its resumable state, curves, Ctrl-C and progress bar are the
+skeleton every trainer shares (``gridbench.training``).
+
 One pass of the loop is one *vector step*: each of the ``num_envs`` environments moves once
-(``gridbench.mdp.Episodes``: the MDP step that ``gridbench.env`` wraps, on cell-resolution
-states, reset apart from the step so that the final state can be looked at first).
+(``gridbench.rl.mdp.Episodes``: the MDP step that ``gridbench.rl.env`` wraps, on
+cell-resolution states, reset apart from the step so that the final state can be looked at
+first).
 
 1. Actions (``collect``). During pre-training every action is random. Afterwards:
    epsilon-greedy, the greedy action being argmax q (argmax q*e with ``depth``, eq. 13);
@@ -26,18 +32,17 @@ states, reset apart from the step so that the final state can be looked at first
    scenario.
 
 Seeding happens in one place (``_generators``): the environments, the exploration and the
-replay sampling each get their own ``numpy.random.Generator`` spawned from the run's seed and a
-fixed training key, so the training scenarios never coincide with the suite's evaluation
-streams. Interrupting (Ctrl-C, SIGTERM) saves the full training state at the end of the current
-vector step; the same command resumes exactly where it stopped. A checkpoint already at the
-target path from the same settings and budget is not trained again.
+replay sampling each get their own ``numpy.random.Generator`` spawned from the run's seed and
+the training key (``gridbench.training.generators``), so the training scenarios never come
+from the suite's evaluation streams. Interrupting (Ctrl-C, SIGTERM) saves the full training
+state at the end of the current vector step; the same command resumes exactly where it
+stopped. A checkpoint already at the target path from the same settings and budget is not
+trained again.
 """
 
 from __future__ import annotations
 
-import csv
 import json
-import sys
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -47,9 +52,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from gridbench import training
+from gridbench.api import ScenarioArrays, TrainingSpec
 from gridbench.errors import GridbenchError
-from gridbench.mdp import Episodes, Transition
-from gridbench.training import StopFlag
+from gridbench.rl.mdp import Episodes, Transition
+from gridbench.rl.observations import check_observation
 from planners.dqn import checkpoint
 from planners.dqn.config import DQNConfig, as_dict
 from planners.dqn.networks import ENetwork, e_input, q_input, q_network
@@ -65,7 +72,7 @@ from planners.dqn.policy import (
 from planners.dqn.replay import Batch, ReplayBuffer
 
 #: Spawn key of the training streams (the suite's evaluation scenarios use spawn_key=(i,)).
-TRAIN_KEY = 0x7D9
+TRAIN_KEY = training.TRAIN_KEY
 
 #: Settings that may change between an interrupted run and its resumption.
 RESUMABLE_CHANGES = {
@@ -191,9 +198,7 @@ class _Counters:
 
 
 def _generators(seed: int) -> dict[str, np.random.Generator]:
-    names = ("env", "explore", "replay")
-    seqs = np.random.SeedSequence(seed, spawn_key=(TRAIN_KEY,)).spawn(len(names))
-    return {n: np.random.default_rng(s) for n, s in zip(names, seqs, strict=True)}
+    return training.generators(seed, ("env", "explore", "replay"))
 
 
 def _to_torch(obj: Any) -> Any:
@@ -212,38 +217,16 @@ def _to_numpy(obj: Any) -> Any:
     return obj
 
 
-def _versions() -> dict[str, str]:
-    from gridbench.runner import provenance
-
-    return provenance()["versions"]
-
-
-def scenario_arrays(suite: Any, seed: int, count: int) -> tuple[np.ndarray, ...]:
-    """(grids, starts as flat cells, goals, BFS optima) of ``count`` scenarios of ``suite``'s
-    distribution drawn with ``seed`` (the suite's own seed gives its held-out scenarios)."""
-    from gridbench.scenarios import generate_scenarios
-
-    scen = generate_scenarios(
-        suite.generator,
-        suite.params,
-        suite.height,
-        suite.width,
-        count,
-        seed,
-        min_distance=suite.min_distance,
-        max_distance=suite.max_distance,
-    )
-    w = suite.width
-    grids = np.stack([s.grid for s in scen])
-    starts = np.array([s.start[0] * w + s.start[1] for s in scen])
-    goals = np.array([s.goal[0] * w + s.goal[1] for s in scen])
-    optimal = np.array([s.optimal for s in scen])
-    return grids, starts, goals, optimal
+def scenario_arrays(spec: TrainingSpec, seed: int, count: int) -> ScenarioArrays:
+    """(grids, starts as flat cells, goals, BFS optima) of ``count`` scenarios of ``spec``'s
+    distribution drawn with ``seed`` (the suite's own seed gives its held-out scenarios).
+    A ``Suite`` is taken for ``spec`` too."""
+    return training.as_spec(spec).training_sampler().scenarios(count, seed)
 
 
-def _eval_scenarios(suite: Any, count: int):
+def _eval_scenarios(spec: TrainingSpec, count: int) -> ScenarioArrays:
     """The first ``count`` held-out scenarios of the suite (periodic evaluation)."""
-    return scenario_arrays(suite, suite.seed, min(count, suite.count))
+    return training.as_spec(spec).evaluation_scenarios(count)
 
 
 def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float]:
@@ -262,7 +245,7 @@ def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float
 
 def train(
     config: DQNConfig,
-    suite: Any,
+    spec: TrainingSpec,
     observation: str = "grid",
     seed: int = 0,
     device: str = "cpu",
@@ -271,7 +254,8 @@ def train(
     progress: bool | None = None,
     stop_at: int | None = None,
 ) -> TrainResult:
-    """Train ``config``'s model on ``suite``'s distribution; write checkpoint, curves, state.
+    """Train ``config``'s model on the distribution of ``spec``'s suite (a ``TrainingSpec``; a
+    ``Suite`` is taken too); write checkpoint, curves, state.
 
     ``out`` defaults to ``checkpoint.default_path`` (where ``gridbench run`` looks). Unless
     ``restart``: a checkpoint there from the same settings and budget is kept as it is
@@ -279,37 +263,19 @@ def train(
     resumed. ``stop_at`` stops (as an interruption does) once that many environment steps are
     done.
     """
-    run = _Training(config, suite, observation, seed, device, out)
+    run = _Training(config, training.as_spec(spec), observation, seed, device, out)
     run.check_target()
     if not restart:
         done = run.finished_checkpoint()
         if done is not None:
             return done
         run.resume()
-    interrupted = False
-    with StopFlag() as stop:
-        run.start_clock(progress)
-        while run.step < run.total:
-            learning = run.step >= run.pre
-            transition = run.collect(learning)
-            run.learn(learning)
-            run.end_episodes(transition)
-            step_before = run.step
-            run.advance()
-            run.evaluate_and_save(step_before, learning)
-            if stop.requested or (stop_at is not None and stop_at <= run.step < run.total):
-                interrupted = True
-                break
-    if interrupted:
-        result = run.pause()
-        if stop.requested:
-            raise KeyboardInterrupt
-        return result
-    return run.finish()
+    return training.run(run, progress, stop_at)
 
 
 class _Training:
-    """The state of one training and its named steps (see ``train`` and the module docstring).
+    """The state of one training and its named steps (see ``train`` and the module docstring):
+    a ``gridbench.training.Loop`` whose ``advance`` is one vector step.
 
     Setup (``__init__``) builds the networks, optimisers, replay memory and environments from the
     config and seed; ``resume`` reloads a saved training state over them."""
@@ -317,32 +283,30 @@ class _Training:
     def __init__(
         self,
         cfg: DQNConfig,
-        suite: Any,
+        spec: TrainingSpec,
         observation: str,
         seed: int,
         device: str,
         out: str | Path | None,
     ) -> None:
-        from gridbench.env import check_observation
-        from gridbench.scenarios import DistributionSource
-
         check_observation(observation)
         if device != "cpu" and not device.startswith("cuda"):
             raise GridbenchError(f"device must be cpu or cuda[:N], got {device!r}")
         if device != "cpu":
             raise GridbenchError("training runs on the CPU in this version; use device=cpu")
-        self.cfg, self.suite, self.observation, self.seed = cfg, suite, observation, seed
-        self.height, self.width = suite.height, suite.width
-        source = DistributionSource.from_suite(suite)
+        self.cfg, self.spec, self.observation, self.seed = cfg, spec, observation, seed
+        source = spec.training_sampler()
+        self.height, self.width = source.height, source.width
         self.max_steps = source.max_steps
-        self.distribution = suite.distribution()
+        self.distribution = dict(spec.distribution)
         self.pre, self.total = cfg.budgets(self.height, self.width)
         self.path = (
             Path(out)
             if out
             else checkpoint.default_path(cfg.model, observation, self.distribution, seed)
         )
-        self.state_file = checkpoint.state_path(self.path)
+        self.state = training.StateFile(self.path)
+        self.state_file = self.state.path
         torch.set_num_threads(max(1, cfg.threads))
 
         # Networks, optimisers, replay, environments.
@@ -382,9 +346,9 @@ class _Training:
             "config": {k: v for k, v in as_dict(cfg).items() if k not in RESUMABLE_CHANGES},
             "observation": observation,
             "seed": seed,
-            "distribution": checkpoint.distribution_hash(self.distribution),
+            "distribution": spec.distribution_digest,
         }
-        self.eval_set = _eval_scenarios(suite, cfg.eval_count)
+        self.eval_set = spec.evaluation_scenarios(cfg.eval_count)
         self.last_eval: dict[str, float] = {}
         # The target network copies Q (parameters and batch-norm buffers) in place: the same
         # values load_state_dict would give, without rebuilding a state dict every few steps.
@@ -445,30 +409,13 @@ class _Training:
     def resume(self) -> None:
         """Load the saved training state next to the checkpoint, if there is one; one that is
         damaged (or not a training state) is a ``GridbenchError`` that says to ``--restart``."""
-        if not self.state_file.is_file():
+        loaded = self.state.load(self._same_identity)
+        if loaded is None:
             return
         try:
-            saved = torch.load(self.state_file, map_location="cpu", weights_only=True)
-            meta = json.loads(saved["meta"])
-            same = self._same_identity(meta["identity"])
-        except Exception as exc:  # damaged, truncated or not ours: say so in one line
-            raise self._damaged(exc) from None
-        if not same:
-            raise GridbenchError(
-                f"{self.state_file}: a training state with other settings is there; rerun with "
-                f"--restart to start over, or --out to train elsewhere"
-            )
-        try:
-            self._restore(saved, meta)
+            self._restore(*loaded)
         except Exception as exc:  # parts missing or of the wrong shape
-            raise self._damaged(exc) from None
-
-    def _damaged(self, exc: BaseException) -> GridbenchError:
-        text = str(exc).splitlines()[0][:200] if str(exc) else ""
-        return GridbenchError(
-            f"{self.state_file}: damaged training state ({type(exc).__name__}: {text}); rerun "
-            "with --restart to start over"
-        )
+            raise self.state.damaged(exc) from None
 
     def _restore(self, saved: dict[str, Any], meta: dict[str, Any]) -> None:
         """Every part of the training from a loaded state (``resume``)."""
@@ -495,24 +442,31 @@ class _Training:
         self.resumed_from = self.step
         self.counters = _Counters(**meta["counters"])
 
-    def start_clock(self, progress: bool | None) -> None:
+    def start(self, progress: bool | None) -> None:
         """Start timing (wall_s, steps/s) and the progress bar."""
-        from tqdm import tqdm
-
         self.t_start = time.perf_counter()
         self.counters.since_s = self.t_start
-        self.bar = tqdm(
-            total=self.total,
-            initial=min(self.step, self.total),
-            unit="step",
-            desc=self.cfg.model,
-            disable=(not progress) if progress is not None else None,
-            file=sys.stderr,
-            dynamic_ncols=True,
+        self.bar = training.progress_bar(
+            self.total,
+            min(self.step, self.total),
+            "step",
+            self.cfg.model,
+            progress,
             smoothing=0.05,
         )
 
     # -- one vector step --------------------------------------------------------------------------
+
+    def advance(self) -> None:
+        """One vector step: ``collect``, ``learn``, ``end_episodes``, count it, then
+        ``evaluate_and_save``."""
+        learning = self.step >= self.pre
+        transition = self.collect(learning)
+        self.learn(learning)
+        self.end_episodes(transition)
+        step_before = self.step
+        self.count_step()
+        self.evaluate_and_save(step_before, learning)
 
     def collect(self, learning: bool) -> Transition:
         """Steps 1-3: choose the actions, move every environment, store ex_t (and, with
@@ -649,7 +603,7 @@ class _Training:
             env.reset(done)
             self.tracker.start(done, env.agents)
 
-    def advance(self) -> None:
+    def count_step(self) -> None:
         """Count the vector step: every environment moved once."""
         before = self.step
         self.step += self.k
@@ -709,13 +663,7 @@ class _Training:
         self.counters = _Counters(since_step=step)
 
     def write_curves(self) -> Path:
-        curves = checkpoint.curves_path(self.path)
-        curves.parent.mkdir(parents=True, exist_ok=True)
-        with open(curves, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
-            writer.writeheader()
-            writer.writerows(self.rows)
-        return curves
+        return training.write_curves(checkpoint.curves_path(self.path), CURVE_FIELDS, self.rows)
 
     def save_state(self) -> None:
         """The resumable training state, next to the checkpoint (written atomically)."""
@@ -730,7 +678,6 @@ class _Training:
         }
         tracker = self.tracker
         blob = {
-            "meta": json.dumps(meta, default=int),
             "q": self.q_net.state_dict(),
             "target": self.target_net.state_dict(),
             "opt": self.opt.state_dict(),
@@ -744,10 +691,7 @@ class _Training:
         }
         if self.e_net is not None:
             blob.update(e=self.e_net.state_dict(), e_opt=self.e_opt.state_dict())
-        self.state_file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.state_file.with_name(self.state_file.name + ".tmp")
-        torch.save(blob, tmp)
-        tmp.replace(self.state_file)
+        self.state.save(blob, meta)
 
     # -- the end: an interruption or the checkpoint ----------------------------------------------
 
@@ -770,7 +714,7 @@ class _Training:
         self.save_state()
         curves = self.write_curves()
         wall = self.wall_before + time.perf_counter() - self.t_start
-        suite = self.suite
+        spec = self.spec
         meta = {
             "model": self.cfg.model,
             "config": as_dict(self.cfg),
@@ -779,14 +723,14 @@ class _Training:
             "width": self.width,
             "max_steps": self.max_steps,
             "distribution": self.distribution,
-            "distribution_hash": checkpoint.distribution_hash(self.distribution),
-            "suite": {"name": suite.name, "path": str(suite.path), "hash": suite.hash},
+            "distribution_hash": spec.distribution_digest,
+            "suite": {"name": spec.name, "path": spec.path, "hash": spec.suite_hash()},
             "steps": self.step,
             "gradient_steps": self.grad_steps,
             "pre_train_steps": self.pre,
             "seed": self.seed,
             "wall_s": round(wall, 1),
-            "versions": _versions(),
+            "versions": training.versions(),
             "metrics": final,
         }
         tensors = {"q": self.q_net.state_dict()}

@@ -25,17 +25,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from gridbench.api import ConfigError
-from gridbench.errors import GridbenchError, close_matches
+from gridbench.api import TrainingSpec
+from gridbench.errors import GridbenchError
+from gridbench.training import SettingError, check_settings, check_steps
 from planners.dqn.config import FAST, MODELS, DQNConfig, config_from, parse_value
 
 #: Settings that are not config fields, with their defaults.
 RUN_SETTINGS: dict[str, Any] = {"obs": "grid", "paper": False, "device": "cpu"}
-
-
-class SettingError(ConfigError, GridbenchError):
-    """A bad ``--set``: a ``ConfigError`` (the trainer contract) that is also the
-    ``GridbenchError`` every command reports in one line."""
 
 
 @dataclass(frozen=True)
@@ -59,13 +55,7 @@ class DQNTrainer:
         """(the config, the run settings obs/paper/device) from ``--set`` settings and
         ``--steps``; raises ``SettingError`` naming the setting at fault."""
         settings = dict(settings or {})
-        known = self.setting_names()
-        for key in settings:
-            if key not in known:
-                raise SettingError(
-                    f"{self.model}: unknown setting {key!r}{close_matches(str(key), known)} "
-                    f"(settings: {', '.join(known)})"
-                )
+        check_settings(self.model, settings, self.setting_names())
         run = dict(RUN_SETTINGS)
         for key in RUN_SETTINGS:
             if key in settings:
@@ -88,9 +78,7 @@ class DQNTrainer:
             )
         overrides: dict[str, Any] = {} if run["paper"] else dict(FAST)
         overrides.update(settings)
-        if steps is not None:
-            if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-                raise SettingError(f"{self.model}: steps must be an integer >= 1, got {steps!r}")
+        if check_steps(self.model, steps) is not None:
             overrides["total_steps"] = steps
         try:
             config = config_from(self.model, overrides)
@@ -108,7 +96,7 @@ class DQNTrainer:
 
     def train(
         self,
-        suite: Any,
+        spec: TrainingSpec,
         *,
         seed: int = 0,
         steps: int | None = None,
@@ -117,13 +105,13 @@ class DQNTrainer:
         restart: bool = False,
         progress: bool | None = None,
     ) -> str:
-        """Train on ``suite``'s map distribution; returns one line saying what was done.
-        A suite whose movement model is not ``"4"`` is refused (GridbenchError): the models
-        have the paper's 4 actions."""
-        if suite.moves != "4":
+        """Train on the map distribution of ``spec``'s suite; returns one line saying what was
+        done. A suite whose movement model is not ``"4"`` is refused (GridbenchError): the
+        models have the paper's 4 actions."""
+        if spec.moves != "4":
             raise GridbenchError(
                 f"{self.model} has 4 actions (the 2019 paper's MDP) and cannot train on "
-                f"{suite.name}, whose movement model is {suite.moves}"
+                f"{spec.name}, whose movement model is {spec.moves}"
             )
         config, run = self.parse(settings, steps)
         try:
@@ -132,7 +120,7 @@ class DQNTrainer:
             raise GridbenchError(f"training needs the learn extra (torch): {exc}") from None
         result = train(
             config,
-            suite,
+            spec,
             observation=run["obs"],
             seed=seed,
             device=run["device"],
@@ -148,12 +136,12 @@ class DQNTrainer:
         )
         if result.already:
             return (
-                f"{what} already trained {result.steps} steps on {suite.name} with these "
+                f"{what} already trained {result.steps} steps on {spec.name} with these "
                 f"settings: {scores} -> {result.path} (--restart trains it again)"
             )
         resumed = f" (resumed at step {result.resumed_from})" if result.resumed_from else ""
         return (
-            f"{what} trained {result.steps} steps on {suite.name}{resumed}: {scores} -> "
+            f"{what} trained {result.steps} steps on {spec.name}{resumed}: {scores} -> "
             f"{result.path} (curves {result.curves})"
         )
 

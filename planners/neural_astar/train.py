@@ -1,7 +1,7 @@
 """Training Neural A*: imitation of optimal paths through the differentiable search.
 
 The recipe is the paper's: per epoch, every map of the dataset's train split gets a start drawn
-as the papers draw them (``gridbench.scenarios.planning.draw_start``) with the dataset's goal;
+as the papers draw them (the ``api.PlanningDataset``'s ``draw_start``) with the dataset's goal;
 the demonstration is the optimal path from it along the dataset's own optimal-direction maps
 (``demonstration: dataset``, as the original implementation; start and goal included) or
 descending the dataset's distances to the first neighbour in row-major order one step closer
@@ -46,14 +46,17 @@ What differs from a literal transcription, and why:
 
 Everything a run draws comes from ``SeedSequence(seed, spawn_key=(epoch,))``, so an interrupted
 training (Ctrl-C, SIGTERM) saves its state after the current batch and resumes exactly there.
+``train`` is the named steps of a ``_Training`` (setup, then per batch ``epoch_plan``,
+``learn_batch`` and ``end_epoch``, and ``pause`` or ``finish``) on the loop, state, curves and
+progress bar that every trainer shares (``gridbench.training``); what it trains for is an
+``api.TrainingSpec`` whose ``dataset`` is the suite's planning dataset.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -62,8 +65,9 @@ import numba
 import numpy as np
 import torch
 
+from gridbench import training
+from gridbench.api import PlanningDataset, TrainingSpec
 from gridbench.errors import GridbenchError
-from gridbench.training import StopFlag
 from planners.neural_astar import checkpoint
 from planners.neural_astar.encoder import CNNEncoder, batch_inputs
 from planners.neural_astar.search import post_solve_steps, search_batch
@@ -109,9 +113,22 @@ class TrainConfig:
             raise ValueError("setting select=holdout needs holdout_maps of at least 1")
 
 
-CURVE_FIELDS = ("epoch", "step", "loss", "opt", "exp", "hmean", "ratio", "wall_s",
-                "holdout_opt", "holdout_exp", "holdout_hmean",
-                "select_opt", "select_exp", "select_hmean")
+CURVE_FIELDS = (
+    "epoch",
+    "step",
+    "loss",
+    "opt",
+    "exp",
+    "hmean",
+    "ratio",
+    "wall_s",
+    "holdout_opt",
+    "holdout_exp",
+    "holdout_hmean",
+    "select_opt",
+    "select_exp",
+    "select_hmean",
+)
 #: ``select: valid`` draws the valid split's starts with the suite's seed plus this.
 SELECT_SEED_OFFSET = 1
 
@@ -172,7 +189,11 @@ def _descend(dist: np.ndarray, starts: np.ndarray, out: np.ndarray) -> None:
 
 @numba.njit(cache=True)
 def _follow(
-    directions: np.ndarray, dist: np.ndarray, starts: np.ndarray, dr: np.ndarray, dc: np.ndarray,
+    directions: np.ndarray,
+    dist: np.ndarray,
+    starts: np.ndarray,
+    dr: np.ndarray,
+    dc: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """Optimal path maps along the dataset's optimal directions; a problem where a step does not
@@ -195,21 +216,25 @@ def _follow(
 
 
 def demonstrations(
-    distances: np.ndarray, starts: np.ndarray, directions: np.ndarray | None = None
+    distances: np.ndarray,
+    starts: np.ndarray,
+    directions: np.ndarray | None = None,
+    direction_moves: Sequence[tuple[int, int]] = (),
 ) -> np.ndarray:
     """(N, H, W) float32 maps of an optimal path from each start (flat index) to the goal:
-    along the dataset's optimal directions (``read_directions``) where given and sound, else
-    descending the distances (``-1`` where blocked or unreachable) to the first neighbour in
-    row-major order one step closer."""
+    along the dataset's optimal directions (indices into ``direction_moves``, the dataset's
+    ``PlanningDataset.direction_moves``) where given and sound, else descending the distances
+    (``-1`` where blocked or unreachable) to the first neighbour in row-major order one step
+    closer."""
     distances = np.ascontiguousarray(distances)
     starts = np.asarray(starts, dtype=np.int64)
     out = np.zeros(distances.shape, dtype=np.float32)
     todo = np.arange(len(starts))
     if directions is not None:
-        from gridbench.maps.planning_dataset import DIRECTION_MOVES
-
-        dr = np.array([m[0] for m in DIRECTION_MOVES], dtype=np.int64)
-        dc = np.array([m[1] for m in DIRECTION_MOVES], dtype=np.int64)
+        if not direction_moves:
+            raise ValueError("demonstrations along directions need their direction_moves")
+        dr = np.array([m[0] for m in direction_moves], dtype=np.int64)
+        dc = np.array([m[1] for m in direction_moves], dtype=np.int64)
         _follow(np.ascontiguousarray(directions), distances, starts, dr, dc, out)
         todo = np.flatnonzero(out.reshape(len(starts), -1).sum(axis=1) == 0)
     if todo.size:
@@ -233,18 +258,20 @@ def dihedral(a: np.ndarray, k: int) -> np.ndarray:
     return np.flip(a, axis=-1) if k >= 4 else a
 
 
-def _dataset_path(suite: Any) -> Path:
-    if suite.source != "planning-dataset" or suite.maps is None:
+def training_dataset(spec: TrainingSpec) -> PlanningDataset:
+    """The planning dataset of ``spec``'s suite; a suite of other maps, or of another movement
+    model than the paper's ``moore``, is refused (GridbenchError)."""
+    if spec.maps != "planning-dataset" or spec.dataset is None:
         raise GridbenchError(
             f"neural-astar trains on a planning-dataset suite (map.source: planning-dataset); "
-            f"{suite.name} reads {suite.source} maps"
+            f"{spec.name} reads {spec.maps} maps"
         )
-    if suite.moves != "moore":
+    if spec.moves != "moore":
         raise GridbenchError(
-            f"neural-astar trains on moves: moore (the paper's datasets); {suite.name} has "
-            f"moves: {suite.moves}"
+            f"neural-astar trains on moves: moore (the paper's datasets); {spec.name} has "
+            f"moves: {spec.moves}"
         )
-    return Path(suite.map_files()[0].path)
+    return spec.dataset
 
 
 @dataclass
@@ -259,15 +286,11 @@ class Problems:
         return int(self.free.shape[0])
 
 
-def validation_problems(path: Path, seed: int, per_map: int) -> Problems:
+def validation_problems(dataset: PlanningDataset, seed: int, per_map: int) -> Problems:
     """The valid split with ``per_map`` starts per map, drawn as a suite with that seed and
     ``count = per_map * maps`` draws them."""
-    from gridbench.maps.planning_dataset import dataset_maps
-    from gridbench.scenarios.planning import planning_scenarios
-
-    maps = list(dataset_maps(path, "valid", path.name))
-    scenarios, _ = planning_scenarios(maps, per_map * len(maps), seed, "moore")
-    width = maps[0].grid.shape[1]
+    scenarios = dataset.scenarios("valid", seed, per_map)
+    width = scenarios[0].grid.shape[1]
     return Problems(
         free=np.stack([~s.grid for s in scenarios]),
         starts=np.array([s.start[0] * width + s.start[1] for s in scenarios]),
@@ -275,12 +298,12 @@ def validation_problems(path: Path, seed: int, per_map: int) -> Problems:
     )
 
 
-def holdout_problems(split: Any, maps: np.ndarray, seed: int, per_map: int) -> Problems:
+def holdout_problems(
+    dataset: PlanningDataset, split: Any, maps: np.ndarray, seed: int, per_map: int
+) -> Problems:
     """Train maps held out of training (``holdout_maps``) as problems to select weights on:
     ``per_map`` starts per map, drawn as the papers draw them from a stream of ``seed`` no
     training epoch uses."""
-    from gridbench.scenarios.planning import draw_start
-
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**32 - 1,)))
     width = split.grids.shape[2]
     order = np.repeat(maps, per_map)
@@ -288,7 +311,7 @@ def holdout_problems(split: Any, maps: np.ndarray, seed: int, per_map: int) -> P
     goals = np.empty(order.size, dtype=np.int64)
     for j, m in enumerate(order):
         goal = split.goal(m)
-        cell = draw_start(split.distances[m], goal, rng)
+        cell = dataset.draw_start(split.distances[m], goal, rng)
         assert cell is not None
         starts[j] = cell[0] * width + cell[1]
         goals[j] = goal[0] * width + goal[1]
@@ -313,8 +336,13 @@ def path_lengths(
     return lengths, expansions
 
 
-def score(encoder: CNNEncoder, problems: Problems, reference: tuple[np.ndarray, np.ndarray],
-          precision: str, g_ratio: float) -> dict[str, float]:
+def score(
+    encoder: CNNEncoder,
+    problems: Problems,
+    reference: tuple[np.ndarray, np.ndarray],
+    precision: str,
+    g_ratio: float,
+) -> dict[str, float]:
     """The paper's metrics of ``encoder``'s planning-time search on ``problems`` against the
     reference search's (path lengths, expansions) there."""
     phi = encode(encoder, problems, precision)
@@ -325,12 +353,15 @@ def score(encoder: CNNEncoder, problems: Problems, reference: tuple[np.ndarray, 
 def search_metrics(
     lengths: np.ndarray, expansions: np.ndarray, ref_lengths: np.ndarray, ref_expansions: np.ndarray
 ) -> dict[str, float]:
-    """The paper's metrics against the reference search (module doc)."""
-    from gridbench.stats import search_efficiency
-
-    return search_efficiency(
-        lengths, expansions, ref_lengths, ref_expansions,
-        success=lengths > 0, ref_success=ref_lengths > 0,
+    """The paper's metrics against the reference search (module doc;
+    ``gridbench.training.search_efficiency``, as the leaderboard reports them)."""
+    return training.search_efficiency(
+        lengths,
+        expansions,
+        ref_lengths,
+        ref_expansions,
+        success=lengths > 0,
+        ref_success=ref_lengths > 0,
     )
 
 
@@ -374,7 +405,7 @@ def _versions() -> dict[str, str]:
 
 def train(
     cfg: TrainConfig,
-    suite: Any,
+    spec: TrainingSpec,
     *,
     seed: int = 0,
     out: str | Path | None = None,
@@ -382,259 +413,365 @@ def train(
     progress: bool | None = None,
     max_steps: int | None = None,
 ) -> TrainResult:
-    """Train on ``suite``'s dataset (its train split), validate on its valid split; write the
-    checkpoint (default ``checkpoint.default_path(seed)``), its curves and resumable state.
-    ``max_steps`` stops (as an interruption does, state saved) after that many batches."""
-    from tqdm import tqdm
+    """Train on the dataset of ``spec``'s suite (its train split; a ``TrainingSpec``, or a
+    ``Suite``), validate on its valid split; write the checkpoint (default
+    ``checkpoint.default_path(seed)``), its curves and resumable state. ``max_steps`` stops (as
+    an interruption does, state saved) after that many batches."""
+    run = _Training(cfg, training.as_spec(spec), seed, out)
+    if not restart:
+        done = run.finished_checkpoint()
+        if done is not None:
+            return done
+    run.setup()
+    if not restart:
+        run.resume()
+    return training.run(run, progress, max_steps)
 
-    from gridbench.maps.planning_dataset import read_planning_dataset
-    from gridbench.scenarios.planning import draw_start
-    from planners.neural_astar.planner import resolve_precision
 
-    cfg = replace(cfg, precision=resolve_precision(cfg.precision))
-    data_path = _dataset_path(suite)
-    path = Path(out) if out is not None else checkpoint.default_path(seed)
-    state_file = checkpoint.state_path(path)
-    identity = {"config": asdict(cfg), "seed": seed, "dataset": data_path.name}
-    if not restart and path.is_file():
+@dataclass
+class _Epoch:
+    """What an epoch draws up front: the maps in their order (``starts_per_map`` passes), a
+    start for each, and their dihedral transforms (``augment``)."""
+
+    epoch: int
+    order: np.ndarray
+    starts: np.ndarray
+    transforms: np.ndarray | None
+
+
+class _Training:
+    """One training and its named steps, a ``gridbench.training.Loop`` whose ``advance`` is
+    one batch: ``__init__`` (settings, target, identity), ``finished_checkpoint``, ``setup``
+    (data, validation problems and their reference search, encoder, optimiser, held-out and
+    selection problems), ``resume``; then per batch ``epoch_plan`` (once an epoch),
+    ``learn_batch`` and, after an epoch's last, ``end_epoch`` (scores, curves, state); at the
+    end ``pause`` or ``finish``."""
+
+    def __init__(
+        self, cfg: TrainConfig, spec: TrainingSpec, seed: int, out: str | Path | None
+    ) -> None:
+        from planners.neural_astar.planner import resolve_precision
+
+        self.cfg = cfg = replace(cfg, precision=resolve_precision(cfg.precision))
+        self.spec, self.seed = spec, seed
+        self.dataset = training_dataset(spec)
+        self.path = Path(out) if out is not None else checkpoint.default_path(seed)
+        self.state = training.StateFile(self.path)
+        self.identity = {"config": asdict(cfg), "seed": seed, "dataset": self.dataset.name}
+
+    def finished_checkpoint(self) -> TrainResult | None:
+        """The checkpoint at the target path if it finished with these settings, else None."""
+        if not self.path.is_file():
+            return None
         try:
-            _, meta = checkpoint.load(path)
+            _, meta = checkpoint.load(self.path)
         except GridbenchError:
             meta = {}
-        if meta.get("identity") == identity and meta.get("finished"):
-            return TrainResult(path, int(meta["steps"]), int(meta["epochs"]),
-                               dict(meta.get("metrics", {})), float(meta["wall_s"]), already=True)
-    torch.set_num_threads(cfg.threads)
-    numba.set_num_threads(min(cfg.threads, numba.config.NUMBA_NUM_THREADS))
-    torch.manual_seed(seed)
-    train_split = read_planning_dataset(data_path, "train")
-    directions = None
-    if cfg.demonstration == "dataset":
-        from gridbench.maps.planning_dataset import read_directions
-
-        directions = read_directions(data_path, "train")
-    valid = validation_problems(data_path, suite.seed, cfg.valid_starts)
-    ones = valid.free.astype(np.float64)
-    valid_ref = path_lengths(valid.free, ones, valid.starts, valid.goals, cfg.g_ratio)
-    encoder = CNNEncoder()
-    opt = torch.optim.RMSprop(encoder.parameters(), lr=cfg.lr)
-    _, height, width = train_split.grids.shape
-    # Maps where no cell but the goal reaches the goal have no start to draw: left out.
-    usable = np.flatnonzero(np.isfinite(train_split.distances).reshape(len(train_split), -1)
-                            .sum(axis=1) > 1)
-    if usable.size == 0:
-        raise GridbenchError(f"{data_path}: no train map has a cell that reaches its goal")
-    holdout = None
-    if cfg.holdout_maps:
-        if cfg.holdout_maps >= usable.size:
-            raise GridbenchError(
-                f"setting holdout_maps={cfg.holdout_maps} leaves no train map to learn from "
-                f"({usable.size} usable)"
+        if meta.get("identity") == self.identity and meta.get("finished"):
+            return TrainResult(
+                self.path,
+                int(meta["steps"]),
+                int(meta["epochs"]),
+                dict(meta.get("metrics", {})),
+                float(meta["wall_s"]),
+                already=True,
             )
-        usable, held = usable[: -cfg.holdout_maps], usable[-cfg.holdout_maps :]
-        holdout = holdout_problems(train_split, held, seed, cfg.valid_starts)
-        hold_ref = path_lengths(holdout.free, holdout.free.astype(np.float64), holdout.starts,
-                                holdout.goals, cfg.g_ratio)
-    chooser = None
-    if cfg.select == "valid":
-        chooser = validation_problems(data_path, suite.seed + SELECT_SEED_OFFSET, cfg.valid_starts)
-        choose_ref = path_lengths(chooser.free, chooser.free.astype(np.float64), chooser.starts,
-                                  chooser.goals, cfg.g_ratio)
-    n_maps = int(usable.size)
-    per_epoch = -(-n_maps * cfg.starts_per_map // cfg.batch_size)
-    total = per_epoch * cfg.epochs
-    step, rows, wall_before = 0, [], 0.0
-    resumed_from = 0
-    best: dict[str, Any] = {"hmean": -1.0, "epoch": 0, "state": None}
-    # Sum of the weights after each of the last `average` epochs (float64; counters kept).
-    averaged: dict[str, torch.Tensor] | None = None
-    if not restart and state_file.is_file():
-        try:
-            saved = torch.load(state_file, map_location="cpu", weights_only=True)
-            meta = json.loads(saved["meta"])
-            if meta.get("identity") != identity:
+        return None
+
+    def setup(self) -> None:
+        """Threads and seed; the train split (and its directions), the validation problems
+        and the reference search there; the encoder and optimiser; the train maps used, the
+        held-out ones (``holdout_maps``) and the selection problems (``select: valid``)."""
+        cfg, dataset, seed = self.cfg, self.dataset, self.seed
+        torch.set_num_threads(cfg.threads)
+        numba.set_num_threads(min(cfg.threads, numba.config.NUMBA_NUM_THREADS))
+        torch.manual_seed(seed)
+        self.split = split = dataset.training_split()
+        self.directions = dataset.training_directions() if cfg.demonstration == "dataset" else None
+        self.valid = validation_problems(dataset, self.spec.seed, cfg.valid_starts)
+        self.valid_ref = _reference(self.valid, cfg.g_ratio)
+        self.encoder = CNNEncoder()
+        self.opt = torch.optim.RMSprop(self.encoder.parameters(), lr=cfg.lr)
+        _, height, width = split.grids.shape
+        self.width = width
+        # Maps where no cell but the goal reaches the goal have no start to draw: left out.
+        usable = np.flatnonzero(
+            np.isfinite(split.distances).reshape(len(split), -1).sum(axis=1) > 1
+        )
+        if usable.size == 0:
+            raise GridbenchError(f"{dataset.path}: no train map has a cell that reaches its goal")
+        self.holdout: Problems | None = None
+        if cfg.holdout_maps:
+            if cfg.holdout_maps >= usable.size:
                 raise GridbenchError(
-                    f"{state_file}: a training state with other settings is there; rerun with "
-                    "--restart to start over"
+                    f"setting holdout_maps={cfg.holdout_maps} leaves no train map to learn from "
+                    f"({usable.size} usable)"
                 )
-            encoder.load_state_dict(saved["encoder"])
-            opt.load_state_dict(saved["opt"])
-            if "averaged" in saved:
-                averaged = saved["averaged"]
-            if "best" in saved:
-                best = {"hmean": float(meta["best_hmean"]), "epoch": int(meta["best_epoch"]),
-                        "state": saved["best"]}
-        except GridbenchError:
-            raise
-        except Exception as exc:
-            raise GridbenchError(
-                f"{state_file}: damaged training state ({type(exc).__name__}); rerun with "
-                "--restart"
-            ) from None
-        step, rows, wall_before = int(meta["step"]), list(meta["rows"]), float(meta["wall_s"])
-        resumed_from = step
-    limit = max(1, int(cfg.tmax * height * width))
-    bar = tqdm(total=total, initial=step, unit="batch", desc="neural-astar", file=sys.stderr,
-               disable=(not progress) if progress is not None else None, dynamic_ncols=True)
-    t0 = time.perf_counter()
-
-    def wall() -> float:
-        return wall_before + time.perf_counter() - t0
-
-    def save_state() -> None:
-        meta = {"identity": identity, "step": step, "rows": rows, "wall_s": wall(),
-                "best_hmean": best["hmean"], "best_epoch": best["epoch"]}
-        state_file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = state_file.with_name(state_file.name + ".tmp")
-        saved = {"encoder": encoder.state_dict(), "opt": opt.state_dict(),
-                 "meta": json.dumps(meta)}
-        if best["state"] is not None:
-            saved["best"] = best["state"]
-        if averaged is not None:
-            saved["averaged"] = averaged
-        torch.save(saved, tmp)
-        tmp.replace(state_file)
-
-    losses: list[float] = []
-    interrupted = max_steps is not None and step >= max_steps and step < total
-    with StopFlag() as stop:
-        while step < total and not interrupted:
-            epoch, batch_index = divmod(step, per_epoch)
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(epoch,)))
-            order = np.concatenate(
-                [usable[rng.permutation(n_maps)] for _ in range(cfg.starts_per_map)]
+            usable, held = usable[: -cfg.holdout_maps], usable[-cfg.holdout_maps :]
+            self.holdout = holdout_problems(dataset, split, held, seed, cfg.valid_starts)
+            self.hold_ref = _reference(self.holdout, cfg.g_ratio)
+        self.chooser: Problems | None = None
+        if cfg.select == "valid":
+            self.chooser = validation_problems(
+                dataset, self.spec.seed + SELECT_SEED_OFFSET, cfg.valid_starts
             )
-            transforms = rng.integers(8, size=order.size) if cfg.augment == "dihedral" else None
-            starts = np.empty(order.size, dtype=np.int64)
-            for j, m in enumerate(order):
-                cell = draw_start(train_split.distances[m], train_split.goal(m), rng)
-                assert cell is not None
-                starts[j] = cell[0] * width + cell[1]
-            for b in range(batch_index, per_epoch):
-                pick = slice(b * cfg.batch_size, (b + 1) * cfg.batch_size)
-                maps = order[pick]
-                free = ~train_split.grids[maps]
-                dist = np.where(np.isinf(train_split.distances[maps]), -1.0,
-                                train_split.distances[maps])
-                target_maps = demonstrations(
-                    dist, starts[pick], None if directions is None else directions[maps]
-                )
-                start_maps = np.zeros(free.shape, dtype=np.float32)
-                start_maps.reshape(len(maps), -1)[np.arange(len(maps)), starts[pick]] = 1.0
-                goal_maps = np.zeros(free.shape, dtype=np.float32)
-                for j, m in enumerate(maps):
-                    goal_maps[j][train_split.goal(m)] = 1.0
-                if transforms is not None:
-                    ks = transforms[pick]
-                    free = np.stack([dihedral(a, k) for a, k in zip(free, ks, strict=True)])
-                    target_maps = np.stack(
-                        [dihedral(a, k) for a, k in zip(target_maps, ks, strict=True)]
-                    )
-                    start_maps = np.stack([dihedral(a, k) for a, k in zip(start_maps, ks,
-                                                                          strict=True)])
-                    goal_maps = np.stack([dihedral(a, k) for a, k in zip(goal_maps, ks,
-                                                                         strict=True)])
-                free = np.ascontiguousarray(free)
-                s_flat = start_maps.reshape(len(maps), -1).argmax(1)
-                g_flat = goal_maps.reshape(len(maps), -1).argmax(1)
-                target = torch.from_numpy(np.ascontiguousarray(target_maps))
-                encoder.train()
-                with torch.autocast("cpu", torch.bfloat16, enabled=cfg.precision == "bfloat16"):
-                    x = batch_inputs(torch.from_numpy(free.astype(np.float32)),
-                                     torch.from_numpy(s_flat), torch.from_numpy(g_flat))
-                    phi = encoder(x)[:, 0]
-                histories, _ = CompiledSearch.apply(phi.float(), free, s_flat, g_flat,
-                                                    cfg.g_ratio, limit)
-                loss = (histories - target.reshape(len(maps), -1)).abs().mean()
-                opt.zero_grad()
-                loss.backward()
-                for group in opt.param_groups:
-                    group["lr"] = learning_rate(cfg, step, total)
-                opt.step()
-                losses.append(float(loss.detach()))
-                step += 1
-                bar.update(1)
-                if step % per_epoch == 0:
-                    m = score(encoder, valid, valid_ref, cfg.precision, cfg.g_ratio)
-                    row = {"epoch": step // per_epoch, "step": step,
-                           "loss": float(np.mean(losses)) if losses else float("nan"),
-                           **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")},
-                           "wall_s": round(wall(), 2)}
-                    if holdout is not None:
-                        h = score(encoder, holdout, hold_ref, cfg.precision, cfg.g_ratio)
-                        row.update({f"holdout_{k}": h[k] for k in ("opt", "exp", "hmean")})
-                        if cfg.select == "holdout" and h["hmean"] > best["hmean"]:
-                            best = _best(h, row, encoder)
-                    if chooser is not None:
-                        h = score(encoder, chooser, choose_ref, cfg.precision, cfg.g_ratio)
-                        row.update({f"select_{k}": h[k] for k in ("opt", "exp", "hmean")})
-                        if h["hmean"] > best["hmean"]:
-                            best = _best(h, row, encoder)
-                    rows.append(row)
-                    if cfg.average and row["epoch"] > cfg.epochs - cfg.average:
-                        averaged = _accumulate(averaged, encoder.state_dict())
-                    losses = []
-                    bar.set_postfix(opt=f"{m['opt']:.3f}", exp=f"{m['exp']:.3f}",
-                                    hmean=f"{m['hmean']:.3f}")
-                    save_state()
-                    _write_curves(checkpoint.curves_path(path), rows)
-                if stop.requested or (max_steps is not None and step >= max_steps
-                                      and step < total):
-                    interrupted = True
-                    break
-            if interrupted:
-                break
-    bar.close()
-    if interrupted:
-        save_state()
-        if stop.requested:
-            raise KeyboardInterrupt
-        last = rows[-1] if rows else {}
-        return TrainResult(path, step, step // per_epoch, dict(last), wall(),
-                           resumed_from=resumed_from)
-    final = rows[-1] if rows else {}
-    weights = encoder.state_dict()
-    if best["state"] is not None:
-        weights = best["state"]
-        final = next(r for r in rows if r["epoch"] == best["epoch"])
-    if averaged is not None:
-        weights = {k: (v / cfg.average).to(weights[k].dtype) if v.is_floating_point() else v
-                   for k, v in averaged.items()}
-        encoder.load_state_dict(weights)
-        m = score(encoder, valid, valid_ref, cfg.precision, cfg.g_ratio)
-        final = {"epoch": cfg.epochs, **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")}}
-    meta = {
-        "model": "neural-astar",
-        "encoder": "cnn",
-        "identity": identity,
-        "finished": True,
-        "config": asdict(cfg),
-        "seed": seed,
-        "steps": step,
-        "epochs": cfg.epochs,
-        "wall_s": round(wall(), 2),
-        "dataset": {"file": data_path.name, "train": n_maps, "valid_problems": len(valid)},
-        "suite": suite.name,
-        "metrics": {k: final.get(k) for k in ("opt", "exp", "hmean", "ratio")},
-        "selected_epoch": final.get("epoch"),
-        "averaged_epochs": cfg.average,
-        "versions": _versions(),
-    }
-    if holdout is not None:
-        meta["dataset"]["holdout_maps"] = cfg.holdout_maps
-    if chooser is not None:
-        meta["dataset"]["select_seed"] = suite.seed + SELECT_SEED_OFFSET
-    checkpoint.save(path, weights, meta)
-    _write_curves(checkpoint.curves_path(path), rows)
-    state_file.unlink(missing_ok=True)
-    return TrainResult(path, step, cfg.epochs, dict(meta["metrics"]), meta["wall_s"],
-                       resumed_from=resumed_from)
+            self.choose_ref = _reference(self.chooser, cfg.g_ratio)
+        self.usable = usable
+        self.n_maps = int(usable.size)
+        self.per_epoch = -(-self.n_maps * cfg.starts_per_map // cfg.batch_size)
+        self.total = self.per_epoch * cfg.epochs
+        self.limit = max(1, int(cfg.tmax * height * width))
+        self.step, self.rows, self.wall_before, self.resumed_from = 0, [], 0.0, 0
+        self.best: dict[str, Any] = {"hmean": -1.0, "epoch": 0, "state": None}
+        # Sum of the weights after each of the last `average` epochs (float64; counters kept).
+        self.averaged: dict[str, torch.Tensor] | None = None
+        self.losses: list[float] = []
+        self.plan: _Epoch | None = None
+
+    def resume(self) -> None:
+        """The saved training state of these settings, if there is one (``StateFile``)."""
+        loaded = self.state.load(lambda saved: saved == self.identity)
+        if loaded is None:
+            return
+        saved, meta = loaded
+        try:
+            self.encoder.load_state_dict(saved["encoder"])
+            self.opt.load_state_dict(saved["opt"])
+            if "averaged" in saved:
+                self.averaged = saved["averaged"]
+            if "best" in saved:
+                self.best = {
+                    "hmean": float(meta["best_hmean"]),
+                    "epoch": int(meta["best_epoch"]),
+                    "state": saved["best"],
+                }
+            self.step, self.rows = int(meta["step"]), list(meta["rows"])
+            self.wall_before = float(meta["wall_s"])
+        except Exception as exc:  # parts missing or of the wrong shape
+            raise self.state.damaged(exc) from None
+        self.resumed_from = self.step
+
+    def start(self, progress: bool | None) -> None:
+        self.bar = training.progress_bar(self.total, self.step, "batch", "neural-astar", progress)
+        self.t0 = time.perf_counter()
+
+    def wall(self) -> float:
+        return self.wall_before + time.perf_counter() - self.t0
+
+    # -- one batch ----------------------------------------------------------------------------
+
+    def advance(self) -> None:
+        """One batch (the epoch's draws first, at its first batch or where a run resumed)."""
+        epoch, batch = divmod(self.step, self.per_epoch)
+        if self.plan is None or self.plan.epoch != epoch:
+            self.plan = self.epoch_plan(epoch)
+        self.learn_batch(self.plan, batch)
+        self.step += 1
+        self.bar.update(1)
+        if self.step % self.per_epoch == 0:
+            self.end_epoch()
+
+    def epoch_plan(self, epoch: int) -> _Epoch:
+        """The maps of ``epoch`` in order, a start for each and their transforms, all drawn
+        from ``SeedSequence(seed, spawn_key=(epoch,))``."""
+        cfg, split, usable = self.cfg, self.split, self.usable
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(epoch,)))
+        order = np.concatenate(
+            [usable[rng.permutation(self.n_maps)] for _ in range(cfg.starts_per_map)]
+        )
+        transforms = rng.integers(8, size=order.size) if cfg.augment == "dihedral" else None
+        starts = np.empty(order.size, dtype=np.int64)
+        for j, m in enumerate(order):
+            cell = self.dataset.draw_start(split.distances[m], split.goal(m), rng)
+            assert cell is not None
+            starts[j] = cell[0] * self.width + cell[1]
+        return _Epoch(epoch, order, starts, transforms)
+
+    def learn_batch(self, plan: _Epoch, b: int) -> None:
+        """Batch ``b`` of the epoch: its demonstrations, the differentiable search of the
+        encoder's guidance, the loss against the demonstrations and one optimiser step."""
+        cfg, split = self.cfg, self.split
+        pick = slice(b * cfg.batch_size, (b + 1) * cfg.batch_size)
+        maps = plan.order[pick]
+        free = ~split.grids[maps]
+        dist = np.where(np.isinf(split.distances[maps]), -1.0, split.distances[maps])
+        target_maps = demonstrations(
+            dist,
+            plan.starts[pick],
+            None if self.directions is None else self.directions[maps],
+            self.dataset.direction_moves,
+        )
+        start_maps = np.zeros(free.shape, dtype=np.float32)
+        start_maps.reshape(len(maps), -1)[np.arange(len(maps)), plan.starts[pick]] = 1.0
+        goal_maps = np.zeros(free.shape, dtype=np.float32)
+        for j, m in enumerate(maps):
+            goal_maps[j][split.goal(m)] = 1.0
+        if plan.transforms is not None:
+            ks = plan.transforms[pick]
+            free = np.stack([dihedral(a, k) for a, k in zip(free, ks, strict=True)])
+            target_maps = np.stack([dihedral(a, k) for a, k in zip(target_maps, ks, strict=True)])
+            start_maps = np.stack([dihedral(a, k) for a, k in zip(start_maps, ks, strict=True)])
+            goal_maps = np.stack([dihedral(a, k) for a, k in zip(goal_maps, ks, strict=True)])
+        free = np.ascontiguousarray(free)
+        s_flat = start_maps.reshape(len(maps), -1).argmax(1)
+        g_flat = goal_maps.reshape(len(maps), -1).argmax(1)
+        target = torch.from_numpy(np.ascontiguousarray(target_maps))
+        self.encoder.train()
+        with torch.autocast("cpu", torch.bfloat16, enabled=cfg.precision == "bfloat16"):
+            x = batch_inputs(
+                torch.from_numpy(free.astype(np.float32)),
+                torch.from_numpy(s_flat),
+                torch.from_numpy(g_flat),
+            )
+            phi = self.encoder(x)[:, 0]
+        histories, _ = CompiledSearch.apply(
+            phi.float(), free, s_flat, g_flat, cfg.g_ratio, self.limit
+        )
+        loss = (histories - target.reshape(len(maps), -1)).abs().mean()
+        self.opt.zero_grad()
+        loss.backward()
+        for group in self.opt.param_groups:
+            group["lr"] = learning_rate(cfg, self.step, self.total)
+        self.opt.step()
+        self.losses.append(float(loss.detach()))
+
+    def end_epoch(self) -> None:
+        """After an epoch's last batch: validation scores (and held-out and selection scores,
+        keeping the best epoch), a row of curves, the averaged weights, the state, the curves."""
+        cfg, encoder = self.cfg, self.encoder
+        m = score(encoder, self.valid, self.valid_ref, cfg.precision, cfg.g_ratio)
+        row = {
+            "epoch": self.step // self.per_epoch,
+            "step": self.step,
+            "loss": float(np.mean(self.losses)) if self.losses else float("nan"),
+            **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")},
+            "wall_s": round(self.wall(), 2),
+        }
+        if self.holdout is not None:
+            h = score(encoder, self.holdout, self.hold_ref, cfg.precision, cfg.g_ratio)
+            row.update({f"holdout_{k}": h[k] for k in ("opt", "exp", "hmean")})
+            if cfg.select == "holdout" and h["hmean"] > self.best["hmean"]:
+                self.best = _best(h, row, encoder)
+        if self.chooser is not None:
+            h = score(encoder, self.chooser, self.choose_ref, cfg.precision, cfg.g_ratio)
+            row.update({f"select_{k}": h[k] for k in ("opt", "exp", "hmean")})
+            if h["hmean"] > self.best["hmean"]:
+                self.best = _best(h, row, encoder)
+        self.rows.append(row)
+        if cfg.average and row["epoch"] > cfg.epochs - cfg.average:
+            self.averaged = _accumulate(self.averaged, encoder.state_dict())
+        self.losses = []
+        self.bar.set_postfix(
+            opt=f"{m['opt']:.3f}", exp=f"{m['exp']:.3f}", hmean=f"{m['hmean']:.3f}"
+        )
+        self.save_state()
+        self.write_curves()
+
+    def save_state(self) -> None:
+        meta = {
+            "identity": self.identity,
+            "step": self.step,
+            "rows": self.rows,
+            "wall_s": self.wall(),
+            "best_hmean": self.best["hmean"],
+            "best_epoch": self.best["epoch"],
+        }
+        tensors = {"encoder": self.encoder.state_dict(), "opt": self.opt.state_dict()}
+        if self.best["state"] is not None:
+            tensors["best"] = self.best["state"]
+        if self.averaged is not None:
+            tensors["averaged"] = self.averaged
+        self.state.save(tensors, meta)
+
+    def write_curves(self) -> None:
+        training.write_curves(checkpoint.curves_path(self.path), CURVE_FIELDS, self.rows)
+
+    # -- the end: an interruption or the checkpoint ------------------------------------------
+
+    def pause(self) -> TrainResult:
+        """Stopped early: the state saved, no checkpoint."""
+        self.bar.close()
+        self.save_state()
+        last = self.rows[-1] if self.rows else {}
+        return TrainResult(
+            self.path,
+            self.step,
+            self.step // self.per_epoch,
+            dict(last),
+            self.wall(),
+            resumed_from=self.resumed_from,
+        )
+
+    def finish(self) -> TrainResult:
+        """Every epoch done: the weights chosen (the last epoch's, the best selected one's or
+        the average), the checkpoint and its meta, the curves; the state removed."""
+        self.bar.close()
+        cfg, rows, best = self.cfg, self.rows, self.best
+        final = rows[-1] if rows else {}
+        weights = self.encoder.state_dict()
+        if best["state"] is not None:
+            weights = best["state"]
+            final = next(r for r in rows if r["epoch"] == best["epoch"])
+        if self.averaged is not None:
+            weights = {
+                k: (v / cfg.average).to(weights[k].dtype) if v.is_floating_point() else v
+                for k, v in self.averaged.items()
+            }
+            self.encoder.load_state_dict(weights)
+            m = score(self.encoder, self.valid, self.valid_ref, cfg.precision, cfg.g_ratio)
+            final = {"epoch": cfg.epochs, **{k: m[k] for k in ("opt", "exp", "hmean", "ratio")}}
+        meta = {
+            "model": "neural-astar",
+            "encoder": "cnn",
+            "identity": self.identity,
+            "finished": True,
+            "config": asdict(cfg),
+            "seed": self.seed,
+            "steps": self.step,
+            "epochs": cfg.epochs,
+            "wall_s": round(self.wall(), 2),
+            "dataset": {
+                "file": self.dataset.name,
+                "train": self.n_maps,
+                "valid_problems": len(self.valid),
+            },
+            "suite": self.spec.name,
+            "metrics": {k: final.get(k) for k in ("opt", "exp", "hmean", "ratio")},
+            "selected_epoch": final.get("epoch"),
+            "averaged_epochs": cfg.average,
+            "versions": _versions(),
+        }
+        if self.holdout is not None:
+            meta["dataset"]["holdout_maps"] = cfg.holdout_maps
+        if self.chooser is not None:
+            meta["dataset"]["select_seed"] = self.spec.seed + SELECT_SEED_OFFSET
+        checkpoint.save(self.path, weights, meta)
+        self.write_curves()
+        self.state.remove()
+        return TrainResult(
+            self.path,
+            self.step,
+            cfg.epochs,
+            dict(meta["metrics"]),
+            meta["wall_s"],
+            resumed_from=self.resumed_from,
+        )
+
+
+def _reference(problems: Problems, g_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """(path lengths, expansions) of the reference search (vanilla A*: guidance all ones)."""
+    return path_lengths(
+        problems.free, problems.free.astype(np.float64), problems.starts, problems.goals, g_ratio
+    )
 
 
 def _best(scores: dict[str, Any], row: dict[str, Any], encoder: torch.nn.Module) -> dict[str, Any]:
     """The epoch of ``row`` as the best so far: its selection Hmean and a copy of the weights."""
-    return {"hmean": float(scores["hmean"]), "epoch": row["epoch"],
-            "state": {k: v.clone() for k, v in encoder.state_dict().items()}}
+    return {
+        "hmean": float(scores["hmean"]),
+        "epoch": row["epoch"],
+        "state": {k: v.clone() for k, v in encoder.state_dict().items()},
+    }
 
 
 def _accumulate(
@@ -650,14 +787,3 @@ def _accumulate(
         else:
             out[k] = v.clone()
     return out
-
-
-def _write_curves(path: Path, rows: list[dict[str, Any]]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(CURVE_FIELDS))
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: row.get(k) for k in CURVE_FIELDS})
-    tmp.replace(path)
