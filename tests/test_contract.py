@@ -9,6 +9,7 @@ be re-planned and forgotten.
 from __future__ import annotations
 
 import ast
+import json
 import shutil
 import sqlite3
 from pathlib import Path
@@ -82,7 +83,9 @@ def test_a_plugin_version_bump_plans_again(tmp_path, small_suite):
     assert bumped.returncode == 0, bumped.stderr
     assert "already in the database" not in bumped.stdout
     identities = _db_rows(db, "SELECT planner_identity FROM runs ORDER BY id")
-    assert identities == [('{"version": "0.1"}',), ('{"version": "0.2"}',)]
+    first_id, bumped_id = (json.loads(row[0]) for row in identities)
+    assert [first_id.pop("version"), bumped_id.pop("version")] == ["0.1", "0.2"]
+    assert first_id == bumped_id and set(first_id) == {"source"}  # the same code, another version
     assert _db_rows(db, "SELECT COUNT(*) FROM results") == [(80,)]
 
 
