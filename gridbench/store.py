@@ -871,7 +871,10 @@ class _Transaction:
             self.conn.execute("BEGIN IMMEDIATE")
         except sqlite3.OperationalError as exc:
             if "lock" in str(exc) or "busy" in str(exc):
-                raise GridbenchError(f"the results database is busy or locked: {exc}") from None
+                where = f"{self.path}: " if self.path is not None else ""
+                raise GridbenchError(
+                    f"{where}the results database is busy or locked: {exc}"
+                ) from None
             raise _write_error(self.path, exc) from None
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:

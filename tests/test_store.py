@@ -575,11 +575,6 @@ def test_a_busy_database_is_one_line(tmp_path):
         writer.close()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="store._Transaction's busy/locked message does not name the database file "
-    "(every other store error does: 'PATH: ...')",
-)
 def test_a_busy_database_error_names_the_file(tmp_path):
     db = tmp_path / "r.sqlite"
     Store(db).close()
