@@ -29,7 +29,7 @@ from gridbench.stats import Estimate
 FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
 
-def defuse(value: Any) -> Any:
+def defuse(value: object) -> object:
     """``value`` as a CSV cell: text that starts like a formula (:data:`FORMULA_START`) with a
     ``'`` before it; anything else (numbers, booleans, empty cells) as it is."""
     if isinstance(value, str) and value.startswith(FORMULA_START):

@@ -33,7 +33,7 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -266,7 +266,9 @@ def build(
     by_run = dict(tuple(results.groupby("run_id", sort=False)))
     prepared: dict[int, pd.DataFrame] = {}
     if preparations is not None and len(preparations):
-        prepared = {int(r): rows for r, rows in preparations.groupby("run_id", sort=False)}
+        prepared = {
+            int(cast(int, r)): rows for r, rows in preparations.groupby("run_id", sort=False)
+        }
     sections = []
     slugs: set[str] = set()
     titles = section_titles(runs, order)
@@ -379,8 +381,8 @@ class _Matrices:
     @classmethod
     def of(cls, res: pd.DataFrame, run_ids: list[int]) -> _Matrices:
         scen = res.groupby("scenario_id")["scenario_index"].min().reset_index()
-        ids = scen.sort_values(["scenario_index", "scenario_id"], kind="mergesort")["scenario_id"]
-        ids = ids.to_numpy()
+        in_order = scen.sort_values(["scenario_index", "scenario_id"], kind="mergesort")
+        ids = in_order["scenario_id"].to_numpy()
 
         def table(column: str, values: pd.Series | None = None) -> pd.DataFrame:
             frame = res if values is None else res.assign(**{column: values})
@@ -738,7 +740,7 @@ def provenance(run: pd.Series) -> dict[str, Any]:
     }
 
 
-def _iso(timestamp: Any) -> str:
+def _iso(timestamp: float | None) -> str:
     if timestamp is None or (isinstance(timestamp, float) and math.isnan(timestamp)):
         return ""
     return datetime.fromtimestamp(float(timestamp), UTC).strftime("%Y-%m-%dT%H:%M:%SZ")

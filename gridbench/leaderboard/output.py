@@ -86,7 +86,8 @@ def _marker_files(folder: Path) -> set[str] | None:
 def _contents(folder: Path) -> tuple[set[str], set[str]]:
     """(regular files, everything else: folders, links, FIFOs...) under ``folder``, as paths
     relative to it with ``/``; links are not followed."""
-    files, others = set(), set()
+    files: set[str] = set()
+    others: set[str] = set()
     for root, dirs, names in os.walk(folder, followlinks=False):
         rel = Path(root).relative_to(folder)
         for name in dirs:

@@ -11,13 +11,18 @@ import io
 import math
 import warnings
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 import pandas as pd
 
 from gridbench.leaderboard.model import Leaderboard, Section, overview_order
 from gridbench.safe_text import printable
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
 
 #: Points per ECDF curve; longer curves are drawn through this many of their quantiles.
 ECDF_POINTS = 500
@@ -38,11 +43,16 @@ def _plain(label: str) -> str:
     return f" {text}" if text.startswith("_") else text
 
 
-def _style(k: int) -> dict[str, Any]:
+class _Style(TypedDict):
+    color: str
+    linestyle: str
+
+
+def _style(k: int) -> _Style:
     return {"color": f"C{k % 10}", "linestyle": ("-", "--", ":", "-.")[(k // 10) % 4]}
 
 
-def _svg(fig: Any) -> bytes:
+def _svg(fig: Figure) -> bytes:
     import matplotlib
 
     buf = io.BytesIO()
@@ -112,7 +122,7 @@ def plot_time_ecdf(section: Section) -> bytes:
     return _svg(fig)
 
 
-def _symlog_axis(ax: Any, axis: str, values: list[float]) -> None:
+def _symlog_axis(ax: Axes, axis: str, values: list[float]) -> None:
     """A log axis that also shows 0 (entries without the figure): symmetric log, linear below
     the smallest positive value's decade."""
     positive = [v for v in values if v > 0]
@@ -209,7 +219,7 @@ def plot_overview(board: Leaderboard) -> bytes | None:
     rows = -(-len(sections) // columns)
     fig = Figure(figsize=(4.2 * columns + 2.5, 3.2 * rows + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False)).ravel()
-    handles: dict[str, Any] = {}
+    handles: dict[str, Line2D] = {}
     for ax, section in zip(axes, sections, strict=False):
         for e in section.entries:
             t = e.time_median.value * 1e3

@@ -10,7 +10,6 @@ import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from gridbench.leaderboard.model import (
     COUNTERS,
@@ -646,7 +645,7 @@ NO_ENTRIES = "No trained planner has results on this suite yet."
 _MD_SPECIAL = re.compile(r"([\\`*_\[\]|~])")
 
 
-def md_escape(text: Any) -> str:
+def md_escape(text: object) -> str:
     """Text from a suite or a plugin, safe in a Markdown table cell: one line, its control and
     bidi characters as visible escapes (``safe_text.printable``), markup escaped."""
     line = printable(str(text).replace("\r", " ").replace("\n", " "))
