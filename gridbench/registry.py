@@ -718,79 +718,13 @@ def check(name: str) -> PlannerInfo:
         _load(ep.name)
         if name in _unavailable:
             raise _unavailable[name]
-        missing = _missing_extra(name)
-        if missing:
-            raise Unavailable(name, missing)
     except GridbenchError as exc:
         return PlannerInfo(name, description, False, str(exc), dist)
     return PlannerInfo(name, description, True, "", dist)
 
 
-def _missing_extra(name: str) -> str:
-    """Why planner ``name`` will not build here, read from its source without running it:
-    a module its source imports (anywhere, lazily too; not inside a ``try`` that catches the
-    ImportError, nor under ``TYPE_CHECKING``) that an extra of its distribution provides and
-    that is missing; "" where none is. So ``gridbench planners`` lists ``dqn`` unavailable
-    without torch although importing its entry point needs none (its factory raises then)."""
-    ep = _entry_point_for(name)
-    dist = ep.dist if ep is not None else None
-    if dist is None:
-        return ""
-    for module in _imported_modules(source_module(name)):
-        extra = _extra_for(module, dist) if _is_missing(module) else None
-        if extra is not None:
-            return f"No module named {module!r} (pip install '{_dist_name(dist)}[{extra}]')"
-    return ""
-
-
 def _dist_name(dist: Any) -> str:
     return str(dist.metadata["Name"] or dist.name)
-
-
-_IMPORT_CATCHERS = {"ImportError", "ModuleNotFoundError", "Exception", "BaseException"}
-
-
-def _catches_import_error(node: ast.Try | ast.TryStar) -> bool:
-    for handler in node.handlers:
-        if handler.type is None:
-            return True
-        types = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
-        if any(isinstance(t, ast.Name) and t.id in _IMPORT_CATCHERS for t in types):
-            return True
-    return False
-
-
-@cache
-def _imported_modules(module: str) -> tuple[str, ...]:
-    """The top-level modules imported, unguarded, by the source files of ``module``
-    (:func:`source_files`), in the order first met."""
-    found: dict[str, None] = {}
-
-    def visit(node: ast.AST) -> None:
-        if isinstance(node, ast.Try | ast.TryStar) and _catches_import_error(node):
-            for child in [*node.handlers, *node.orelse, *node.finalbody]:
-                visit(child)  # the body's imports are guarded; the rest are not
-            return
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.dump(node.test):
-            for child in node.orelse:
-                visit(child)
-            return
-        if isinstance(node, ast.Import):
-            for alias in node.names:
-                found.setdefault(alias.name.partition(".")[0], None)
-        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
-            found.setdefault(node.module.partition(".")[0], None)
-        for child in ast.iter_child_nodes(node):
-            visit(child)
-
-    for _, path in source_files(module):
-        if path.suffix != ".py":
-            continue
-        try:
-            visit(ast.parse(path.read_text(encoding="utf-8")))
-        except (OSError, SyntaxError, ValueError, RecursionError):
-            continue
-    return tuple(found)
 
 
 def _entry_point_for(name: str) -> EntryPoint | None:
@@ -911,7 +845,6 @@ def refresh() -> None:
     _loaded.clear()
     _unavailable.clear()
     _module_digest.cache_clear()
-    _imported_modules.cache_clear()
     _providers.cache_clear()
     _source_docstring.cache_clear()
     _refused.clear()

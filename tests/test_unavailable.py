@@ -186,6 +186,8 @@ def test_without_the_learn_extra_dqn_is_unavailable_and_search_plans(tmp_path):
         assert "unavailable: " in lines[name], lines[name]
         assert "(pip install 'gridbench[learn]')" in lines[name], lines[name]
     assert "unavailable" not in lines["astar"] + lines["bfs"]
+    # Neural A*'s vanilla search needs no torch (only the CNN encoder does): it stays available.
+    assert "unavailable" not in lines["neural-astar-vanilla"], lines["neural-astar-vanilla"]
 
     db = tmp_path / "r.sqlite"
     proc = run_cli(
