@@ -37,13 +37,15 @@ own, named in the JSON), the spaces and the ``policy_kwargs`` are rebuilt from t
 parts, and the weights are read by SB3 with ``torch.load(weights_only=True)``. Only the policy
 is built (no replay or rollout buffer).
 
-stable_baselines3 (the ``learn`` extra) is imported by the factory: without it building the
-planner fails with ModuleNotFoundError, and the registry lists ``sb3`` as unavailable.
+torch and stable_baselines3 (the ``learn`` extra) are needed: without either this module fails
+to import with ModuleNotFoundError, so the registry lists ``sb3`` as unavailable with the extra
+to install. stable_baselines3 itself is imported by the factory (it imports gymnasium).
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import json
 import re
 import zipfile
@@ -52,6 +54,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch  # the learn extra: without it this module does not import (sb3 is unavailable)
 
 from gridbench.api import (
     Budget,
@@ -77,6 +80,12 @@ from gridbench.rl.observations import (
     observation_shape,
 )
 from gridbench.training import file_digest
+
+# stable_baselines3 (the learn extra) is imported by the factory, as it imports gymnasium, which
+# no planner module imports when it is loaded; without it this module fails to import all the
+# same, so the registry lists sb3 as unavailable ("pip install 'gridbench[learn]'").
+if importlib.util.find_spec("stable_baselines3") is None:
+    raise ModuleNotFoundError("No module named 'stable_baselines3'", name="stable_baselines3")
 
 NAME = "sb3"
 
@@ -457,8 +466,7 @@ class SB3Planner:
 @suite_aware
 def make(suite: SuiteInfo | None, **config: Any) -> Declared:
     """Stable-Baselines3 model (PPO, A2C, DQN) rolled out greedily; needs checkpoint: model.zip."""
-    import stable_baselines3  # noqa: F401 (the learn extra: ModuleNotFoundError without it)
-    import torch
+    import stable_baselines3  # noqa: F401 (looked up above; loaded only for a planner)
 
     cfg = parse_config(SB3Config, config, NAME)
     path = _checkpoint(cfg, suite)

@@ -226,16 +226,16 @@ def test_no_checkpoint_on_a_suite_and_models_for_other_suites_are_untrained(mode
         made.planner.plan(Problem(np.zeros((8, 8), bool), (0, 0), (7, 7)), Budget(), None)
 
 
-def test_without_stable_baselines3_it_is_unavailable():
+@pytest.mark.parametrize("missing", ["stable_baselines3", "torch"])
+def test_without_the_learn_extra_it_is_unavailable(missing):
     code = (
         "import sys\n"
-        "sys.modules['stable_baselines3'] = None\n"
+        f"sys.modules[{missing!r}] = None\n"
         "from gridbench import registry\n"
         "info = registry.check('sb3')\n"
         "print(info.available, info.error)\n"
-        "from planners import sb3\n"  # the module itself imports (the registry reads it)
         "try:\n"
-        "    sb3.make(None, checkpoint='model.zip')\n"
+        "    import planners.sb3\n"
         "except ModuleNotFoundError as exc:\n"
         "    print(type(exc).__name__, exc.name)\n"
     )
@@ -244,9 +244,10 @@ def test_without_stable_baselines3_it_is_unavailable():
     )
     assert done.returncode == 0, done.stderr
     listed, raised = done.stdout.strip().splitlines()
-    assert listed.startswith("False ") and "No module named 'stable_baselines3'" in listed
-    assert "pip install 'gridbench[learn]'" in listed
-    assert raised == "ModuleNotFoundError stable_baselines3"
+    # "No module named 'x'" where it is not installed; blocked here, Python words it otherwise.
+    assert listed.startswith("False planner 'sb3' is unavailable: ") and missing in listed
+    assert listed.endswith("(pip install 'gridbench[learn]')"), listed
+    assert raised == f"ModuleNotFoundError {missing}"
     assert registry.check("sb3").available  # here it is installed
 
 
