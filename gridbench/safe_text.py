@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import re
 import unicodedata
+from typing import TextIO
 
 #: Unicode's bidi embedding, override and isolate controls and the directional marks.
 BIDI_CONTROLS = "\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069"
@@ -117,7 +118,14 @@ def excerpt(text: str, limit: int = EXCERPT_CHARS) -> str:
     return repr(text[:limit] + ("..." if len(text) > limit else ""))
 
 
-def show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+def show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
     """A ``warnings.showwarning`` that prints each line of the warning through
     :func:`printable`: libraries' warnings (torch's coloured ones, text from inputs) reach the
     terminal escaped. Installed by the CLI and by every worker process."""

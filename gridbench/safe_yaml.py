@@ -22,9 +22,9 @@ from __future__ import annotations
 import errno
 import os
 import stat
-from collections.abc import Iterator
+from collections.abc import Generator, Hashable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import yaml
 
@@ -49,7 +49,14 @@ class _Refused(Exception):
         self.line = line
 
 
-def _line(mark: Any) -> int | None:
+class _Mark(Protocol):
+    """Where a YAML event or node starts (``yaml.Mark``, or the C loader's)."""
+
+    @property
+    def line(self) -> int: ...
+
+
+def _line(mark: _Mark | None) -> int | None:
     return mark.line + 1 if mark is not None else None
 
 
@@ -175,7 +182,9 @@ def read_regular(path: str | Path, what: str, limit: int = MAX_BYTES) -> bytes:
     return b"".join(iter_regular(path, what, limit))
 
 
-def iter_regular(path: str | Path, what: str, limit: int = MAX_BYTES) -> Iterator[bytes]:
+def iter_regular(
+    path: str | Path, what: str, limit: int = MAX_BYTES
+) -> Generator[bytes, None, None]:
     """``read_regular``'s bytes in chunks of at most 64 KiB, for readers that need not hold
     the whole file (a digest); the same checks, and the limit raised before the chunk that
     passes it is yielded."""
@@ -229,17 +238,17 @@ def _size_text(limit: int) -> str:
 class _Loader(yaml.SafeLoader):
     """SafeLoader with duplicate keys rejected and nesting and expanded size bounded."""
 
-    def __init__(self, stream: Any) -> None:
+    def __init__(self, stream: str) -> None:
         super().__init__(stream)
         self._depth = 0
         self._total = 0
         self._sizes: dict[int, int] = {}
 
-    def compose_document(self) -> Any:
+    def compose_document(self) -> yaml.Node | None:
         self._depth, self._total, self._sizes = 0, 0, {}
         return super().compose_document()
 
-    def _count(self, n: int, mark: Any) -> None:
+    def _count(self, n: int, mark: _Mark | None) -> None:
         self._total += n
         if self._total > MAX_NODES:
             raise _Refused(
@@ -248,7 +257,7 @@ class _Loader(yaml.SafeLoader):
                 _line(mark),
             )
 
-    def compose_node(self, parent: Any, index: Any) -> Any:
+    def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
             node = self.anchors.get(event.anchor)
@@ -276,9 +285,9 @@ class _Loader(yaml.SafeLoader):
         self._sizes[id(node)] = self._total - start
         return node
 
-    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Hashable, Any]:
         if isinstance(node, yaml.MappingNode):
-            seen: dict[Any, int | None] = {}
+            seen: dict[tuple[str, object], int | None] = {}
             for key_node, _ in node.value:
                 if key_node.tag == _MERGE_TAG:
                     continue
@@ -300,7 +309,7 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def _show_key(key: Any) -> str:
+def _show_key(key: object) -> str:
     text = repr(key)
     return text if len(text) <= 60 else text[:57] + "..."
 

@@ -80,11 +80,11 @@ def _unknown_param_message(name: str, key: str, known: list[str]) -> str:
     return f"map generator {name!r} has no parameter {key!r}{hint} (its parameters: {listed})"
 
 
-def _is_real(value: Any) -> bool:
+def _is_real(value: object) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
 
 
-def _is_int(value: Any) -> bool:
+def _is_int(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
 
 

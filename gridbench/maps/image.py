@@ -97,7 +97,7 @@ class RosMap:
         return self.mode == "raw" or self.free_thresh < self.occupied_thresh
 
 
-def _is_number(value: Any) -> bool:
+def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 

@@ -84,7 +84,7 @@ class MovingAIMap:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.terrain.shape  # type: ignore[return-value]
+        return self.terrain.shape
 
     def grid(self, water: str = "blocked", swamp: str = "free") -> np.ndarray:
         """Bool grid (True = blocked) with water and swamp treated as asked."""
@@ -282,8 +282,8 @@ def parse_scen(data: bytes, name: str | Path = "<scen>") -> list[ScenEntry]:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        raise MovingAIError(f"{name}:{line}: not UTF-8 text") from None
+        bad_line = data[: exc.start].count(b"\n") + 1
+        raise MovingAIError(f"{name}:{bad_line}: not UTF-8 text") from None
     lines = text.split("\n")
     first = lines[0].strip().split()
     if len(first) != 2 or first[0] != "version":

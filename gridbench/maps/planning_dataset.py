@@ -130,7 +130,7 @@ def dataset_splits(path: str | Path) -> list[str]:
         return _held_splits(set(data.files))
 
 
-def _open(path: Path):  # -> np.lib.npyio.NpzFile
+def _open(path: Path) -> np.lib.npyio.NpzFile:
     from gridbench.safe_yaml import iter_regular
 
     # The first bytes through the checked reader: a regular file, opened without blocking (a
@@ -170,7 +170,7 @@ def _open(path: Path):  # -> np.lib.npyio.NpzFile
     return data
 
 
-def _load(data, name: str, path: Path) -> np.ndarray:
+def _load(data: np.lib.npyio.NpzFile, name: str, path: Path) -> np.ndarray:
     try:
         return np.asarray(data[name])
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
@@ -178,7 +178,9 @@ def _load(data, name: str, path: Path) -> np.ndarray:
         raise PlanningDatasetError(f"{path}: cannot read array {name}: {reason}") from None
 
 
-def _planes(array: np.ndarray, name: str, what: str, count: int, shape: tuple, path: Path):
+def _planes(
+    array: np.ndarray, name: str, what: str, count: int, shape: tuple[int, int], path: Path
+) -> np.ndarray:
     """``array`` as (count, H, W), accepting a singleton channel axis (N, 1, H, W)."""
     if array.ndim == 4 and array.shape[1] == 1:
         array = array[:, 0]
