@@ -20,8 +20,6 @@ two picks of a try come from:
 
 from __future__ import annotations
 
-from typing import Any
-
 import numba
 import numpy as np
 
@@ -42,7 +40,7 @@ FIRST_PASS_TRIES = 2
 _NO_LIMIT = np.iinfo(np.int64).max
 
 
-def check_distances(min_distance: Any, max_distance: Any) -> None:
+def check_distances(min_distance: object, max_distance: object) -> None:
     """``GridbenchError`` unless ``1 <= min_distance <= max_distance`` (None: no upper limit)."""
     if isinstance(min_distance, bool) or not isinstance(min_distance, int | np.integer):
         raise GridbenchError(f"min_distance must be an integer >= 1, got {min_distance!r}")
@@ -81,7 +79,7 @@ def _nth_within(dist: np.ndarray, min_distance: int, max_distance: int, pick: in
     return -1
 
 
-def _optimum(value: Any, moves: str) -> int | float:
+def _optimum(value: float | np.number, moves: str) -> int | float:
     """A distance of the oracle as ``Scenario.optimal``: an int for ``4``, else a float."""
     return int(value) if moves == "4" else float(value)
 

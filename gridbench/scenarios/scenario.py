@@ -9,7 +9,6 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -132,7 +131,7 @@ class ScenarioBatch:
         s, g = int(self.starts[i]), int(self.goals[i])
         return self.grids[i], (s // w, s % w), (g // w, g % w), self.optimal[i].item()
 
-    def select(self, index: Any) -> ScenarioBatch:
+    def select(self, index: slice | np.ndarray) -> ScenarioBatch:
         return ScenarioBatch(
             self.grids[index],
             self.starts[index],
@@ -143,11 +142,11 @@ class ScenarioBatch:
 
     @staticmethod
     def concatenate(batches: Sequence[ScenarioBatch]) -> ScenarioBatch:
-        planes = [b.planes for b in batches]
+        planes = [b.planes for b in batches if b.planes is not None]
         return ScenarioBatch(
             np.concatenate([b.grids for b in batches]),
             np.concatenate([b.starts for b in batches]),
             np.concatenate([b.goals for b in batches]),
             np.concatenate([b.optimal for b in batches]),
-            None if any(p is None for p in planes) else np.concatenate(planes),
+            None if len(planes) < len(batches) else np.concatenate(planes),
         )

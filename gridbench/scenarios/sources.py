@@ -21,7 +21,7 @@ policy on 8x8 ends an episode every ~3 steps), so sources draw whole batches: ``
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -33,6 +33,12 @@ from gridbench.oracle import shortest_cost, shortest_path_length
 from gridbench.scenarios.lists import MAX_MAP_TRIES, describe_generator
 from gridbench.scenarios.sampling import check_distances, sample_start_goal_batch
 from gridbench.scenarios.scenario import Scenario, ScenarioBatch
+
+if TYPE_CHECKING:
+    from gridbench.suite import Suite
+
+#: One scenario handed to a ``FixedSource``: a mapping has grid, start and goal.
+FixedScenario = Scenario | Problem | Mapping[str, Any]
 
 #: Step limits of the paper (its max_step) for the map sizes it uses; other sizes get
 #: ``4 * (height + width)`` unless told otherwise.
@@ -63,6 +69,7 @@ def _random_maps(
 ) -> np.ndarray:
     """``count`` maps of ``gridbench.maps.generators.random_map`` in one go."""
     density = params["density"]
+    p: float | np.ndarray
     if isinstance(density, list | tuple):
         p = rng.uniform(float(density[0]), float(density[1]), size=(count, 1, 1))
     else:
@@ -79,13 +86,13 @@ def _empty_maps(
 _BATCH_GENERATORS = {"random": _random_maps, "empty": _empty_maps}
 
 
-def _positive_int(value: Any, what: str) -> int:
+def _positive_int(value: object, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise GridbenchError(f"{what} must be an integer >= 1, got {value!r}")
     return int(value)
 
 
-def _size(size: Any) -> tuple[int, int]:
+def _size(size: object) -> tuple[int, int]:
     if isinstance(size, list | tuple):
         if len(size) != 2:
             raise GridbenchError(f"size must be N or (height, width), got {size!r}")
@@ -127,12 +134,12 @@ class DistributionSource:
         )
 
     @classmethod
-    def from_suite(cls, suite: Any) -> DistributionSource:
+    def from_suite(cls, suite: Suite) -> DistributionSource:
         """The distribution of a ``gridbench.suite.Suite`` (not its evaluation scenarios).
 
         Only suites with a map generator have one; suites of map files raise GridbenchError.
         """
-        if suite.generator is None:
+        if suite.generator is None or suite.height is None or suite.width is None:
             raise GridbenchError(
                 f"{suite.path}: its maps come from files ({suite.source}), so it "
                 "has no map distribution to train on; use a suite with map.generator"
@@ -193,7 +200,7 @@ class DistributionSource:
         return parts[0] if len(parts) == 1 else ScenarioBatch.concatenate(parts)
 
 
-def _as_scenario_arrays(item: Any, where: str) -> tuple[np.ndarray, Cell, Cell]:
+def _as_scenario_arrays(item: object, where: str) -> tuple[np.ndarray, Cell, Cell]:
     if isinstance(item, Scenario | Problem):
         return np.asarray(item.grid, dtype=np.bool_), item.start, item.goal
     if isinstance(item, Mapping) and {"grid", "start", "goal"} <= set(item):
@@ -205,7 +212,7 @@ def _as_scenario_arrays(item: Any, where: str) -> tuple[np.ndarray, Cell, Cell]:
 
 
 def check_fixed_scenario(
-    item: Any, where: str = "scenario", moves: str = "4"
+    item: object, where: str = "scenario", moves: str = "4"
 ) -> tuple[np.ndarray, Cell, Cell, int | float]:
     """A scenario handed in by a user, checked: ``(grid, start, goal, optimal)``, ``optimal``
     under ``moves`` (an int for ``4``, else a float).
@@ -252,7 +259,10 @@ class FixedSource:
     """
 
     def __init__(
-        self, scenarios: Sequence[Any], max_steps: int | None = None, moves: str = "4"
+        self,
+        scenarios: FixedScenario | Sequence[FixedScenario],
+        max_steps: int | None = None,
+        moves: str = "4",
     ) -> None:
         self.moves = check_moves(moves)
         if isinstance(scenarios, Scenario | Problem | Mapping):
@@ -295,7 +305,9 @@ class FixedSource:
         return self._all.select(rng.integers(len(self._all), size=count))
 
 
-def as_source(source: Any = None, max_steps: int | None = None, **distribution: Any) -> Any:
+def as_source(
+    source: object = None, max_steps: int | None = None, **distribution: Any
+) -> ScenarioSource:
     """Turn what a user hands an environment into a ``ScenarioSource``.
 
     - None: ``DistributionSource(**distribution)`` (the paper's 8x8 setting by default);
@@ -329,7 +341,7 @@ def as_source(source: Any = None, max_steps: int | None = None, **distribution: 
 class _WithStepLimit:
     """A source with another step limit."""
 
-    def __init__(self, source: Any, max_steps: int) -> None:
+    def __init__(self, source: ScenarioSource, max_steps: int) -> None:
         self.source = source
         self.height, self.width = source.height, source.width
         self.max_steps = max_steps
@@ -350,7 +362,7 @@ class ScenarioQueue:
 
     def __init__(
         self,
-        source: Any,
+        source: ScenarioSource,
         rng: np.random.Generator,
         batch_size: int = 1024,
         prepare: Callable[[ScenarioBatch], ScenarioBatch] | None = None,
