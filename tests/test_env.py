@@ -136,16 +136,16 @@ def test_the_ids_work_without_importing_gridbench_first() -> None:
 
 
 def test_the_numpy_layer_needs_neither_gymnasium_nor_opencv() -> None:
-    # gridbench.rl.mdp and .observations (and the old gridbench.mdp / gridbench.env names,
-    # re-exported) import and work with gymnasium and cv2 made unimportable.
+    # gridbench.rl.mdp and .observations import and work with gymnasium and cv2 made
+    # unimportable.
     code = (
         "import sys\n"
         "sys.modules['gymnasium'] = None\n"
         "sys.modules['cv2'] = None\n"
         "import numpy as np\n"
         "from gridbench.rl import mdp, observations\n"
-        "from gridbench.env import check_observation, grid_to_image_planes\n"
-        "from gridbench.mdp import Episodes, Transition\n"
+        "from gridbench.rl.observations import check_observation, grid_to_image_planes\n"
+        "from gridbench.rl.mdp import Episodes, Transition\n"
         "from gridbench.scenarios import DistributionSource\n"
         "episodes = Episodes(DistributionSource(size=8), 4, np.random.default_rng(0))\n"
         "episodes.reset()\n"
@@ -166,7 +166,7 @@ def test_the_numpy_layer_needs_neither_gymnasium_nor_opencv() -> None:
 def test_the_numpy_layer_loads_neither_opencv_nor_torch() -> None:
     code = (
         "import sys\n"
-        "import gridbench.rl.mdp, gridbench.rl.observations, gridbench.env, gridbench.mdp\n"
+        "import gridbench.rl.mdp, gridbench.rl.observations\n"
         "print(sorted(m for m in ('gymnasium', 'cv2', 'torch') if m in sys.modules))\n"
     )
     done = _python(code)

@@ -12,7 +12,6 @@ import re
 import sqlite3
 from pathlib import Path
 
-import pytest
 from conftest import ROOT, cli_env, run_cli, write_plugin
 
 #: A planner (its module imports a module an extra of its distribution provides).
@@ -160,11 +159,6 @@ def test_a_factory_error_that_is_no_import_error_still_fails_its_queries(tmp_pat
 NO_LEARN = "import sys\nsys.modules['torch'] = None\nsys.modules['gymnasium'] = None\n"
 
 
-def _qlearning_needs_gymnasium() -> bool:
-    source = (ROOT / "planners" / "qlearning.py").read_text()
-    return bool(re.search(r"gridbench\.env\b|from gridbench import .*\benv\b", source))
-
-
 def _no_learn(tmp_path: Path) -> tuple[dict[str, str], Path]:
     blocker = tmp_path / "blocker"
     blocker.mkdir()
@@ -203,11 +197,6 @@ def test_without_the_learn_extra_dqn_is_unavailable_and_search_plans(tmp_path):
         assert _stored(db, name) == (1, ["ok"] * 4), name
 
 
-@pytest.mark.xfail(
-    _qlearning_needs_gymnasium(),
-    reason="planners/qlearning.py still imports gridbench.env (gymnasium)",
-    strict=True,
-)
 def test_without_the_learn_extra_qlearning_plans(tmp_path):
     env, suite = _no_learn(tmp_path)
     db = tmp_path / "r.sqlite"

@@ -10,8 +10,8 @@ Read in this order:
   the plain Q networks, the value evaluation network E on the 3x3 neighbourhood.
 - ``replay``: replay memory of cell-resolution states.
 - ``policy``: epsilon schedule, argmax q*e, wandering detection, greedy-random policy, the
-  parallel structure, and the batched greedy rollout (on ``gridbench.mdp``).
-- ``train``: the loop of Algorithms 1 and 2, on ``gridbench.mdp.Episodes`` (the vector env's).
+  parallel structure, and the batched greedy rollout (on ``gridbench.rl.mdp``).
+- ``train``: the loop of Algorithms 1 and 2, on ``gridbench.rl.mdp.Episodes`` (the vector env's).
 - ``trainer``: the four ``gridbench.trainers`` plugins (``gridbench train MODEL``).
 - ``checkpoint``: file names from the training distribution, safe save and load.
 - ``planner``: the registry's factories; a greedy rollout per query.
