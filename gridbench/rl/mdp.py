@@ -50,7 +50,7 @@ from gridbench import moves as movement
 from gridbench.errors import GridbenchError
 
 if TYPE_CHECKING:
-    from gridbench.scenarios import ScenarioBatch, ScenarioQueue
+    from gridbench.scenarios import ScenarioBatch, ScenarioQueue, ScenarioSource
 
 #: The names of the actions of the 4-connected MDP: action ``a`` moves by
 #: ``gridbench.api.MOVES[a]``.
@@ -65,7 +65,7 @@ ACTION_NAMES: dict[str, tuple[str, ...]] = {
 }
 
 
-def check_action(action: Any, moves: str = "4") -> int:
+def check_action(action: object, moves: str = "4") -> int:
     """``action`` as an int in 0..3 (0..7 for the 8-connected models); ValueError otherwise."""
     names = ACTION_NAMES[moves]
     last = len(names) - 1
@@ -161,10 +161,11 @@ def transition_table(grid: np.ndarray, moves: str = "4") -> np.ndarray:
     The deterministic dynamics of the MDP on one map, for learners that step it many times.
     """
     grid = np.asarray(grid, dtype=np.bool_)
-    table = neighbour_table(*grid.shape, moves)
+    height, width = grid.shape
+    table = neighbour_table(height, width, moves)
     blocked = blocked_cells(grid[None])[0]
     crash = blocked[table]
-    sides = side_tables(*grid.shape, moves)
+    sides = side_tables(height, width, moves)
     if sides is not None:
         crash |= blocked[sides[0]] | blocked[sides[1]]
     return np.where(crash, -1, table)
@@ -275,7 +276,7 @@ class Episodes:
 
     def __init__(
         self,
-        source: Any,
+        source: ScenarioSource,
         num_envs: int,
         rng: np.random.Generator | None = None,
         *,
@@ -407,7 +408,7 @@ def make_source(
     max_steps: int | None,
     distribution: Mapping[str, Any],
     moves: str | None = None,
-) -> tuple[Any, str]:
+) -> tuple[ScenarioSource, str]:
     """The scenario source of an environment (``gridbench.rl.env.GridNavEnv``'s ``source``)
     and its movement model: ``moves`` if given, else the source's (a suite's ``moves``, that of the
     ``Scenario`` or ``Problem`` objects given when they agree, a scenario source's ``moves``),

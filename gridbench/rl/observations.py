@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import DTypeLike
 
 from gridbench.api import Cell
 from gridbench.errors import GridbenchError
@@ -54,7 +55,7 @@ def grid_planes(grid: np.ndarray, agent: Cell, goal: Cell) -> np.ndarray:
 
 
 def grid_planes_batch(
-    grids: np.ndarray, agents: np.ndarray, goals: np.ndarray, dtype: Any = np.float32
+    grids: np.ndarray, agents: np.ndarray, goals: np.ndarray, dtype: DTypeLike = np.float32
 ) -> np.ndarray:
     """(B, 4, H, W) planes of B states; ``agents`` and ``goals`` are flat cells (B,)."""
     count, height, width = grids.shape
@@ -134,7 +135,7 @@ def check_observation(observation: str) -> str:
     return observation
 
 
-def check_dtype(dtype: Any) -> str:
+def check_dtype(dtype: DTypeLike) -> str:
     """``dtype`` (a name or a numpy dtype) as one of ``DTYPES``; GridbenchError otherwise."""
     try:
         name = np.dtype(dtype).name
@@ -145,7 +146,7 @@ def check_dtype(dtype: Any) -> str:
     return name
 
 
-def check_flatten(flatten: Any) -> bool:
+def check_flatten(flatten: object) -> bool:
     if not isinstance(flatten, bool | np.bool_):
         raise GridbenchError(f"flatten must be True or False, got {flatten!r}")
     return bool(flatten)
