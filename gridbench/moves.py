@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
@@ -66,7 +65,7 @@ COSTS: dict[str, tuple[float, ...]] = {
 CORNER_CUTTING: dict[str, bool] = {"4": False, "octile": False, "moore": True}
 
 
-def check(moves: Any, where: str = "moves") -> str:
+def check(moves: object, where: str = "moves") -> str:
     """``moves`` as a model name (``4`` may be given as an int), or GridbenchError naming
     ``where`` and the value."""
     name = str(moves) if isinstance(moves, int) and not isinstance(moves, bool) else moves
