@@ -259,6 +259,14 @@ def _tiny_suite(tmp_path: Path) -> Path:
     return suite
 
 
+def _curves(path: Path) -> list[dict[str, str]]:
+    """The training curves of checkpoint ``path`` without their timing column."""
+    import csv
+
+    rows = csv.DictReader(checkpoint.curves_path(path).read_text().splitlines())
+    return [{k: v for k, v in row.items() if k != "wall_s"} for row in rows]
+
+
 def test_training_writes_a_checkpoint_the_planner_loads_and_resumes_exactly(tmp_path):
     from planners.neural_astar.train import TrainConfig, train
 
@@ -275,6 +283,10 @@ def test_training_writes_a_checkpoint_the_planner_loads_and_resumes_exactly(tmp_
     b, _ = checkpoint.load(tmp_path / "b.pt")
     for key in a:
         torch.testing.assert_close(a[key], b[key], rtol=1e-5, atol=1e-6)
+    # The curves too: stopped mid-epoch (batch 4 of 3 per epoch), epoch 2's loss is still the
+    # mean over all its batches.
+    curves = [_curves(tmp_path / name) for name in ("a.pt", "b.pt")]
+    assert curves[0] == curves[1] and len(curves[0]) == 2
     assert meta["steps"] == 6 and meta["config"]["epochs"] == 2
     # precision=auto (the default) is recorded as what ran on this CPU.
     from planners.neural_astar.planner import resolve_precision

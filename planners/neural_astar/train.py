@@ -547,6 +547,7 @@ class _Training:
                 }
             self.step, self.rows = int(meta["step"]), list(meta["rows"])
             self.wall_before = float(meta["wall_s"])
+            self.losses = [float(x) for x in meta.get("losses", [])]  # none in older states
         except Exception as exc:  # parts missing or of the wrong shape
             raise self.state.damaged(exc) from None
         self.resumed_from = self.step
@@ -675,6 +676,8 @@ class _Training:
             "wall_s": self.wall(),
             "best_hmean": self.best["hmean"],
             "best_epoch": self.best["epoch"],
+            # the epoch's losses so far: a run resumed mid-epoch logs the loss of the whole epoch
+            "losses": self.losses,
         }
         tensors = {"encoder": self.encoder.state_dict(), "opt": self.opt.state_dict()}
         if self.best["state"] is not None:
