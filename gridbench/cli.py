@@ -269,11 +269,6 @@ def _add_moves(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _with_moves(suite, moves: str | None):
-    """``suite`` under the ``--moves`` model, when one was given."""
-    return suite if moves is None else suite.with_moves(moves)
-
-
 def _add_maps_dir(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--maps-dir",
@@ -483,11 +478,13 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"--memory-limit-mb must be a finite number >= 0 (0: no limit), got "
             f"{args.memory_limit_mb}"
         )
-    suite = load_suite(args.suite, maps_dirs=args.maps_dir)
-    if args.seed is not None:
-        suite = suite.with_seed(args.seed)
-    suite = _with_moves(suite, args.moves)
-    suite = _with_checkpoints(suite, args.checkpoint)
+    suite = load_suite(
+        args.suite,
+        maps_dirs=args.maps_dir,
+        seed=args.seed,
+        moves=args.moves,
+        checkpoints=args.checkpoint,
+    )
     names = registry.resolve(args.planners)
     _check_planner_sections(suite, names)
     runnable = []
@@ -767,13 +764,7 @@ def cmd_suites(args: argparse.Namespace) -> int:
             invalid[label] = str(exc)
             rows.append([label])
             continue
-        if s.maps is not None:
-            # Reads no map file: the maps may not be here (see --maps-dir).
-            kind, count = s.source, ".scen" if s.requested_count is None else str(s.count)
-            n = len(s.maps.files)  # entries: a folder or glob may stand for several maps
-            size = f"{n} map{'' if n == 1 else 's'}"
-        else:
-            kind, count, size = str(s.generator), str(s.count), f"{s.height}x{s.width}"
+        kind, size, count = s.listing()  # reads no map file: they may not be here (--maps-dir)
         rows.append([label, s.name, kind, size, count, s.description])
     header = ["SUITE", "STORED AS", "MAPS", "SIZE", "SCENARIOS"]
     rows = [[printable(c) for c in r] for r in rows]
@@ -801,7 +792,7 @@ def cmd_show(args: argparse.Namespace) -> int:
         from gridbench.render import check_png_out
 
         check_png_out(args.png)  # before anything is drawn; again before the file is replaced
-    suite = _with_moves(load_suite(args.suite, maps_dirs=args.maps_dir), args.moves)
+    suite = load_suite(args.suite, maps_dirs=args.maps_dir, moves=args.moves)
     scenarios = suite.scenarios()
     optima = [s.optimal for s in scenarios]
     blocked = [float(s.grid.mean()) for s in scenarios]
@@ -975,66 +966,20 @@ def _pairs(values: Sequence[str], option: str) -> dict[str, str]:
     return out
 
 
-def _registered(name: str, known: set[str]) -> bool:
-    """Whether ``name`` is a registered planner, a registered family (``ompl:*``) or may be a
-    member of one (``ompl:RRT``: members are known only once a family is loaded, which is not
-    done for this check). ``known``: ``registry.names(expand_families=False)``."""
-    from gridbench.registry import FAMILY_SUFFIX
-
-    if name in known:
-        return True
-    prefix, sep, _ = name.partition(":")
-    return bool(sep) and prefix + FAMILY_SUFFIX in known
-
-
-def _unregistered(name: str, known: set[str], what: str) -> GridbenchError:
-    from gridbench.errors import close_matches
-
-    plain = sorted(known)
-    return GridbenchError(
-        f"{what}: no planner {name!r} is registered{close_matches(name, plain, quote=True)} "
-        "(`gridbench planners` lists them)"
-    )
-
-
 def _check_planner_sections(suite, running: Sequence[str]) -> None:
     """A suite's ``planners:`` section names planners: one that is neither run now nor
     registered (nor a family or a family's member) is a typo (``astr:``), refused with the
     closest names. Sections of registered planners that this run does not select stay valid
     (the same suite serves several runs)."""
     from gridbench import registry
+    from gridbench.suite import planner_registered, unregistered_planner
 
     if not suite.planner_config:
         return
     known = set(registry.names(expand_families=False))
     for name in suite.planner_config:
-        if name not in running and not _registered(name, known):
-            raise _unregistered(name, known, f"{suite.path}: planners.{name}")
-
-
-def _with_checkpoints(suite, values: Sequence[str]):
-    """``--checkpoint NAME=PATH``: merged into planner NAME's config from the suite; NAME must
-    be a registered planner (a typo would silently run the shipped weights)."""
-    from dataclasses import replace
-
-    from gridbench import registry
-
-    pairs = _pairs(values, "--checkpoint")
-    if not pairs:
-        return suite
-    known = set(registry.names(expand_families=False))
-    config = {name: dict(cfg) for name, cfg in suite.planner_config.items()}
-    for name, path in pairs.items():
-        if name.endswith(registry.FAMILY_SUFFIX):
-            raise GridbenchError(
-                f"--checkpoint {name}={path}: names a family of planners; name one planner"
-            )
-        if not _registered(name, known):
-            raise _unregistered(name, known, f"--checkpoint {name}={path}")
-        if not Path(path).is_file():
-            raise GridbenchError(f"--checkpoint {name}={path}: file not found")
-        config.setdefault(name, {})["checkpoint"] = str(Path(path).resolve())
-    return replace(suite, planner_config=config)
+        if name not in running and not planner_registered(name, known):
+            raise unregistered_planner(name, known, f"{suite.path}: planners.{name}")
 
 
 def cmd_train(args: argparse.Namespace) -> int:
