@@ -865,11 +865,7 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
     from gridbench import render
 
     lines = 2 if planner_name else 1
-    shapes = []
-    for s in scenarios:
-        h, w = s.grid.shape
-        px = max(1, round(render.TARGET_PX / max(h, w)))
-        shapes.append((h * px + render.LINE_PX * lines + 4, w * px))
+    shapes = [render.scenario_panel_shape(s.grid.shape, lines) for s in scenarios]
     columns = min(3, len(shapes))
     height, width = render.tiled_shape(shapes, columns)
     if height * width > MAX_SHOW_PIXELS:
@@ -895,22 +891,36 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
         s = scenarios[k]
         path, title = None, [_scenario_title(suite, s)]
         if planner is not None:
-            from gridbench.api import Problem
-            from gridbench.execution.worker import query_rng
-
-            res = planner.plan(
-                Problem(s.grid, s.start, s.goal, suite.moves),
-                suite.budget,
-                query_rng(suite.seed, planner_name, s.index),
-            )
-            path = res.path
-            title.append(_result_title(suite, s, planner_name, res))
-        return render.titled(_draw_scenario(s, path), title)
+            row, path = _planned(suite, s, planner, planner_name)
+            title.append(_result_title(suite, planner_name, row))
+        return render.titled(render.draw_scenario(s, path), title)
 
     picture = render.with_legend(
         render.tile_lazy(shapes, panel, columns=columns), path=bool(planner_name)
     )
     render.write_png(out, picture)
+
+
+def _planned(suite, scenario, planner, planner_name: str) -> tuple[dict, list | None]:
+    """``scenario`` planned and graded as ``run`` plans and grades it (the worker's
+    ``plan_prepared``: the map prepared first where the planner prepares maps, the query's
+    rng and the suite's budget; the runner's ``grade``): the stored row, and the path to draw
+    (the graded path; for an ``invalid-path`` the planner's cells where all lie on the map)."""
+    from gridbench.execution.worker import PlanJob, Query, plan_prepared
+    from gridbench.runner import grade, suite_info
+
+    config = suite.config_for(planner_name)
+    job = PlanJob(planner_name, config, suite.budget, suite.seed, suite_info(suite), suite.moves)
+    query = Query(scenario.index, scenario.id, scenario.grid, scenario.start, scenario.goal)
+    raw = plan_prepared(planner, job, query, {})
+    row = grade(raw, scenario, suite.budget, suite.moves)
+    path = row["path"]
+    if row["status"] == "invalid-path":
+        h, w = scenario.grid.shape
+        cells = raw.path if isinstance(raw.path, list) else []
+        on_map = all(0 <= c[0] < h and 0 <= c[1] < w for c in cells)
+        path = cells if cells and on_map else None
+    return row, path
 
 
 def _scenario_title(suite, scenario) -> str:
@@ -921,39 +931,22 @@ def _scenario_title(suite, scenario) -> str:
     )
 
 
-def _result_title(suite, scenario, planner_name: str, res) -> str:
-    """A panel's second title line: what the planner found, graded as ``run`` grades it."""
-    from gridbench.metrics import path_cost, validate_path
+def _result_title(suite, planner_name: str, row: dict) -> str:
+    """A panel's second title line: the status ``run`` would store for the query (the
+    runner's ``grade``), the path's steps and cost under the suite's moves where there is a
+    graded path, and the reason of a failure: ``astar: ok, 12 steps, cost 12``,
+    ``random-walk: too-long, 40 steps, cost 40 (path has 40 steps, over ...)``."""
+    from gridbench.metrics import path_cost
 
-    if res.path is None:
-        return f"{planner_name}: no path" + (f" ({res.failure})" if res.failure else "")
-    cells, why = validate_path(
-        scenario.grid, scenario.start, scenario.goal, res.path, suite.budget.max_steps,
-        moves=suite.moves,
-    )  # fmt: skip
-    if cells is None:
-        return f"{planner_name}: invalid path ({why})"
-    steps = len(cells) - 1
-    cost = _number(path_cost(cells, suite.moves))
-    return f"{planner_name}: {steps} step{'s' * (steps != 1)}, cost {cost}"
-
-
-def _draw_scenario(scenario, path):
-    """``draw_map`` of one scenario; on big maps (cells under 4 px) start and goal get rings
-    large enough to be seen."""
-    import cv2
-
-    from gridbench import render
-
-    grid = scenario.grid
-    px = max(1, round(render.TARGET_PX / max(grid.shape)))
-    image = render.draw_map(grid, scenario.start, scenario.goal, path, cell_px=px)
-    if px < 4:
-        radius = max(5, 3 * px)
-        for (r, c), colour in ((scenario.start, render.START), (scenario.goal, render.GOAL)):
-            centre = (c * px + px // 2, r * px + px // 2)
-            cv2.circle(image, centre, radius, colour, 2, cv2.LINE_AA)
-    return image
+    parts = [f"{planner_name}: {row['status']}"]
+    if row["path_length"] is not None:
+        steps = row["path_length"]
+        parts.append(f"{steps} step{'s' * (steps != 1)}")
+    if row["path"] is not None and row["status"] != "invalid-path":
+        cells = [tuple(c) for c in row["path"]]
+        parts.append(f"cost {_number(path_cost(cells, suite.moves))}")
+    text = ", ".join(parts)
+    return f"{text} ({row['reason']})" if row["reason"] else text
 
 
 def _pairs(values: Sequence[str], option: str) -> dict[str, str]:

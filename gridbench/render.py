@@ -28,6 +28,7 @@ import tempfile
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -125,6 +126,35 @@ def draw_map(
             cv2.circle(image, centre((r, c)), max(1, int(px * 0.38)), colour, -1, cv2.LINE_AA)
         else:
             image[r * px : (r + 1) * px, c * px : (c + 1) * px] = colour
+    return image
+
+
+def scenario_px(shape: tuple[int, int]) -> int:
+    """Pixels per cell of a scenario's picture (``draw_scenario``): the longer side near
+    ``TARGET_PX``, at least 1."""
+    return max(1, round(TARGET_PX / max(shape)))
+
+
+def scenario_panel_shape(shape: tuple[int, int], lines: int) -> tuple[int, int]:
+    """(height, width) of ``draw_scenario``'s picture of a map of ``shape`` under a title of
+    ``lines`` lines (``titled``), computed without drawing it."""
+    h, w = shape
+    px = scenario_px(shape)
+    return h * px + LINE_PX * lines + 4, w * px
+
+
+def draw_scenario(scenario: Any, path: Sequence[Cell] | None = None) -> np.ndarray:
+    """``draw_map`` of one scenario (its grid, start and goal; ``path`` on it), at
+    ``scenario_px`` per cell; on big maps (cells under 4 px) start and goal get rings large
+    enough to be seen."""
+    grid = scenario.grid
+    px = scenario_px(grid.shape)
+    image = draw_map(grid, scenario.start, scenario.goal, path, cell_px=px)
+    if px < 4:
+        radius = max(5, 3 * px)
+        for (r, c), colour in ((scenario.start, START), (scenario.goal, GOAL)):
+            centre = (c * px + px // 2, r * px + px // 2)
+            cv2.circle(image, centre, radius, colour, 2, cv2.LINE_AA)
     return image
 
 
