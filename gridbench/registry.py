@@ -121,7 +121,9 @@ class Unavailable(GridbenchError):
     ``planner 'x' is unavailable: <reason>``. A run leaves it out: no run, no results."""
 
     def __init__(self, name: str, reason: str) -> None:
-        super().__init__(f"planner {name!r} is unavailable: {reason}")
+        # Quoted as given: a refused name arrives revealed (``'\\u0430star'``), not to be
+        # escaped twice.
+        super().__init__(f"planner '{name}' is unavailable: {reason}")
         self.name = name
         self.reason = reason
 
