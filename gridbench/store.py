@@ -358,6 +358,7 @@ class Store:
                     key.moves,
                 ),
             )
+            assert cur.lastrowid is not None  # an INSERT just ran
             return int(cur.lastrowid)
 
     def done_ids(self, run_id: int) -> set[str]:

@@ -204,6 +204,7 @@ class GridNavVectorEnv(VectorEnv):
             return self._observe(), rewards, terminated, truncated, self._info(reached)
         which = ended.nonzero()[0]
         space = self.single_observation_space
+        assert space.shape is not None  # a Box: its shape is known
         final_obs = np.zeros((self.num_envs, *space.shape), space.dtype)
         final_obs[which] = self._observe(which)
         final_info = self._info(reached)
@@ -214,7 +215,7 @@ class GridNavVectorEnv(VectorEnv):
         )
         return self._observe(), rewards, terminated, truncated, info
 
-    def render(self) -> tuple[np.ndarray, ...] | tuple[str, ...] | None:
+    def render(self) -> tuple[np.ndarray | str, ...] | None:
         """One frame per environment (a tuple): an RGB picture (uint8, H x W x 3) of its map,
         start, goal and agent for ``render_mode="rgb_array"``, text for ``"ansi"`` (see
         ``GridNavEnv.render``; no trail); None (with a warning) without a render mode."""
