@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import json
 import math
 import os
 import signal
@@ -95,6 +96,26 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="NAME=PATH",
         help="use this checkpoint for learned planner NAME (repeatable)",
+    )
+    run.add_argument(
+        "--config",
+        action="append",
+        default=[],
+        metavar="PLANNER=JSON",
+        help="settings of planner PLANNER as a JSON object, merged over the suite's "
+        "`planners:` section for it: --config astar='{\"max_expansions\": 1000}' "
+        "(repeatable). The config is part of a run's identity: two configs of one planner are "
+        "two runs, told apart on the leaderboard. A copy of a suite file that differs only in "
+        "its `planners:` section keeps the suite's hash (planner settings are not hashed)",
+    )
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="PLANNER.KEY=VALUE",
+        help="one setting of planner PLANNER, after --config: --set astar.max_expansions=1000; "
+        "VALUE is read as JSON where it parses as JSON (1000, 1.5, true, null, [1, 2], "
+        '"text"), else taken as a string (--set greedy.heuristic=octile) (repeatable)',
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.add_argument(
@@ -485,6 +506,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         moves=args.moves,
         checkpoints=args.checkpoint,
     )
+    suite = _with_planner_settings(suite, args.config, args.set)
     names = registry.resolve(args.planners)
     _check_planner_sections(suite, names)
     runnable = []
@@ -957,6 +979,69 @@ def _pairs(values: Sequence[str], option: str) -> dict[str, str]:
             raise GridbenchError(f"{option} wants NAME=VALUE, got {value!r}")
         out[key.strip()] = rest.strip()
     return out
+
+
+def _json_value(text: str):
+    """``text`` as JSON, refusing NaN and infinities (a config is stored as canonical JSON);
+    ValueError where it is not JSON."""
+
+    def refuse(constant: str):
+        raise ValueError(f"{constant} is not a JSON number")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def _settings_planner(name: str, known: set[str], flag: str):
+    """``name`` of ``--config``/``--set`` is a registered planner, family or family member,
+    or the error naming ``flag`` (the option and its value)."""
+    from gridbench.suite import planner_registered, unregistered_planner
+
+    if not name:
+        raise GridbenchError(f"{flag}: names no planner")
+    if not planner_registered(name, known):
+        raise unregistered_planner(name, known, flag)
+
+
+def _with_planner_settings(suite, configs: Sequence[str], sets: Sequence[str]):
+    """``run --config PLANNER=JSON`` then ``--set PLANNER.KEY=VALUE``, each merged over the
+    suite's ``planners:`` section for PLANNER (``Suite.with_planner_config``), in the order
+    given; a value that is not ``NAME=...``, not JSON (``--config``) or not an object, or a
+    PLANNER that is not registered: one line naming the option and the value."""
+    if not configs and not sets:
+        return suite
+    from gridbench import registry
+
+    known = set(registry.names(expand_families=False))
+    for value in configs:
+        flag = f"--config {value}"
+        name, sep, text = value.partition("=")
+        name = name.strip()
+        if not sep or not text.strip():
+            raise GridbenchError(f"{flag}: wants PLANNER=JSON, e.g. astar='{{\"w\": 2}}'")
+        _settings_planner(name, known, flag)
+        try:
+            settings = _json_value(text)
+        except ValueError as exc:
+            raise GridbenchError(f"{flag}: not JSON: {exc}") from None
+        if not isinstance(settings, dict):
+            raise GridbenchError(
+                f"{flag}: must be a JSON object, e.g. {name}='{{\"key\": 1}}', "
+                f"got a {type(settings).__name__}"
+            )
+        suite = suite.with_planner_config(name, settings)
+    for value in sets:
+        flag = f"--set {value}"
+        target, sep, text = value.partition("=")
+        name, dot, key = target.strip().rpartition(".")
+        if not sep or not dot or not key.strip():
+            raise GridbenchError(f"{flag}: wants PLANNER.KEY=VALUE, e.g. astar.max_expansions=100")
+        _settings_planner(name, known, flag)
+        try:
+            setting = _json_value(text)
+        except ValueError:
+            setting = text  # not JSON: the text itself
+        suite = suite.with_planner_config(name, {key.strip(): setting})
+    return suite
 
 
 def _check_planner_sections(suite, running: Sequence[str]) -> None:
