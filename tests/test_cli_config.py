@@ -141,3 +141,24 @@ def test_two_configs_of_one_planner_are_two_runs_told_apart(capsys, tmp_path, su
     text = (board / "README.md").read_text()
     assert 'astar {"max\\_expansions": 3}' in text
     assert 'astar {"max\\_expansions": 100000}' in text
+
+
+def test_run_applies_the_overrides_as_load_suite_does(capsys, tmp_path, suite_path):
+    """``run --seed --moves --maps-dir``: the suite stored is ``load_suite``'s with the same
+    overrides (one place applies them), and ``suites --dir`` shows ``Suite.listing()``."""
+    db = tmp_path / "r.sqlite"
+    code, out, err = _main(
+        capsys, "run", str(suite_path), "--planners", "bfs", "--db", str(db), "--no-progress",
+        "--seed", "9", "--moves", "octile", "--maps-dir", str(tmp_path), "--in-process",
+    )  # fmt: skip
+    assert code == 0, err
+    want = load_suite(suite_path, [str(tmp_path)], seed=9, moves="octile")
+    with sqlite3.connect(db) as conn:
+        stored = conn.execute("SELECT suite_hash, seed, moves FROM runs").fetchall()
+    assert stored == [(want.hash, 9, "octile")]
+    assert f"hash {want.hash}, seed 9, moves octile" in out
+
+    code, out, err = _main(capsys, "suites", "--dir", str(tmp_path))
+    assert code == 0, err
+    row = next(line for line in out.splitlines() if line.startswith(str(suite_path)))
+    assert row.split()[1:5] == ["cfg", *want.listing()]
