@@ -377,59 +377,83 @@ def _astar(
     return 0, expansions
 
 
-@numba.njit(cache=True, nogil=True)
-def _bfs_path(
-    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
-) -> tuple[int, int]:
-    """Breadth-first search on the state ``mem`` (``_state_4`` with a queue); same return
-    value as ``_astar``."""
-    if _outside(mem, sr, sc, gr, gc):
-        return _OUTSIDE, 0
-    height = mem[_HEIGHT]
-    width = mem[_WIDTH]
-    # The state as each dtype its segments have (see _part).
-    u8 = _as(mem, np.uint8)
-    u32 = _as(mem, np.uint32)
-    i32 = _as(mem, np.int32)
-    flat = _part(u8, mem, 0)
-    stamp = _part(u32, mem, 1)
-    parent = _part(i32, mem, 3)
-    queue = _part(i32, mem, 4)
-    path = _part(mem, mem, 6)
-    start = sr * width + sc
-    goal = gr * width + gc
-    expansions = 0
-    if flat[_u(start)] or flat[_u(goal)]:
+# One skeleton for the breadth-first searches of the unit-cost models ("4", "moore"): the step
+# table is the only difference, frozen into each kernel as constants (a closure's tuples, like a
+# global's). The generated kernels compile to the same machine code as the two hand-written ones
+# they replaced (x86-64 assembly compared line by line: only the name string differs, and the
+# name is kept), and time the same: median us per query over 21 interleaved rounds of 500
+# random queries (20% obstacles), hand-written vs generated, ratio: 64x64 "4" 71.2 vs 69.7
+# (0.98), "moore" 95.7 vs 94.8 (0.99); 256x256 "4" 699 vs 707 (1.01), "moore" 1334 vs 1261
+# (0.95): noise (2-core shared machine, 2026-12-24; rerun with
+# tests/benchmarks/test_bench_search_template.py, which keeps the hand-written pair).
+# A* is not generated this way: under "4" its open list is a binary heap on f * scale - g,
+# under "moore" an exact three-level bucket queue, so the two share only the neighbour loop.
+def _bfs_kernel(steps: tuple[tuple[int, int], ...], name: str) -> _Kernel:
+    """The breadth-first search kernel, called ``name``, of the unit-cost movement model whose
+    moves are ``steps`` ((row, col) offsets, in the order neighbours are generated), on the
+    state ``mem`` (``_state_4`` with a queue); same return value as ``_astar``."""
+    drow = tuple(dr for dr, _ in steps)
+    dcol = tuple(dc for _, dc in steps)
+    count = len(steps)
+
+    def bfs(
+        mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
+    ) -> tuple[int, int]:
+        if _outside(mem, sr, sc, gr, gc):
+            return _OUTSIDE, 0
+        height = mem[_HEIGHT]
+        width = mem[_WIDTH]
+        # The state as each dtype its segments have (see _part).
+        u8 = _as(mem, np.uint8)
+        u32 = _as(mem, np.uint32)
+        i32 = _as(mem, np.int32)
+        flat = _part(u8, mem, 0)
+        stamp = _part(u32, mem, 1)
+        parent = _part(i32, mem, 3)
+        queue = _part(i32, mem, 4)
+        path = _part(mem, mem, 6)
+        start = sr * width + sc
+        goal = gr * width + gc
+        expansions = 0
+        if flat[_u(start)] or flat[_u(goal)]:
+            return 0, expansions
+        seen = _new_search(mem, stamp, 1)  # a cell's parent is valid where stamped
+        stamp[_u(start)] = seen
+        parent[_u(start)] = start
+        queue[0] = start
+        head = 0
+        tail = 1
+        while head < tail:
+            cell = queue[_u(head)]
+            head += 1
+            if cell == goal:
+                length = _chain_length(parent, goal)
+                return _trace(parent, path, goal, length, width, mem[_PAIRS]), expansions
+            if expansions >= max_expansions:
+                break
+            expansions += 1
+            r = cell // width
+            c = cell - r * width
+            for k in range(count):
+                nr = r + drow[k]
+                nc = c + dcol[k]
+                if nr < 0 or nr >= height or nc < 0 or nc >= width:
+                    continue
+                nb = nr * width + nc
+                if stamp[_u(nb)] != seen and not flat[_u(nb)]:
+                    stamp[_u(nb)] = seen
+                    parent[_u(nb)] = cell
+                    queue[_u(tail)] = nb
+                    tail += 1
         return 0, expansions
-    seen = _new_search(mem, stamp, 1)  # a cell's parent is valid where stamped
-    stamp[_u(start)] = seen
-    parent[_u(start)] = start
-    queue[0] = start
-    head = 0
-    tail = 1
-    while head < tail:
-        cell = queue[_u(head)]
-        head += 1
-        if cell == goal:
-            length = _chain_length(parent, goal)
-            return _trace(parent, path, goal, length, width, mem[_PAIRS]), expansions
-        if expansions >= max_expansions:
-            break
-        expansions += 1
-        r = cell // width
-        c = cell - r * width
-        for k in range(4):
-            nr = r + _DROW[k]
-            nc = c + _DCOL[k]
-            if nr < 0 or nr >= height or nc < 0 or nc >= width:
-                continue
-            nb = nr * width + nc
-            if stamp[_u(nb)] != seen and not flat[_u(nb)]:
-                stamp[_u(nb)] = seen
-                parent[_u(nb)] = cell
-                queue[_u(tail)] = nb
-                tail += 1
-    return 0, expansions
+
+    # Named like a module-level kernel: in profiles, numba's messages and its cache files.
+    bfs.__name__ = bfs.__qualname__ = name
+    return numba.njit(cache=True, nogil=True)(bfs)
+
+
+_bfs_path = _bfs_kernel(movement.STEPS["4"], "_bfs_path")
+_bfs_moore = _bfs_kernel(movement.STEPS["moore"], "_bfs_moore")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -644,61 +668,6 @@ def _astar_moore(
             for h in range(h_low, h_high + 1):
                 head[_u(level * side + h)] = -1
     return length, expansions
-
-
-@numba.njit(cache=True, nogil=True)
-def _bfs_moore(
-    mem: np.ndarray, sr: int, sc: int, gr: int, gc: int, max_expansions: int
-) -> tuple[int, int]:
-    """Breadth-first search under ``moore`` on the state ``mem`` (``_state_4`` with a queue);
-    same return value as ``_astar``."""
-    if _outside(mem, sr, sc, gr, gc):
-        return _OUTSIDE, 0
-    height = mem[_HEIGHT]
-    width = mem[_WIDTH]
-    # The state as each dtype its segments have (see _part).
-    u8 = _as(mem, np.uint8)
-    u32 = _as(mem, np.uint32)
-    i32 = _as(mem, np.int32)
-    flat = _part(u8, mem, 0)
-    stamp = _part(u32, mem, 1)
-    parent = _part(i32, mem, 3)
-    queue = _part(i32, mem, 4)
-    path = _part(mem, mem, 6)
-    start = sr * width + sc
-    goal = gr * width + gc
-    expansions = 0
-    if flat[_u(start)] or flat[_u(goal)]:
-        return 0, expansions
-    seen = _new_search(mem, stamp, 1)
-    stamp[_u(start)] = seen
-    parent[_u(start)] = start
-    queue[0] = start
-    head = 0
-    tail = 1
-    while head < tail:
-        cell = queue[_u(head)]
-        head += 1
-        if cell == goal:
-            length = _chain_length(parent, goal)
-            return _trace(parent, path, goal, length, width, mem[_PAIRS]), expansions
-        if expansions >= max_expansions:
-            break
-        expansions += 1
-        r = cell // width
-        c = cell - r * width
-        for k in range(8):
-            nr = r + _DROW8[k]
-            nc = c + _DCOL8[k]
-            if nr < 0 or nr >= height or nc < 0 or nc >= width:
-                continue
-            nb = nr * width + nc
-            if stamp[_u(nb)] != seen and not flat[_u(nb)]:
-                stamp[_u(nb)] = seen
-                parent[_u(nb)] = cell
-                queue[_u(tail)] = nb
-                tail += 1
-    return 0, expansions
 
 
 # Buckets per unit of cost in the octile open list (a power of two: f * it is exact).

@@ -11,7 +11,7 @@ import pytest
 import planners.astar as astar_module
 from gridbench.api import Budget, Cell, Planner, PlanResult, Problem
 from gridbench.errors import GridbenchError
-from gridbench.moves import MODELS, SQRT2, illegal_step, path_cost, reference_distances
+from gridbench.moves import MODELS, SQRT2, STEPS, illegal_step, path_cost, reference_distances
 from gridbench.oracle import distances
 from gridbench.scenarios import generate_scenarios
 from planners.astar import BFS, AStar, SearchConfig, make, make_bfs
@@ -573,3 +573,55 @@ def test_long_searches_match_the_reference(model: str, generator: str, params: d
         optimum = float(reference_distances(problem.grid, problem.goal, model)[problem.start])
         assert_optimal(problem, astar.plan(problem, BUDGET, rng), optimum)
         assert_optimal(problem, bfs.plan(problem, BUDGET, rng), optimum)
+
+
+def _python_bfs(problem: Problem, limit: int | None) -> tuple[list[Cell] | None, int]:
+    """Breadth-first search in pure Python, generating neighbours in the order of
+    ``gridbench.moves.STEPS`` and counting expansions as the kernels do (cells taken off the
+    queue whose neighbours were generated); (path or None, expansions)."""
+    grid, start, goal = problem.grid, problem.start, problem.goal
+    if grid[start] or grid[goal]:
+        return None, 0
+    height, width = grid.shape
+    parent = {start: start}
+    queue = [start]
+    expansions = 0
+    for cell in queue:
+        if cell == goal:
+            path = [cell]
+            while parent[cell] != cell:
+                cell = parent[cell]
+                path.append(cell)
+            return path[::-1], expansions
+        if limit is not None and expansions >= limit:
+            break
+        expansions += 1
+        for dr, dc in STEPS[problem.moves]:
+            nb = (cell[0] + dr, cell[1] + dc)
+            if 0 <= nb[0] < height and 0 <= nb[1] < width and nb not in parent and not grid[nb]:
+                parent[nb] = cell
+                queue.append(nb)
+    return None, expansions
+
+
+@pytest.mark.parametrize("model", ["4", "moore"])
+def test_bfs_kernels_from_the_template_give_the_exact_search(model: str) -> None:
+    # _bfs_path and _bfs_moore are generated from one template (_bfs_kernel) by the step table:
+    # on thousands of random queries each gives exactly the path and expansions of a plain
+    # breadth-first search over that table, with and without a node limit.
+    assert (astar_module.BFS._MODELS["4"][0], astar_module.BFS._MODELS["moore"][0]) == (
+        astar_module._bfs_path,
+        astar_module._bfs_moore,
+    )
+    rng = np.random.default_rng(38)
+    planners = {limit: make_bfs(max_expansions=limit) for limit in (None, 5, 40)}
+    found = limited = 0
+    for _ in range(3000):
+        problem = _random_problem(rng, moves=model)
+        limit = (None, None, 5, 40)[int(rng.integers(4))]
+        result = planners[limit].plan(problem, BUDGET, rng)
+        path, expansions = _python_bfs(problem, limit)
+        assert (result.path, result.expansions) == (path, expansions), (problem, limit)
+        found += path is not None and len(path) > 15
+        limited += limit is not None and path is None and expansions == limit
+    assert found > 200 and limited > 100  # long paths, and searches cut off by the limit
