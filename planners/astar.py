@@ -384,8 +384,9 @@ def _astar(
 # name is kept), and time the same: median us per query over 21 interleaved rounds of 500
 # random queries (20% obstacles), hand-written vs generated, ratio: 64x64 "4" 71.2 vs 69.7
 # (0.98), "moore" 95.7 vs 94.8 (0.99); 256x256 "4" 699 vs 707 (1.01), "moore" 1334 vs 1261
-# (0.95): noise (2-core shared machine, 2026-12-24; rerun with
-# tests/benchmarks/test_bench_search_template.py, which keeps the hand-written pair).
+# (0.95); a second run, 31 rounds: 0.975, 0.996, 1.014, 0.997. Noise (2-core shared machine,
+# 2026-12-24; rerun with tests/benchmarks/test_bench_search_template.py, which keeps the
+# hand-written pair as its baseline).
 # A* is not generated this way: under "4" its open list is a binary heap on f * scale - g,
 # under "moore" an exact three-level bucket queue, so the two share only the neighbour loop.
 def _bfs_kernel(steps: tuple[tuple[int, int], ...], name: str) -> _Kernel:
