@@ -424,6 +424,36 @@ def run_suite(
     return outcomes
 
 
+def training_curves(weights_path: str) -> list[dict[str, float | int]]:
+    """The training curves logged beside a learner's weights (``gridbench.training.curves_path``,
+    a CSV with a ``step`` column), numbers only; [] where there is no such file or it cannot be
+    read (curves are shown where they exist; their absence is not an error)."""
+    import csv
+
+    from gridbench.training import curves_path
+
+    path = curves_path(weights_path)
+    rows: list[dict[str, float | int]] = []
+    try:
+        if not path.is_file() or path.stat().st_size > 64 << 20:
+            return []
+        with open(path, newline="", encoding="utf-8") as fh:
+            for raw in csv.DictReader(fh):
+                row: dict[str, float | int] = {}
+                for key, text in raw.items():
+                    try:
+                        value = float(text) if key and text else math.nan
+                    except (TypeError, ValueError):
+                        continue
+                    if math.isfinite(value):
+                        row[key] = int(value) if key == "step" else value
+                if isinstance(row.get("step"), int):
+                    rows.append(row)
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+    return rows
+
+
 def _say_unavailable(name: str, reason: str) -> None:
     print(
         printable(f"gridbench: skipping planner {name!r}: unavailable: {reason}"), file=sys.stderr
@@ -467,6 +497,8 @@ def _open(
     """Open ``p``'s run (or find it, to resume) and list the queries it still needs."""
     run_id = store.open_run(run_key(suite, p), prov, rerun=rerun)
     store.check_values(run_id)  # a damaged stored value: one line, before anything is planned
+    if p.built is not None and p.built.declaration.weights_path:
+        store.add_training_curves(run_id, training_curves(p.built.declaration.weights_path))
     retried = store.drop_results(run_id, limit_failures(store, run_id, applied))
     done = store.done_ids(run_id)
     todo = map_by_map(

@@ -37,7 +37,7 @@ import math
 import os
 import sqlite3
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,6 +118,15 @@ CREATE TABLE IF NOT EXISTS preparations (
     UNIQUE (run_id, map_id, node_id)
 );
 """
+
+#: The ``training`` table the runner writes: a learner's curves, one row per (run, step, metric).
+TRAINING_COLUMNS = ("run_id", "step", "metric", "value")
+_TRAINING_SCHEMA = """CREATE TABLE training (
+    run_id INTEGER NOT NULL REFERENCES runs(id),
+    step INTEGER NOT NULL,
+    metric TEXT NOT NULL,
+    value REAL NOT NULL
+)"""
 
 #: What ``preparations`` gives of each stored preparation.
 PREPARATION_FIELDS = (
@@ -619,15 +628,59 @@ class Store:
         """Every run, oldest first: all columns, JSON columns as text."""
         return [dict(r) for r in self.conn.execute("SELECT * FROM runs ORDER BY id").fetchall()]
 
-    def training_curves(self) -> list[dict[str, Any]]:
-        """Rows of the optional ``training`` table (``run_id``, ``step``, then any logged
-        numbers, one row per run and logged step); [] where the database has none."""
+    def _training_columns(self) -> list[str] | None:
+        """The columns of the ``training`` table, None where the database has none."""
         found = self.conn.execute(
             "SELECT 1 FROM sqlite_master WHERE type='table' AND name='training'"
         ).fetchone()
         if found is None:
+            return None
+        return [r[1] for r in self.conn.execute("PRAGMA table_info(training)").fetchall()]
+
+    def training_curves(self) -> list[dict[str, Any]]:
+        """A learner's training curves, one row per run and logged step (``run_id``, ``step``,
+        then each logged number by name); [] where the database has none. The runner stores
+        them (``add_training_curves``) as (run, step, metric, value) rows; a ``training`` table
+        written by hand with one column per metric is read as it is."""
+        columns = self._training_columns()
+        if columns is None:
             return []
-        return [dict(r) for r in self.conn.execute("SELECT * FROM training").fetchall()]
+        if columns != list(TRAINING_COLUMNS):
+            return [dict(r) for r in self.conn.execute("SELECT * FROM training").fetchall()]
+        rows: dict[tuple[int, int], dict[str, Any]] = {}
+        for run_id, step, metric, value in self.conn.execute(
+            "SELECT run_id, step, metric, value FROM training ORDER BY run_id, step, rowid"
+        ):
+            rows.setdefault((run_id, step), {"run_id": run_id, "step": step})[metric] = value
+        return list(rows.values())
+
+    def add_training_curves(self, run_id: int, rows: Iterable[Mapping[str, Any]]) -> int:
+        """Store a learner's curves for ``run_id`` (each row: ``step`` and logged values; only
+        finite numbers are kept), once: a run that has curves keeps them. Returns the number
+        of (step, metric) values stored; 0 where the database holds a hand-made ``training``
+        table of another layout."""
+        columns = self._training_columns()
+        if columns is not None and columns != list(TRAINING_COLUMNS):
+            return 0
+        values = []
+        for row in rows:
+            step = row.get("step")
+            if isinstance(step, bool) or not isinstance(step, int):
+                continue
+            for metric, value in row.items():
+                if metric == "step" or isinstance(value, bool):
+                    continue
+                if isinstance(value, int | float) and math.isfinite(value):
+                    values.append((run_id, step, str(metric)[:64], float(value)))
+        with self._transaction():
+            if columns is None:
+                self.conn.execute(_TRAINING_SCHEMA)
+            elif self.conn.execute(
+                "SELECT 1 FROM training WHERE run_id = ? LIMIT 1", (run_id,)
+            ).fetchone():
+                return 0
+            self.conn.executemany("INSERT INTO training VALUES (?, ?, ?, ?)", values)
+        return len(values)
 
     def matching_runs(
         self,
@@ -664,6 +717,8 @@ class Store:
         with self._transaction():
             self.conn.execute(f"DELETE FROM results WHERE run_id IN ({marks})", ids)
             self.conn.execute(f"DELETE FROM preparations WHERE run_id IN ({marks})", ids)
+            if self._training_columns() is not None and "run_id" in self._columns("training"):
+                self.conn.execute(f"DELETE FROM training WHERE run_id IN ({marks})", ids)
             cur = self.conn.execute(f"DELETE FROM runs WHERE id IN ({marks})", ids)
             return cur.rowcount
 

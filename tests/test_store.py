@@ -920,3 +920,75 @@ def test_a_wrong_typed_value_is_one_line_naming_table_column_and_row(
         one_line_error(run, *needles)
     else:  # the damaged run no longer has the identity asked for: another run, which runs
         assert run.returncode == 0, run.stderr
+
+
+# --- training curves ----------------------------------------------------------------------------
+
+LEARNER = """
+from pathlib import Path
+from gridbench.api import Declaration, Declared
+from planners.astar import make as make_astar
+
+def make(**config):
+    '''A search that declares weights with curves beside them (test plugin).'''
+    weights = Path(__file__).with_name("learner.pt")
+    return Declared(make_astar(), Declaration(weights="abc", weights_path=str(weights),
+                                              train_steps=300))
+"""
+
+
+def test_training_curves_are_stored_once_per_run_and_read_back_by_step(tmp_path):
+    with Store(tmp_path / "r.sqlite") as store:
+        assert store.training_curves() == []
+        one = store.open_run(_key(), PROVENANCE)
+        two = store.open_run(_key(planner="bfs"), PROVENANCE)
+        rows = [
+            {"step": 100, "success": 0.5, "loss": 1.5, "phase": "x", "bad": math.nan},
+            {"step": 200, "success": 0.75, "loss": 1.25, "flag": True},
+            {"success": 1.0},  # no step: left out
+        ]
+        assert store.add_training_curves(one, rows) == 4
+        assert store.add_training_curves(one, rows) == 0  # a run keeps the curves it has
+        assert store.add_training_curves(two, rows[:1]) == 2
+        assert store.training_curves() == [
+            {"run_id": one, "step": 100, "success": 0.5, "loss": 1.5},
+            {"run_id": one, "step": 200, "success": 0.75, "loss": 1.25},
+            {"run_id": two, "step": 100, "success": 0.5, "loss": 1.5},
+        ]
+        assert store.forget([one]) == 1
+        assert [r["run_id"] for r in store.training_curves()] == [two]
+
+
+def test_a_learners_curves_reach_the_store_and_the_leaderboard(tmp_path):
+    site, work = tmp_path / "site", tmp_path / "work"
+    work.mkdir()
+    write_plugin(site, "learnerplug", {"learner": "learnerplug:make"}, LEARNER)
+    (site / "learner.pt").write_bytes(b"weights")
+    (site / "learner.csv").write_text(
+        "step,phase,success,loss,wall_s\n100,pre,0.25,2.0,1.0\n200,train,0.5,,2.0\n"
+    )
+    suite = write_suite(
+        work / "tiny.yaml",
+        """
+        name: tiny
+        seed: 1
+        count: 6
+        map: {generator: random, size: 5, density: 0.2}
+        budget: {time_s: 1.0, max_steps: 25}
+        """,
+    )
+    args = ("run", str(suite), "--planners", "learner", "--db", "r.sqlite", "--no-progress")
+    for _ in range(2):  # the second run resumes: the curves are not stored twice
+        proc = run_cli(*args, env=cli_env(site), cwd=work, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+    with sqlite3.connect(work / "r.sqlite") as conn:
+        stored = conn.execute("SELECT step, metric, value FROM training ORDER BY rowid").fetchall()
+    assert stored == [
+        (100, "success", 0.25), (100, "loss", 2.0), (100, "wall_s", 1.0),
+        (200, "success", 0.5), (200, "wall_s", 2.0),
+    ]  # fmt: skip
+    board = run_cli("leaderboard", "--db", "r.sqlite", "--out", "board", cwd=work, timeout=300)
+    assert board.returncode == 0, board.stderr
+    assert list((work / "board").rglob("*training*.svg")), sorted(
+        p.name for p in (work / "board").rglob("*")
+    )

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 #: Points per ECDF curve; longer curves are drawn through this many of their quantiles.
 ECDF_POINTS = 500
 
+#: The training curves drawn first, where a learner logs them (the DQN and Neural A* trainers).
+TRAINING_METRICS = ("success", "eval_success", "hmean", "accuracy", "loss")
 PLOT_NAMES = ("intervals", "time-ecdf", "preparation", "training")
 #: The overview plot of the whole board, relative to the output folder.
 OVERVIEW_PLOT = "plots/overview.svg"
@@ -187,6 +189,9 @@ def plot_training(section: Section) -> bytes | None:
         if c not in ("run_id", "step") and pd.api.types.is_numeric_dtype(curves[c])
     ]
     metrics = [c for c in numeric if c != "wall_s"] or numeric
+    # At most three panels: the success and quality curves learners log first, then the rest.
+    preferred = [c for c in TRAINING_METRICS if c in metrics]
+    metrics = (preferred + [c for c in metrics if c not in preferred])[:3]
     if not metrics:
         return None
     fig = Figure(figsize=(5 * min(len(metrics), 3), 4), layout="constrained")
