@@ -194,8 +194,10 @@ class Declaration:
       and E / E_ref against it (the metrics of Neural A*; ``gridbench.stats.search_efficiency``).
       Stored in the run's identity as ``"role": "search-reference"``.
 
-    A planner's identity is its distribution's version (or ``version``, where set) plus
-    ``weights``.
+    A planner's identity is its distribution's version (or ``version``, where set), the digest
+    of its source (``gridbench.registry.source_digest``: its module's file, or its package's
+    Python where it lives in a package below the top level) and ``weights``: editing its code,
+    retraining it or releasing a new version makes a new run.
     """
 
     rollout: bool = False
