@@ -689,11 +689,11 @@ def format_summary(summaries: Sequence, ranks: Sequence[int] | None = None) -> s
         from gridbench.leaderboard.tables import figures, rate
     except ImportError:  # no pandas: the leaderboard extra is not installed
 
-        def rate(x: float) -> str:
-            return f"{x:.4f}"
+        def rate(x: float | None) -> str:
+            return "n/a" if x is None or not math.isfinite(x) else f"{x:.4f}"
 
-        def figures(x: float) -> str:
-            return f"{x:.3f}"
+        def figures(x: float | None, digits: int = 3) -> str:
+            return "n/a" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
     rows = []
     for i, s in enumerate(summaries):
@@ -912,7 +912,7 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
     def panel(k: int):
         s = scenarios[k]
         path, title = None, [_scenario_title(suite, s)]
-        if planner is not None:
+        if planner is not None and planner_name:
             row, path = _planned(suite, s, planner, planner_name)
             title.append(_result_title(suite, planner_name, row))
         return render.titled(render.draw_scenario(s, path), title)

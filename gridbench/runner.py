@@ -430,9 +430,7 @@ def training_curves(weights_path: str) -> list[dict[str, float | int]]:
     read (curves are shown where they exist; their absence is not an error)."""
     import csv
 
-    from gridbench.training import curves_path
-
-    path = curves_path(weights_path)
+    path = Path(weights_path).with_suffix(".csv")  # training.curves_path (which imports us)
     rows: list[dict[str, float | int]] = []
     try:
         if not path.is_file() or path.stat().st_size > 64 << 20:

@@ -59,11 +59,8 @@ def test_every_kind_is_one_class_behind_one_interface():
     assert all(sources.SOURCES[k].from_files for k in file_kinds)
     assert sources.MAP_SOURCE_OPTIONS["movingai"] == {"water": "blocked", "swamp": "free"}
     assert sources.MAP_SOURCE_OPTIONS["ros"] == {"unknown": "blocked", "downsample": 1}
-    # The names gridbench.maps.files had: still there.
-    assert files.MapSource is sources.MapSource and files.MAP_SOURCES == sources.MAP_SOURCES
-    assert files.MAP_SOURCE_OPTIONS == sources.MAP_SOURCE_OPTIONS
-    with pytest.raises(AttributeError):
-        files.NoSuchName  # noqa: B018
+    # gridbench.maps.files finds and digests files only; it knows no kind of source.
+    assert not hasattr(files, "MapSource") and not hasattr(files, "MAP_SOURCES")
 
 
 @pytest.mark.parametrize("name", sorted(shipped_suites()))

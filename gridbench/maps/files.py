@@ -23,26 +23,30 @@ import hashlib
 import os
 from collections.abc import Sequence
 from pathlib import Path, PurePath
-from typing import TYPE_CHECKING, Any
+from typing import Protocol
 
 from gridbench.errors import GridbenchError
 from gridbench.maps.mapfile import MapFile as MapFile  # re-exported
 from gridbench.safe_yaml import check_regular, iter_regular
 
-if TYPE_CHECKING:
-    from gridbench.maps.sources import MapSource, MapSpec
 
-#: Names that moved to ``gridbench.maps.sources`` (each kind of source is a class there),
-#: still importable from here.
-_MOVED = ("MapSource", "MAP_SOURCES", "MAP_SOURCE_OPTIONS")
+class FileSpec(Protocol):
+    """What finding a source's files needs of it (``gridbench.maps.sources.MapSource``)."""
+
+    @property
+    def kind(self) -> str: ...
+    @property
+    def suffixes(self) -> tuple[str, ...]: ...
+    @property
+    def files(self) -> tuple[str, ...]: ...
+    @property
+    def scen(self) -> tuple[str, ...]: ...
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        from gridbench.maps import sources
+class LoadsMaps(Protocol):
+    """A map source that reads its own files (``gridbench.maps.sources.MapSpec``)."""
 
-        return getattr(sources, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    def load_maps(self, roots: Sequence[Path]) -> list[MapFile]: ...
 
 
 #: Environment variable with extra map folders.
@@ -73,7 +77,7 @@ def _roots_text(roots: Sequence[Path]) -> str:
     return ", ".join(str(r) for r in roots) or "(no folders)"
 
 
-def resolve_entry(entry: str, roots: Sequence[Path], source: MapSource, where: str) -> list[Path]:
+def resolve_entry(entry: str, roots: Sequence[Path], source: FileSpec, where: str) -> list[Path]:
     """The files one ``files`` entry of ``source`` stands for (a folder: the files in it with
     one of ``source.suffixes``); ``GridbenchError`` when there are none."""
     try:
@@ -139,7 +143,7 @@ def resolve_scen(pattern: str, map_path: Path, roots: Sequence[Path], where: str
     )
 
 
-def resolve_files(source: MapSource, roots: Sequence[Path]) -> list[tuple[Path, tuple[Path, ...]]]:
+def resolve_files(source: FileSpec, roots: Sequence[Path]) -> list[tuple[Path, tuple[Path, ...]]]:
     """Every map file of ``source`` (duplicates dropped, order kept) with its .scen files."""
     seen: set[Path] = set()
     out = []
@@ -159,7 +163,7 @@ def resolve_files(source: MapSource, roots: Sequence[Path]) -> list[tuple[Path, 
     return out
 
 
-def load_maps(source: MapSpec, roots: Sequence[Path]) -> list[MapFile]:
+def load_maps(source: LoadsMaps, roots: Sequence[Path]) -> list[MapFile]:
     """Resolve and read every map of ``source`` (``source.load_maps``: each kind reads its
     own files)."""
     return source.load_maps(roots)

@@ -5,7 +5,7 @@ content-hash ``id``. This package draws them from what the maps come from:
 
 - a **map source** says where a suite's maps come from: a map generator
   (``gridbench.maps.generators``, ``map.generator`` in a suite) or map files
-  (``gridbench.maps.files.MapSource``, ``map.source`` in a suite: MovingAI, images, ROS maps).
+  (``gridbench.maps.sources.MapSource``, ``map.source`` in a suite: MovingAI, images, ROS maps).
   ``gridbench.maps`` holds grids only; it draws no scenario.
 - a **scenario source** (``ScenarioSource``) is what a training environment draws batches of
   scenarios from: ``DistributionSource`` (fresh maps from a suite's generator), ``FixedSource``

@@ -21,7 +21,7 @@ policy on 8x8 ends an episode every ~3 steps), so sources draw whole batches: ``
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -34,8 +34,32 @@ from gridbench.scenarios.lists import MAX_MAP_TRIES, describe_generator
 from gridbench.scenarios.sampling import check_distances, sample_start_goal_batch
 from gridbench.scenarios.scenario import Scenario, ScenarioBatch
 
-if TYPE_CHECKING:
-    from gridbench.suite import Suite
+
+class _SuiteDistribution(Protocol):
+    """What ``DistributionSource.from_suite`` reads of a ``gridbench.suite.Suite`` (named
+    structurally: this package is imported by the suite module, not the other way round)."""
+
+    @property
+    def path(self) -> Any: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def generator(self) -> str | None: ...
+    @property
+    def params(self) -> Any: ...
+    @property
+    def height(self) -> int | None: ...
+    @property
+    def width(self) -> int | None: ...
+    @property
+    def min_distance(self) -> int: ...
+    @property
+    def max_distance(self) -> int | None: ...
+    @property
+    def budget(self) -> Any: ...
+    @property
+    def moves(self) -> str: ...
+
 
 #: One scenario handed to a ``FixedSource``: a mapping has grid, start and goal.
 FixedScenario = Scenario | Problem | Mapping[str, Any]
@@ -134,7 +158,7 @@ class DistributionSource:
         )
 
     @classmethod
-    def from_suite(cls, suite: Suite) -> DistributionSource:
+    def from_suite(cls, suite: _SuiteDistribution) -> DistributionSource:
         """The distribution of a ``gridbench.suite.Suite`` (not its evaluation scenarios).
 
         Only suites with a map generator have one; suites of map files raise GridbenchError.
