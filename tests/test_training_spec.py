@@ -209,6 +209,7 @@ class _Toy:
 
 
 def test_the_loop_finishes_pauses_at_stop_at_and_stops_after_the_step_on_ctrl_c():
+    before = signal.getsignal(signal.SIGINT)  # the default, or SIG_IGN under nohup
     done = _Toy(5)
     assert training.run(done, False) == "finished" and done.events == ["start False", "finish 5"]
     part = _Toy(5)
@@ -223,7 +224,7 @@ def test_the_loop_finishes_pauses_at_stop_at_and_stops_after_the_step_on_ctrl_c(
     with pytest.raises(KeyboardInterrupt):
         training.run(cut, None)
     assert cut.step == 2 and cut.events[-1] == "pause 2"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) is before  # handler restored
 
 
 def test_the_state_file_round_trips_and_refuses_other_or_damaged_states(tmp_path):
