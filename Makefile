@@ -20,7 +20,7 @@ run: $(STAMP)
 # The tests on every core (pytest-xdist), then those marked `alone` (Ray, timed) by themselves.
 TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) -m 'not alone'
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal -m 'not alone'
 	$(BIN)/python -m pytest -m alone
 
 bench: $(STAMP)
