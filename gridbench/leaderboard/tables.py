@@ -26,18 +26,18 @@ from gridbench.stats import Estimate
 
 INTRO = """\
 Every interval is a 95% percentile-bootstrap interval over the suite's scenarios ({n_boot} \
-resamples, seed {seed}). Accuracy is BFS optimum / path length over successful queries; planning \
-time is over all queries. Ranking, one criterion at a time: by success rate first; the best entry \
-and every entry whose rate lies within the best's 95% interval form a group, the best of the rest \
-and those within its interval the next, and so on. Accuracy orders each group the same way, then \
-median planning time; entries still together after time share a rank. Each tie is judged against \
-the best of its group, never passed from one entry to the next, so the ranking is one order \
-without cycles: an entry ranked above another is ahead on the first criterion whose groups \
-separate them. Comparisons are paired on the same scenarios: success by McNemar's exact test, \
-accuracy and time by a paired bootstrap; "significant" means at the 5% level for that one \
-comparison (no correction for the number of comparisons, so about one in twenty true ties may \
-read as significant). Effects: success and accuracy as A − B, time as B's time ÷ A's time (above \
-1: A is faster)."""
+resamples, seed {seed}). Accuracy is optimum / path cost under the suite's moves, over successful \
+queries; planning time is over all queries. Ranking, one criterion at a time: by success rate \
+first; the best entry and every entry whose rate lies within the best's 95% interval form a \
+group, the best of the rest and those within its interval the next, and so on. Accuracy orders \
+each group the same way, then median planning time; entries still together after time share a \
+rank. Each tie is judged against the best of its group, never passed from one entry to the next, \
+so the ranking is one order without cycles: an entry ranked above another is ahead on the first \
+criterion whose groups separate them. Comparisons are paired on the same scenarios: success by \
+McNemar's exact test, accuracy and time by a paired bootstrap; "significant" means at the 5% \
+level for that one comparison (no correction for the number of comparisons, so about one in \
+twenty true ties may read as significant). Effects: success and accuracy as A − B, time as B's \
+time ÷ A's time (above 1: A is faster)."""
 
 UNTRAINED_NOTE = (
     "These learned planners have no weights for this suite's map distribution: their queries are "

@@ -1,7 +1,7 @@
 """Scenarios: the one place where start/goal queries are drawn, one at a time or in batches.
 
-A *scenario* is a map, a connected start and goal, and the BFS optimum between them, with a
-content-hash ``id``. This package draws them from what the maps come from:
+A *scenario* is a map, a connected start and goal, and the optimal cost between them under the
+suite's moves, with a content-hash ``id``. This package draws them from what the maps come from:
 
 - a **map source** says where a suite's maps come from: a map generator
   (``gridbench.maps.generators``, ``map.generator`` in a suite) or map files
