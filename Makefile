@@ -23,8 +23,12 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal -m 'not alone'
 	$(BIN)/python -m pytest -m alone
 
+# Timing comparisons, one line per finished benchmark as it goes, then a table per group (median,
+# interquartile range, rounds; short names). `make bench K=astar` runs what `-k astar` selects.
+BENCH_OPTIONS := -p tests.benchmarks.bench_progress --benchmark-only \
+	--benchmark-columns=median,iqr,rounds --benchmark-name=short
 bench: $(STAMP)
-	$(BIN)/python -m pytest tests/benchmarks --benchmark-only
+	$(BIN)/python -m pytest tests/benchmarks $(BENCH_OPTIONS) $(if $(K),-k '$(K)')
 
 # The reference leaderboard in leaderboard/: every available planner on every shipped suite, run
 # from scratch into a fresh database (build/leaderboard.sqlite, kept for auditing), then rendered.

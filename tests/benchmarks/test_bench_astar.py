@@ -1,10 +1,11 @@
 """Our compiled A* (and BFS) against python-pathfinding's A* and pyastar2d's C++ A* on random
 maps, side by side.
 
-4-connected: one group per map size (``astar-32x32``, ``astar-128x128``) with gridbench's A* and
-BFS, python-pathfinding and pyastar2d (``allow_diagonal=False``). 8-connected: one group per
-model on 128x128 (``astar-moore-128x128``, ``astar-octile-128x128``) with gridbench's A* and
-BFS (Dijkstra under octile) and pyastar2d with ``allow_diagonal=True``. pyastar2d's diagonal
+Times are per query. 4-connected: one group per map size (``astar-32x32-corner-query``,
+``astar-128x128-corner-query``) with gridbench's A* and BFS, python-pathfinding and pyastar2d
+(``allow_diagonal=False``). 8-connected: one group per model on 128x128
+(``astar-moore-128x128-corner-query``, ``astar-octile-128x128-corner-query``) with gridbench's
+A* and BFS (Dijkstra under octile) and pyastar2d with ``allow_diagonal=True``. pyastar2d's diagonal
 mode is ``moore`` (unit costs, corners cut): in the octile group it answers the same queries
 under the easier model, so compare time per query there, not paths.
 
@@ -21,10 +22,11 @@ twenty-query set.
 
 The corner-to-corner query is one query, and the hardest kind for jump point search (the
 longest path, the widest band of nodes with f below the optimum). The groups
-``astar-moore-128x128-20-queries`` and ``astar-octile-128x128-20-queries`` time gridbench's A*
-and pyastar2d on the same twenty queries instead: twenty maps, each with a start and goal drawn
-at random, at least 100 apart (Manhattan) and connected under the model; round i plans query
-i mod 20, so the mean is the mean time per query over the set.
+``astar-moore-128x128-one-of-20-queries`` and ``astar-octile-128x128-one-of-20-queries`` time
+gridbench's A* and pyastar2d on the same twenty queries instead: twenty maps, each with a start
+and goal drawn at random, at least 100 apart (Manhattan) and connected under the model; round i
+plans query i mod 20, so each round times one query and the mean is the mean time per query over
+the set.
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ class Query:
     @property
     def group(self) -> str:
         model = "" if self.problem.moves == "4" else f"{self.problem.moves}-"
-        return f"astar-{model}{self.size}x{self.size}"
+        return f"astar-{model}{self.size}x{self.size}-corner-query"
 
 
 def _distances(grid: np.ndarray, start: Cell, moves: str) -> np.ndarray:
@@ -257,7 +259,8 @@ class QuerySet:
 
     @property
     def group(self) -> str:
-        return f"astar-{self.moves}-{DIAGONAL_SIZE}x{DIAGONAL_SIZE}-{len(self.problems)}-queries"
+        size = f"{DIAGONAL_SIZE}x{DIAGONAL_SIZE}"
+        return f"astar-{self.moves}-{size}-one-of-{len(self.problems)}-queries"
 
 
 def _query_set(moves: str) -> QuerySet:

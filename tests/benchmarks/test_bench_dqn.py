@@ -4,7 +4,9 @@ Each round trains a short run after a short pre-training and reports, in ``extra
 environment steps per second and gradient steps per second of the learning phase, for the
 paper-exact loop (1 environment, 1 gradient step of 32 per step) and the faster default of
 ``gridbench train`` (``config.FAST``: 32 environments, 1 gradient step of 128 per vector step:
-4 samples per environment step).
+4 samples per environment step). Groups: one per observation and loop, such as
+``dqn-8x8-grid-paper-loop-per-short-training-run`` (the four models; a round is one short run),
+and ``dqn-8x8-default-loop-per-iteration-part`` (a round is one call of one part).
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ def test_training_throughput(benchmark, tmp_path, model, observation, loop):
             "threads": 2,
         },
     )
-    benchmark.group = f"dqn-train-8x8-{observation}-{loop}"
+    benchmark.group = f"dqn-8x8-{observation}-{loop}-loop-per-short-training-run"
     timing = {}
 
     def run():
@@ -124,7 +126,7 @@ def test_default_iteration_parts(benchmark, part):
 
     online()  # gradients for clip+adam
     run = dict(zip(ITERATION_PARTS, (online, target, step, act), strict=True))[part]
-    benchmark.group = "dqn-default-iteration-8x8"
+    benchmark.group = "dqn-8x8-default-loop-per-iteration-part"
     benchmark.pedantic(run, rounds=50, iterations=1, warmup_rounds=5)
     per_call = benchmark.stats.stats.mean
     benchmark.extra_info.update(

@@ -1,7 +1,9 @@
 """Loading a MovingAI suite: Berlin_1_256 (256x256) and its .scen file, with every BFS optimum.
 
 Timed from a fresh ``load_suite`` to the list of scenarios (map and .scen parsing, one BFS per
-line, scenario ids, the suite hash over the files' bytes). The issue's bound is 2 s.
+line, scenario ids, the suite hash over the files' bytes). The issue's bound is 2 s. Beside it,
+``test_parse_berlin_files`` times reading the map and the .scen file alone (no BFS, no suite):
+the rest of the full load is the optima, ids and hash. A round is the whole suite (950 queries).
 ``extra_info`` carries scenarios/s.
 """
 
@@ -42,8 +44,11 @@ def _load(path: Path) -> tuple[list, str]:
     return suite.scenarios(), suite.hash
 
 
-def test_load_berlin_with_bfs_optima(benchmark: Any, berlin_suite: Path) -> None:
-    benchmark.group = "movingai-load"
+GROUP = "movingai-load-berlin-all-950-queries"
+
+
+def test_load_berlin_suite(benchmark: Any, berlin_suite: Path) -> None:
+    benchmark.group = GROUP
     _load(berlin_suite)  # numba's cache and the OS file cache, as for any later run
     scenarios, _ = benchmark.pedantic(_load, args=(berlin_suite,), rounds=5, warmup_rounds=1)
     entries = read_scen(SHARED_MOVINGAI / "Berlin_1_256-even-10.scen")
@@ -54,3 +59,18 @@ def test_load_berlin_with_bfs_optima(benchmark: Any, berlin_suite: Path) -> None
     benchmark.extra_info.update(scenarios=len(scenarios), map="Berlin_1_256 256x256")
     if benchmark.stats:
         benchmark.extra_info["scenarios_per_s"] = len(scenarios) / benchmark.stats.stats.mean
+
+
+def test_parse_berlin_files(benchmark: Any) -> None:
+    def parse() -> tuple[Any, list]:
+        return read_map(SHARED_MOVINGAI / "Berlin_1_256.map"), read_scen(
+            SHARED_MOVINGAI / "Berlin_1_256-even-10.scen"
+        )
+
+    benchmark.group = GROUP
+    parse()  # the OS file cache, as for the full load
+    grid, entries = benchmark.pedantic(parse, rounds=5, warmup_rounds=1)
+    assert grid.shape == (256, 256) and len(entries) == 950
+    benchmark.extra_info.update(scenarios=len(entries), map="Berlin_1_256 256x256")
+    if benchmark.stats:
+        benchmark.extra_info["scenarios_per_s"] = len(entries) / benchmark.stats.stats.mean

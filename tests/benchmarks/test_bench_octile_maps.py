@@ -2,9 +2,11 @@
 octile (the GPPC setting) for A* (jump point search), JPS+, subgoal graphs and pyastar2d; ``4``
 and ``moore`` for A* and pyastar2d.
 
-One benchmark per (model, planner, map), grouped per map and model (``octile-maps-den312d``,
-``4-maps-den312d``, ``moore-maps-den312d``). A round plans all the map's queries once, so the
-benchmark's figure is the total time of the map's queries. The planner is built and, where it has
+One benchmark per (model, planner, map), grouped per map and model with the map's query count
+(``octile-den312d-all-270-queries``, ``4-den312d-...``, ``moore-den312d-...``). A round plans all
+the map's queries once, so the benchmark's figure is the total time of the map's queries. Test
+ids spell A* ``a-star`` (``gridbench-a-star``, ``py-a-star-2d`` for pyastar2d) so that
+``-k astar`` selects only ``test_bench_astar.py``. The planner is built and, where it has
 ``prepare()``, prepared on the map in the setup, untimed (as the runner does, once per map before
 its queries); ``extra_info`` has ``prepare_s`` and ``index_bytes`` (what ``prepare()`` returned).
 ``extra_info["median_us_per_query"]`` is the figure to set beside Warthog's: a separate, untimed
@@ -177,7 +179,7 @@ def _bench(benchmark: Any, planner: str, name: str, moves: str) -> None:
     def plan_all() -> list[Any]:
         return [plan(problem) for problem in problems]
 
-    benchmark.group = f"{moves}-maps-{name}"
+    benchmark.group = f"{moves}-{name}-all-{len(problems)}-queries"
     paths = benchmark.pedantic(
         plan_all, setup=subject.setup, rounds=ROUNDS, warmup_rounds=1, iterations=1
     )
@@ -201,14 +203,22 @@ def _bench(benchmark: Any, planner: str, name: str, moves: str) -> None:
         benchmark.extra_info.update(warthog_jps_median_us=target, meets_target=median <= target)
 
 
+#: Test ids of the planners: no "astar" in them (``-k astar`` means ``test_bench_astar.py``).
+PLANNER_IDS = {"astar": "gridbench-a-star", "pyastar2d": "py-a-star-2d"}
+
+
+def _planner_id(planner: str) -> str:
+    return PLANNER_IDS.get(planner, planner)
+
+
 @pytest.mark.parametrize("name", MAPS)
-@pytest.mark.parametrize("planner", OCTILE_PLANNERS)
+@pytest.mark.parametrize("planner", OCTILE_PLANNERS, ids=_planner_id)
 def test_octile_maps(benchmark: Any, planner: str, name: str) -> None:
     _bench(benchmark, planner, name, "octile")
 
 
 @pytest.mark.parametrize("name", MAPS)
-@pytest.mark.parametrize("planner", CELL_PLANNERS)
+@pytest.mark.parametrize("planner", CELL_PLANNERS, ids=_planner_id)
 @pytest.mark.parametrize("moves", ["4", "moore"])
 def test_cell_maps(benchmark: Any, planner: str, name: str, moves: str) -> None:
     _bench(benchmark, planner, name, moves)

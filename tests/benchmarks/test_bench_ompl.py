@@ -1,8 +1,10 @@
 """Every OMPL planner's planning time beside A*, on the suites' 8x8, 32x32 and 128x128 maps.
 
-One group per map size (``ompl-8x8``, ``ompl-32x32``, ``ompl-128x128``); each round plans the
-next of a fixed, seeded set of the suite's scenarios, so a benchmark's statistics are over
-queries, as a planner comparison's are. Every path is checked with the runner's validator.
+One group per map size (``ompl-8x8-one-of-40-queries``, ``ompl-32x32-one-of-40-queries``,
+``ompl-128x128-one-of-20-queries``); each round plans the next of a fixed, seeded set of the
+suite's scenarios, so a round is one query and a benchmark's statistics are over queries, as a
+planner comparison's are (A* is ``test_a_star``: ``-k astar`` selects ``test_bench_astar.py``).
+Every path is checked with the runner's validator.
 ``extra_info`` carries the success count, the mean graph states, and the share of the planning
 time spent outside OMPL's solve() and simplify() calls: the adapter's overhead (building the
 query, reading the result, converting it to cells). ``test_adapter_overhead_rrtconnect_32x32``
@@ -83,7 +85,8 @@ def _run(
         records.append((time.perf_counter() - t0, query, result))
         return query, result
 
-    benchmark.group = group or f"ompl-{bench.size}x{bench.size}"
+    size = f"{bench.size}x{bench.size}"
+    benchmark.group = group or f"ompl-{size}-one-of-{len(bench.queries)}-queries"
     benchmark.pedantic(plan, setup=setup, rounds=rounds, warmup_rounds=1, iterations=1)
     records = records[1:]  # the warm-up round
     solved = 0
@@ -118,7 +121,7 @@ def overhead(records: list[tuple[float, Query, Any]]) -> dict[str, float]:
     }
 
 
-def test_astar(benchmark: Any, bench: Bench) -> None:
+def test_a_star(benchmark: Any, bench: Bench) -> None:
     _run(benchmark, bench, make_astar(), "astar", 4 * ROUNDS[bench.size])
 
 
@@ -187,7 +190,7 @@ def _report(simplify: bool, summary: dict[str, float]) -> str:
 @pytest.mark.parametrize("simplify", [True, False], ids=["simplified", "raw"])
 def test_adapter_overhead_rrtconnect_32x32(benchmark: Any, simplify: bool) -> None:
     """RRTConnect on 200 scenarios of random_32x32: the adapter's share of the planning time
-    (everything outside OMPL's solve and simplify calls). One round is one pass."""
+    (everything outside OMPL's solve and simplify calls). One round is one pass of all 200."""
     budget, queries = overhead_problems()
     planner = ompl.make("RRTConnect", simplify=simplify)
     runs: list[tuple[float, float]] = []
@@ -195,7 +198,7 @@ def test_adapter_overhead_rrtconnect_32x32(benchmark: Any, simplify: bool) -> No
     def one_pass() -> None:
         runs.append(overhead_pass(planner, budget, queries))
 
-    benchmark.group = "ompl-overhead-32x32"
+    benchmark.group = f"ompl-rrtconnect-32x32-overhead-all-{OVERHEAD_SCENARIOS}-queries"
     benchmark.pedantic(one_pass, rounds=OVERHEAD_PASSES, warmup_rounds=1, iterations=1)
     summary = overhead_summary(runs[1:], len(queries))  # not the warm-up pass
     benchmark.extra_info.update(planner="ompl:RRTConnect", simplify=simplify, **summary)

@@ -5,7 +5,8 @@ alternative the two queues were measured against).
 
 Every contender must return the oracle's distances (the pure-Python references'). ``extra_info``
 carries cells/s: grid cells (``cells_per_s``) and reached cells (``reached_cells_per_s``) per
-second of one distance field.
+second of one distance field. A round computes one distance field (the groups say
+``per-distance-field``); under ``4`` scipy's Dijkstra is unweighted, as under ``moore``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from gridbench.oracle import _padded, _unpadded, bfs_distances, distances, refer
 
 SIZE = 512
 DENSITY = 0.2
-GROUP = f"oracle-{SIZE}x{SIZE}"
+GROUP = f"oracle-{SIZE}x{SIZE}-per-distance-field"
 
 
 @pytest.fixture(scope="module")
@@ -166,6 +167,11 @@ def model_fields() -> dict[str, tuple[np.ndarray, tuple[int, int], np.ndarray]]:
     return out
 
 
+def _model_group(moves: str) -> str:
+    """The group of one movement model's 128x128 distance field: a round computes one field."""
+    return f"oracle-{moves}-{MODEL_SIZE}x{MODEL_SIZE}-per-distance-field"
+
+
 def _record_model(benchmark: Any, dist: np.ndarray, expected: np.ndarray, method: str) -> None:
     np.testing.assert_array_equal(np.isinf(dist), np.isinf(expected))
     np.testing.assert_allclose(dist, expected, rtol=0, atol=1e-9)
@@ -181,7 +187,7 @@ def _record_model(benchmark: Any, dist: np.ndarray, expected: np.ndarray, method
 @pytest.mark.parametrize("moves", ["4", "octile", "moore"])
 def test_oracle_distances(benchmark: Any, model_fields: dict, moves: str) -> None:
     grid, goal, expected = model_fields[moves]
-    benchmark.group = f"oracle-{moves}-{MODEL_SIZE}x{MODEL_SIZE}"
+    benchmark.group = _model_group(moves)
     dist = benchmark.pedantic(distances, args=(grid, goal, moves), rounds=200, warmup_rounds=3)
     kind = "two-queue Dijkstra" if moves == "octile" else "flat-queue BFS"
     _record_model(benchmark, dist, expected, f"numba {kind} (gridbench.oracle.distances)")
@@ -255,7 +261,7 @@ def test_numba_heap_dijkstra_octile(benchmark: Any, model_fields: dict) -> None:
     grid, goal, expected = model_fields["octile"]
     source = goal[0] * grid.shape[1] + goal[1]
     heap_octile(grid, source)  # compile outside the timing
-    benchmark.group = f"oracle-octile-{MODEL_SIZE}x{MODEL_SIZE}"
+    benchmark.group = _model_group("octile")
     dist = benchmark.pedantic(heap_octile, args=(grid, source), rounds=200, warmup_rounds=3)
     _record_model(benchmark, dist, expected, "numba binary-heap Dijkstra")
 
@@ -280,7 +286,7 @@ def _model_graph(sparse: Any, grid: np.ndarray, moves: str) -> Any:
     return sparse.csr_matrix((data, (rows, cols)), shape=(grid.size, grid.size))
 
 
-@pytest.mark.parametrize("moves", ["octile", "moore"])
+@pytest.mark.parametrize("moves", ["4", "octile", "moore"])
 def test_scipy_csgraph_dijkstra(benchmark: Any, model_fields: dict, moves: str) -> None:
     sparse = pytest.importorskip("scipy.sparse")
     csgraph = pytest.importorskip("scipy.sparse.csgraph")
@@ -289,9 +295,9 @@ def test_scipy_csgraph_dijkstra(benchmark: Any, model_fields: dict, moves: str) 
     source = goal[0] * grid.shape[1] + goal[1]
 
     def search() -> np.ndarray:
-        dist = csgraph.dijkstra(graph, indices=source, unweighted=moves == "moore")
+        dist = csgraph.dijkstra(graph, indices=source, unweighted=moves != "octile")
         return dist.reshape(grid.shape)
 
-    benchmark.group = f"oracle-{moves}-{MODEL_SIZE}x{MODEL_SIZE}"
+    benchmark.group = _model_group(moves)
     dist = benchmark.pedantic(search, rounds=50, warmup_rounds=1)
     _record_model(benchmark, dist, expected, "scipy.sparse.csgraph.dijkstra, graph prebuilt")

@@ -26,6 +26,8 @@ from gridbench.execution.ray_pool import RayPool  # noqa: E402 - only with Ray i
 
 WORKERS = 2
 ROUNDS = 5
+#: A round is the suite's 2000 queries.
+GROUP = "executor-random_8x8-all-2000-queries"
 #: Medians of the rounds, by executor: the Ray benchmark reports its ratio to the local one.
 MEDIANS: dict[str, float] = {}
 
@@ -71,7 +73,7 @@ def _bench(benchmark, name: str, pool, suite, queries) -> list[dict]:
     return rows
 
 
-@pytest.mark.benchmark(group="executor-random_8x8-astar")
+@pytest.mark.benchmark(group=GROUP)
 def test_process_pool(benchmark, suite, queries):
     with WorkerPool(WORKERS) as pool:
         _check(_bench(benchmark, "local", pool, suite, queries), queries)
@@ -89,7 +91,7 @@ def _local_median(suite, queries) -> float:
     return sorted(times)[ROUNDS // 2]
 
 
-@pytest.mark.benchmark(group="executor-random_8x8-astar")
+@pytest.mark.benchmark(group=GROUP)
 @pytest.mark.parametrize("isolate", [True, False], ids=["isolated", "in-ray-worker"])
 def test_ray_pool(benchmark, suite, queries, isolate):
     name = f"ray-{isolate}"

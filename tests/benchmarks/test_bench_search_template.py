@@ -230,7 +230,9 @@ def _line(model: str, size: int, figures: dict[str, float]) -> str:
 @pytest.mark.parametrize("model", sorted(PAIRS))
 def test_generated_against_hand_written(benchmark: Any, model: str, size: int) -> None:
     figures = benchmark.pedantic(measure, args=(model, size), rounds=1, iterations=1)
-    benchmark.group = "search-template"
+    # The hand-written against generated comparison is inside each entry (extra_info, -s):
+    # interleaved rounds in one call. The table times the whole measurement.
+    benchmark.group = f"search-template-{QUERIES}-queries-x-{ROUNDS}-rounds-per-measurement"
     benchmark.extra_info.update(figures, model=model, size=size, queries=QUERIES, rounds=ROUNDS)
     print(_line(model, size, figures))
 
