@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 
 import numba
 import numpy as np
@@ -107,40 +108,61 @@ def _unpadded(dist: np.ndarray, height: int, width: int) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _bfs_padded(blocked: np.ndarray, source: int, target: int, neighbours: int) -> np.ndarray:
-    """BFS over the first ``neighbours`` (4: ``4``, 8: ``moore``, corners may be cut) steps of
-    ``gridbench.moves.STEPS`` from flat cell ``source``; stops once ``target`` (>= 0) is
-    reached. float64 (H, W), ``inf`` where unreachable."""
-    height, width = blocked.shape
-    w2 = width + 2
-    free = ~_padded(blocked)
-    dist = np.full(free.size, np.inf)
-    s = (source // width + 1) * w2 + source % width + 1
-    t = -1 if target < 0 else (target // width + 1) * w2 + target % width + 1
-    if not free[s]:
+# One skeleton for the breadth-first searches of the unit-cost models on the padded grid ("4",
+# "moore"): the number of steps taken from ``gridbench.moves.STEPS`` is the only difference,
+# frozen into each kernel as a constant (a closure's int, like a global's), so the neighbour loop
+# has a fixed trip count. It replaced one hand-written kernel that took the count at run time, and
+# is no slower, mostly faster: median us per search (all distances from one source) over
+# interleaved rounds, hand-written vs generated, ratio = median of the rounds' own ratios, 20%
+# random obstacles; 61 rounds, two runs: 64x64 "4" 39.1 vs 36.8 (0.94), 38.2 vs 35.3 (0.91);
+# "moore" 46.1 vs 41.9 (0.91), 44.9 vs 41.7 (0.92); 256x256 "4" 599 vs 566 (0.92), 839 vs 869
+# (1.04); "moore" 1081 vs 1299 (0.98), 1214 vs 967 (0.85); a third run, 101 rounds: 0.88, 0.82,
+# 0.84, 0.82. Loaded 2-core machine (a test suite and benchmarks running beside it), 2026-12-24;
+# rerun with ``python tests/benchmarks/test_bench_search_template.py 61 oracle`` (or pytest
+# ``-k oracle`` there), which keeps the hand-written kernel as its baseline.
+def _bfs_padded_kernel(neighbours: int, name: str) -> Callable[[np.ndarray, int, int], np.ndarray]:
+    """The kernel called ``name``: BFS over the first ``neighbours`` (4: ``4``, 8: ``moore``,
+    corners may be cut) steps of ``gridbench.moves.STEPS`` from flat cell ``source``; stops once
+    ``target`` (>= 0) is reached. float64 (H, W), ``inf`` where unreachable."""
+
+    def bfs_padded(blocked: np.ndarray, source: int, target: int) -> np.ndarray:
+        height, width = blocked.shape
+        w2 = width + 2
+        free = ~_padded(blocked)
+        dist = np.full(free.size, np.inf)
+        s = (source // width + 1) * w2 + source % width + 1
+        t = -1 if target < 0 else (target // width + 1) * w2 + target % width + 1
+        if not free[s]:
+            return _unpadded(dist, height, width)
+        offsets = np.array([-w2, w2, -1, 1, -w2 - 1, -w2 + 1, w2 - 1, w2 + 1])
+        queue = np.empty(height * width, dtype=np.int32)
+        queue[0] = s
+        dist[s] = 0.0
+        free[s] = False  # from here on, free means free and not reached yet
+        head = 0
+        tail = 1
+        while head < tail:
+            cell = queue[head]
+            head += 1
+            if cell == t:
+                break
+            d = dist[cell] + 1.0
+            for k in range(neighbours):
+                nb = cell + offsets[k]
+                if free[nb]:
+                    free[nb] = False
+                    dist[nb] = d
+                    queue[tail] = nb
+                    tail += 1
         return _unpadded(dist, height, width)
-    offsets = np.array([-w2, w2, -1, 1, -w2 - 1, -w2 + 1, w2 - 1, w2 + 1])
-    queue = np.empty(height * width, dtype=np.int32)
-    queue[0] = s
-    dist[s] = 0.0
-    free[s] = False  # from here on, free means free and not reached yet
-    head = 0
-    tail = 1
-    while head < tail:
-        cell = queue[head]
-        head += 1
-        if cell == t:
-            break
-        d = dist[cell] + 1.0
-        for k in range(neighbours):
-            nb = cell + offsets[k]
-            if free[nb]:
-                free[nb] = False
-                dist[nb] = d
-                queue[tail] = nb
-                tail += 1
-    return _unpadded(dist, height, width)
+
+    # Named like a module-level kernel: in profiles, numba's messages and its cache files.
+    bfs_padded.__name__ = bfs_padded.__qualname__ = name
+    return numba.njit(cache=True, nogil=True)(bfs_padded)
+
+
+_bfs_padded_4 = _bfs_padded_kernel(4, "_bfs_padded_4")
+_bfs_padded_moore = _bfs_padded_kernel(8, "_bfs_padded_moore")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -244,7 +266,9 @@ def _model_distances(blocked: np.ndarray, source: int, target: int, model: int) 
     leaving farther cells unknown. Callable from other compiled code (the sampler)."""
     if model == 1:
         return _octile(blocked, source, target)
-    return _bfs_padded(blocked, source, target, 8 if model == 2 else 4)
+    if model == 2:
+        return _bfs_padded_moore(blocked, source, target)
+    return _bfs_padded_4(blocked, source, target)
 
 
 def _check(grid: np.ndarray, cell: Cell, name: str) -> tuple[np.ndarray, int]:

@@ -364,3 +364,61 @@ def test_scenario_equality_includes_the_model() -> None:
     s = generate_scenarios("maze", {}, 9, 9, 1, seed=0)[0]
     other = Scenario(s.id, s.index, s.grid, s.start, s.goal, s.optimal, s.origin, moves="moore")
     assert s != other and s.problem().moves == "4" and other.problem().moves == "moore"
+
+
+_CACHED_KERNELS = """
+import json
+import numpy as np
+from gridbench import oracle
+from gridbench.scenarios import sampling
+
+rng = np.random.default_rng(0)
+flat = rng.random((3, 100)) < 0.2
+uniforms = rng.random((3, 4))
+for kernel, extra, dtype in (
+    (sampling._sample_pairs, (), np.int64),
+    (sampling._sample_pairs_model, (2,), np.float64),
+):
+    out = (np.full(3, -1), np.full(3, -1), np.zeros(3, dtype=dtype))
+    kernel(flat, 10, uniforms, 1, sampling._NO_LIMIT, *out, *extra)
+oracle._bfs_padded_4(flat[0].reshape(10, 10), 5, -1)
+oracle._bfs_padded_moore(flat[0].reshape(10, 10), 5, -1)
+kernels = (
+    sampling._sample_pairs,
+    sampling._sample_pairs_model,
+    oracle._bfs_padded_4,
+    oracle._bfs_padded_moore,
+)
+print(json.dumps({
+    k.__name__: [sum(k.stats.cache_hits.values()), sum(k.stats.cache_misses.values())]
+    for k in kernels
+}))
+"""
+
+
+def test_the_generated_kernels_load_from_numba_s_cache(tmp_path: Path) -> None:
+    """The kernels made from one template (the sampler's, the oracle's padded BFS) keep numba's
+    on-disk cache working: compiled in one process, loaded in the next (a template closing over
+    a compiled function would miss the cache in every process). Named like module-level
+    kernels."""
+    import json
+    import os
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    runs = [
+        json.loads(
+            subprocess.run(
+                [sys.executable, "-c", _CACHED_KERNELS],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout
+        )
+        for _ in range(2)
+    ]
+    names = ["_sample_pairs", "_sample_pairs_model", "_bfs_padded_4", "_bfs_padded_moore"]
+    assert sorted(runs[0]) == sorted(names)
+    # [cache hits, cache misses] of each: compiled (for one signature or more), then loaded.
+    assert all(runs[0][name][0] == 0 and runs[0][name][1] >= 1 for name in names), runs[0]
+    assert all(runs[1][name][0] >= 1 and runs[1][name][1] == 0 for name in names), runs[1]

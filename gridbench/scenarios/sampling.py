@@ -20,6 +20,8 @@ two picks of a try come from:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numba
 import numpy as np
 
@@ -119,90 +121,83 @@ def sample_start_goal(
     return None
 
 
-@numba.njit(cache=True, nogil=True)
-def _sample_pairs(
-    grids: np.ndarray,
-    width: int,
-    uniforms: np.ndarray,
-    min_distance: int,
-    max_distance: int,
-    starts: np.ndarray,
-    goals: np.ndarray,
-    optimal: np.ndarray,
-) -> None:
-    """For each flat map ``grids[b]`` with ``starts[b] < 0``: try ``uniforms.shape[1] // 2``
-    starts, ``sample_start_goal``'s tries with picks ``min(int(u * n), n - 1)`` from the
-    uniforms ``grids[b]``'s row holds. Maps that fail every try keep ``starts < 0``."""
-    count, n = grids.shape
-    tries = uniforms.shape[1] // 2
-    free = np.empty(n, dtype=np.int64)
-    for b in range(count):
-        if starts[b] >= 0:
-            continue
-        flat = grids[b]
-        nfree = 0
-        for cell in range(n):
-            if not flat[cell]:
-                free[nfree] = cell
-                nfree += 1
-        if nfree < 2:
-            continue
-        grid = flat.reshape(n // width, width)
-        for t in range(tries):
-            start = free[min(int(uniforms[b, 2 * t] * nfree), nfree - 1)]
-            dist = _bfs(grid, start, -1).ravel()
-            matches = _count_within(dist, min_distance, max_distance)
-            if matches == 0:
+# One skeleton for the batched samplers of every movement model: the distance search is the only
+# difference. The kernel closes over a bool, not over the search itself: numba keys a cached
+# kernel on its closure's contents, and a jitted function pickles with a fresh random id in
+# every process, so a kernel closing over one would be compiled again (and cached again) on every
+# run. The bool is a compile-time constant (numba prunes the other branch before typing), so each
+# kernel holds one search call, as the two hand-written kernels it replaced did. The generated
+# kernels time the same as those (which differ only in register allocation): median us per map
+# (a call on 32 maps of 64x64 or 4 of 256x256, 20% random obstacles, the first pass's two start
+# tries) over 61 interleaved rounds, hand-written vs generated, ratio = median of the rounds' own
+# ratios; two runs: 64x64 "4" 104 vs 100 (1.00), 93.0 vs 89.8 (0.99); "moore" 79.4 vs 81.0
+# (1.02), 61.2 vs 61.0 (0.99); "octile" 304 vs 305 (1.01), 277 vs 276 (1.00); 256x256 "4" 2239
+# vs 2260 (1.00), 2264 vs 2248 (0.99); "moore" 1.02, 1.00; "octile" 3723 vs 3605 (0.99), 3645
+# vs 3800 (1.01). Noise: a loaded 2-core machine (a test suite and benchmarks running beside
+# it), 2026-12-24; rerun with ``python tests/benchmarks/test_bench_search_template.py 61
+# sampler`` (or pytest ``-k sampler`` there), which keeps the hand-written pair as its baseline.
+def _pairs_kernel(four: bool, name: str) -> Callable[..., None]:
+    """The batched sampler kernel called ``name``: on ``_bfs``'s int distances when ``four``,
+    else on ``_model_distances``' under the kernel's last argument, ``model``
+    (``gridbench.oracle.MODEL_CODES``)."""
+
+    def sample_pairs(
+        grids: np.ndarray,
+        width: int,
+        uniforms: np.ndarray,
+        min_distance: int,
+        max_distance: int,
+        starts: np.ndarray,
+        goals: np.ndarray,
+        optimal: np.ndarray,
+        model: int = 0,
+    ) -> None:
+        count, n = grids.shape
+        tries = uniforms.shape[1] // 2
+        free = np.empty(n, dtype=np.int64)
+        for b in range(count):
+            if starts[b] >= 0:
                 continue
-            pick = min(int(uniforms[b, 2 * t + 1] * matches), matches - 1)
-            goal = _nth_within(dist, min_distance, max_distance, pick)
-            starts[b] = start
-            goals[b] = goal
-            optimal[b] = dist[goal]
-            break
+            flat = grids[b]
+            nfree = 0
+            for cell in range(n):
+                if not flat[cell]:
+                    free[nfree] = cell
+                    nfree += 1
+            if nfree < 2:
+                continue
+            grid = flat.reshape(n // width, width)
+            for t in range(tries):
+                start = free[min(int(uniforms[b, 2 * t] * nfree), nfree - 1)]
+                if four:
+                    dist = _bfs(grid, start, -1).ravel()
+                else:
+                    dist = _model_distances(grid, start, -1, model).ravel()
+                matches = _count_within(dist, min_distance, max_distance)
+                if matches == 0:
+                    continue
+                pick = min(int(uniforms[b, 2 * t + 1] * matches), matches - 1)
+                goal = _nth_within(dist, min_distance, max_distance, pick)
+                starts[b] = start
+                goals[b] = goal
+                optimal[b] = dist[goal]
+                break
+
+    # Named like a module-level kernel: in profiles, numba's messages and its cache files.
+    sample_pairs.__name__ = sample_pairs.__qualname__ = name
+    return numba.njit(cache=True, nogil=True)(sample_pairs)
 
 
-@numba.njit(cache=True, nogil=True)
-def _sample_pairs_model(
-    grids: np.ndarray,
-    width: int,
-    uniforms: np.ndarray,
-    min_distance: int,
-    max_distance: int,
-    starts: np.ndarray,
-    goals: np.ndarray,
-    optimal: np.ndarray,
-    model: int,
-) -> None:
-    """``_sample_pairs`` under movement model ``model`` (``gridbench.oracle.MODEL_CODES``):
-    the same tries and picks on the model's distances; ``optimal`` is float64."""
-    count, n = grids.shape
-    tries = uniforms.shape[1] // 2
-    free = np.empty(n, dtype=np.int64)
-    for b in range(count):
-        if starts[b] >= 0:
-            continue
-        flat = grids[b]
-        nfree = 0
-        for cell in range(n):
-            if not flat[cell]:
-                free[nfree] = cell
-                nfree += 1
-        if nfree < 2:
-            continue
-        grid = flat.reshape(n // width, width)
-        for t in range(tries):
-            start = free[min(int(uniforms[b, 2 * t] * nfree), nfree - 1)]
-            dist = _model_distances(grid, start, -1, model).ravel()
-            matches = _count_within(dist, min_distance, max_distance)
-            if matches == 0:
-                continue
-            pick = min(int(uniforms[b, 2 * t + 1] * matches), matches - 1)
-            goal = _nth_within(dist, min_distance, max_distance, pick)
-            starts[b] = start
-            goals[b] = goal
-            optimal[b] = dist[goal]
-            break
+#: For each flat map ``grids[b]`` with ``starts[b] < 0``: try ``uniforms.shape[1] // 2``
+#: starts, ``sample_start_goal``'s tries with picks ``min(int(u * n), n - 1)`` from the
+#: uniforms ``grids[b]``'s row holds. Maps that fail every try keep ``starts < 0``.
+#: ``(grids, width, uniforms, min_distance, max_distance, starts, goals, optimal)``; 4-connected.
+_sample_pairs = _pairs_kernel(True, "_sample_pairs")
+
+#: ``_sample_pairs`` under movement model ``model`` (a ninth argument,
+#: ``gridbench.oracle.MODEL_CODES``): the same tries and picks on the model's distances;
+#: ``optimal`` is float64.
+_sample_pairs_model = _pairs_kernel(False, "_sample_pairs_model")
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
