@@ -247,6 +247,7 @@ class PlanningData:
 
 def spec_for(suite: Any) -> TrainingSpec:
     """The ``api.TrainingSpec`` of a ``gridbench.suite.Suite``; reads no map file."""
+    from gridbench.maps.sources import PlanningDatasetSource
     from gridbench.runner import suite_ref
 
     sampler = None
@@ -273,7 +274,7 @@ def spec_for(suite: Any) -> TrainingSpec:
         height=suite.height if suite.generator is not None else None,
         width=suite.width if suite.generator is not None else None,
         sampler=sampler,
-        dataset=PlanningData(suite) if suite.source == "planning-dataset" else None,
+        dataset=PlanningData(suite) if isinstance(suite.map, PlanningDatasetSource) else None,
         no_sampler=no_sampler,
         hash_of=lambda: suite.hash,
     )

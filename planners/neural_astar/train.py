@@ -261,7 +261,7 @@ def dihedral(a: np.ndarray, k: int) -> np.ndarray:
 def training_dataset(spec: TrainingSpec) -> PlanningDataset:
     """The planning dataset of ``spec``'s suite; a suite of other maps, or of another movement
     model than the paper's ``moore``, is refused (GridbenchError)."""
-    if spec.maps != "planning-dataset" or spec.dataset is None:
+    if spec.dataset is None:  # only a planning-dataset suite's spec gives dataset access
         raise GridbenchError(
             f"neural-astar trains on a planning-dataset suite (map.source: planning-dataset); "
             f"{spec.name} reads {spec.maps} maps"
