@@ -24,8 +24,10 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
-#: Points per ECDF curve; longer curves are drawn through this many of their quantiles.
-ECDF_POINTS = 500
+#: Points per ECDF or training curve; longer curves are drawn through this many of their
+#: quantiles (ECDF) or evenly spaced logged steps (training): enough for a 10-inch plot, and it
+#: keeps the self-contained index.html of 20+ planners light.
+ECDF_POINTS = 200
 
 #: The training curves drawn first, where a learner logs them (the DQN and Neural A* trainers).
 TRAINING_METRICS = ("success", "eval_success", "hmean", "accuracy", "loss")
@@ -200,6 +202,10 @@ def plot_training(section: Section) -> bytes | None:
         rows = curves[curves["run_id"] == e.run_id].sort_values("step")
         if rows.empty:
             continue
+        if len(rows) > ECDF_POINTS:
+            rows = rows.iloc[
+                np.unique(np.linspace(0, len(rows) - 1, ECDF_POINTS).round().astype(int))
+            ]
         for ax, metric in zip(axes, metrics, strict=True):
             ax.plot(rows["step"], rows[metric], label=_plain(e.label), **_style(k))
     for ax, metric in zip(axes, metrics, strict=True):
