@@ -280,12 +280,6 @@ def spec_for(suite: Any) -> TrainingSpec:
     )
 
 
-def as_spec(suite: Any) -> TrainingSpec:
-    """``suite`` if it is a ``TrainingSpec``, else the spec of that ``Suite`` (:func:`spec_for`),
-    for code that still hands a trainer's functions a suite."""
-    return suite if isinstance(suite, TrainingSpec) else spec_for(suite)
-
-
 def find_suite(distribution: Mapping[str, Any], folder: str | Path = "suites") -> Path | None:
     """A suite file under ``folder`` whose distribution is ``distribution`` (for messages)."""
     from gridbench.suite import find_suites, load_suite

@@ -10,6 +10,7 @@ from gridbench import registry
 from gridbench.api import NotApplicable, SuiteInfo
 from gridbench.errors import GridbenchError
 from gridbench.suite import load_suite
+from gridbench.training import spec_for
 from planners.dqn import checkpoint
 from planners.dqn.trainer import DQN_TRAINER, PN_DQN_TRAINER
 
@@ -47,7 +48,7 @@ def test_the_4_connected_suite_still_finds_its_shipped_weights() -> None:
 def test_the_trainers_refuse_another_movement_model(trainer, tmp_path) -> None:
     suite = load_suite(SUITE_8).with_moves("octile")
     with pytest.raises(GridbenchError) as refused:
-        trainer.train(suite, steps=10, out=str(tmp_path / "x.pt"), progress=False)
+        trainer.train(spec_for(suite), steps=10, out=str(tmp_path / "x.pt"), progress=False)
     message = str(refused.value)
     assert "\n" not in message
     assert message == (

@@ -221,12 +221,12 @@ def scenario_arrays(spec: TrainingSpec, seed: int, count: int) -> ScenarioArrays
     """(grids, starts as flat cells, goals, BFS optima) of ``count`` scenarios of ``spec``'s
     distribution drawn with ``seed`` (the suite's own seed gives its held-out scenarios).
     A ``Suite`` is taken for ``spec`` too."""
-    return training.as_spec(spec).training_sampler().scenarios(count, seed)
+    return spec.training_sampler().scenarios(count, seed)
 
 
 def _eval_scenarios(spec: TrainingSpec, count: int) -> ScenarioArrays:
     """The first ``count`` held-out scenarios of the suite (periodic evaluation)."""
-    return training.as_spec(spec).evaluation_scenarios(count)
+    return spec.evaluation_scenarios(count)
 
 
 def evaluate(q_net, e_net, observation, scenarios, max_steps) -> dict[str, float]:
@@ -263,7 +263,7 @@ def train(
     resumed. ``stop_at`` stops (as an interruption does) once that many environment steps are
     done.
     """
-    run = _Training(config, training.as_spec(spec), observation, seed, device, out)
+    run = _Training(config, spec, observation, seed, device, out)
     run.check_target()
     if not restart:
         done = run.finished_checkpoint()

@@ -417,7 +417,7 @@ def train(
     ``Suite``), validate on its valid split; write the checkpoint (default
     ``checkpoint.default_path(seed)``), its curves and resumable state. ``max_steps`` stops (as
     an interruption does, state saved) after that many batches."""
-    run = _Training(cfg, training.as_spec(spec), seed, out)
+    run = _Training(cfg, spec, seed, out)
     if not restart:
         done = run.finished_checkpoint()
         if done is not None:

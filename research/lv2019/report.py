@@ -94,7 +94,9 @@ def evaluate(path: str | Path, suite: Any, seed: int, count: int) -> dict[str, A
     from planners.dqn.train import scenario_arrays
 
     planner = DQNPlanner(path)
-    grids, starts, goals, optimal = scenario_arrays(suite, seed, count)
+    from gridbench.training import spec_for
+
+    grids, starts, goals, optimal = scenario_arrays(spec_for(suite), seed, count)
     with torch.inference_mode():
         reached, crashed, steps, _ = planner._rollout(grids, starts, goals, planner.max_steps)
     ratio = np.where(reached, optimal / np.maximum(steps, 1), np.nan)

@@ -19,6 +19,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from gridbench.suite import load_suite  # noqa: E402
+from gridbench.training import spec_for  # noqa: E402
 from planners.dqn.config import FAST, config_from  # noqa: E402
 from planners.dqn.train import train  # noqa: E402
 from tests.conftest import ROOT  # noqa: E402
@@ -32,7 +33,7 @@ LOOPS = {"paper": {"num_envs": 1, "batch_size": 32, "gradient_steps": 1}, "fast"
 @pytest.mark.parametrize("observation", ["grid", "image"])
 @pytest.mark.parametrize("model", ["dqn", "p-dqn", "n-dqn", "pn-dqn"])
 def test_training_throughput(benchmark, tmp_path, model, observation, loop):
-    suite = load_suite(SUITE_8)
+    suite = spec_for(load_suite(SUITE_8))
     settings = dict(LOOPS[loop])
     k = settings["num_envs"]
     pre = 32 * k
