@@ -81,6 +81,8 @@ CREATE TABLE IF NOT EXISTS runs (
     train_time_s REAL,
     weights_path TEXT NOT NULL DEFAULT '',
     moves TEXT NOT NULL DEFAULT '4',
+    suite_content TEXT NOT NULL DEFAULT '',
+    trained_on TEXT NOT NULL DEFAULT '',
     UNIQUE (suite_hash, planner, planner_config, planner_identity, seed, attempt)
 );
 CREATE TABLE IF NOT EXISTS results (
@@ -180,6 +182,10 @@ class RunKey:
     ``train_steps``, ``train_time_s`` and ``weights_path`` are a learner's training record,
     stored with the run but not part of its identity. ``moves`` is the suite's movement model,
     stored for the leaderboard; not part of the identity either (the suite hash covers it).
+    ``suite_content`` is the suite as JSON text (what export and the leaderboard need without
+    its file: ``Suite.content_text``); ``trained_on`` the training distribution of a learner's
+    weights as JSON text (``Declaration.trained_on``), empty for planners that learn nothing.
+    Neither is part of the identity.
     """
 
     suite: str
@@ -194,6 +200,8 @@ class RunKey:
     train_time_s: float | None = None
     weights_path: str = ""
     moves: str = "4"
+    suite_content: str = ""
+    trained_on: str = ""
 
     def config_text(self) -> str:
         return json.dumps(self.planner_config, sort_keys=True, default=str)
@@ -245,6 +253,7 @@ class Store:
             self._migrate(version)
         if not readonly:
             self._add_moves_column()
+            self._add_text_columns()
         self.version = version if readonly else SCHEMA_VERSION
 
     def _migrate(self, version: int) -> None:
@@ -305,6 +314,20 @@ class Store:
             if "moves" not in self._columns("runs"):
                 self.conn.execute("ALTER TABLE runs ADD COLUMN moves TEXT NOT NULL DEFAULT '4'")
 
+    def _add_text_columns(self) -> None:
+        """``runs.suite_content`` and ``runs.trained_on`` came later than schema 3; a database
+        written before gets them empty (its runs' suites are then read from their files, and
+        what their weights were trained on is unknown)."""
+        wanted = ("suite_content", "trained_on")
+        if set(wanted) <= self._columns("runs"):
+            return
+        with self._transaction():  # checked again inside: another process may have added them
+            for column in wanted:
+                if column not in self._columns("runs"):
+                    self.conn.execute(
+                        f"ALTER TABLE runs ADD COLUMN {column} TEXT NOT NULL DEFAULT ''"
+                    )
+
     def _columns(self, table: str) -> set[str]:
         return {row[1] for row in self.conn.execute(f"PRAGMA table_info({table})")}
 
@@ -345,8 +368,8 @@ class Store:
             cur = self.conn.execute(
                 "INSERT INTO runs (suite, suite_path, suite_hash, planner, planner_config, seed, "
                 "scenarios, versions, git_commit, machine, started, planner_identity, attempt, "
-                "train_steps, train_time_s, weights_path, moves) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                "train_steps, train_time_s, weights_path, moves, suite_content, trained_on) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
                 (
                     key.suite,
                     key.suite_path,
@@ -365,6 +388,8 @@ class Store:
                     key.train_time_s,
                     key.weights_path,
                     key.moves,
+                    key.suite_content,
+                    key.trained_on,
                 ),
             )
             assert cur.lastrowid is not None  # an INSERT just ran
@@ -748,6 +773,8 @@ _VALUE_TYPES = {
         "train_time_s": "real?",
         "weights_path": "text",
         "moves": "text",
+        "suite_content": "text",
+        "trained_on": "text",
     },
     "results": {
         "run_id": "integer",
