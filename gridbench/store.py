@@ -363,6 +363,7 @@ class Store:
         with self._transaction():
             row = self._find(key)
             if row is not None and not rerun:
+                self._fill_in(int(row["id"]), key)
                 return int(row["id"])
             attempt = 0 if row is None else int(row["attempt"]) + 1
             cur = self.conn.execute(
@@ -394,6 +395,17 @@ class Store:
             )
             assert cur.lastrowid is not None  # an INSERT just ran
             return int(cur.lastrowid)
+
+    def _fill_in(self, run_id: int, key: RunKey) -> None:
+        """Give a run stored before ``suite_content`` and ``trained_on`` existed (or by a
+        gridbench that left them empty) the values ``key`` has: neither is part of the identity,
+        so running it again stores what export and the leaderboard need, planning nothing."""
+        for column in ("suite_content", "trained_on"):
+            value = getattr(key, column)
+            if value:
+                self.conn.execute(
+                    f"UPDATE runs SET {column}=? WHERE id=? AND {column}=''", (value, run_id)
+                )
 
     def done_ids(self, run_id: int) -> set[str]:
         rows = self.conn.execute("SELECT scenario_id FROM results WHERE run_id=?", (run_id,))
