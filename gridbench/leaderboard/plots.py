@@ -34,7 +34,6 @@ TRAINING_METRICS = ("success", "eval_success", "hmean", "accuracy", "loss")
 PLOT_NAMES = ("intervals", "time-ecdf", "preparation", "training")
 #: The overview plot of the whole board, relative to the output folder.
 OVERVIEW_PLOT = "plots/overview.svg"
-_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
 def _plain(label: str) -> str:
@@ -217,48 +216,250 @@ def plot_training(section: Section) -> bytes | None:
     return _svg(fig)
 
 
-def plot_overview(board: Leaderboard) -> bytes | None:
-    """Success rate against median planning time (log scale), one panel per section with
-    entries, one colour and marker per planner across panels; None without entries."""
+#: The overview's palette: tab20's ten saturated hues, then their ten light shades, so that
+#: planners next to each other in the overview's order never share a hue family.
+_OVERVIEW_COLOURS = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
+    "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
+    "#aec7e8", "#ffbb78", "#98df8a", "#ff9896", "#c5b0d5",
+    "#c49c94", "#f7b6d2", "#c7c7c7", "#dbdb8d", "#9edae5",
+)  # fmt: skip
+#: Seven markers: 7 is prime to the palette's 20, so colour and marker both change from one
+#: planner to the next and (colour, marker) repeats only after 140 planners.
+_OVERVIEW_MARKERS = ("o", "s", "^", "D", "v", "P", "X")
+#: The success axis spans at least this much (a cluster at 1.00 is not blown up to noise).
+SUCCESS_MIN_SPAN = 0.05
+#: A panel whose successes spread over more than this is split (broken axis) at its largest
+#: gap where that gap is at least as wide as the cluster above it: see :func:`_success_split`.
+SUCCESS_BREAK_SPREAD = 0.25
+#: The overview's panels: width and height in inches.
+_PANEL = (4.2, 3.2)
+
+
+class _Marker(TypedDict):
+    color: str
+    marker: str
+    markerfacecolor: str
+    markeredgecolor: str
+
+
+def overview_styles(labels: list[str]) -> dict[str, _Marker]:
+    """One (colour, marker) per label, in order, no two alike: colour ``k`` of
+    :data:`_OVERVIEW_COLOURS` (mod 20) and marker ``k`` of :data:`_OVERVIEW_MARKERS` (mod 7)
+    for the ``k``-th label, unique for 140 labels; from the 141st on, hollow markers (the
+    pair then differs in fill), unique for 280."""
+    styles: dict[str, _Marker] = {}
+    for k, label in enumerate(labels):
+        colour = _OVERVIEW_COLOURS[k % len(_OVERVIEW_COLOURS)]
+        hollow = (k // (len(_OVERVIEW_COLOURS) * len(_OVERVIEW_MARKERS))) % 2 == 1
+        styles[label] = {
+            "color": colour,
+            "marker": _OVERVIEW_MARKERS[k % len(_OVERVIEW_MARKERS)],
+            "markerfacecolor": "white" if hollow else colour,
+            "markeredgecolor": colour if hollow else "0.25",
+        }
+    return styles
+
+
+def _success_split(values: list[float]) -> float | None:
+    """Where a panel's success axis breaks, or None: the largest gap between consecutive
+    successes (the lowest of equal gaps) splits them into a cluster above and outliers below;
+    the axis breaks there when the successes spread over more than
+    :data:`SUCCESS_BREAK_SPREAD`, the cluster holds at least two planners and the gap is at
+    least as wide as the cluster (at least :data:`SUCCESS_MIN_SPAN`): on one axis the cluster
+    would get less than half its height. Returns the lowest success of the cluster."""
+    v = sorted(values)
+    if len(v) < 3 or v[-1] - v[0] <= SUCCESS_BREAK_SPREAD:
+        return None
+    gaps = np.diff(v)
+    i = int(np.argmax(gaps))
+    cluster = v[i + 1 :]
+    if len(cluster) < 2 or gaps[i] < max(cluster[-1] - cluster[0], SUCCESS_MIN_SPAN):
+        return None
+    return cluster[0]
+
+
+def _success_limits(values: list[float]) -> tuple[float, float]:
+    """The success axis over ``values``: their range, at least :data:`SUCCESS_MIN_SPAN` wide
+    (widened evenly about its middle, within [0, 1]), with a 6% margin either side."""
+    low, high = min(values), max(values)
+    widen = max(0.0, SUCCESS_MIN_SPAN - (high - low)) / 2
+    low, high = low - widen, high + widen
+    low, high = (0.0, SUCCESS_MIN_SPAN) if low < 0 else (low, high)
+    low, high = (1.0 - SUCCESS_MIN_SPAN, 1.0) if high > 1 else (low, high)
+    pad = 0.06 * (high - low)
+    return low - pad, high + pad
+
+
+def _success_ticks(ax: Axes, limits: tuple[float, float], bins: int) -> None:
+    """At most ``bins + 1`` ticks at round rates within ``limits`` and [0, 1], all with the
+    decimals the step between them needs."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator, MaxNLocator
+
+    low, high = max(limits[0], 0.0), min(limits[1], 1.0)
+    ticks = MaxNLocator(nbins=bins, steps=[1, 2, 5, 10]).tick_values(low, high)
+    ticks = [t for t in ticks if low - 1e-9 <= t <= high + 1e-9]
+    step = ticks[1] - ticks[0] if len(ticks) > 1 else 0.1
+    decimals = max(1, math.ceil(-math.log10(step) - 1e-9))
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_major_formatter(FixedFormatter([f"{t:.{decimals}f}" for t in ticks]))
+    ax.set_ylim(*limits)
+
+
+def _log_ticks(low: float, high: float, most: int = 6) -> list[float]:
+    """Tick values within [low, high] for a log axis, 2 to ``most`` of them: decades, else
+    1-3, 1-2-5 or 1…9 times a decade (the sparsest of these giving three ticks; decades
+    thinned to ``most``), else round values on a linear step (an axis within a decade's
+    fraction)."""
+    from matplotlib.ticker import MaxNLocator
+
+    first, last = math.floor(math.log10(low)), math.ceil(math.log10(high))
+    found: list[float] = []
+    for mantissas in ((1,), (1, 3), (1, 2, 5), (1, 2, 3, 4, 5, 6, 7, 8, 9)):
+        values = [float(f"{m}e{d}") for d in range(first, last + 1) for m in mantissas]
+        inside = [v for v in values if low <= v <= high]
+        if len(inside) >= 2:
+            found = inside
+        if len(inside) >= 3:
+            break
+    if len(found) > most:
+        found = found[:: -(-len(found) // most)]
+    if len(found) >= 2:
+        return found
+    linear = MaxNLocator(nbins=3, steps=[1, 2, 5, 10]).tick_values(low, high)
+    return [float(f"{v:.6g}") for v in linear if low <= v <= high and v > 0]
+
+
+def _time_axis(ax: Axes, times: list[float]) -> None:
+    """A log time axis over ``times`` (ms) with a margin, labelled at :func:`_log_ticks` in
+    plain numbers; minor ticks (gridlines) unlabelled."""
+    from matplotlib.ticker import FixedFormatter, FixedLocator, LogLocator, NullFormatter
+
+    low, high = min(times), max(times)
+    margin = max((high / low) ** 0.06, 1.25)
+    low, high = low / margin, high * margin
+    ax.set_xscale("log")
+    ax.set_xlim(low, high)
+    ticks = _log_ticks(low, high)
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_major_formatter(FixedFormatter([f"{t:g}" for t in ticks]))
+    ax.xaxis.set_minor_locator(LogLocator(subs="auto", numticks=40))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def _break_marks(upper: Axes, lower: Axes) -> None:
+    """The diagonal marks of a broken axis, on both spines where the two parts meet."""
+    marks = {
+        "marker": [(-1, -0.5), (1, 0.5)],
+        "markersize": 10,
+        "linestyle": "none",
+        "color": "k",
+        "markeredgecolor": "k",
+        "markeredgewidth": 1,
+        "clip_on": False,
+    }
+    for ax, y in ((upper, 0), (lower, 1)):
+        (line,) = ax.plot([0, 1], [y, y], transform=ax.transAxes, **marks)
+        line.set_gid("break")
+
+
+def _legend_columns(labels: list[str], width_in: float) -> int:
+    """How many legend columns of ``labels`` fit ``width_in`` inches (small font: about
+    0.075 in a character, 0.6 in for the marker and the spacing)."""
+    longest = max(len(label) for label in labels)
+    columns = max(1, min(len(labels), int((width_in - 0.3) / (0.6 + 0.075 * longest))))
+    rows = -(-len(labels) // columns)
+    return -(-len(labels) // rows)
+
+
+def overview_figure(board: Leaderboard) -> Figure | None:
+    """The figure of :func:`plot_overview`; None without entries. Panels carry their gid:
+    ``overview-<i>``, or ``overview-<i>-cluster`` and ``overview-<i>-outliers`` for a
+    broken axis (the outliers part a quarter of the panel's height, below)."""
     sections = [s for s in board.sections if s.entries]
     if not sections:
         return None
     from matplotlib.figure import Figure
 
-    styles = {label: k for k, label in enumerate(overview_order(board))}
-    columns = min(3, len(sections))
-    rows = -(-len(sections) // columns)
-    fig = Figure(figsize=(4.2 * columns + 2.5, 3.2 * rows + 0.6), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False)).ravel()
-    handles: dict[str, Line2D] = {}
-    for ax, section in zip(axes, sections, strict=False):
+    order = overview_order(board)
+    styles = overview_styles(order)
+    points = []
+    for section in sections:
+        drawn = []
         for e in section.entries:
             t = e.time_median.value * 1e3
-            if not (math.isfinite(t) and t > 0 and math.isfinite(e.success.value)):
-                continue
-            k = styles[e.label]
-            (point,) = ax.plot(
-                [t], [e.success.value], linestyle="none", color=f"C{k % 10}",
-                marker=_MARKERS[(k // 10) % len(_MARKERS)], markersize=6, alpha=0.85,
-            )  # fmt: skip
-            handles.setdefault(e.label, point)
-        ax.set_xscale("log")
-        ax.set_ylim(-0.03, 1.03)
-        ax.grid(alpha=0.3, which="both")
-        ax.set_title(_plain(section.title), fontsize="medium")
-        ax.set_xlabel("median planning time (ms, log scale)")
-        ax.set_ylabel("success rate")
-    for ax in axes[len(sections) :]:
-        ax.set_visible(False)
-    ordered = sorted(handles, key=styles.__getitem__)
-    fig.legend(
-        [handles[label] for label in ordered],
-        [_plain(label) for label in ordered],
-        loc="outside right upper",
-        fontsize="small",
-    )
+            if math.isfinite(t) and t > 0 and math.isfinite(e.success.value):
+                drawn.append((e.label, t, float(e.success.value)))
+        points.append(drawn)
+    shown = {label for drawn in points for label, _, _ in drawn}
+    legend = [label for label in order if label in shown]
+    columns = min(3, len(sections))
+    rows = -(-len(sections) // columns)
+    width = _PANEL[0] * columns + 0.4
+    ncols = _legend_columns([_plain(label) for label in legend] or ["x"], width)
+    legend_rows = -(-len(legend) // ncols)
+    fig = Figure(figsize=(width, _PANEL[1] * rows + 0.6 + 0.2 * legend_rows), layout="constrained")
+    grid = fig.add_gridspec(rows, columns)
+    handles: dict[str, Line2D] = {}
+    for i, (section, drawn) in enumerate(zip(sections, points, strict=True)):
+        cell = grid[i // columns, i % columns]
+        successes = [s for _, _, s in drawn]
+        split = _success_split(successes) if drawn else None
+        if split is None:
+            axes = [fig.add_subplot(cell, gid=f"overview-{i}")]
+            groups = [successes]
+        else:
+            parts = cell.subgridspec(2, 1, height_ratios=(3, 1))
+            top = fig.add_subplot(parts[0], gid=f"overview-{i}-cluster")
+            axes = [top, fig.add_subplot(parts[1], sharex=top, gid=f"overview-{i}-outliers")]
+            groups = [[s for s in successes if s >= split], [s for s in successes if s < split]]
+        for ax in axes:
+            for label, t, success in drawn:
+                (point,) = ax.plot(
+                    [t], [success], linestyle="none", markersize=6, alpha=0.9,
+                    markeredgewidth=0.5, label=label, **styles[label],
+                )  # fmt: skip
+                handles.setdefault(label, point)
+            ax.grid(alpha=0.3, which="major")
+            ax.grid(alpha=0.12, which="minor", axis="x")
+        if drawn:
+            _time_axis(axes[0], [t for _, t, _ in drawn])
+            for ax, group, bins in zip(axes, groups, (4, 1), strict=False):
+                _success_ticks(ax, _success_limits(group), bins)
+        if split is not None:
+            axes[0].spines["bottom"].set_visible(False)
+            axes[1].spines["top"].set_visible(False)
+            axes[0].tick_params(axis="x", which="both", bottom=False, labelbottom=False)
+            _break_marks(axes[0], axes[1])
+        axes[0].set_title(_plain(section.title), fontsize="medium")
+        axes[-1].set_xlabel("median planning time (ms, log scale)")
+        axes[0].set_ylabel("success rate")
+    if legend:
+        fig.legend(
+            [handles[label] for label in legend],
+            [_plain(label) for label in legend],
+            loc="outside lower center",
+            ncols=ncols,
+            fontsize="small",
+        )
     fig.suptitle("success rate against median planning time, per suite")
-    return _svg(fig)
+    return fig
+
+
+def plot_overview(board: Leaderboard) -> bytes | None:
+    """Success rate against median planning time (log scale), one panel per section with
+    entries, one (colour, marker) per planner across panels (:func:`overview_styles`, in
+    :func:`.model.overview_order`), the legend below the panels (the title above them); None
+    without entries.
+
+    Each panel's success axis spans its successes (at least :data:`SUCCESS_MIN_SPAN`, with a
+    margin), not 0 to 1; where a few planners sit far below the rest (:func:`_success_split`)
+    the axis is broken in two, sharing the time axis: the cluster above (three quarters of
+    the panel) and the outliers below, with break marks between. The time axis is labelled
+    at a few round values (:func:`_log_ticks`), minor ticks unlabelled, so its labels do not
+    overlap however narrow its range."""
+    fig = overview_figure(board)
+    return None if fig is None else _svg(fig)
 
 
 def make_plots(section: Section) -> dict[str, bytes]:
