@@ -405,11 +405,12 @@ def overview_figure(board: Leaderboard) -> Figure | None:
         cell = grid[i // columns, i % columns]
         successes = [s for _, _, s in drawn]
         split = _success_split(successes) if drawn else None
+        # Every cell in two parts, so that constrained layout sizes all panels alike.
+        parts = cell.subgridspec(2, 1, height_ratios=(3, 1))
         if split is None:
-            axes = [fig.add_subplot(cell, gid=f"overview-{i}")]
+            axes = [fig.add_subplot(parts[:, 0], gid=f"overview-{i}")]
             groups = [successes]
         else:
-            parts = cell.subgridspec(2, 1, height_ratios=(3, 1))
             top = fig.add_subplot(parts[0], gid=f"overview-{i}-cluster")
             axes = [top, fig.add_subplot(parts[1], sharex=top, gid=f"overview-{i}-outliers")]
             groups = [[s for s in successes if s >= split], [s for s in successes if s < split]]
