@@ -12,15 +12,23 @@ How gridbench's results map onto OMPL's benchmark:
 - experiment: a suite and its hash (the experiment's name is the suite's name; several hashes
   of one suite are one Planner Arena problem, told apart by the ``suite_hash`` parameter). Its
   properties, which Planner Arena offers as problem parameters: ``suite_hash``, ``moves``,
-  ``scenarios`` and, where the suite file is still at its stored path with the same hash, the
-  map parameters (``map_*``), distance limits and budget; then the time limit is the
+  ``scenarios`` and, where the suite is known, the map parameters (``map_*``, or a file
+  source's ``map_source`` and ``maps``), distance limits and budget; then the time limit is the
   experiment's "seconds per run" (else ``nan``, unknown; so is the memory limit, which the
-  database does not record). Its random seed is the suite's; its date the first run's start
-  (UTC); its setup text lists the runs with their provenance.
-- planner: one gridbench run (a planner, its config, identity and attempt). The name is the
-  planner's, with ``(run N)`` added where a suite has several runs of one planner; its common
-  properties (Planner Arena's planner configuration) are the config, the run id, attempt and
-  identity, so each run is one ``plannerConfigs`` row.
+  database does not record). The suite is known from the copy its runs stored
+  (``runs.suite_content``, ``Suite.content_text``: no file is read, so an export works from any
+  folder, after the suite file moved or changed) or, in a database from before that copy, from
+  its file where that is still at the stored path (relative to the current folder, then to the
+  database's) with the same hash. Its random seed is the suite's; its date the first run's
+  start (UTC); its setup text says where the suite came from and lists the runs with their
+  provenance, and the runs left out.
+- planner: one gridbench run (a planner, its config, identity and attempt) that planned: a run
+  whose every result is ``untrained`` or ``not-applicable`` (``gridbench.stats.IDLE``: its
+  planner had no weights for the suite, or does not apply to it) is no planner whose runs all
+  failed, so it is left out, with a line saying so (and an experiment with only such runs is
+  not written). The name is the planner's, with ``(run N)`` added where a suite has several
+  runs of one planner; its common properties (Planner Arena's planner configuration) are the
+  config, the run id, attempt and identity, so each run is one ``plannerConfigs`` row.
 - run: one stored result (one scenario), with the properties of ``RUN_PROPERTIES``: ``time``
   (planning time, s), ``solved``, ``status`` (an enum of ``STATUSES``), ``solution length``
   (the path's cost under ``moves``: its steps for ``4`` and ``moore``), ``solution steps``,
@@ -61,8 +69,9 @@ import json
 import math
 import os
 import re
+import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -130,15 +139,19 @@ _RESULT_COLUMNS = (
     "path",
     "info",
     "created",
+    "reason",
 )
 
 
 @dataclass(frozen=True)
 class Log:
     """One OMPL benchmark log: its file name and text, the suite (and hash) it holds, its runs
-    and results, and whether the suite file was found (its map parameters and time limit are in
-    the log only then). ``suite`` and ``suite_hash`` are printable (``safe_text.printable``):
-    safe to show on a terminal."""
+    and results, and whether the suite was known (its copy stored with the runs, or its file
+    found): its map parameters and time limit are in the log only then. ``suite_from`` says
+    where it came from (``SUITE_STORED``, ``SUITE_FILE`` or empty). ``left_out``: a line per run
+    of the suite not written, with the reason (every result untrained or not applicable).
+    ``suite`` and ``suite_hash`` are printable (``safe_text.printable``): safe to show on a
+    terminal."""
 
     name: str
     text: str
@@ -147,12 +160,31 @@ class Log:
     runs: int
     results: int
     suite_found: bool
+    suite_from: str = ""
+    left_out: tuple[str, ...] = ()
 
 
-def export(db: str | Path, out: str | Path, fmt: str = "ompl") -> list[Log]:
+#: ``Log.suite_from``: the suite came from the copy stored with its runs (``runs.suite_content``)
+#: or from its file (a database from before the copy was stored).
+SUITE_STORED, SUITE_FILE = "stored", "file"
+
+
+def export(
+    db: str | Path,
+    out: str | Path,
+    fmt: str = "ompl",
+    note: Callable[[str], None] | None = None,
+) -> list[Log]:
     """Write the results database ``db`` in format ``fmt`` into the folder ``out``, which must
     be empty or not exist yet (it is created); returns what was written there (``out / name``
-    each). Bad input is a ``GridbenchError``."""
+    each). Bad input is a ``GridbenchError``, and so is a database whose every run is untrained
+    or not applicable (nothing to export).
+
+    Runs that did not plan (``idle``) are left out, each with one line given to ``note`` once
+    the logs are written (default: ``gridbench: note: ...`` on stderr), and so is a suite with
+    only such runs (one line). The suite of a log is its copy stored with the runs; in a
+    database from before that copy was stored, its file at the stored path (a relative path
+    resolved against the current folder, then the database's)."""
     if fmt not in FORMATS:
         raise GridbenchError(
             f"--format: unknown format {fmt!r} (known: {', '.join(FORMATS)})"
@@ -166,9 +198,19 @@ def export(db: str | Path, out: str | Path, fmt: str = "ompl") -> list[Log]:
         results = store.all_results(_RESULT_COLUMNS)
     if not runs:
         raise GridbenchError(f"{db}: the database holds no runs; nothing to export")
-    logs = ompl_logs(runs, results)
+    notes: list[str] = []
+    logs = ompl_logs(runs, results, base=Path(db).parent, notes=notes)
+    if not logs:
+        raise GridbenchError(
+            f"{db}: every run is untrained or not applicable ({len(runs)} runs); nothing to export"
+        )
     _check_out(out, {log.name for log in logs})
     _write(out, logs)
+    for line in notes:
+        if note is None:
+            print(f"gridbench: note: {printable(line)}", file=sys.stderr)
+        else:
+            note(line)
     return logs
 
 
@@ -254,9 +296,17 @@ def _check_out(out: Path, names: set[str] | None = None) -> None:
         raise GridbenchError(f"--out {out}: cannot write there: {place} is not writable")
 
 
-def ompl_logs(runs: Sequence[dict[str, Any]], results: Iterable[dict[str, Any]]) -> list[Log]:
+def ompl_logs(
+    runs: Sequence[dict[str, Any]],
+    results: Iterable[dict[str, Any]],
+    base: Path | None = None,
+    notes: list[str] | None = None,
+) -> list[Log]:
     """One OMPL benchmark log per (suite, suite hash) of ``runs`` (``Store.runs()`` rows) and
-    ``results`` (``Store.all_results`` rows, with the columns of ``_RESULT_COLUMNS``)."""
+    ``results`` (``Store.all_results`` rows, with the columns of ``_RESULT_COLUMNS``), of the
+    runs that planned: an ``idle`` run is left out, and so is a suite with only such runs; a
+    line for each goes to ``notes``. ``base``: the database's folder, where a suite file stored
+    with a relative path is looked for after the current folder."""
     by_run: dict[int, list[dict[str, Any]]] = {int(r["id"]): [] for r in runs}
     for row in results:
         by_run.setdefault(int(row["run_id"]), []).append(row)
@@ -267,14 +317,58 @@ def ompl_logs(runs: Sequence[dict[str, Any]], results: Iterable[dict[str, Any]])
     statuses += sorted({r["status"] for rows in by_run.values() for r in rows} - set(STATUSES))
     logs: list[Log] = []
     names: set[str] = set()
-    for (suite, suite_hash), group in groups.items():
+    for (suite, suite_hash), every in groups.items():
+        group = [run for run in every if not idle(by_run[int(run["id"])])]
+        left_out = tuple(
+            _left_out(run, by_run[int(run["id"])]) for run in every if run not in group
+        )
+        if notes is not None:
+            notes += left_out
+        if not group:
+            if notes is not None:
+                notes.append(
+                    f"suite {suite} (hash {suite_hash}): not exported: none of its {len(every)} "
+                    "runs planned (every result untrained or not applicable)"
+                )
+            continue
         name = _file_name(suite, suite_hash, names)
-        text, found = _experiment(group, by_run, statuses)
+        text, source = _experiment(group, by_run, statuses, base, left_out)
         count = sum(len(by_run[int(r["id"])]) for r in group)
         logs.append(
-            Log(name, text, printable(suite), printable(suite_hash), len(group), count, found)
+            Log(
+                name,
+                text,
+                printable(suite),
+                printable(suite_hash),
+                len(group),
+                count,
+                bool(source),
+                source,
+                left_out,
+            )
         )
     return logs
+
+
+def idle(rows: Sequence[dict[str, Any]]) -> bool:
+    """Whether a run's results (``rows``) say it did not plan: it has some, and every one is
+    untrained or not applicable (``gridbench.stats.IDLE``). Such a run is no planner's runs that
+    all failed, and is not exported."""
+    from gridbench.stats import IDLE
+
+    return bool(rows) and all(row["status"] in IDLE for row in rows)
+
+
+def _left_out(run: dict[str, Any], rows: Sequence[dict[str, Any]]) -> str:
+    """The line saying why the idle run ``run`` is not exported."""
+    statuses = sorted({str(row["status"]) for row in rows})
+    reasons = sorted({str(row.get("reason") or "").strip() for row in rows} - {""})
+    why = f": {' '.join(reasons[0].split())}" if reasons else ""
+    return (
+        f"run {run['id']} ({run['planner']} {run['planner_config']} on suite {run['suite']}, "
+        f"hash {run['suite_hash']}) left out: all {len(rows)} results {' or '.join(statuses)}"
+        f"{why}"
+    )
 
 
 def _file_name(suite: str, suite_hash: str, taken: set[str]) -> str:
@@ -288,12 +382,16 @@ def _file_name(suite: str, suite_hash: str, taken: set[str]) -> str:
 
 
 def _experiment(
-    group: list[dict[str, Any]], by_run: dict[int, list[dict[str, Any]]], statuses: list[str]
-) -> tuple[str, bool]:
-    """The log of one suite's runs, and whether its suite file was found."""
+    group: list[dict[str, Any]],
+    by_run: dict[int, list[dict[str, Any]]],
+    statuses: list[str],
+    base: Path | None = None,
+    left_out: Sequence[str] = (),
+) -> tuple[str, str]:
+    """The log of one suite's runs, and where its suite came from (``Log.suite_from``)."""
     first = group[0]
     moves = str(first.get("moves") or "4")
-    suite = _suite_of(first, moves)
+    suite, source, how = _suite_of(group, moves, base)
     versions = _json(first.get("versions"))
     machine = _json(first.get("machine"))
     rows = [r for run in group for r in by_run[int(run["id"])]]
@@ -313,7 +411,7 @@ def _experiment(
         f"Running on {_word(machine.get('node') or 'unknown')}",
         "Starting at " + time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(started)),
         "<<<|",
-        *_block(_setup(group, by_run, suite)),
+        *_block(_setup(group, by_run, suite, how, left_out)),
         "|>>>",
         "<<<|",
         *_block([json.dumps(machine, sort_keys=True)]),
@@ -334,21 +432,66 @@ def _experiment(
     labels = _labels(group)
     for run in group:
         lines += _planner(run, labels[int(run["id"])], by_run[int(run["id"])], moves, statuses)
-    return "\n".join(lines) + "\n", suite is not None
+    return "\n".join(lines) + "\n", source
 
 
-def _suite_of(run: dict[str, Any], moves: str) -> Suite | None:
-    """The suite the run was made from, if its file is still at the stored path and gives the
-    stored hash (same seed and movement model); else None."""
+def _suite_of(
+    group: Sequence[dict[str, Any]], moves: str, base: Path | None = None
+) -> tuple[Suite | None, str, str]:
+    """The suite the runs of ``group`` (one suite and hash) were made from, where it came from
+    (``Log.suite_from``; empty where unknown) and how, for the setup text: the copy a run stored
+    (``runs.suite_content``) that gives the stored hash; else, in a database from before that
+    copy, the file at the stored path (a relative one in the current folder, then in the
+    database's folder ``base``) where it gives the stored hash with the run's seed and moves."""
+    from gridbench.suite import Suite
+
+    first = group[0]
+    wanted = (first["suite_hash"], int(first["seed"]), moves)
+    damaged = ""
+    for run in group:  # runs of one suite and hash: any one's stored copy describes it
+        content = run.get("suite_content")
+        if not isinstance(content, str) or not content:
+            continue
+        try:
+            suite = Suite.from_content(content)
+        except GridbenchError as exc:
+            damaged = f"run {run['id']}'s stored copy is unusable ({exc})"
+            continue
+        if (suite.hash, suite.seed, suite.moves) == wanted:
+            return suite, SUITE_STORED, "the copy stored with the runs"
+        damaged = f"run {run['id']}'s stored copy is of hash {suite.hash}, not the run's"
+    suite, found = _suite_file(first, moves, base)
+    if suite is not None:
+        how = f"read from the file at {found}; the database holds no copy of the suite"
+        return suite, SUITE_FILE, f"{how} ({damaged})" if damaged else how
+    how = "not found or changed: map parameters left out"
+    return None, "", f"{damaged}; file {how}" if damaged else how
+
+
+def _suite_file(
+    run: dict[str, Any], moves: str, base: Path | None
+) -> tuple[Suite | None, Path | None]:
+    """The suite in the file at ``run``'s stored path (see ``_suite_of``) and that file's
+    resolved path, where it gives the run's hash; else (None, None)."""
     from gridbench.suite import load_suite
 
+    stored = str(run["suite_path"])
+    places = [stored]
     try:
-        suite = load_suite(str(run["suite_path"])).with_seed(int(run["seed"]))
-        if suite.moves != moves:
-            suite = suite.with_moves(moves)
-        return suite if suite.hash == run["suite_hash"] else None
-    except (GridbenchError, OSError, ValueError):
-        return None
+        if base is not None and not Path(stored).is_absolute():
+            places.append(str(base / stored))
+    except ValueError:  # a NUL byte: no path
+        return None, None
+    for place in places:
+        try:
+            suite = load_suite(place).with_seed(int(run["seed"]))
+            if suite.moves != moves:
+                suite = suite.with_moves(moves)
+            if suite.hash == run["suite_hash"]:
+                return suite, Path(suite.path).resolve()
+        except (GridbenchError, OSError, ValueError):
+            continue
+    return None, None
 
 
 def _experiment_properties(
@@ -395,15 +538,20 @@ def _experiment_properties(
 
 
 def _setup(
-    group: list[dict[str, Any]], by_run: dict[int, list[dict[str, Any]]], suite: Suite | None
+    group: list[dict[str, Any]],
+    by_run: dict[int, list[dict[str, Any]]],
+    suite: Suite | None,
+    how: str = "",
+    left_out: Sequence[str] = (),
 ) -> list[str]:
-    """The experiment's setup text: where the results come from, one line per run."""
+    """The experiment's setup text: where the results come from, one line per run, and one per
+    run left out (``left_out``)."""
     first = group[0]
-    found = "found" if suite is not None else "not found or changed: map parameters left out"
+    how = how or ("found" if suite is not None else "not found or changed")
     lines = [
         f"gridbench results of suite {first['suite']} (hash {first['suite_hash']}, seed "
         f"{first['seed']}, moves {first.get('moves') or '4'}, {first['scenarios']} scenarios)",
-        f"suite file: {first['suite_path']} ({found})",
+        f"suite file: {first['suite_path']} (suite: {how})",
     ]
     if suite is not None and suite.description:
         lines.append(f"description: {_line(suite.description)}")
@@ -414,6 +562,7 @@ def _setup(
             f"{len(by_run[int(run['id'])])} results, git commit {run['git_commit'] or '?'}, "
             f"versions {run['versions']}"
         )
+    lines += list(left_out)
     return [printable(line) for line in lines]
 
 

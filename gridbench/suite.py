@@ -71,6 +71,10 @@ Overrides (``gridbench run --maps-dir/--seed/--moves/--checkpoint``) are ``Suite
 methods, all at once ``Suite.with_overrides`` or ``load_suite(path, maps_dirs, seed=..., moves=...,
 checkpoints=...)``; each is validated with one line naming the flag.
 
+The suite as run (its file's data with the overrides applied, its resolved path and hash) is
+``Suite.content_text()``, JSON text the runner stores with every run; ``Suite.from_content``
+rebuilds the suite from it without its file (``gridbench export`` does, from any folder).
+
 Validation errors name the file and the field, in one line.
 """
 
@@ -116,6 +120,8 @@ SCENARIO_KEYS = {"min_distance", "max_distance"}
 BUDGET_KEYS = {"time_s", "max_steps", "train_episodes", "prepare_s"}
 #: The largest seed (``seed:``, ``--seed``): SQLite stores integers as signed 64-bit.
 SEED_MAX = 2**63 - 1
+#: The format of ``Suite.content_text`` (the suite as run, stored with its runs).
+CONTENT_FORMAT = 1
 #: Checkpoint overrides: planner name to checkpoint file, or ``NAME=PATH`` texts.
 Checkpoints = Mapping[str, "str | Path"] | Sequence[str]
 
@@ -145,6 +151,9 @@ class Suite:
     maps_dirs: tuple[Path, ...] = ()
     #: The movement model (``gridbench.moves``): "4" (default), "octile" or "moore".
     moves: str = "4"
+    #: The suite's data as parsed from its file (``parse_suite``), as JSON text: what
+    #: ``content_text`` starts from. Not part of the hash, equality or repr.
+    as_written: str = field(default="", compare=False, repr=False)
 
     @property
     def source(self) -> str:
@@ -252,6 +261,62 @@ class Suite:
         if self.moves != "4":
             out["moves"] = self.moves
         return out
+
+    # --- the suite as run, stored with its runs (``runs.suite_content``) ----------------------
+
+    def content_text(self) -> str:
+        """The suite as run, as JSON text: enough to rebuild it without its file
+        (``Suite.from_content``), which is what ``gridbench export`` does. It holds the file's
+        data with the overrides applied (name, seed, movement model and planner settings as run,
+        ``--checkpoint``, ``--config`` and ``--set`` included), the file's resolved path (map
+        files are relative to its folder), the extra map folders (resolved) and the hash. Map
+        files are not copied: a file source is described, not stored. Empty where the suite was
+        not read from data (``as_written`` empty)."""
+        if not self.as_written:
+            return ""
+        data = json.loads(self.as_written)
+        data.update(name=self.name, seed=self.seed, moves=self.moves, planners=self.planner_config)
+        content = {
+            "format": CONTENT_FORMAT,
+            "path": str(Path(self.path).resolve()),
+            "hash": self.hash,
+            "maps_dirs": [str(Path(folder).resolve()) for folder in self.maps_dirs],
+            "suite": data,
+        }
+        return json.dumps(content, sort_keys=True, separators=(",", ":"), default=str)
+
+    @classmethod
+    def from_content(cls, text: str) -> Suite:
+        """The suite ``content_text`` gave ``text``, validated as a suite file is (errors name
+        the stored path). Nothing is read from disk: its hash is the stored one, checked for
+        generated maps (drawn from the data alone); a file source's maps are read only where
+        asked for (``scenarios()``). ``SuiteError`` with one line where ``text`` is no such
+        content."""
+        try:
+            content = json.loads(text)
+        except (TypeError, ValueError) as exc:
+            raise SuiteError(f"stored suite content is not JSON: {exc}") from None
+        if not isinstance(content, dict) or content.get("format") != CONTENT_FORMAT:
+            raise SuiteError(f"stored suite content is not of format {CONTENT_FORMAT}")
+        path, stored_hash = content.get("path"), content.get("hash")
+        maps_dirs = content.get("maps_dirs", [])
+        if not isinstance(path, str) or not path or not isinstance(stored_hash, str):
+            raise SuiteError("stored suite content has no path or hash")
+        if not isinstance(maps_dirs, list) or not all(isinstance(d, str) for d in maps_dirs):
+            raise SuiteError(f"{path}: stored suite content: maps_dirs must be a list of paths")
+        suite = replace(
+            parse_suite(content.get("suite"), Path(path)),
+            maps_dirs=tuple(Path(d) for d in maps_dirs),
+        )
+        if suite.maps is None:
+            if suite.hash != stored_hash:
+                raise SuiteError(
+                    f"{path}: stored suite content gives hash {suite.hash}, not its stored "
+                    f"{stored_hash}"
+                )
+        else:
+            suite.__dict__["hash"] = stored_hash  # the cached_property's value: no file read
+        return suite
 
     # --- overrides (``gridbench run --seed/--moves/--maps-dir/--checkpoint``) -----------------
 
@@ -663,7 +728,19 @@ def parse_suite(data: Any, path: Path) -> Suite:
         ),
         planner_config=planner_config,
         moves=moves,
+        as_written=_as_json(top),
     )
+
+
+def _as_json(data: dict[str, Any]) -> str:
+    """Parsed suite data as JSON text (``Suite.as_written``); empty where it has a value JSON
+    cannot hold (a key that is no string, a number JSON has not), where the text would not give
+    the same data back."""
+    try:
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError, RecursionError):
+        return ""
+    return text if json.loads(text) == data else ""
 
 
 def find_suites(directory: str | Path | None = None) -> list[Path]:
