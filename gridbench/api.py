@@ -22,6 +22,8 @@ Trainers are registered under ``gridbench.trainers`` (see :class:`Trainer`); eac
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -193,6 +195,16 @@ class Declaration:
       against: on suites where it ran, the leaderboard reports every planner's Opt, Exp, Hmean
       and E / E_ref against it (the metrics of Neural A*; ``gridbench.stats.search_efficiency``).
       Stored in the run's identity as ``"role": "search-reference"``.
+    - ``trained_on``: what the loaded weights were trained on, a small JSON-able mapping:
+      ``suite`` (the training suite's name), ``distribution`` (the digest of its
+      ``Suite.distribution()``, ``gridbench.training.distribution_digest``; given for generated
+      maps only, since the distribution of maps read from files does not name the maps) and
+      any cheap detail the weights record (``dataset``: a planning dataset's file). Empty where
+      the planner loads no weights or its weights record nothing of their training. Not part
+      of the identity: the runner stores it with the run (:meth:`trained_on_text`), with
+      whether the suite evaluated on draws from that distribution (:func:`training_matches`),
+      and the leaderboard shows it beside the entry and, where a learner was evaluated off its
+      training distribution, a "trained on -> evaluated on" table.
 
     A planner's identity is its distribution's version (or ``version``, where set), the digest
     of its source (``gridbench.registry.source_digest``: its module's file, or its package's
@@ -207,6 +219,55 @@ class Declaration:
     train_steps: int | None = None
     train_time_s: float | None = None
     search_reference: bool = False
+    trained_on: Mapping[str, Any] = field(default_factory=dict, hash=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.trained_on, Mapping) or not all(
+            isinstance(k, str) for k in self.trained_on
+        ):
+            raise TypeError(
+                f"Declaration.trained_on must be a mapping with str keys, got "
+                f"{type(self.trained_on).__name__}"
+            )
+        object.__setattr__(self, "trained_on", dict(self.trained_on))
+
+    def trained_on_text(self, suite: str, distribution: Mapping[str, Any]) -> str:
+        """``trained_on`` as the run stores it (``runs.trained_on``): JSON text, with
+        ``matches`` added: whether the suite evaluated on (named ``suite``, drawing
+        ``distribution``, its ``Suite.distribution()``) is the training distribution
+        (:func:`training_matches`; null where that cannot be told). "" where ``trained_on`` is
+        empty."""
+        if not self.trained_on:
+            return ""
+        record = {k: v for k, v in self.trained_on.items() if k != "matches"}
+        record["matches"] = training_matches(self.trained_on, suite, distribution)
+        return json.dumps(record, sort_keys=True, default=str)
+
+
+def training_matches(
+    trained_on: Mapping[str, Any], suite: str, distribution: Mapping[str, Any]
+) -> bool | None:
+    """Whether weights trained on ``trained_on`` (:attr:`Declaration.trained_on`) are evaluated
+    on their own distribution by the suite named ``suite`` drawing ``distribution``: by the
+    distribution's digest where the record has one (a suite of the same generator, size,
+    parameters, distance and step limits matches, whatever its name, seed or count), else by
+    the training suite's name (weights trained on map files, whose distribution does not name
+    the maps); None where the record has neither."""
+    digest = trained_on.get("distribution")
+    if isinstance(digest, str) and digest:
+        return digest == _distribution_digest(distribution)
+    name = trained_on.get("suite")
+    if isinstance(name, str) and name:
+        return name == suite
+    return None
+
+
+def _distribution_digest(distribution: Mapping[str, Any]) -> str:
+    """``gridbench.training.distribution_digest`` (12 hex digits of sha256 over the canonical
+    JSON of a ``Suite.distribution()``), here because that module imports this one; a test
+    holds the two equal."""
+    blob = json.dumps(dict(distribution), sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
 #: The identity's ``role`` of a planner that declares ``search_reference``.

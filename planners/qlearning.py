@@ -7,7 +7,10 @@ truncates), every episode from the query's start, within a budget of episodes
 (``budget.train_episodes`` from the suite) and of time (``time_fraction`` of
 ``budget.time_s``). Then it follows its greedy policy from the start for at most the step limit
 (``budget.max_steps``); the path is returned only when that rollout reaches the goal. Its
-planning time, measured by the runner, includes the learning.
+planning time, measured by the runner, includes the learning. It declares no
+``trained_on`` (``gridbench.api.Declaration``): it loads no weights, and what it learns on a
+query's map it learns from that map alone and forgets after the query, so it has no training
+distribution that a suite could be off (the leaderboard shows no "trained on" for it).
 
 The update is Watkins' Q-learning, ``Q(s, a) += alpha * (y - Q(s, a))`` with
 ``y = r`` when the move terminates (reach or crash) and ``y = r + gamma * max_a' Q(s', a')``

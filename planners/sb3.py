@@ -27,7 +27,9 @@ path as every planner's.
 
 The factory declares a rollout, the zip's digest (``gridbench.training.file_digest``: part of
 the run's identity, so a retrained model is a new run) and the model's training steps
-(``num_timesteps``); its training time is None: SB3 does not save it. A model whose actions or
+(``num_timesteps``); its training time is None: SB3 does not save it, and neither does it
+save what the model was trained on (the maps or suite), so ``Declaration.trained_on`` stays
+empty and the leaderboard says "unknown" beside it. A model whose actions or
 observation do not fit the suite (another movement model, another map size) is ``Untrained``
 for it, with the reason.
 
@@ -492,5 +494,6 @@ def make(suite: SuiteInfo | None, **config: Any) -> Declared:
         weights_path=str(path.resolve()),
         train_steps=model.num_timesteps,
         train_time_s=None,  # SB3 saves no training time in the zip
+        trained_on={},  # nor what it was trained on: unknown
     )
     return Declared(planner, declaration)

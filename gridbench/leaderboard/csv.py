@@ -2,7 +2,9 @@
 with its interval, ``prepare_s`` and ``index_bytes`` per map (:func:`.model.preparation_costs`,
 raw seconds and bytes, empty where the run prepares nothing) with ``prepared_maps`` and
 ``prepare_failures``, and ``undominated``, True or False (:func:`.model.mark_undominated`), empty
-for runs that did not plan), comparisons.csv
+for runs that did not plan, and ``trained_on`` (a learner's training suite, or distribution
+digest, as its run recorded it; empty where none is) with ``in_distribution``, True where the
+suite draws from that distribution, False where not, empty where unknown), comparisons.csv
 (one row per pair and metric; ``cross_node``: for time, the scenarios both timed on different
 nodes, left out), failures.csv (each failure reason of a run with its count) and
 results/<section>.csv (one row per run and scenario: the results behind every number, each with
@@ -22,7 +24,7 @@ from typing import Any
 import pandas as pd
 
 from gridbench.leaderboard.load import INFO_KEYS
-from gridbench.leaderboard.model import Leaderboard, Section
+from gridbench.leaderboard.model import Leaderboard, Section, trained_on_name
 from gridbench.stats import Estimate
 
 #: What a text cell may not start with: a spreadsheet would read it as a formula.
@@ -91,6 +93,10 @@ def summary_frame(board: Leaderboard) -> pd.DataFrame:
                 "prepare_failures": e.prepare_failures,
             }
             row |= {"train_steps": e.train_steps, "train_time_s": e.train_time_s}
+            row |= {
+                "trained_on": trained_on_name(e.trained_on),
+                "in_distribution": e.in_distribution,
+            }
             row["undominated"] = e.undominated
             for c, est in e.counters.items():
                 row |= _estimate_columns(_PER_QUERY.get(c, c), est)
@@ -118,8 +124,9 @@ def summary_frame(board: Leaderboard) -> pd.DataFrame:
     for column in ("rank", "train_steps", "prepared_maps", "prepare_failures"):
         if column in frame:
             frame[column] = frame[column].astype("Int64")  # empty, not NaN, where missing
-    if "undominated" in frame:
-        frame["undominated"] = frame["undominated"].astype("boolean")
+    for column in ("undominated", "in_distribution"):
+        if column in frame:
+            frame[column] = frame[column].astype("boolean")
     return frame
 
 

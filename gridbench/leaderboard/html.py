@@ -13,6 +13,8 @@ import html
 
 from gridbench.leaderboard.model import Leaderboard
 from gridbench.leaderboard.tables import (
+    GENERALISATION_HEADING,
+    GENERALISATION_NOTE,
     INTERVALS_SUMMARY,
     INTRO,
     METHODS_SUMMARY,
@@ -26,6 +28,7 @@ from gridbench.leaderboard.tables import (
     UNTRAINED_NOTE,
     Table,
     comparison_table,
+    generalisation_table,
     headline,
     intervals_table,
     moves_text,
@@ -136,6 +139,12 @@ def render_html(board: Leaderboard) -> str:
         ]
         if board.overview_plot is not None:
             parts.append(_img(board.overview_plot, OVERVIEW_ALT))
+    if board.generalisation:
+        parts += [
+            f"<h2>{h(GENERALISATION_HEADING)}</h2>",
+            f'<p class="note">{h(GENERALISATION_NOTE)}</p>',
+            html_table(generalisation_table(board), "generalisation"),
+        ]
     parts += [
         f"<details><summary>{h(METHODS_SUMMARY)}</summary>",
         f'<p class="note">{h(INTRO.format(n_boot=board.n_boot, seed=board.seed))}</p></details>',

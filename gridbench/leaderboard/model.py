@@ -86,6 +86,10 @@ class Entry:
     #: No other entry of the section is at least as good on every one of :data:`DOMINANCE` and
     #: better on one (:func:`mark_undominated`).
     undominated: bool = True
+    #: What the run's weights were trained on (``runs.trained_on``: ``Declaration.trained_on``
+    #: and ``matches``); empty where nothing is recorded (a database from before, weights that
+    #: record nothing, a planner without weights).
+    trained_on: dict[str, Any] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
@@ -95,6 +99,21 @@ class Entry:
     def prepares(self) -> bool:
         """The run prepared some map successfully (its preparation columns have values)."""
         return self.prepare_s is not None or self.index_bytes is not None
+
+    @property
+    def learned(self) -> bool:
+        """A learner with weights of its own: its identity has a weights digest, or the run has
+        a training record or says what it was trained on."""
+        weights = bool(self.provenance.get("planner_identity", {}).get("weights"))
+        trained = self.train_steps is not None or self.train_time_s is not None
+        return weights or trained or bool(self.trained_on)
+
+    @property
+    def in_distribution(self) -> bool | None:
+        """Whether the section's suite draws from the distribution the weights were trained on
+        (``api.training_matches``, as the runner stored it); None where that is unknown."""
+        matches = self.trained_on.get("matches")
+        return matches if isinstance(matches, bool) else None
 
     def queries_text(self) -> str:
         if self.complete:
@@ -242,6 +261,36 @@ class Leaderboard:
     results: pd.DataFrame
     #: The overview plot (SVG), once :func:`gridbench.leaderboard.write` has drawn it.
     overview_plot: bytes | None = None
+    #: The "trained on -> evaluated on" rows (:func:`generalisation`), where some learner was
+    #: evaluated off its training distribution; empty otherwise.
+    generalisation: list[CrossRow] = field(default_factory=list)
+
+
+@dataclass
+class CrossCell:
+    """One learner's entry on one section, in the "trained on -> evaluated on" table."""
+
+    section: str  # the section's title
+    label: str  # the entry's label there
+    success: Estimate
+    #: The section's suite draws from the training distribution (None: unknown).
+    in_distribution: bool | None
+
+
+@dataclass
+class CrossRow:
+    """One set of weights (a planner and its weights' digest, trained on one distribution)
+    across the sections it was evaluated on."""
+
+    planner: str
+    #: The training suite's name (or distribution digest) as the run stored it.
+    trained_on: str
+    weights: str
+    #: The row's name, unique in the table: the planner, and the weights' digest where the
+    #: planner has several rows trained on the same suite.
+    title: str
+    #: By section title, in the board's section order.
+    cells: dict[str, CrossCell]
 
 
 def build(
@@ -281,7 +330,49 @@ def build(
         sections.append(
             _section(section_runs, frames, training, several, seed, n_boot, slugs, prepared, title)
         )
-    return Leaderboard(db_name, sections, seed, n_boot, runs, results)
+    board = Leaderboard(db_name, sections, seed, n_boot, runs, results)
+    board.generalisation = generalisation(sections)
+    return board
+
+
+def trained_on_name(record: dict[str, Any]) -> str:
+    """The training distribution of a ``runs.trained_on`` record in a few words: its suite's
+    name, else its distribution's digest; "" where the record names neither."""
+    suite = record.get("suite")
+    if isinstance(suite, str) and suite:
+        return suite
+    digest = record.get("distribution")
+    if isinstance(digest, str) and digest:
+        return f"distribution {digest}"
+    return ""
+
+
+def generalisation(sections: Sequence[Section]) -> list[CrossRow]:
+    """The "trained on -> evaluated on" table: one row per set of weights (planner, weights
+    digest and training distribution) that says what it was trained on, with its entries'
+    success on every section it was evaluated on (the best ranked one where it has several
+    there, say with other thread counts); only where some entry was evaluated off its
+    training distribution (empty otherwise). Rows by planner, then training suite."""
+    if not any(e.in_distribution is False for s in sections for e in s.entries):
+        return []
+    rows: dict[tuple[str, str, str, str], CrossRow] = {}
+    for s in sections:
+        for e in s.entries:  # in rank order: the first of a row on a section is its best
+            name = trained_on_name(e.trained_on)
+            if not name:
+                continue
+            weights = str(e.provenance.get("planner_identity", {}).get("weights") or "")
+            digest = str(e.trained_on.get("distribution") or "")
+            key = (e.planner, weights, name, digest)
+            row = rows.setdefault(key, CrossRow(e.planner, name, weights, e.planner, {}))
+            if s.title not in row.cells:
+                row.cells[s.title] = CrossCell(s.title, e.label, e.success, e.in_distribution)
+    ordered = sorted(rows.values(), key=lambda r: (r.planner, r.trained_on, r.weights))
+    alike = Counter((r.planner, r.trained_on) for r in ordered)
+    for r in ordered:
+        if alike[(r.planner, r.trained_on)] > 1:
+            r.title = f"{r.planner} weights {r.weights[:8] or 'unknown'}"
+    return ordered
 
 
 def overview_order(board: Leaderboard) -> list[str]:
@@ -554,6 +645,7 @@ def _section(
                 index_bytes=index_bytes,
                 prepared_maps=maps,
                 prepare_failures=prepare_failures,
+                trained_on=_json_dict(run.get("trained_on", "")),
             )
         )
     listed = [
@@ -735,6 +827,7 @@ def provenance(run: pd.Series) -> dict[str, Any]:
         "train_steps": _optional(run["train_steps"], int),
         "train_time_s": _optional(run["train_time_s"], float),
         "weights_path": str(run["weights_path"]),
+        "trained_on": _json_dict(run.get("trained_on", "")),
         "started": _iso(run["started"]),
         "finished": _iso(run["finished"]),
     }

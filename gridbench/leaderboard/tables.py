@@ -19,6 +19,7 @@ from gridbench.leaderboard.model import (
     Section,
     best_on_success,
     overview_order,
+    trained_on_name,
 )
 from gridbench.leaderboard.plots import OVERVIEW_PLOT, plot_file
 from gridbench.safe_text import printable
@@ -209,6 +210,43 @@ def _trained(e: Entry) -> bool:
     return e.train_steps is not None or e.train_time_s is not None
 
 
+#: The ranking's column of what learners were trained on (:func:`trained_on_text`).
+TRAINED_ON_HEADER = "trained on"
+#: What :func:`trained_on_text` adds to the training suite's name, by ``Entry.in_distribution``.
+SAME_DISTRIBUTION = "same distribution"
+OFF_DISTRIBUTION = "off-distribution"
+#: What a learner's "trained on" cell says where its run records nothing.
+UNKNOWN_TRAINING = "unknown"
+TRAINED_ON_NOTE = (
+    "Trained on: the suite whose map distribution the learner's weights were trained on, as "
+    "its weights record it; same distribution: this suite draws its maps and queries from that "
+    "distribution (the same generator, size, parameters, distance and step limits, whatever "
+    "its seed and count; for weights trained on map files, the same suite); off-distribution: "
+    "from another one; unknown: the weights record nothing of their training (or the run was "
+    "stored before gridbench recorded it)."
+)
+
+
+def trained_on_text(e: Entry) -> str:
+    """What a learned entry was trained on: ``random_8x8 (same distribution)``,
+    ``random_8x8 (off-distribution)``, the suite alone where it is not known whether this is
+    its distribution, :data:`UNKNOWN_TRAINING` where nothing is recorded; "" for an entry that
+    is not a learner (``Entry.learned``)."""
+    if not e.learned:
+        return ""
+    name = trained_on_name(e.trained_on)
+    if not name:
+        return UNKNOWN_TRAINING
+    if e.in_distribution is None:
+        return name
+    return f"{name} ({SAME_DISTRIBUTION if e.in_distribution else OFF_DISTRIBUTION})"
+
+
+def shows_trained_on(section: Section) -> bool:
+    """Whether the ranking has a "trained on" column: some entry is a learner."""
+    return any(e.learned for e in section.entries)
+
+
 def _shows_config(section: Section) -> bool:
     """Whether the config column says anything: some entry has a configuration of its own."""
     return any(e.config != "{}" for e in section.entries)
@@ -312,15 +350,16 @@ def ranking_table(section: Section) -> Table:
     the costs beside planning time (preparation and index per map where some entry prepares,
     training where some entry trained), then the undominated mark (:data:`UNDOMINATED_NOTE`)."""
     training = any(_trained(e) for e in section.entries)
+    learned = shows_trained_on(section)
     preparation = shows_preparation(section)
     config, queries = _shows_config(section), _shows_queries(section)
     headers = ["rank", "planner"] + ["config"] * config + ["queries"] * queries
     headers += ["success", "accuracy", *_time_headers(section)]
     headers += list(PREPARATION_HEADERS) * preparation
-    headers += ["training"] * training + [UNDOMINATED_HEADER]
+    headers += ["training"] * training + [TRAINED_ON_HEADER] * learned + [UNDOMINATED_HEADER]
     headers += [COUNTERS[c] for c in section.counters] + ["failures"]
     numeric = [True, False] + [False] * config + [True] * queries + [True] * 4
-    numeric += [True] * (2 * preparation + training + 1)
+    numeric += [True] * (2 * preparation + training) + [False] * learned + [True]
     numeric += [True] * len(section.counters) + [False]
     rows = []
     for e in section.entries:
@@ -334,6 +373,8 @@ def ranking_table(section: Section) -> Table:
             # Sorted by training time, or steps where a run logged no time.
             value = e.train_time_s if e.train_time_s is not None else e.train_steps
             row.append(Cell(training_text(e.train_steps, e.train_time_s), value, escape=False))
+        if learned:
+            row.append(Cell(trained_on_text(e)))
         row.append(_undominated_cell(e))
         row += [_counter(e.counters[c]) for c in section.counters]
         failures = ", ".join(f"{k}: {v}" for k, v in e.failures.items()) or "-"
@@ -402,6 +443,45 @@ def overview_table(board: Leaderboard) -> Table:
     headers = ["planner"] + [s.title for s in board.sections]
     numeric = [False] + [True] * len(board.sections)
     return Table(headers, numeric, rows, "overview", escape_headers=True)
+
+
+GENERALISATION_HEADING = "Trained on → evaluated on"
+#: What marks a cell of the "trained on -> evaluated on" table, by ``in_distribution``.
+SAME_MARK, OFF_MARK = "same", "off"
+GENERALISATION_NOTE = (
+    "Learned planners evaluated on suites other than the one their weights were trained on "
+    "(the generalisation question of the learned-planner papers): one row per set of weights, "
+    "one column per suite it was evaluated on; each cell its success rate there with its 95% "
+    f"interval. {SAME_MARK}, in bold: the suite draws from the training distribution; "
+    f"{OFF_MARK}: from another one; no mark: not known. Shown because some learner was "
+    "evaluated off its training distribution; its rank and the rest are in the suite's section."
+)
+
+
+def generalisation_table(board: Leaderboard) -> Table:
+    """The "trained on -> evaluated on" table (``Leaderboard.generalisation``): learners'
+    weights as rows (planner and training suite), the sections they were evaluated on as
+    columns, each cell the success rate with its interval and whether the section draws from
+    the training distribution (bold where it does); blank where the weights did not run."""
+    rows = board.generalisation
+    titles = [s.title for s in board.sections if any(s.title in r.cells for r in rows)]
+    table_rows = []
+    for r in rows:
+        row = [Cell(r.title), Cell(r.trained_on)]
+        for title in titles:
+            cell = r.cells.get(title)
+            if cell is None:
+                row.append(Cell("", None))
+                continue
+            text = _with_interval(cell.success, fmt=rate).text
+            if cell.in_distribution is not None:
+                text += f" · {SAME_MARK if cell.in_distribution else OFF_MARK}"
+            value = cell.success.value if cell.success.n else None
+            row.append(Cell(text, value, escape=False, best=cell.in_distribution is True))
+        table_rows.append(row)
+    headers = ["planner", "trained on", *titles]
+    numeric = [False, False] + [True] * len(titles)
+    return Table(headers, numeric, table_rows, "generalisation", escape_headers=True)
 
 
 #: Names a headline lists before "and N more".
@@ -636,8 +716,9 @@ def planners_text(s: Section) -> str:
 
 def ranking_notes(s: Section) -> list[str]:
     """The notes under a section's ranking table: the undominated rule, and what the
-    preparation columns hold where the table has them."""
-    return [UNDOMINATED_NOTE] + [PREPARATION_NOTE] * shows_preparation(s)
+    preparation and "trained on" columns hold where the table has them."""
+    notes = [UNDOMINATED_NOTE] + [PREPARATION_NOTE] * shows_preparation(s)
+    return notes + [TRAINED_ON_NOTE] * shows_trained_on(s)
 
 
 NO_ENTRIES = "No trained planner has results on this suite yet."
@@ -690,6 +771,9 @@ def render_markdown(board: Leaderboard) -> str:
         lines += ["## Overview", "", OVERVIEW_NOTE, "", markdown_table(overview_table(board)), ""]
         if board.overview_plot is not None:
             lines += [f"![{OVERVIEW_ALT}]({OVERVIEW_PLOT})", ""]
+    if board.generalisation:
+        lines += [f"## {GENERALISATION_HEADING}", "", GENERALISATION_NOTE, ""]
+        lines += [markdown_table(generalisation_table(board)), ""]
     methods = INTRO.format(n_boot=board.n_boot, seed=board.seed)
     lines += _markdown_details(METHODS_SUMMARY, [methods])
     if not board.sections:

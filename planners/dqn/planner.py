@@ -6,9 +6,11 @@ models with ``depth``) on the query map, up to the suite's step limit.
 (``checkpoint.find``: model, observation kind and the hash of ``Suite.distribution()``; the
 user's own first, then the ones shipped in the package: 5x5 and 8x8 random maps), or takes
 ``checkpoint=PATH``. Without one it raises ``api.Untrained`` with the ``gridbench train`` command
-that makes one. Each declares a rollout, the digest of its weights (part of the run's identity)
-and their training steps and wall time. Loading and warming up happen in the factory; ``plan()``
-only runs the rollout; the runner holds every path to the suite's step limit and validates it.
+that makes one. Each declares a rollout, the digest of its weights (part of the run's identity),
+their training steps and wall time, and what they were trained on (:func:`trained_on`: the
+training suite and the digest of its distribution, as the checkpoint records them). Loading
+and warming up happen in the factory; ``plan()`` only runs the rollout; the runner holds every
+path to the suite's step limit and validates it.
 
 A rollout succeeds only if it enters the goal without a crash within the step limit; a crash or
 the step limit gives ``path=None`` with ``failure`` (and ``info["outcome"]``) saying which.
@@ -189,8 +191,30 @@ def _make(model: str, suite: SuiteInfo | None, config: dict) -> Declared:
         weights_path=str(path),
         train_steps=int(meta["steps"]) if "steps" in meta else None,
         train_time_s=float(meta["wall_s"]) if "wall_s" in meta else None,
+        trained_on=trained_on(meta),
     )
     return Declared(planner, declaration)
+
+
+def trained_on(meta: dict) -> dict[str, str]:
+    """What a checkpoint's ``meta`` says it was trained on (``Declaration.trained_on``): the
+    training suite's ``suite`` name and ``suite_hash`` and the ``distribution`` digest (of the
+    recorded ``distribution`` where there is one, else its recorded ``distribution_hash``);
+    only the facts the file holds, nothing where it records none."""
+    out: dict[str, str] = {}
+    suite = meta.get("suite")
+    if isinstance(suite, dict):
+        if isinstance(suite.get("name"), str) and suite["name"]:
+            out["suite"] = suite["name"]
+        if isinstance(suite.get("hash"), str) and suite["hash"]:
+            out["suite_hash"] = suite["hash"]
+    elif isinstance(suite, str) and suite:
+        out["suite"] = suite
+    if isinstance(meta.get("distribution"), dict):
+        out["distribution"] = checkpoint.distribution_hash(meta["distribution"])
+    elif isinstance(meta.get("distribution_hash"), str) and meta["distribution_hash"]:
+        out["distribution"] = meta["distribution_hash"]
+    return out
 
 
 @suite_aware

@@ -22,6 +22,8 @@ Config (``planners: neural-astar: {...}``):
 - ``threads``: torch threads (default 1: the runner runs one planner per worker process).
 
 The planner plans on ``moves: moore`` only; on other suites it records ``untrained`` saying so.
+It declares what its weights were trained on (:func:`trained_on`: the training suite and
+dataset file its checkpoint records), which the leaderboard shows beside it.
 
 ``encoder: cnn`` needs torch (the ``learn`` extra): without it the factory raises
 ModuleNotFoundError for 'torch' when the planner is built (the registry lists it as unavailable),
@@ -223,8 +225,24 @@ def _make(suite: SuiteInfo | None, config: dict, default_encoder: str, name: str
         weights_path=str(path),
         train_steps=int(steps) if isinstance(steps, int) else None,
         train_time_s=float(wall) if isinstance(wall, int | float) else None,
+        trained_on=trained_on(meta),
     )
     return Declared(planner, declaration)
+
+
+def trained_on(meta: dict) -> dict[str, str]:
+    """What a checkpoint's ``meta`` says it was trained on (``Declaration.trained_on``):
+    gridbench's own weights name their training ``suite`` and the ``dataset`` file (its train
+    split); the original implementation's checkpoints record neither (empty: unknown). No
+    ``distribution`` digest: the training maps come from a file, which the distribution of a
+    planning-dataset suite does not name."""
+    out: dict[str, str] = {}
+    if isinstance(meta.get("suite"), str) and meta["suite"]:
+        out["suite"] = meta["suite"]
+    dataset = meta.get("dataset")
+    if isinstance(dataset, dict) and isinstance(dataset.get("file"), str) and dataset["file"]:
+        out["dataset"] = dataset["file"]
+    return out
 
 
 @suite_aware
