@@ -303,6 +303,9 @@ def run_key(suite: Any, p: Prepared) -> RunKey:
         train_time_s=declaration.train_time_s if declaration else None,
         weights_path=declaration.weights_path if declaration else "",
         moves=suite.moves,
+        trained_on=(
+            declaration.trained_on_text(suite.name, suite.distribution()) if declaration else ""
+        ),
     )
 
 
