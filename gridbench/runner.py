@@ -292,7 +292,7 @@ def run_key(suite: Any, p: Prepared) -> RunKey:
     declaration = built.declaration if built is not None else None
     return RunKey(
         suite=suite.name,
-        suite_path=str(suite.path),
+        suite_path=str(Path(suite.path).resolve()),
         suite_hash=suite.hash,
         planner=p.planner,
         planner_config=p.config,
@@ -303,6 +303,7 @@ def run_key(suite: Any, p: Prepared) -> RunKey:
         train_time_s=declaration.train_time_s if declaration else None,
         weights_path=declaration.weights_path if declaration else "",
         moves=suite.moves,
+        suite_content=suite.content_text(),
         trained_on=(
             declaration.trained_on_text(suite.name, suite.distribution()) if declaration else ""
         ),
