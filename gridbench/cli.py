@@ -357,6 +357,10 @@ def _check_workers(flag: str, value: int | None) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if argv is None:  # the command itself (not a caller's main([...])): it may start again
+        from gridbench import registry
+
+        registry.allow_restart()
     # SIGTERM stops a run the way Ctrl-C does: what is stored stays, the rerun resumes. Where
     # Ctrl-C has its default meaning (not ignored, as in a background job), the same handler
     # makes the first one stop the command and later ones wait for the cleanup.
@@ -757,8 +761,10 @@ def cmd_planners() -> int:
         print("no planners registered (is gridbench installed? try `pip install -e .`)")
         return 1
     width = max(len(n) for n in names)
-    for name in names:
-        info = registry.check(name)
+    # Every plugin imported before the first line: a command started again after a stuck
+    # import (registry's watchdog) prints its list once.
+    infos = [registry.check(name) for name in names]
+    for name, info in zip(names, infos, strict=True):
         # "unavailable: No module named 'torch' (pip install 'gridbench[learn]')"
         reason = info.error.partition(" is unavailable: ")[2] or info.error
         state = "available" if info.available else f"unavailable: {reason}"

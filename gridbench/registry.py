@@ -38,8 +38,13 @@ Plugin code run in this process (importing an entry point; calling a factory, a 
 - An import that raises anything, ``SystemExit`` and ``KeyboardInterrupt`` included, makes the
   planner unavailable with the reason ("importing it raised SystemExit(0)"); so does an import
   that takes longer than ``$GRIDBENCH_IMPORT_TIMEOUT_S`` seconds (default 60; 0: no limit),
-  stopped by a ``SIGALRM`` timer in the main thread (an import stuck in C code that never
-  returns to Python is not stopped).
+  stopped by a ``SIGALRM`` timer in the main thread. An import stuck where the timer cannot
+  reach it (in C code that never returns to Python, with the signal blocked) is given
+  :data:`STUCK_GRACE_S` more seconds by a watchdog thread; then a ``gridbench`` command
+  (:func:`allow_restart`) says so in one line and starts itself again, with the plugin listed
+  unavailable ("its import did not return ...") and never imported in that command (its name
+  travels in ``$GRIDBENCH_STUCK_IMPORTS``). Outside a command (gridbench used as a library) the
+  watchdog can only warn, once, on stderr.
 - The working directory, the ``SIGINT``/``SIGTERM``/``SIGHUP`` handlers and ``sys.stdout``/
   ``sys.stderr`` are saved before and restored after; an import that changed any of them makes
   the planner unavailable, saying what it changed (a plugin that needs such a change makes it in
@@ -67,6 +72,7 @@ import ast
 import hashlib
 import importlib.util
 import inspect
+import json
 import math
 import os
 import re
@@ -105,6 +111,13 @@ IMPORT_TIMEOUT_ENV = "GRIDBENCH_IMPORT_TIMEOUT_S"
 DEFAULT_IMPORT_TIMEOUT_S = 60.0
 #: Characters of what an import printed shown in its note.
 NOTE_CHARS = 300
+#: Seconds a timed-out import may still take to return before it counts as stuck.
+STUCK_GRACE_S = 5.0
+#: The imports a restarted command must not try again (JSON list of ``"planner:NAME"`` /
+#: ``"trainer:NAME"``; set by the watchdog for the restarted process).
+STUCK_ENV = "GRIDBENCH_STUCK_IMPORTS"
+#: The process whose command may restart itself (:func:`allow_restart`); None: none may.
+_restart_pid: int | None = None
 _SIGNALS = tuple(
     getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
 )
@@ -153,6 +166,73 @@ def import_timeout() -> float:
     return value
 
 
+def allow_restart() -> None:
+    """Let this process (a ``gridbench`` command, before it imports any plugin) start itself
+    again when a plugin's import is stuck beyond the timer's reach (module doc). Processes
+    forked from it (workers) may not."""
+    global _restart_pid
+    _restart_pid = os.getpid()
+
+
+def _stuck_imports() -> list[str]:
+    """The imports ``$GRIDBENCH_STUCK_IMPORTS`` says were stuck in an earlier start."""
+    try:
+        names = json.loads(os.environ.get(STUCK_ENV, "") or "[]")
+    except ValueError:
+        return []
+    return [n for n in names if isinstance(n, str)] if isinstance(names, list) else []
+
+
+def _stuck_reason(timeout: float, again: bool = True) -> str:
+    said = (
+        f"importing it did not return in {timeout + STUCK_GRACE_S:g} s, even when interrupted "
+        f"(stuck outside Python; ${IMPORT_TIMEOUT_ENV})"
+    )
+    return said + "; not imported again in this command" if again else said
+
+
+class _Watchdog:
+    """A thread that acts when an import has not returned :data:`STUCK_GRACE_S` seconds after
+    its timer fired: restarts the command without it (:func:`allow_restart`) or warns."""
+
+    def __init__(self, key: str, label: str, timeout: float, capture: _Capture | None) -> None:
+        self.key, self.label, self.timeout, self.capture = key, label, timeout, capture
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._watch, name="gridbench-import-watchdog")
+        self.thread.daemon = True
+        self.thread.start()
+
+    def stop(self) -> None:
+        self.done.set()
+        self.thread.join()
+
+    def _watch(self) -> None:
+        if self.done.wait(self.timeout + STUCK_GRACE_S):
+            return
+        line = f"gridbench: {printable(self.label)}: {_stuck_reason(self.timeout, again=False)}"
+        if _restart_pid != os.getpid() or not hasattr(sys, "orig_argv"):
+            self._say(line + "; waiting for it (gridbench is used as a library here)")
+            return
+        if self.capture is not None:
+            self.capture.restore_fds()  # the restarted command prints where this one did
+        self._say(line + "; starting this command again without it")
+        signal.setitimer(signal.ITIMER_REAL, 0)  # a timer outlives execve: not into the next
+        stuck = [*_stuck_imports(), self.key]
+        env = {**os.environ, STUCK_ENV: json.dumps(stuck)}
+        try:
+            os.execve(sys.executable, list(sys.orig_argv), env)
+        except OSError as exc:
+            self._say(f"gridbench: error: cannot start again ({exc}); stopping")
+            os._exit(2)
+
+    def _say(self, line: str) -> None:
+        fd = self.capture.saved.get(2, 2) if self.capture is not None else 2  # not the capture
+        try:
+            os.write(fd, (line + "\n").encode("utf-8", "backslashreplace"))
+        except OSError:
+            pass
+
+
 def _cwd() -> str | None:
     try:
         return os.getcwd()
@@ -164,11 +244,14 @@ def _signal_name(sig: int) -> str:
     return signal.Signals(sig).name
 
 
-def _guarded(call: Callable[[], Any], who: str, *, importing: bool = False, label: str = "") -> Any:
+def _guarded(
+    call: Callable[[], Any], who: str, *, importing: bool = False, label: str = "", key: str = ""
+) -> Any:
     """``call()`` (plugin code) with the driver's state protected (see the module doc).
 
     ``importing``: also capture what it prints (a note on stderr names ``label``, the planner
-    or trainer) and bound its time. Returns what ``call``
+    or trainer) and bound its time (``key``, ``"planner:NAME"`` or ``"trainer:NAME"``, is what
+    a restart after a stuck import leaves out). Returns what ``call``
     returns; re-raises an ``Exception`` it raised; raises :class:`PluginMisbehaved` where it
     raised another ``BaseException``, timed out or changed the driver's state; re-raises a
     signal received meanwhile once everything is restored."""
@@ -207,6 +290,7 @@ def _guarded(call: Callable[[], Any], who: str, *, importing: bool = False, labe
         alarm_old = signal.signal(signal.SIGALRM, on_alarm)
         # Repeats each second after the first: an import that swallows one is stopped again.
         timer_old = signal.setitimer(signal.ITIMER_REAL, timeout, 1.0)
+    watchdog = _Watchdog(key, label, timeout, capture) if timeout > 0 and key else None
     raised: BaseException | None = None
     value: Any = None
     _depth += 1
@@ -220,6 +304,8 @@ def _guarded(call: Callable[[], Any], who: str, *, importing: bool = False, labe
         raised = exc
     finally:
         _depth -= 1
+        if watchdog is not None:
+            watchdog.stop()
         problems: list[str] = []
         if timeout > 0:
             signal.setitimer(signal.ITIMER_REAL, *timer_old)
@@ -261,6 +347,35 @@ def _guarded(call: Callable[[], Any], who: str, *, importing: bool = False, labe
     return value
 
 
+#: Top-level modules whose import began inside a plugin's import that failed, and that are
+#: not imported: module -> why. They are not imported again in this process (``None`` in
+#: ``sys.modules``, so a later ``import`` of them fails at once): executing a package again
+#: over its already loaded C extension is what extensions do not survive (torch, imported a
+#: third time after failing, crashes the interpreter at exit).
+_halted: dict[str, str] = {}
+
+
+class _Begun:
+    """A ``sys.meta_path`` entry that only records the top-level modules whose import begins
+    (finds nothing itself)."""
+
+    def __init__(self) -> None:
+        self.names: set[str] = set()
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> None:
+        self.names.add(name.partition(".")[0])
+        return None
+
+
+def _halt_half_imported(begun: _Begun, label: str, why: str) -> None:
+    """After a failed plugin import: the top-level modules it began and that are not in
+    ``sys.modules`` now are not imported again (:data:`_halted`)."""
+    for module in sorted(begun.names):
+        if module not in sys.modules and module not in _halted:
+            _halted[module] = f"its import inside {label}'s failed ({why})"
+            sys.modules[module] = None  # type: ignore[assignment]
+
+
 class _Capture:
     """File descriptors 1 and 2 (and ``sys.stdout``/``sys.stderr`` over them) into a temporary
     file until :meth:`close`, which puts them back and returns what was written."""
@@ -291,15 +406,20 @@ class _Capture:
         ]
         sys.stdout, sys.stderr = self.streams
 
+    def restore_fds(self) -> None:
+        """Point descriptors 1 and 2 back where they were (what ``close`` does first)."""
+        for fd, saved in self.saved.items():
+            os.dup2(saved, fd)
+            os.close(saved)
+        self.saved = {}
+
     def close(self) -> str:
         for stream in self.streams:
             try:
                 stream.close()
             except (OSError, ValueError):
                 pass
-        for fd, saved in self.saved.items():
-            os.dup2(saved, fd)
-            os.close(saved)
+        self.restore_fds()
         self.file.seek(0)
         data = self.file.read(64 * 1024)
         self.file.close()
@@ -519,9 +639,17 @@ def _load(name: str) -> Any:
         refused = _refusal(name)
         if refused is not None:
             raise refused
+        if f"planner:{name}" in _stuck_imports():
+            raise Unavailable(name, _stuck_reason(import_timeout()))
+        begun = _Begun()
+        sys.meta_path.insert(0, begun)
         try:
             _loaded[name] = _guarded(
-                ep.load, "importing it", importing=True, label=f"planner {name!r}"
+                ep.load,
+                "importing it",
+                importing=True,
+                label=f"planner {name!r}",
+                key=f"planner:{name}",
             )
         except PluginMisbehaved as exc:
             _loaded[name] = Unavailable(name, str(exc))
@@ -529,6 +657,10 @@ def _load(name: str) -> Any:
             _loaded[name] = Unavailable(name, import_reason(exc, ep))
         except Exception as exc:  # any import failure makes the plugin unavailable, not fatal
             _loaded[name] = Unavailable(name, f"{type(exc).__name__}: {exc}".splitlines()[0])
+        finally:
+            sys.meta_path.remove(begun)
+        if isinstance(_loaded[name], Unavailable):
+            _halt_half_imported(begun, f"planner {name!r}", _loaded[name].reason[:120])
     got = _loaded[name]
     if isinstance(got, Unavailable):
         raise Unavailable(got.name, got.reason)
@@ -545,6 +677,8 @@ def import_reason(exc: ImportError, ep: EntryPoint | None = None) -> str:
     'gridbench[learn]')``. A reason that already says what to install is kept as it is."""
     text = (str(exc).strip() or type(exc).__name__).splitlines()[0]
     missing = (exc.name or "").partition(".")[0]
+    if missing in _halted:
+        return f"needs {missing}, not imported again: {_halted[missing]}"
     if not missing or "pip install" in text or not _is_missing(missing):
         return text
     dist = ep.dist if ep is not None else None
@@ -829,8 +963,16 @@ def trainer(name: str) -> Trainer:
             f"unknown trainer {name!r}{close_matches(name, known)} "
             f"(known: {', '.join(known) or 'none'})"
         )
+    if f"trainer:{name}" in _stuck_imports():
+        raise GridbenchError(f"trainer {name!r} is unavailable: {_stuck_reason(import_timeout())}")
     try:
-        obj = _guarded(eps[name].load, "importing it", importing=True, label=f"trainer {name!r}")
+        obj = _guarded(
+            eps[name].load,
+            "importing it",
+            importing=True,
+            label=f"trainer {name!r}",
+            key=f"trainer:{name}",
+        )
     except Exception as exc:  # a broken plugin (PluginMisbehaved too) is unavailable, not fatal
         raise GridbenchError(
             f"trainer {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
@@ -850,3 +992,7 @@ def refresh() -> None:
     _providers.cache_clear()
     _source_docstring.cache_clear()
     _refused.clear()
+    for module in _halted:  # may be imported again (a plugin installed meanwhile)
+        if module in sys.modules and sys.modules[module] is None:
+            del sys.modules[module]
+    _halted.clear()

@@ -46,6 +46,11 @@ HOSTILE = {
         "import time\ntime.sleep(1e6)\n",
         f"importing it took more than {SHORT_TIMEOUT_S} s",
     ),
+    "stuck": (  # SIGALRM blocked: the timer cannot reach it, as in C code that never returns
+        "import signal, time\nsignal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})\n"
+        "time.sleep(1e6)\n",
+        "importing it did not return in 8 s, even when interrupted",
+    ),
     "stdout": (
         "import io, sys\nsys.stdout = io.StringIO()\n",
         "importing it replaced sys.stdout or sys.stderr",
@@ -124,7 +129,7 @@ def test_a_misbehaving_import_is_unavailable_and_astar_runs(tmp_path, small_suit
     site, elsewhere, work = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "work"
     work.mkdir()
     _install(site, elsewhere, [kind])
-    env = _env(site, SHORT_TIMEOUT_S if kind == "sleeps" else "60")
+    env = _env(site, SHORT_TIMEOUT_S if kind in ("sleeps", "stuck") else "60")
     reason = HOSTILE[kind][1]
 
     listing = run_cli("planners", env=env, cwd=work, timeout=60)
@@ -152,6 +157,10 @@ def test_a_misbehaving_import_is_unavailable_and_astar_runs(tmp_path, small_suit
         assert f"h-{kind}" not in stored
     else:
         assert {s for s, _ in stored[f"h-{kind}"]} == {"ok"}
+    if kind == "stuck":  # started again once, saying why, and listed once
+        for out in (listing, proc):
+            assert out.stderr.count("starting this command again without it") == 1, out.stderr
+        assert [line.split()[0] for line in listing.stdout.splitlines()].count("astar") == 1
 
 
 def test_a_factory_that_moves_the_cwd_and_exits_fails_only_its_queries(tmp_path, small_suite):
@@ -269,3 +278,25 @@ def test_a_bad_import_timeout_is_one_line(tmp_path):
     env = cli_env()
     env["GRIDBENCH_IMPORT_TIMEOUT_S"] = "soon"
     one_line_error(run_cli("planners", env=env, timeout=60), "GRIDBENCH_IMPORT_TIMEOUT_S")
+
+
+def test_a_module_that_failed_inside_one_import_is_not_imported_again(tmp_path):
+    """Two plugins need one broken package: the second is not made to execute it again (a
+    package such as torch, run again over its loaded C extension, crashes gridbench at exit);
+    it is unavailable, naming the first failure."""
+    site, work = tmp_path / "site", tmp_path / "work"
+    work.mkdir()
+    (site / "hheavy").mkdir(parents=True)
+    (site / "hheavy" / "__init__.py").write_text(
+        "import pathlib\n"
+        f"with open({str(tmp_path / 'ran')!r}, 'a') as f:\n"
+        "    f.write('x')\n"
+        "raise RuntimeError('broken on purpose')\n"
+    )
+    for name in ("a", "b"):
+        write_plugin(site, f"hp_{name}", {f"h-{name}": f"hp_{name}:make"}, f"import hheavy\n{MAKE}")
+    lines = _listing(run_cli("planners", env=_env(site), cwd=work, timeout=60))
+    assert "unavailable: RuntimeError: broken on purpose" in lines["h-a"], lines["h-a"]
+    assert "needs hheavy, not imported again" in lines["h-b"], lines["h-b"]
+    assert "planner 'h-a'" in lines["h-b"] and "available" in lines["astar"]
+    assert (tmp_path / "ran").read_text() == "x"  # executed once

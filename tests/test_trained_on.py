@@ -17,20 +17,11 @@ from test_leaderboard import XSS, Spec, write_synthetic_db
 from gridbench import leaderboard
 from gridbench.api import Declaration, training_matches
 from gridbench.leaderboard import tables
-from gridbench.leaderboard.load import RUN_COLUMNS
 from gridbench.suite import load_suite
 from gridbench.training import distribution_digest
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED_DQN_8X8 = ROOT / "planners" / "dqn" / "shipped" / "dqn-grid-f26119edf982.pt"
-
-#: The leaderboard reads ``runs.trained_on`` only where its loader lists the column
-#: (``gridbench.leaderboard.load.RUN_COLUMNS``; see the report of this change).
-needs_loader = pytest.mark.xfail(
-    "trained_on" not in RUN_COLUMNS,
-    reason="gridbench/leaderboard/load.py's RUN_COLUMNS lacks 'trained_on': ''",
-    strict=True,
-)
 
 
 # -- the declaration and the stored record ---------------------------------------------------
@@ -145,7 +136,6 @@ def _column(table: leaderboard.Table, header: str) -> dict[str, str]:
     return {row[1].text: row[k].text for row in table.rows}
 
 
-@needs_loader
 def test_sections_show_trained_on_and_the_cross_table(tmp_path: Path):
     db = _learners_db(tmp_path / "r.sqlite")
     out = tmp_path / "board"
@@ -206,7 +196,6 @@ def test_sections_show_trained_on_and_the_cross_table(tmp_path: Path):
     }
 
 
-@needs_loader
 def test_no_cross_table_when_every_learner_ran_on_its_own_distribution(tmp_path: Path):
     db = _learners_db(tmp_path / "r.sqlite", off=False)
     out = tmp_path / "board"
@@ -220,7 +209,6 @@ def test_no_cross_table_when_every_learner_ran_on_its_own_distribution(tmp_path:
     assert 'id="generalisation"' not in (out / "index.html").read_text()
 
 
-@needs_loader
 def test_trained_on_names_are_escaped(tmp_path: Path):
     db = _learners_db(tmp_path / "r.sqlite", trained_suite=f"evil|{XSS}")
     out = tmp_path / "board"
@@ -280,7 +268,6 @@ def _suite(path: Path, name: str, density: str, count: int) -> Path:
     return path
 
 
-@needs_loader
 def test_one_checkpoint_on_two_suites_through_the_cli(tmp_path: Path):
     """The shipped 8x8 DQN on a small copy of random_8x8's distribution (found by its digest)
     and, with --checkpoint, on denser 8x8 maps: the leaderboard says which is which."""

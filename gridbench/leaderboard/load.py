@@ -41,6 +41,7 @@ RUN_COLUMNS = {
     "train_time_s": None,
     "weights_path": "",
     "moves": "4",
+    "trained_on": "",
 }
 #: The result columns the leaderboard reads: all but the path (and ``info``, read apart).
 RESULT_COLUMNS = tuple(f for f in RESULT_FIELDS if f not in ("path", "info"))
