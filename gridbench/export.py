@@ -220,17 +220,19 @@ LOG_START = b"gridbench version "
 
 def _write(out: Path, logs: Sequence[Log]) -> None:
     """Write ``logs`` into ``out`` atomically: into a hidden folder made beside it (``.NAME.
-    export-XXXX``, new, so nothing planted in it), renamed into place where ``out`` is new, else
+    export-PID-START-XXXX``, new, so nothing planted in it; ``gridbench.staging``, which also
+    removes such folders of killed exports), renamed into place where ``out`` is new, else
     each log moved into ``out`` with ``os.replace`` (which replaces a link planted there, never
     writes through it). Interrupted (Ctrl-C, SIGTERM), a full disk: the hidden folder is
     removed and ``out`` is as it was, or holds whole logs only, which a rerun replaces."""
     import shutil
-    import tempfile
+
+    from gridbench import staging
 
     parent = out.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.export-", dir=parent))
+        stage = staging.make(out, "export")  # removes what a killed export left
     except OSError as exc:
         raise GridbenchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
     try:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import resource
 import shutil
 import signal
@@ -243,6 +244,55 @@ def test_sigterm_during_export_then_rerun_gives_every_log(tmp_path, env):
     assert len(list(out.iterdir())) == 6
 
 
+def _dead_pid() -> int:
+    child = subprocess.Popen(["true"])
+    child.wait()
+    return child.pid
+
+
+def test_kill_9_during_export_leaves_nothing_the_rerun_keeps(tmp_path):
+    db = tmp_path / "r.sqlite"
+    for n in range(4):
+        suite = _suite(tmp_path, 30, name=f"s{n}", seed=n)
+        proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress")
+        assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "logs"
+    args = cli_command("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    child = subprocess.Popen(args, cwd=ROOT, env=cli_env(), stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and child.poll() is None:
+        if list(tmp_path.glob(".logs.export-*")):
+            child.kill()
+            break
+        time.sleep(0.002)
+    child.communicate(timeout=60)
+    # Where the kill came in time, a staging folder is left: of a writer that is gone.
+    left = list(tmp_path.glob(".logs.export-*"))
+    again = run_cli("export", "--format", "ompl", "--db", str(db), "--out", str(out))
+    assert again.returncode == 0, again.stderr
+    assert not list(tmp_path.glob(".logs.export-*")), left
+    assert len(list(out.iterdir())) == 4
+
+
+@pytest.mark.parametrize("command", ["export", "leaderboard"])
+def test_staging_left_by_a_killed_writer_is_removed_and_a_live_ones_kept(tmp_path, command):
+    db = _stored_db(tmp_path)
+    out = tmp_path / "out"
+    kind = "export" if command == "export" else "leaderboard"
+    dead = tmp_path / f".out.{kind}-{_dead_pid()}-1-abc"
+    dead.mkdir()
+    (dead / "part.log").write_text("gridbench version 1, cut short")
+    live = tmp_path / f".out.{kind}-{os.getpid()}-0-def"  # this test's own process: running
+    live.mkdir()
+    other = tmp_path / f".out.{kind}-notapid"  # not a name gridbench makes: never touched
+    other.mkdir()
+    args = ["--format", "ompl"] if command == "export" else []
+    proc = run_cli(command, *args, "--db", str(db), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert not dead.exists() and live.is_dir() and other.is_dir()
+    assert out.is_dir() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out.x")]
+
+
 # -- damaged values ---------------------------------------------------------------------------
 
 stored_values = st.one_of(
@@ -256,7 +306,8 @@ COLUMNS = {
     "runs": (
         "suite", "suite_path", "suite_hash", "planner", "planner_config", "seed", "scenarios",
         "versions", "git_commit", "machine", "started", "finished", "planner_identity",
-        "attempt", "train_steps", "train_time_s", "weights_path", "moves",
+        "attempt", "train_steps", "train_time_s", "weights_path", "moves", "suite_content",
+        "trained_on",
     ),
     "results": (
         "scenario_id", "scenario_index", "success", "status", "reason", "optimal",

@@ -1,8 +1,9 @@
 """The leaderboard's output folder: written whole or not at all, and never at the cost of a file
 gridbench did not write.
 
-``staged(out, force)`` hands out an empty staging folder beside ``out`` (``.<name>.<random>.tmp``
-in the same parent, so on the same file system); the leaderboard's files are written there, a
+``staged(out, force)`` hands out an empty staging folder beside ``out``
+(``.<name>.leaderboard-<pid>-<start>-<random>`` in the same parent, so on the same file system:
+``gridbench.staging``); the leaderboard's files are written there, a
 marker file (``MARKER``) listing them is added, and only then does the staging folder take
 ``out``'s place:
 
@@ -16,7 +17,8 @@ marker file (``MARKER``) listing them is added, and only then does the staging f
   and every other file stays. The marker lists old and new files while this happens.
 
 So an interrupted write (an error, Ctrl-C, even ``kill -9``) leaves ``out`` as it was: at most a
-hidden staging folder is left beside it.
+hidden staging folder is left beside it (by ``kill -9``), which the next leaderboard written
+there removes.
 
 A folder without a marker whose README.md is a gridbench leaderboard's and that holds nothing but
 names gridbench writes (``LEGACY_FILES``) may be a leaderboard from before the marker, but a
@@ -46,6 +48,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from gridbench import staging as stage
 from gridbench.errors import GridbenchError
 from gridbench.safe_yaml import file_mode
 
@@ -163,9 +166,7 @@ def staged(out: str | Path, force: bool = False) -> Iterator[Path]:
     target = Path(os.path.realpath(shown))
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(
-            tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        )
+        staging = stage.make(target, "leaderboard")  # and removes what a killed one left
         os.chmod(staging, file_mode(0o777))  # the folder becomes out: the umask's mode
     except OSError as exc:
         raise GridbenchError(f"{shown}: cannot create the output folder: {_reason(exc)}") from None
