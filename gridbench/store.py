@@ -398,14 +398,20 @@ class Store:
 
     def _fill_in(self, run_id: int, key: RunKey) -> None:
         """Give a run stored before ``suite_content`` and ``trained_on`` existed (or by a
-        gridbench that left them empty) the values ``key`` has: neither is part of the identity,
-        so running it again stores what export and the leaderboard need, planning nothing."""
+        gridbench that left them empty) the values ``key`` has, and its suite's resolved path
+        where a relative one is stored: none is part of the identity, so running it again
+        stores what export and the leaderboard need, planning nothing."""
         for column in ("suite_content", "trained_on"):
             value = getattr(key, column)
             if value:
                 self.conn.execute(
                     f"UPDATE runs SET {column}=? WHERE id=? AND {column}=''", (value, run_id)
                 )
+        if os.path.isabs(key.suite_path):  # a path stored relative to where that run started
+            self.conn.execute(
+                "UPDATE runs SET suite_path=? WHERE id=? AND suite_path NOT LIKE '/%'",
+                (key.suite_path, run_id),
+            )
 
     def done_ids(self, run_id: int) -> set[str]:
         rows = self.conn.execute("SELECT scenario_id FROM results WHERE run_id=?", (run_id,))

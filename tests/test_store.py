@@ -992,3 +992,26 @@ def test_a_learners_curves_reach_the_store_and_the_leaderboard(tmp_path):
     assert list((work / "board").rglob("*training*.svg")), sorted(
         p.name for p in (work / "board").rglob("*")
     )
+
+
+def test_a_run_found_again_gets_what_older_gridbench_left_empty(tmp_path):
+    """suite_content, trained_on and a resolved suite path are not part of the identity: the
+    same run found again stores them once (never over a value already there)."""
+    import dataclasses
+
+    key = RunKey(
+        suite="s", suite_path="suites/s.yaml", suite_hash="h", planner="a",
+        planner_config={}, seed=0, scenarios=1,
+    )  # fmt: skip
+    with Store(tmp_path / "r.sqlite") as store:
+        run = store.open_run(key, {})
+        full = dataclasses.replace(
+            key, suite_path="/abs/suites/s.yaml", suite_content='{"a": 1}', trained_on='{"x": 1}'
+        )
+        assert store.open_run(full, {}) == run
+        again = dataclasses.replace(full, suite_path="/b/s.yaml", suite_content='{"a": 2}')
+        assert store.open_run(again, {}) == run
+        (row,) = store.runs()
+    assert (row["suite_path"], row["suite_content"], row["trained_on"]) == (
+        "/abs/suites/s.yaml", '{"a": 1}', '{"x": 1}',
+    )  # fmt: skip
