@@ -263,9 +263,8 @@ def training_matches(
 
 
 def _distribution_digest(distribution: Mapping[str, Any]) -> str:
-    """``gridbench.training.distribution_digest`` (12 hex digits of sha256 over the canonical
-    JSON of a ``Suite.distribution()``), here because that module imports this one; a test
-    holds the two equal."""
+    """12 hex digits of sha256 over the canonical JSON of a ``Suite.distribution()``: what
+    ``gridbench.training.distribution_digest`` gives (that module imports this one)."""
     blob = json.dumps(dict(distribution), sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 

@@ -39,6 +39,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from gridbench.api import Cell, ConfigError, ScenarioArrays, TrainingSpec
+from gridbench.api import _distribution_digest as api_distribution_digest
 from gridbench.errors import GridbenchError, close_matches
 
 #: Where trained checkpoints go and are looked for (default ``checkpoints`` in the current folder).
@@ -109,9 +110,9 @@ def file_digest(path: str | Path) -> str:
 
 def distribution_digest(distribution: Mapping[str, Any]) -> str:
     """12 hex digits of sha256 over the canonical JSON of a suite's ``distribution()``
-    (``TrainingSpec.distribution_digest``; it names the DQN checkpoints)."""
-    blob = json.dumps(dict(distribution), sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+    (``TrainingSpec.distribution_digest``; it names the DQN checkpoints). Computed by the
+    contract (``gridbench.api``), which compares a run's training distribution with it."""
+    return api_distribution_digest(distribution)
 
 
 # -- what a trainer is told: the spec, its sampler and its dataset -------------------------------

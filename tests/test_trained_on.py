@@ -146,11 +146,11 @@ def test_sections_show_trained_on_and_the_cross_table(tmp_path: Path):
     a = tables.ranking_table(by_title["random_8x8"])
     assert _column(a, "trained on") == {
         "astar": "",
-        "dqn": "random_8x8 (same distribution)",
+        "dqn": "random_8x8 (same)",
         "sb3": "unknown",
     }
     b = tables.ranking_table(by_title["dense_8x8"])
-    assert _column(b, "trained on") == {"astar": "", "dqn": "random_8x8 (off-distribution)"}
+    assert _column(b, "trained on") == {"astar": "", "dqn": "random_8x8 (off)"}
     assert tables.TRAINED_ON_NOTE in tables.ranking_notes(by_title["dense_8x8"])
 
     # One row for dqn's weights: A -> A and A -> B, with the stored success rates.
@@ -175,10 +175,10 @@ def test_sections_show_trained_on_and_the_cross_table(tmp_path: Path):
     assert top.index("## Overview") < top.index("## Trained on → evaluated on")
     assert top.index("## Trained on → evaluated on") < top.index("<details><summary>Methods")
     assert "| dqn | random\\_8x8 | " + off.text + " | **" + same.text + "** |" in top
-    assert "random\\_8x8 (off-distribution)" in readme and "| unknown |" in readme
+    assert "random\\_8x8 (off)" in readme and "| unknown |" in readme
     page = (out / "index.html").read_text()
     assert page.index('id="overview"') < page.index('id="generalisation"') < page.index('id="s0"')
-    assert "random_8x8 (same distribution)" in page
+    assert "random_8x8 (same)" in page
 
     summary = pd.read_csv(out / "summary.csv")
     rows = {(r.suite, r.planner): r for r in summary.itertuples()}
@@ -202,9 +202,7 @@ def test_no_cross_table_when_every_learner_ran_on_its_own_distribution(tmp_path:
     board = leaderboard.generate(db, out, n_boot=200)
     assert board.generalisation == []
     dense = next(s for s in board.sections if s.title == "dense_8x8")
-    assert _column(tables.ranking_table(dense), "trained on")["dqn"] == (
-        "random_8x8 (same distribution)"
-    )
+    assert _column(tables.ranking_table(dense), "trained on")["dqn"] == ("random_8x8 (same)")
     assert "Trained on → evaluated on" not in (out / "README.md").read_text()
     assert 'id="generalisation"' not in (out / "index.html").read_text()
 
@@ -216,13 +214,13 @@ def test_trained_on_names_are_escaped(tmp_path: Path):
     readme = (out / "README.md").read_text()
     page = (out / "index.html").read_text()
     assert XSS not in readme and XSS not in page
-    assert "evil\\|&lt;script&gt;alert(1)&lt;/script&gt; (off-distribution)" in readme
+    assert "evil\\|&lt;script&gt;alert(1)&lt;/script&gt; (off)" in readme
     assert "<bdi>evil|&lt;script&gt;alert(1)&lt;/script&gt;</bdi>" in page
 
 
 def test_a_database_without_trained_on_renders(tmp_path: Path):
-    """Runs stored before ``runs.trained_on`` (the column missing, or empty): learners show
-    "unknown", and there is no cross table."""
+    """Runs stored before ``runs.trained_on`` (the column missing, or empty): no "trained on"
+    column (it would say only "unknown"), and no cross table."""
     db = _learners_db(tmp_path / "r.sqlite")
     with sqlite3.connect(db) as conn:
         conn.execute("ALTER TABLE runs DROP COLUMN trained_on")
@@ -230,10 +228,9 @@ def test_a_database_without_trained_on_renders(tmp_path: Path):
     board = leaderboard.generate(db, out, n_boot=200)
     assert board.generalisation == []
     for s in board.sections:
-        cells = _column(tables.ranking_table(s), "trained on")
-        assert cells["dqn"] == "unknown" and cells["astar"] == ""
+        assert "trained on" not in tables.ranking_table(s).headers
     readme = (out / "README.md").read_text()
-    assert "Trained on → evaluated on" not in readme and "| unknown |" in readme
+    assert "Trained on → evaluated on" not in readme and "| unknown |" not in readme
     summary = pd.read_csv(out / "summary.csv")
     assert summary["in_distribution"].isna().all()
 
@@ -293,8 +290,8 @@ def test_one_checkpoint_on_two_suites_through_the_cli(tmp_path: Path):
     proc = run_cli("leaderboard", "--db", str(db), "--out", str(out), timeout=120)
     assert proc.returncode == 0, proc.stderr
     readme = (out / "README.md").read_text()
-    assert "random\\_8x8 (same distribution)" in readme
-    assert "random\\_8x8 (off-distribution)" in readme
+    assert "random\\_8x8 (same)" in readme
+    assert "random\\_8x8 (off)" in readme
     cross = readme.split("## Trained on → evaluated on")[1].split("<details>")[0]
     assert "| planner | trained on | dense\\_8x8 | small\\_8x8 |" in cross
     (line,) = [x for x in cross.splitlines() if x.startswith("| dqn |")]

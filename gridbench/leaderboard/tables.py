@@ -213,23 +213,23 @@ def _trained(e: Entry) -> bool:
 #: The ranking's column of what learners were trained on (:func:`trained_on_text`).
 TRAINED_ON_HEADER = "trained on"
 #: What :func:`trained_on_text` adds to the training suite's name, by ``Entry.in_distribution``.
-SAME_DISTRIBUTION = "same distribution"
-OFF_DISTRIBUTION = "off-distribution"
+SAME_DISTRIBUTION = "same"
+OFF_DISTRIBUTION = "off"
 #: What a learner's "trained on" cell says where its run records nothing.
 UNKNOWN_TRAINING = "unknown"
 TRAINED_ON_NOTE = (
     "Trained on: the suite whose map distribution the learner's weights were trained on, as "
-    "its weights record it; same distribution: this suite draws its maps and queries from that "
+    "its weights record it; (same): this suite draws its maps and queries from that "
     "distribution (the same generator, size, parameters, distance and step limits, whatever "
-    "its seed and count; for weights trained on map files, the same suite); off-distribution: "
-    "from another one; unknown: the weights record nothing of their training (or the run was "
+    "its seed and count; for weights trained on map files, the same suite); (off): from "
+    "another one; unknown: the weights record nothing of their training (or the run was "
     "stored before gridbench recorded it)."
 )
 
 
 def trained_on_text(e: Entry) -> str:
-    """What a learned entry was trained on: ``random_8x8 (same distribution)``,
-    ``random_8x8 (off-distribution)``, the suite alone where it is not known whether this is
+    """What a learned entry was trained on: ``random_8x8 (same)`` (its distribution),
+    ``random_8x8 (off)``, the suite alone where it is not known whether this is
     its distribution, :data:`UNKNOWN_TRAINING` where nothing is recorded; "" for an entry that
     is not a learner (``Entry.learned``)."""
     if not e.learned:
@@ -243,8 +243,11 @@ def trained_on_text(e: Entry) -> str:
 
 
 def shows_trained_on(section: Section) -> bool:
-    """Whether the ranking has a "trained on" column: some entry is a learner."""
-    return any(e.learned for e in section.entries)
+    """Whether the ranking has a "trained on" column: some learner's run records what it was
+    trained on (the other learners then show :data:`UNKNOWN_TRAINING`). Where none does (runs
+    stored before gridbench recorded it, weights that record nothing), the column would say
+    only "unknown" and is left out: the ranking stays as wide as it was."""
+    return any(e.learned and trained_on_name(e.trained_on) for e in section.entries)
 
 
 def _shows_config(section: Section) -> bool:
