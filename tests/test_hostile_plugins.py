@@ -186,7 +186,8 @@ def test_a_factory_that_moves_the_cwd_and_exits_fails_only_its_queries(tmp_path,
 def test_all_of_them_beside_every_planner(tmp_path):
     site, elsewhere, work = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "work"
     work.mkdir()
-    _install(site, elsewhere, sorted(HOSTILE))
+    kinds = sorted(set(HOSTILE) - {"stuck"})  # stuck: 8 s a command, tested on its own above
+    _install(site, elsewhere, kinds)
     suite = work / "tiny.yaml"
     suite.write_text(
         "name: tiny\nseed: 5\ncount: 3\nmap: {generator: random, size: 8, density: 0.2}\n"
@@ -194,8 +195,8 @@ def test_all_of_them_beside_every_planner(tmp_path):
     )
     env = _env(site, SHORT_TIMEOUT_S)
     lines = _listing(run_cli("planners", env=env, cwd=work, timeout=60))
-    for kind, (_, reason) in HOSTILE.items():
-        assert reason in lines[f"h-{kind}"], lines[f"h-{kind}"]
+    for kind in kinds:
+        assert HOSTILE[kind][1] in lines[f"h-{kind}"], lines[f"h-{kind}"]
     proc = run_cli(
         "run", "tiny.yaml", "--planners", "all", "--db", "relative.sqlite",
         env=env, cwd=work, timeout=120,
@@ -204,7 +205,7 @@ def test_all_of_them_beside_every_planner(tmp_path):
     assert "Traceback" not in proc.stderr and "\x1b" not in proc.stdout + proc.stderr
     stored = _stored(work / "relative.sqlite")
     assert {s for s, _ in stored["astar"]} == {"ok"} and len(stored["astar"]) == 3
-    assert set(stored) & {f"h-{kind}" for kind in HOSTILE} == {"h-prints"}
+    assert set(stored) & {f"h-{kind}" for kind in kinds} == {"h-prints"}
 
 
 def test_sigterm_still_stops_a_run_beside_a_plugin_that_ignores_it(tmp_path):
