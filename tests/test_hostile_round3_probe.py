@@ -18,6 +18,13 @@ from pathlib import Path
 import pytest
 from conftest import cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
 
+#: Each of these waits on a real failure (timeouts among them: 82 s in all), so the list of open
+#: breakages runs on request: ``GRIDBENCH_PROBE=1 pytest tests/test_hostile_round3_probe.py``.
+pytestmark = pytest.mark.skipif(
+    os.environ.get("GRIDBENCH_PROBE") != "1",
+    reason="issue 40's open breakages (strict xfail); GRIDBENCH_PROBE=1 runs them",
+)
+
 PLUGIN = """
 import os
 import sys
