@@ -455,17 +455,17 @@ def _suite_of(
         if not isinstance(content, str) or not content:
             continue
         try:
-            suite = Suite.from_content(content)
+            stored = Suite.from_content(content)
         except GridbenchError as exc:
             damaged = f"run {run['id']}'s stored copy is unusable ({exc})"
             continue
-        if (suite.hash, suite.seed, suite.moves) == wanted:
-            return suite, SUITE_STORED, "the copy stored with the runs"
-        damaged = f"run {run['id']}'s stored copy is of hash {suite.hash}, not the run's"
-    suite, found = _suite_file(first, moves, base)
-    if suite is not None:
+        if (stored.hash, stored.seed, stored.moves) == wanted:
+            return stored, SUITE_STORED, "the copy stored with the runs"
+        damaged = f"run {run['id']}'s stored copy is of hash {stored.hash}, not the run's"
+    from_file, found = _suite_file(first, moves, base)
+    if from_file is not None:
         how = f"read from the file at {found}; the database holds no copy of the suite"
-        return suite, SUITE_FILE, f"{how} ({damaged})" if damaged else how
+        return from_file, SUITE_FILE, f"{how} ({damaged})" if damaged else how
     how = "not found or changed: map parameters left out"
     return None, "", f"{damaged}; file {how}" if damaged else how
 

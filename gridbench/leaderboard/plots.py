@@ -349,17 +349,12 @@ def _time_axis(ax: Axes, times: list[float]) -> None:
 
 def _break_marks(upper: Axes, lower: Axes) -> None:
     """The diagonal marks of a broken axis, on both spines where the two parts meet."""
-    marks = {
-        "marker": [(-1, -0.5), (1, 0.5)],
-        "markersize": 10,
-        "linestyle": "none",
-        "color": "k",
-        "markeredgecolor": "k",
-        "markeredgewidth": 1,
-        "clip_on": False,
-    }
     for ax, y in ((upper, 0), (lower, 1)):
-        (line,) = ax.plot([0, 1], [y, y], transform=ax.transAxes, **marks)
+        (line,) = ax.plot(
+            [0, 1], [y, y], transform=ax.transAxes, marker=[(-1, -0.5), (1, 0.5)],
+            markersize=10, linestyle="none", color="k", markeredgecolor="k",
+            markeredgewidth=1, clip_on=False,
+        )  # fmt: skip
         line.set_gid("break")
 
 
