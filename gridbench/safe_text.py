@@ -10,7 +10,8 @@ right-to-left scripts included, stays as it is. HTML pages also isolate such tex
 (``gridbench.leaderboard.html``).
 
 ``name_problem`` says why a name (a planner's) could be taken for another: it holds invisible
-characters, compatibility look-alikes (fullwidth or mathematical letters) or letters of scripts
+characters (variation selectors and Braille blanks too, which ``printable`` leaves in text),
+compatibility look-alikes (fullwidth or mathematical letters) or letters of scripts
 that do not belong together (Latin ``astar`` with a Cyrillic ``а``); ``reveal`` shows such a
 name with every character outside printable ASCII escaped (``\\u0430star``), so that it can
 never read as another. The registry refuses such planner names (``gridbench.registry``).
@@ -37,6 +38,13 @@ INVISIBLE = (
     "\U0001bca0-\U0001bca3\U0001d173-\U0001d17a\U000e0001\U000e0020-\U000e007f"
     "\u034f\u115f\u1160\u3164\uffa0\u17b4\u17b5"
 )
+#: Characters that show as nothing, or as a blank, beside a letter, and are refused in names
+#: (:func:`name_problem`) though :func:`printable` leaves them in text (an emoji's variation
+#: selector is no threat there): variation selectors (U+FE00-FE0F, U+E0100-E01EF), Mongolian
+#: free variation selectors, the rest of Unicode's default-ignorable code points (U+E0000-E0FFF,
+#: U+FFF0-FFF8) and the Braille pattern blank (U+2800).
+NAME_INVISIBLE = "\u180b-\u180f\u2800\ufe00-\ufe0f\ufff0-\ufff8\U000e0000-\U000e0fff"
+_NAME_HIDDEN = re.compile(f"[{NAME_INVISIBLE}]")
 #: C0 and C1 controls (tab and newline included), DEL, line and paragraph separators, the bidi
 #: controls and other invisible characters, and lone surrogates (undecodable bytes of a file
 #: name).
@@ -81,6 +89,7 @@ def _script(char: str) -> str | None:
 def name_problem(name: str) -> str | None:
     """Why ``name`` could be mistaken for another name, or None: ``"name holds invisible
     characters (U+200B)"`` (controls, format characters, spaces other than the ASCII one,
+    variation selectors and other characters that show as nothing (:data:`NAME_INVISIBLE`),
     unassigned or private-use code points), ``"name holds look-alike characters (U+FF41)"``
     (characters that Unicode's NFKC folds into others: fullwidth, mathematical, ligatures),
     ``"name mixes scripts (Cyrillic, Latin)"`` (letters of more than one script, except Latin
@@ -90,6 +99,7 @@ def name_problem(name: str) -> str | None:
             f"U+{ord(c):04X}"
             for c in name
             if _UNSAFE.match(c)
+            or _NAME_HIDDEN.match(c)
             or (unicodedata.category(c) in ("Zs", "Zl", "Zp", "Co", "Cn", "Cs") and c != " ")
         }
     )
