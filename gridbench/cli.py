@@ -8,9 +8,12 @@ What gridbench refuses, escapes and caps (each enforced where named):
 
 - Planner output (``execution.worker``): cells must be pairs of integers (numpy integers too;
   else ``invalid-path``), counters counts in [0, 2**63) (else ``error``), ``info`` at most
-  10 000 characters of JSON (integers beyond 64 bits kept as text), a path at most
+  10 000 characters of JSON (integers beyond 64 bits kept as text, NaN and the infinities as
+  the strings ``"NaN"``, ``"Infinity"``, ``"-Infinity"``: stored JSON is strict), a path at most
   ``max_steps + 1`` cells (else ``too-long``, its length kept, the path not stored) or, without
-  a step limit, 16 cells per grid cell.
+  a step limit, 16 cells per grid cell. What ``plan()`` prints in a worker reaches the
+  terminal escaped; a ``KeyboardInterrupt`` or ``SystemExit`` it raises there is its
+  query's ``error``. ``show --planner`` plans in isolated workers under ``run``'s limits.
 - Output files: ``show --png`` writes a new file or replaces a PNG gridbench wrote, refusing
   anything else (a database, a suite, another file, a symlink, a FIFO), atomically; ``--count``
   is at most 100 maps. ``leaderboard --force`` keeps every file gridbench did not write and
@@ -901,25 +904,16 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
             f"--png {out}: {len(shapes)} maps make a {width}x{height} picture, more than "
             f"{MAX_SHOW_PIXELS // 1_000_000} million pixels; draw fewer (--count)"
         )
-    planner = None
+    raws: dict = {}
     if planner_name:
-        from gridbench import registry
-        from gridbench.api import Untrained
-        from gridbench.runner import suite_info
-
-        try:
-            built = registry.build(planner_name, suite.config_for(planner_name), suite_info(suite))
-        except Untrained as exc:
-            raise GridbenchError(
-                f"--planner {planner_name}: not trained for this suite; {exc}"
-            ) from None
-        planner = built.planner
+        _check_show_planner(suite, planner_name)
+        raws = _planned_isolated(suite, scenarios, planner_name)
 
     def panel(k: int):
         s = scenarios[k]
         path, title = None, [_scenario_title(suite, s)]
-        if planner is not None and planner_name:
-            row, path = _planned(suite, s, planner, planner_name)
+        if planner_name:
+            row, path = _graded(suite, s, raws[s.index])
             title.append(_result_title(suite, planner_name, row))
         return render.titled(render.draw_scenario(s, path), title)
 
@@ -929,18 +923,75 @@ def _write_png(suite, scenarios, out: str, planner_name: str | None) -> None:
     render.write_png(out, picture)
 
 
+def _check_show_planner(suite, planner_name: str) -> None:
+    """``--planner``: built here once, as ``run`` builds it before its queries, so that one
+    that cannot plan this suite is one line: a bad config, no weights for the suite (with the
+    command that trains them), not applicable to it (why), a factory that fails or misbehaves
+    (exits, is interrupted by its own code)."""
+    from gridbench import registry
+    from gridbench.api import NotApplicable, Untrained
+    from gridbench.execution.worker import first_line
+    from gridbench.runner import suite_info
+
+    try:
+        registry.build(planner_name, suite.config_for(planner_name), suite_info(suite))
+    except Untrained as exc:
+        raise GridbenchError(
+            f"--planner {planner_name}: not trained for this suite; {exc}"
+        ) from None
+    except NotApplicable as exc:
+        why = str(exc) or "its factory gave no reason"
+        raise GridbenchError(
+            f"--planner {planner_name}: does not apply to this suite: {why}"
+        ) from None
+    except GridbenchError:  # a bad config, an unknown or unavailable planner: its own line
+        raise
+    except registry.PluginMisbehaved as exc:
+        raise GridbenchError(f"--planner {planner_name}: cannot build it: {exc}") from exc
+    except Exception as exc:  # a factory that raises: what run records for each query
+        raise GridbenchError(
+            f"--planner {planner_name}: cannot build planner: {first_line(exc)}"
+        ) from exc
+
+
+def _planned_isolated(suite, scenarios: Sequence, planner_name: str) -> dict:
+    """Each of ``scenarios`` planned as ``run`` plans it, by default: in isolated worker
+    processes (``execution.WorkerPool``, one per scenario up to this machine's CPUs) under
+    ``run``'s default limits (the suite's ``budget.time_s`` plus 1 s of grace, 4096 MB), so a
+    planner that hangs, crashes, exits or is killed is that panel's ``timeout``, ``crash`` or
+    ``error`` with its reason; the raw results by scenario index."""
+    from gridbench.execution import Limits, PlanJob, Query, WorkerPool
+    from gridbench.runner import suite_info
+
+    config = suite.config_for(planner_name)
+    job = PlanJob(planner_name, config, suite.budget, suite.seed, suite_info(suite), suite.moves)
+    queries = [Query(s.index, s.id, s.grid, s.start, s.goal) for s in scenarios]
+    raws: dict = {}
+    with WorkerPool(min(len(queries), _usable_cpus()), Limits()) as pool:
+        for arrived in pool.run(job, queries, 1):
+            raws.update((raw.index, raw) for raw in arrived)
+    return raws
+
+
 def _planned(suite, scenario, planner, planner_name: str) -> tuple[dict, list | None]:
-    """``scenario`` planned and graded as ``run`` plans and grades it (the worker's
-    ``plan_prepared``: the map prepared first where the planner prepares maps, the query's
-    rng and the suite's budget; the runner's ``grade``): the stored row, and the path to draw
-    (the graded path; for an ``invalid-path`` the planner's cells where all lie on the map)."""
+    """``scenario`` planned by ``planner`` in this process and graded as ``run`` plans and
+    grades it (the worker's ``plan_prepared``: the map prepared first where the planner
+    prepares maps, the query's rng and the suite's budget; :func:`_graded`)."""
     from gridbench.execution.worker import PlanJob, Query, plan_prepared
-    from gridbench.runner import grade, suite_info
+    from gridbench.runner import suite_info
 
     config = suite.config_for(planner_name)
     job = PlanJob(planner_name, config, suite.budget, suite.seed, suite_info(suite), suite.moves)
     query = Query(scenario.index, scenario.id, scenario.grid, scenario.start, scenario.goal)
-    raw = plan_prepared(planner, job, query, {})
+    return _graded(suite, scenario, plan_prepared(planner, job, query, {}))
+
+
+def _graded(suite, scenario, raw) -> tuple[dict, list | None]:
+    """``raw``, the result of ``scenario``'s query, graded as ``run`` grades it (the runner's
+    ``grade``): the stored row, and the path to draw (the graded path; for an
+    ``invalid-path`` the planner's cells where all lie on the map)."""
+    from gridbench.runner import grade
+
     row = grade(raw, scenario, suite.budget, suite.moves)
     path = row["path"]
     if row["status"] == "invalid-path":

@@ -30,6 +30,7 @@ traceback.
 
 from __future__ import annotations
 
+import codecs
 import ctypes
 import functools
 import multiprocessing as mp
@@ -45,6 +46,7 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
 from gridbench.api import Budget
+from gridbench.execution import worker as worker_side
 from gridbench.execution.worker import (
     MAPS,
     PlanJob,
@@ -52,10 +54,12 @@ from gridbench.execution.worker import (
     RawResult,
     build_planner,
     failed_batch,
+    first_line,
     hardware,
     node_record,
     plan_prepared,
 )
+from gridbench.safe_text import printable
 
 #: Seconds a worker may take to import and build a planner before its first query.
 BUILD_TIMEOUT_S = 300.0
@@ -142,17 +146,84 @@ def _die_with_driver(driver: int) -> None:
     threading.Thread(target=watch, name="gridbench-driver-watch", daemon=True).start()
 
 
+#: Bytes a worker's output relay reads at a time.
+_RELAY_BYTES = 65536
+
+
+def _relay(read_end: int, target: int) -> None:
+    """Copy what arrives on ``read_end`` to ``target`` escaped (``safe_text.printable``, line
+    by line: newlines kept, every other control character shown as ``\\x1b`` and the like)
+    until the pipe closes or ``target`` refuses it."""
+    decoder = codecs.getincrementaldecoder("utf-8")("replace")
+    while True:
+        try:
+            chunk = os.read(read_end, _RELAY_BYTES)
+        except OSError:
+            return
+        text = decoder.decode(chunk, final=not chunk)
+        data = "\n".join(printable(line) for line in text.split("\n")).encode("utf-8")
+        try:
+            while data:
+                data = data[os.write(target, data) :]
+        except OSError:  # the terminal or pipe it went to is gone: drop the rest
+            pass
+        if not chunk:
+            os.close(read_end)
+            return
+
+
+def _escape_output() -> Callable[[], None]:
+    """Route this worker's file descriptors 1 and 2 (what ``plan()``, its libraries and its
+    child processes print) through pipes whose contents reach the driver's stdout and stderr
+    escaped (:func:`_relay`), so that no planner writes terminal escapes to the terminal.
+    Returns what puts them back, once everything written so far is passed on."""
+    relays: list[tuple[int, int, threading.Thread]] = []
+    for fd in (1, 2):
+        try:
+            original = os.dup(fd)
+        except OSError:  # closed: nothing to protect
+            continue
+        read_end, write_end = os.pipe()
+        os.dup2(write_end, fd)
+        os.close(write_end)
+        thread = threading.Thread(
+            target=_relay, args=(read_end, original), name=f"gridbench-relay-{fd}", daemon=True
+        )
+        thread.start()
+        relays.append((fd, original, thread))
+
+    def restore() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        for fd, original, thread in relays:
+            os.dup2(original, fd)  # closes this end of the pipe: the relay sees its end
+            thread.join(timeout=1.0)  # a child process may hold the pipe open: not for long
+            os.close(original)
+
+    return restore
+
+
 def _worker_main(conn: Connection, driver: int) -> None:
     """A worker's loop: receive (job, queries), stream one result per query. A driver that is
-    gone ends the worker (``_die_with_driver``), quietly, without a traceback."""
+    gone ends the worker (``_die_with_driver``), quietly, without a traceback. What planner
+    code prints reaches the driver's terminal escaped (:func:`_escape_output`); a
+    ``KeyboardInterrupt`` or ``SystemExit`` it raises is its query's ``error``
+    (``worker.ISOLATED``)."""
     _die_with_driver(driver)
     # The driver decides how a run stops; Ctrl-C in the terminal must not kill a worker
     # halfway through sending a result.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    worker_side.ISOLATED = True
+    restore = _escape_output()
     try:
         _serve(conn)
     except (EOFError, OSError):  # BrokenPipeError, ConnectionResetError: the driver is gone
         return
+    finally:
+        restore()
 
 
 def _serve(conn: Connection) -> None:
@@ -176,7 +247,12 @@ def _serve(conn: Connection) -> None:
                 conn.send(_PREPARING)
                 MAPS.prepare(planner, q, job.moves, job.budget)
                 conn.send(_PREPARED)
-            conn.send(plan_prepared(planner, job, q, node))
+            try:
+                raw = plan_prepared(planner, job, q, node)
+            except BaseException as exc:  # noqa: BLE001 - planner code the worker did not contain
+                reason = f"the planner failed: {first_line(exc)}"
+                raw = RawResult(q.index, q.scenario_id, status="error", reason=reason, node=node)
+            conn.send(raw)
 
 
 @dataclass

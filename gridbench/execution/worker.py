@@ -12,6 +12,7 @@ pairs planning times only where both were timed on the same node.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import statistics
@@ -29,8 +30,15 @@ from gridbench.api import Budget, Cell, Planner, PlanResult, Problem, SuiteInfo
 from gridbench.api import prepare as api_prepare
 from gridbench.safe_text import install_warning_filter
 
-#: Most characters of a planner's ``info`` kept with a result.
+#: Most characters of a planner's ``info`` kept with a result (as strict JSON: NaN and the
+#: infinities as the strings ``"NaN"``, ``"Infinity"``, ``"-Infinity"``).
 MAX_INFO_CHARS = 10_000
+
+#: Set in an isolated worker process (``pool``): there a ``BaseException`` from planner code
+#: (``KeyboardInterrupt``, ``SystemExit``) is that query's ``error``, since no signal of the
+#: driver's can raise one there (the worker ignores SIGINT; SIGTERM and SIGKILL end it). In
+#: the driver (``--in-process``) Ctrl-C raises ``KeyboardInterrupt`` and must stop the run.
+ISOLATED = False
 
 
 @dataclass(frozen=True)
@@ -280,8 +288,16 @@ def _short(value: Any) -> str:
 _INFO_INT = 2**63 - 1
 
 
+#: How a non-finite float of a planner's ``info`` is kept: as text (JSON has no NaN or
+#: infinities; the store and every reader of it take strict JSON only).
+_NON_FINITE = {"nan": "NaN", "inf": "Infinity", "-inf": "-Infinity"}
+
+
 def _json_value(value: Any) -> Any:
-    """``value`` (from json.loads) with integers beyond SQLite's and pandas' range as text."""
+    """``value`` (from json.loads) with integers beyond SQLite's and pandas' range as text, and
+    NaN and the infinities as the strings ``"NaN"``, ``"Infinity"`` and ``"-Infinity"``."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return _NON_FINITE[repr(value)]
     if isinstance(value, int) and not isinstance(value, bool) and abs(value) > _INFO_INT:
         return (
             f"(integer of {len(str(abs(value)))} digits)" if abs(value) < 10**4000 else "(integer)"
@@ -298,11 +314,26 @@ def _json_safe(info: Any) -> dict[str, Any]:
         if not isinstance(info, dict):
             raise TypeError
         text = json.dumps(info, default=repr)
+        if len(text) <= MAX_INFO_CHARS:
+            value = _json_value(json.loads(text))
+            text = json.dumps(value, allow_nan=False)  # as stored: strict JSON
         if len(text) > MAX_INFO_CHARS:
             return {"info": f"(dropped: {len(text)} characters of info)"}
-        return _json_value(json.loads(text))
+        return value
     except Exception:  # anything a planner put there
         return {"info": "(dropped: info was not a JSON-able dict)"}
+
+
+def _contained(exc: BaseException) -> bool:
+    """Whether ``exc`` (not an ``Exception``) from planner code is recorded as its query's
+    failure rather than raised: in an isolated worker (``ISOLATED``) only."""
+    return ISOLATED and not isinstance(exc, GeneratorExit)
+
+
+def raised_text(exc: BaseException) -> str:
+    """What a ``BaseException`` that is not an ``Exception`` is recorded as:
+    ``raised KeyboardInterrupt``, ``raised SystemExit: 0``."""
+    return f"raised {type(exc).__name__}: {first_line(exc).partition(': ')[2]}".rstrip(": ")
 
 
 def first_line(exc: BaseException) -> str:
@@ -402,6 +433,10 @@ def prepare_map(planner: Planner, grid: np.ndarray, moves: str, budget: Budget) 
         status, reason = "memory", f"prepare() failed: {first_line(exc)}"
     except Exception as exc:  # a planner's exception fails that map's queries, not the run
         status, reason = "error", f"prepare() failed: {first_line(exc)}"
+    except BaseException as exc:
+        if not _contained(exc):
+            raise
+        status, reason = "error", f"prepare() {raised_text(exc)}"
     elapsed = time.perf_counter() - t0
     after = _status_kib("VmHWM") if exact else _peak_rss()
     peak = max(0, after - before) if after is not None and before is not None else None
@@ -466,6 +501,12 @@ def plan_one(
         return RawResult(
             q.index, q.scenario_id, time_s=elapsed, status="error", reason=first_line(exc)
         )
+    except BaseException as exc:  # KeyboardInterrupt, SystemExit: in a worker, a failure too
+        elapsed = time.perf_counter() - t0
+        if not _contained(exc):
+            raise
+        reason = f"plan() {raised_text(exc)}"
+        return RawResult(q.index, q.scenario_id, time_s=elapsed, status="error", reason=reason)
     elapsed = time.perf_counter() - t0
     if not isinstance(res, PlanResult):
         return RawResult(
@@ -502,7 +543,9 @@ def plan_one(
             reason=str(exc),
             path_length=exc.steps,
         )
-    except Exception as exc:  # a PlanResult whose attributes misbehave
+    except BaseException as exc:  # a PlanResult whose attributes misbehave
+        if not isinstance(exc, Exception) and not _contained(exc):
+            raise
         return RawResult(
             q.index,
             q.scenario_id,
