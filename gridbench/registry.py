@@ -35,10 +35,14 @@ entry.
 Plugin code run in this process (importing an entry point; calling a factory, a family's
 ``make``, ``names`` or ``describe``) cannot change what the driver relies on (``_guarded``):
 
+- ``$GRIDBENCH_IMPORT_TIMEOUT_S`` (seconds, default 60; 0: no limit) is the limit for plugin
+  code run in the driver: each import, factory call and family method, stopped by a
+  ``SIGALRM`` timer in the main thread. Factories and family methods of gridbench's own
+  planners (distribution ``gridbench``: a GPPC entry's build takes minutes, saying so as it
+  goes) have no limit, and what they print is not captured; their imports do.
 - An import that raises anything, ``SystemExit`` and ``KeyboardInterrupt`` included, makes the
   planner unavailable with the reason ("importing it raised SystemExit(0)"); so does an import
-  that takes longer than ``$GRIDBENCH_IMPORT_TIMEOUT_S`` seconds (default 60; 0: no limit),
-  stopped by a ``SIGALRM`` timer in the main thread. An import stuck where the timer cannot
+  that takes longer than the limit. An import stuck where the timer cannot
   reach it (in C code that never returns to Python, with the signal blocked) is given
   :data:`STUCK_GRACE_S` more seconds by a watchdog thread; then a ``gridbench`` command
   (:func:`allow_restart`) says so in one line and starts itself again, with the plugin listed
@@ -48,14 +52,20 @@ Plugin code run in this process (importing an entry point; calling a factory, a 
 - The working directory, the ``SIGINT``/``SIGTERM``/``SIGHUP`` handlers and ``sys.stdout``/
   ``sys.stderr`` are saved before and restored after; an import that changed any of them makes
   the planner unavailable, saying what it changed (a plugin that needs such a change makes it in
-  ``plan()``, in its worker). A factory that changed them, or raised ``SystemExit`` or
-  ``KeyboardInterrupt``, raises :class:`PluginMisbehaved` (the runner then records its queries
-  as ``error`` with that reason); other exceptions from factories pass as they are (the
-  contract in ``gridbench.api``).
-- What an import prints (file descriptors 1 and 2, Python and C alike) is captured, never
-  written raw: one ``gridbench: note:`` line on stderr shows it escaped and cut to 300
-  characters.
-- A real Ctrl-C or SIGTERM received during an import or a factory call still stops gridbench:
+  ``plan()``, in its worker). A factory (or family ``make``) that changed them, took longer
+  than the limit, or raised ``SystemExit`` or ``KeyboardInterrupt``, raises
+  :class:`PluginMisbehaved` (the runner then records its queries as ``error`` with that
+  reason); other exceptions from factories pass as they are (the contract in
+  ``gridbench.api``).
+- A family whose ``names()`` raises, or whose ``names()`` or ``describe()`` misbehaves so
+  (takes longer than the limit, raises ``SystemExit``, changes the driver's state), is
+  unavailable with the reason: ``prefix:*`` and every member it listed (``names()`` is asked
+  once per process). A member that is not a string, is empty or ``*``, or is listed twice is
+  refused (listed once, unavailable, saying why).
+- What an import, a factory or a family method prints (file descriptors 1 and 2, Python and C
+  alike) is captured, never written raw: one ``gridbench: note:`` line on stderr shows it
+  escaped and cut to 300 characters.
+- A real Ctrl-C or SIGTERM received during plugin code still stops gridbench:
   a temporary handler records it (and stops the import), and once everything is restored the
   signal is raised again for the driver's own handler. A ``KeyboardInterrupt`` the plugin raises
   itself is its failure, not an interrupt.
@@ -106,7 +116,8 @@ GROUP = "gridbench.planners"
 TRAINER_GROUP = "gridbench.trainers"
 FAMILY_SUFFIX = ":*"
 
-#: Seconds an import of a plugin may take in this process (``$GRIDBENCH_IMPORT_TIMEOUT_S``).
+#: Seconds plugin code (an import, a factory, a family method) may take in this process
+#: (``$GRIDBENCH_IMPORT_TIMEOUT_S``).
 IMPORT_TIMEOUT_ENV = "GRIDBENCH_IMPORT_TIMEOUT_S"
 DEFAULT_IMPORT_TIMEOUT_S = 60.0
 #: Characters of what an import printed shown in its note.
@@ -150,7 +161,8 @@ _depth = 0
 
 
 def import_timeout() -> float:
-    """``$GRIDBENCH_IMPORT_TIMEOUT_S`` (default 60): seconds, 0 for no limit."""
+    """``$GRIDBENCH_IMPORT_TIMEOUT_S`` (default 60): seconds plugin code run in the driver (an
+    import, a factory, a family method) may take, 0 for no limit."""
     raw = os.environ.get(IMPORT_TIMEOUT_ENV, "").strip()
     if not raw:
         return DEFAULT_IMPORT_TIMEOUT_S
@@ -245,13 +257,22 @@ def _signal_name(sig: int) -> str:
 
 
 def _guarded(
-    call: Callable[[], Any], who: str, *, importing: bool = False, label: str = "", key: str = ""
+    call: Callable[[], Any],
+    who: str,
+    *,
+    importing: bool = False,
+    label: str = "",
+    key: str = "",
+    bounded: bool = True,
 ) -> Any:
-    """``call()`` (plugin code) with the driver's state protected (see the module doc).
+    """``call()`` (plugin code: ``who``, "its factory") with the driver's state protected (see
+    the module doc): what it prints is captured (a note on stderr names ``label``, the planner,
+    family or trainer) and, in the main thread, its time bounded by
+    ``$GRIDBENCH_IMPORT_TIMEOUT_S``; not where ``bounded`` is false (gridbench's own planners'
+    factories and families: a GPPC entry's build takes minutes and says so as it goes).
 
-    ``importing``: also capture what it prints (a note on stderr names ``label``, the planner
-    or trainer) and bound its time (``key``, ``"planner:NAME"`` or ``"trainer:NAME"``, is what
-    a restart after a stuck import leaves out). Returns what ``call``
+    ``importing``: it is an import (``key``, ``"planner:NAME"`` or ``"trainer:NAME"``, is what
+    a restart after a stuck import leaves out: the watchdog). Returns what ``call``
     returns; re-raises an ``Exception`` it raised; raises :class:`PluginMisbehaved` where it
     raised another ``BaseException``, timed out or changed the driver's state; re-raises a
     signal received meanwhile once everything is restored."""
@@ -259,7 +280,7 @@ def _guarded(
     if _depth:
         return call()
     main = threading.current_thread() is threading.main_thread()
-    timeout = import_timeout() if importing and main else 0.0
+    timeout = import_timeout() if main and bounded else 0.0
     cwd = _cwd()
     streams = (sys.stdout, sys.stderr)
     received: list[int] = []
@@ -283,14 +304,16 @@ def _guarded(
             if old[sig] not in (signal.SIG_IGN, None):
                 signal.signal(sig, on_signal)
                 ours.add(sig)
-    capture = _Capture() if importing and main else None
+    capture = _Capture() if main and bounded else None
     alarm_old: Any = None
     timer_old = (0.0, 0.0)
     if timeout > 0:
         alarm_old = signal.signal(signal.SIGALRM, on_alarm)
         # Repeats each second after the first: an import that swallows one is stopped again.
         timer_old = signal.setitimer(signal.ITIMER_REAL, timeout, 1.0)
-    watchdog = _Watchdog(key, label, timeout, capture) if timeout > 0 and key else None
+    watchdog = (
+        _Watchdog(key, label, timeout, capture) if importing and timeout > 0 and key else None
+    )
     raised: BaseException | None = None
     value: Any = None
     _depth += 1
@@ -338,10 +361,10 @@ def _guarded(
     if raised is not None:
         raise raised
     if printed:
+        when = "being imported" if importing else f"{who} ran"
         print(
-            f"gridbench: note: {printable(label)} printed while being imported (shown "
-            f"escaped): "
-            f"{printable(printed, NOTE_CHARS)}",
+            f"gridbench: note: {printable(label or 'a plugin')} printed while {printable(when)} "
+            f"(shown escaped): {printable(printed, NOTE_CHARS)}",
             file=sys.stderr,
         )
     return value
@@ -731,15 +754,68 @@ def _extra_for(module: str, dist: Any) -> str | None:
     return None
 
 
+#: Families whose ``names()`` failed, or whose ``names()`` or ``describe()`` misbehaved (timed
+#: out, raised ``SystemExit``, changed the driver's state), in this process: prefix -> why.
+#: ``prefix:*`` and every member are unavailable with that reason.
+_family_down: dict[str, str] = {}
+#: The keys of the members each family listed: ``names()`` is asked once per process.
+_members: dict[str, list[str]] = {}
+
+
+def _own(ep: EntryPoint | None) -> bool:
+    """Whether ``ep`` is registered by gridbench's own distribution (a built-in planner)."""
+    dist = ep.dist if ep is not None else None
+    return dist is not None and _normal(_dist_name(dist)) == "gridbench"
+
+
 def _family_members(prefix: str) -> list[str]:
-    family = _load(prefix + FAMILY_SUFFIX)
-    try:
-        members = _guarded(lambda: list(family.names()), "its names()")
-    except Exception as exc:  # a family that cannot list its members is unavailable
-        raise GridbenchError(
-            f"planner family {prefix!r} is unavailable: {type(exc).__name__}: {exc}"
-        ) from None
-    return [_refuse(f"{prefix}:{member}") for member in members]
+    """The keys of family ``prefix``'s members (:func:`_key`); raises :class:`Unavailable`
+    (``prefix:*``) where the family cannot be loaded or cannot list them. A member that is not
+    a string, is empty or ``*``, or is listed more than once is refused (listed unavailable)."""
+    entry = prefix + FAMILY_SUFFIX
+    if prefix in _family_down:
+        raise Unavailable(entry, _family_down[prefix])
+    if prefix not in _members:
+        family = _load(entry)
+        try:
+            listed = _guarded(
+                lambda: list(family.names()),
+                "the family's names()",
+                label=f"planner family {prefix!r}",
+                bounded=not _own(_families().get(prefix)),
+            )
+        except PluginMisbehaved as exc:
+            _family_down[prefix] = str(exc)
+            raise Unavailable(entry, _family_down[prefix]) from None
+        except Exception as exc:  # a family that cannot list its members is unavailable
+            why = f"the family's names() raised {type(exc).__name__}: {exc}"
+            _family_down[prefix] = printable(why.splitlines()[0], 300)
+            raise Unavailable(entry, _family_down[prefix]) from None
+        _members[prefix] = _member_keys(prefix, listed)
+    return list(_members[prefix])
+
+
+def _member_keys(prefix: str, listed: list[Any]) -> list[str]:
+    """The keys of the members a family's ``names()`` gave, once each, refusing bad ones."""
+    keys: dict[str, str] = {}  # key -> why it is refused ("" where it is not)
+    for member in listed:
+        if not isinstance(member, str):
+            key, why = (
+                f"{prefix}:<{type(member).__name__}>",
+                (f"the family's names() gave a {type(member).__name__}, not a str"),
+            )
+        elif member in ("", "*"):
+            key = f"{prefix}:{member!r}"
+            why = "member name is empty" if not member else f"member name '*' is {prefix}:*'s"
+        else:
+            key, why = _refuse(f"{prefix}:{member}"), ""
+            if key in keys:
+                why = "the family's names() lists this name more than once"
+        keys[key] = keys.get(key) or why
+    for key, why in keys.items():
+        if why:
+            _refused[key] = why
+    return list(keys)
 
 
 def names(expand_families: bool = True) -> list[str]:
@@ -792,6 +868,9 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
             raise GridbenchError(f"planner family {prefix!r} is not a PlannerFamily")
         if name not in _family_members(prefix):
             raise _unknown(name)
+        refused = _refusal(name)  # a member refused when its family listed it
+        if refused is not None:
+            raise refused
         made = _factory(name, lambda: _make_member(family, member, config, suite), "its make()")
     version = version_of(name)
     if isinstance(made, Declared):
@@ -804,11 +883,13 @@ def build(name: str, config: dict[str, Any] | None = None, suite: SuiteInfo | No
 
 
 def _factory(name: str, call: Callable[[], Any], who: str) -> Any:
-    """``call()``, a factory (or family ``make``) of ``name``, guarded; an ``ImportError`` it
+    """``call()``, a factory (or family ``make``) of ``name``, guarded (time bounded, what it
+    prints shown escaped in a note; gridbench's own planners unbounded); an ``ImportError`` it
     raises (a missing extra) makes the planner :class:`Unavailable`, remembered for
     :func:`check` in this process."""
+    ep = _entry_point_for(name)
     try:
-        return _guarded(call, who)
+        return _guarded(call, who, label=f"planner {name!r}", bounded=not _own(ep))
     except ImportError as exc:
         _unavailable[name] = Unavailable(name, import_reason(exc, _entry_point_for(name)))
         raise Unavailable(name, _unavailable[name].reason) from None
@@ -852,6 +933,12 @@ def check(name: str) -> PlannerInfo:
         if refused is not None:
             raise refused
         _load(ep.name)
+        if ep.name.endswith(FAMILY_SUFFIX):
+            prefix = ep.name[: -len(FAMILY_SUFFIX)]
+            if name == ep.name:
+                _family_members(prefix)  # raises where the family cannot list its members
+            elif prefix in _family_down:
+                raise Unavailable(name, _family_down[prefix])
         if name in _unavailable:
             raise _unavailable[name]
     except GridbenchError as exc:
@@ -886,9 +973,19 @@ def describe(name: str) -> str:
         return ""
     prefix, sep, member = name.partition(":")
     if sep and name not in _entry_points() and ep.module in sys.modules:
+        if prefix in _family_down:  # misbehaved already: not asked again
+            return _source_docstring(ep.module, ep.attr or "")
         try:
             family = _load(prefix + FAMILY_SUFFIX)
-            text = str(_guarded(lambda: family.describe(member), "its describe()") or "")
+            text = _guarded(
+                lambda: str(family.describe(member) or ""),
+                "the family's describe()",
+                label=f"planner family {prefix!r}",
+                bounded=not _own(ep),
+            )
+        except PluginMisbehaved as exc:  # timed out, exited: the family is unavailable
+            _family_down[prefix] = str(exc)
+            text = ""
         except Exception:  # no describe(), or a broken one: the docstring, as for the others
             text = ""
         if text.strip():
@@ -943,7 +1040,13 @@ def resolve(spec: str) -> list[str]:
             continue
         if name not in _entry_points():
             prefix = name.partition(":")[0]
-            if prefix not in _families() or name not in names():
+            if prefix not in _families():
+                raise _unknown(name)
+            try:
+                members: list[str] | None = _family_members(prefix)
+            except GridbenchError:  # the family is unavailable: check() says why
+                members = None
+            if members is not None and name not in members:
                 raise _unknown(name)
         out.append(name)
     return list(dict.fromkeys(out))
@@ -992,6 +1095,8 @@ def refresh() -> None:
     _providers.cache_clear()
     _source_docstring.cache_clear()
     _refused.clear()
+    _family_down.clear()
+    _members.clear()
     for module in _halted:  # may be imported again (a plugin installed meanwhile)
         if module in sys.modules and sys.modules[module] is None:
             del sys.modules[module]
