@@ -800,10 +800,9 @@ def _member_keys(prefix: str, listed: list[Any]) -> list[str]:
     keys: dict[str, str] = {}  # key -> why it is refused ("" where it is not)
     for member in listed:
         if not isinstance(member, str):
-            key, why = (
-                f"{prefix}:<{type(member).__name__}>",
-                (f"the family's names() gave a {type(member).__name__}, not a str"),
-            )
+            kind = type(member).__name__
+            key = f"{prefix}:<{kind}>"
+            why = f"the family's names() gave a member that is not a str ({kind})"
         elif member in ("", "*"):
             key = f"{prefix}:{member!r}"
             why = "member name is empty" if not member else f"member name '*' is {prefix}:*'s"
@@ -973,7 +972,7 @@ def describe(name: str) -> str:
         return ""
     prefix, sep, member = name.partition(":")
     if sep and name not in _entry_points() and ep.module in sys.modules:
-        if prefix in _family_down:  # misbehaved already: not asked again
+        if prefix in _family_down or name in _refused:  # misbehaved, refused: not asked
             return _source_docstring(ep.module, ep.attr or "")
         try:
             family = _load(prefix + FAMILY_SUFFIX)
