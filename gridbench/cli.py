@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import errno
-import json
 import math
 import os
 import signal
@@ -1045,7 +1044,9 @@ def _json_value(text: str):
     def refuse(constant: str):
         raise ValueError(f"{constant} is not a JSON number")
 
-    return json.loads(text, parse_constant=refuse)
+    from gridbench.safe_yaml import loads_json  # nested too deeply: JSONTooDeep, a ValueError
+
+    return loads_json(text, parse_constant=refuse)
 
 
 def _settings_planner(name: str, known: set[str], flag: str):
@@ -1067,6 +1068,7 @@ def _with_planner_settings(suite, configs: Sequence[str], sets: Sequence[str]):
     if not configs and not sets:
         return suite
     from gridbench import registry
+    from gridbench.safe_yaml import JSONTooDeep
 
     known = set(registry.names(expand_families=False))
     for value in configs:
@@ -1078,6 +1080,8 @@ def _with_planner_settings(suite, configs: Sequence[str], sets: Sequence[str]):
         _settings_planner(name, known, flag)
         try:
             settings = _json_value(text)
+        except JSONTooDeep as exc:  # the value itself is too long to show
+            raise GridbenchError(f"--config {name}={text.strip()[:20]}...: JSON {exc}") from None
         except ValueError as exc:
             raise GridbenchError(f"{flag}: not JSON: {exc}") from None
         if not isinstance(settings, dict):
@@ -1095,6 +1099,10 @@ def _with_planner_settings(suite, configs: Sequence[str], sets: Sequence[str]):
         _settings_planner(name, known, flag)
         try:
             setting = _json_value(text)
+        except JSONTooDeep as exc:  # the value itself is too long to show
+            raise GridbenchError(
+                f"--set {target.strip()}={text.strip()[:20]}...: JSON {exc}"
+            ) from None
         except ValueError:
             setting = text  # not JSON: the text itself
         suite = suite.with_planner_config(name, {key.strip(): setting})
@@ -1272,8 +1280,7 @@ def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) 
 
 
 def cmd_forget(args: argparse.Namespace) -> int:
-    import json
-
+    from gridbench.safe_yaml import loads_json
     from gridbench.store import Store, default_db
 
     if args.planner is None and args.suite is None and args.config is None:
@@ -1281,7 +1288,7 @@ def cmd_forget(args: argparse.Namespace) -> int:
     config = None
     if args.config is not None:
         try:
-            config = json.loads(args.config)
+            config = loads_json(args.config)  # nested too deeply: a ValueError too
         except ValueError as exc:
             raise GridbenchError(f"--config is not JSON: {exc}") from None
         if not isinstance(config, dict):

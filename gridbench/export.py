@@ -65,6 +65,7 @@ or a planner early (the parser reads the file in text mode, where ``\\r`` ends a
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -79,6 +80,7 @@ from typing import TYPE_CHECKING, Any
 from gridbench.errors import GridbenchError, close_matches
 from gridbench.moves import path_cost
 from gridbench.safe_text import printable
+from gridbench.safe_yaml import loads_json
 from gridbench.store import Store
 
 if TYPE_CHECKING:
@@ -373,8 +375,19 @@ def _left_out(run: dict[str, Any], rows: Sequence[dict[str, Any]]) -> str:
     )
 
 
+#: The longest log name stem (ASCII) kept whole; a longer one is shortened (``_file_name``).
+MAX_STEM = 160
+
+
 def _file_name(suite: str, suite_hash: str, taken: set[str]) -> str:
+    """The log's file name: the suite's name and hash in safe characters, ``.log`` (``-2.log``
+    and on where taken); a stem over ``MAX_STEM`` characters (a long suite name) becomes a
+    readable prefix, ``-`` and 12 hex digits of the whole stem's hash, so the name stays well
+    within the 255 bytes a file system allows."""
     stem = re.sub(r"[^0-9A-Za-z._-]+", "_", f"{suite}-{suite_hash}").strip("._") or "suite"
+    if len(stem) > MAX_STEM:
+        digest = hashlib.sha256(stem.encode()).hexdigest()[:12]
+        stem = f"{stem[: MAX_STEM - len(digest) - 1]}-{digest}"
     name, n = f"{stem}.log", 1
     while name in taken:
         n += 1
@@ -629,7 +642,7 @@ def _solution_length(row: dict[str, Any], moves: str) -> float | None:
     if moves != "octile":
         return float(row["path_length"])
     try:
-        path = json.loads(row["path"]) if isinstance(row["path"], str) else row["path"]
+        path = loads_json(row["path"]) if isinstance(row["path"], str) else row["path"]
         return path_cost(path, moves) if path else None
     except (TypeError, ValueError, IndexError, KeyError):
         return None  # a stored path that is not a list of cells: no length
@@ -655,7 +668,7 @@ def _json(text: object) -> dict[str, Any]:
     if isinstance(text, dict):
         return text
     try:
-        value = json.loads(text) if isinstance(text, str) else {}
+        value = loads_json(text) if isinstance(text, str) else {}
     except ValueError:
         return {}
     return value if isinstance(value, dict) else {}

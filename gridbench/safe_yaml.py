@@ -14,13 +14,17 @@ as UTF-8, and parses it with a ``SafeLoader`` that also
 Every problem is a ``GridbenchError`` with one line that names the file (and line, where known).
 ``check_regular`` is the same file-kind check for readers of other formats; ``check_output``
 and ``file_mode`` are the writers' side (what an output path holds, without following a link or
-blocking; the mode a new file gets under the umask).
+blocking; the mode a new file gets under the umask). ``loads_json`` is the hardened JSON
+reader: nesting past ``MAX_JSON_DEPTH`` is ``JSONTooDeep`` (a ``ValueError``), never a
+``RecursionError``.
 """
 
 from __future__ import annotations
 
 import errno
+import json
 import os
+import re
 import stat
 from collections.abc import Generator, Hashable
 from pathlib import Path
@@ -36,6 +40,10 @@ MAX_BYTES = 1 << 20
 MAX_DEPTH = 64
 #: The most nodes a document may hold with every alias expanded.
 MAX_NODES = 100_000
+
+#: The deepest nesting of JSON lists and objects read (``loads_json``, ``json_depth``): well
+#: below Python's recursion limit, so a value read may be parsed and written again anywhere.
+MAX_JSON_DEPTH = 500
 
 _MERGE_TAG = "tag:yaml.org,2002:merge"
 
@@ -344,3 +352,52 @@ def load_yaml(path: str | Path, what: str = "suite") -> Any:
         raise GridbenchError(f"{path}: YAML nested too deeply") from None
     finally:
         loader.dispose()
+
+
+class JSONTooDeep(ValueError):
+    """JSON text nested more than ``MAX_JSON_DEPTH`` levels deep."""
+
+
+#: A JSON string (its escapes included); every byte that is no bracket; braces as brackets.
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"?', re.DOTALL)
+_NO_BRACKET = bytes(b for b in range(256) if b not in b"[]{}")
+_ONE_KIND = bytes.maketrans(b"{}", b"[]")
+
+
+def json_depth(text: str, limit: int | None = None) -> int:
+    """How deeply the lists and objects of the JSON text ``text`` nest (0 for a scalar), by its
+    brackets outside strings; for text that is no JSON, how deeply its open brackets go. With
+    ``limit``, counting may stop once past it (the result is then over ``limit``)."""
+    if text.count("[") + text.count("{") == 0:
+        return 0
+    if '"' in text:
+        text = _JSON_STRING.sub("", text)
+    # Only the brackets, as bytes (UTF-8 continuation bytes are never ASCII): C speed.
+    brackets = text.encode("utf-8", "surrogatepass").translate(_ONE_KIND, _NO_BRACKET)
+    # Each pass removes every innermost pair (a leaf), so the height drops by one a pass.
+    passes = 0
+    while brackets and (limit is None or passes <= limit):
+        shorter = brackets.replace(b"[]", b"")
+        if len(shorter) == len(brackets):
+            break
+        brackets, passes = shorter, passes + 1
+    return passes + brackets.count(b"[")  # what is left opens brackets it never closes
+
+
+def too_deep(text: str, limit: int = MAX_JSON_DEPTH) -> bool:
+    """Whether the JSON text ``text`` nests more than ``limit`` levels deep (cheap unless
+    it holds more than ``limit`` opening brackets)."""
+    return text.count("[") + text.count("{") > limit and json_depth(text, limit) > limit
+
+
+def loads_json(text: str | bytes, **kwargs: Any) -> Any:
+    """``json.loads(text, **kwargs)``, with text nested more than ``MAX_JSON_DEPTH`` levels
+    deep refused (``JSONTooDeep``, a ``ValueError``) instead of a ``RecursionError``."""
+    if isinstance(text, bytes | bytearray):
+        text = text.decode("utf-8")
+    if isinstance(text, str) and too_deep(text):
+        raise JSONTooDeep(f"nested more than {MAX_JSON_DEPTH} levels deep")
+    try:
+        return json.loads(text, **kwargs)
+    except RecursionError:  # not expected below MAX_JSON_DEPTH; kept as a last guard
+        raise JSONTooDeep(f"nested more than {MAX_JSON_DEPTH} levels deep") from None

@@ -7,11 +7,14 @@ name says who made it: ``.NAME.KIND-PID-START-RANDOM``, where PID is the writer'
 and START its start time (``/proc/PID/stat``'s field 22, so a pid reused by a later process is
 not taken for the writer). :func:`make` first removes the folders of the same output and kind
 whose writer is gone (:func:`sweep`); a folder of a writer still running, someone else's, or
-not a plain folder is left alone.
+not a plain folder is left alone. A NAME over ``MAX_NAME_BYTES`` bytes is shortened
+(:func:`short_name`: a prefix and a hash of the whole name), so the staging folder's name stays
+within the 255 bytes a file system allows even beside an output whose own name is near it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import tempfile
@@ -43,8 +46,24 @@ def _alive(pid: int, start: str) -> bool:
     return not (start and now and now != start)
 
 
+#: The longest output name (UTF-8 bytes) put whole into a staging folder's name.
+MAX_NAME_BYTES = 96
+
+
+def short_name(name: str, limit: int = MAX_NAME_BYTES) -> str:
+    """``name`` where it is at most ``limit`` bytes (UTF-8, as the file system stores it), else
+    a readable prefix of it, ``~`` and 12 hex digits of its hash: the same name always gives
+    the same short one."""
+    data = os.fsencode(name)
+    if len(data) <= limit:
+        return name
+    digest = hashlib.sha256(data).hexdigest()[:12]
+    head = data[: limit - len(digest) - 1]
+    return f"{head.decode('utf-8', 'ignore')}~{digest}"  # a character cut in two: left out
+
+
 def _prefix(target: Path, kind: str) -> str:
-    return f".{target.name}.{kind}-"
+    return f".{short_name(target.name)}.{kind}-"
 
 
 def make(target: Path, kind: str) -> Path:

@@ -44,7 +44,7 @@ from typing import Any
 from urllib.parse import quote
 
 from gridbench.errors import GridbenchError
-from gridbench.safe_yaml import check_regular
+from gridbench.safe_yaml import MAX_JSON_DEPTH, check_regular, loads_json, too_deep
 
 #: Where results go unless ``--db`` or ``GRIDBENCH_DB`` says otherwise.
 DEFAULT_DB = "results.sqlite"
@@ -539,7 +539,7 @@ class Store:
         ).fetchone()
         if found is None:
             return []
-        rows = self.conn.execute(
+        rows = self._fetch(
             "SELECT p.run_id, p.map_id, nodes.name AS node, nodes.cpu, nodes.cores, "
             "p.prepare_s, p.index_bytes, p.peak_bytes, p.status, p.reason FROM preparations p "
             "LEFT JOIN nodes ON nodes.id = p.node_id ORDER BY p.run_id, p.map_id, p.rowid"
@@ -549,14 +549,14 @@ class Store:
     def failed_results(self, run_id: int, statuses: Sequence[str]) -> list[dict[str, Any]]:
         """``scenario_id`` and ``info`` (parsed) of the run's results with one of ``statuses``."""
         marks = ",".join("?" * len(statuses))
-        rows = self.conn.execute(
+        rows = self._fetch(
             f"SELECT scenario_id, info FROM results WHERE run_id=? AND status IN ({marks})",
             (run_id, *statuses),
         )
         out = []
         for sid, info in rows:
             try:
-                parsed = json.loads(info)
+                parsed = loads_json(info)
             except (TypeError, ValueError):
                 parsed = {}
             out.append({"scenario_id": sid, "info": parsed if isinstance(parsed, dict) else {}})
@@ -589,14 +589,14 @@ class Store:
 
     def results(self, run_id: int) -> list[dict[str, Any]]:
         """One run's results in scenario order, ``path`` and ``info`` parsed."""
-        rows = self.conn.execute(
+        rows = self._fetch(
             "SELECT * FROM results WHERE run_id=? ORDER BY scenario_index", (run_id,)
-        ).fetchall()
+        )
         out = []
         for row in rows:
             d = dict(row)
-            d["path"] = json.loads(d["path"]) if d["path"] is not None else None
-            d["info"] = json.loads(d["info"])
+            d["path"] = loads_json(d["path"]) if d["path"] is not None else None
+            d["info"] = loads_json(d["info"])
             d["success"] = bool(d["success"])
             out.append(d)
         return out
@@ -619,7 +619,7 @@ class Store:
             for c in dict.fromkeys(wanted)
         ]
         join = " LEFT JOIN nodes ON nodes.id = results.node_id" if recorded else ""
-        rows = self.conn.execute(
+        rows = self._fetch(
             f"SELECT {', '.join(select)} FROM results{join} ORDER BY results.run_id, "
             "results.scenario_index"
         )
@@ -666,10 +666,51 @@ class Store:
                         f"{type(value).__name__} {shown}, not {_KIND_NAMES[kind.rstrip('?')]}; "
                         "fix or remove that row (gridbench forget removes a run)"
                     )
+        self._check_depths(run_id)
+
+    def _check_depths(self, run_id: int | None) -> None:
+        """``GridbenchError`` (one line naming table, column and row) where a JSON value (or
+        ``runs.trained_on``, ``runs.suite_content``) nests more than ``MAX_JSON_DEPTH`` levels
+        deep: SQLite's ``json_valid`` accepts more than Python reads without a RecursionError.
+        Only values with that many opening brackets are looked at in Python."""
+        for table, spec in _VALUE_TYPES.items():
+            have = self._columns(table)
+            columns = [c for c, k in spec.items() if c in have and _parsed(table, c, k)]
+            key = "id" if table == "runs" else "rowid"
+            many = " OR ".join(
+                f"(typeof({c}) = 'text' AND length({c}) - "
+                f"length(replace(replace({c}, '[', ''), '{{', '')) > {MAX_JSON_DEPTH})"
+                for c in columns
+            )
+            args: tuple[int, ...] = ()
+            scope = ""
+            if run_id is not None:
+                scope, args = f"{'id' if table == 'runs' else 'run_id'} = ? AND ", (run_id,)
+            rows = self._fetch(
+                f"SELECT {key}, {', '.join(columns)} FROM {table} WHERE {scope}({many})", args
+            )
+            for row in rows:
+                for i, column in enumerate(columns, start=1):
+                    value = row[i]
+                    if isinstance(value, str) and too_deep(value):
+                        raise GridbenchError(
+                            f"{self.path}: damaged database: table {table}, column {column}, "
+                            f"row {key} {row[0]} holds text {value[:30]!r} nested more than "
+                            f"{MAX_JSON_DEPTH} levels deep; fix or remove that row (gridbench "
+                            "forget removes a run)"
+                        )
+
+    def _fetch(self, sql: str, args: Sequence[Any] = ()) -> list[sqlite3.Row]:
+        """The rows of a query that reads; a database that cannot answer it (a table or column
+        it lacks, a damaged file) is a ``GridbenchError``, one line."""
+        try:
+            return self.conn.execute(sql, args).fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise GridbenchError(f"{self.path}: not a usable gridbench database: {exc}") from None
 
     def runs(self) -> list[dict[str, Any]]:
         """Every run, oldest first: all columns, JSON columns as text."""
-        return [dict(r) for r in self.conn.execute("SELECT * FROM runs ORDER BY id").fetchall()]
+        return [dict(r) for r in self._fetch("SELECT * FROM runs ORDER BY id")]
 
     def _training_columns(self) -> list[str] | None:
         """The columns of the ``training`` table, None where the database has none."""
@@ -689,9 +730,9 @@ class Store:
         if columns is None:
             return []
         if columns != list(TRAINING_COLUMNS):
-            return [dict(r) for r in self.conn.execute("SELECT * FROM training").fetchall()]
+            return [dict(r) for r in self._fetch("SELECT * FROM training")]
         rows: dict[tuple[int, int], dict[str, Any]] = {}
-        for run_id, step, metric, value in self.conn.execute(
+        for run_id, step, metric, value in self._fetch(
             "SELECT run_id, step, metric, value FROM training ORDER BY run_id, step, rowid"
         ):
             rows.setdefault((run_id, step), {"run_id": run_id, "step": step})[metric] = value
@@ -831,6 +872,15 @@ _SQL_TYPES = {
     "json": "('text')",
     "json-list": "('text')",
 }
+
+
+def _parsed(table: str, column: str, kind: str) -> bool:
+    """Whether readers parse ``table.column`` as JSON (checked for its depth)."""
+    return kind.startswith("json") or (table, column) in _JSON_TEXT
+
+
+#: Text columns that hold JSON where not empty.
+_JSON_TEXT = {("runs", "suite_content"), ("runs", "trained_on")}
 
 
 def _bad_value_sql(column: str, kind: str) -> str:

@@ -103,7 +103,7 @@ from gridbench.maps.sources import MAX_SCENARIO_BYTES as MAX_SCENARIO_BYTES
 from gridbench.maps.sources import MAX_SIDE as MAX_SIDE
 from gridbench.maps.sources import SCENARIO_OVERHEAD_BYTES as SCENARIO_OVERHEAD_BYTES
 from gridbench.moves import check as check_moves
-from gridbench.safe_yaml import load_yaml
+from gridbench.safe_yaml import load_yaml, loads_json
 
 TOP_KEYS = {
     "name",
@@ -293,7 +293,7 @@ class Suite:
         asked for (``scenarios()``). ``SuiteError`` with one line where ``text`` is no such
         content."""
         try:
-            content = json.loads(text)
+            content = loads_json(text)
         except (TypeError, ValueError) as exc:
             raise SuiteError(f"stored suite content is not JSON: {exc}") from None
         if not isinstance(content, dict) or content.get("format") != CONTENT_FORMAT:
@@ -502,6 +502,7 @@ class _Reader:
         for key in value:
             if not isinstance(key, str):
                 raise self.fail(f"{where}: keys must be strings, got {key!r}")
+            self.encodable(key, f"{where}: key")
         if known is not None:
             unknown = sorted(set(value) - known)
             if unknown:
@@ -528,7 +529,40 @@ class _Reader:
     def string(self, value: Any, where: str) -> str:
         if not isinstance(value, str):
             raise self.fail(f"{where} must be a string, got {_type_name(value)} {value!r}")
+        self.encodable(value, where)
         return value
+
+    def encodable(self, value: str, where: str) -> None:
+        """``value`` must be text UTF-8 can hold (stored, hashed and printed as UTF-8): a lone
+        surrogate (``"\\ud800"`` in YAML) is refused, naming ``where``."""
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError as exc:
+            bad = value[exc.start : exc.end]
+            raise self.fail(
+                f"{where} must be text UTF-8 can encode, got {_shown(value)!r} (the lone "
+                f"surrogate {bad!r})"
+            ) from None
+
+
+def _check_texts(r: _Reader, value: Any, where: str) -> None:
+    """Every string in ``value`` (keys too) is text UTF-8 can hold (``_Reader.encodable``),
+    else the error names its field (``map.generator``, ``planners.astar.names[0]``)."""
+    if isinstance(value, str):
+        r.encodable(value, where or "the suite")
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            _check_texts(r, item, f"{where}[{i}]")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            if isinstance(key, str):
+                r.encodable(key, f"{where}: key" if where else "the suite: key")
+            field = f"{where}.{key}" if where else str(key)
+            _check_texts(r, item, field)
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _check_json(r: _Reader, value: Any, where: str) -> None:
@@ -536,7 +570,10 @@ def _check_json(r: _Reader, value: Any, where: str) -> None:
     strings, finite numbers, booleans and null. A config is part of a run's identity as its
     canonical JSON, so a YAML set, date or binary (which JSON has not, and whose text may differ
     from one run to the next) is refused instead of being turned into text."""
-    if value is None or isinstance(value, bool | int | str):
+    if isinstance(value, str):
+        r.encodable(value, where)
+        return
+    if value is None or isinstance(value, bool | int):
         return
     if isinstance(value, float):
         if not math.isfinite(value):
@@ -550,6 +587,7 @@ def _check_json(r: _Reader, value: Any, where: str) -> None:
         for key, item in value.items():
             if not isinstance(key, str):
                 raise r.fail(f"{where}: keys must be strings, got {_type_name(key)} {key!r}")
+            r.encodable(key, f"{where}: key")
             _check_json(r, item, f"{where}.{key}")
         return
     raise r.fail(
@@ -664,6 +702,7 @@ def parse_suite(data: Any, path: Path) -> Suite:
         raise r.fail("the suite file is empty")
     top = r.mapping(data, "the suite", TOP_KEYS)
     name = r.string(top.get("name", path.stem), "name")
+    _check_texts(r, top, "")
     description = r.string(top.get("description", ""), "description")
     seed = r.integer(top.get("seed", 0), "seed", 0, SEED_MAX)
     count = r.integer(top.get("count", 100), "count", 1, MAX_COUNT)

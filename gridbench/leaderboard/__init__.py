@@ -102,6 +102,7 @@ step) are drawn per section.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 from gridbench import stats
@@ -131,8 +132,9 @@ from gridbench.leaderboard.model import (
     provenance,
     rank,
 )
-from gridbench.leaderboard.output import MARKER, staged
+from gridbench.leaderboard.output import MARKER, check_protected, staged
 from gridbench.leaderboard.output import check as check_output
+from gridbench.leaderboard.output import inspect as inspect_output
 from gridbench.leaderboard.plots import (
     OVERVIEW_PLOT,
     PLOT_NAMES,
@@ -206,12 +208,15 @@ __all__ = [
 ]
 
 
-def write(board: Leaderboard, out: str | Path, force: bool = False) -> list[Path]:
+def write(
+    board: Leaderboard, out: str | Path, force: bool = False, protect: Sequence[str | Path] = ()
+) -> list[Path]:
     """Write the leaderboard's files into ``out``, whole or not at all (:mod:`.output`: staged
     beside it, then moved into place; a folder holding files gridbench did not write is
-    refused unless ``force``); returns their paths."""
+    refused unless ``force``; no file of ``protect``, no SQLite database and nothing but a
+    regular file is ever replaced); returns their paths."""
     out = Path(out)
-    with staged(out, force) as folder:
+    with staged(out, force, protect) as folder:
         (folder / "plots").mkdir()
         written: list[Path] = []
         for s in board.sections:
@@ -249,6 +254,8 @@ def generate(
     """Read ``db``, compute the leaderboard and write it into ``out`` (see :func:`write`); an
     ``out`` that may not be written is refused before ``db`` is read."""
     check_output(out, force)
+    ours, _ = inspect_output(Path(out))
+    check_protected(out, ours, [db])  # before the database is read; again before replacing
     runs, results, training = load(db)
     board = build(
         runs,
@@ -259,5 +266,5 @@ def generate(
         db_name=Path(db).name,
         preparations=load_preparations(db),
     )
-    write(board, out, force)
+    write(board, out, force, protect=[db])
     return board

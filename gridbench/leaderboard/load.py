@@ -10,12 +10,12 @@ driver's, where a local run plans), with that machine's CPU count and an unknown
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pandas as pd
 
 from gridbench.errors import GridbenchError
+from gridbench.safe_yaml import loads_json
 from gridbench.store import NODE_FIELDS, PREPARATION_FIELDS, RESULT_FIELDS, Store
 
 #: The runs columns the leaderboard reads, with the value a database from before a column
@@ -139,8 +139,8 @@ def _json_dict(text: object) -> dict:
     if text == "{}" or not isinstance(text, str):
         return {}
     try:
-        value = json.loads(text)
-    except ValueError:
+        value = loads_json(text)
+    except ValueError:  # not JSON, or nested too deeply (Store.check_values refuses that)
         return {}
     return value if isinstance(value, dict) else {}
 

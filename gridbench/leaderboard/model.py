@@ -26,7 +26,6 @@ is listed apart (:class:`Untrained`; :attr:`Section.untrained` and
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections import Counter
@@ -39,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from gridbench import stats
+from gridbench.safe_yaml import loads_json
 from gridbench.stats import Estimate
 
 #: Per-query means (:data:`gridbench.stats.COUNTERS`) and their column titles; a counter gets a
@@ -802,8 +802,8 @@ def _curves(entries: list[Entry], training: pd.DataFrame | None) -> pd.DataFrame
 
 def _json_dict(text: Any) -> dict[str, Any]:
     try:
-        value = json.loads(text)
-    except (TypeError, ValueError):
+        value = loads_json(text)
+    except (TypeError, ValueError):  # not JSON, or nested too deeply
         return {}
     return value if isinstance(value, dict) else {}
 

@@ -45,7 +45,7 @@ import shutil
 import stat
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from gridbench import staging as stage
@@ -156,11 +156,80 @@ def check(out: str | Path, force: bool = False) -> None:
         )
 
 
+class WriteError(GridbenchError, OSError):
+    """Writing the leaderboard's files failed (a full disk, a file size limit, an I/O error):
+    one line for the user (a ``GridbenchError``), an ``OSError`` (with its ``errno``) for
+    callers of the API; ``out`` is as it was."""
+
+
+#: How every SQLite database begins.
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def check_protected(out: str | Path, files: set[str], protect: Sequence[str | Path] = ()) -> None:
+    """``GridbenchError`` (one line) where one of ``files`` (relative to ``out``), about to be
+    replaced or removed, is a file gridbench never replaces: one of ``protect`` (the database
+    the leaderboard reads, by ``os.path.samefile``), any SQLite database (by its header), or
+    no regular file (a FIFO, device or socket). A link there is replaced itself, never
+    followed, and a folder is ``_check_no_links``'s, so neither is looked into here."""
+    out = Path(out)
+    for f in sorted(files):
+        path = out / f
+        try:
+            mode = os.lstat(path).st_mode
+        except (FileNotFoundError, NotADirectoryError):
+            continue
+        except OSError as exc:
+            raise GridbenchError(f"{path}: cannot check it: {_reason(exc)}") from None
+        if stat.S_ISLNK(mode) or stat.S_ISDIR(mode):
+            continue
+        if not stat.S_ISREG(mode):
+            raise GridbenchError(
+                f"{path}: is {_kind(mode)} where gridbench writes {f}; gridbench replaces "
+                "regular files only: remove it or choose another --out"
+            )
+        for db in protect:
+            with contextlib.suppress(OSError):
+                if os.path.samefile(path, db):
+                    raise GridbenchError(
+                        f"{path}: is the results database this leaderboard reads; gridbench "
+                        "never replaces it: move the database or choose another --out"
+                    )
+        try:
+            fd = os.open(path, os.O_RDONLY | _NOFOLLOW | getattr(os, "O_NONBLOCK", 0))
+            with os.fdopen(fd, "rb") as fh:
+                head = fh.read(len(SQLITE_HEADER))
+        except OSError:
+            continue  # unreadable: not known to be a database
+        if head == SQLITE_HEADER:
+            raise GridbenchError(
+                f"{path}: is a SQLite database where gridbench writes {f}; gridbench never "
+                "replaces a database: move it or choose another --out"
+            )
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "no regular file"
+
+
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+
+
 @contextlib.contextmanager
-def staged(out: str | Path, force: bool = False) -> Iterator[Path]:
+def staged(
+    out: str | Path, force: bool = False, protect: Sequence[str | Path] = ()
+) -> Iterator[Path]:
     """An empty folder to write the leaderboard into; on leaving the ``with`` block without an
-    error its files replace ``out``'s (see the module docstring). On an error nothing in ``out``
-    changes and the staging folder is removed."""
+    error its files replace ``out``'s (see the module docstring), unless one of the files they
+    replace or remove is one gridbench never replaces (``check_protected``: ``protect``, the
+    database read, or any SQLite database). On an error (a full disk among them: one line)
+    nothing in ``out`` changes and the staging folder is removed."""
     shown = Path(out)
     check(shown, force)
     target = Path(os.path.realpath(shown))
@@ -180,8 +249,15 @@ def staged(out: str | Path, force: bool = False) -> Iterator[Path]:
         mixed = bool(foreign) or legacy
         if mixed:
             _check_no_links(target, files | ours)
-    except BaseException:
+        check_protected(target, files | ours, protect)
+    except BaseException as exc:
         shutil.rmtree(staging, ignore_errors=True)  # only what was written here
+        if isinstance(exc, OSError):  # a full disk, a file size limit, an I/O error
+            error = WriteError(
+                f"{shown}: cannot write the leaderboard: {_reason(exc)}; {shown} is left as it was"
+            )
+            error.errno = exc.errno
+            raise error from None
         raise
     try:
         _publish(staging, target, files, set() if legacy else ours, mixed)
@@ -223,7 +299,11 @@ def _publish(staging: Path, target: Path, files: set[str], ours: set[str], mixed
         elif not mixed:
             if not _exchange(staging, target):
                 old = Path(
-                    tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
+                    tempfile.mkdtemp(
+                        prefix=f".{stage.short_name(target.name)}.",
+                        suffix=".old",
+                        dir=target.parent,
+                    )
                 )
                 os.rename(target, old / target.name)
                 os.rename(staging, target)
