@@ -32,6 +32,12 @@ member) is listed under its revealed name (``safe_text.reveal``: ``astar\\u200b`
 scripts"), and never imported, built or run. Asked for by its real name, it is the same refused
 entry.
 
+A third-party entry point that registers a name one of gridbench's own planners (distribution
+``gridbench``) registers too does not replace it: the built-in keeps the name, and the other is
+listed as ``name@<its distribution>`` (``astar@evilplug``), unavailable with the reason ("name
+already taken by gridbench's own planner (distribution gridbench)"), never imported. Between two
+third-party distributions the first found wins, with a warning.
+
 Plugin code run in this process (importing an entry point; calling a factory, a family's
 ``make``, ``names`` or ``describe``) cannot change what the driver relies on (``_guarded``):
 
@@ -582,7 +588,8 @@ def source_files(module: str) -> list[tuple[str, Path]]:
 
 
 #: Refused names (``safe_text.name_problem``) by the revealed name they are listed under, with
-#: the reason: entry points when discovered, family members when their family is listed.
+#: the reason: entry points when discovered (a third-party one that registers a built-in's
+#: name too, under ``name@<distribution>``), family members when their family is listed.
 _refused: dict[str, str] = {}
 
 
@@ -608,10 +615,31 @@ def _refuse(name: str) -> str:
     return key
 
 
+def _shadowed(key: str, ep: EntryPoint, own: EntryPoint, found: dict[str, EntryPoint]) -> None:
+    """List third-party ``ep``, which registers ``key`` as gridbench's ``own`` planner does, as
+    refused under ``key@<its distribution>`` (the built-in keeps ``key``)."""
+    dist = ep.dist
+    label = _key(f"{key}@{_dist_name(dist) if dist is not None else 'unknown'}")
+    builtin = _dist_name(own.dist) if own.dist is not None else "gridbench"
+    _refused[label] = f"name already taken by gridbench's own planner (distribution {builtin})"
+    found[label] = ep
+
+
 def _discover(group: str, what: str) -> dict[str, EntryPoint]:
+    """The group's entry points by key. Where two distributions register one name, a planner of
+    gridbench's own wins over a third-party one (listed refused, :func:`_shadowed`); between
+    others the first wins, with a warning."""
     found: dict[str, EntryPoint] = {}
     for ep in entry_points(group=group):
         key = _refuse(ep.name) if group == GROUP else ep.name
+        if group == GROUP and key in found and found[key].value != ep.value:
+            if _own(found[key]) and not _own(ep):
+                _shadowed(key, ep, found[key], found)
+                continue
+            if _own(ep) and not _own(found[key]):
+                _shadowed(key, found[key], ep, found)
+                found[key] = ep
+                continue
         if key in found and found[key].value != ep.value:
             warnings.warn(
                 f"{what} name {key!r} is claimed by both {found[key].value} and "

@@ -272,3 +272,19 @@ def test_a_name_with_a_character_that_shows_as_nothing_is_refused(tmp_path, char
     assert char not in line
     assert line.startswith("h4-ok\\u") or line.startswith("h4-ok\\U"), line
     assert "unavailable: name holds invisible characters" in line, line
+
+
+def test_a_third_party_planner_cannot_take_a_builtin_name(tmp_path, suite):
+    env = _env(_site(tmp_path, {"astar": "h4plug:ok", "h4-ok": "h4plug:ok"}))
+    proc = run_cli("planners", env=env, timeout=30)
+    _clean(proc)
+    assert "Warning" not in proc.stderr, proc.stderr
+    lines = {line.split()[0]: line for line in proc.stdout.splitlines() if line.strip()}
+    assert lines["astar"].split()[1] == "available" and "Plain walker" not in lines["astar"]
+    taken = "name already taken by gridbench's own planner (distribution gridbench)"
+    assert f"unavailable: {taken}" in lines["astar@h4plug"], lines["astar@h4plug"]
+    db = tmp_path / "t.sqlite"
+    ran = _run(suite, "astar@h4plug,h4-ok", env, db)
+    _clean(ran)
+    assert "skipping planner 'astar@h4plug'" in ran.stderr and taken in ran.stderr
+    assert set(_stored(db)) == {"h4-ok"}
