@@ -45,8 +45,8 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 
+import gridbench.execution.worker as worker_side
 from gridbench.api import Budget
-from gridbench.execution import worker as worker_side
 from gridbench.execution.worker import (
     MAPS,
     PlanJob,
