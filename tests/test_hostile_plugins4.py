@@ -199,10 +199,13 @@ def test_what_a_factory_prints_is_one_escaped_note(tmp_path, suite):
 # --- families --------------------------------------------------------------------------------
 
 
-def test_a_family_whose_names_sleeps_is_unavailable_and_the_run_goes_on(tmp_path, suite):
-    env = _family(tmp_path, "names-sleeps")
-    lines = _listing(run_cli("planners", env=env, timeout=30))
+def test_a_family_whose_names_sleeps_is_listed_unavailable(tmp_path):
+    lines = _listing(run_cli("planners", env=_family(tmp_path, "names-sleeps"), timeout=30))
     assert "unavailable: the family's names() took more than 1 s" in lines["fam:*"], lines
+
+
+def test_a_member_of_a_family_whose_names_sleeps_is_left_out_of_the_run(tmp_path, suite):
+    env = _family(tmp_path, "names-sleeps")
     db = tmp_path / "n.sqlite"
     proc = _run(suite, "fam:one,h4-ok", env, db)
     _clean(proc)
@@ -274,7 +277,7 @@ def test_a_name_with_a_character_that_shows_as_nothing_is_refused(tmp_path, char
     assert "unavailable: name holds invisible characters" in line, line
 
 
-def test_a_third_party_planner_cannot_take_a_builtin_name(tmp_path, suite):
+def test_a_third_party_planner_cannot_take_a_builtin_name(tmp_path):
     env = _env(_site(tmp_path, {"astar": "h4plug:ok", "h4-ok": "h4plug:ok"}))
     proc = run_cli("planners", env=env, timeout=30)
     _clean(proc)
@@ -283,6 +286,11 @@ def test_a_third_party_planner_cannot_take_a_builtin_name(tmp_path, suite):
     assert lines["astar"].split()[1] == "available" and "Plain walker" not in lines["astar"]
     taken = "name already taken by gridbench's own planner (distribution gridbench)"
     assert f"unavailable: {taken}" in lines["astar@h4plug"], lines["astar@h4plug"]
+
+
+def test_a_third_party_planner_under_a_builtin_name_is_left_out_of_the_run(tmp_path, suite):
+    env = _env(_site(tmp_path, {"astar": "h4plug:ok", "h4-ok": "h4plug:ok"}))
+    taken = "name already taken by gridbench's own planner (distribution gridbench)"
     db = tmp_path / "t.sqlite"
     ran = _run(suite, "astar@h4plug,h4-ok", env, db)
     _clean(ran)
