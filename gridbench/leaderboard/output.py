@@ -50,7 +50,7 @@ from pathlib import Path
 
 from gridbench import staging as stage
 from gridbench.errors import GridbenchError
-from gridbench.safe_yaml import file_mode
+from gridbench.safe_yaml import file_mode, loads_json
 
 #: The marker file in an output folder: the files gridbench wrote there (JSON).
 MARKER = ".gridbench-leaderboard.json"
@@ -75,7 +75,7 @@ def _marker_files(folder: Path) -> set[str] | None:
             return None
         with open(path, "rb") as fh:
             data = fh.read(MAX_MARKER_BYTES + 1)
-        marker = json.loads(data.decode("utf-8"))
+        marker = loads_json(data.decode("utf-8"))  # nested too deeply: a ValueError
     except (OSError, ValueError):
         return None
     if len(data) > MAX_MARKER_BYTES or not isinstance(marker, dict):
