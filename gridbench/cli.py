@@ -18,21 +18,31 @@ What gridbench refuses, escapes and caps (each enforced where named):
   anything else (a database, a suite, another file, a symlink, a FIFO), atomically; ``--count``
   is at most 100 maps. ``leaderboard --force`` keeps every file gridbench did not write and
   writes nothing through a symlink inside ``--out``; ``export`` stages its logs and moves them
-  into place; ``run --db`` creates no database through a link.
+  into place; ``run --db`` creates no database through a link. ``leaderboard`` never replaces
+  the database it reads, any SQLite file or a non-regular file, even with ``--force``. A
+  staging folder left by a killed ``export`` or ``leaderboard`` is removed by the next one
+  (``staging``); over-long log and staging names are shortened with a hash.
 - Names and text (``safe_text``, ``registry``): planner names with invisible or format
   characters, look-alikes (fullwidth letters) or mixed scripts are unavailable, listed escaped;
   text from suites, plugins and the database is escaped wherever it is shown; a CSV text cell
   starting with ``=``, ``+``, ``-``, ``@``, tab or CR gets a leading ``'``.
 - Plugins (``registry``): an import that exits, raises, hangs (over
   ``$GRIDBENCH_IMPORT_TIMEOUT_S``, default 60 s) or changes the working directory, signal
-  handlers or ``sys.stdout`` makes the planner unavailable and is undone; what an import prints
-  is shown escaped in a ``note:`` line; Ctrl-C and SIGTERM still stop gridbench.
+  handlers or ``sys.stdout`` makes the planner unavailable and is undone; an import stuck
+  beyond the timer's reach (C code) makes the command start again without it; a module a
+  failed import left half-imported is not executed again. The same limit bounds third-party
+  factories and families' ``make``/``names``/``describe`` (gridbench's own, such as a GPPC
+  build, are not limited). What plugin code prints in the driver is shown escaped in a
+  ``note:`` line; Ctrl-C and SIGTERM still stop gridbench. A third-party planner registered
+  under a built-in's name is listed as ``NAME@DIST``, unavailable; the built-in keeps it.
 - Values at the edges: file names that are not UTF-8 or too long; a ``planners:`` section or
   ``--checkpoint`` naming no registered planner (did you mean); integers beyond what a setting
   can use; a ``count`` whose scenarios would need more than 2 GiB.
-- Faults (``store``): a full disk ends with one line, nothing stored lost; ``forget`` during a
-  run stops that run with one line; a database on a read-only file system is read; a stored
-  value of the wrong type is refused, naming table, column and row.
+- Faults (``store``): a full disk ends with one line, nothing stored lost (the leaderboard's
+  old folder kept); ``forget`` during a run stops that run with one line; a database on a
+  read-only file system is read; a stored value of the wrong type, or JSON nested over 500
+  levels, is refused, naming table, column and row, and so is a missing table or column.
+  Suite strings UTF-8 cannot encode (lone surrogates) are refused, naming the field.
 """
 
 from __future__ import annotations
