@@ -18,10 +18,14 @@ run: $(STAMP)
 	$(BIN)/gridbench run suites/random_8x8.yaml --planners all
 
 # The tests on every core (pytest-xdist), then those marked `alone` (Ray, timed) by themselves.
+# Those marked `slow` (trainings, builds, Ray clusters: about 3 minutes more) run with SLOW=1,
+# as CI runs them (.ci/run).
 TEST_WORKERS ?= auto
+SLOW ?=
+SKIP_SLOW := $(if $(SLOW),, and not slow)
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal -m 'not alone'
-	$(BIN)/python -m pytest -m alone
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal -m 'not alone$(SKIP_SLOW)'
+	$(BIN)/python -m pytest -m 'alone$(SKIP_SLOW)'
 
 # Timing comparisons, one line per finished benchmark as it goes, then a table per group (median,
 # interquartile range, rounds; short names). `make bench K=astar` runs what `-k astar` selects.

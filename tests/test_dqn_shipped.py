@@ -44,6 +44,7 @@ def test_eight_checkpoints_ship_with_provenance():
     assert all(p.stat().st_size < 8_000_000 for p in SHIPPED)  # float16 weights
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("side", [5, 8])
 def test_gridbench_run_reproduces_the_recorded_figures(side, tmp_path):
     """`gridbench run` on the first RECORDED held-out scenarios, with no user checkpoints:

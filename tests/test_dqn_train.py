@@ -251,6 +251,7 @@ def test_planner_rolls_out_the_trained_policy(tmp_path, monkeypatch):
     assert outcomes <= {"reach", "crash", "step-limit"}
 
 
+@pytest.mark.slow
 def test_cli_train_then_run_with_checkpoint_override(tmp_path):
     suite = write_suite(
         tmp_path / "s.yaml",

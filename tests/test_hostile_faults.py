@@ -218,6 +218,7 @@ def test_export_writes_through_no_link_planted_in_out(tmp_path):
     assert first.returncode == 0
 
 
+@pytest.mark.slow
 def test_sigterm_during_export_then_rerun_gives_every_log(tmp_path, env):
     db = tmp_path / "r.sqlite"
     for n in range(6):  # several logs, one per suite

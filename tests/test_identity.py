@@ -32,6 +32,7 @@ def _results(db: Path) -> int:
         return conn.execute("SELECT COUNT(*) FROM results").fetchone()[0]
 
 
+@pytest.mark.slow
 def test_editing_a_planner_plans_again_and_an_unchanged_copy_reuses(tmp_path, small_suite):
     # A copy of the built-in planners, imported in place of the checkout's (first on the path;
     # the command runs elsewhere, so the checkout's folder is not on sys.path).

@@ -396,6 +396,7 @@ print(json.dumps({
 """
 
 
+@pytest.mark.slow
 def test_the_generated_kernels_load_from_numba_s_cache(tmp_path: Path) -> None:
     """The kernels made from one template (the sampler's, the oracle's padded BFS) keep numba's
     on-disk cache working: compiled in one process, loaded in the next (a template closing over
