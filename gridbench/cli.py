@@ -1054,9 +1054,15 @@ def _json_value(text: str):
     def refuse(constant: str):
         raise ValueError(f"{constant} is not a JSON number")
 
+    def finite(number: str) -> float:
+        value = float(number)
+        if not math.isfinite(value):  # 1e999: infinity, which JSON cannot store
+            raise ValueError(f"{number} is too large for a number")
+        return value
+
     from gridbench.safe_yaml import loads_json  # nested too deeply: JSONTooDeep, a ValueError
 
-    return loads_json(text, parse_constant=refuse)
+    return loads_json(text, parse_constant=refuse, parse_float=finite)
 
 
 def _settings_planner(name: str, known: set[str], flag: str):
@@ -1289,12 +1295,25 @@ def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) 
     return 1 if failed else 0
 
 
+def _utf8(text: str) -> bool:
+    """Whether ``text`` (an argument, bytes the terminal gave decoded with surrogates) is
+    text UTF-8 can encode."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def cmd_forget(args: argparse.Namespace) -> int:
     from gridbench.safe_yaml import loads_json
     from gridbench.store import Store, default_db
 
     if args.planner is None and args.suite is None and args.config is None:
         raise GridbenchError("forget: say which runs: --planner, --suite and/or --config")
+    for flag, value in (("--planner", args.planner), ("--suite", args.suite)):
+        if value is not None and not _utf8(value):
+            raise GridbenchError(f"{flag} {printable(value)}: not valid UTF-8")
     config = None
     if args.config is not None:
         try:

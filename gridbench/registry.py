@@ -630,7 +630,15 @@ def _discover(group: str, what: str) -> dict[str, EntryPoint]:
     gridbench's own wins over a third-party one (listed refused, :func:`_shadowed`); between
     others the first wins, with a warning."""
     found: dict[str, EntryPoint] = {}
-    for ep in entry_points(group=group):
+    try:
+        listed = list(entry_points(group=group))
+    except Exception as exc:  # an installed package's entry_points.txt that does not parse
+        raise GridbenchError(
+            f"the installed packages' entry points cannot be read (a damaged "
+            f"entry_points.txt: {type(exc).__name__}: {printable(str(exc), 200)}); reinstall "
+            "or remove the package that holds it"
+        ) from None
+    for ep in listed:
         key = _refuse(ep.name) if group == GROUP else ep.name
         if group == GROUP and key in found and found[key].value != ep.value:
             if _own(found[key]) and not _own(ep):
