@@ -134,6 +134,7 @@ def _run_limited(max_bytes: int, *args: str, env=None) -> subprocess.CompletedPr
 # -- concurrency ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_the_same_run_started_twice_at_once_ends_finished(tmp_path, env):
     """Run A stores batches 1-7 (of 5 queries) then stalls on the last; run B stalls on its
     first query, then finds batches 1-7 stored (its results ignored) and stores batch 8; A's

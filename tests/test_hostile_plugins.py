@@ -124,7 +124,10 @@ def _stored(db: Path) -> dict[str, list[tuple[str, str]]]:
     return out
 
 
-@pytest.mark.parametrize("kind", sorted(HOSTILE))
+@pytest.mark.parametrize(
+    "kind",
+    [pytest.param(k, marks=pytest.mark.slow) if k == "stuck" else k for k in sorted(HOSTILE)],
+)
 def test_a_misbehaving_import_is_unavailable_and_astar_runs(tmp_path, small_suite, kind):
     site, elsewhere, work = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "work"
     work.mkdir()

@@ -289,6 +289,7 @@ def _first_column(stdout: str) -> list[str]:
     return [line.split()[0] for line in stdout.splitlines() if line.strip()]
 
 
+@pytest.mark.slow
 def test_look_alike_planner_names_are_refused_and_shown_revealed(tmp_path, lookalike_env):
     listing = run_cli("planners", env=lookalike_env, timeout=120)
     assert listing.returncode == 0, listing.stderr

@@ -12,6 +12,7 @@ import re
 import sqlite3
 from pathlib import Path
 
+import pytest
 from conftest import ROOT, cli_env, run_cli, write_plugin
 
 #: A planner (its module imports a module an extra of its distribution provides).
@@ -72,6 +73,7 @@ def _stored(db: Path, planner: str) -> tuple[int, list[str]]:
     return runs, [s for (s,) in statuses]
 
 
+@pytest.mark.slow
 def test_a_missing_extra_is_unavailable_skipped_and_plans_once_installed(tmp_path):
     site, work = tmp_path / "site", tmp_path / "work"
     work.mkdir()
