@@ -68,7 +68,8 @@ def _line(mark: _Mark | None) -> int | None:
     return mark.line + 1 if mark is not None else None
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a file of ``stat`` mode ``mode`` is, in words ("a FIFO (named pipe)", ...)."""
     if stat.S_ISDIR(mode):
         return "a folder"
     if stat.S_ISFIFO(mode):
@@ -94,7 +95,7 @@ def check_regular(path: str | Path, what: str) -> None:
     except ValueError as exc:
         raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
     if not stat.S_ISREG(mode):
-        raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+        raise GridbenchError(f"{path}: {what} file is {file_kind(mode)}, not a regular file")
 
 
 #: The longest file name (one path component) and path most file systems take, in bytes.
@@ -157,7 +158,7 @@ def check_output(path: str | Path, what: str) -> bool:
         )
     if not stat.S_ISREG(mode):
         raise GridbenchError(
-            f"{path}: {what} is {_kind(mode)}, not a regular file; it is not "
+            f"{path}: {what} is {file_kind(mode)}, not a regular file; it is not "
             "replaced: choose another path"
         )
     return True
@@ -203,7 +204,7 @@ def iter_regular(
     except (OSError, ValueError) as exc:
         raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
     if not stat.S_ISREG(mode):
-        raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+        raise GridbenchError(f"{path}: {what} file is {file_kind(mode)}, not a regular file")
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
         fd = os.open(path, flags)
@@ -217,7 +218,7 @@ def iter_regular(
         except OSError as exc:
             raise GridbenchError(f"{path}: cannot read {what} file: {_reason(exc)}") from None
         if not stat.S_ISREG(mode):  # swapped for something else since the stat above
-            raise GridbenchError(f"{path}: {what} file is {_kind(mode)}, not a regular file")
+            raise GridbenchError(f"{path}: {what} file is {file_kind(mode)}, not a regular file")
         size = 0
         while True:
             try:

@@ -50,7 +50,7 @@ from pathlib import Path
 
 from gridbench import staging as stage
 from gridbench.errors import GridbenchError
-from gridbench.safe_yaml import file_mode, loads_json
+from gridbench.safe_yaml import file_kind, file_mode, loads_json
 
 #: The marker file in an output folder: the files gridbench wrote there (JSON).
 MARKER = ".gridbench-leaderboard.json"
@@ -185,7 +185,7 @@ def check_protected(out: str | Path, files: set[str], protect: Sequence[str | Pa
             continue
         if not stat.S_ISREG(mode):
             raise GridbenchError(
-                f"{path}: is {_kind(mode)} where gridbench writes {f}; gridbench replaces "
+                f"{path}: is {file_kind(mode)} where gridbench writes {f}; gridbench replaces "
                 "regular files only: remove it or choose another --out"
             )
         for db in protect:
@@ -206,16 +206,6 @@ def check_protected(out: str | Path, files: set[str], protect: Sequence[str | Pa
                 f"{path}: is a SQLite database where gridbench writes {f}; gridbench never "
                 "replaces a database: move it or choose another --out"
             )
-
-
-def _kind(mode: int) -> str:
-    if stat.S_ISFIFO(mode):
-        return "a FIFO (named pipe)"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    return "no regular file"
 
 
 _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
