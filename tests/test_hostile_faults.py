@@ -219,22 +219,33 @@ def test_export_writes_through_no_link_planted_in_out(tmp_path):
     assert first.returncode == 0
 
 
-@pytest.mark.slow
-def test_sigterm_during_export_then_rerun_gives_every_log(tmp_path, env):
+def _suites_db(tmp_path: Path, suites: int) -> Path:
+    """A database of astar on ``suites`` suites of 30 scenarios (one export log each)."""
     db = tmp_path / "r.sqlite"
-    for n in range(6):  # several logs, one per suite
+    for n in range(suites):
         suite = _suite(tmp_path, 30, name=f"s{n}", seed=n)
         proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress")
         assert proc.returncode == 0, proc.stderr
-    out = tmp_path / "logs"
+    return db
+
+
+def _export_signalled_when_staged(db: Path, out: Path, sig: int) -> subprocess.Popen:
+    """``export`` into ``out``, sent ``sig`` as soon as its staging folder appears."""
     args = cli_command("export", "--format", "ompl", "--db", str(db), "--out", str(out))
     child = subprocess.Popen(args, cwd=ROOT, env=cli_env(), stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and child.poll() is None:
-        if list(tmp_path.glob(".logs.export-*")):
-            child.send_signal(signal.SIGTERM)
+        if list(out.parent.glob(f".{out.name}.export-*")):
+            child.send_signal(sig)
             break
         time.sleep(0.002)
+    return child
+
+
+@pytest.mark.slow
+def test_sigterm_during_export_then_rerun_gives_every_log(tmp_path, env):
+    db, out = _suites_db(tmp_path, 6), tmp_path / "logs"  # several logs, one per suite
+    child = _export_signalled_when_staged(db, out, signal.SIGTERM)
     _, err = child.communicate(timeout=60)
     assert "Traceback" not in err
     assert child.returncode in (0, 130), err
@@ -253,20 +264,8 @@ def _dead_pid() -> int:
 
 
 def test_kill_9_during_export_leaves_nothing_the_rerun_keeps(tmp_path):
-    db = tmp_path / "r.sqlite"
-    for n in range(4):
-        suite = _suite(tmp_path, 30, name=f"s{n}", seed=n)
-        proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--no-progress")
-        assert proc.returncode == 0, proc.stderr
-    out = tmp_path / "logs"
-    args = cli_command("export", "--format", "ompl", "--db", str(db), "--out", str(out))
-    child = subprocess.Popen(args, cwd=ROOT, env=cli_env(), stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline and child.poll() is None:
-        if list(tmp_path.glob(".logs.export-*")):
-            child.kill()
-            break
-        time.sleep(0.002)
+    db, out = _suites_db(tmp_path, 4), tmp_path / "logs"
+    child = _export_signalled_when_staged(db, out, signal.SIGKILL)
     child.communicate(timeout=60)
     # Where the kill came in time, a staging folder is left: of a writer that is gone.
     left = list(tmp_path.glob(".logs.export-*"))
