@@ -6,12 +6,12 @@ it still runs; all through the CLI with a plugin written here."""
 
 from __future__ import annotations
 
-import sqlite3
 import subprocess
 from pathlib import Path
 
 import pytest
 from conftest import cli_env, run_cli, write_plugin, write_suite
+from test_hostile_plugins import _stored
 
 PLUGIN = """
 import os
@@ -146,18 +146,6 @@ def _listing(proc: subprocess.CompletedProcess) -> dict[str, str]:
     _clean(proc)
     lines = [line for line in proc.stdout.splitlines() if line.startswith(("fam:", "h4-"))]
     return {line.split()[0]: line for line in lines}
-
-
-def _stored(db: Path) -> dict[str, list[tuple[str, str]]]:
-    with sqlite3.connect(db) as conn:
-        rows = conn.execute(
-            "SELECT planner, status, COALESCE(reason, '') FROM results "
-            "JOIN runs ON runs.id = run_id"
-        ).fetchall()
-    out: dict[str, list[tuple[str, str]]] = {}
-    for planner, status, reason in rows:
-        out.setdefault(planner, []).append((status, reason))
-    return out
 
 
 def _run(suite: Path, planners: str, env: dict[str, str], db: Path) -> subprocess.CompletedProcess:
