@@ -942,6 +942,9 @@ def _check_show_planner(suite, planner_name: str) -> None:
     from gridbench.execution.worker import first_line
     from gridbench.runner import suite_info
 
+    info = registry.check(planner_name)  # as run checks it: one run leaves out, show refuses
+    if not info.available:
+        raise GridbenchError(f"--planner: {info.error}")
     try:
         registry.build(planner_name, suite.config_for(planner_name), suite_info(suite))
     except Untrained as exc:

@@ -36,7 +36,10 @@ A third-party entry point that registers a name one of gridbench's own planners 
 ``gridbench``) registers too does not replace it: the built-in keeps the name, and the other is
 listed as ``name@<its distribution>`` (``astar@evilplug``), unavailable with the reason ("name
 already taken by gridbench's own planner (distribution gridbench)"), never imported. Between two
-third-party distributions the first found wins, with a warning.
+third-party distributions the first found wins, with a warning. A family's prefix is its own: a
+plain entry point ``P:M`` from another distribution than family ``P:*``'s (``ompl:RRT`` from a
+plugin) is listed as ``P:M@<its distribution>``, unavailable ("name is in gridbench's own planner
+family 'ompl:*' ..."), and the family keeps the name.
 
 Plugin code run in this process (importing an entry point; calling a factory, a family's
 ``make``, ``names`` or ``describe``) cannot change what the driver relies on (``_guarded``):
@@ -59,7 +62,9 @@ Plugin code run in this process (importing an entry point; calling a factory, a 
   ``sys.stderr`` are saved before and restored after; an import that changed any of them makes
   the planner unavailable, saying what it changed (a plugin that needs such a change makes it in
   ``plan()``, in its worker). A factory (or family ``make``) that changed them, took longer
-  than the limit, or raised ``SystemExit`` or ``KeyboardInterrupt``, raises
+  than the limit, raised ``SystemExit`` or ``KeyboardInterrupt``, or called ``os._exit`` or
+  ``os.abort`` (made to raise instead while third-party code runs: "called os._exit(3), which
+  would have ended gridbench"; an import that does is unavailable so), raises
   :class:`PluginMisbehaved` (the runner then records its queries as ``error`` with that
   reason); other exceptions from factories pass as they are (the contract in
   ``gridbench.api``).
@@ -162,6 +167,49 @@ class _ImportTimeout(BaseException):
     """Raised inside a plugin's import by the import timer (never seen outside this module)."""
 
 
+class _PluginExit(BaseException):
+    """Raised in place of ending the driver where third-party plugin code calls ``os._exit``
+    or ``os.abort`` (:func:`_no_exit`); never seen outside this module."""
+
+
+#: The process-ending calls, as they were before any plugin ran (the watchdog uses these).
+_EXIT, _ABORT = os._exit, os.abort
+
+
+class _no_exit:
+    """While active, ``os._exit(n)`` and ``os.abort()`` (and ``posix``'s) raise
+    :class:`_PluginExit` in this process instead of ending it; a process forked meanwhile (a
+    plugin's ``multiprocessing`` child) still ends as asked."""
+
+    def __init__(self) -> None:
+        self.pid = os.getpid()
+        self.called = ""
+
+    def _exit(self, code: int = 0) -> None:
+        if os.getpid() != self.pid:
+            _EXIT(code)
+        self.called = f"os._exit({code!r})"
+        raise _PluginExit(self.called)
+
+    def _abort(self) -> None:
+        if os.getpid() != self.pid:
+            _ABORT()
+        self.called = "os.abort()"
+        raise _PluginExit(self.called)
+
+    def __enter__(self) -> _no_exit:
+        self.modules = [m for m in (os, sys.modules.get("posix")) if m is not None]
+        for module in self.modules:
+            module._exit = self._exit  # type: ignore[attr-defined]
+            module.abort = self._abort  # type: ignore[attr-defined]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for module in self.modules:
+            module._exit = _EXIT  # type: ignore[attr-defined]
+            module.abort = _ABORT  # type: ignore[attr-defined]
+
+
 #: Nesting of :func:`_guarded` (plugin code that loads plugins runs under the outer guard).
 _depth = 0
 
@@ -241,7 +289,7 @@ class _Watchdog:
             os.execve(sys.executable, list(sys.orig_argv), env)
         except OSError as exc:
             self._say(f"gridbench: error: cannot start again ({exc}); stopping")
-            os._exit(2)
+            _EXIT(2)
 
     def _say(self, line: str) -> None:
         fd = self.capture.saved.get(2, 2) if self.capture is not None else 2  # not the capture
@@ -322,11 +370,16 @@ def _guarded(
     )
     raised: BaseException | None = None
     value: Any = None
+    exits = _no_exit()
     _depth += 1
     try:
         try:
             state["inside"] = True
-            value = call()
+            if bounded:
+                with exits:
+                    value = call()
+            else:
+                value = call()
         finally:
             state["inside"] = False
     except BaseException as exc:  # judged below, once the driver's state is back
@@ -360,6 +413,8 @@ def _guarded(
         raise PluginMisbehaved(f"{who} was interrupted by {_signal_name(received[0])}")
     if state["timed_out"]:
         problems.insert(0, f"took more than {timeout:g} s (${IMPORT_TIMEOUT_ENV})")
+    elif exits.called:  # caught as it would have ended gridbench, whatever caught it since
+        problems.insert(0, f"called {exits.called}, which would have ended gridbench")
     elif raised is not None and not isinstance(raised, Exception):
         problems.insert(0, f"raised {raised!r}"[:200])
     if problems:
@@ -657,7 +712,32 @@ def _discover(group: str, what: str) -> dict[str, EntryPoint]:
             )
             continue
         found[key] = ep
+    if group == GROUP:
+        _fenced(found)
     return found
+
+
+def _fenced(found: dict[str, EntryPoint]) -> None:
+    """Refuse each plain entry point ``P:M`` that a distribution other than family ``P:*``'s
+    registers: the family's prefix is its namespace (``ompl:RRT`` is the ``ompl`` family's), so
+    the entry point is listed refused under ``P:M@<its distribution>`` and the family keeps it."""
+    for key, ep in list(found.items()):
+        prefix, sep, _ = key.partition(":")
+        family = found.get(prefix + FAMILY_SUFFIX)
+        if not sep or key.endswith(FAMILY_SUFFIX) or "@" in key or family is None:
+            continue
+        if ep.dist is None or family.dist is None:
+            same = ep.dist is family.dist
+        else:
+            same = _normal(_dist_name(ep.dist)) == _normal(_dist_name(family.dist))
+        if same:
+            continue
+        del found[key]
+        owner = _dist_name(family.dist) if family.dist is not None else "unknown"
+        whose = "gridbench's own planner family" if _own(family) else "planner family"
+        label = _key(f"{key}@{_dist_name(ep.dist) if ep.dist is not None else 'unknown'}")
+        _refused[label] = f"name is in {whose} '{prefix}:*' (distribution {owner})"
+        found[label] = ep
 
 
 def _refusal(name: str) -> GridbenchError | None:
@@ -972,8 +1052,14 @@ def check(name: str) -> PlannerInfo:
             prefix = ep.name[: -len(FAMILY_SUFFIX)]
             if name == ep.name:
                 _family_members(prefix)  # raises where the family cannot list its members
-            elif prefix in _family_down:
-                raise Unavailable(name, _family_down[prefix])
+            else:
+                # Loaded now: the member's description is the family's describe(), asked as
+                # listing asks it, so that a describe() that misbehaves is seen by every
+                # command (the family is then unavailable), not only by those that list.
+                if prefix not in _family_down and name in _family_members(prefix):
+                    description = describe(name)
+                if prefix in _family_down:
+                    raise Unavailable(name, _family_down[prefix])
         if name in _unavailable:
             raise _unavailable[name]
     except GridbenchError as exc:

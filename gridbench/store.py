@@ -986,11 +986,33 @@ def _connect_readonly(path: Path, timeout_s: float, **kwargs: Any) -> sqlite3.Co
     try:
         conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
         return conn
-    except sqlite3.OperationalError:
+    except sqlite3.OperationalError as exc:
         conn.close()
         if os.access(path.resolve().parent, os.W_OK):
+            limit = _file_size_limit()
+            if limit is not None and limit < SHM_BYTES and "I/O" in str(exc):
+                raise GridbenchError(
+                    f"{path}: cannot read the results database: SQLite writes its "
+                    f"shared-memory file ({path.name}-shm, {SHM_BYTES // 1024} KiB) to read "
+                    f"it, and this process may write files of {limit} bytes at most (ulimit "
+                    "-f); raise that limit"
+                ) from None
             raise
     return sqlite3.connect(base + "&immutable=1", uri=True, timeout=timeout_s, **kwargs)
+
+
+#: Bytes of the shared-memory (``-shm``) file SQLite writes beside a WAL database to read it.
+SHM_BYTES = 32 * 1024
+
+
+def _file_size_limit() -> int | None:
+    """This process's file size limit (``ulimit -f``) in bytes; None where there is none."""
+    try:
+        import resource
+    except ImportError:  # not POSIX
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    return None if soft == resource.RLIM_INFINITY else int(soft)
 
 
 def _write_error(path: Path | None, exc: sqlite3.Error) -> GridbenchError:

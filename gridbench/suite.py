@@ -103,7 +103,7 @@ from gridbench.maps.sources import MAX_SCENARIO_BYTES as MAX_SCENARIO_BYTES
 from gridbench.maps.sources import MAX_SIDE as MAX_SIDE
 from gridbench.maps.sources import SCENARIO_OVERHEAD_BYTES as SCENARIO_OVERHEAD_BYTES
 from gridbench.moves import check as check_moves
-from gridbench.safe_yaml import load_yaml, loads_json
+from gridbench.safe_yaml import check_regular, load_yaml, loads_json
 
 TOP_KEYS = {
     "name",
@@ -368,6 +368,10 @@ class Suite:
                 )
             if not planner_registered(name, known):
                 raise unregistered_planner(name, known, f"--checkpoint {name}={path}")
+            try:
+                check_regular(path, "checkpoint")  # a folder, a device: said so
+            except GridbenchError as exc:
+                raise GridbenchError(f"--checkpoint {name}={exc}") from None
             if not Path(path).is_file():
                 raise GridbenchError(f"--checkpoint {name}={path}: file not found")
             suite = suite.with_planner_config(name, {"checkpoint": str(Path(path).resolve())})

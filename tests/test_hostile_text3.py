@@ -178,7 +178,8 @@ def test_numbers_stay_numbers_and_text_is_defused():
     assert out["effect"].tolist() == [-0.25, 1.0] and out["n"].tolist() == [-3, 4]
     assert out["text"].tolist() == ["'-0.25", "'+x"]
     text = defused(pd.DataFrame({"s": ["\tx", "\rx", "ok", None]}))["s"]
-    assert text[:3].tolist() == ["'\tx", "'\rx", "ok"] and pd.isna(text[3])
+    # A leading tab or carriage return is written escaped, so no longer starts a formula.
+    assert text[:3].tolist() == ["\\tx", "\\rx", "ok"] and pd.isna(text[3])
 
 
 # --- HTML and Markdown --------------------------------------------------------------------------

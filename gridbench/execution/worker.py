@@ -326,8 +326,11 @@ def _json_safe(info: Any) -> dict[str, Any]:
 
 def _contained(exc: BaseException) -> bool:
     """Whether ``exc`` (not an ``Exception``) from planner code is recorded as its query's
-    failure rather than raised: in an isolated worker (``ISOLATED``) only."""
-    return ISOLATED and not isinstance(exc, GeneratorExit)
+    failure rather than raised: in an isolated worker (``ISOLATED``) any; in the driver
+    (``--in-process``) a ``SystemExit`` (the driver's signals raise ``KeyboardInterrupt``)."""
+    if isinstance(exc, GeneratorExit):
+        return False
+    return ISOLATED or isinstance(exc, SystemExit)
 
 
 def raised_text(exc: BaseException) -> str:

@@ -13,7 +13,8 @@ the node that timed it: ``node``, ``cpu``, ``cores``, ``calibration_s``).
 Every file is safe to open in a spreadsheet (OWASP's CSV-injection rule): a text cell that
 starts with ``=``, ``+``, ``-``, ``@``, a tab or a carriage return (a suite's name, a planner's
 reason, a stored status) is written with a ``'`` before it, so that no spreadsheet runs it as a
-formula; numbers stay numbers (a negative value in a numeric column is not text)."""
+formula; numbers stay numbers (a negative value in a numeric column is not text). Control,
+bidi and invisible characters in text cells are written escaped (``\\x1b``, ``\\u202e``)."""
 
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ import pandas as pd
 
 from gridbench.leaderboard.load import INFO_KEYS
 from gridbench.leaderboard.model import Leaderboard, Section, trained_on_name
+from gridbench.safe_text import printable
 from gridbench.stats import Estimate
 
 #: What a text cell may not start with: a spreadsheet would read it as a formula.
@@ -32,11 +34,15 @@ FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
 
 def defuse(value: object) -> object:
-    """``value`` as a CSV cell: text that starts like a formula (:data:`FORMULA_START`) with a
-    ``'`` before it; anything else (numbers, booleans, empty cells) as it is."""
-    if isinstance(value, str) and value.startswith(FORMULA_START):
-        return "'" + value
-    return value
+    """``value`` as a CSV cell: text with its control, bidi and invisible characters escaped
+    (``safe_text.printable``: an ESC sequence, a NUL or a U+202E in a planner's reason never
+    reaches the terminal that shows the file, nor a spreadsheet) and, where it then starts
+    like a formula (:data:`FORMULA_START`), a ``'`` before it; anything else (numbers,
+    booleans, empty cells) as it is."""
+    if not isinstance(value, str):
+        return value
+    value = printable(value)
+    return "'" + value if value.startswith(FORMULA_START) else value
 
 
 def defused(frame: pd.DataFrame) -> pd.DataFrame:

@@ -252,9 +252,18 @@ def staged(
     try:
         _publish(staging, target, files, set() if legacy else ours, mixed)
     finally:
-        # What is left there now is the old output's remainder: removed only if empty.
+        _tidy(staging)
+
+
+def _tidy(staging: Path) -> None:
+    """Remove what is left of ``staging`` after publishing (the old output's remainder, or the
+    merged files' emptied folders and staged marker): its marker and empty folders; a file
+    anyone else put there keeps it (and its folders)."""
+    with contextlib.suppress(OSError):
+        (staging / MARKER).unlink()
+    for root, _, _ in sorted(os.walk(staging), key=lambda w: -len(w[0])):  # deepest first
         with contextlib.suppress(OSError):
-            staging.rmdir()
+            os.rmdir(root)
 
 
 def _reason(exc: OSError) -> str:
