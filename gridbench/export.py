@@ -381,10 +381,13 @@ MAX_STEM = 160
 
 def _file_name(suite: str, suite_hash: str, taken: set[str]) -> str:
     """The log's file name: the suite's name and hash in safe characters, ``.log`` (``-2.log``
-    and on where taken); a stem over ``MAX_STEM`` characters (a long suite name) becomes a
+    and on where taken; ``suite`` before a stem that would start with ``-``, so that no log
+    reads as an option); a stem over ``MAX_STEM`` characters (a long suite name) becomes a
     readable prefix, ``-`` and 12 hex digits of the whole stem's hash, so the name stays well
     within the 255 bytes a file system allows."""
     stem = re.sub(r"[^0-9A-Za-z._-]+", "_", f"{suite}-{suite_hash}").strip("._") or "suite"
+    if stem.startswith("-"):  # a name with no safe character of its own: never an option
+        stem = f"suite{stem}"
     if len(stem) > MAX_STEM:
         digest = hashlib.sha256(stem.encode()).hexdigest()[:12]
         stem = f"{stem[: MAX_STEM - len(digest) - 1]}-{digest}"

@@ -54,6 +54,7 @@ class Planner:
         self.how = how
 
     def plan(self, problem, budget, rng):
+        path = walk(problem)
         if self.how == 'rlimit':  # no more files for this process
             resource.setrlimit(resource.RLIMIT_NOFILE, (5, 5))
         elif self.how == 'clock':  # every later reading of the clock 1000 s earlier
@@ -68,7 +69,7 @@ class Planner:
                 fh.write(f'{pid}\\n')
         elif self.how == 'unprintable':
             raise Unprintable()
-        return PlanResult(path=walk(problem))
+        return PlanResult(path=path)
 
 
 def rlimit():
@@ -139,7 +140,7 @@ def _results(db: Path) -> dict[str, list[tuple[str, str, float | None]]]:
     with contextlib.closing(sqlite3.connect(db)) as conn:
         rows = conn.execute(
             "SELECT planner, status, COALESCE(reason, ''), time_s FROM results "
-            "JOIN runs ON runs.id = run_id ORDER BY results.id"
+            "JOIN runs ON runs.id = run_id"
         ).fetchall()
     out: dict[str, list[tuple[str, str, float | None]]] = {}
     for planner, status, reason, time_s in rows:
@@ -150,7 +151,6 @@ def _results(db: Path) -> dict[str, list[tuple[str, str, float | None]]]:
 # --- class 1: what a planner does to its worker ------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason="round 5: being fixed")
 def test_a_planner_that_lowers_its_file_limit_does_not_fail_the_next_planner(tmp_path, env, suite):
     db = tmp_path / "r.sqlite"
     _clean(_run(suite, "r5-rlimit,astar", env, db))
@@ -159,7 +159,6 @@ def test_a_planner_that_lowers_its_file_limit_does_not_fail_the_next_planner(tmp
     assert [s for s, _, _ in stored["astar"]] == ["ok"] * 3, stored["astar"]
 
 
-@pytest.mark.xfail(strict=True, reason="round 5: being fixed")
 def test_a_planner_that_moves_the_clock_gets_its_real_time_and_so_does_the_next(
     tmp_path, env, suite
 ):
@@ -172,7 +171,6 @@ def test_a_planner_that_moves_the_clock_gets_its_real_time_and_so_does_the_next(
             assert time_s is not None and 0 < time_s < 10, (planner, time_s)
 
 
-@pytest.mark.xfail(strict=True, reason="round 5: being fixed")
 def test_a_planner_that_forks_leaves_no_process_behind(tmp_path, env, suite):
     db = tmp_path / "f.sqlite"
     pids = tmp_path / "pids.txt"
@@ -210,7 +208,6 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.xfail(strict=True, reason="round 5: being fixed")
 def test_an_exception_that_cannot_be_printed_is_recorded_with_its_type(tmp_path, env, suite):
     db = tmp_path / "u.sqlite"
     _clean(_run(suite, "r5-unprintable,r5-unprintable-factory,astar", env, db))
@@ -225,7 +222,6 @@ def test_an_exception_that_cannot_be_printed_is_recorded_with_its_type(tmp_path,
 # --- class 6: names that make a file name start with '-' -----------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason="round 5: being fixed")
 @pytest.mark.parametrize("name", ['""', '".."', '"-x"'])
 def test_an_export_log_name_never_starts_with_a_dash(tmp_path, name):
     suite = write_suite(
@@ -400,3 +396,21 @@ def test_a_trainer_whose_threads_is_not_a_count_is_one_line(tmp_path, suite):
     proc = run_cli("train", "r5-text", "--suite", str(suite), "--seeds", "0,1", "--no-progress",
                    env=env, timeout=60)  # fmt: skip
     one_line_error(proc, "r5-text", "threads()")
+
+
+# --- for the lead: --gppc folders that are silently left out ---------------------------------
+
+
+@pytest.mark.xfail(strict=True, reason=f"--gppc DIR with no usable entry is ignored; {LEAD}")
+@pytest.mark.parametrize("entry", ["bad name", "esc\x1b[31m", None])
+def test_a_gppc_folder_gridbench_would_leave_out_is_one_line(tmp_path, entry):
+    folder = tmp_path / "entries"
+    folder.mkdir()
+    if entry is not None:  # an entry whose folder name is not one gridbench takes as a name
+        folder = folder / entry
+        folder.mkdir()
+        (folder / "Entry.cpp").write_text("// an entry\n")
+        (folder / "Entry.h").write_text("// an entry\n")
+    proc = run_cli("planners", "--gppc", str(folder), timeout=60)
+    line = one_line_error(proc, "--gppc")
+    assert "\x1b" not in line

@@ -9,7 +9,11 @@ what a planner cannot be trusted to respect:
 - a memory limit per worker (resident set size, polled): over it, the worker is killed and the
   query recorded as ``memory``; a ``MemoryError`` inside ``plan()`` is recorded the same way;
 - a worker that dies (segfault, ``os.abort``, killed by the OS) is replaced and the query it was
-  running recorded as ``crash`` with the signal or exit code.
+  running recorded as ``crash`` with the signal or exit code;
+- a worker plans for one planner (a family's members count as one, ``_owner``): what planner
+  code did to its process (resource limits, a replaced clock, threads it left running) is never
+  charged to the next planner, which gets new workers; and each worker is a process group of
+  its own, so whatever planner code forked or started there ends with it.
 
 A result the time or memory limit stopped records which limit did, with its value (``info``
 key ``LIMIT_KEY``): those limits are settings of the run, not of the benchmark, and a rerun under
@@ -213,6 +217,13 @@ def _worker_main(conn: Connection, driver: int) -> None:
     ``KeyboardInterrupt`` or ``SystemExit`` it raises is its query's ``error``
     (``worker.ISOLATED``)."""
     _die_with_driver(driver)
+    # Its own process group, so that the driver ends whatever planner code started here with
+    # it (``WorkerPool._retire``): a forked child would otherwise outlive the run, holding the
+    # driver's stdout open.
+    try:
+        os.setpgid(0, 0)
+    except OSError:
+        pass
     # The driver decides how a run stops; Ctrl-C in the terminal must not kill a worker
     # halfway through sending a result.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -265,10 +276,45 @@ class _Worker:
     #: Inside ``prepare()`` (between ``_PREPARING`` and ``_PREPARED``).
     preparing: bool = False
     since: float = 0.0
+    #: Whose planner code this process has run (:func:`_owner`): it plans for no one else.
+    owner: str | None = None
 
     @property
     def busy(self) -> bool:
         return bool(self.batch)
+
+
+def _end_group(pid: int | None) -> None:
+    """SIGKILL what is left of the process group of the worker that was ``pid``
+    (``_worker_main`` made it one): the processes planner code forked or started there.
+
+    Only processes of this session are killed (Linux: read from ``/proc``), never a group of
+    another: the worker is gone, and its pid may be another process's by now."""
+    if pid is None or not os.path.isdir("/proc/self"):
+        return
+    session = os.getsid(0)
+    for _ in range(2):  # one more pass for what forked while the first was under way
+        left = [p for p, group, sid in _processes() if group == pid and sid == session]
+        for p in left:
+            try:
+                os.kill(p, signal.SIGKILL)
+            except OSError:  # gone meanwhile
+                pass
+        if not left:
+            return
+
+
+def _processes() -> Iterator[tuple[int, int, int]]:
+    """``(pid, process group, session)`` of each process ``/proc`` shows."""
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/stat", encoding="ascii", errors="replace") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            yield int(entry.name), int(fields[2]), int(fields[3])
+        except (OSError, ValueError, IndexError):  # gone, or unreadable
+            continue
 
 
 def _rss_mb(pid: int | None) -> float:
@@ -293,6 +339,14 @@ def _death(process: BaseProcess) -> str:
         hint = " (possibly out of memory)" if -code == signal.SIGKILL else ""
         return f"the worker died from {name}{hint}"
     return f"the worker exited with code {code}"
+
+
+def _owner(planner: str) -> str:
+    """Whose code a planner is, as far as sharing a worker goes: a family's members
+    (``ompl:RRT``, ``ompl:PRM``) are one, every other planner is its own. A worker keeps what
+    planner code did to its process (resource limits, a replaced clock, threads still running,
+    patched modules), so it plans for one owner only and the next planner gets new workers."""
+    return planner.split(":", 1)[0]
 
 
 #: Several planners' parts of a run: (job, its queries) each (``Executor.run_jobs``).
@@ -342,17 +396,22 @@ class WorkerPool:
         worker.process.join(timeout=5.0)
         worker.conn.close()
         self._workers.remove(worker)
+        _end_group(worker.process.pid)
 
-    def close(self) -> None:
-        for worker in list(self._workers):
+    def _dismiss(self, workers: list[_Worker]) -> None:
+        """Ask ``workers`` to end, wait a little, then end them and what they started."""
+        for worker in workers:
             try:
                 worker.conn.send(None)
             except (OSError, BrokenPipeError):
                 pass
         deadline = time.monotonic() + 2.0
-        for worker in list(self._workers):
+        for worker in workers:
             worker.process.join(timeout=max(0.0, deadline - time.monotonic()))
             self._retire(worker, kill=True)
+
+    def close(self) -> None:
+        self._dismiss(list(self._workers))
 
     def run_jobs(self, work: Work, batch_size: int) -> Iterator[tuple[int, list[RawResult]]]:
         """Plan several jobs one after another (:func:`one_job_at_a_time`)."""
@@ -366,6 +425,8 @@ class WorkerPool:
         todo: deque[list[Query]] = deque(
             list(queries[i : i + batch_size]) for i in range(0, len(queries), batch_size)
         )
+        owner = _owner(job.planner)
+        self._dismiss([w for w in self._workers if w.owner not in (None, owner)])
         while len(self._workers) < self.size:
             self._spawn()
         deadline_s = self.limits.deadline_s(budget)
@@ -378,6 +439,7 @@ class WorkerPool:
                     worker.ready = False
                     worker.preparing = False
                     worker.since = time.monotonic()
+                    worker.owner = owner
                     try:
                         worker.conn.send((job, batch))
                     except (OSError, BrokenPipeError):

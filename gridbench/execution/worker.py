@@ -30,6 +30,11 @@ from gridbench.api import Budget, Cell, Planner, PlanResult, Problem, SuiteInfo
 from gridbench.api import prepare as api_prepare
 from gridbench.safe_text import install_warning_filter
 
+#: The clock every time here is read from, bound when this module is imported, before any
+#: planner code runs in the process: a planner (or a library it uses) that replaces
+#: ``time.perf_counter`` changes none of the times measured of it or of the planners after it.
+_clock = time.perf_counter
+
 #: Most characters of a planner's ``info`` kept with a result (as strict JSON: NaN and the
 #: infinities as the strings ``"NaN"``, ``"Infinity"``, ``"-Infinity"``).
 MAX_INFO_CHARS = 10_000
@@ -154,9 +159,9 @@ def calibrate(rounds: int = CALIBRATION_ROUNDS) -> float:
     _calibration_search()
     times = []
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        t0 = _clock()
         _calibration_search()
-        times.append(time.perf_counter() - t0)
+        times.append(_clock() - t0)
     return statistics.median(times)
 
 
@@ -340,8 +345,15 @@ def raised_text(exc: BaseException) -> str:
 
 
 def first_line(exc: BaseException) -> str:
-    """``Type: first line of the message``, at most 500 characters."""
-    text = str(exc)
+    """``Type: first line of the message``, at most 500 characters (``Type: (message
+    unprintable: ...)`` where turning the exception into text fails)."""
+    try:
+        text = str(exc)
+    except Exception as again:  # a __str__ that raises: planner code
+        try:
+            text = f"(message unprintable: {type(again).__name__})"
+        except Exception:
+            text = "(message unprintable)"
     first = text.splitlines()[0] if text else ""
     return f"{type(exc).__name__}: {first}"[:500]
 
@@ -429,7 +441,7 @@ def prepare_map(planner: Planner, grid: np.ndarray, moves: str, budget: Budget) 
     before = rss if exact else _peak_rss()
     status = reason = ""
     size = None
-    t0 = time.perf_counter()
+    t0 = _clock()
     try:
         size = api_prepare(planner, grid, moves)
     except MemoryError as exc:
@@ -440,7 +452,7 @@ def prepare_map(planner: Planner, grid: np.ndarray, moves: str, budget: Budget) 
         if not _contained(exc):
             raise
         status, reason = "error", f"prepare() {raised_text(exc)}"
-    elapsed = time.perf_counter() - t0
+    elapsed = _clock() - t0
     after = _status_kib("VmHWM") if exact else _peak_rss()
     peak = max(0, after - before) if after is not None and before is not None else None
     if not status and elapsed > budget.prepare_s:
@@ -491,26 +503,26 @@ def plan_one(
     whatever the planner does, return a RawResult."""
     problem = Problem(q.grid if grid is None else grid, q.start, q.goal, moves)
     rng = query_rng(seed, name, q.index)
-    t0 = time.perf_counter()
+    t0 = _clock()
     try:
         res = planner.plan(problem, budget, rng)
     except MemoryError as exc:
-        elapsed = time.perf_counter() - t0
+        elapsed = _clock() - t0
         return RawResult(
             q.index, q.scenario_id, time_s=elapsed, status="memory", reason=first_line(exc)
         )
     except Exception as exc:  # a planner's exception is a recorded failure
-        elapsed = time.perf_counter() - t0
+        elapsed = _clock() - t0
         return RawResult(
             q.index, q.scenario_id, time_s=elapsed, status="error", reason=first_line(exc)
         )
     except BaseException as exc:  # KeyboardInterrupt, SystemExit: in a worker, a failure too
-        elapsed = time.perf_counter() - t0
+        elapsed = _clock() - t0
         if not _contained(exc):
             raise
         reason = f"plan() {raised_text(exc)}"
         return RawResult(q.index, q.scenario_id, time_s=elapsed, status="error", reason=reason)
-    elapsed = time.perf_counter() - t0
+    elapsed = _clock() - t0
     if not isinstance(res, PlanResult):
         return RawResult(
             q.index,
