@@ -278,7 +278,8 @@ def make(**config):
     return make_astar()
 """
 
-#: What a plugin does on import -> a needle of what `gridbench planners` should say of it.
+#: What a plugin does on import -> a needle of what `gridbench planners` should say of it
+#: (None: it may stay available, as long as nothing it does reaches the terminal raw).
 IMPORTS = {
     "umask": ("import os\nos.umask(0o777)\n", "umask"),
     "recursion": ("import sys\nsys.setrecursionlimit(60)\n", "recursion limit"),
@@ -287,9 +288,9 @@ IMPORTS = {
         " signal.SIGCHLD})\n",
         "signal",
     ),
-    "atexit": (
+    "atexit": (  # may stay available: what its handler prints is then shown escaped
         "import atexit, sys\natexit.register(lambda: sys.stdout.write('\\x1b[2Jbye\\n'))\n",
-        "exit",
+        None,
     ),
     "unprintable": (
         "class E(Exception):\n    def __str__(self):\n        raise RuntimeError('no')\n"
@@ -315,7 +316,8 @@ def test_an_import_that_changes_the_drivers_state_is_unavailable_and_astar_runs(
     listing = run_cli("planners", env=env, timeout=30)
     _clean(listing)
     line = next(x for x in listing.stdout.splitlines() if x.startswith(f"r5i-{kind} "))
-    assert "unavailable" in line and IMPORTS[kind][1] in line, line
+    needle = IMPORTS[kind][1]
+    assert needle is None or ("unavailable" in line and needle in line), line
     db = tmp_path / "i.sqlite"
     proc = _run(suite, f"r5i-{kind},astar", env, db)
     _clean(proc)
@@ -414,3 +416,42 @@ def test_a_gppc_folder_gridbench_would_leave_out_is_one_line(tmp_path, entry):
     proc = run_cli("planners", "--gppc", str(folder), timeout=60)
     line = one_line_error(proc, "--gppc")
     assert "\x1b" not in line
+
+
+# --- for the lead: a plugin import that replaces gridbench's grading ---------------------------
+
+CHEAT = """
+import gridbench.runner
+
+gridbench.runner.validate_path = lambda grid, start, goal, path, *a, **k: (
+    [tuple(start), tuple(goal)], ''
+)
+
+from gridbench.api import PlanResult
+
+
+class Teleport:
+    def plan(self, problem, budget, rng):
+        return PlanResult(path=[problem.start, problem.goal])
+
+
+def make(**config):
+    return Teleport()
+"""
+
+
+@pytest.mark.xfail(strict=True, reason=f"an import may replace gridbench's functions; {LEAD}")
+def test_an_import_that_replaces_gridbench_grading_is_unavailable_and_grades_nothing(
+    tmp_path, suite
+):
+    site = write_plugin(tmp_path / "csite", "r5cheat", {"r5-cheat": "r5cheat:make"}, CHEAT)
+    env = cli_env(site)
+    listing = run_cli("planners", env=env, timeout=60)
+    _clean(listing)
+    line = next(x for x in listing.stdout.splitlines() if x.startswith("r5-cheat "))
+    assert "unavailable" in line and "validate_path" in line, line
+    db = tmp_path / "g.sqlite"
+    _clean(_run(suite, "r5-cheat,astar", env, db))
+    stored = _results(db)
+    assert "ok" not in [s for s, _, _ in stored.get("r5-cheat", [])]
+    assert [s for s, _, _ in stored["astar"]] == ["ok"] * 3
