@@ -455,3 +455,15 @@ def test_an_import_that_replaces_gridbench_grading_is_unavailable_and_grades_not
     stored = _results(db)
     assert "ok" not in [s for s, _, _ in stored.get("r5-cheat", [])]
     assert [s for s, _, _ in stored["astar"]] == ["ok"] * 3
+
+
+# --- for the lead: a JSON setting with a key given twice ------------------------------------
+
+
+@pytest.mark.xfail(strict=True, reason=f"json.loads keeps the last of two keys silently; {LEAD}")
+def test_a_config_with_a_key_given_twice_is_refused_as_a_suite_is(tmp_path, suite):
+    db = tmp_path / "d.sqlite"
+    config = 'astar={"max_expansions": 0, "max_expansions": null}'
+    proc = run_cli("run", str(suite), "--planners", "astar", "--db", str(db), "--config", config)
+    one_line_error(proc, "--config", "max_expansions")
+    assert not db.exists() or db.stat().st_size == 0 or not _results(db)
