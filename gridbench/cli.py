@@ -48,14 +48,16 @@ What gridbench refuses, escapes and caps (each enforced where named):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import math
 import os
 import signal
 import sys
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from gridbench.errors import GridbenchError
 from gridbench.safe_text import install_warning_filter, printable
@@ -366,10 +368,96 @@ def _check_workers(flag: str, value: int | None) -> None:
         )
 
 
+class OutputError(GridbenchError):
+    """Standard output refused what the command printed (a full disk, an I/O error)."""
+
+
+class _Output:
+    """The command's ``sys.stdout``: writes what it is given where the stream can take it
+    (characters its encoding lacks as ``\\xe9``-style escapes), and turns an error of the
+    stream itself (``/dev/full``, an I/O error) into :class:`OutputError`, one line; a closed
+    pipe stays ``BrokenPipeError`` (output piped into ``head``)."""
+
+    def __init__(self, stream: object) -> None:
+        self._stream = stream
+
+    def _guard(self, call: object, *args: object) -> object:
+        try:
+            return call(*args)  # type: ignore[operator]
+        except (BrokenPipeError, ValueError):
+            raise
+        except OSError as exc:
+            raise OutputError(f"cannot write to standard output: {exc.strerror or exc}") from None
+
+    def write(self, text: str) -> object:
+        return self._guard(self._stream.write, text)  # type: ignore[attr-defined]
+
+    def flush(self) -> object:
+        return self._guard(self._stream.flush)  # type: ignore[attr-defined]
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._stream, name)
+
+
+def _setup_streams() -> None:
+    """The command's standard streams: characters their encoding lacks escaped (an ASCII
+    terminal, ``PYTHONIOENCODING=ascii``), never a ``UnicodeEncodeError``; stdout's own
+    errors one line (:class:`_Output`)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
+        except (AttributeError, ValueError, OSError):  # not a text file of io's: as it is
+            pass
+    if sys.stdout is not None and not isinstance(sys.stdout, _Output):
+        sys.stdout = _Output(sys.stdout)
+
+
+def _drop_output() -> None:
+    """After stdout failed: what is still buffered for it is discarded (written to
+    ``/dev/null``), so that the exit's flush does not fail a second time."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 1)
+        os.close(null)
+    except OSError:
+        pass
+
+
+def _end_without_plugin_threads(code: int) -> None:
+    """Where threads that plugin code started (not daemons) still run, end the command now,
+    with ``code``, rather than wait for them at exit: a note names each, the exit handlers
+    run, the streams are flushed (``registry.unwaited_threads``)."""
+    registry = sys.modules.get("gridbench.registry")
+    lines = registry.unwaited_threads() if registry is not None else []
+    if not lines:
+        return
+    for line in lines:
+        print(f"gridbench: note: {printable(line, ERROR_CHARS)}", file=sys.stderr)
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """``gridbench`` with ``argv`` (the command line where None); returns the exit code."""
+    code = _main(argv)
+    if argv is None:
+        _end_without_plugin_threads(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    if argv is None:  # the command itself (not a caller's main([...])): it may start again
+        _setup_streams()
     parser = build_parser()
     args = parser.parse_args(argv)
-    if argv is None:  # the command itself (not a caller's main([...])): it may start again
+    if argv is None:
         from gridbench import registry
 
         registry.allow_restart()
@@ -383,10 +471,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     # terminal escapes: shown escaped, like every other line this command prints.
     install_warning_filter()
     try:
-        return _dispatch(args)
+        code = _dispatch(args)
+        sys.stdout.flush()  # here, where an error of stdout is one line, not at exit
+        return code
     except GridbenchError as exc:
         if args.debug:
             raise
+        if isinstance(exc, OutputError):
+            _drop_output()
         print(f"gridbench: error: {printable(exc, ERROR_CHARS)}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into `head` and the like
@@ -426,9 +518,30 @@ def _use_gppc(folders: Sequence[str]) -> None:
     workers it starts (``gridbench.gppc`` reads the variable)."""
     if not folders:
         return
+    from gridbench import gppc
+
     for folder in folders:
+        shown = printable(folder, 200)
         if not os.path.isdir(folder):
-            raise GridbenchError(f"--gppc {folder}: no such folder")
+            raise GridbenchError(f"--gppc {shown}: no such folder")
+        if os.pathsep in folder:
+            raise GridbenchError(
+                f"--gppc {shown}: a folder whose path holds {os.pathsep!r} cannot be used "
+                f"(${gppc.ENTRIES_ENV} separates folders with it); move or link it"
+            )
+        entries = gppc.entry_candidates(Path(folder))
+        for entry in entries:
+            if not gppc.usable_name(entry.name):
+                raise GridbenchError(
+                    f"--gppc {shown}: entry folder {printable(entry.name, 80)!r} has a name "
+                    "gridbench does not take as gppc:<name> (a letter or digit, then letters, "
+                    "digits, '.', '_', '+' or '-'): rename it"
+                )
+        if not entries:
+            raise GridbenchError(
+                f"--gppc {shown}: no GPPC entry there (a folder with Entry.cpp, or a folder "
+                "of such folders)"
+            )
     rest = [p for p in os.environ.get("GRIDBENCH_GPPC", "").split(os.pathsep) if p]
     os.environ["GRIDBENCH_GPPC"] = os.pathsep.join([*map(os.path.abspath, folders), *rest])
 
@@ -1065,7 +1178,18 @@ def _json_value(text: str):
 
     from gridbench.safe_yaml import loads_json  # nested too deeply: JSONTooDeep, a ValueError
 
-    return loads_json(text, parse_constant=refuse, parse_float=finite)
+    return loads_json(text, parse_constant=refuse, parse_float=finite, object_pairs_hook=_once_each)
+
+
+def _once_each(pairs: list[tuple[str, object]]) -> dict[str, object]:
+    """A JSON object's pairs as a dict, refusing a key given twice (``json`` would keep the
+    last silently; a suite file refuses it too): ValueError naming the key."""
+    out: dict[str, object] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"key {printable(key, 60)!r} is given twice")
+        out[key] = value
+    return out
 
 
 def _settings_planner(name: str, known: set[str], flag: str):
@@ -1151,7 +1275,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     if args.list:
         for name in registry.trainer_names():
-            print(name)
+            refused = registry.trainer_refusal(name)
+            print(printable(f"{name}  unavailable: {refused}" if refused else name))
         return 0
     if not args.model:
         raise GridbenchError("train: name a trainer (gridbench train --list shows them)")
@@ -1177,15 +1302,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     trainers = {name: registry.trainer(name) for name in names}
     seeds = [args.seed] if args.seeds is None else _seeds(args.seeds)
     if len(names) * len(seeds) == 1 and args.executor == "local":
-        line = trainers[names[0]].train(
-            spec_for(suite),
-            seed=seeds[0],
-            steps=args.steps,
-            settings=settings,
-            out=args.out,
-            restart=args.restart,
-            progress=False if args.no_progress else None,
-        )
+        with _escaped_output(registry.trainer_foreign(names[0])):
+            line = trainers[names[0]].train(
+                spec_for(suite),
+                seed=seeds[0],
+                steps=args.steps,
+                settings=settings,
+                out=args.out,
+                restart=args.restart,
+                progress=False if args.no_progress else None,
+            )
         print(printable(line))
         return 0
     if args.out:
@@ -1250,6 +1376,57 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+class _EscapingWriter:
+    """A text stream's stand-in that writes what it is given with controls, bidi and
+    invisible characters escaped (``safe_text.printable``), line breaks kept."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write("\n".join(printable(part) for part in str(text).split("\n")))
+        return len(text)
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _escaped_output(foreign: bool) -> Iterator[None]:
+    """While a third-party trainer (``foreign``) trains here: what it prints through Python
+    is shown escaped (an ESC sequence in it never reaches the terminal); gridbench's own
+    trainers print their progress as they do."""
+    if not foreign:
+        yield
+        return
+    streams = (sys.stdout, sys.stderr)
+    sys.stdout = _EscapingWriter(sys.stdout)
+    sys.stderr = _EscapingWriter(sys.stderr)
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
+def _trainer_threads(name: str, trainer, settings: dict) -> int:
+    """``trainer.threads(settings)``, the cores one of its jobs uses: a whole number >= 1, or
+    one line naming the trainer."""
+    try:
+        value = trainer.threads(settings)
+    except GridbenchError:
+        raise
+    except Exception as exc:
+        raise GridbenchError(
+            printable(f"trainer {name!r}: threads() raised {type(exc).__name__}", ERROR_CHARS)
+        ) from None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise GridbenchError(
+            f"trainer {name!r}: threads() returned {printable(repr(value), 60)}, not a whole "
+            "number of cores >= 1"
+        )
+    return value
+
+
 def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) -> int:
     """Each (trainer, seed) as one task of the execution layer (local processes or Ray)."""
     import os
@@ -1275,7 +1452,7 @@ def _train_sweep(args, suite, trainers: dict, seeds: list[int], settings: dict) 
         for name, seed in jobs
     ]
     cores = os.cpu_count() or 1
-    cpus = max(trainers[name].threads(settings) for name in trainers)
+    cpus = max(_trainer_threads(name, trainers[name], settings) for name in trainers)
     workers = args.jobs or max(1, min(len(items), cores // cpus))
     print(
         f"training {len(items)} jobs ({', '.join(trainers)} x seeds {seeds}) on {args.executor}",
@@ -1320,7 +1497,7 @@ def cmd_forget(args: argparse.Namespace) -> int:
     config = None
     if args.config is not None:
         try:
-            config = loads_json(args.config)  # nested too deeply: a ValueError too
+            config = loads_json(args.config, object_pairs_hook=_once_each)  # too deep: too
         except ValueError as exc:
             raise GridbenchError(f"--config is not JSON: {exc}") from None
         if not isinstance(config, dict):

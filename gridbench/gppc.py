@@ -138,24 +138,33 @@ class GppcDriverError(RuntimeError):
 # --- finding entries ---------------------------------------------------------------------------
 
 
+def entry_candidates(folder: Path) -> list[Path]:
+    """The entry folders ``folder`` holds: itself where it has an ``Entry.cpp``, else its
+    subfolders that have one (sorted); [] where it cannot be read. Each is resolved; its name
+    may still be one gridbench refuses (:func:`usable_name`)."""
+    if (folder / "Entry.cpp").is_file():
+        return [folder.resolve()]
+    try:
+        return sorted(p.resolve() for p in folder.iterdir() if (p / "Entry.cpp").is_file())
+    except OSError:
+        return []
+
+
+def usable_name(name: str) -> bool:
+    """Whether ``name`` (an entry folder's) is one gridbench takes as ``gppc:<name>``: a letter
+    or digit, then letters, digits, ``.``, ``_``, ``+`` or ``-``."""
+    return bool(_NAME.match(name))
+
+
 def entry_folders() -> dict[str, Path]:
     """Entry name -> folder, from ``$GRIDBENCH_GPPC`` (see the module doc), in its order."""
     found: dict[str, Path] = {}
     for part in os.environ.get(ENTRIES_ENV, "").split(":"):
         if not part.strip():
             continue
-        folder = Path(part).expanduser()
-        if (folder / "Entry.cpp").is_file():
-            candidates = [folder]
-        else:
-            try:
-                candidates = sorted(p for p in folder.iterdir() if (p / "Entry.cpp").is_file())
-            except OSError:
-                continue
-        for entry in candidates:
-            name = entry.resolve().name
-            if _NAME.match(name) and name not in found:
-                found[name] = entry.resolve()
+        for entry in entry_candidates(Path(part).expanduser()):
+            if usable_name(entry.name) and entry.name not in found:
+                found[entry.name] = entry
     return found
 
 

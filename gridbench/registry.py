@@ -48,7 +48,8 @@ Plugin code run in this process (importing an entry point; calling a factory, a 
   code run in the driver: each import, factory call and family method, stopped by a
   ``SIGALRM`` timer in the main thread. Factories and family methods of gridbench's own
   planners (distribution ``gridbench``: a GPPC entry's build takes minutes, saying so as it
-  goes) have no limit, and what they print is not captured; their imports do.
+  goes) and their imports have no limit, and what they print is not captured (a timer that
+  interrupts torch's import half-way can leave the interpreter to crash at exit).
 - An import that raises anything, ``SystemExit`` and ``KeyboardInterrupt`` included, makes the
   planner unavailable with the reason ("importing it raised SystemExit(0)"); so does an import
   that takes longer than the limit. An import stuck where the timer cannot
@@ -90,6 +91,7 @@ The same discovery serves trainers (group ``gridbench.trainers``): ``trainer(nam
 from __future__ import annotations
 
 import ast
+import atexit
 import hashlib
 import importlib.util
 import inspect
@@ -310,6 +312,158 @@ def _signal_name(sig: int) -> str:
     return signal.Signals(sig).name
 
 
+class _ProcessState:
+    """What plugin code run in the driver could change of the process beyond the working
+    directory, signal handlers and streams (``_guarded`` checks those): the umask, the
+    recursion limit, the calling thread's signal mask. :meth:`restore` puts them back and says
+    what changed. Where the code is ``foreign`` (a third-party distribution's), the functions
+    and classes of gridbench's loaded modules are checked and put back too (a plugin that
+    replaces ``gridbench.runner.validate_path`` grades nothing), the threads it starts are
+    recorded (:data:`_plugin_threads`, with ``label``) and the exit handlers it
+    registers run with what they print captured (:func:`_exit_handler`)."""
+
+    def __init__(self, label: str, foreign: bool) -> None:
+        self.label, self.foreign = label, foreign
+        self.umask = os.umask(0o022)
+        os.umask(self.umask)
+        self.recursion = sys.getrecursionlimit()
+        self.mask = _sigmask()
+        self.threads = set(threading.enumerate())
+        self.functions = _gridbench_functions() if foreign else {}
+        self.register = atexit.register
+        if foreign:
+            atexit.register = self._register  # type: ignore[assignment]
+
+    def _register(self, func: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        self.register(_exit_handler(self.label, func, args, kwargs))
+        return func
+
+    def restore(self) -> list[str]:
+        atexit.register = self.register
+        problems = []
+        if os.umask(self.umask) != self.umask:
+            problems.append("changed the umask")
+        if sys.getrecursionlimit() != self.recursion:
+            problems.append("changed the recursion limit")
+            sys.setrecursionlimit(self.recursion)
+        if self.mask is not None and _sigmask() != self.mask:
+            problems.append("changed the signal mask")
+            signal.pthread_sigmask(signal.SIG_SETMASK, self.mask)
+        replaced = []
+        for (module, attr), value in self.functions.items():
+            if getattr(sys.modules.get(module), attr, None) is not value:
+                replaced.append(f"{module}.{attr}")
+                setattr(sys.modules[module], attr, value)
+        if replaced:
+            more = f" and {len(replaced) - 3} more" if len(replaced) > 3 else ""
+            problems.append(f"replaced {', '.join(sorted(replaced)[:3])}{more}")
+        for thread in threading.enumerate() if self.foreign else ():
+            if thread not in self.threads and not thread.daemon:
+                _plugin_threads.append((self.label, thread))
+        return problems
+
+
+#: The modules that grade, time and store, loaded before third-party code runs in the driver
+#: so that what it would replace in them is checked (:func:`_gridbench_functions`).
+_JUDGES = ("gridbench.runner", "gridbench.suite", "gridbench.oracle", "gridbench.metrics")
+
+
+def _gridbench_functions() -> dict[tuple[str, str], Any]:
+    """The functions and classes of gridbench's loaded modules (``gridbench``, ``planners``
+    and below; :data:`_JUDGES` loaded first) by (module, name): what a plugin would replace
+    to grade, time or store differently (``gridbench.runner.validate_path``)."""
+    for judge in _JUDGES:
+        if judge not in sys.modules:
+            importlib.import_module(judge)
+    out: dict[tuple[str, str], Any] = {}
+    for name, module in list(sys.modules.items()):
+        if module is None or name.partition(".")[0] not in ("gridbench", "planners"):
+            continue
+        for attr, value in list(vars(module).items()):
+            if inspect.isfunction(value) or inspect.isclass(value) or inspect.isbuiltin(value):
+                out[name, attr] = value
+    return out
+
+
+def _sigmask() -> set[int] | None:
+    """The calling thread's blocked signals; None where they cannot be read."""
+    try:
+        return set(signal.pthread_sigmask(signal.SIG_BLOCK, []))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+#: Threads (not daemons) that plugin code started in the driver, with the plugin's label: a
+#: command does not wait for them at exit (:func:`unwaited_threads`).
+_plugin_threads: list[tuple[str, threading.Thread]] = []
+
+
+def unwaited_threads() -> list[str]:
+    """Lines naming the threads plugin code started that still run (a command then ends
+    without waiting for them: ``gridbench.cli``)."""
+    return [
+        f"{label} started thread {thread.name!r}, still running: not waited for"
+        for label, thread in _plugin_threads
+        if thread.is_alive()
+    ]
+
+
+def _exit_handler(
+    label: str, func: Callable[..., Any], args: tuple[Any, ...], kwargs: dict[str, Any]
+) -> Callable[[], None]:
+    """An exit handler a plugin registered (``atexit.register`` while its code ran), run at
+    exit with what it prints captured and shown escaped, as its other code's is; an error of
+    it is one line."""
+
+    def handler() -> None:
+        streams = (sys.stdout, sys.stderr)
+        try:
+            capture: _Capture | None = _Capture()
+        except (OSError, ValueError):
+            capture = None
+        failed = ""
+        try:
+            func(*args, **kwargs)
+        except BaseException as exc:  # at exit: said in a line, never a traceback
+            failed = _exception_text(exc)
+        printed = capture.close() if capture is not None else ""
+        sys.stdout, sys.stderr = streams
+        if printed:
+            _note(
+                f"{printable(label)} printed in its exit handler (shown escaped): "
+                f"{printable(printed, NOTE_CHARS)}"
+            )
+        if failed:
+            _note(f"{printable(label)}'s exit handler raised {printable(failed, NOTE_CHARS)}")
+
+    return handler
+
+
+def _note(text: str) -> None:
+    try:
+        print(f"gridbench: note: {text}", file=sys.stderr)
+    except (OSError, ValueError):
+        pass
+
+
+def _exception_text(exc: BaseException) -> str:
+    """``Type: first line of the message`` of ``exc``, whose ``__str__`` may itself raise."""
+    try:
+        text = str(exc)
+    except BaseException:  # an exception that cannot be printed: its type says enough
+        text = "(its message cannot be shown)"
+    first = text.splitlines()[0] if text.strip() else ""
+    return f"{type(exc).__name__}: {first}".rstrip(": ")
+
+
+def _exception_repr(exc: BaseException) -> str:
+    """``repr(exc)`` (``SystemExit(0)``), or its type where that raises."""
+    try:
+        return repr(exc)
+    except BaseException:
+        return f"{type(exc).__name__}(...)"
+
+
 def _guarded(
     call: Callable[[], Any],
     who: str,
@@ -318,6 +472,7 @@ def _guarded(
     label: str = "",
     key: str = "",
     bounded: bool = True,
+    foreign: bool = True,
 ) -> Any:
     """``call()`` (plugin code: ``who``, "its factory") with the driver's state protected (see
     the module doc): what it prints is captured (a note on stderr names ``label``, the planner,
@@ -326,10 +481,14 @@ def _guarded(
     factories and families: a GPPC entry's build takes minutes and says so as it goes).
 
     ``importing``: it is an import (``key``, ``"planner:NAME"`` or ``"trainer:NAME"``, is what
-    a restart after a stuck import leaves out: the watchdog). Returns what ``call``
-    returns; re-raises an ``Exception`` it raised; raises :class:`PluginMisbehaved` where it
-    raised another ``BaseException``, timed out or changed the driver's state; re-raises a
-    signal received meanwhile once everything is restored."""
+    a restart after a stuck import leaves out: the watchdog). ``foreign``: the code is a
+    third-party distribution's (``_ProcessState``: its threads and exit handlers are watched).
+    The umask, recursion limit and signal mask are checked and restored too (and the
+    ``os._exit``/``os.abort`` of bounded code raise instead: :class:`_no_exit`). Returns
+    what ``call`` returns; re-raises an ``Exception`` it raised; raises
+    :class:`PluginMisbehaved` where it raised another ``BaseException``, timed out or
+    changed the driver's state; re-raises a signal received meanwhile once everything is
+    restored."""
     global _depth
     if _depth:
         return call()
@@ -371,6 +530,7 @@ def _guarded(
     raised: BaseException | None = None
     value: Any = None
     exits = _no_exit()
+    process = _ProcessState(label or "a plugin", foreign and bounded)
     _depth += 1
     try:
         try:
@@ -406,6 +566,7 @@ def _guarded(
         if cwd is not None and _cwd() != cwd:
             problems.append("changed the working directory")
             os.chdir(cwd)
+        problems.extend(process.restore())
     if received:
         # A real signal (Ctrl-C, SIGTERM): the driver's own handler decides, as if it had
         # arrived just now; a handler that only records it leaves the plugin interrupted.
@@ -416,7 +577,7 @@ def _guarded(
     elif exits.called:  # caught as it would have ended gridbench, whatever caught it since
         problems.insert(0, f"called {exits.called}, which would have ended gridbench")
     elif raised is not None and not isinstance(raised, Exception):
-        problems.insert(0, f"raised {raised!r}"[:200])
+        problems.insert(0, f"raised {_exception_repr(raised)}"[:200])
     if problems:
         raise PluginMisbehaved(f"{who} {'; '.join(problems)}") from raised
     if raised is not None:
@@ -694,7 +855,7 @@ def _discover(group: str, what: str) -> dict[str, EntryPoint]:
             "or remove the package that holds it"
         ) from None
     for ep in listed:
-        key = _refuse(ep.name) if group == GROUP else ep.name
+        key = _refuse(ep.name) if group == GROUP else _key(ep.name)
         if group == GROUP and key in found and found[key].value != ep.value:
             if _own(found[key]) and not _own(ep):
                 _shadowed(key, ep, found[key], found)
@@ -789,13 +950,14 @@ def _load(name: str) -> Any:
                 importing=True,
                 label=f"planner {name!r}",
                 key=f"planner:{name}",
+                bounded=not _own(ep),
             )
         except PluginMisbehaved as exc:
             _loaded[name] = Unavailable(name, str(exc))
         except ImportError as exc:  # a missing module: say which extra provides it
             _loaded[name] = Unavailable(name, import_reason(exc, ep))
         except Exception as exc:  # any import failure makes the plugin unavailable, not fatal
-            _loaded[name] = Unavailable(name, f"{type(exc).__name__}: {exc}".splitlines()[0])
+            _loaded[name] = Unavailable(name, _exception_text(exc))
         finally:
             sys.meta_path.remove(begun)
         if isinstance(_loaded[name], Unavailable):
@@ -904,7 +1066,7 @@ def _family_members(prefix: str) -> list[str]:
             _family_down[prefix] = str(exc)
             raise Unavailable(entry, _family_down[prefix]) from None
         except Exception as exc:  # a family that cannot list its members is unavailable
-            why = f"the family's names() raised {type(exc).__name__}: {exc}"
+            why = f"the family's names() raised {_exception_text(exc)}"
             _family_down[prefix] = printable(why.splitlines()[0], 300)
             raise Unavailable(entry, _family_down[prefix]) from None
         _members[prefix] = _member_keys(prefix, listed)
@@ -1174,13 +1336,38 @@ def resolve(spec: str) -> list[str]:
 
 
 def trainer_names() -> list[str]:
-    """Registered trainer names, sorted."""
+    """Registered trainer names, sorted: keys as :func:`_key` makes them (a name that could
+    be taken for another revealed: ``dqn\\u200b``; refused, :func:`trainer_refusal`)."""
     return sorted(_trainer_points())
+
+
+def trainer_refusal(name: str) -> str:
+    """Why trainer ``name`` (a key of :func:`trainer_names`) is refused ("" where it is not):
+    its name could be taken for another's (``safe_text.name_problem``)."""
+    ep = _trainer_points().get(name)
+    if ep is None or _key(ep.name) == ep.name:
+        return ""
+    prefix, _, member = ep.name.partition(":")
+    return (
+        name_problem(ep.name)
+        or name_problem(prefix)
+        or name_problem(member)
+        or ("name could be taken for another")
+    )
+
+
+def trainer_foreign(name: str) -> bool:
+    """Whether trainer ``name`` is a third-party distribution's (not gridbench's own)."""
+    return not _own(_trainer_points().get(name))
 
 
 def trainer(name: str) -> Trainer:
     """The trainer registered as ``name`` (group ``gridbench.trainers``)."""
     eps = _trainer_points()
+    if name not in eps:
+        name = _key(name)  # asked for by its real name: the refused entry it is listed as
+    if name in eps and trainer_refusal(name):
+        raise GridbenchError(f"trainer {name!r} is unavailable: {trainer_refusal(name)}")
     if name not in eps:
         known = trainer_names()
         raise GridbenchError(
@@ -1196,11 +1383,10 @@ def trainer(name: str) -> Trainer:
             importing=True,
             label=f"trainer {name!r}",
             key=f"trainer:{name}",
+            bounded=not _own(eps[name]),
         )
     except Exception as exc:  # a broken plugin (PluginMisbehaved too) is unavailable, not fatal
-        raise GridbenchError(
-            f"trainer {name!r} is unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
-        ) from exc
+        raise GridbenchError(f"trainer {name!r} is unavailable: {_exception_text(exc)}") from exc
     if not isinstance(obj, Trainer):
         raise GridbenchError(f"trainer {name!r}: {type(obj).__name__} is not a gridbench Trainer")
     return obj

@@ -242,7 +242,6 @@ def test_an_export_log_name_never_starts_with_a_dash(tmp_path, name):
 # --- for the lead: stdout that cannot take what gridbench prints ---------------------------
 
 
-@pytest.mark.xfail(strict=True, reason=f"stdout write error is a traceback; {LEAD}")
 def test_a_full_stdout_is_one_line():
     with open("/dev/full", "w") as full:
         proc = subprocess.run(
@@ -255,7 +254,6 @@ def test_a_full_stdout_is_one_line():
     assert len(lines) == 1 and lines[0].startswith("gridbench: error: "), proc.stderr
 
 
-@pytest.mark.xfail(strict=True, reason=f"UnicodeEncodeError traceback; {LEAD}")
 def test_a_stdout_that_is_not_utf8_gets_escapes(tmp_path):
     suite = write_suite(
         tmp_path / "s.yaml",
@@ -307,7 +305,6 @@ def _import_env(tmp_path: Path, kind: str) -> dict[str, str]:
     return {**cli_env(site), "GRIDBENCH_IMPORT_TIMEOUT_S": "20"}
 
 
-@pytest.mark.xfail(strict=True, reason=f"driver state not restored after import; {LEAD}")
 @pytest.mark.parametrize("kind", sorted(IMPORTS))
 def test_an_import_that_changes_the_drivers_state_is_unavailable_and_astar_runs(
     tmp_path, suite, kind
@@ -326,7 +323,6 @@ def test_an_import_that_changes_the_drivers_state_is_unavailable_and_astar_runs(
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=f"a plugin's thread keeps gridbench from ending; {LEAD}")
 def test_an_import_that_starts_a_thread_does_not_keep_gridbench_running(tmp_path):
     site = write_plugin(
         tmp_path / "tsite", "r5t", {"r5t": "r5t:make"},
@@ -374,7 +370,6 @@ def _trainer_env(tmp_path: Path, entry_points: dict[str, str]) -> dict[str, str]
     return cli_env(site)
 
 
-@pytest.mark.xfail(strict=True, reason=f"trainer names are listed raw; {LEAD}")
 def test_trainer_names_that_hide_or_escape_are_refused_or_shown_escaped(tmp_path):
     env = _trainer_env(tmp_path, {"dqn\u200b": "r5tr:printing", "zz\x1b[31mred": "r5tr:printing"})
     proc = run_cli("train", "--list", env=env, timeout=60)
@@ -383,7 +378,6 @@ def test_trainer_names_that_hide_or_escape_are_refused_or_shown_escaped(tmp_path
     assert listed.count("dqn") == 1 and not any("\u200b" in x for x in listed), listed
 
 
-@pytest.mark.xfail(strict=True, reason=f"a trainer's print reaches the terminal raw; {LEAD}")
 def test_what_a_trainer_prints_reaches_the_terminal_escaped(tmp_path, suite):
     env = _trainer_env(tmp_path, {"r5-printing": "r5tr:printing"})
     proc = run_cli("train", "r5-printing", "--suite", str(suite), "--out",
@@ -392,7 +386,6 @@ def test_what_a_trainer_prints_reaches_the_terminal_escaped(tmp_path, suite):
     assert "training says hi" in proc.stdout + proc.stderr
 
 
-@pytest.mark.xfail(strict=True, reason=f"threads() not checked: TypeError traceback; {LEAD}")
 def test_a_trainer_whose_threads_is_not_a_count_is_one_line(tmp_path, suite):
     env = _trainer_env(tmp_path, {"r5-text": "r5tr:text_threads"})
     proc = run_cli("train", "r5-text", "--suite", str(suite), "--seeds", "0,1", "--no-progress",
@@ -403,7 +396,6 @@ def test_a_trainer_whose_threads_is_not_a_count_is_one_line(tmp_path, suite):
 # --- for the lead: --gppc folders that are silently left out ---------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason=f"--gppc DIR with no usable entry is ignored; {LEAD}")
 @pytest.mark.parametrize("entry", ["bad name", "esc\x1b[31m", None])
 def test_a_gppc_folder_gridbench_would_leave_out_is_one_line(tmp_path, entry):
     folder = tmp_path / "entries"
@@ -440,7 +432,6 @@ def make(**config):
 """
 
 
-@pytest.mark.xfail(strict=True, reason=f"an import may replace gridbench's functions; {LEAD}")
 def test_an_import_that_replaces_gridbench_grading_is_unavailable_and_grades_nothing(
     tmp_path, suite
 ):
@@ -460,7 +451,6 @@ def test_an_import_that_replaces_gridbench_grading_is_unavailable_and_grades_not
 # --- for the lead: a JSON setting with a key given twice ------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason=f"json.loads keeps the last of two keys silently; {LEAD}")
 def test_a_config_with_a_key_given_twice_is_refused_as_a_suite_is(tmp_path, suite):
     db = tmp_path / "d.sqlite"
     config = 'astar={"max_expansions": 0, "max_expansions": null}'
