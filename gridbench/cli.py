@@ -498,7 +498,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return 2
     except KeyboardInterrupt:
         _ignore_interrupts()  # also after a KeyboardInterrupt raised by code (training)
-        print("gridbench: interrupted; results so far are saved, rerun to resume", file=sys.stderr)
+        print(f"gridbench: interrupted{_INTERRUPTED.get(args.command, '')}", file=sys.stderr)
         return 130
 
 
@@ -575,6 +575,16 @@ def _check_path_args(args: argparse.Namespace) -> None:
             check_name(path.strip(), f"--checkpoint {name.strip()}=")
     if getattr(args, "db", "") is None and os.environ.get("GRIDBENCH_DB"):
         check_name(os.environ["GRIDBENCH_DB"], "$GRIDBENCH_DB")
+
+
+#: What an interrupted command says after "interrupted", by command: the commands that
+#: resume where they stopped say so; the others changed nothing.
+_INTERRUPTED = {
+    "run": "; results so far are saved, rerun to resume",
+    "train": "; rerun to resume from the saved state (gridbench's trainers keep one)",
+    "export": "; rerun to resume",
+    "leaderboard": "; the output folder is left as it was",
+}
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -1487,7 +1497,7 @@ def _utf8(text: str) -> bool:
 
 def cmd_forget(args: argparse.Namespace) -> int:
     from gridbench.safe_yaml import loads_json
-    from gridbench.store import Store, default_db
+    from gridbench.store import Store, default_db, require_database
 
     if args.planner is None and args.suite is None and args.config is None:
         raise GridbenchError("forget: say which runs: --planner, --suite and/or --config")
@@ -1503,8 +1513,7 @@ def cmd_forget(args: argparse.Namespace) -> int:
         if not isinstance(config, dict):
             raise GridbenchError("--config must be a JSON object, e.g. '{}'")
     db = args.db or default_db()
-    if not Path(db).is_file():
-        raise GridbenchError(f"{db}: no such results database")
+    require_database(db)
     with Store(db) as store:
         runs = store.matching_runs(args.planner, args.suite, config)
         if not runs:

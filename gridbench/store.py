@@ -220,8 +220,8 @@ class Store:
     def __init__(self, path: str | Path, timeout_s: float = 30.0, readonly: bool = False) -> None:
         self.path = Path(path)
         self.readonly = readonly
-        if readonly and not self.path.is_file():
-            raise GridbenchError(f"{self.path}: no such results database")
+        if readonly:
+            require_database(self.path)
         if self.path.parent and not self.path.parent.exists():
             raise GridbenchError(f"{self.path}: the database's folder does not exist")
         check_database(self.path, timeout_s)
@@ -925,6 +925,14 @@ def _schema_version(path: Path, value: Any) -> int:
     if version < 1:
         raise GridbenchError(f"{path}: unknown schema version {version}")
     return version
+
+
+def require_database(path: str | Path) -> None:
+    """``GridbenchError`` (one line) unless ``path`` is a regular file: a FIFO, a folder or a
+    device is named for what it is, anything else missing is "no such results database"."""
+    check_regular(path, "results database")
+    if not Path(path).is_file():
+        raise GridbenchError(f"{path}: no such results database")
 
 
 def check_database(path: str | Path, timeout_s: float = 30.0) -> None:

@@ -272,7 +272,9 @@ def test_a_real_ctrl_c_during_an_import_still_interrupts(tmp_path):
             child.kill()
             child.communicate()
     assert child.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err
+    assert "Traceback" not in err
+    # `planners` stores nothing: no "results so far are saved, rerun to resume"
+    assert err.splitlines()[-1] == "gridbench: interrupted", err
     assert time.monotonic() - started < 10
 
 

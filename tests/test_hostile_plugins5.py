@@ -299,3 +299,23 @@ def test_csv_cells_hold_no_raw_control_or_bidi_characters(tmp_path, suite):
     assert "\\x1b[2J\\x00\\u202egnp.live =cmd|calc" in seen, seen
     summary = (out / "summary.csv").read_text(encoding="utf-8")
     assert "\\u202etiny\\x1b]0;t\\x07" in summary, summary
+
+
+@pytest.mark.parametrize("command", ["leaderboard", "forget", "export"])
+@pytest.mark.parametrize("kind", ["fifo", "folder"])
+def test_a_database_that_is_not_a_regular_file_is_named_for_what_it_is(tmp_path, command, kind):
+    import os
+
+    db = tmp_path / "db"
+    if kind == "fifo":
+        os.mkfifo(db)
+    else:
+        db.mkdir()
+    more = {
+        "leaderboard": ["--out", str(tmp_path / "board")],
+        "forget": ["--planner", "astar"],
+        "export": ["--out", str(tmp_path / "logs"), "--format", "ompl"],
+    }[command]
+    proc = run_cli(command, "--db", str(db), *more, timeout=60)
+    what = "a FIFO (named pipe)" if kind == "fifo" else "a folder"
+    one_line_error(proc, f"{db}: results database file is {what}, not a regular file")

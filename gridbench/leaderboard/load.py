@@ -16,7 +16,13 @@ import pandas as pd
 
 from gridbench.errors import GridbenchError
 from gridbench.safe_yaml import loads_json
-from gridbench.store import NODE_FIELDS, PREPARATION_FIELDS, RESULT_FIELDS, Store
+from gridbench.store import (
+    NODE_FIELDS,
+    PREPARATION_FIELDS,
+    RESULT_FIELDS,
+    Store,
+    require_database,
+)
 
 #: The runs columns the leaderboard reads, with the value a database from before a column
 #: existed stands for (schema 1 has no identity, attempt or training record; databases from
@@ -54,8 +60,7 @@ def load(db: str | Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame | Non
     """``(runs, results, training)`` from a results database, opened read-only. ``training`` (the
     learners' logged curves, one row per run and step) is None when the database holds none."""
     path = Path(db)
-    if not path.is_file():
-        raise GridbenchError(f"{db}: no such results database")
+    require_database(path)
     with Store(path, readonly=True) as store:
         store.check_values()  # a damaged value: one line naming table, column and row
         runs = store.runs()
@@ -71,8 +76,7 @@ def load_preparations(db: str | Path) -> pd.DataFrame:
     where not recorded; ``status`` empty where it succeeded); no rows for a database from before
     the table or whose planners prepare nothing."""
     path = Path(db)
-    if not path.is_file():
-        raise GridbenchError(f"{db}: no such results database")
+    require_database(path)
     with Store(path, readonly=True) as store:
         rows = store.preparations()
     return preparations_frame(rows)
