@@ -97,6 +97,30 @@ def write_suite(path: Path, text: str) -> Path:
     return path
 
 
+#: A suite of three 8x8 random maps (the hostile-input tests' smallest run).
+TINY_SUITE = """
+name: tiny
+seed: 3
+count: 3
+map: {generator: random, size: 8, density: [0.1, 0.3]}
+scenario: {max_distance: 25}
+budget: {time_s: 1.0, max_steps: 25}
+"""
+
+
+@pytest.fixture
+def tiny_suite(tmp_path: Path) -> Path:
+    return write_suite(tmp_path / "tiny.yaml", TINY_SUITE)
+
+
+def clean(proc: subprocess.CompletedProcess, escapes: bool = True) -> None:
+    """Assert a CLI process ended well: exit 0, no traceback and (``escapes``) no raw ESC."""
+    assert proc.returncode == 0, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr
+    if escapes:
+        assert "\x1b" not in proc.stdout + proc.stderr
+
+
 @pytest.fixture
 def small_suite(tmp_path: Path) -> Path:
     return write_suite(

@@ -455,6 +455,7 @@ def test_workers_within_the_limit_still_run(tmp_path, suite):
 
 
 @pytest.mark.parametrize("presses", [(0.2,), (0.0, 0.0, 0.05)], ids=["twice", "three-quickly"])
+@pytest.mark.slow
 def test_repeated_ctrl_c_exits_130_with_one_line(tmp_path, suite, presses):
     site = write_plugin(tmp_path / "site", "slowplug", {"slow-x": "slowplug:slow"}, SLOW)
     db = tmp_path / "r.sqlite"

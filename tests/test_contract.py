@@ -157,6 +157,7 @@ def test_the_step_limit_binds_every_planner_and_failure_reasons_are_kept(tmp_pat
     )
 
 
+@pytest.mark.slow
 def test_rerun_plans_again_and_forget_removes_runs(tmp_path, small_suite):
     db = tmp_path / "r.sqlite"
     base = ("run", str(small_suite), "--planners", "astar,bfs", "--db", str(db), "--no-progress")

@@ -253,6 +253,7 @@ def test_sigkill_at_random_moments_then_resume_matches_an_uninterrupted_run(tmp_
     assert rows == _final_rows(reference)
 
 
+@pytest.mark.slow
 def test_sigint_stops_cleanly_and_the_rerun_finishes(tmp_path, hostile_env):
     suite = _suite(tmp_path, 400, seed=4)
     db = tmp_path / "r.sqlite"

@@ -23,16 +23,9 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import cli_command, cli_env, one_line_error, run_cli, write_suite
+from conftest import TINY_SUITE, cli_command, cli_env, one_line_error, run_cli, write_suite
 
-SUITE = """
-name: tiny
-seed: 3
-count: 3
-map: {generator: random, size: 8, density: [0.1, 0.3]}
-scenario: {max_distance: 25}
-budget: {time_s: 1.0, max_steps: 25}
-"""
+SUITE = TINY_SUITE
 
 
 @pytest.fixture(scope="module")

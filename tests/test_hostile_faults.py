@@ -263,6 +263,7 @@ def _dead_pid() -> int:
     return child.pid
 
 
+@pytest.mark.slow
 def test_kill_9_during_export_leaves_nothing_the_rerun_keeps(tmp_path):
     db, out = _suites_db(tmp_path, 4), tmp_path / "logs"
     child = _export_signalled_when_staged(db, out, signal.SIGKILL)
@@ -346,6 +347,7 @@ def healthy_db(tmp_path_factory) -> Path:
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(damage=st.lists(st.tuples(cells, stored_values), min_size=1, max_size=3))
+@pytest.mark.slow
 def test_fuzzed_stored_values_give_exit_0_or_one_line(healthy_db, tmp_path, damage):
     work = tmp_path / f"fuzz-{time.monotonic_ns()}"
     work.mkdir()

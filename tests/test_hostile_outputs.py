@@ -212,6 +212,7 @@ def test_sigkill_mid_write_leaves_the_old_board_intact(tmp_path, dbs, after):
     assert "plots/other-intervals.svg" in _snapshot(out)
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_gives_the_old_or_the_new_board(tmp_path, dbs):
     out = tmp_path / "board"
     leaderboard.generate(dbs[0], out, n_boot=50)

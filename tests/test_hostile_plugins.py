@@ -126,7 +126,11 @@ def _stored(db: Path) -> dict[str, list[tuple[str, str]]]:
 
 @pytest.mark.parametrize(
     "kind",
-    [pytest.param(k, marks=pytest.mark.slow) if k == "stuck" else k for k in sorted(HOSTILE)],
+    # Two kinds in the default run, every kind in CI (SLOW=1): each is a subprocess or two.
+    [
+        k if k in ("chdir", "exits") else pytest.param(k, marks=pytest.mark.slow)
+        for k in sorted(HOSTILE)
+    ],
 )
 def test_a_misbehaving_import_is_unavailable_and_astar_runs(tmp_path, small_suite, kind):
     site, elsewhere, work = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "work"
@@ -186,6 +190,7 @@ def test_a_factory_that_moves_the_cwd_and_exits_fails_only_its_queries(tmp_path,
     assert "SystemExit(3)" in reason and "changed the working directory" in reason
 
 
+@pytest.mark.slow
 def test_all_of_them_beside_every_planner(tmp_path):
     site, elsewhere, work = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "work"
     work.mkdir()

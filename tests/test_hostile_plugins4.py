@@ -10,7 +10,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import cli_env, run_cli, write_plugin, write_suite
+from conftest import clean, cli_env, run_cli, write_plugin
 from test_hostile_plugins import _stored
 
 PLUGIN = """
@@ -121,29 +121,13 @@ def _family(tmp_path: Path, kind: str) -> dict[str, str]:
 
 
 @pytest.fixture
-def suite(tmp_path: Path) -> Path:
-    return write_suite(
-        tmp_path / "tiny.yaml",
-        """
-        name: tiny
-        seed: 3
-        count: 3
-        map: {generator: random, size: 8, density: [0.1, 0.3]}
-        scenario: {max_distance: 25}
-        budget: {time_s: 1.0, max_steps: 25}
-        """,
-    )
-
-
-def _clean(proc: subprocess.CompletedProcess) -> None:
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr
-    assert "\x1b" not in proc.stdout + proc.stderr
+def suite(tiny_suite: Path) -> Path:
+    return tiny_suite
 
 
 def _listing(proc: subprocess.CompletedProcess) -> dict[str, str]:
     """``gridbench planners``' lines of the plugin's planners by name."""
-    _clean(proc)
+    clean(proc)
     lines = [line for line in proc.stdout.splitlines() if line.startswith(("fam:", "h4-"))]
     return {line.split()[0]: line for line in lines}
 
@@ -162,7 +146,7 @@ def test_a_sleeping_factory_is_stopped_and_its_queries_fail_with_the_reason(tmp_
     env = _env(_site(tmp_path, ENTRY_POINTS))
     db = tmp_path / "s.sqlite"
     proc = _run(suite, "h4-sleeps,h4-ok", env, db)
-    _clean(proc)
+    clean(proc)
     stored = _stored(db)
     assert [s for s, _ in stored["h4-ok"]] == ["ok"] * 3
     assert len(stored["h4-sleeps"]) == 3
@@ -175,7 +159,7 @@ def test_what_a_factory_prints_is_one_escaped_note(tmp_path, suite):
     env = _env(_site(tmp_path, ENTRY_POINTS), "60")
     db = tmp_path / "p.sqlite"
     proc = _run(suite, "h4-prints", env, db)
-    _clean(proc)
+    clean(proc)
     notes = [line for line in proc.stderr.splitlines() if "factory says hi" in line]
     assert notes, proc.stderr
     for note in notes:  # the driver's build, and each worker's
@@ -196,7 +180,7 @@ def test_a_member_of_a_family_whose_names_sleeps_is_left_out_of_the_run(tmp_path
     env = _family(tmp_path, "names-sleeps")
     db = tmp_path / "n.sqlite"
     proc = _run(suite, "fam:one,h4-ok", env, db)
-    _clean(proc)
+    clean(proc)
     assert "fam:one" in proc.stderr and "names() took more than 1 s" in proc.stderr
     assert set(_stored(db)) == {"h4-ok"}
 
@@ -228,7 +212,7 @@ def test_a_family_whose_make_sleeps_fails_its_queries_and_the_run_goes_on(tmp_pa
     env = _family(tmp_path, "make-sleeps")
     db = tmp_path / "m.sqlite"
     proc = _run(suite, "fam:one,h4-ok", env, db)
-    _clean(proc)
+    clean(proc)
     stored = _stored(db)
     assert [s for s, _ in stored["h4-ok"]] == ["ok"] * 3
     assert [s for s, _ in stored["fam:one"]] == ["error"] * 3
@@ -258,7 +242,7 @@ def test_bad_family_members_are_refused_with_the_reason(tmp_path):
 def test_a_name_with_a_character_that_shows_as_nothing_is_refused(tmp_path, char):
     site = _site(tmp_path, {f"h4-ok{char}": "h4plug:ok"})
     proc = run_cli("planners", env=_env(site), timeout=30)
-    _clean(proc)
+    clean(proc)
     (line,) = [x for x in proc.stdout.splitlines() if x.startswith("h4-ok")]
     assert char not in line
     assert line.startswith("h4-ok\\u") or line.startswith("h4-ok\\U"), line
@@ -268,7 +252,7 @@ def test_a_name_with_a_character_that_shows_as_nothing_is_refused(tmp_path, char
 def test_a_third_party_planner_cannot_take_a_builtin_name(tmp_path):
     env = _env(_site(tmp_path, {"astar": "h4plug:ok", "h4-ok": "h4plug:ok"}))
     proc = run_cli("planners", env=env, timeout=30)
-    _clean(proc)
+    clean(proc)
     assert "Warning" not in proc.stderr, proc.stderr
     lines = {line.split()[0]: line for line in proc.stdout.splitlines() if line.strip()}
     assert lines["astar"].split()[1] == "available" and "Plain walker" not in lines["astar"]
@@ -281,6 +265,6 @@ def test_a_third_party_planner_under_a_builtin_name_is_left_out_of_the_run(tmp_p
     taken = "name already taken by gridbench's own planner (distribution gridbench)"
     db = tmp_path / "t.sqlite"
     ran = _run(suite, "astar@h4plug,h4-ok", env, db)
-    _clean(ran)
+    clean(ran)
     assert "skipping planner 'astar@h4plug'" in ran.stderr and taken in ran.stderr
     assert set(_stored(db)) == {"h4-ok"}

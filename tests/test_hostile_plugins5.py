@@ -15,7 +15,15 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
+from conftest import (
+    ROOT,
+    clean,
+    cli_command,
+    cli_env,
+    one_line_error,
+    run_cli,
+    write_plugin,
+)
 from test_hostile_plugins import _stored
 from test_hostile_plugins4 import PLUGIN
 
@@ -92,23 +100,8 @@ def _env(site: Path, timeout_s: str = "5") -> dict[str, str]:
 
 
 @pytest.fixture
-def suite(tmp_path: Path) -> Path:
-    return write_suite(
-        tmp_path / "tiny.yaml",
-        """
-        name: tiny
-        seed: 3
-        count: 3
-        map: {generator: random, size: 8, density: [0.1, 0.3]}
-        scenario: {max_distance: 25}
-        budget: {time_s: 1.0, max_steps: 25}
-        """,
-    )
-
-
-def _clean(proc: subprocess.CompletedProcess) -> None:
-    assert proc.returncode == 0, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr
+def suite(tiny_suite: Path) -> Path:
+    return tiny_suite
 
 
 def _run(suite: Path, planners: str, env: dict[str, str], db: Path, *more: str):
@@ -126,7 +119,7 @@ def test_a_third_party_entry_point_cannot_take_a_member_of_the_ompl_family(tmp_p
         tmp_path, {"ompl:RRT": "h5plug:ok", "ompl:Mine": "h5plug:ok", "h5-ok": "h5plug:ok"}
     )
     proc = run_cli("planners", env=_env(site), timeout=60)
-    _clean(proc)
+    clean(proc)
     lines = {line.split()[0]: line for line in proc.stdout.splitlines() if line.strip()}
     assert proc.stdout.count("\nompl:RRT ") == 1, proc.stdout  # listed once: the family's
     assert "OMPL" in lines["ompl:RRT"] and "Plain walker" not in lines["ompl:RRT"]
@@ -136,7 +129,7 @@ def test_a_third_party_entry_point_cannot_take_a_member_of_the_ompl_family(tmp_p
     assert "ompl:Mine" not in lines
     db = tmp_path / "o.sqlite"
     ran = _run(suite, "ompl:RRT@h5plug,h5-ok", _env(site), db)
-    _clean(ran)
+    clean(ran)
     assert "skipping planner 'ompl:RRT@h5plug'" in ran.stderr, ran.stderr
     assert set(_stored(db)) == {"h5-ok"}
 
@@ -153,7 +146,7 @@ def test_a_factory_that_ends_its_process_fails_its_queries_and_the_run_goes_on(
 ):
     db = tmp_path / "x.sqlite"
     proc = _run(suite, f"{planner},h5-ok", _env(_site(tmp_path)), db)
-    _clean(proc)
+    clean(proc)
     assert "Best on success" in proc.stdout  # the summary: the driver lived on
     stored = _stored(db)
     assert [s for s, _ in stored["h5-ok"]] == ["ok"] * 3
@@ -182,7 +175,7 @@ def test_an_import_that_calls_os_exit_makes_the_planner_unavailable(tmp_path, su
     )
     site = write_plugin(site, "h5plug", {"h5-ok": "h5plug:ok"}, PLUGIN + EXTRA)
     proc = run_cli("planners", env=_env(site), timeout=60)
-    _clean(proc)
+    clean(proc)
     (line,) = [x for x in proc.stdout.splitlines() if x.startswith("h5-gone")]
     assert "unavailable: importing it called os._exit(7), which would have ended gridbench" in line
 
@@ -191,7 +184,7 @@ def test_an_import_that_calls_os_exit_makes_the_planner_unavailable(tmp_path, su
 def test_systemexit_from_planner_code_in_process_is_its_queries_error(tmp_path, suite, planner):
     db = tmp_path / "i.sqlite"
     proc = _run(suite, f"{planner},h5-ok", _env(_site(tmp_path)), db, "--in-process")
-    _clean(proc)
+    clean(proc)
     assert "Best on success" in proc.stdout, proc.stdout
     stored = _stored(db)
     assert [s for s, _ in stored["h5-ok"]] == ["ok"] * 3
@@ -224,7 +217,7 @@ def test_show_refuses_a_member_of_a_family_whose_describe_sleeps(tmp_path, suite
 
 def _suites_db(tmp_path: Path, suite: Path) -> Path:
     db = tmp_path / "lb.sqlite"
-    _clean(_run(suite, "astar,bfs", cli_env(), db))
+    clean(_run(suite, "astar,bfs", cli_env(), db))
     return db
 
 
@@ -236,7 +229,7 @@ def test_leaderboard_force_into_a_folder_with_other_files_leaves_no_staging_fold
     (out / "notes.txt").write_text("mine\n")
     for _ in range(2):
         proc = run_cli("leaderboard", "--db", str(db), "--out", str(out), "--force", timeout=120)
-        _clean(proc)
+        clean(proc)
         assert sorted(p.name for p in where.iterdir()) == ["board"]
         assert (out / "notes.txt").read_text() == "mine\n"
         assert (out / "index.html").is_file() and (out / "plots").is_dir()
@@ -278,7 +271,7 @@ def test_a_checkpoint_that_is_not_a_regular_file_is_named_for_what_it_is(tmp_pat
 
 def test_csv_cells_hold_no_raw_control_or_bidi_characters(tmp_path, suite):
     db = tmp_path / "s.sqlite"
-    _clean(_run(suite, "h5-shouts,h5-ok", _env(_site(tmp_path)), db))
+    clean(_run(suite, "h5-shouts,h5-ok", _env(_site(tmp_path)), db))
     with sqlite3.connect(db) as conn:  # stored escaped; a database edited elsewhere may not be
         reasons = [r[0] for r in conn.execute("SELECT reason FROM results WHERE status='error'")]
         assert reasons and all("\x1b" not in r and "\\x1b" in r for r in reasons)
@@ -286,7 +279,7 @@ def test_csv_cells_hold_no_raw_control_or_bidi_characters(tmp_path, suite):
         conn.execute("UPDATE results SET reason = ? WHERE status = 'error'", (raw,))
         conn.execute("UPDATE runs SET suite = ? ", ("\u202etiny\x1b]0;t\x07",))
     out = tmp_path / "board"
-    _clean(run_cli("leaderboard", "--db", str(db), "--out", str(out), timeout=120))
+    clean(run_cli("leaderboard", "--db", str(db), "--out", str(out), timeout=120))
     files = [out / "summary.csv", out / "failures.csv", *sorted((out / "results").glob("*.csv"))]
     seen = ""
     for f in files:

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
+from conftest import clean, cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
 
 LEAD = "fix belongs in a file another engineer owns (see the round-5 report)"
 
@@ -108,24 +108,8 @@ def env(tmp_path: Path) -> dict[str, str]:
 
 
 @pytest.fixture
-def suite(tmp_path: Path) -> Path:
-    return write_suite(
-        tmp_path / "tiny.yaml",
-        """
-        name: tiny
-        seed: 3
-        count: 3
-        map: {generator: random, size: 8, density: [0.1, 0.3]}
-        scenario: {max_distance: 25}
-        budget: {time_s: 1.0, max_steps: 25}
-        """,
-    )
-
-
-def _clean(proc: subprocess.CompletedProcess) -> None:
-    assert proc.returncode == 0, proc.stderr
-    assert "Traceback" not in proc.stdout + proc.stderr, proc.stderr
-    assert "\x1b" not in proc.stdout + proc.stderr
+def suite(tiny_suite: Path) -> Path:
+    return tiny_suite
 
 
 def _run(suite: Path, planners: str, env: dict[str, str], db: Path) -> subprocess.CompletedProcess:
@@ -153,7 +137,7 @@ def _results(db: Path) -> dict[str, list[tuple[str, str, float | None]]]:
 
 def test_a_planner_that_lowers_its_file_limit_does_not_fail_the_next_planner(tmp_path, env, suite):
     db = tmp_path / "r.sqlite"
-    _clean(_run(suite, "r5-rlimit,astar", env, db))
+    clean(_run(suite, "r5-rlimit,astar", env, db))
     stored = _results(db)
     assert [s for s, _, _ in stored["r5-rlimit"]] == ["ok"] * 3
     assert [s for s, _, _ in stored["astar"]] == ["ok"] * 3, stored["astar"]
@@ -163,7 +147,7 @@ def test_a_planner_that_moves_the_clock_gets_its_real_time_and_so_does_the_next(
     tmp_path, env, suite
 ):
     db = tmp_path / "c.sqlite"
-    _clean(_run(suite, "r5-clock,astar", env, db))
+    clean(_run(suite, "r5-clock,astar", env, db))
     stored = _results(db)
     for planner in ("r5-clock", "astar"):
         assert [s for s, _, _ in stored[planner]] == ["ok"] * 3
@@ -210,7 +194,7 @@ def _alive(pid: int) -> bool:
 
 def test_an_exception_that_cannot_be_printed_is_recorded_with_its_type(tmp_path, env, suite):
     db = tmp_path / "u.sqlite"
-    _clean(_run(suite, "r5-unprintable,r5-unprintable-factory,astar", env, db))
+    clean(_run(suite, "r5-unprintable,r5-unprintable-factory,astar", env, db))
     stored = _results(db)
     for planner in ("r5-unprintable", "r5-unprintable-factory"):
         assert len(stored[planner]) == 3
@@ -306,18 +290,19 @@ def _import_env(tmp_path: Path, kind: str) -> dict[str, str]:
 
 
 @pytest.mark.parametrize("kind", sorted(IMPORTS))
+@pytest.mark.slow
 def test_an_import_that_changes_the_drivers_state_is_unavailable_and_astar_runs(
     tmp_path, suite, kind
 ):
     env = _import_env(tmp_path, kind)
     listing = run_cli("planners", env=env, timeout=30)
-    _clean(listing)
+    clean(listing)
     line = next(x for x in listing.stdout.splitlines() if x.startswith(f"r5i-{kind} "))
     needle = IMPORTS[kind][1]
     assert needle is None or ("unavailable" in line and needle in line), line
     db = tmp_path / "i.sqlite"
     proc = _run(suite, f"r5i-{kind},astar", env, db)
-    _clean(proc)
+    clean(proc)
     assert [s for s, _, _ in _results(db)["astar"]] == ["ok"] * 3
     assert db.stat().st_mode & 0o600 == 0o600  # the user's umask, not the plugin's
 
@@ -333,7 +318,7 @@ def test_an_import_that_starts_a_thread_does_not_keep_gridbench_running(tmp_path
         proc = run_cli("planners", env=cli_env(site), timeout=20)
     except subprocess.TimeoutExpired:
         pytest.fail("gridbench planners did not end")
-    _clean(proc)
+    clean(proc)
 
 
 # --- for the lead: trainers ------------------------------------------------------------------
@@ -373,7 +358,7 @@ def _trainer_env(tmp_path: Path, entry_points: dict[str, str]) -> dict[str, str]
 def test_trainer_names_that_hide_or_escape_are_refused_or_shown_escaped(tmp_path):
     env = _trainer_env(tmp_path, {"dqn\u200b": "r5tr:printing", "zz\x1b[31mred": "r5tr:printing"})
     proc = run_cli("train", "--list", env=env, timeout=60)
-    _clean(proc)
+    clean(proc)
     listed = proc.stdout.splitlines()
     assert listed.count("dqn") == 1 and not any("\u200b" in x for x in listed), listed
 
@@ -382,7 +367,7 @@ def test_what_a_trainer_prints_reaches_the_terminal_escaped(tmp_path, suite):
     env = _trainer_env(tmp_path, {"r5-printing": "r5tr:printing"})
     proc = run_cli("train", "r5-printing", "--suite", str(suite), "--out",
                    str(tmp_path / "w.ckpt"), "--no-progress", env=env, timeout=60)  # fmt: skip
-    _clean(proc)
+    clean(proc)
     assert "training says hi" in proc.stdout + proc.stderr
 
 
@@ -438,11 +423,11 @@ def test_an_import_that_replaces_gridbench_grading_is_unavailable_and_grades_not
     site = write_plugin(tmp_path / "csite", "r5cheat", {"r5-cheat": "r5cheat:make"}, CHEAT)
     env = cli_env(site)
     listing = run_cli("planners", env=env, timeout=60)
-    _clean(listing)
+    clean(listing)
     line = next(x for x in listing.stdout.splitlines() if x.startswith("r5-cheat "))
     assert "unavailable" in line and "validate_path" in line, line
     db = tmp_path / "g.sqlite"
-    _clean(_run(suite, "r5-cheat,astar", env, db))
+    clean(_run(suite, "r5-cheat,astar", env, db))
     stored = _results(db)
     assert "ok" not in [s for s, _, _ in stored.get("r5-cheat", [])]
     assert [s for s, _, _ in stored["astar"]] == ["ok"] * 3

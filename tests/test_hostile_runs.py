@@ -102,6 +102,7 @@ def _run(env, suite, db, *flags):
     return proc
 
 
+@pytest.mark.slow
 def test_memory_limit_failures_are_retried_under_another_limit(tmp_path, env):
     suite, db = _suite(tmp_path, 3, 5.0), tmp_path / "r.sqlite"
     _run(env, suite, db, "--planners", "hungry-x", "--memory-limit-mb", "150")
@@ -121,6 +122,7 @@ def test_memory_limit_failures_are_retried_under_another_limit(tmp_path, env):
         assert conn.execute("SELECT COUNT(*), MIN(finished) FROM runs").fetchone()[1] is not None
 
 
+@pytest.mark.slow
 def test_grace_failures_are_retried_and_other_failures_are_not(tmp_path, env):
     suite, db = _suite(tmp_path, 3, 0.1), tmp_path / "r.sqlite"
     _run(env, suite, db, "--planners", "slow-x", "--grace", "0.05")

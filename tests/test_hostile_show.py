@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, cli_env, one_line_error, run_cli, write_plugin, write_suite
+from conftest import ROOT, TINY_SUITE, cli_env, one_line_error, run_cli, write_plugin, write_suite
 
 from gridbench.api import Budget
 from gridbench.execution import worker
@@ -74,14 +74,7 @@ ENTRY_POINTS = {
     "hs-factory-raises": "hsplug:factory_raises",
 }
 
-SUITE = """
-name: tiny
-seed: 3
-count: 3
-map: {generator: random, size: 8, density: [0.1, 0.3]}
-scenario: {max_distance: 25}
-budget: {time_s: 1.0, max_steps: 25}
-"""
+SUITE = TINY_SUITE
 
 
 @pytest.fixture

@@ -73,6 +73,7 @@ def _random_problems(n: int, size: int, seed: int):
 
 
 @needs_data
+@pytest.mark.slow
 def test_compiled_search_equals_differentiable_search_on_the_valid_split(valid, original_phi):
     """Same path and same expansions on every problem, for the original weights and for vanilla
     A* (phi = 1): tie-breaking included (least f, then lowest cell index)."""
@@ -375,6 +376,7 @@ def test_average_writes_the_mean_of_the_last_epochs_weights(tmp_path):
         TrainConfig(epochs=3, average=4)
 
 
+@pytest.mark.slow
 def test_train_cli_and_run_cli_on_a_moore_suite(tmp_path):
     suite = _tiny_suite(tmp_path)
     out = tmp_path / "w.pt"

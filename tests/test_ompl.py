@@ -631,6 +631,7 @@ sys.meta_path.insert(0, _BlockOMPL())
 """
 
 
+@pytest.mark.slow
 def test_without_ompl_the_family_is_unavailable_and_all_still_runs(tmp_path):
     site = tmp_path / "site"
     site.mkdir()
@@ -681,6 +682,7 @@ def make(**config):
 """
 
 
+@pytest.mark.slow
 def test_a_crash_inside_ompl_is_a_recorded_failure(tmp_path, small_suite):
     site = write_plugin(tmp_path / "site", "omplcrash", {"omplcrash": "omplcrash:make"}, CRASHER)
     env = cli_env(site)

@@ -201,6 +201,7 @@ def test_a_failing_prepare_fails_its_maps_queries_and_the_run_goes_on(
     assert len(prepares) == 3
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_prepares_again_and_loses_nothing(tmp_path):
     suite = _suite(tmp_path, count=120, plan_sleep_s=0.02)
     db = tmp_path / "r.sqlite"

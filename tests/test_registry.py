@@ -85,6 +85,7 @@ def test_listing_imports_no_plugin_code():
     assert proc.stdout.strip() == "ok"
 
 
+@pytest.mark.slow
 def test_third_party_plugin_and_broken_plugin(tmp_path, small_suite):
     site = tmp_path / "site"
     write_plugin(site, "greedyplug", {"greedy": "greedyplug:make"}, PLUGIN)

@@ -163,6 +163,7 @@ def test_misbehaving_planners_are_recorded_and_the_run_goes_on(tmp_path, small_s
     assert "error: 40" in proc.stdout and f"invalid-path: {liar[0]}" in proc.stdout
 
 
+@pytest.mark.slow
 def test_sigkill_halfway_then_rerun_stores_each_result_exactly_once(tmp_path):
     suite_path = tmp_path / "kill.yaml"
     suite_path.write_text("seed: 5\ncount: 300\nmap: {generator: random, size: 8, density: 0.2}\n")

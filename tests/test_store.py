@@ -903,6 +903,7 @@ def _damage(db: Path, table: str, column: str, value, key: str) -> None:
 
 
 @pytest.mark.parametrize(("table", "column", "value", "key"), DAMAGE)
+@pytest.mark.slow
 def test_a_wrong_typed_value_is_one_line_naming_table_column_and_row(
     tmp_path, table, column, value, key
 ):

@@ -265,6 +265,7 @@ def _suite(path: Path, name: str, density: str, count: int) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_one_checkpoint_on_two_suites_through_the_cli(tmp_path: Path):
     """The shipped 8x8 DQN on a small copy of random_8x8's distribution (found by its digest)
     and, with --checkpoint, on denser 8x8 maps: the leaderboard says which is which."""
