@@ -72,6 +72,7 @@ def _plugin(tmp_path: Path, version: str = "0.1") -> dict[str, str]:
     return cli_env(write_plugin(tmp_path / "site", "walkplug", POINTS, WALKER, version))
 
 
+@pytest.mark.slow
 def test_a_plugin_version_bump_plans_again(tmp_path, small_suite):
     db = tmp_path / "r.sqlite"
     args = ("run", str(small_suite), "--planners", "quitter", "--db", str(db), "--no-progress")

@@ -121,6 +121,7 @@ def _assert_same_weights(path_a, path_b):
             assert torch.equal(a[net][key], b[net][key]), (net, key)
 
 
+@pytest.mark.slow
 def test_interrupted_training_resumes_exactly(tmp_path):
     suite = load_suite(SUITE_5)
     spec = spec_for(suite)

@@ -372,7 +372,9 @@ def test_a_dead_worker_hands_back_the_rest_of_its_batch(plugins):
 
 def test_a_planner_that_cannot_be_built_fails_its_queries(plugins):
     queries = _queries([_grid(6)], per_map=3)
-    with WorkerPool(1, Limits(build_timeout_s=0.5)) as pool:
+    # 2 s, not less: each planner gets a fresh worker, whose start counts towards the limit
+    # (0.5 s was passed under a loaded machine by the start and the plugin's import alone).
+    with WorkerPool(1, Limits(build_timeout_s=2.0)) as pool:
         work = [(_job("x-unbuildable"), queries), (_job("x-slow-build"), queries)]
         got = _by_job(pool, work, batch_size=3)
     assert {r.reason for r in got[0]} == {"cannot build planner: RuntimeError: no such model file"}
@@ -381,9 +383,9 @@ def test_a_planner_that_cannot_be_built_fails_its_queries(plugins):
     assert sorted(r.index for r in got[1]) == [0, 1, 2]
     assert {r.status for r in got[1]} == {"timeout"}
     assert {r.reason for r in got[1]} == {
-        "building the planner did not return within 0.5 s; the worker was killed"
+        "building the planner did not return within 2.0 s; the worker was killed"
     }
-    assert all(r.info == {LIMIT_KEY: {"build_timeout_s": 0.5}} for r in got[1])
+    assert all(r.info == {LIMIT_KEY: {"build_timeout_s": 2.0}} for r in got[1])
 
 
 # --- prepare(), map by map --------------------------------------------------------------------

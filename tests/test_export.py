@@ -62,6 +62,7 @@ def _arena_runs(conn: sqlite3.Connection) -> dict[int, list[sqlite3.Row]]:
 
 
 @needs_ompl
+@pytest.mark.slow
 def test_a_real_run_exported_builds_a_planner_arena_database_of_its_values(tmp_path: Path):
     small = write_suite(
         tmp_path / "small.yaml",

@@ -162,6 +162,7 @@ def test_the_same_run_started_twice_at_once_ends_finished(tmp_path, env):
 # -- full disk --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_full_disk_while_writing_the_leaderboard_is_one_line(tmp_path):
     db = _stored_db(tmp_path)
     out = tmp_path / "board"
@@ -173,6 +174,7 @@ def test_a_full_disk_while_writing_the_leaderboard_is_one_line(tmp_path):
     assert _query(db, "SELECT COUNT(*) FROM results") == [(12,)]
 
 
+@pytest.mark.slow
 def test_a_full_disk_during_export_leaves_no_partial_log(tmp_path):
     db = _stored_db(tmp_path, count=1500)  # a log of some 80 KB
     out = tmp_path / "logs"

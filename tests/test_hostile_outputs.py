@@ -293,6 +293,7 @@ def test_train_out_refuses_a_file_that_is_not_a_checkpoint(tmp_path, suite):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.pt", "tiny.yaml"]
 
 
+@pytest.mark.slow
 def test_a_damaged_training_state_beside_out_is_one_line(tmp_path, suite):
     pytest.importorskip("torch")
     out = tmp_path / "model.pt"

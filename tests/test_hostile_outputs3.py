@@ -198,6 +198,7 @@ def test_show_refuses_a_picture_over_the_pixel_bound_before_drawing(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_show_draws_the_most_maps_allowed(tmp_path, suite):
     many = write_suite(tmp_path / "many.yaml", TINY.replace("count: 8", "count: 100"))
     out = tmp_path / "many.png"
@@ -228,6 +229,7 @@ def _legacy_board(out: Path, db: Path) -> None:
             path.unlink()
 
 
+@pytest.mark.slow
 def test_a_folder_from_before_the_marker_loses_none_of_the_users_files(tmp_path, dbs):
     out = tmp_path / "board"
     _legacy_board(out, dbs[0])

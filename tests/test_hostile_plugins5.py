@@ -221,6 +221,7 @@ def _suites_db(tmp_path: Path, suite: Path) -> Path:
     return db
 
 
+@pytest.mark.slow
 def test_leaderboard_force_into_a_folder_with_other_files_leaves_no_staging_folder(tmp_path, suite):
     db = _suites_db(tmp_path, suite)
     where = tmp_path / "place"

@@ -68,6 +68,7 @@ def spoof_env(tmp_path: Path) -> dict[str, str]:
     return cli_env(site)
 
 
+@pytest.mark.slow
 def test_a_suite_name_with_rlo_and_esc_is_escaped_everywhere(tmp_path, spoof_env):
     """The issue's example (U+202E in a suite name) and a variant: ESC sequences in a planner's
     reason. Nothing raw on the terminal, in the stored reasons or in the pages."""

@@ -492,6 +492,7 @@ def test_a_disagreeing_length_is_skipped_and_reported(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_a_pair_unreachable_on_the_map_is_one_line_exit_2_and_loses_nothing(tmp_path):
     import sqlite3
 

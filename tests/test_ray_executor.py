@@ -204,6 +204,7 @@ def _count(db: Path) -> int:
         return 0
 
 
+@pytest.mark.slow
 def test_killing_a_ray_worker_mid_run_loses_and_duplicates_nothing(tmp_path, ray_env):
     suite = _suite(tmp_path, 600, seed=8)
     reference = tmp_path / "reference.sqlite"

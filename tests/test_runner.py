@@ -277,6 +277,7 @@ def test_grade_under_octile_and_moore():
     assert four["status"] == "invalid-path" and "is not 4-adjacent to step" in four["reason"]
 
 
+@pytest.mark.slow
 def test_an_octile_run_stores_its_model_and_float_optima(tmp_path):
     site = write_plugin(tmp_path / "site", "descendplug", {"descend": "descendplug:make"}, DESCEND)
     suite_path = tmp_path / "m.yaml"

@@ -822,6 +822,7 @@ def test_forget_while_a_run_writes_stops_the_run_with_one_line(tmp_path, env):
     assert _query(db, "SELECT COUNT(*) FROM results") == [(0,)]
 
 
+@pytest.mark.slow
 def test_a_full_disk_during_a_run_is_one_line_and_loses_nothing(tmp_path):
     db = _stored_db(tmp_path, count=12)
     before = _query(db, "SELECT * FROM results ORDER BY rowid")
@@ -960,6 +961,7 @@ def test_training_curves_are_stored_once_per_run_and_read_back_by_step(tmp_path)
         assert [r["run_id"] for r in store.training_curves()] == [two]
 
 
+@pytest.mark.slow
 def test_a_learners_curves_reach_the_store_and_the_leaderboard(tmp_path):
     site, work = tmp_path / "site", tmp_path / "work"
     work.mkdir()

@@ -110,6 +110,7 @@ def test_a_missing_extra_is_unavailable_skipped_and_plans_once_installed(tmp_pat
     assert "astar: 3 results already in the database, 0 new" in again.stdout
 
 
+@pytest.mark.slow
 def test_a_factory_import_error_is_unavailable_not_a_failure(tmp_path):
     site, work = tmp_path / "site", tmp_path / "work"
     work.mkdir()
