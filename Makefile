@@ -18,7 +18,7 @@ run: $(STAMP)
 	$(BIN)/gridbench run suites/random_8x8.yaml --planners all
 
 # The tests on every core (pytest-xdist), then those marked `alone` (Ray, timed) by themselves.
-# Those marked `slow` (trainings, builds, Ray clusters, subprocess-heavy cases: about 6 minutes
+# Those marked `slow` (trainings, builds, Ray clusters, subprocess-heavy cases: about 10 minutes
 # more) run with SLOW=1, as CI runs them (.ci/run).
 TEST_WORKERS ?= auto
 SLOW ?=
