@@ -60,7 +60,7 @@ from pathlib import Path
 from typing import Any
 
 from gridbench.errors import GridbenchError
-from gridbench.safe_text import install_warning_filter, printable
+from gridbench.safe_text import install_warning_filter, printable, printable_lines
 
 #: The most characters of an error line shown (a message quoting a value says enough by then).
 ERROR_CHARS = 1000
@@ -1394,7 +1394,7 @@ class _EscapingWriter:
         self._stream = stream
 
     def write(self, text: str) -> int:
-        self._stream.write("\n".join(printable(part) for part in str(text).split("\n")))
+        self._stream.write(printable_lines(str(text)))
         return len(text)
 
     def __getattr__(self, name: str) -> object:

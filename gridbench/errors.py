@@ -22,3 +22,16 @@ def close_matches(word: str, known: Iterable[str], n: int = 3, quote: bool = Fal
     if quote:
         close = [repr(c) for c in close]
     return f"; did you mean {', '.join(close)}?" if close else ""
+
+
+def message_line(exc: BaseException) -> str:
+    """The first line of ``exc``'s message ("" where it has none); ``(message unprintable:
+    Type)`` where turning it into text raises (a ``__str__`` of plugin or planner code)."""
+    try:
+        text = str(exc)
+    except Exception as again:
+        try:
+            text = f"(message unprintable: {type(again).__name__})"
+        except Exception:
+            text = "(message unprintable)"
+    return text.splitlines()[0] if text else ""

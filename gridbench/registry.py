@@ -122,7 +122,7 @@ from gridbench.api import (
     SuiteInfo,
     Trainer,
 )
-from gridbench.errors import GridbenchError, close_matches
+from gridbench.errors import GridbenchError, close_matches, message_line
 from gridbench.safe_text import name_problem, printable, reveal
 
 GROUP = "gridbench.planners"
@@ -447,13 +447,9 @@ def _note(text: str) -> None:
 
 
 def _exception_text(exc: BaseException) -> str:
-    """``Type: first line of the message`` of ``exc``, whose ``__str__`` may itself raise."""
-    try:
-        text = str(exc)
-    except BaseException:  # an exception that cannot be printed: its type says enough
-        text = "(its message cannot be shown)"
-    first = text.splitlines()[0] if text.strip() else ""
-    return f"{type(exc).__name__}: {first}".rstrip(": ")
+    """``Type: first line of the message`` of ``exc``, whose ``__str__`` may itself raise
+    (``errors.message_line``); just ``Type`` where it has no message."""
+    return f"{type(exc).__name__}: {message_line(exc)}".rstrip(": ")
 
 
 def _exception_repr(exc: BaseException) -> str:
@@ -822,13 +818,20 @@ def _refuse(name: str) -> str:
     """The key of ``name`` (:func:`_key`), recorded as refused where its name is a problem."""
     key = _key(name)
     if key != name:
-        prefix, _, member = name.partition(":")
-        problem = name_problem(prefix) or name_problem(member)
-        if problem is None:
-            # A problem cut apart at the colon (the parts fine on their own): the whole name.
-            problem = name_problem(name) or "name could be taken for another"
-        _refused[key] = problem
+        _refused[key] = _name_reason(name)
     return key
+
+
+def _name_reason(name: str) -> str:
+    """Why ``name``, which :func:`_key` reveals, is refused (``safe_text.name_problem``)."""
+    prefix, _, member = name.partition(":")
+    # A problem cut apart at the colon (the parts fine on their own): the whole name's.
+    return (
+        name_problem(prefix)
+        or name_problem(member)
+        or name_problem(name)
+        or "name could be taken for another"
+    )
 
 
 def _shadowed(key: str, ep: EntryPoint, own: EntryPoint, found: dict[str, EntryPoint]) -> None:
@@ -1347,13 +1350,7 @@ def trainer_refusal(name: str) -> str:
     ep = _trainer_points().get(name)
     if ep is None or _key(ep.name) == ep.name:
         return ""
-    prefix, _, member = ep.name.partition(":")
-    return (
-        name_problem(ep.name)
-        or name_problem(prefix)
-        or name_problem(member)
-        or ("name could be taken for another")
-    )
+    return _name_reason(ep.name)
 
 
 def trainer_foreign(name: str) -> bool:

@@ -69,6 +69,12 @@ def _escape(match: re.Match[str]) -> str:
     return f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"
 
 
+def printable_lines(text: str) -> str:
+    """``text`` through :func:`printable` line by line: its newlines kept (output relayed from
+    code that prints), every other control character escaped."""
+    return "\n".join(printable(line) for line in text.split("\n"))
+
+
 def printable(text: object, limit: int | None = None) -> str:
     """``text`` with every control, bidi control or lone surrogate replaced by a visible
     escape; cut to ``limit`` characters (ending in ``...``) where given."""

@@ -97,6 +97,26 @@ def write_suite(path: Path, text: str) -> Path:
     return path
 
 
+#: Plugin source of ``oracle_walk(problem)``: a path down the oracle's distances (an optimal
+#: planner for test plugins), with its imports; test plugins' sources begin with it.
+ORACLE_WALK = """
+from gridbench.moves import STEPS
+from gridbench.oracle import distances
+
+
+def oracle_walk(problem):
+    cost = distances(problem.grid, problem.goal, problem.moves)
+    cell, path = problem.start, [problem.start]
+    while cell != problem.goal:
+        r, c = cell
+        options = [(r + dr, c + dc) for dr, dc in STEPS[problem.moves]
+                   if 0 <= r + dr < cost.shape[0] and 0 <= c + dc < cost.shape[1]]
+        cell = min(options, key=lambda x: cost[x])
+        path.append(cell)
+    return path
+"""
+
+
 #: A suite of three 8x8 random maps (the hostile-input tests' smallest run).
 TINY_SUITE = """
 name: tiny

@@ -10,16 +10,16 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from conftest import clean, cli_env, run_cli, write_plugin
+from conftest import ORACLE_WALK, clean, cli_env, run_cli, write_plugin
 from test_hostile_plugins import _stored
 
-PLUGIN = """
+PLUGIN = (
+    ORACLE_WALK
+    + """
 import os
 import time
 
 from gridbench.api import PlanResult
-from gridbench.moves import STEPS
-from gridbench.oracle import distances
 
 ESC = '\\x1b[2J\\x1b]0;pwned\\x07'
 
@@ -28,15 +28,7 @@ class Walker:
     '''Walks down the oracle's distances.'''
 
     def plan(self, problem, budget, rng):
-        cost = distances(problem.grid, problem.goal, problem.moves)
-        cell, path = problem.start, [problem.start]
-        while cell != problem.goal:
-            r, c = cell
-            options = [(r + dr, c + dc) for dr, dc in STEPS[problem.moves]
-                       if 0 <= r + dr < cost.shape[0] and 0 <= c + dc < cost.shape[1]]
-            cell = min(options, key=lambda x: cost[x])
-            path.append(cell)
-        return PlanResult(path=path)
+        return PlanResult(path=oracle_walk(problem))
 
 
 def ok():
@@ -89,6 +81,7 @@ describe_sleeps = Family('describe-sleeps')
 make_sleeps = Family('make-sleeps')
 bad_members = Family(members=['good', 'twice', 'twice', '', '*', 3])
 """
+)
 
 ENTRY_POINTS = {
     "h4-ok": "h4plug:ok",

@@ -16,30 +16,27 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import clean, cli_command, cli_env, one_line_error, run_cli, write_plugin, write_suite
+from conftest import (
+    ORACLE_WALK,
+    clean,
+    cli_command,
+    cli_env,
+    one_line_error,
+    run_cli,
+    write_plugin,
+    write_suite,
+)
 
 LEAD = "fix belongs in a file another engineer owns (see the round-5 report)"
 
-PLUGIN = """
+PLUGIN = (
+    ORACLE_WALK
+    + """
 import os
 import resource
 import time
 
 from gridbench.api import PlanResult
-from gridbench.moves import STEPS
-from gridbench.oracle import distances
-
-
-def walk(problem):
-    cost = distances(problem.grid, problem.goal, problem.moves)
-    cell, path = problem.start, [problem.start]
-    while cell != problem.goal:
-        r, c = cell
-        options = [(r + dr, c + dc) for dr, dc in STEPS[problem.moves]
-                   if 0 <= r + dr < cost.shape[0] and 0 <= c + dc < cost.shape[1]]
-        cell = min(options, key=lambda x: cost[x])
-        path.append(cell)
-    return path
 
 
 class Unprintable(Exception):
@@ -54,7 +51,7 @@ class Planner:
         self.how = how
 
     def plan(self, problem, budget, rng):
-        path = walk(problem)
+        path = oracle_walk(problem)
         if self.how == 'rlimit':  # no more files for this process
             resource.setrlimit(resource.RLIMIT_NOFILE, (5, 5))
         elif self.how == 'clock':  # every later reading of the clock 1000 s earlier
@@ -91,6 +88,7 @@ def unprintable():
 def unprintable_factory():
     raise Unprintable()
 """
+)
 
 ENTRY_POINTS = {
     "r5-rlimit": "r5plug:rlimit",

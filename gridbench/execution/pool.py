@@ -63,7 +63,7 @@ from gridbench.execution.worker import (
     node_record,
     plan_prepared,
 )
-from gridbench.safe_text import printable
+from gridbench.safe_text import printable_lines
 
 #: Seconds a worker may take to import and build a planner before its first query.
 BUILD_TIMEOUT_S = 300.0
@@ -165,7 +165,7 @@ def _relay(read_end: int, target: int) -> None:
         except OSError:
             return
         text = decoder.decode(chunk, final=not chunk)
-        data = "\n".join(printable(line) for line in text.split("\n")).encode("utf-8")
+        data = printable_lines(text).encode("utf-8")
         try:
             while data:
                 data = data[os.write(target, data) :]

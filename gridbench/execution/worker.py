@@ -28,6 +28,7 @@ import numpy as np
 from gridbench import registry
 from gridbench.api import Budget, Cell, Planner, PlanResult, Problem, SuiteInfo
 from gridbench.api import prepare as api_prepare
+from gridbench.errors import message_line
 from gridbench.safe_text import install_warning_filter
 
 #: The clock every time here is read from, bound when this module is imported, before any
@@ -346,16 +347,8 @@ def raised_text(exc: BaseException) -> str:
 
 def first_line(exc: BaseException) -> str:
     """``Type: first line of the message``, at most 500 characters (``Type: (message
-    unprintable: ...)`` where turning the exception into text fails)."""
-    try:
-        text = str(exc)
-    except Exception as again:  # a __str__ that raises: planner code
-        try:
-            text = f"(message unprintable: {type(again).__name__})"
-        except Exception:
-            text = "(message unprintable)"
-    first = text.splitlines()[0] if text else ""
-    return f"{type(exc).__name__}: {first}"[:500]
+    unprintable: ...)`` where turning the exception into text fails: ``message_line``)."""
+    return f"{type(exc).__name__}: {message_line(exc)}"[:500]
 
 
 def _status_kib(field_name: str) -> int | None:
